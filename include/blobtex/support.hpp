@@ -1,0 +1,100 @@
+// Support surfaces T (paper §3): simple shapes with an implicit test and a parametric (u,v).
+#pragma once
+
+#include "blobtex/common.hpp"
+#include "blobtex/transform.hpp"
+
+#include <optional>
+#include <variant>
+
+namespace blobtex {
+
+// Sphere: u = atan2(y,x)/2π + 0.5, v = acos(z/r)/π in its frame (z is the pole axis).
+struct SphereShape {
+  Vec3 center = Vec3::Zero();
+  double radius = 1;
+};
+
+// Cylinder about an axis through `center`: u = atan2(y,x)/2π + 0.5, v = z/height + 0.5.
+// Treated as infinite for crossing tests.
+struct CylinderShape {
+  Vec3 center = Vec3::Zero();
+  Vec3 axis = Vec3::UnitZ();  // unit
+  double radius = 1;
+  double height = 1;
+};
+
+// Plane through `point`; inside is the half-space behind `normal`. (u,v) = in-plane coords / extent.
+struct PlaneShape {
+  Vec3 point = Vec3::Zero();
+  Vec3 normal = Vec3::UnitZ();  // unit
+  std::optional<Vec3> u_axis;   // in-plane u direction; default: the frame's x (DESIGN §2)
+  Vec2 extent = Vec2::Ones();
+};
+
+using SupportShape = std::variant<SphereShape, CylinderShape, PlaneShape>;
+
+// A support as written in the scene: a shape plus its own (possibly keyed) transform.
+struct SupportSpec {
+  SupportShape shape;
+  AnimatedTransform transform;
+};
+
+// The rotation whose columns are the frame axes of a cylinder axis or plane normal: the
+// shortest-arc rotation taking +z to `axis` (normalized here). For −z, and axes within 1e-12 of
+// it, a half-turn about x: diag(1, −1, −1). A zero or non-finite axis gives the identity.
+Mat3 frame_for_axis(const Vec3& axis);
+
+// A support surface placed in world space at one instant.
+// `placement` maps the shape's scene coordinates to world (support transform, node transforms,
+// or a blended M_c). Inside the shape's canonical frame (origin at the centre, pole/axis along z)
+// g_T is a signed distance; in world it is that distance at the mapped-back point.
+//
+// Canonical frames: sphere — origin at `center`, the scene axes; cylinder — origin at `center`,
+// axes = columns of frame_for_axis(axis); plane — origin at `point`, z = normal, x = u_axis
+// (projected into the plane) or the frame's x, y = z × x.
+// Units: implicit() is measured in the shape's own units, i.e. the placement's scale is divided
+// out, so implicit(placement·p) equals the unplaced shape's value at p. For a similarity with
+// scale s the world signed distance is s·implicit(x) (placement_scale() gives s).
+// Cheap to construct (no allocation), so a per-particle blended M_c can build one.
+class SupportSurface {
+ public:
+  SupportSurface(const SupportShape& shape, const Affine& placement = Affine::Identity());
+
+  double implicit(const Vec3& x) const;                  // g_T(x): < 0 inside, 0 on T, > 0 outside
+  bool inside(const Vec3& x) const { return implicit(x) < 0; }
+  // Nearest point of T (exact without shear/non-uniform scale). Degenerate cases: the sphere's
+  // centre gives the +z pole, a point on the cylinder's axis gives the +x side.
+  Vec3 closest_point(const Vec3& x) const;
+  // m of the electric model (paper §3.2): the centre (sphere), the nearest axis point (cylinder).
+  // A plane has no centre: m is the foot point of x pushed behind both the plane and x along
+  // −normal (by max(extent) canonical units), so (x − m)/|x − m| is always the plane's normal.
+  Vec3 center_point(const Vec3& x) const;
+  // Parametric coordinates (DESIGN §2) of the point's canonical image; off T the point is
+  // projected the natural way (radially for the sphere, onto the plane …). The plane is
+  // uncentred: its `point` has uv (0,0), u = x/extent.x, v = y/extent.y. A sphere's centre
+  // gives (0.5, 0).
+  Vec2 uv(const Vec3& p) const;
+  Vec3 to_canonical(const Vec3& x) const { return to_local_ * x; }    // world → canonical frame
+  Vec3 from_canonical(const Vec3& x) const { return to_world_ * x; }  // canonical frame → world
+  double size() const { return size_; }  // radius (sphere, cylinder) or max extent (plane), in world units
+  double placement_scale() const { return scale_; }  // largest singular value of the placement
+  const SupportShape& shape() const { return shape_; }
+  const Affine& canonical_to_world() const { return to_world_; }
+
+ private:
+  enum class Kind : unsigned char { sphere, cylinder, plane };
+  SupportShape shape_;
+  Affine to_world_;   // canonical frame → world
+  Affine to_local_;   // world → canonical frame
+  // The shape's parameters, cached so that the hot calls need no std::visit.
+  Kind kind_ = Kind::sphere;
+  double radius_ = 1;       // sphere, cylinder
+  double inv_height_ = 1;   // cylinder
+  Vec2 inv_extent_ = Vec2::Ones();  // plane
+  double behind_ = 1;       // plane: how far center_point() lies behind (max extent)
+  double scale_ = 1;
+  double size_ = 1;
+};
+
+}  // namespace blobtex

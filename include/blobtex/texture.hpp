@@ -1,0 +1,89 @@
+// Textures: image files and procedural patterns, (u,v) transforms, wrap modes, mipmapped lookup.
+#pragma once
+
+#include "blobtex/common.hpp"
+
+#include <filesystem>
+#include <memory>
+#include <string>
+#include <variant>
+#include <vector>
+
+namespace blobtex {
+
+enum class Wrap { repeat, clamp, mirror };
+
+// A checkerboard of cells_u × cells_v cells over the unit (u,v) square. The cell at (u,v) = (0,0)
+// has color a. Rendered at min(64, 4096 / max(cells)) texels per cell (at least 1), square cells.
+struct CheckerPattern {
+  int cells_u = 8, cells_v = 8;
+  Color a{0.94f, 0.94f, 0.94f}, b{0.75f, 0.19f, 0.16f};
+};
+// An image file (PNG/JPEG …), path as resolved against the scene file's folder.
+struct ImagePattern {
+  std::filesystem::path path;
+};
+// A test pattern: numbered cells with a gradient, so orientation and stretch are visible.
+// Cell 0 is at (u,v) = (0,0), numbers grow along u, then v (k = j·cells_u + i). The hue grows
+// smoothly with u (and slightly with v), brightness with v; thin dark lines frame each cell.
+// Same texel density as the checker.
+struct UvGridPattern {
+  int cells_u = 8, cells_v = 8;
+};
+
+using TexturePattern = std::variant<CheckerPattern, ImagePattern, UvGridPattern>;
+
+// A texture as written in the scene.
+struct TextureSpec {
+  TexturePattern pattern;
+  Wrap wrap = Wrap::repeat;
+  Vec2 scale = Vec2::Ones();
+  Vec2 offset = Vec2::Zero();
+  double rotation_degrees = 0;  // uv' = Rot(rotation)·(uv ⊙ scale) + offset, then wrap
+};
+
+// RGB8 image, rows top to bottom (row 0 is v = 1).
+struct Image {
+  int width = 0, height = 0;
+  std::vector<unsigned char> rgb;  // width*height*3
+  Color at(int x, int y) const;            // bytes / 255
+  void set(int x, int y, const Color& c);  // clamped to [0,1], rounded to the nearest byte
+  static Image filled(int width, int height, const Color& c);  // a width × height image of one color
+};
+
+// Loads a PNG/JPEG/… through stb; throws InputError naming the file when it cannot.
+Image read_image(const std::filesystem::path& path);
+// Writes a PNG to a temporary name beside `path`, then renames it; throws RunError on failure.
+void write_png(const Image& image, const std::filesystem::path& path);
+
+// A texture ready for lookup: the pattern as a mip pyramid plus the (u,v) transform and wrap.
+class Texture {
+ public:
+  explicit Texture(const TextureSpec& spec);  // loads images; throws InputError
+
+  // Applies the (u,v) transform and wrap mode: result in [0,1]² (texture space). repeat gives
+  // [0,1) (fractional part), clamp [0,1], mirror a triangle wave (mirror(1.5) = 0.5). A
+  // non-finite coordinate maps to 0.
+  Vec2 map_uv(const Vec2& uv) const;
+  // Bilinear lookup, trilinear across mip levels. `footprint` is the width of the sample's
+  // footprint in input (u,v) units (0: finest level): level = log2(footprint · max(|scale.u|·width,
+  // |scale.v|·height)). Texel centres at (i + 0.5)/width; v = 0 is the bottom image row;
+  // neighbour texels wrap with the texture's wrap mode.
+  Color sample(const Vec2& uv, double footprint = 0) const;
+  // Bilinear lookup at a (fractional) mip level of texture-space st (already mapped).
+  Color sample_level(const Vec2& st, double level) const;
+  int width() const;   // texels along u at the finest level
+  int height() const;  // texels along v
+  const Image& level(int i) const { return levels_[i]; }
+  int level_count() const { return static_cast<int>(levels_.size()); }
+
+ private:
+  Color bilinear(const Image& im, const Vec2& st) const;
+
+  TextureSpec spec_;
+  std::vector<Image> levels_;  // levels_[k] is ceil(width/2^k) × ceil(height/2^k), down to 1×1
+  double cos_ = 1, sin_ = 0;   // of spec_.rotation_degrees
+  double texels_per_uv_ = 1;   // max(|scale.u|·width, |scale.v|·height), for the level choice
+};
+
+}  // namespace blobtex

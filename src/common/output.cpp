@@ -1,0 +1,45 @@
+#include "blobtex/output.hpp"
+
+#include "blobtex/common.hpp"
+
+#include <atomic>
+#include <fstream>
+#include <unistd.h>
+
+namespace blobtex {
+namespace fs = std::filesystem;
+
+namespace {
+fs::path temporary_name(const fs::path& path) {
+  static std::atomic<unsigned> counter{0};
+  fs::path tmp = path;
+  tmp += ".tmp" + std::to_string(::getpid()) + "-" + std::to_string(counter++);
+  return tmp;
+}
+}  // namespace
+
+void write_atomically_by_name(const fs::path& path, const std::function<void(const fs::path&)>& write) {
+  const fs::path tmp = temporary_name(path);
+  try {
+    write(tmp);
+    std::error_code ec;
+    fs::rename(tmp, path, ec);
+    if (ec) throw RunError(path.string() + ": cannot write: " + ec.message());
+  } catch (...) {
+    std::error_code ignored;
+    fs::remove(tmp, ignored);
+    throw;
+  }
+}
+
+void write_atomically(const fs::path& path, const std::function<void(std::ostream&)>& write) {
+  write_atomically_by_name(path, [&](const fs::path& tmp) {
+    std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
+    if (!out) throw RunError(path.string() + ": cannot create file");
+    write(out);
+    out.flush();
+    if (!out) throw RunError(path.string() + ": write failed");
+  });
+}
+
+}  // namespace blobtex

@@ -1,0 +1,302 @@
+// Field: kernels, primitives, operators, transforms, contributions and keyframes (DESIGN §2).
+#include "blobtex/field.hpp"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <random>
+
+using namespace blobtex;
+
+namespace {
+
+Node primitive(Skeleton skeleton, Kernel kernel = Kernel::wyvill) {
+  Node n;
+  n.kind = NodeKind::primitive;
+  n.primitive.skeleton = std::move(skeleton);
+  n.primitive.kernel = kernel;
+  return n;
+}
+
+Node op(NodeKind kind, std::vector<Node> children, double ricci_n = 2) {
+  Node n;
+  n.kind = kind;
+  n.children = std::move(children);
+  n.ricci_n = ricci_n;
+  return n;
+}
+
+std::vector<Skeleton> all_skeletons() {
+  return {PointSkeleton{Vec3(0.1, 0, 0), 1.0},
+          SegmentSkeleton{Vec3(-0.5, 0, 0), Vec3(0.6, 0.2, 0), 0.7, 0.7},
+          SegmentSkeleton{Vec3(-0.5, 0, 0), Vec3(0.6, 0.2, 0.1), 0.9, 0.4},  // tapered
+          PolylineSkeleton{{Vec3(-0.6, 0, 0), Vec3(0, 0.3, 0), Vec3(0.5, 0, 0.2)}, {0.6, 0.8, 0.5}},
+          RingSkeleton{Vec3(0, 0, 0), Vec3(0, 0.3, 1).normalized(), 0.6, 0.35}};
+}
+
+TransformSpec some_transform() {
+  TransformSpec t;
+  t.translate = Vec3(0.2, -0.1, 0.3);
+  t.rotation = Eigen::Quaterniond(Eigen::AngleAxisd(0.7, Vec3(1, 2, 3).normalized()));
+  t.scale = Vec3(1.3, 0.8, 1.1);
+  t.pivot = Vec3(0.1, 0.1, 0);
+  return t;
+}
+
+// Relative agreement of ∇F with central differences at points where F is smooth.
+void expect_gradient_matches(const Field& field, const Vec3& x, const std::string& what) {
+  const FieldSample s = field.sample(x);
+  const double h = 1e-6;
+  Vec3 fd;
+  for (int k = 0; k < 3; ++k) {
+    Vec3 e = Vec3::Zero();
+    e[k] = h;
+    fd[k] = (field.value(x + e) - field.value(x - e)) / (2 * h);
+  }
+  EXPECT_NEAR(s.value, field.value(x), 1e-12) << what;
+  const double scale = std::max(fd.norm(), 1e-3);
+  EXPECT_LT((s.gradient - fd).norm() / scale, 1e-5) << what << " at " << x.transpose() << " grad "
+                                                      << s.gradient.transpose() << " fd " << fd.transpose();
+}
+
+}  // namespace
+
+TEST(Kernel, ValuesAtKnownPoints) {
+  EXPECT_DOUBLE_EQ(kernel_value(Kernel::wyvill, 0), 1);
+  EXPECT_DOUBLE_EQ(kernel_value(Kernel::wyvill, 1), 0);
+  EXPECT_NEAR(kernel_value(Kernel::wyvill, 0.5), 1 - 4.0 / 9 / 64 + 17.0 / 9 / 16 - 22.0 / 9 / 4, 1e-15);
+  EXPECT_DOUBLE_EQ(kernel_value(Kernel::metaball, 0), 1);
+  EXPECT_NEAR(kernel_value(Kernel::metaball, 1.0 / 3), 1 - 3.0 / 9, 1e-15);
+  EXPECT_NEAR(kernel_value(Kernel::metaball, 1.0 / 3 + 1e-12), 1.5 * (2.0 / 3) * (2.0 / 3), 1e-10);  // continuous
+  EXPECT_DOUBLE_EQ(kernel_value(Kernel::metaball, 1), 0);
+  EXPECT_NEAR(kernel_value(Kernel::blinn, 0.5, 3), std::exp(-0.75), 1e-15);
+  EXPECT_EQ(kernel_value(Kernel::blinn, kernel_reach(Kernel::blinn, 3) * 1.001, 3), 0);
+  EXPECT_NEAR(kernel_reach(Kernel::blinn, 3), std::sqrt(std::log(1e6) / 3), 1e-12);
+}
+
+TEST(Kernel, DerivativesMatchDifferences) {
+  for (Kernel k : {Kernel::wyvill, Kernel::metaball, Kernel::blinn})
+    for (double q : {0.05, 0.2, 0.45, 0.7, 0.93}) {
+      const double h = 1e-7;
+      const double fd = (kernel_value(k, q + h) - kernel_value(k, q - h)) / (2 * h);
+      EXPECT_NEAR(kernel_derivative(k, q), fd, 1e-6) << static_cast<int>(k) << " q=" << q;
+    }
+}
+
+TEST(Field, GradientMatchesFiniteDifferencesEverywhere) {
+  std::mt19937 rng(7);
+  std::uniform_real_distribution<double> u(-1.2, 1.2);
+  const std::vector<NodeKind> ops = {NodeKind::blend, NodeKind::union_, NodeKind::intersection,
+                                     NodeKind::difference, NodeKind::ricci};
+  int checked = 0;
+  for (Kernel kernel : {Kernel::wyvill, Kernel::metaball, Kernel::blinn})
+    for (const Skeleton& sk : all_skeletons())
+      for (bool transformed : {false, true})
+        for (int o = -1; o < static_cast<int>(ops.size()); ++o) {
+          Node a = primitive(sk, kernel);
+          if (transformed) a.transform.fixed = some_transform();
+          Node model = a;
+          if (o >= 0) {
+            Node b = primitive(PointSkeleton{Vec3(0.4, 0.3, -0.2), 0.8}, kernel);
+            model = op(ops[o], {a, b}, 3.0);
+            if (transformed) model.transform.fixed.translate = Vec3(0.05, 0.1, 0);
+          }
+          const Field field(model, 0.5);
+          for (int k = 0; k < 12; ++k) {
+            const Vec3 x(u(rng), u(rng), u(rng));
+            // Skip points within reach of a non-smooth place: operator switches (max/min ties)
+            // and kernel breakpoints make one-sided differences meaningless there.
+            const double h = 1e-4;
+            bool smooth = true;
+            const FieldSample s = field.sample(x);
+            for (int d = 0; d < 3 && smooth; ++d) {
+              Vec3 e = Vec3::Zero();
+              e[d] = h;
+              const double second = field.value(x + e) - 2 * field.value(x) + field.value(x - e);
+              if (std::abs(second) > 1e-5) smooth = false;
+              const FieldSample sp = field.sample(x + e);
+              if ((sp.gradient - s.gradient).norm() > 1e-2) smooth = false;
+            }
+            if (!smooth || s.value == 0) continue;
+            expect_gradient_matches(field, x, "kernel " + std::to_string(int(kernel)) + " op " + std::to_string(o));
+            ++checked;
+          }
+        }
+  EXPECT_GT(checked, 800);
+}
+
+TEST(Field, LonePointIsRadialAndBoundsHoldSupport) {
+  Node n = primitive(PointSkeleton{Vec3(1, 2, 3), 2.0});
+  const Field field(n, 0.5);
+  const Vec3 x(1.5, 2.2, 2.9);
+  const double q = (x - Vec3(1, 2, 3)).norm() / 2.0;
+  EXPECT_NEAR(field.value(x), kernel_value(Kernel::wyvill, q), 1e-14);
+  EXPECT_NEAR(field.sample(x).gradient.normalized().dot(-(x - Vec3(1, 2, 3)).normalized()), 1.0, 1e-12);
+  const Aabb b = field.bounds();
+  EXPECT_NEAR(b.min.x(), -1, 1e-6);
+  EXPECT_NEAR(b.max.z(), 5, 1e-6);
+  EXPECT_EQ(field.value(Vec3(3.01, 2, 3)), 0.0);
+}
+
+TEST(Field, ScaledPointIsEllipsoid) {
+  Node n = primitive(PointSkeleton{Vec3::Zero(), 1.0});
+  n.transform.fixed.scale = Vec3(2, 1, 0.5);
+  const Field field(n, 0.5);
+  // f(x) = k(|S⁻¹x|): (1,0,0) in world is (0.5,0,0) locally.
+  EXPECT_NEAR(field.value(Vec3(1, 0, 0)), kernel_value(Kernel::wyvill, 0.5), 1e-14);
+  EXPECT_NEAR(field.value(Vec3(0, 0, 0.25)), kernel_value(Kernel::wyvill, 0.5), 1e-14);
+}
+
+TEST(Field, TaperedSegmentRadiusFollowsParameter) {
+  Node n = primitive(SegmentSkeleton{Vec3(0, 0, 0), Vec3(2, 0, 0), 1.0, 0.5});
+  const Field field(n, 0.5);
+  // At t = 0.5 the radius is 0.75; a point 0.3 off the axis has q = 0.4.
+  EXPECT_NEAR(field.value(Vec3(1, 0.3, 0)), kernel_value(Kernel::wyvill, 0.4), 1e-14);
+}
+
+TEST(Field, OperatorsCombineAsDefined) {
+  Node a = primitive(PointSkeleton{Vec3(0, 0, 0), 1.0});
+  Node b = primitive(PointSkeleton{Vec3(0.5, 0, 0), 1.0});
+  const Vec3 x(0.1, 0.2, 0);
+  const double fa = Field(a, 0.5).value(x), fb = Field(b, 0.5).value(x);
+  EXPECT_NEAR(Field(op(NodeKind::blend, {a, b}), 0.5).value(x), fa + fb, 1e-15);
+  EXPECT_NEAR(Field(op(NodeKind::union_, {a, b}), 0.5).value(x), std::max(fa, fb), 1e-15);
+  EXPECT_NEAR(Field(op(NodeKind::intersection, {a, b}), 0.5).value(x), std::min(fa, fb), 1e-15);
+  EXPECT_NEAR(Field(op(NodeKind::difference, {a, b}), 0.5).value(x), std::min(fa, 1.0 - fb), 1e-15);
+  EXPECT_NEAR(Field(op(NodeKind::ricci, {a, b}, 4), 0.5).value(x), std::pow(std::pow(fa, 4) + std::pow(fb, 4), 0.25), 1e-14);
+}
+
+TEST(Contributions, TwoPointBlendMidpointIsHalfHalf) {
+  Node model = op(NodeKind::blend, {primitive(PointSkeleton{Vec3(-0.5, 0, 0), 1}), primitive(PointSkeleton{Vec3(0.5, 0, 0), 1})});
+  const Field field(model, 0.5);
+  const auto alpha = field.contributions(Vec3(0, 0.3, 0));
+  EXPECT_NEAR(alpha[0], 0.5, 1e-15);
+  EXPECT_NEAR(alpha[1], 0.5, 1e-15);
+  const Vec3 x(0.2, 0.1, 0);
+  const auto a2 = field.contributions(x);
+  const double f0 = field.primitive_sample(0, x).value, f1 = field.primitive_sample(1, x).value;
+  EXPECT_NEAR(a2[1], f1 / (f0 + f1), 1e-15);
+  EXPECT_NEAR(a2[0] + a2[1], 1, 1e-15);
+}
+
+TEST(Contributions, UnionAndIntersectionAreOneHot) {
+  Node model = op(NodeKind::union_, {primitive(PointSkeleton{Vec3(-0.5, 0, 0), 1}), primitive(PointSkeleton{Vec3(0.5, 0, 0), 1})});
+  auto alpha = Field(model, 0.5).contributions(Vec3(0.3, 0, 0));
+  EXPECT_EQ(alpha[0], 0.0);
+  EXPECT_EQ(alpha[1], 1.0);
+  alpha = Field(model, 0.5).contributions(Vec3(0, 0, 0));  // tie: first child
+  EXPECT_EQ(alpha[0], 1.0);
+  model.kind = NodeKind::intersection;
+  alpha = Field(model, 0.5).contributions(Vec3(0.3, 0, 0));
+  EXPECT_EQ(alpha[0], 1.0);
+}
+
+TEST(Contributions, DifferenceGoesToTheDecidingChild) {
+  Node model = op(NodeKind::difference, {primitive(PointSkeleton{Vec3(0, 0, 0), 1}), primitive(PointSkeleton{Vec3(0.6, 0, 0), 0.5})});
+  const Field field(model, 0.5);
+  EXPECT_EQ(field.contributions(Vec3(-0.3, 0, 0))[0], 1.0);  // b is 0 there: F = F_a
+  EXPECT_EQ(field.contributions(Vec3(0.6, 0, 0))[1], 1.0);   // b strong: F = 2c − F_b
+}
+
+TEST(Contributions, NestedTreesMultiplyAndEmptyBlendSplitsEvenly) {
+  // blend(p0, blend(p1, p2)) at a point where p0 is zero: p1/p2 halves of the inner share.
+  Node inner = op(NodeKind::blend, {primitive(PointSkeleton{Vec3(0, 0, 0), 1}), primitive(PointSkeleton{Vec3(0, 0, 0), 1})});
+  Node model = op(NodeKind::blend, {primitive(PointSkeleton{Vec3(0.3, 0, 0), 1}), inner});
+  const Field field(model, 0.5);
+  const Vec3 x(0.1, 0, 0);
+  const double f0 = field.primitive_sample(0, x).value, f1 = field.primitive_sample(1, x).value;
+  const auto alpha = field.contributions(x);
+  const double inner_share = 2 * f1 / (f0 + 2 * f1);
+  EXPECT_NEAR(alpha[0], 1 - inner_share, 1e-15);
+  EXPECT_NEAR(alpha[1], inner_share / 2, 1e-15);
+  EXPECT_NEAR(alpha[2], inner_share / 2, 1e-15);
+  const auto far = field.contributions(Vec3(10, 10, 10));  // every child 0
+  EXPECT_NEAR(far[0], 0.5, 1e-15);
+  EXPECT_NEAR(far[1], 0.25, 1e-15);
+}
+
+TEST(Contributions, RicciIsProportionalToPowers) {
+  Node model = op(NodeKind::ricci, {primitive(PointSkeleton{Vec3(-0.3, 0, 0), 1}), primitive(PointSkeleton{Vec3(0.4, 0, 0), 1})}, 3);
+  const Field field(model, 0.5);
+  const Vec3 x(0.1, 0.1, 0);
+  const double f0 = field.primitive_sample(0, x).value, f1 = field.primitive_sample(1, x).value;
+  EXPECT_NEAR(field.contributions(x)[0], std::pow(f0, 3) / (std::pow(f0, 3) + std::pow(f1, 3)), 1e-14);
+}
+
+TEST(Field, NodeTransformsApplyToSubtreeAndCompose) {
+  Node p = primitive(PointSkeleton{Vec3(1, 0, 0), 1});
+  p.transform.fixed.translate = Vec3(0, 1, 0);
+  Node model = op(NodeKind::blend, {p});
+  model.transform.fixed.rotation = Eigen::Quaterniond(Eigen::AngleAxisd(M_PI / 2, Vec3::UnitZ()));
+  const Field field(model, 0.5);
+  // Skeleton at (1,0,0) → translated (1,1,0) → rotated 90° about z → (−1,1,0).
+  EXPECT_NEAR(field.value(Vec3(-1, 1, 0)), 1.0, 1e-14);
+  const Vec3 centre = field.primitive_to_world(0) * Vec3(1, 0, 0);
+  EXPECT_LT((centre - Vec3(-1, 1, 0)).norm(), 1e-14);
+}
+
+TEST(Field, GridIndexGivesTheSameBitsAsThePlainSum) {
+  std::mt19937 rng(3);
+  std::uniform_real_distribution<double> u(-1, 1);
+  Node flat = op(NodeKind::blend, {});
+  for (int i = 0; i < 40; ++i) flat.children.push_back(primitive(PointSkeleton{Vec3(u(rng), u(rng), u(rng)), 0.35}));
+  Node nested = op(NodeKind::blend, {flat});  // not flat: evaluated through the tree, no index
+  const Field fast(flat, 0.5), plain(nested, 0.5);
+  for (int k = 0; k < 2000; ++k) {
+    const Vec3 x(1.3 * u(rng), 1.3 * u(rng), 1.3 * u(rng));
+    ASSERT_EQ(fast.value(x), plain.value(x));
+    const FieldSample a = fast.sample(x), b = plain.sample(x);
+    ASSERT_EQ(a.value, b.value);
+    ASSERT_LT((a.gradient - b.gradient).norm(), 1e-12);
+  }
+}
+
+TEST(Field, ProjectionLandsOnTheSurface) {
+  Node n = primitive(SegmentSkeleton{Vec3(-1, 0, 0), Vec3(1, 0, 0), 1.0, 1.0});
+  const Field field(n, 0.5);
+  const Vec3 p = project_to_surface(field, Vec3(0.3, 0.5, 0.2), 6);
+  const FieldSample s = field.sample(p);
+  EXPECT_LT(std::abs(s.value - 0.5) / s.gradient.norm(), 1e-9);
+}
+
+TEST(Keyframes, KeyTimesReproduceKeysAndSlerpHalfway) {
+  AnimatedTransform t;
+  Keyframe k0, k1;
+  k0.time = 0;
+  k1.time = 2;
+  k0.transform.translate = Vec3(0, 0, 0);
+  k1.transform.translate = Vec3(2, 4, 0);
+  k1.transform.rotation = Eigen::Quaterniond(Eigen::AngleAxisd(M_PI / 2, Vec3::UnitZ()));
+  k1.transform.scale = Vec3(3, 3, 3);
+  t.keys = {k0, k1};
+  EXPECT_TRUE(t.at(0).isApprox(k0.transform.to_affine(), 1e-14));
+  EXPECT_TRUE(t.at(2).isApprox(k1.transform.to_affine(), 1e-14));
+  EXPECT_TRUE(t.at(-5).isApprox(k0.transform.to_affine(), 1e-14));  // held outside the range
+  EXPECT_TRUE(t.at(9).isApprox(k1.transform.to_affine(), 1e-14));
+  const TransformSpec mid = t.spec_at(1);
+  EXPECT_NEAR(Eigen::AngleAxisd(mid.rotation).angle(), M_PI / 4, 1e-12);
+  EXPECT_LT((mid.translate - Vec3(1, 2, 0)).norm(), 1e-14);
+  EXPECT_LT((mid.scale - Vec3(2, 2, 2)).norm(), 1e-14);
+}
+
+TEST(Keyframes, SlerpTakesTheShorterArc) {
+  AnimatedTransform t;
+  Keyframe k0, k1;
+  k0.time = 0;
+  k1.time = 1;
+  k0.transform.rotation = Eigen::Quaterniond(Eigen::AngleAxisd(0.1, Vec3::UnitZ()));
+  // The same small turn written with the opposite sign: halfway must stay near 0.1 rad, not swing round.
+  Eigen::Quaterniond q(Eigen::AngleAxisd(0.3, Vec3::UnitZ()));
+  k1.transform.rotation = Eigen::Quaterniond(-q.w(), -q.x(), -q.y(), -q.z());
+  t.keys = {k0, k1};
+  EXPECT_NEAR(Eigen::AngleAxisd(t.spec_at(0.5).rotation).angle(), 0.2, 1e-12);
+}
+
+TEST(Transform, PivotIsFixedByRotationAndScale) {
+  TransformSpec s;
+  s.pivot = Vec3(1, 2, 3);
+  s.rotation = Eigen::Quaterniond(Eigen::AngleAxisd(1.0, Vec3(0, 1, 1).normalized()));
+  s.scale = Vec3(2, 3, 4);
+  s.translate = Vec3(0.5, 0, 0);
+  EXPECT_LT((s.to_affine() * s.pivot - (s.pivot + s.translate)).norm(), 1e-14);
+}
