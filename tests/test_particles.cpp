@@ -1,0 +1,261 @@
+// Particle tracer: motion models, integrators, crossing, coasting and lost particles (paper §3).
+#include "blobtex/particles.hpp"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <random>
+
+using namespace blobtex;
+
+namespace {
+
+Node point_blob(const Vec3& c, double radius) {
+  Node n;
+  n.primitive.skeleton = PointSkeleton{c, radius};
+  return n;
+}
+
+// Radius at which the Wyvill kernel equals c.
+double wyvill_iso_radius(double c) {
+  double lo = 0, hi = 1;
+  for (int i = 0; i < 200; ++i) {
+    const double mid = 0.5 * (lo + hi);
+    (kernel_value(Kernel::wyvill, mid) > c ? lo : hi) = mid;
+  }
+  return 0.5 * (lo + hi);
+}
+
+std::vector<Vec3> directions(int count, unsigned seed) {
+  std::mt19937 rng(seed);
+  std::normal_distribution<double> g;
+  std::vector<Vec3> out;
+  while (static_cast<int>(out.size()) < count) {
+    Vec3 d(g(rng), g(rng), g(rng));
+    d.normalize();
+    if (std::abs(d.z()) < 0.95) out.push_back(d);  // away from the poles
+  }
+  return out;
+}
+
+Vec2 spherical_uv(const Vec3& d) {
+  return {std::atan2(d.y(), d.x()) / (2 * M_PI) + 0.5, std::acos(std::clamp(d.z(), -1.0, 1.0)) / M_PI};
+}
+
+TraceSettings settings_for(MotionModel m, Integrator i) {
+  TraceSettings s;
+  s.motion = m;
+  s.integrator = i;
+  s.step = 0.01;
+  s.max_step = 0.05;
+  s.error_tolerance = 1e-9;
+  s.crossing_tolerance = 1e-9;
+  s.viscosity = 1;
+  s.max_steps = 100000;
+  s.max_length = 20;
+  return s;
+}
+
+double wrap_distance(double a, double b) {
+  const double d = std::abs(a - b);
+  return std::min(d, 1 - d);
+}
+
+}  // namespace
+
+TEST(Tracer, LonePointMapsToSphericalCoordinatesForEveryModelAndIntegrator) {
+  const Vec3 c(0.2, -0.1, 0.3);
+  Node blob = point_blob(c, 1.0);
+  const Field field(blob, 0.5);
+  const double r0 = wyvill_iso_radius(0.5);
+  const SupportSurface support(SphereShape{c, 0.8});
+  for (MotionModel m : {MotionModel::kinematic, MotionModel::dynamic, MotionModel::electric})
+    for (Integrator i : {Integrator::euler, Integrator::rk4, Integrator::rk45}) {
+      const ParticleTracer tracer({&field}, support, settings_for(m, i));
+      for (const Vec3& d : directions(40, 11)) {
+        const TraceResult r = tracer.trace(c + r0 * d);
+        ASSERT_EQ(r.outcome, Outcome::reached) << int(m) << " " << int(i);
+        const Vec2 expected = spherical_uv(d);
+        EXPECT_LT(wrap_distance(r.uv.x(), expected.x()), 1e-6) << int(m) << " " << int(i);
+        EXPECT_NEAR(r.uv.y(), expected.y(), 1e-6) << int(m) << " " << int(i);
+        EXPECT_NEAR((r.hit - c).norm(), 0.8, 1e-8);
+      }
+    }
+}
+
+TEST(Tracer, SegmentWithCoaxialCylinderMapsToAngleAndHeightOutwardAndInward) {
+  Node blob;
+  blob.primitive.skeleton = SegmentSkeleton{Vec3(0, 0, -1.5), Vec3(0, 0, 1.5), 1.0, 1.0};
+  const Field field(blob, 0.5);
+  const double r0 = wyvill_iso_radius(0.5);
+  const double height = 2.0;
+  for (double support_radius : {0.8, 0.25}) {  // outside the surface (outward flow), inside it (inward)
+    const SupportSurface support(CylinderShape{Vec3::Zero(), Vec3::UnitZ(), support_radius, height});
+    for (MotionModel m : {MotionModel::kinematic, MotionModel::dynamic, MotionModel::electric}) {
+      const ParticleTracer tracer({&field}, support, settings_for(m, Integrator::rk45));
+      std::mt19937 rng(5);
+      std::uniform_real_distribution<double> angle(-M_PI, M_PI), z(-0.9, 0.9);
+      for (int k = 0; k < 30; ++k) {
+        const double a = angle(rng), h = z(rng);
+        const TraceResult r = tracer.trace(Vec3(r0 * std::cos(a), r0 * std::sin(a), h));
+        ASSERT_EQ(r.outcome, Outcome::reached);
+        EXPECT_LT(wrap_distance(r.uv.x(), a / (2 * M_PI) + 0.5), 1e-5);
+        EXPECT_NEAR(r.uv.y(), h / height + 0.5, 1e-5);
+      }
+    }
+  }
+}
+
+namespace {
+
+// Closed-form field line of the scaled point blob: x_k(τ) = x_k(0)·exp(τ/s_k²); returns where it
+// meets the sphere |x| = radius.
+Vec3 ellipsoid_hit(const Vec3& x0, const Vec3& s, double radius) {
+  auto at = [&](double tau) {
+    return Vec3(x0.x() * std::exp(tau / (s.x() * s.x())), x0.y() * std::exp(tau / (s.y() * s.y())),
+                x0.z() * std::exp(tau / (s.z() * s.z())));
+  };
+  double lo = 0, hi = 10;
+  for (int i = 0; i < 300; ++i) {
+    const double mid = 0.5 * (lo + hi);
+    (at(mid).norm() < radius ? lo : hi) = mid;
+  }
+  return at(0.5 * (lo + hi));
+}
+
+struct EllipsoidCase {
+  Node blob;
+  Vec3 scale{1.2, 1.0, 0.8};
+  double support_radius = 0.7;  // encloses the surface, stays inside the kernel's reach
+  std::vector<Vec3> starts;
+  EllipsoidCase() {
+    blob = point_blob(Vec3::Zero(), 1.0);
+    blob.transform.fixed.scale = scale;
+    const double q0 = wyvill_iso_radius(0.5);
+    for (const Vec3& d : directions(12, 3)) starts.push_back(q0 * Vec3(scale.array() * d.array()));
+  }
+  double max_error(const Field& field, const TraceSettings& s) const {
+    const SupportSurface support(SphereShape{Vec3::Zero(), support_radius});
+    const ParticleTracer tracer({&field}, support, s);
+    double worst = 0;
+    for (const Vec3& x0 : starts) {
+      const TraceResult r = tracer.trace(x0);
+      EXPECT_EQ(r.outcome, Outcome::reached);
+      worst = std::max(worst, (r.hit - ellipsoid_hit(x0, scale, support_radius)).norm());
+    }
+    return worst;
+  }
+};
+
+}  // namespace
+
+TEST(Tracer, ScaledBlobFollowsTheClosedFormFieldLine) {
+  EllipsoidCase e;
+  const Field field(e.blob, 0.5);
+  TraceSettings s = settings_for(MotionModel::kinematic, Integrator::rk45);
+  s.error_tolerance = 1e-10;
+  s.crossing_tolerance = 1e-12;
+  EXPECT_LT(e.max_error(field, s), 1e-5);
+}
+
+TEST(Tracer, Rk4ErrorFallsSixteenfoldAndEulerTwofoldWhenTheStepHalves) {
+  EllipsoidCase e;
+  const Field field(e.blob, 0.5);
+  TraceSettings s = settings_for(MotionModel::kinematic, Integrator::rk4);
+  s.crossing_tolerance = 1e-13;
+  s.step = 0.04;
+  const double rk4_coarse = e.max_error(field, s);
+  s.step = 0.02;
+  const double rk4_fine = e.max_error(field, s);
+  EXPECT_GT(rk4_coarse / rk4_fine, 11.0) << rk4_coarse << " " << rk4_fine;
+  EXPECT_LT(rk4_coarse / rk4_fine, 22.0) << rk4_coarse << " " << rk4_fine;
+  s.integrator = Integrator::euler;
+  s.step = 0.004;
+  const double euler_coarse = e.max_error(field, s);
+  s.step = 0.002;
+  const double euler_fine = e.max_error(field, s);
+  EXPECT_GT(euler_coarse / euler_fine, 1.7) << euler_coarse << " " << euler_fine;
+  EXPECT_LT(euler_coarse / euler_fine, 2.4) << euler_coarse << " " << euler_fine;
+}
+
+TEST(Tracer, Rk45MeetsItsTolerance) {
+  EllipsoidCase e;
+  const Field field(e.blob, 0.5);
+  for (double tol : {1e-6, 1e-8}) {
+    TraceSettings s = settings_for(MotionModel::kinematic, Integrator::rk45);
+    s.error_tolerance = tol;
+    s.crossing_tolerance = 1e-13;
+    // Global error stays within a small multiple of the per-step tolerance over the ~10–40 steps.
+    EXPECT_LT(e.max_error(field, s), 10 * tol) << tol;
+  }
+}
+
+TEST(Tracer, ParticlesCoastBeyondTheKernelReachAndStillArrive) {
+  const Vec3 c(0, 0, 0);
+  Node blob = point_blob(c, 1.0);
+  const Field field(blob, 0.5);
+  const double r0 = wyvill_iso_radius(0.5);
+  const SupportSurface support(SphereShape{c, 2.5});  // the field is 0 beyond radius 1
+  for (Integrator i : {Integrator::euler, Integrator::rk4, Integrator::rk45}) {
+    const ParticleTracer tracer({&field}, support, settings_for(MotionModel::kinematic, i));
+    TraceCounts counts;
+    for (const Vec3& d : directions(20, 2)) {
+      const TraceResult r = tracer.trace(c + r0 * d);
+      counts.add(r);
+      const Vec2 expected = spherical_uv(d);
+      EXPECT_LT(wrap_distance(r.uv.x(), expected.x()), 1e-6);
+      EXPECT_NEAR(r.uv.y(), expected.y(), 1e-6);
+    }
+    EXPECT_EQ(counts.coasted, 20);
+    EXPECT_EQ(counts.lost, 0);
+  }
+}
+
+TEST(Tracer, UnreachableSupportLosesParticlesAndGivesTheClosestPoint) {
+  Node blob = point_blob(Vec3::Zero(), 1.0);
+  const Field field(blob, 0.5);
+  const double r0 = wyvill_iso_radius(0.5);
+  const SupportSurface support(SphereShape{Vec3(0, 0, 10), 0.5});  // encloses nothing of the object
+  TraceSettings s = settings_for(MotionModel::kinematic, Integrator::rk4);
+  s.max_steps = 3000;
+  const ParticleTracer tracer({&field}, support, s);
+  TraceCounts counts;
+  for (const Vec3& d : directions(10, 4)) {
+    const Vec3 x0 = r0 * d;
+    const TraceResult r = tracer.trace(x0);
+    counts.add(r);
+    ASSERT_EQ(r.outcome, Outcome::lost);
+    const Vec3 expected = Vec3(0, 0, 10) + 0.5 * (x0 - Vec3(0, 0, 10)).normalized();
+    EXPECT_LT((r.hit - expected).norm(), 1e-12);
+    EXPECT_TRUE(r.uv.allFinite());
+  }
+  EXPECT_EQ(counts.lost, 10);
+}
+
+TEST(Tracer, RecordedPathStartsAtTheStartAndEndsAtTheHit) {
+  Node blob = point_blob(Vec3::Zero(), 1.0);
+  const Field field(blob, 0.5);
+  const SupportSurface support(SphereShape{Vec3::Zero(), 0.9});
+  TraceSettings s = settings_for(MotionModel::dynamic, Integrator::rk4);
+  s.record_path = true;
+  const Vec3 x0(wyvill_iso_radius(0.5), 0, 0);
+  const TraceResult r = ParticleTracer({&field}, support, s).trace(x0);
+  ASSERT_GE(r.path.size(), 3u);
+  EXPECT_EQ(r.path.front(), x0);
+  EXPECT_EQ(r.path.back(), r.hit);
+  double length = 0;
+  for (std::size_t k = 1; k < r.path.size(); ++k) length += (r.path[k] - r.path[k - 1]).norm();
+  EXPECT_NEAR(length, r.length, 1e-9);
+}
+
+TEST(Tracer, ForcedDirectionOverridesTheSideRule) {
+  Node blob = point_blob(Vec3::Zero(), 1.0);
+  const Field field(blob, 0.5);
+  const SupportSurface support(SphereShape{Vec3::Zero(), 0.3});  // inside the surface: auto flows inward
+  TraceSettings s = settings_for(MotionModel::kinematic, Integrator::rk45);
+  s.max_length = 3;
+  const Vec3 x0(wyvill_iso_radius(0.5), 0, 0);
+  EXPECT_EQ(ParticleTracer({&field}, support, s).trace(x0).outcome, Outcome::reached);
+  s.direction = Direction::outward;  // away from T: never gets there
+  EXPECT_EQ(ParticleTracer({&field}, support, s).trace(x0).outcome, Outcome::lost);
+}
