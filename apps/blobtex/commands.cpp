@@ -1,0 +1,91 @@
+#include "commands.hpp"
+
+#include "progress.hpp"
+
+#include "blobtex/pipeline.hpp"
+#include "blobtex/scene.hpp"
+
+#include <filesystem>
+#include <iostream>
+
+namespace blobtex::cli {
+namespace fs = std::filesystem;
+
+namespace {
+
+double scene_time(const Scene& scene, const Options& o) {
+  if (o.time) return *o.time;
+  return scene.animation ? scene.animation->start : 0.0;
+}
+
+void require_texturing(const Scene& scene) {
+  if (!scene.texturing.support || !scene.texturing.texture)
+    throw InputError(scene.file.string() + ": /texturing: rendering needs a texturing with a support and a texture");
+}
+
+}  // namespace
+
+int run_render(const Options& o) {
+  const Scene scene = load_scene(o.scene);
+  if (o.renderer == "ray")
+    throw InputError("--renderer ray: the ray tracer is not available in this build yet (use raster)");
+  require_texturing(scene);
+  ProgressBar bar("render", o.quiet);
+  PipelineSettings settings;
+  settings.time = scene_time(scene, o);
+  settings.record_paths = o.trajectories;
+  settings.path_every = o.every;
+  settings.progress = bar.callback();
+  const TexturedMesh mesh = build_textured_mesh(scene, settings);
+  const Image image = render_textured_mesh(scene, mesh, o.width.value_or(scene.image.width),
+                                           o.height.value_or(scene.image.height), bar.callback());
+  const fs::path out = o.output.empty() ? fs::path(o.scene).filename().replace_extension(".png") : fs::path(o.output);
+  write_png(image, out);
+  bar.done();
+  const TraceCounts& c = mesh.texturing.counts;
+  if (c.lost > 0)
+    std::cerr << "blobtex: warning: " << c.lost << " of " << c.particles()
+              << " particles did not reach the support (given its closest point)\n";
+  if (!o.quiet) std::cerr << "blobtex: wrote " << out.string() << "\n";
+  return 0;
+}
+
+int run_export(const Options& o) {
+  const Scene scene = load_scene(o.scene);
+  const fs::path out = o.output;
+  const std::string ext = out.extension().string();
+  if (ext != ".obj" && ext != ".ply" && ext != ".OBJ" && ext != ".PLY")
+    throw InputError(out.string() + ": unknown mesh format '" + ext + "' (use .obj or .ply)");
+  ProgressBar bar("export", o.quiet);
+  PipelineSettings settings;
+  settings.time = scene_time(scene, o);
+  settings.resolution = o.resolution;
+  settings.texture = scene.texturing.support && scene.texturing.texture;
+  settings.progress = bar.callback();
+  const TexturedMesh mesh = build_textured_mesh(scene, settings);
+  export_textured_mesh(scene, mesh, out);
+  bar.done();
+  if (!o.quiet)
+    std::cerr << "blobtex: wrote " << out.string() << " (" << mesh.mesh.positions.size() << " vertices, "
+              << mesh.mesh.triangles.size() << " triangles" << (mesh.textured ? ", textured" : "") << ")\n";
+  return 0;
+}
+
+int run_trace(const Options& o) {
+  const Scene scene = load_scene(o.scene);
+  require_texturing(scene);
+  ProgressBar bar("trace", o.quiet);
+  PipelineSettings settings;
+  settings.time = scene_time(scene, o);
+  settings.resolution = o.resolution;
+  settings.record_paths = true;
+  settings.path_every = o.every;
+  settings.progress = bar.callback();
+  const TexturedMesh mesh = build_textured_mesh(scene, settings);
+  export_trajectories(mesh.texturing.paths, o.output);
+  bar.done();
+  if (!o.quiet) std::cerr << "blobtex: wrote " << o.output << "\n";
+  return 0;
+}
+
+}  // namespace blobtex::cli

@@ -1,0 +1,90 @@
+// blobtex command line (DESIGN §4): parses arguments, calls the library, prints.
+#include "commands.hpp"
+
+#include "blobtex/common.hpp"
+
+#include <CLI/CLI.hpp>
+
+#include <iostream>
+
+using blobtex::cli::Options;
+
+namespace {
+
+void add_scene(CLI::App* sub, Options& o) {
+  sub->add_option("scene", o.scene, "scene file (JSON)")->required();
+  sub->add_flag("-q,--quiet", o.quiet, "no progress output");
+}
+
+void add_time(CLI::App* sub, Options& o) {
+  sub->add_option("--time", o.time, "scene time t (default: animation start, else 0)");
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  CLI::App app{"blobtex: 2D textures on composite, animated implicit surfaces (particle method)"};
+  app.require_subcommand(1);
+  Options o;
+
+  auto* render = app.add_subcommand("render", "render the textured surface to a PNG");
+  add_scene(render, o);
+  render->add_option("-o,--output", o.output, "output PNG (default: <scene name>.png)");
+  render->add_option("--renderer", o.renderer, "raster | ray")->check(CLI::IsMember({"raster", "ray"}));
+  add_time(render, o);
+  render->add_option("--width", o.width, "image width (pixels)")->check(CLI::Range(1, 16384));
+  render->add_option("--height", o.height, "image height (pixels)")->check(CLI::Range(1, 16384));
+  render->add_flag("--trajectories", o.trajectories, "draw particle trajectories over the surface");
+  render->add_option("--every", o.every, "with --trajectories: one path every K vertices")->check(CLI::Range(1, 1 << 30));
+
+  auto* exp = app.add_subcommand("export", "write the textured mesh (.obj + .mtl + .png, or .ply)");
+  add_scene(exp, o);
+  exp->add_option("-o,--output", o.output, "output mesh: .obj or .ply")->required();
+  add_time(exp, o);
+  exp->add_option("--resolution", o.resolution, "grid cells along the longest side")->check(CLI::Range(2, 4096));
+
+  auto* trace = app.add_subcommand("trace", "write particle trajectories as polylines (.obj or .ply)");
+  add_scene(trace, o);
+  trace->add_option("-o,--output", o.output, "output: .obj (l elements) or .ply (edges)")->required();
+  add_time(trace, o);
+  trace->add_option("--every", o.every, "trace every K-th mesh vertex")->check(CLI::Range(1, 1 << 30));
+  trace->add_option("--resolution", o.resolution, "grid cells along the longest side")->check(CLI::Range(2, 4096));
+
+  auto* stats = app.add_subcommand("stats", "print model, mesh, particle and texture statistics");
+  add_scene(stats, o);
+  add_time(stats, o);
+  stats->add_option("--resolution", o.resolution, "grid cells along the longest side")->check(CLI::Range(2, 4096));
+  stats->add_flag("--json", o.json, "machine-readable output");
+  stats->add_flag("--sliding", o.sliding, "texture sliding over the animation");
+
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::CallForHelp& e) {
+    return app.exit(e);
+  } catch (const CLI::CallForAllHelp& e) {
+    return app.exit(e);
+  } catch (const CLI::ParseError& e) {
+    std::cerr << "blobtex: " << e.what() << "\n";
+    return 2;
+  }
+
+  try {
+    if (render->parsed()) return blobtex::cli::run_render(o);
+    if (exp->parsed()) return blobtex::cli::run_export(o);
+    if (trace->parsed()) return blobtex::cli::run_trace(o);
+    if (stats->parsed()) return blobtex::cli::run_stats(o);
+  } catch (const blobtex::InputError& e) {
+    std::cerr << "blobtex: " << e.what() << "\n";
+    return 2;
+  } catch (const blobtex::Cancelled&) {
+    std::cerr << "blobtex: cancelled\n";
+    return 1;
+  } catch (const std::bad_alloc&) {
+    std::cerr << "blobtex: out of memory\n";
+    return 1;
+  } catch (const std::exception& e) {
+    std::cerr << "blobtex: " << e.what() << "\n";
+    return 1;
+  }
+  return 2;
+}

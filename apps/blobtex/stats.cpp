@@ -1,0 +1,90 @@
+// `blobtex stats`: model, mesh, particle and texture-map statistics, as text or JSON.
+#include "commands.hpp"
+
+#include "progress.hpp"
+
+#include "blobtex/pipeline.hpp"
+#include "blobtex/scene.hpp"
+
+#include <nlohmann/json.hpp>
+
+#include <cstdio>
+#include <iostream>
+
+namespace blobtex::cli {
+
+namespace {
+
+nlohmann::json vec(const Vec3& v) { return {v.x(), v.y(), v.z()}; }
+
+nlohmann::json collect(const Scene& scene, const TexturedMesh& m, double time) {
+  using nlohmann::json;
+  const MeshMeasures mm = measure(m.mesh);
+  json j;
+  j["scene"] = scene.file.string();
+  j["time"] = time;
+  j["primitives"] = primitives_depth_first(scene.model).size();
+  j["bounds"] = {{"min", vec(m.bounds.min)}, {"max", vec(m.bounds.max)}};
+  j["mesh"] = {{"vertices", mm.vertices}, {"triangles", mm.triangles}, {"edges", mm.edges},
+               {"boundary_edges", mm.boundary_edges}, {"nonmanifold_edges", mm.nonmanifold_edges},
+               {"components", mm.components}, {"euler_characteristic", mm.euler_characteristic},
+               {"area", mm.area}, {"volume", mm.volume}};
+  j["polygonizer"] = {{"cells_total", m.polygonize.cells_total}, {"cells_visited", m.polygonize.cells_visited},
+                      {"field_evaluations", m.polygonize.field_evaluations}};
+  j["seconds"] = {{"field", m.times.field}, {"polygonize", m.times.polygonize}, {"texture", m.times.texture}};
+  if (m.textured) {
+    const TraceCounts& c = m.texturing.counts;
+    const double n = std::max<long long>(1, c.particles());
+    j["particles"] = {{"count", c.particles()}, {"reached", c.reached}, {"coasted", c.coasted}, {"lost", c.lost},
+                      {"steps_per_particle", c.steps / n},
+                      {"field_evaluations_per_particle", c.field_evaluations / n},
+                      {"seconds", m.texturing.seconds},
+                      {"particles_per_second", m.texturing.seconds > 0 ? c.particles() / m.texturing.seconds : 0.0}};
+    const StretchMeasures s = measure_stretch(m.mesh, m.periodic);
+    j["stretch"] = {{"l2", s.l2}, {"linf", s.linf}, {"conformal_mean", s.conformal_mean},
+                    {"conformal_max", s.conformal_max}, {"flipped", s.flipped}, {"mirrored", s.mirrored},
+                    {"seam_triangles", s.seam}, {"degenerate", s.degenerate}};
+  }
+  return j;
+}
+
+void print_text(const nlohmann::json& j) {
+  auto num = [](const nlohmann::json& v) {
+    char buf[64];
+    if (v.is_number_integer()) std::snprintf(buf, sizeof buf, "%lld", v.get<long long>());
+    else if (v.is_boolean()) std::snprintf(buf, sizeof buf, "%s", v.get<bool>() ? "yes" : "no");
+    else std::snprintf(buf, sizeof buf, "%.6g", v.get<double>());
+    return std::string(buf);
+  };
+  std::printf("scene       %s (t = %g)\n", j["scene"].get<std::string>().c_str(), j["time"].get<double>());
+  std::printf("primitives  %s\n", num(j["primitives"]).c_str());
+  const auto& b = j["bounds"];
+  std::printf("bounds      [%.4g %.4g %.4g] .. [%.4g %.4g %.4g]\n", b["min"][0].get<double>(), b["min"][1].get<double>(),
+              b["min"][2].get<double>(), b["max"][0].get<double>(), b["max"][1].get<double>(), b["max"][2].get<double>());
+  for (const char* section : {"mesh", "polygonizer", "seconds", "particles", "stretch"}) {
+    if (!j.contains(section)) continue;
+    std::printf("%s\n", section);
+    for (const auto& [key, value] : j[section].items()) std::printf("  %-32s %s\n", key.c_str(), num(value).c_str());
+  }
+}
+
+}  // namespace
+
+int run_stats(const Options& o) {
+  const Scene scene = load_scene(o.scene);
+  if (o.sliding) throw InputError("--sliding: the sliding measure needs the animation support, not in this build yet");
+  ProgressBar bar("stats", o.quiet);
+  PipelineSettings settings;
+  settings.time = o.time ? *o.time : (scene.animation ? scene.animation->start : 0.0);
+  settings.resolution = o.resolution;
+  settings.texture = scene.texturing.support && scene.texturing.texture;
+  settings.progress = bar.callback();
+  const TexturedMesh mesh = build_textured_mesh(scene, settings);
+  bar.done();
+  const nlohmann::json j = collect(scene, mesh, settings.time);
+  if (o.json) std::cout << j.dump(2) << "\n";
+  else print_text(j);
+  return 0;
+}
+
+}  // namespace blobtex::cli

@@ -1,0 +1,58 @@
+// The whole job, scene to outputs, as library calls (the CLI is a thin shell over these).
+#pragma once
+
+#include "blobtex/common.hpp"
+#include "blobtex/field.hpp"
+#include "blobtex/mesh.hpp"
+#include "blobtex/render.hpp"
+#include "blobtex/scene.hpp"
+#include "blobtex/texturing.hpp"
+
+#include <filesystem>
+#include <optional>
+#include <vector>
+
+namespace blobtex {
+
+// Settings of build_textured_mesh.
+struct PipelineSettings {
+  double time = 0;                   // scene time t
+  std::optional<int> resolution;     // overrides mesh.resolution
+  bool texture = true;               // compute texture coordinates (needs `texturing`)
+  bool record_paths = false;         // keep particle trajectories
+  int path_every = 1;                // with record_paths: keep every K-th vertex's path
+  Progress progress;                 // 0…0.5 polygonizing, 0.5…1 texturing
+};
+
+// Wall-clock seconds per stage.
+struct StageTimes {
+  double field = 0, polygonize = 0, texture = 0, render = 0, write = 0;
+};
+
+// A polygonized, textured surface at one time.
+struct TexturedMesh {
+  TriangleMesh mesh;                 // uvs filled when textured
+  bool textured = false;
+  bool periodic = false;             // the support's u wraps (sphere, cylinder)
+  TexturingResult texturing;         // outcomes, counts, paths
+  PolygonizeStats polygonize;
+  StageTimes times;
+  Aabb bounds;                       // of the polygonizer's box
+};
+
+// Polygonizes the scene's surface at `settings.time` and textures its vertices.
+TexturedMesh build_textured_mesh(const Scene& scene, const PipelineSettings& settings);
+
+// Renders the textured mesh with the rasterizer (trajectories drawn over it when recorded).
+Image render_textured_mesh(const Scene& scene, const TexturedMesh& mesh, int width, int height,
+                           const Progress& progress = {}, RenderStats* stats = nullptr);
+
+// Writes the mesh by extension: .obj (+ .mtl and the texture .png beside it when textured),
+// .ply (u v vertex properties when textured). Seam vertices are split first. Throws InputError
+// for an unknown extension, RunError when writing fails.
+void export_textured_mesh(const Scene& scene, const TexturedMesh& mesh, const std::filesystem::path& path);
+
+// Writes recorded trajectories as polylines: .obj (`l` elements) or .ply (edges).
+void export_trajectories(const std::vector<std::vector<Vec3>>& paths, const std::filesystem::path& path);
+
+}  // namespace blobtex

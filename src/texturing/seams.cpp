@@ -1,0 +1,93 @@
+// Seam splitting for export and the stretch measures of a uv map.
+#include "blobtex/render.hpp"
+#include "blobtex/texturing.hpp"
+
+#include <Eigen/SVD>
+
+#include <cmath>
+#include <map>
+
+namespace blobtex {
+
+TriangleMesh split_seams(const TriangleMesh& mesh, bool periodic) {
+  TriangleMesh out = mesh;
+  if (!periodic || mesh.uvs.empty()) return out;
+  // A vertex may need several uv copies (one per distinct unwrapped value around a seam).
+  std::map<std::pair<int, std::pair<double, double>>, int> copies;
+  for (auto& tri : out.triangles) {
+    std::array<Vec2, 3> uv = {mesh.uvs[tri[0]], mesh.uvs[tri[1]], mesh.uvs[tri[2]]};
+    unwrap_triangle_uv(uv);
+    for (int k = 0; k < 3; ++k) {
+      const int v = tri[k];
+      if (uv[k] == mesh.uvs[v]) continue;
+      auto key = std::make_pair(v, std::make_pair(uv[k].x(), uv[k].y()));
+      auto it = copies.find(key);
+      if (it == copies.end()) {
+        const int copy = static_cast<int>(out.positions.size());
+        out.positions.push_back(mesh.positions[v]);
+        if (!mesh.normals.empty()) out.normals.push_back(mesh.normals[v]);
+        out.uvs.push_back(uv[k]);
+        it = copies.emplace(key, copy).first;
+      }
+      tri[k] = it->second;
+    }
+  }
+  return out;
+}
+
+StretchMeasures measure_stretch(const TriangleMesh& mesh, bool periodic) {
+  StretchMeasures m;
+  if (mesh.uvs.empty()) return m;
+  double area3 = 0, area_uv = 0, sum_l2 = 0, sum_conf = 0, max_gamma = 0;
+  long long positive = 0, negative = 0;
+  double area_positive = 0, area_negative = 0;
+  struct Tri { double a3, l2sq, gamma_max, conformal; };
+  std::vector<Tri> tris;
+  tris.reserve(mesh.triangles.size());
+  for (const auto& t : mesh.triangles) {
+    const Vec3 p0 = mesh.positions[t[0]], p1 = mesh.positions[t[1]], p2 = mesh.positions[t[2]];
+    std::array<Vec2, 3> uv = {mesh.uvs[t[0]], mesh.uvs[t[1]], mesh.uvs[t[2]]};
+    if (periodic) {
+      const std::array<Vec2, 3> before = uv;
+      unwrap_triangle_uv(uv);
+      if (uv != before) { ++m.seam; continue; }
+    }
+    const Vec2 e1 = uv[1] - uv[0], e2 = uv[2] - uv[0];
+    const double a_uv = 0.5 * (e1.x() * e2.y() - e1.y() * e2.x());
+    const Vec3 n3 = (p1 - p0).cross(p2 - p0);
+    const double a3 = 0.5 * n3.norm();
+    if (std::abs(a_uv) < 1e-300 || a3 < 1e-300) { ++m.degenerate; continue; }
+    // Orientation: counted per sign; the minority (by area) are the folded-over triangles.
+    (a_uv < 0 ? negative : positive) += 1;
+    (a_uv < 0 ? area_negative : area_positive) += a3;
+    // Jacobian of the map uv → 3D: columns ∂p/∂u, ∂p/∂v (Sander et al.).
+    Eigen::Matrix<double, 3, 2> J;
+    const double inv = 1 / (2 * a_uv);
+    J.col(0) = ((p1 - p0) * e2.y() - (p2 - p0) * e1.y()) * inv;
+    J.col(1) = ((p2 - p0) * e1.x() - (p1 - p0) * e2.x()) * inv;
+    const Eigen::Vector2d sv = Eigen::JacobiSVD<Eigen::Matrix<double, 3, 2>>(J).singularValues();
+    const double G = sv[0], g = sv[1];
+    tris.push_back({a3, 0.5 * (G * G + g * g), G, g > 0 ? G / g : std::numeric_limits<double>::infinity()});
+    area3 += a3;
+    area_uv += std::abs(a_uv);
+  }
+  // Some supports' parametrizations are mirror images of the outward winding (the sphere's v runs
+  // from the north pole down); that is a property of the map, not a fold.
+  m.mirrored = area_negative > area_positive;
+  m.flipped = m.mirrored ? positive : negative;
+  if (tris.empty() || area3 <= 0) return m;
+  // Normalize so that a map of uniform scale (area ratio) scores 1.
+  const double norm = std::sqrt(area_uv / area3);
+  for (const Tri& t : tris) {
+    sum_l2 += t.a3 * t.l2sq;
+    sum_conf += t.a3 * t.conformal;
+    max_gamma = std::max(max_gamma, t.gamma_max);
+    m.conformal_max = std::max(m.conformal_max, t.conformal);
+  }
+  m.l2 = std::sqrt(sum_l2 / area3) * norm;
+  m.linf = max_gamma * norm;
+  m.conformal_mean = sum_conf / area3;
+  return m;
+}
+
+}  // namespace blobtex
