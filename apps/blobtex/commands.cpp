@@ -82,7 +82,7 @@ int run_trace(const Options& o) {
   settings.path_every = o.every;
   settings.progress = bar.callback();
   const TexturedMesh mesh = build_textured_mesh(scene, settings);
-  export_trajectories(mesh.texturing.paths, o.output);
+  export_trajectories(mesh.texturing.trajectories, o.output);
   bar.done();
   if (!o.quiet) std::cerr << "blobtex: wrote " << o.output << "\n";
   return 0;

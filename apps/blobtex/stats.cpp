@@ -40,8 +40,14 @@ nlohmann::json collect(const Scene& scene, const TexturedMesh& m, double time) {
                       {"field_evaluations_per_particle", c.field_evaluations / n},
                       {"seconds", m.texturing.seconds},
                       {"particles_per_second", m.texturing.seconds > 0 ? c.particles() / m.texturing.seconds : 0.0}};
+    if (!m.texturing.primitive_particles.empty()) j["particles"]["per_primitive"] = m.texturing.primitive_particles;
+    if (scene.texturing.method == Method::transform_blend)
+      j["blend"] = {{"mode", scene.texturing.blend == BlendMode::rigid ? "rigid" : "linear"},
+                    {"det_min", m.texturing.blend.det_min}, {"det_max", m.texturing.blend.det_max},
+                    {"collapsed", m.texturing.blend.collapsed}};
+    j["ghosting"] = ghosting(m.mesh, m.texturing, load_textures(scene));
     const StretchMeasures s = measure_stretch(m.mesh, m.periodic);
-    j["stretch"] = {{"l2", s.l2}, {"linf", s.linf}, {"conformal_mean", s.conformal_mean},
+    if (m.texturing.layers.size() == 1) j["stretch"] = {{"l2", s.l2}, {"linf", s.linf}, {"conformal_mean", s.conformal_mean},
                     {"conformal_max", s.conformal_max}, {"flipped", s.flipped}, {"mirrored", s.mirrored},
                     {"seam_triangles", s.seam}, {"degenerate", s.degenerate}};
   }
@@ -61,10 +67,21 @@ void print_text(const nlohmann::json& j) {
   const auto& b = j["bounds"];
   std::printf("bounds      [%.4g %.4g %.4g] .. [%.4g %.4g %.4g]\n", b["min"][0].get<double>(), b["min"][1].get<double>(),
               b["min"][2].get<double>(), b["max"][0].get<double>(), b["max"][1].get<double>(), b["max"][2].get<double>());
-  for (const char* section : {"mesh", "polygonizer", "seconds", "particles", "stretch"}) {
+  if (j.contains("ghosting")) std::printf("ghosting    %s\n", num(j["ghosting"]).c_str());
+  for (const char* section : {"mesh", "polygonizer", "seconds", "particles", "blend", "stretch"}) {
     if (!j.contains(section)) continue;
     std::printf("%s\n", section);
-    for (const auto& [key, value] : j[section].items()) std::printf("  %-32s %s\n", key.c_str(), num(value).c_str());
+    for (const auto& [key, value] : j[section].items()) {
+      if (value.is_array()) {
+        std::string list;
+        for (const auto& v : value) list += num(v) + " ";
+        std::printf("  %-32s %s\n", key.c_str(), list.c_str());
+      } else if (value.is_string()) {
+        std::printf("  %-32s %s\n", key.c_str(), value.get<std::string>().c_str());
+      } else {
+        std::printf("  %-32s %s\n", key.c_str(), num(value).c_str());
+      }
+    }
   }
 }
 

@@ -48,11 +48,13 @@ Image render_textured_mesh(const Scene& scene, const TexturedMesh& mesh, int wid
                            const Progress& progress = {}, RenderStats* stats = nullptr);
 
 // Writes the mesh by extension: .obj (+ .mtl and the texture .png beside it when textured),
-// .ply (u v vertex properties when textured). Seam vertices are split first. Throws InputError
+// .ply (u v vertex properties when textured). Seam vertices are split first. A color-blend mesh
+// (one uv set and weight per primitive) goes only to .ply, as u<i> v<i> w<i> properties; for
+// .obj it is refused with InputError rather than dropping layers. Throws InputError
 // for an unknown extension, RunError when writing fails.
 void export_textured_mesh(const Scene& scene, const TexturedMesh& mesh, const std::filesystem::path& path);
 
 // Writes recorded trajectories as polylines: .obj (`l` elements) or .ply (edges).
-void export_trajectories(const std::vector<std::vector<Vec3>>& paths, const std::filesystem::path& path);
+void export_trajectories(const std::vector<Trajectory>& trajectories, const std::filesystem::path& path);
 
 }  // namespace blobtex

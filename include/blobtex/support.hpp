@@ -56,7 +56,8 @@ Mat3 frame_for_axis(const Vec3& axis);
 // Units: implicit() is measured in the shape's own units, i.e. the placement's scale is divided
 // out, so implicit(placement·p) equals the unplaced shape's value at p. For a similarity with
 // scale s the world signed distance is s·implicit(x) (placement_scale() gives s).
-// Cheap to construct (no allocation), so a per-particle blended M_c can build one.
+// Cheap to construct (no allocation), so a per-particle blended M_c can build one. A singular
+// placement gives non-finite results: callers check |det| first (DESIGN §2, collapsed blends).
 class SupportSurface {
  public:
   SupportSurface(const SupportShape& shape, const Affine& placement = Affine::Identity());

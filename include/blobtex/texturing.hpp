@@ -19,16 +19,47 @@ namespace blobtex {
 
 // Options of compute_texture_coordinates.
 struct TexturingOptions {
-  bool record_paths = false;  // keep each particle's trajectory
+  bool record_paths = false;  // keep particle trajectories
+  int path_every = 1;         // with record_paths: only those of every K-th point
+  // Mesh connectivity, when the points are mesh vertices: color-blend then also traces each
+  // primitive from the neighbours of its α_i > ε vertices, so that its (u_i, v_i) can be
+  // interpolated across every triangle where it has weight.
+  const std::vector<Eigen::Vector3i>* triangles = nullptr;
   Progress progress;
+};
+
+// One set of texture coordinates over the points: a texture, its per-point (u,v) and weights.
+struct UvLayer {
+  std::string texture;          // name in Scene::textures
+  int primitive = -1;           // color-blend: whose support; −1 for single-layer methods
+  bool periodic = true;         // u wraps (sphere, cylinder support)
+  bool poles = true;            // sphere support: the pole rule applies
+  std::vector<Vec2> uvs;        // per point
+  std::vector<float> weights;   // per point α_i; empty: weight 1 everywhere
+};
+
+// One particle's path (when recorded).
+struct Trajectory {
+  int point = 0;
+  int primitive = -1;  // color-blend: the primitive whose support it went to
+  std::vector<Vec3> path;
+};
+
+// How the blended transforms M_c of transform-blend came out.
+struct BlendStats {
+  double det_min = std::numeric_limits<double>::infinity();
+  double det_max = -std::numeric_limits<double>::infinity();
+  long long collapsed = 0;  // particles whose linear blend collapsed (|det| < 1e-12)
 };
 
 // Texture coordinates of a set of points of S.
 struct TexturingResult {
-  std::vector<Vec2> uvs;                    // one per point
-  std::vector<Outcome> outcomes;            // one per point (projection/solid: all reached)
-  std::vector<std::vector<Vec3>> paths;     // one per point when recorded
+  std::vector<UvLayer> layers;              // single-layer methods: one; color-blend: one per primitive
+  std::vector<Outcome> outcomes;            // per point: the worst outcome among its particles
+  std::vector<Trajectory> trajectories;
   TraceCounts counts;
+  std::vector<long long> primitive_particles;  // particles traced per primitive (color-blend)
+  BlendStats blend;
   double seconds = 0;
 };
 
@@ -39,12 +70,28 @@ SupportSurface global_support(const Scene& scene, double time);
 // Whether the support's u is periodic (sphere, cylinder), for seam handling.
 bool periodic_u(const SupportShape& shape);
 
-// Texture coordinates for `points` (already on S) by the scene's method at `time`.
+// Where a primitive's texture comes from under color-blend (DESIGN §3): its own support and
+// texture, else its nearest ancestor's, else `texturing`'s (placed in the primitive's frame).
+struct PrimitiveSupport {
+  const SupportSpec* support = nullptr;
+  Affine placement = Affine::Identity();  // the spec's scene coordinates → world, at the time
+  std::string texture;
+};
+// One entry per primitive (depth-first); throws InputError naming a primitive left without.
+std::vector<PrimitiveSupport> primitive_supports(const Scene& scene, double time);
+
+// Texture coordinates for `points` (already on S) by the scene's method at `time`:
 // single: one particle per point against the global support (paper §3);
-// projection: radial projection onto T from its centre/axis (no particles).
-// Runs in parallel; deterministic. Throws InputError for methods this build cannot do yet.
+// projection: radial projection onto T from its centre/axis (no particles);
+// color-blend: one particle per primitive with α_i > ε against that primitive's support (§5.1);
+// transform-blend: one particle against the support moved by M_c = Σ α_i M_i (§5.2).
+// α_i and M_c are taken at the start point. Runs in parallel; deterministic.
 TexturingResult compute_texture_coordinates(const Scene& scene, const Field& field, double time,
                                             std::span<const Vec3> points, const TexturingOptions& options = {});
+
+// Ghosting of a color blend (DESIGN §2): Σ_i α_i |c_i − c̄| averaged over the mesh's area, with
+// c_i the layers' texture colors at the vertices. 0 for a single mapping.
+double ghosting(const TriangleMesh& mesh, const TexturingResult& result, const std::map<std::string, Texture>& textures);
 
 // The scene's textures, loaded and ready for lookup.
 std::map<std::string, Texture> load_textures(const Scene& scene);

@@ -30,12 +30,53 @@ void write_material(const fs::path& mtl, const fs::path& png) {
   });
 }
 
+// PLY with u<i> v<i> w<i> vertex properties for every primitive layer (color-blend). Seams are
+// not split (each layer has its own); readers unwrap per triangle as our renderer does.
+void write_layered_ply(const TexturedMesh& t, const fs::path& path) {
+  const TriangleMesh& m = t.mesh;
+  const auto& layers = t.texturing.layers;
+  write_atomically(path, [&](std::ostream& out) {
+    out << "ply\nformat binary_little_endian 1.0\ncomment blobtex color-blend: per primitive i, u<i> v<i> "
+           "are its (u,v) and w<i> its weight alpha_i\n";
+    for (const auto& l : layers) out << "comment layer " << l.primitive << " texture " << l.texture << "\n";
+    out << "element vertex " << m.positions.size() << "\nproperty float x\nproperty float y\nproperty float z\n"
+        << "property float nx\nproperty float ny\nproperty float nz\n";
+    for (std::size_t l = 0; l < layers.size(); ++l)
+      out << "property float u" << l << "\nproperty float v" << l << "\nproperty float w" << l << "\n";
+    out << "element face " << m.triangles.size() << "\nproperty list uchar int vertex_indices\nend_header\n";
+    std::vector<float> row;
+    for (std::size_t v = 0; v < m.positions.size(); ++v) {
+      row.clear();
+      for (int k = 0; k < 3; ++k) row.push_back(float(m.positions[v][k]));
+      for (int k = 0; k < 3; ++k) row.push_back(m.normals.empty() ? 0.0f : float(m.normals[v][k]));
+      for (const auto& l : layers) {
+        row.push_back(float(l.uvs[v].x()));
+        row.push_back(float(l.uvs[v].y()));
+        row.push_back(l.weights.empty() ? 1.0f : l.weights[v]);
+      }
+      out.write(reinterpret_cast<const char*>(row.data()), static_cast<std::streamsize>(row.size() * sizeof(float)));
+    }
+    for (const auto& tri : m.triangles) {
+      const unsigned char n = 3;
+      out.write(reinterpret_cast<const char*>(&n), 1);
+      const int idx[3] = {tri[0], tri[1], tri[2]};
+      out.write(reinterpret_cast<const char*>(idx), sizeof idx);
+    }
+  });
+}
+
 }  // namespace
 
 void export_textured_mesh(const Scene& scene, const TexturedMesh& textured, const fs::path& path) {
   const std::string ext = lower_extension(path);
   if (ext != ".obj" && ext != ".ply")
     throw InputError(path.string() + ": unknown mesh format '" + ext + "' (use .obj or .ply)");
+  if (textured.textured && textured.texturing.layers.size() > 1) {
+    if (ext != ".ply")
+      throw InputError(path.string() + ": a color-blend mesh carries one uv set and weight per primitive; "
+                       "only .ply can hold them (OBJ has one uv set)");
+    return write_layered_ply(textured, path);
+  }
   const TriangleMesh mesh = textured.textured ? split_seams(textured.mesh, textured.periodic) : textured.mesh;
   if (ext == ".ply") return write_ply(mesh, path);
   if (!textured.textured) return write_obj(mesh, path);
@@ -60,7 +101,9 @@ void export_textured_mesh(const Scene& scene, const TexturedMesh& textured, cons
   }
 }
 
-void export_trajectories(const std::vector<std::vector<Vec3>>& paths, const fs::path& path) {
+void export_trajectories(const std::vector<Trajectory>& trajectories, const fs::path& path) {
+  std::vector<std::vector<Vec3>> paths;
+  for (const auto& t : trajectories) paths.push_back(t.path);
   const std::string ext = lower_extension(path);
   if (ext != ".obj" && ext != ".ply")
     throw InputError(path.string() + ": unknown trajectory format '" + ext + "' (use .obj or .ply)");

@@ -16,6 +16,13 @@ Progress sub_progress(const Progress& p, double from, double to) {
   if (p.report) s.report = [p, from, to](double f) { p.report(from + (to - from) * f); };
   return s;
 }
+// Trajectory colors: yellow for a single support; one hue per primitive under color-blend.
+Color trajectory_color(int primitive) {
+  static const Color palette[] = {{1.0f, 0.85f, 0.1f}, {0.2f, 0.8f, 1.0f}, {0.4f, 1.0f, 0.4f},
+                                  {1.0f, 0.4f, 0.9f}, {1.0f, 0.55f, 0.2f}, {0.7f, 0.6f, 1.0f}};
+  return palette[(primitive + 1) % 6];
+}
+
 }  // namespace
 
 TexturedMesh build_textured_mesh(const Scene& scene, const PipelineSettings& settings) {
@@ -36,25 +43,18 @@ TexturedMesh build_textured_mesh(const Scene& scene, const PipelineSettings& set
   if (!settings.texture) return out;
   TexturingOptions options;
   options.record_paths = settings.record_paths;
+  options.path_every = settings.path_every;
+  options.triangles = &out.mesh.triangles;
   options.progress = sub_progress(settings.progress, 0.5, 1.0);
   t0 = std::chrono::steady_clock::now();
   out.texturing = compute_texture_coordinates(scene, field, settings.time, out.mesh.positions, options);
   out.times.texture = seconds_since(t0);
-  out.mesh.uvs = out.texturing.uvs;
   out.textured = true;
-  out.periodic = scene.texturing.support && periodic_u(scene.texturing.support->shape);
-  if (settings.record_paths && settings.path_every > 1) {
-    auto& paths = out.texturing.paths;
-    for (std::size_t i = 0; i < paths.size(); ++i)
-      if (i % settings.path_every != 0) paths[i].clear();
+  if (out.texturing.layers.size() == 1) {  // one uv set: it is the mesh's own
+    out.mesh.uvs = out.texturing.layers[0].uvs;
+    out.periodic = out.texturing.layers[0].periodic;
   }
   return out;
-}
-
-const Texture* find_texture(const Scene& scene, const std::map<std::string, Texture>& textures) {
-  if (!scene.texturing.texture) return nullptr;
-  auto it = textures.find(*scene.texturing.texture);
-  return it == textures.end() ? nullptr : &it->second;
 }
 
 Image render_textured_mesh(const Scene& scene, const TexturedMesh& mesh, int width, int height,
@@ -62,17 +62,19 @@ Image render_textured_mesh(const Scene& scene, const TexturedMesh& mesh, int wid
   const auto textures = load_textures(scene);
   RasterInput input;
   input.mesh = &mesh.mesh;
-  if (mesh.textured) {
-    const Texture* texture = find_texture(scene, textures);
-    if (!texture) throw InputError(scene.file.string() + ": /texturing/texture: rendering needs a texture");
+  for (const UvLayer& l : mesh.texturing.layers) {
+    auto it = textures.find(l.texture);
+    if (it == textures.end()) throw InputError(scene.file.string() + ": texture '" + l.texture + "' is not defined");
     TextureLayer layer;
-    layer.texture = texture;
-    layer.periodic_u = mesh.periodic;
-    layer.poles = scene.texturing.support && std::holds_alternative<SphereShape>(scene.texturing.support->shape);
+    layer.uvs = &l.uvs;
+    layer.weights = l.weights.empty() ? nullptr : &l.weights;
+    layer.texture = &it->second;
+    layer.periodic_u = l.periodic;
+    layer.poles = l.poles;
     input.layers.push_back(layer);
   }
-  for (const auto& path : mesh.texturing.paths)
-    if (path.size() >= 2) input.overlays.push_back(Polyline3{path, Color(1.0f, 0.85f, 0.1f), 1.2, true});
+  for (const Trajectory& t : mesh.texturing.trajectories)
+    if (t.path.size() >= 2) input.overlays.push_back(Polyline3{t.path, trajectory_color(t.primitive), 1.2, true});
   // Frame what was actually extracted, not the (padded) polygonizer box.
   Aabb box;
   for (const Vec3& p : mesh.mesh.positions) box.extend(p);

@@ -1,4 +1,7 @@
+// The texturing methods of DESIGN §2: which particles to trace, against which support.
 #include "blobtex/texturing.hpp"
+
+#include "blobtex/blending.hpp"
 
 #include <tbb/blocked_range.h>
 #include <tbb/parallel_for.h>
@@ -24,68 +27,221 @@ std::map<std::string, Texture> load_textures(const Scene& scene) {
 
 namespace {
 
-const char* method_name(Method m) {
-  switch (m) {
-    case Method::single: return "single";
-    case Method::color_blend: return "color-blend";
-    case Method::transform_blend: return "transform-blend";
-    case Method::projection: return "projection";
-    case Method::solid: return "solid";
+struct Inherited {
+  const SupportSpec* support = nullptr;
+  Affine placement = Affine::Identity();
+  const std::string* texture = nullptr;
+};
+
+void collect_supports(const Scene& scene, const Node& node, const Affine& parent, Inherited inherited, double time,
+                      std::vector<PrimitiveSupport>& out) {
+  const Affine world = parent * node.transform.at(time);
+  if (node.support) {
+    inherited.support = &*node.support;
+    inherited.placement = world * node.support->transform.at(time);
   }
-  return "?";
+  if (node.texture) inherited.texture = &*node.texture;
+  if (node.kind != NodeKind::primitive) {
+    for (const Node& child : node.children) collect_supports(scene, child, world, inherited, time, out);
+    return;
+  }
+  PrimitiveSupport p;
+  if (inherited.support) {
+    p.support = inherited.support;
+    p.placement = inherited.placement;
+  } else if (scene.texturing.support) {  // the fallback sits in the primitive's own frame
+    p.support = &*scene.texturing.support;
+    p.placement = world * scene.texturing.support->transform.at(time);
+  }
+  if (inherited.texture) p.texture = *inherited.texture;
+  else if (scene.texturing.texture) p.texture = *scene.texturing.texture;
+  if (!p.support || p.texture.empty())
+    throw InputError(scene.file.string() + ": " + (node.pointer.empty() ? "/model" : node.pointer) +
+                     ": color-blend needs a support and a texture for every primitive (its own, an "
+                     "ancestor's, or texturing's)");
+  out.push_back(std::move(p));
 }
 
-// Runs `body(i)` for every point in parallel chunks, reporting progress and honouring cancel.
+Outcome worse(Outcome a, Outcome b) { return static_cast<int>(a) > static_cast<int>(b) ? a : b; }
+
+// Runs `body(index, counts)` over [0, count) in parallel chunks; merges the counts in order.
 template <class Body>
-void for_points(std::size_t count, const Progress& progress, Body&& body) {
-  std::atomic<std::size_t> done{0};
-  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, count, 256), [&](const tbb::blocked_range<std::size_t>& r) {
+TraceCounts parallel_traces(std::size_t count, const Progress& progress, Body&& body) {
+  std::mutex merge;
+  TraceCounts total;
+  std::size_t done = 0;
+  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, count, 64), [&](const tbb::blocked_range<std::size_t>& r) {
     progress.check();
-    for (std::size_t i = r.begin(); i != r.end(); ++i) body(i);
-    const std::size_t now = done.fetch_add(r.size()) + r.size();
-    progress(static_cast<double>(now) / static_cast<double>(count));
+    TraceCounts local;
+    for (std::size_t i = r.begin(); i != r.end(); ++i) body(i, local);
+    std::lock_guard lock(merge);
+    total.add(local);
+    done += r.size();
+    progress(static_cast<double>(done) / static_cast<double>(count));
   });
+  return total;
+}
+
+UvLayer layer_for(const SupportShape& shape, std::string texture, int primitive, std::size_t points) {
+  UvLayer layer;
+  layer.texture = std::move(texture);
+  layer.primitive = primitive;
+  layer.periodic = periodic_u(shape);
+  layer.poles = std::holds_alternative<SphereShape>(shape);
+  layer.uvs.assign(points, Vec2::Zero());
+  return layer;
+}
+
+TraceSettings trace_settings(const Scene& scene, const Field& field, const TexturingOptions& options) {
+  TraceSettings s = resolve_trace_settings(scene.texturing, field.bounds().diagonal());
+  s.record_path = options.record_paths;
+  return s;
+}
+
+bool records(const TexturingOptions& o, std::size_t point) {
+  return o.record_paths && point % static_cast<std::size_t>(std::max(1, o.path_every)) == 0;
+}
+
+void texture_single(const Scene& scene, const Field& field, double time, std::span<const Vec3> points,
+                    const TexturingOptions& options, TexturingResult& result) {
+  const SupportSurface support = global_support(scene, time);
+  UvLayer layer = layer_for(support.shape(), scene.texturing.texture.value_or(""), -1, points.size());
+  if (scene.texturing.method == Method::projection) {
+    // The support's parametrization is itself the radial (sphere, cylinder) or orthogonal
+    // (plane) projection, so reading it at the point is the projection baseline.
+    for (std::size_t i = 0; i < points.size(); ++i) layer.uvs[i] = support.uv(points[i]);
+    result.counts.reached = static_cast<long long>(points.size());
+  } else {
+    TraceSettings settings = trace_settings(scene, field, options);
+    std::vector<std::vector<Vec3>> paths(options.record_paths ? points.size() : 0);
+    result.counts = parallel_traces(points.size(), options.progress, [&](std::size_t i, TraceCounts& counts) {
+      TraceSettings s = settings;
+      s.record_path = records(options, i);
+      const TraceResult t = ParticleTracer({&field}, support, s).trace(points[i]);
+      layer.uvs[i] = t.uv;
+      result.outcomes[i] = t.outcome;
+      counts.add(t);
+      if (s.record_path) paths[i] = t.path;
+    });
+    for (std::size_t i = 0; i < paths.size(); ++i)
+      if (!paths[i].empty()) result.trajectories.push_back({static_cast<int>(i), -1, std::move(paths[i])});
+  }
+  result.layers.push_back(std::move(layer));
+}
+
+void texture_color_blend(const Scene& scene, const Field& field, double time, std::span<const Vec3> points,
+                         const TexturingOptions& options, TexturingResult& result) {
+  const std::vector<PrimitiveSupport> prims = primitive_supports(scene, time);
+  const int count = static_cast<int>(prims.size());
+  const double eps = scene.texturing.contribution_epsilon;
+  std::vector<SupportSurface> supports;
+  for (const auto& p : prims) supports.emplace_back(p.support->shape, p.placement);
+  for (int i = 0; i < count; ++i) {
+    result.layers.push_back(layer_for(prims[i].support->shape, prims[i].texture, i, points.size()));
+    result.layers.back().weights.assign(points.size(), 0.0f);
+  }
+  // α_i at every start point, held fixed along the trajectories.
+  std::vector<char> needed(points.size() * count, 0);
+  tbb::parallel_for(std::size_t(0), points.size(), [&](std::size_t k) {
+    std::vector<double> alpha(count);
+    field.contributions(points[k], alpha);
+    for (int i = 0; i < count; ++i) {
+      result.layers[i].weights[k] = static_cast<float>(alpha[i]);
+      needed[k * count + i] = alpha[i] > eps;
+    }
+  });
+  if (options.triangles) {  // also trace where an interpolated weight reaches from a neighbour
+    std::vector<char> grown = needed;
+    for (const auto& t : *options.triangles)
+      for (int i = 0; i < count; ++i)
+        if (needed[t[0] * count + i] || needed[t[1] * count + i] || needed[t[2] * count + i])
+          for (int c = 0; c < 3; ++c) grown[t[c] * count + i] = 1;
+    needed.swap(grown);
+  }
+  std::vector<std::pair<int, int>> jobs;  // (point, primitive)
+  for (std::size_t k = 0; k < points.size(); ++k)
+    for (int i = 0; i < count; ++i)
+      if (needed[k * count + i]) jobs.emplace_back(static_cast<int>(k), i);
+  const bool own = scene.texturing.effective_trace_field() == TraceField::own;
+  const TraceSettings settings = trace_settings(scene, field, options);
+  std::vector<Outcome> outcome(jobs.size(), Outcome::reached);
+  std::vector<std::vector<Vec3>> paths(options.record_paths ? jobs.size() : 0);
+  result.counts = parallel_traces(jobs.size(), options.progress, [&](std::size_t j, TraceCounts& counts) {
+    const auto [k, i] = jobs[j];
+    TraceSettings s = settings;
+    s.record_path = records(options, k);
+    const TraceResult t = ParticleTracer({&field, own ? i : -1}, supports[i], s).trace(points[k]);
+    result.layers[i].uvs[k] = t.uv;
+    outcome[j] = t.outcome;
+    counts.add(t);
+    if (s.record_path) paths[j] = t.path;
+  });
+  result.primitive_particles.assign(count, 0);
+  for (std::size_t j = 0; j < jobs.size(); ++j) {
+    const auto [k, i] = jobs[j];
+    ++result.primitive_particles[i];
+    result.outcomes[k] = worse(result.outcomes[k], outcome[j]);
+    if (!paths.empty() && !paths[j].empty()) result.trajectories.push_back({k, i, std::move(paths[j])});
+  }
+}
+
+void texture_transform_blend(const Scene& scene, const Field& field, double time, std::span<const Vec3> points,
+                             const TexturingOptions& options, TexturingResult& result) {
+  const SupportSpec& spec = *scene.texturing.support;
+  const Affine support_own = spec.transform.at(time);
+  const int count = field.primitive_count();
+  std::vector<Affine> transforms;
+  for (int i = 0; i < count; ++i) transforms.push_back(field.primitive_to_world(i));
+  UvLayer layer = layer_for(spec.shape, scene.texturing.texture.value_or(""), -1, points.size());
+  const TraceSettings settings = trace_settings(scene, field, options);
+  std::vector<BlendedTransform> blended(points.size());
+  std::vector<std::vector<Vec3>> paths(options.record_paths ? points.size() : 0);
+  result.counts = parallel_traces(points.size(), options.progress, [&](std::size_t k, TraceCounts& counts) {
+    std::vector<double> alpha(count);
+    field.contributions(points[k], alpha);
+    blended[k] = blend_transforms(transforms, alpha, scene.texturing.blend);
+    // T moved by M_c; its canonical frame is M_c⁻¹ of the world, so uv is read at M_c⁻¹(hit).
+    const SupportSurface support(spec.shape, blended[k].transform * support_own);
+    TraceSettings s = settings;
+    s.record_path = records(options, k);
+    const TraceResult t = ParticleTracer({&field}, support, s).trace(points[k]);
+    layer.uvs[k] = t.uv;
+    result.outcomes[k] = t.outcome;
+    counts.add(t);
+    if (s.record_path) paths[k] = t.path;
+  });
+  for (std::size_t k = 0; k < points.size(); ++k) {
+    result.blend.det_min = std::min(result.blend.det_min, blended[k].determinant);
+    result.blend.det_max = std::max(result.blend.det_max, blended[k].determinant);
+    result.blend.collapsed += blended[k].collapsed;
+    if (!paths.empty() && !paths[k].empty()) result.trajectories.push_back({static_cast<int>(k), -1, std::move(paths[k])});
+  }
+  result.layers.push_back(std::move(layer));
 }
 
 }  // namespace
 
+std::vector<PrimitiveSupport> primitive_supports(const Scene& scene, double time) {
+  std::vector<PrimitiveSupport> out;
+  collect_supports(scene, scene.model, Affine::Identity(), {}, time, out);
+  return out;
+}
+
 TexturingResult compute_texture_coordinates(const Scene& scene, const Field& field, double time,
                                             std::span<const Vec3> points, const TexturingOptions& options) {
   const auto start = std::chrono::steady_clock::now();
-  const Method method = scene.texturing.method;
-  if (method == Method::color_blend || method == Method::transform_blend || method == Method::solid)
-    throw InputError(scene.file.string() + ": /texturing/method: '" + method_name(method) +
-                     "' is not available in this build yet (use single or projection)");
-  const SupportSurface support = global_support(scene, time);
   TexturingResult result;
-  result.uvs.resize(points.size());
   result.outcomes.assign(points.size(), Outcome::reached);
-  if (options.record_paths) result.paths.resize(points.size());
-
-  if (method == Method::projection) {
-    // The support's parametrization is itself a radial (sphere, cylinder) or orthogonal (plane)
-    // projection, so reading it at the point is the projection baseline.
-    for_points(points.size(), options.progress, [&](std::size_t i) { result.uvs[i] = support.uv(points[i]); });
-    result.counts.reached = static_cast<long long>(points.size());
-  } else {
-    TraceSettings settings = resolve_trace_settings(scene.texturing, field.bounds().diagonal());
-    settings.record_path = options.record_paths;
-    const ParticleTracer tracer({&field}, support, settings);
-    std::mutex merge;
-    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, points.size(), 64), [&](const tbb::blocked_range<std::size_t>& r) {
-      options.progress.check();
-      TraceCounts local;
-      for (std::size_t i = r.begin(); i != r.end(); ++i) {
-        TraceResult t = tracer.trace(points[i]);
-        result.uvs[i] = t.uv;
-        result.outcomes[i] = t.outcome;
-        local.add(t);
-        if (options.record_paths) result.paths[i] = std::move(t.path);
-      }
-      std::lock_guard lock(merge);
-      result.counts.add(local);
-      options.progress(static_cast<double>(result.counts.particles()) / static_cast<double>(points.size()));
-    });
+  switch (scene.texturing.method) {
+    case Method::single:
+    case Method::projection: texture_single(scene, field, time, points, options, result); break;
+    case Method::color_blend: texture_color_blend(scene, field, time, points, options, result); break;
+    case Method::transform_blend:
+      if (!scene.texturing.support) global_support(scene, time);  // throws the clear error
+      texture_transform_blend(scene, field, time, points, options, result);
+      break;
+    case Method::solid:
+      throw InputError(scene.file.string() + ": /texturing/method: 'solid' is not available in this build yet");
   }
   result.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   return result;

@@ -1,0 +1,137 @@
+// OBJ and binary PLY export. Numbers go through std::to_chars into a buffer flushed in large
+// chunks; coordinates are written as the shortest text that reads back to the same float.
+#include "blobtex/mesh.hpp"
+#include "blobtex/output.hpp"
+
+#include <algorithm>
+#include <bit>
+#include <charconv>
+#include <cstdint>
+#include <cstring>
+#include <ostream>
+#include <stdexcept>
+#include <string>
+#include <string_view>
+
+namespace blobtex {
+namespace {
+
+constexpr size_t kFlushBytes = 1 << 20;
+
+class Buffer {
+ public:
+  explicit Buffer(std::ostream& out) : out_(out) { data_.reserve(kFlushBytes + 4096); }
+  ~Buffer() = default;
+
+  Buffer& text(std::string_view s) { data_.append(s); return maybe_flush(); }
+  Buffer& number(float x) { return chars(x); }
+  Buffer& number(long long x) { return chars(x); }
+  template <class T>
+  Buffer& raw(T x) {
+    static_assert(sizeof(T) == 1 || sizeof(T) == 4);
+    char bytes[sizeof(T)];
+    std::memcpy(bytes, &x, sizeof(T));
+    if constexpr (std::endian::native == std::endian::big) std::reverse(bytes, bytes + sizeof(T));
+    data_.append(bytes, sizeof(T));
+    return maybe_flush();
+  }
+  void flush() {
+    out_.write(data_.data(), static_cast<std::streamsize>(data_.size()));
+    data_.clear();
+  }
+
+ private:
+  template <class T>
+  Buffer& chars(T x) {
+    char tmp[40];
+    const auto result = std::to_chars(tmp, tmp + sizeof(tmp), x);
+    data_.append(tmp, result.ptr);
+    return maybe_flush();
+  }
+  Buffer& maybe_flush() {
+    if (data_.size() >= kFlushBytes) flush();
+    return *this;
+  }
+
+  std::ostream& out_;
+  std::string data_;
+};
+
+// Which optional per-vertex attributes the mesh carries; a size mismatch is a caller's bug.
+struct Attributes {
+  bool normals = false, uvs = false;
+};
+Attributes attributes(const TriangleMesh& mesh) {
+  const size_t n = mesh.positions.size();
+  if (!mesh.normals.empty() && mesh.normals.size() != n) throw std::invalid_argument("mesh: normals and positions differ in count");
+  if (!mesh.uvs.empty() && mesh.uvs.size() != n) throw std::invalid_argument("mesh: uvs and positions differ in count");
+  for (const Eigen::Vector3i& t : mesh.triangles)
+    if ((t.array() < 0).any() || (t.array() >= static_cast<int>(n)).any())
+      throw std::invalid_argument("mesh: triangle index out of range");
+  return {!mesh.normals.empty(), !mesh.uvs.empty()};
+}
+
+void obj_vectors(Buffer& b, std::string_view tag, const std::vector<Vec3>& v) {
+  for (const Vec3& p : v) {
+    b.text(tag).number(float(p.x())).text(" ").number(float(p.y())).text(" ").number(float(p.z())).text("\n");
+  }
+}
+
+void obj_faces(Buffer& b, const TriangleMesh& mesh, Attributes at) {
+  for (const Eigen::Vector3i& t : mesh.triangles) {
+    b.text("f");
+    for (int c = 0; c < 3; ++c) {
+      const long long i = t[c] + 1LL;
+      b.text(" ").number(i);
+      if (at.uvs) b.text("/").number(i);
+      if (at.normals) b.text(at.uvs ? "/" : "//").number(i);
+    }
+    b.text("\n");
+  }
+}
+
+}  // namespace
+
+void write_obj(const TriangleMesh& mesh, const std::filesystem::path& path,
+               const std::optional<std::filesystem::path>& material) {
+  const Attributes at = attributes(mesh);
+  write_atomically(path, [&](std::ostream& out) {
+    Buffer b(out);
+    b.text("# blobtex: ").number(static_cast<long long>(mesh.positions.size())).text(" vertices, ");
+    b.number(static_cast<long long>(mesh.triangles.size())).text(" triangles\n");
+    if (material) b.text("mtllib ").text(material->filename().string()).text("\n");
+    obj_vectors(b, "v ", mesh.positions);
+    if (at.normals) obj_vectors(b, "vn ", mesh.normals);
+    for (const Vec2& uv : mesh.uvs) b.text("vt ").number(float(uv.x())).text(" ").number(float(uv.y())).text("\n");
+    if (material) b.text("usemtl blobtex\n");
+    obj_faces(b, mesh, at);
+    b.flush();
+  });
+}
+
+void write_ply(const TriangleMesh& mesh, const std::filesystem::path& path) {
+  const Attributes at = attributes(mesh);
+  write_atomically(path, [&](std::ostream& out) {
+    Buffer b(out);
+    b.text("ply\nformat binary_little_endian 1.0\ncomment written by blobtex\n");
+    b.text("element vertex ").number(static_cast<long long>(mesh.positions.size())).text("\n");
+    b.text("property float x\nproperty float y\nproperty float z\n");
+    if (at.normals) b.text("property float nx\nproperty float ny\nproperty float nz\n");
+    if (at.uvs) b.text("property float u\nproperty float v\n");
+    b.text("element face ").number(static_cast<long long>(mesh.triangles.size())).text("\n");
+    b.text("property list uchar int vertex_indices\nend_header\n");
+    for (size_t v = 0; v < mesh.positions.size(); ++v) {
+      for (int c = 0; c < 3; ++c) b.raw(float(mesh.positions[v][c]));
+      if (at.normals)
+        for (int c = 0; c < 3; ++c) b.raw(float(mesh.normals[v][c]));
+      if (at.uvs) b.raw(float(mesh.uvs[v].x())).raw(float(mesh.uvs[v].y()));
+    }
+    for (const Eigen::Vector3i& t : mesh.triangles) {
+      b.raw(std::uint8_t(3));
+      for (int c = 0; c < 3; ++c) b.raw(std::int32_t(t[c]));
+    }
+    b.flush();
+  });
+}
+
+}  // namespace blobtex

@@ -1,0 +1,79 @@
+// Deferred shading of a tile: each visible sample is interpolated, textured and lit once.
+#include "internal.hpp"
+
+#include <algorithm>
+#include <cmath>
+
+namespace blobtex::render_detail {
+
+namespace {
+
+// Σ_k c_k · A[k·m + d]: a premultiplied attribute's plane through the three vertices.
+double combine(const double c[3], const double* A, int m, int d) {
+  return c[0] * A[d] + c[1] * A[m + d] + c[2] * A[2 * m + d];
+}
+
+// Blend of the texture layers at the fragment; `attr` are the interpolated attributes.
+Color albedo(const Frame& f, const ScreenTriangle& s, const double* A, const double* attr, double inv_q) {
+  const auto& layers = f.input->layers;
+  if (layers.empty()) return f.input->base_color;
+  const int m = f.attr_count;
+  Eigen::Vector3d sum = Eigen::Vector3d::Zero();
+  double total = 0;
+  for (size_t l = 0; l < layers.size(); ++l) {
+    const int o = 3 + 3 * int(l);
+    const double w = attr[o + 2];
+    if (!(w > 1e-12)) continue;
+    const double u = attr[o], v = attr[o + 1];
+    // Derivative of a perspective-correct attribute: (d(a·q) − a·dq) / q.
+    const double dudx = (combine(s.a, A, m, o) - u * s.dqdx) * inv_q;
+    const double dvdx = (combine(s.a, A, m, o + 1) - v * s.dqdx) * inv_q;
+    const double dudy = (combine(s.b, A, m, o) - u * s.dqdy) * inv_q;
+    const double dvdy = (combine(s.b, A, m, o + 1) - v * s.dqdy) * inv_q;
+    const double footprint = std::max(std::hypot(dudx, dvdx), std::hypot(dudy, dvdy)) / f.grid;
+    sum += w * layers[l].texture->sample(Vec2(u, v), footprint).cast<double>();
+    total += w;
+  }
+  return total > 0 ? Color((sum / total).cast<float>()) : f.input->base_color;
+}
+
+Color fragment(const Frame& f, const Tile& tile, const ScreenTriangle& s, double px, double py, double* attr) {
+  double l[3];
+  for (int k = 0; k < 3; ++k) l[k] = s.a[k] * px + s.b[k] * py + s.c[k];
+  const double q = l[0] * s.q[0] + l[1] * s.q[1] + l[2] * s.q[2];
+  const double inv_q = 1.0 / q;
+  const int m = f.attr_count;
+  const double* A = tile.pool.data() + s.attrs;
+  for (int d = 0; d < m; ++d) attr[d] = combine(l, A, m, d) * inv_q;
+  Vec3 normal = s.flat_normal;
+  if (f.has_normals) {
+    const Vec3 n = s.normal_sign * Vec3(attr[0], attr[1], attr[2]);
+    const double len = n.norm();
+    if (len > 0 && std::isfinite(len)) normal = n / len;
+  }
+  const Vec3 to_eye = -f.view.primary_ray(px, py).direction;
+  return shade(albedo(f, s, A, attr, inv_q), normal, to_eye, f.lights, f.image);
+}
+
+}  // namespace
+
+long long shade_tile(const Frame& f, Tile& tile) {
+  std::vector<double> attr(size_t(f.attr_count));
+  long long shaded = 0;
+  for (int sy = 0; sy < tile.sh; ++sy) {
+    const double py = tile.sample_y(sy);
+    for (int sx = 0; sx < tile.sw; ++sx) {
+      const int at = sy * tile.sw + sx;
+      const int id = tile.id[at];
+      if (id < 0) {
+        tile.color[at] = f.image.background;
+        continue;
+      }
+      tile.color[at] = fragment(f, tile, tile.triangles[size_t(id)], tile.sample_x(sx), py, attr.data());
+      ++shaded;
+    }
+  }
+  return shaded;
+}
+
+}  // namespace blobtex::render_detail

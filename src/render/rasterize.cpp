@@ -1,0 +1,177 @@
+// The rasterizer's pipeline: vertices to camera space, triangles and overlay segments binned to
+// 64×64 tiles (in mesh order), then every tile z-buffers, shades, draws lines and box-filters
+// its samples on its own, in parallel. Tiles share nothing, so the bytes never depend on threads.
+#include "internal.hpp"
+
+#include <tbb/enumerable_thread_specific.h>
+#include <tbb/parallel_for.h>
+
+#include <algorithm>
+#include <atomic>
+#include <chrono>
+#include <cmath>
+#include <stdexcept>
+
+namespace blobtex {
+
+namespace render_detail {
+
+void Tile::reset(const Rect& r, int grid_side) {
+  rect = r;
+  grid = grid_side;
+  sw = (r.x1 - r.x0) * grid;
+  sh = (r.y1 - r.y0) * grid;
+  const size_t n = size_t(sw) * size_t(sh);
+  depth.assign(n, std::numeric_limits<float>::infinity());
+  id.assign(n, -1);
+  color.resize(n);
+  triangles.clear();
+  pool.clear();
+}
+
+}  // namespace render_detail
+
+namespace {
+
+using namespace render_detail;
+
+void check_size(size_t n, size_t expected, const char* what) {
+  if (n != expected)
+    throw std::invalid_argument(std::string("rasterize: ") + what + " has " + std::to_string(n) + " entries, expected " +
+                                std::to_string(expected));
+}
+
+void validate(const RasterInput& in, const RenderSettings& s) {
+  if (!in.mesh) throw std::invalid_argument("rasterize: no mesh");
+  if (s.image.width < 1 || s.image.height < 1) throw std::invalid_argument("rasterize: image size must be positive");
+  const TriangleMesh& mesh = *in.mesh;
+  const size_t nv = mesh.positions.size();
+  if (!mesh.normals.empty()) check_size(mesh.normals.size(), nv, "mesh normals");
+  for (const TextureLayer& layer : in.layers) {
+    if (!layer.texture) throw std::invalid_argument("rasterize: texture layer without a texture");
+    check_size(layer.uvs ? layer.uvs->size() : mesh.uvs.size(), nv, "layer uvs");
+    if (layer.weights) check_size(layer.weights->size(), nv, "layer weights");
+  }
+  for (const Eigen::Vector3i& t : mesh.triangles)
+    if ((t.array() < 0).any() || (t.array() >= int(nv)).any())
+      throw std::invalid_argument("rasterize: triangle index out of range");
+}
+
+Frame make_frame(const RasterInput& in, const RenderSettings& s) {
+  Frame f;
+  f.input = &in;
+  f.mesh = in.mesh;
+  f.view = make_view(s.camera, s.image.width, s.image.height, s.z_near);
+  f.image = s.image;
+  f.lights = s.lights.empty() ? std::vector<Light>{default_light(s.camera)} : s.lights;
+  f.grid = std::max(1, int(std::ceil(std::sqrt(double(std::max(1, s.image.samples))) - 1e-9)));
+  f.attr_count = 3 + 3 * int(in.layers.size());
+  f.has_normals = !in.mesh->normals.empty();
+  f.line_bias = std::max(0.0, s.line_depth_bias);
+  const auto& p = in.mesh->positions;
+  f.camera.resize(p.size());
+  tbb::parallel_for(tbb::blocked_range<size_t>(0, p.size(), 4096), [&](const tbb::blocked_range<size_t>& r) {
+    for (size_t i = r.begin(); i != r.end(); ++i) f.camera[i] = f.view.to_camera(p[i]);
+  });
+  return f;
+}
+
+// Which triangles and segments touch each tile, in drawing order.
+struct Bins {
+  int cols = 0, rows = 0;
+  std::vector<std::vector<int>> triangles, segments;
+
+  Bins(int width, int height)
+      : cols((width + tile_size - 1) / tile_size), rows((height + tile_size - 1) / tile_size),
+        triangles(size_t(cols) * rows), segments(size_t(cols) * rows) {}
+  void add(std::vector<std::vector<int>>& lists, const Rect& r, int item) {
+    for (int ty = r.y0 / tile_size; ty <= (r.y1 - 1) / tile_size; ++ty)
+      for (int tx = r.x0 / tile_size; tx <= (r.x1 - 1) / tile_size; ++tx) lists[size_t(ty) * cols + tx].push_back(item);
+  }
+  Rect tile_rect(int index, int width, int height) const {
+    const int tx = index % cols, ty = index / cols;
+    return {tx * tile_size, ty * tile_size, std::min(width, (tx + 1) * tile_size), std::min(height, (ty + 1) * tile_size)};
+  }
+};
+
+void bin_triangles(const Frame& f, Bins& bins, RenderStats& stats) {
+  const size_t n = f.mesh->triangles.size();
+  std::vector<Rect> rects(n);
+  std::vector<char> clipped(n, 0);
+  tbb::parallel_for(tbb::blocked_range<size_t>(0, n, 1024), [&](const tbb::blocked_range<size_t>& r) {
+    for (size_t t = r.begin(); t != r.end(); ++t) {
+      bool c = false;
+      rects[t] = triangle_bounds(f, int(t), &c);
+      clipped[t] = c;
+    }
+  });
+  for (size_t t = 0; t < n; ++t) {
+    if (rects[t].empty()) continue;
+    ++stats.triangles_drawn;
+    stats.triangles_clipped += clipped[t];
+    bins.add(bins.triangles, rects[t], int(t));
+  }
+}
+
+// Box filter of the tile's samples into the image's pixels.
+void resolve(const Tile& tile, Image& image) {
+  const int g = tile.grid;
+  const float scale = 1.0f / float(g * g);
+  for (int y = tile.rect.y0; y < tile.rect.y1; ++y) {
+    for (int x = tile.rect.x0; x < tile.rect.x1; ++x) {
+      Color sum = Color::Zero();
+      const int sx0 = (x - tile.rect.x0) * g, sy0 = (y - tile.rect.y0) * g;
+      for (int j = 0; j < g; ++j)
+        for (int i = 0; i < g; ++i) sum += tile.color[size_t(sy0 + j) * tile.sw + sx0 + i];
+      unsigned char* px = &image.rgb[(size_t(y) * image.width + x) * 3];
+      for (int c = 0; c < 3; ++c) px[c] = (unsigned char)std::lround(std::clamp(sum[c] * scale, 0.0f, 1.0f) * 255.0f);
+    }
+  }
+}
+
+}  // namespace
+
+Image rasterize(const RasterInput& input, const RenderSettings& settings, RenderStats* stats_out) {
+  const auto start = std::chrono::steady_clock::now();
+  validate(input, settings);
+  settings.progress.check();
+  const Frame frame = make_frame(input, settings);
+  RenderStats stats;
+  Bins bins(settings.image.width, settings.image.height);
+  bin_triangles(frame, bins, stats);
+  const std::vector<ScreenSegment> segments = prepare_segments(frame);
+  for (size_t k = 0; k < segments.size(); ++k) {
+    const Rect r = segment_bounds(frame, segments[k]);
+    if (!r.empty()) bins.add(bins.segments, r, int(k));
+  }
+  settings.progress.check();
+
+  Image image;
+  image.width = settings.image.width;
+  image.height = settings.image.height;
+  image.rgb.assign(size_t(image.width) * image.height * 3, 0);
+  const int tiles = bins.cols * bins.rows;
+  std::atomic<long long> shaded{0}, line_samples{0};
+  std::atomic<int> done{0};
+  tbb::enumerable_thread_specific<Tile> scratch;
+  tbb::parallel_for(tbb::blocked_range<int>(0, tiles, 1), [&](const tbb::blocked_range<int>& r) {
+    Tile& tile = scratch.local();
+    for (int i = r.begin(); i != r.end(); ++i) {
+      settings.progress.check();
+      tile.reset(bins.tile_rect(i, image.width, image.height), frame.grid);
+      for (int t : bins.triangles[size_t(i)]) rasterize_triangle(frame, t, tile);
+      shaded += shade_tile(frame, tile);
+      for (int k : bins.segments[size_t(i)]) line_samples += draw_segment(frame, segments[size_t(k)], tile);
+      resolve(tile, image);
+      settings.progress(double(++done) / tiles);
+    }
+  });
+
+  stats.fragments_shaded = shaded;
+  stats.line_fragments = line_samples;
+  stats.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  if (stats_out) *stats_out = stats;
+  return image;
+}
+
+}  // namespace blobtex

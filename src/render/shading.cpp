@@ -1,0 +1,64 @@
+// Surface shading and the per-triangle (u,v) seam / pole fix-up.
+#include "blobtex/render.hpp"
+
+#include <algorithm>
+#include <cmath>
+
+namespace blobtex {
+
+Color shade(const Color& albedo, const Vec3& normal, const Vec3& to_eye, std::span<const Light> lights,
+            const ImageSettings& image, std::span<const float> visibility) {
+  Vec3 diffuse = Vec3::Constant(image.ambient);
+  Vec3 highlight = Vec3::Zero();
+  for (size_t l = 0; l < lights.size(); ++l) {
+    const Light& light = lights[l];
+    const double len = light.direction.norm();
+    if (!(len > 0)) continue;
+    const Vec3 to_light = -light.direction / len;  // the lit side faces −direction
+    const double cos_in = normal.dot(to_light);
+    if (cos_in <= 0) continue;
+    const double vis = l < visibility.size() ? visibility[l] : 1.0;
+    const Vec3 radiance = light.intensity * vis * light.color.cast<double>();
+    diffuse += cos_in * radiance;
+    if (image.specular > 0) {
+      const Vec3 half = (to_light + to_eye).normalized();
+      const double cos_h = std::max(0.0, normal.dot(half));
+      highlight += image.specular * std::pow(cos_h, image.shininess) * radiance;
+    }
+  }
+  const Vec3 c = albedo.cast<double>().cwiseProduct(diffuse) + highlight;
+  return c.cwiseMax(0.0).cwiseMin(1.0).cast<float>();
+}
+
+void unwrap_triangle_uv(std::array<Vec2, 3>& uv, bool poles) {
+  constexpr double pole_eps = 1e-6;
+  int regular[3], pole[3];
+  int n_regular = 0, n_pole = 0;
+  for (int k = 0; k < 3; ++k) {
+    const double v = uv[k].y();
+    const bool at_pole = poles && (v < pole_eps || v > 1 - pole_eps);
+    (at_pole ? pole[n_pole++] : regular[n_regular++]) = k;
+  }
+  // Seam: treat u as a circle of period 1 and cut it at the widest gap between the u's.
+  for (int i = 1; i < n_regular; ++i)  // insertion sort by u (at most three)
+    for (int j = i; j > 0 && uv[regular[j]].x() < uv[regular[j - 1]].x(); --j) std::swap(regular[j], regular[j - 1]);
+  if (n_regular >= 2) {
+    const double lo = uv[regular[0]].x(), hi = uv[regular[n_regular - 1]].x();
+    if (hi - lo > 0.5) {
+      int cut = 0;
+      for (int i = 1; i + 1 < n_regular; ++i)
+        if (uv[regular[i + 1]].x() - uv[regular[i]].x() > uv[regular[cut + 1]].x() - uv[regular[cut]].x()) cut = i;
+      const double widest = uv[regular[cut + 1]].x() - uv[regular[cut]].x();
+      if (widest > lo + 1 - hi)
+        for (int i = 0; i <= cut; ++i) uv[regular[i]].x() += 1;
+    }
+  }
+  // Poles: u is meaningless there; take the mean of the others so the cell is not smeared.
+  if (n_pole == 0 || n_regular == 0) return;
+  double mean = 0;
+  for (int i = 0; i < n_regular; ++i) mean += uv[regular[i]].x();
+  mean /= n_regular;
+  for (int i = 0; i < n_pole; ++i) uv[pole[i]].x() = mean;
+}
+
+}  // namespace blobtex

@@ -1,0 +1,201 @@
+// Triangle clipping, setup and z-buffered coverage on a tile's sample grid.
+#include "internal.hpp"
+
+#include <algorithm>
+#include <cmath>
+
+namespace blobtex::render_detail {
+
+namespace {
+
+double orient(double ax, double ay, double bx, double by, double px, double py) {
+  return (bx - ax) * (py - ay) - (by - ay) * (px - ax);
+}
+
+// Edge function of the edge i→j at p, computed from its lexicographically ordered endpoints so
+// that two triangles sharing the edge get exactly opposite values (no cracks, no double hits).
+double canonical_edge(const ScreenTriangle& t, int i, int j, double px, double py) {
+  const bool ordered = t.x[i] < t.x[j] || (t.x[i] == t.x[j] && t.y[i] < t.y[j]);
+  return ordered ? orient(t.x[i], t.y[i], t.x[j], t.y[j], px, py) : -orient(t.x[j], t.y[j], t.x[i], t.y[i], px, py);
+}
+
+// Per-vertex attributes of mesh triangle t (normal, then u, v, w per layer), uv's unwrapped.
+void gather_attributes(const Frame& f, int t, double* out) {
+  const Eigen::Vector3i& tri = f.mesh->triangles[t];
+  const int m = f.attr_count;
+  for (int k = 0; k < 3; ++k) {
+    const Vec3 n = f.has_normals ? f.mesh->normals[tri[k]] : Vec3::Zero();
+    for (int d = 0; d < 3; ++d) out[k * m + d] = n[d];
+  }
+  const auto& layers = f.input->layers;
+  for (size_t l = 0; l < layers.size(); ++l) {
+    const TextureLayer& layer = layers[l];
+    const std::vector<Vec2>& uvs = layer.uvs ? *layer.uvs : f.mesh->uvs;
+    std::array<Vec2, 3> uv{uvs[tri[0]], uvs[tri[1]], uvs[tri[2]]};
+    if (layer.periodic_u) unwrap_triangle_uv(uv, layer.poles);
+    for (int k = 0; k < 3; ++k) {
+      double* a = out + k * m + 3 + 3 * l;
+      a[0] = uv[k].x();
+      a[1] = uv[k].y();
+      a[2] = layer.weights ? double((*layer.weights)[tri[k]]) : 1.0;
+    }
+  }
+}
+
+// Geometric normal (oriented like the vertex normals when there are any) and the two-sided flip.
+bool facing(const Frame& f, int t, Vec3& flat, double& sign) {
+  const Eigen::Vector3i& tri = f.mesh->triangles[t];
+  const auto& p = f.mesh->positions;
+  Vec3 ng = (p[tri[1]] - p[tri[0]]).cross(p[tri[2]] - p[tri[0]]);
+  const double len = ng.norm();
+  if (!(len > 0) || !std::isfinite(len)) return false;
+  ng /= len;
+  if (f.has_normals) {
+    const Vec3 sum = f.mesh->normals[tri[0]] + f.mesh->normals[tri[1]] + f.mesh->normals[tri[2]];
+    if (ng.dot(sum) < 0) ng = -ng;
+  }
+  sign = ng.dot(f.view.eye - p[tri[0]]) < 0 ? -1.0 : 1.0;
+  flat = sign * ng;
+  return true;
+}
+
+// Plane equations of a projected triangle; false when it is degenerate on screen.
+bool setup(ScreenTriangle& s) {
+  const double area2 = orient(s.x[0], s.y[0], s.x[1], s.y[1], s.x[2], s.y[2]);
+  if (area2 == 0 || !std::isfinite(area2)) return false;
+  for (int k = 0; k < 3; ++k) {
+    const int i = (k + 1) % 3, j = (k + 2) % 3;
+    const double ex = s.x[j] - s.x[i], ey = s.y[j] - s.y[i];
+    s.a[k] = -ey / area2;
+    s.b[k] = ex / area2;
+    s.c[k] = (ey * s.x[i] - ex * s.y[i]) / area2;
+  }
+  s.dqdx = s.a[0] * s.q[0] + s.a[1] * s.q[1] + s.a[2] * s.q[2];
+  s.dqdy = s.b[0] * s.q[0] + s.b[1] * s.q[1] + s.b[2] * s.q[2];
+  return true;
+}
+
+// Z-buffers the samples the triangle covers (top-left fill rule on shared edges).
+void cover(const ScreenTriangle& s, int index, Tile& tile) {
+  const double area2 = orient(s.x[0], s.y[0], s.x[1], s.y[1], s.x[2], s.y[2]);
+  const double sign = area2 > 0 ? 1.0 : -1.0;
+  bool top_left[3];
+  for (int k = 0; k < 3; ++k) {
+    const int i = (k + 1) % 3, j = (k + 2) % 3;
+    const double gx = -sign * (s.y[j] - s.y[i]), gy = sign * (s.x[j] - s.x[i]);
+    top_left[k] = gx > 0 || (gx == 0 && gy > 0);
+  }
+  const double g = tile.grid;
+  auto first = [&](double lo, int origin) { return int(std::ceil(std::max((lo - origin) * g - 0.5, -1.0))); };
+  auto last = [&](double hi, int origin, int n) { return int(std::floor(std::min((hi - origin) * g - 0.5, double(n)))); };
+  const int sx0 = std::max(0, first(std::min({s.x[0], s.x[1], s.x[2]}), tile.rect.x0));
+  const int sx1 = std::min(tile.sw - 1, last(std::max({s.x[0], s.x[1], s.x[2]}), tile.rect.x0, tile.sw));
+  const int sy0 = std::max(0, first(std::min({s.y[0], s.y[1], s.y[2]}), tile.rect.y0));
+  const int sy1 = std::min(tile.sh - 1, last(std::max({s.y[0], s.y[1], s.y[2]}), tile.rect.y0, tile.sh));
+  const double inv_area = 1.0 / std::abs(area2);
+  for (int sy = sy0; sy <= sy1; ++sy) {
+    const double py = tile.sample_y(sy);
+    for (int sx = sx0; sx <= sx1; ++sx) {
+      const double px = tile.sample_x(sx);
+      double e[3];
+      bool inside = true;
+      for (int k = 0; k < 3 && inside; ++k) {
+        e[k] = sign * canonical_edge(s, (k + 1) % 3, (k + 2) % 3, px, py);
+        inside = e[k] > 0 || (e[k] == 0 && top_left[k]);
+      }
+      if (!inside) continue;
+      const double q = (e[0] * s.q[0] + e[1] * s.q[1] + e[2] * s.q[2]) * inv_area;
+      const float z = float(1.0 / q);
+      const int at = sy * tile.sw + sx;
+      if (z < tile.depth[at]) {
+        tile.depth[at] = z;
+        tile.id[at] = index;
+      }
+    }
+  }
+}
+
+}  // namespace
+
+int clip_near(const Vec3 in[3], const int ids[3], const double* in_attrs, int m, double z_near, Vec3 out[4],
+              double* out_attrs) {
+  int n = 0;
+  for (int i = 0; i < 3; ++i) {
+    const int j = (i + 1) % 3;
+    const bool keep_i = in[i].z() >= z_near, keep_j = in[j].z() >= z_near;
+    if (keep_i) {
+      out[n] = in[i];
+      for (int d = 0; d < m; ++d) out_attrs[n * m + d] = in_attrs[i * m + d];
+      ++n;
+    }
+    if (keep_i == keep_j) continue;
+    const int a = ids[i] <= ids[j] ? i : j, b = a == i ? j : i;
+    const double s = (z_near - in[a].z()) / (in[b].z() - in[a].z());
+    out[n] = in[a] + s * (in[b] - in[a]);
+    out[n].z() = z_near;
+    for (int d = 0; d < m; ++d) out_attrs[n * m + d] = in_attrs[a * m + d] + s * (in_attrs[b * m + d] - in_attrs[a * m + d]);
+    ++n;
+  }
+  return n;
+}
+
+Rect triangle_bounds(const Frame& f, int t, bool* clipped) {
+  const Eigen::Vector3i& tri = f.mesh->triangles[t];
+  const Vec3 in[3] = {f.camera[tri[0]], f.camera[tri[1]], f.camera[tri[2]]};
+  const int ids[3] = {tri[0], tri[1], tri[2]};
+  Vec3 out[4];
+  const int n = clip_near(in, ids, nullptr, 0, f.view.z_near, out, nullptr);
+  *clipped = n > 0 && (in[0].z() < f.view.z_near || in[1].z() < f.view.z_near || in[2].z() < f.view.z_near);
+  if (n < 3) return {};
+  double x0 = INFINITY, y0 = INFINITY, x1 = -INFINITY, y1 = -INFINITY, area2 = 0;
+  Vec3 p[4];
+  for (int k = 0; k < n; ++k) {
+    p[k] = f.view.camera_to_pixel(out[k]);
+    x0 = std::min(x0, p[k].x()), x1 = std::max(x1, p[k].x());
+    y0 = std::min(y0, p[k].y()), y1 = std::max(y1, p[k].y());
+  }
+  for (int k = 0; k < n; ++k) area2 += p[k].x() * p[(k + 1) % n].y() - p[(k + 1) % n].x() * p[k].y();
+  if (!std::isfinite(x0 + x1 + y0 + y1) || area2 == 0 || !std::isfinite(area2)) return {};
+  const double w = f.view.width, h = f.view.height;
+  Rect r;
+  r.x0 = int(std::clamp(std::floor(x0), 0.0, w));
+  r.y0 = int(std::clamp(std::floor(y0), 0.0, h));
+  r.x1 = int(std::clamp(std::floor(x1) + 1, 0.0, w));
+  r.y1 = int(std::clamp(std::floor(y1) + 1, 0.0, h));
+  return r;
+}
+
+void rasterize_triangle(const Frame& f, int t, Tile& tile) {
+  ScreenTriangle proto;
+  proto.source = t;
+  if (!facing(f, t, proto.flat_normal, proto.normal_sign)) return;
+  const int m = f.attr_count;
+  tile.scratch.resize(size_t(7 * m));
+  double* in_attrs = tile.scratch.data();
+  double* out_attrs = in_attrs + 3 * m;
+  gather_attributes(f, t, in_attrs);
+  const Eigen::Vector3i& tri = f.mesh->triangles[t];
+  const Vec3 in[3] = {f.camera[tri[0]], f.camera[tri[1]], f.camera[tri[2]]};
+  const int ids[3] = {tri[0], tri[1], tri[2]};
+  Vec3 out[4];
+  const int n = clip_near(in, ids, in_attrs, m, f.view.z_near, out, out_attrs);
+  Vec3 pix[4];
+  for (int k = 0; k < n; ++k) pix[k] = f.view.camera_to_pixel(out[k]);
+  for (int fan = 1; fan + 1 < n; ++fan) {  // (0, 1, 2) and (0, 2, 3)
+    ScreenTriangle s = proto;
+    const int v[3] = {0, fan, fan + 1};
+    for (int k = 0; k < 3; ++k) {
+      s.x[k] = pix[v[k]].x();
+      s.y[k] = pix[v[k]].y();
+      s.q[k] = 1.0 / pix[v[k]].z();
+    }
+    if (!setup(s)) continue;
+    s.attrs = tile.pool.size();
+    for (int k = 0; k < 3; ++k)
+      for (int d = 0; d < m; ++d) tile.pool.push_back(out_attrs[v[k] * m + d] * s.q[k]);
+    tile.triangles.push_back(s);
+    cover(s, int(tile.triangles.size()) - 1, tile);
+  }
+}
+
+}  // namespace blobtex::render_detail

@@ -1,0 +1,209 @@
+// load_scene / parse_scene: the top level of the scene file and the settings sections.
+#include "scene/readers.hpp"
+
+#include <cerrno>
+#include <cstring>
+#include <fstream>
+#include <sstream>
+
+namespace blobtex {
+
+namespace scene_detail {
+namespace {
+
+// Brackets the pre-scan allows: enough for a model of max_depth levels (ricci nodes take
+// three brackets each) plus the transforms and vectors inside the deepest node.
+constexpr int kMaxBracketDepth = 4 * SceneLimits::max_depth + 32;
+
+struct Texturing {
+  TexturingSettings settings;
+  const json* support_json = nullptr;  // as written, for transform-blend's comparison
+};
+
+Texturing read_texturing(const Value& value, const std::map<std::string, TextureSpec>& textures) {
+  const Object o = value.object({"method", "blend", "support", "texture", "motion", "viscosity", "direction",
+                                 "trace_field", "integrator", "step", "tolerance", "max_steps", "max_length",
+                                 "epsilon"});
+  Texturing t;
+  TexturingSettings& s = t.settings;
+  if (auto v = o.find("method"))
+    s.method = v->choice<Method>({{"single", Method::single},
+                                  {"color-blend", Method::color_blend},
+                                  {"transform-blend", Method::transform_blend},
+                                  {"projection", Method::projection},
+                                  {"solid", Method::solid}});
+  if (auto v = o.find("blend")) s.blend = v->choice<BlendMode>({{"linear", BlendMode::linear}, {"rigid", BlendMode::rigid}});
+  if (auto v = o.find("support")) {
+    s.support = read_support(*v);
+    t.support_json = &v->raw();
+  }
+  if (auto v = o.find("texture")) s.texture = read_texture_name(*v, textures);
+  if (auto v = o.find("motion"))
+    s.motion = v->choice<MotionModel>(
+        {{"kinematic", MotionModel::kinematic}, {"dynamic", MotionModel::dynamic}, {"electric", MotionModel::electric}});
+  if (auto v = o.find("viscosity")) s.viscosity = v->non_negative();
+  if (auto v = o.find("direction"))
+    s.direction = v->choice<Direction>(
+        {{"auto", Direction::automatic}, {"outward", Direction::outward}, {"inward", Direction::inward}});
+  if (auto v = o.find("trace_field"))
+    s.trace_field = v->choice<TraceField>({{"composite", TraceField::composite}, {"own", TraceField::own}});
+  if (auto v = o.find("integrator"))
+    s.integrator =
+        v->choice<Integrator>({{"euler", Integrator::euler}, {"rk4", Integrator::rk4}, {"rk45", Integrator::rk45}});
+  if (auto v = o.find("step")) s.step = v->positive();
+  if (auto v = o.find("tolerance")) s.tolerance = v->positive();
+  if (auto v = o.find("max_steps")) s.max_steps = static_cast<int>(v->integer(1, 100'000'000));
+  if (auto v = o.find("max_length")) s.max_length = v->positive();
+  if (auto v = o.find("epsilon")) {
+    const double e = v->number();
+    if (!(e > 0 && e < 1)) v->fail("must be a number between 0 and 1 (exclusive), got " + describe(v->raw()));
+    s.contribution_epsilon = e;
+  }
+
+  // single / projection / solid read everything from here; transform-blend shares these.
+  if (s.method != Method::color_blend) {
+    const std::string method = o.find("method") ? o.find("method")->string() : "single";
+    if (!s.support) o.fail("method \"" + method + "\" needs a \"support\" here");
+    if (!s.texture) o.fail("method \"" + method + "\" needs a \"texture\" here");
+  }
+  return t;
+}
+
+MeshSettings read_mesh(const Value& value) {
+  const Object o = value.object({"resolution", "bounds"});
+  MeshSettings m;
+  if (auto v = o.find("resolution")) m.resolution = static_cast<int>(v->integer(1, SceneLimits::max_resolution));
+  if (auto v = o.find("bounds")) {
+    const Object b = v->object({"min", "max"});
+    Aabb box;
+    box.min = b.required("min").vec3();
+    box.max = b.required("max").vec3();
+    for (int i = 0; i < 3; ++i)
+      if (!(box.min[i] < box.max[i]))
+        v->fail("\"min\" must be below \"max\" on every axis, got " + describe(b.find("min")->raw()) + " and " +
+                describe(b.find("max")->raw()));
+    m.bounds = box;
+  }
+  return m;
+}
+
+Camera read_camera(const Value& value) {
+  const Object o = value.object({"eye", "target", "up", "fov"});
+  Camera c;
+  c.eye = o.required("eye").vec3();
+  c.target = o.required("target").vec3();
+  if (auto v = o.find("up")) c.up = v->direction();
+  if (auto v = o.find("fov")) {
+    c.fov = v->number();
+    if (!(c.fov > 0 && c.fov < 180)) v->fail("must be an angle in degrees between 0 and 180 (exclusive), got " + describe(v->raw()));
+  }
+  const Vec3 view = c.target - c.eye;
+  if (!(view.norm() > 1e-12)) o.fail("\"eye\" and \"target\" must differ");
+  if (view.normalized().cross(c.up).norm() < 1e-9) o.fail("\"up\" must not be parallel to the view direction");
+  return c;
+}
+
+ImageSettings read_image(const Value& value) {
+  const Object o = value.object({"width", "height", "background", "samples", "shadows", "ambient", "specular", "shininess"});
+  ImageSettings im;
+  if (auto v = o.find("width")) im.width = static_cast<int>(v->integer(1, SceneLimits::max_image_side));
+  if (auto v = o.find("height")) im.height = static_cast<int>(v->integer(1, SceneLimits::max_image_side));
+  if (auto v = o.find("background")) im.background = v->color();
+  if (auto v = o.find("samples")) im.samples = static_cast<int>(v->integer(1, 256));
+  if (auto v = o.find("shadows")) im.shadows = v->boolean();
+  if (auto v = o.find("ambient")) {
+    im.ambient = v->non_negative();
+    if (im.ambient > 1) v->fail("must be a number from 0 to 1, got " + describe(v->raw()));
+  }
+  if (auto v = o.find("specular")) im.specular = v->non_negative();
+  if (auto v = o.find("shininess")) im.shininess = v->positive();
+  const long long total = static_cast<long long>(im.width) * im.height * im.samples;
+  if (total > SceneLimits::max_image_samples)
+    o.fail("width × height × samples is " + std::to_string(total) + ", more than the limit of " +
+           std::to_string(SceneLimits::max_image_samples));
+  return im;
+}
+
+std::vector<Light> read_lights(const Value& value) {
+  std::vector<Light> lights;
+  for (const Value& item : value.elements()) {
+    const Object o = item.object({"direction", "intensity", "color"});
+    Light l;
+    l.direction = o.required("direction").direction();
+    if (auto v = o.find("intensity")) l.intensity = v->non_negative();
+    if (auto v = o.find("color")) l.color = v->color();
+    lights.push_back(l);
+  }
+  return lights;
+}
+
+AnimationSettings read_animation(const Value& value) {
+  const Object o = value.object({"start", "end", "frames", "fps"});
+  AnimationSettings a;
+  if (auto v = o.find("start")) a.start = v->number();
+  if (auto v = o.find("end")) a.end = v->number();
+  if (auto v = o.find("frames")) a.frames = static_cast<int>(v->integer(1, SceneLimits::max_frames));
+  if (auto v = o.find("fps")) a.fps = v->positive();
+  if (a.end < a.start)
+    (o.find("end") ? *o.find("end") : o.value()).fail("\"end\" must not be before \"start\"");
+  return a;
+}
+
+Scene read_scene(const Value& root, const std::filesystem::path& file) {
+  const Object o = root.object(
+      {"blobtex", "iso", "textures", "model", "texturing", "mesh", "camera", "image", "lights", "animation"});
+  Scene scene;
+  scene.file = file;
+  {
+    const Value v = o.required("blobtex");
+    if (!v.is_number()) v.fail("must be the format version 1, got " + describe(v.raw()));
+    if (v.raw().get<double>() != 1)
+      v.fail("unsupported format version " + describe(v.raw()) + " (this blobtex reads version 1)");
+    scene.version = 1;
+  }
+  if (auto v = o.find("iso")) scene.iso = v->positive();
+  if (auto v = o.find("textures")) scene.textures = read_textures(*v);
+
+  // Texturing first: the model's cross-checks depend on its method.
+  Texturing texturing;
+  if (auto v = o.find("texturing")) texturing = read_texturing(*v, scene.textures);
+  scene.texturing = texturing.settings;
+
+  ModelContext context;
+  context.textures = &scene.textures;
+  context.texturing_given = o.has("texturing");
+  context.method = scene.texturing.method;
+  context.common_support = texturing.support_json;
+  context.common_texture = scene.texturing.texture;
+  scene.model = read_model(o.required("model"), context);
+
+  if (auto v = o.find("mesh")) scene.mesh = read_mesh(*v);
+  if (auto v = o.find("camera")) scene.camera = read_camera(*v);
+  if (auto v = o.find("image")) scene.image = read_image(*v);
+  if (auto v = o.find("lights")) scene.lights = read_lights(*v);
+  if (auto v = o.find("animation")) scene.animation = read_animation(*v);
+  return scene;
+}
+
+}  // namespace
+}  // namespace scene_detail
+
+Scene parse_scene(std::string_view text, const std::filesystem::path& file) {
+  using namespace scene_detail;
+  const Source source{file.string(), file.parent_path()};
+  const json document = parse_document(text, source, kMaxBracketDepth);
+  return read_scene(Value(source, document, ""), file);
+}
+
+Scene load_scene(const std::filesystem::path& file) {
+  std::error_code ec;
+  if (std::filesystem::is_directory(file, ec)) throw InputError(file.string() + ": is a directory, not a scene file");
+  std::ifstream in(file, std::ios::binary);
+  if (!in) throw InputError(file.string() + ": cannot open: " + std::strerror(errno));
+  std::ostringstream text;
+  text << in.rdbuf();
+  if (in.bad()) throw InputError(file.string() + ": cannot read: " + std::strerror(errno));
+  return parse_scene(text.str(), file);
+}
+
+}  // namespace blobtex

@@ -1,0 +1,121 @@
+// The `textures` map: patterns, (u,v) transforms, wrap modes, and the checks of image files.
+#include "scene/readers.hpp"
+
+#include <stb_image.h>
+
+#include <cstdlib>
+#include <memory>
+#include <system_error>
+
+namespace blobtex::scene_detail {
+
+namespace {
+
+constexpr int kMaxCells = 4096;
+
+// `cells`: one integer for both directions, or [u, v].
+std::pair<int, int> read_cells(const Value& value) {
+  if (value.is_array()) {
+    if (value.raw().size() != 2) value.fail("must be an integer or an array of 2 integers, got " + describe(value.raw()));
+    return {static_cast<int>(value.element(0).integer(1, kMaxCells)),
+            static_cast<int>(value.element(1).integer(1, kMaxCells))};
+  }
+  const int n = static_cast<int>(value.integer(1, kMaxCells));
+  return {n, n};
+}
+
+CheckerPattern read_checker(const Value& value) {
+  const Object o = value.object({"cells", "colors"});
+  CheckerPattern p;
+  if (auto v = o.find("cells")) std::tie(p.cells_u, p.cells_v) = read_cells(*v);
+  if (auto v = o.find("colors")) {
+    if (!v->is_array() || v->raw().size() != 2) v->fail("must be an array of 2 colors, got " + describe(v->raw()));
+    p.a = v->element(0).color();
+    p.b = v->element(1).color();
+  }
+  return p;
+}
+
+UvGridPattern read_uvgrid(const Value& value) {
+  const Object o = value.object({"cells"});
+  UvGridPattern p;
+  if (auto v = o.find("cells")) std::tie(p.cells_u, p.cells_v) = read_cells(*v);
+  return p;
+}
+
+// Resolves the path against the scene's folder and makes sure stb can decode it, so that a bad
+// file is reported here, with its pointer, rather than in the middle of a render.
+ImagePattern read_image_file(const Value& value) {
+  const std::string& name = value.string();
+  if (name.empty()) value.fail("must name an image file, got \"\"");
+  std::filesystem::path path(name);
+  if (path.is_relative()) path = value.source().folder / path;
+  path = path.lexically_normal();
+  const std::string shown = path.string();
+  std::error_code ec;
+  if (!std::filesystem::exists(path, ec)) value.fail("image file not found: " + shown);
+  if (!std::filesystem::is_regular_file(path, ec)) value.fail("not a regular file: " + shown);
+  int w = 0, h = 0, channels = 0;
+  if (!stbi_info(shown.c_str(), &w, &h, &channels))
+    value.fail("cannot decode image file " + shown + ": " + (stbi_failure_reason() ? stbi_failure_reason() : "unknown format"));
+  if (w > SceneLimits::max_texture_side || h > SceneLimits::max_texture_side)
+    value.fail("image " + shown + " is " + std::to_string(w) + "×" + std::to_string(h) + " pixels; at most " +
+               std::to_string(SceneLimits::max_texture_side) + " per side are allowed");
+  // The header is fine; a truncated or corrupt body only shows when decoding.
+  std::unique_ptr<unsigned char, void (*)(void*)> pixels(stbi_load(shown.c_str(), &w, &h, &channels, 3), stbi_image_free);
+  if (!pixels)
+    value.fail("cannot decode image file " + shown + ": " + (stbi_failure_reason() ? stbi_failure_reason() : "corrupt data"));
+  return {path};
+}
+
+TextureSpec read_texture(const Value& value) {
+  const Object o = value.object({"checker", "image", "uvgrid", "wrap", "scale", "offset", "rotation"});
+  const auto patterns = o.present({"checker", "image", "uvgrid"});
+  if (patterns.empty()) o.fail("a texture needs one of \"checker\", \"image\", \"uvgrid\"");
+  if (patterns.size() > 1)
+    o.find(patterns[1])->fail("a texture has one pattern; \"" + std::string(patterns[1]) +
+                              "\" cannot be combined with \"" + std::string(patterns[0]) + "\"");
+  TextureSpec spec;
+  const Value pattern = *o.find(patterns[0]);
+  if (patterns[0] == "checker") spec.pattern = read_checker(pattern);
+  else if (patterns[0] == "uvgrid") spec.pattern = read_uvgrid(pattern);
+  else spec.pattern = read_image_file(pattern);
+
+  if (auto v = o.find("wrap"))
+    spec.wrap = v->choice<Wrap>({{"repeat", Wrap::repeat}, {"clamp", Wrap::clamp}, {"mirror", Wrap::mirror}});
+  if (auto v = o.find("scale")) {
+    if (v->is_number()) spec.scale = Vec2::Constant(v->nonzero());
+    else if (v->is_array() && v->raw().size() == 2) spec.scale = {v->element(0).nonzero(), v->element(1).nonzero()};
+    else v->fail("must be a number or an array of 2 numbers, got " + describe(v->raw()));
+  }
+  if (auto v = o.find("offset")) spec.offset = v->vec2();
+  if (auto v = o.find("rotation")) spec.rotation_degrees = v->number();
+  return spec;
+}
+
+}  // namespace
+
+std::map<std::string, TextureSpec> read_textures(const Value& value) {
+  if (!value.is_object()) value.fail("must be an object of named textures, got " + describe(value.raw()));
+  std::map<std::string, TextureSpec> out;
+  for (const auto& [name, item] : value.raw().items()) {
+    const Value v(value.source(), item, value.pointer() + "/" + pointer_token(name));
+    if (name.empty()) v.fail("a texture name must not be empty");
+    out.emplace(name, read_texture(v));
+  }
+  return out;
+}
+
+std::string read_texture_name(const Value& value, const std::map<std::string, TextureSpec>& textures) {
+  const std::string& name = value.string();
+  if (textures.count(name)) return name;
+  std::vector<std::string_view> names;
+  for (const auto& [n, spec] : textures) names.push_back(n);
+  std::string message = "undefined texture " + describe(value.raw());
+  if (names.empty()) message += " (the scene defines no \"textures\")";
+  else if (auto near = closest(name, names); !near.empty()) message += " (did you mean \"" + std::string(near) + "\"?)";
+  else if (names.size() <= 8) message += " (defined: " + quoted_list(names) + ")";
+  value.fail(message);
+}
+
+}  // namespace blobtex::scene_detail

@@ -1,0 +1,94 @@
+// RGB8 images and their PNG/JPEG input and PNG output (through the system's stb).
+#include "blobtex/output.hpp"
+#include "blobtex/scene.hpp"
+#include "blobtex/texture.hpp"
+
+#include <stb_image.h>
+#include <stb_image_write.h>
+
+#include <algorithm>
+#include <cassert>
+#include <cmath>
+#include <cstring>
+#include <memory>
+
+namespace blobtex {
+namespace fs = std::filesystem;
+
+namespace {
+unsigned char to_byte(float v) {
+  // NaN → 0; the +0.5 rounds to the nearest byte.
+  if (!(v > 0)) return 0;
+  if (v >= 1) return 255;
+  return static_cast<unsigned char>(v * 255.0f + 0.5f);
+}
+
+std::string stb_reason() {
+  const char* r = stbi_failure_reason();
+  return r ? r : "unknown error";
+}
+}  // namespace
+
+Color Image::at(int x, int y) const {
+  assert(x >= 0 && x < width && y >= 0 && y < height);
+  const unsigned char* p = &rgb[(static_cast<size_t>(y) * width + x) * 3];
+  constexpr float k = 1.0f / 255.0f;
+  return {p[0] * k, p[1] * k, p[2] * k};
+}
+
+void Image::set(int x, int y, const Color& c) {
+  assert(x >= 0 && x < width && y >= 0 && y < height);
+  unsigned char* p = &rgb[(static_cast<size_t>(y) * width + x) * 3];
+  p[0] = to_byte(c.x());
+  p[1] = to_byte(c.y());
+  p[2] = to_byte(c.z());
+}
+
+Image Image::filled(int width, int height, const Color& c) {
+  Image im;
+  im.width = std::max(0, width);
+  im.height = std::max(0, height);
+  const unsigned char b[3] = {to_byte(c.x()), to_byte(c.y()), to_byte(c.z())};
+  im.rgb.resize(static_cast<size_t>(im.width) * im.height * 3);
+  for (size_t i = 0; i < im.rgb.size(); ++i) im.rgb[i] = b[i % 3];
+  return im;
+}
+
+Image read_image(const fs::path& path) {
+  const std::string name = path.string();
+  std::error_code ec;
+  if (!fs::is_regular_file(path, ec)) {
+    throw InputError(name + ": cannot read image: " + (fs::exists(path, ec) ? "not a regular file" : "no such file"));
+  }
+  // Check the size before decoding, so a huge (or hostile) header cannot exhaust memory.
+  int w = 0, h = 0, n = 0;
+  if (!stbi_info(name.c_str(), &w, &h, &n)) throw InputError(name + ": cannot read image: " + stb_reason());
+  constexpr int limit = SceneLimits::max_texture_side;
+  if (w > limit || h > limit) {
+    throw InputError(name + ": image is " + std::to_string(w) + "x" + std::to_string(h) +
+                     ", larger than the limit of " + std::to_string(limit) + " texels a side");
+  }
+  std::unique_ptr<unsigned char, void (*)(void*)> data(stbi_load(name.c_str(), &w, &h, &n, 3), stbi_image_free);
+  if (!data) throw InputError(name + ": cannot read image: " + stb_reason());
+  if (w <= 0 || h <= 0) throw InputError(name + ": cannot read image: empty image");
+  Image im;
+  im.width = w;
+  im.height = h;
+  im.rgb.assign(data.get(), data.get() + static_cast<size_t>(w) * h * 3);
+  return im;
+}
+
+void write_png(const Image& image, const fs::path& path) {
+  const std::string name = path.string();
+  if (image.width <= 0 || image.height <= 0) throw RunError(name + ": cannot write an empty image");
+  if (image.rgb.size() != static_cast<size_t>(image.width) * image.height * 3) {
+    throw RunError(name + ": image buffer does not match its size");
+  }
+  write_atomically_by_name(path, [&](const fs::path& tmp) {
+    if (!stbi_write_png(tmp.string().c_str(), image.width, image.height, 3, image.rgb.data(), image.width * 3)) {
+      throw RunError(name + ": cannot write PNG");
+    }
+  });
+}
+
+}  // namespace blobtex

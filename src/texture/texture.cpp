@@ -1,0 +1,167 @@
+// Texture: level-0 image, mip pyramid, (u,v) transform + wrap, bilinear/trilinear lookup.
+#include "patterns.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <numbers>
+
+namespace blobtex {
+
+namespace {
+
+// Wraps one texture-space coordinate into [0,1] (repeat: [0,1)).
+double wrap_coordinate(double x, Wrap mode) {
+  if (!std::isfinite(x)) return 0;
+  switch (mode) {
+    case Wrap::repeat: {
+      const double f = x - std::floor(x);
+      return f < 1 ? f : 0;  // x = −1e-20 rounds to exactly 1
+    }
+    case Wrap::clamp: return std::clamp(x, 0.0, 1.0);
+    case Wrap::mirror: {
+      const double f = x - 2 * std::floor(0.5 * x);  // in [0, 2]
+      return f <= 1 ? f : std::max(0.0, 2 - f);
+    }
+  }
+  return x;
+}
+
+// Wraps a texel index into [0, n).
+int wrap_index(int i, int n, Wrap mode) {
+  if (i >= 0 && i < n) return i;
+  switch (mode) {
+    case Wrap::repeat: {
+      const int m = i % n;
+      return m < 0 ? m + n : m;
+    }
+    case Wrap::clamp: return i < 0 ? 0 : n - 1;
+    case Wrap::mirror: {
+      int m = i % (2 * n);
+      if (m < 0) m += 2 * n;
+      return m < n ? m : 2 * n - 1 - m;
+    }
+  }
+  return 0;
+}
+
+// One mip level in float during construction, with the number of level-0 columns / rows each
+// texel covers: weighting by them keeps every texel the exact mean of the level-0 texels it
+// covers, odd sizes included, so the 1×1 top is the image mean.
+struct FloatLevel {
+  int width = 0, height = 0;
+  std::vector<float> rgb;
+  std::vector<double> wx, wy;
+};
+
+template <class Get>
+FloatLevel reduce(int w, int h, const std::vector<double>& wx, const std::vector<double>& wy, const Get& get) {
+  FloatLevel out;
+  out.width = (w + 1) / 2;
+  out.height = (h + 1) / 2;
+  out.wx.assign(out.width, 0);
+  out.wy.assign(out.height, 0);
+  for (int x = 0; x < w; ++x) out.wx[x / 2] += wx[x];
+  for (int y = 0; y < h; ++y) out.wy[y / 2] += wy[y];
+  out.rgb.resize(static_cast<size_t>(out.width) * out.height * 3);
+  for (int y = 0; y < out.height; ++y)
+    for (int x = 0; x < out.width; ++x) {
+      double sum[3] = {0, 0, 0};
+      for (int sy = 2 * y; sy < std::min(h, 2 * y + 2); ++sy)
+        for (int sx = 2 * x; sx < std::min(w, 2 * x + 2); ++sx) {
+          const double weight = wx[sx] * wy[sy];
+          for (int c = 0; c < 3; ++c) sum[c] += weight * get(sx, sy, c);
+        }
+      const double norm = 1 / (out.wx[x] * out.wy[y]);
+      float* p = &out.rgb[(static_cast<size_t>(y) * out.width + x) * 3];
+      for (int c = 0; c < 3; ++c) p[c] = static_cast<float>(sum[c] * norm);
+    }
+  return out;
+}
+
+Image quantize(const FloatLevel& level) {
+  Image im = Image::filled(level.width, level.height, Color::Zero());
+  for (int y = 0; y < level.height; ++y)
+    for (int x = 0; x < level.width; ++x) {
+      const float* p = &level.rgb[(static_cast<size_t>(y) * level.width + x) * 3];
+      im.set(x, y, Color(p[0], p[1], p[2]));
+    }
+  return im;
+}
+
+std::vector<Image> build_pyramid(Image base) {
+  std::vector<Image> levels;
+  levels.push_back(std::move(base));
+  const Image& b = levels.front();
+  if (b.width <= 1 && b.height <= 1) return levels;
+  FloatLevel cur = reduce(b.width, b.height, std::vector<double>(b.width, 1.0), std::vector<double>(b.height, 1.0),
+                          [&](int x, int y, int c) { return b.rgb[(static_cast<size_t>(y) * b.width + x) * 3 + c] / 255.0; });
+  for (;;) {
+    levels.push_back(quantize(cur));
+    if (cur.width <= 1 && cur.height <= 1) break;
+    const FloatLevel& src = cur;
+    FloatLevel next = reduce(src.width, src.height, src.wx, src.wy, [&](int x, int y, int c) {
+      return static_cast<double>(src.rgb[(static_cast<size_t>(y) * src.width + x) * 3 + c]);
+    });
+    cur = std::move(next);
+  }
+  return levels;
+}
+
+Image load_level0(const TexturePattern& pattern) {
+  if (const auto* c = std::get_if<CheckerPattern>(&pattern)) return detail::render_checker(*c);
+  if (const auto* g = std::get_if<UvGridPattern>(&pattern)) return detail::render_uvgrid(*g);
+  return read_image(std::get<ImagePattern>(pattern).path);
+}
+
+}  // namespace
+
+Texture::Texture(const TextureSpec& spec) : spec_(spec), levels_(build_pyramid(load_level0(spec.pattern))) {
+  const double a = spec.rotation_degrees * (std::numbers::pi / 180);
+  cos_ = std::cos(a);
+  sin_ = std::sin(a);
+  texels_per_uv_ = std::max(std::abs(spec.scale.x()) * width(), std::abs(spec.scale.y()) * height());
+}
+
+int Texture::width() const { return levels_.front().width; }
+int Texture::height() const { return levels_.front().height; }
+
+Vec2 Texture::map_uv(const Vec2& uv) const {
+  const double su = uv.x() * spec_.scale.x(), sv = uv.y() * spec_.scale.y();
+  const double u = cos_ * su - sin_ * sv + spec_.offset.x();
+  const double v = sin_ * su + cos_ * sv + spec_.offset.y();
+  return {wrap_coordinate(u, spec_.wrap), wrap_coordinate(v, spec_.wrap)};
+}
+
+Color Texture::bilinear(const Image& im, const Vec2& st) const {
+  // Continuous texel coordinates: column from the left, row from the top (v = 1 is row 0).
+  const double cx = st.x() * im.width - 0.5, cy = (1 - st.y()) * im.height - 0.5;
+  const double fx0 = std::floor(cx), fy0 = std::floor(cy);
+  const auto fx = static_cast<float>(cx - fx0), fy = static_cast<float>(cy - fy0);
+  const int x0 = static_cast<int>(fx0), y0 = static_cast<int>(fy0);
+  const Wrap m = spec_.wrap;
+  const int xa = wrap_index(x0, im.width, m), xb = wrap_index(x0 + 1, im.width, m);
+  const int ya = wrap_index(y0, im.height, m), yb = wrap_index(y0 + 1, im.height, m);
+  const Color top = (1 - fx) * im.at(xa, ya) + fx * im.at(xb, ya);
+  const Color bottom = (1 - fx) * im.at(xa, yb) + fx * im.at(xb, yb);
+  return (1 - fy) * top + fy * bottom;
+}
+
+Color Texture::sample_level(const Vec2& st, double level) const {
+  const int last = level_count() - 1;
+  if (!(level > 0)) return bilinear(levels_.front(), st);  // also NaN
+  if (level >= last) return bilinear(levels_.back(), st);
+  const int l0 = static_cast<int>(level);
+  const auto f = static_cast<float>(level - l0);
+  const Color c0 = bilinear(levels_[l0], st);
+  if (f == 0) return c0;
+  return (1 - f) * c0 + f * bilinear(levels_[l0 + 1], st);
+}
+
+Color Texture::sample(const Vec2& uv, double footprint) const {
+  const Vec2 st = map_uv(uv);
+  const double texels = footprint * texels_per_uv_;
+  // Up to one texel the finest level is used; log2 of +inf is +inf, clamped in sample_level.
+  return sample_level(st, texels > 1 ? std::log2(texels) : 0.0);
+}
+
+}  // namespace blobtex

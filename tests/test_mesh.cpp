@@ -1,0 +1,440 @@
+// Polygonizer, mesh measures and OBJ/PLY export.
+#include "blobtex/mesh.hpp"
+#include "mesh/cube_table.hpp"
+
+#include <gtest/gtest.h>
+#include <tbb/global_control.h>
+
+#include <atomic>
+#include <cmath>
+#include <cstdint>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <numbers>
+#include <random>
+#include <sstream>
+#include <string>
+
+using namespace blobtex;
+namespace fs = std::filesystem;
+
+namespace {
+
+constexpr double kPi = std::numbers::pi;
+
+Node primitive(Skeleton skeleton) {
+  Node n;
+  n.kind = NodeKind::primitive;
+  n.primitive.skeleton = std::move(skeleton);
+  return n;
+}
+Node point(const Vec3& c, double radius) { return primitive(PointSkeleton{c, radius}); }
+Node op(NodeKind kind, std::vector<Node> children) {
+  Node n;
+  n.kind = kind;
+  n.children = std::move(children);
+  return n;
+}
+
+// q with wyvill k(q) = 0.5, by bisection on the formula of DESIGN §2.
+double wyvill_half_q() {
+  const auto k = [](double q) { return 1 - 4.0 / 9 * std::pow(q, 6) + 17.0 / 9 * std::pow(q, 4) - 22.0 / 9 * q * q; };
+  double lo = 0, hi = 1;
+  for (int i = 0; i < 200; ++i) (k(0.5 * (lo + hi)) > 0.5 ? lo : hi) = 0.5 * (lo + hi);
+  return 0.5 * (lo + hi);
+}
+
+TriangleMesh mesh_of(const Field& field, int resolution, PolygonizeStats* stats = nullptr) {
+  PolygonizeSettings s;
+  s.resolution = resolution;
+  return polygonize(field, s, stats);
+}
+
+void expect_closed(const MeshMeasures& m) {
+  EXPECT_GT(m.triangles, 0);
+  EXPECT_EQ(m.boundary_edges, 0);
+  EXPECT_EQ(m.nonmanifold_edges, 0);
+  EXPECT_EQ(2 * m.edges, 3 * m.triangles);  // every edge in exactly two triangles
+}
+
+fs::path temp_dir() {
+  const fs::path dir = fs::temp_directory_path() / ("blobtex_test_mesh_" + std::to_string(::testing::UnitTest::GetInstance()->random_seed()));
+  fs::create_directories(dir);
+  return dir;
+}
+
+}  // namespace
+
+TEST(CubeTable, LoopsUseEveryCrossedEdgeOnceAndCloseOverFaces) {
+  using namespace mesh_detail;
+  const auto faces_of = [](int e) {
+    const CubeEdge& edge = cube_edges()[e];
+    int mask = 0;
+    for (int d = 0; d < 3; ++d)
+      if (d != edge.axis) mask |= 1 << (2 * d + (edge.corner0 >> d & 1));
+    return mask;
+  };
+  int centre_loops = 0;
+  for (int config = 0; config < 256; ++config)
+    for (int joined = 0; joined < 64; ++joined) {
+      const CubeCase& cc = cube_case(config, joined);
+      int used = 0, total = 0;
+      for (int l = 0; l < cc.loop_count; ++l) {
+        const int m = cc.loop_length[l];
+        ASSERT_GE(m, 3);
+        for (int v = 0; v < m; ++v) {
+          const int e = cc.edges[total + v], next = cc.edges[total + (v + 1) % m];
+          ASSERT_FALSE(used >> e & 1);
+          used |= 1 << e;
+          ASSERT_TRUE(faces_of(e) & faces_of(next)) << "consecutive loop vertices share a face";
+        }
+        if (cc.apex_mask[l] == 0) ++centre_loops;
+        total += m;
+      }
+      int crossed = 0;
+      for (int e = 0; e < 12; ++e) {
+        const CubeEdge& edge = cube_edges()[e];
+        if ((config >> edge.corner0 & 1) != (config >> edge.corner1 & 1)) crossed |= 1 << e;
+      }
+      ASSERT_EQ(used, crossed) << "config " << config;
+    }
+  EXPECT_GT(centre_loops, 0);  // tunnels through joined faces need a centre vertex
+  EXPECT_EQ(cube_case(1, 0).loop_count, 1);
+  EXPECT_EQ(cube_case(0b10000001, 0).loop_count, 2);  // opposite corners: two triangles
+}
+
+TEST(Measure, Tetrahedron) {
+  TriangleMesh t;
+  t.positions = {Vec3(0, 0, 0), Vec3(1, 0, 0), Vec3(0, 1, 0), Vec3(0, 0, 1)};
+  t.triangles = {{0, 2, 1}, {0, 1, 3}, {0, 3, 2}, {1, 2, 3}};
+  const MeshMeasures m = measure(t);
+  EXPECT_EQ(m.vertices, 4);
+  EXPECT_EQ(m.edges, 6);
+  EXPECT_EQ(m.triangles, 4);
+  EXPECT_EQ(m.euler_characteristic, 2);
+  EXPECT_EQ(m.components, 1);
+  expect_closed(m);
+  EXPECT_NEAR(m.volume, 1.0 / 6, 1e-15);
+  EXPECT_NEAR(m.area, 1.5 + std::sqrt(3.0) / 2, 1e-14);
+  std::swap(t.triangles[0][1], t.triangles[0][2]);  // flip one face: still closed, no longer oriented
+  EXPECT_LT(measure(t).volume, 1.0 / 6);
+}
+
+TEST(Measure, BoundaryNonManifoldAndComponents) {
+  TriangleMesh t;
+  t.positions = {Vec3(0, 0, 0), Vec3(1, 0, 0), Vec3(0, 1, 0), Vec3(0, -1, 0), Vec3(0, 0, 1), Vec3(5, 5, 5)};
+  t.triangles = {{0, 1, 2}, {1, 0, 3}, {0, 1, 4}};  // three triangles on edge 0–1; vertex 5 isolated
+  const MeshMeasures m = measure(t);
+  EXPECT_EQ(m.edges, 7);
+  EXPECT_EQ(m.nonmanifold_edges, 1);
+  EXPECT_EQ(m.boundary_edges, 6);
+  EXPECT_EQ(m.components, 1);
+  EXPECT_EQ(m.euler_characteristic, 6 - 7 + 3);
+  t.triangles.push_back({5, 5, 5});  // degenerate triangle: no edges, but a component
+  EXPECT_EQ(measure(t).components, 2);
+  t.triangles.push_back({0, 1, 9});
+  EXPECT_THROW(measure(t), std::invalid_argument);
+}
+
+TEST(Polygonize, LoneWyvillPointIsAnAccurateSphere) {
+  const Node node = point(Vec3(0.1, -0.2, 0.3), 1.0);
+  const Field field(node, 0.5);
+  PolygonizeStats stats;
+  const TriangleMesh mesh = mesh_of(field, 64, &stats);
+  const MeshMeasures m = measure(mesh);
+  expect_closed(m);
+  EXPECT_EQ(m.euler_characteristic, 2);
+  EXPECT_EQ(m.components, 1);
+  const double r = wyvill_half_q();
+  EXPECT_NEAR(r, 0.5, 1e-12);
+  EXPECT_NEAR(m.area / (4 * kPi * r * r), 1, 0.01);
+  EXPECT_NEAR(m.volume / (4.0 / 3 * kPi * r * r * r), 1, 0.01);
+  ASSERT_EQ(mesh.normals.size(), mesh.positions.size());
+  for (size_t v = 0; v < mesh.positions.size(); ++v) {
+    const FieldSample s = field.sample(mesh.positions[v]);
+    ASSERT_LT(std::abs(s.value - 0.5) / s.gradient.norm(), 1e-6);
+    const Vec3 radial = (mesh.positions[v] - Vec3(0.1, -0.2, 0.3)).normalized();
+    ASSERT_NEAR(mesh.normals[v].norm(), 1, 1e-12);
+    ASSERT_LT((mesh.normals[v] - radial).norm(), 1e-6);
+  }
+  EXPECT_EQ(stats.cells_total, 64LL * 64 * 64);  // default bounds: a cube, padded inside the count
+  EXPECT_GT(stats.cells_visited, 0);
+  EXPECT_GE(stats.field_evaluations, stats.cells_visited);
+  EXPECT_GE(stats.seconds, 0);
+}
+
+TEST(Polygonize, RingIsATorus) {
+  const Node node = primitive(RingSkeleton{Vec3::Zero(), Vec3(0, 0.6, 0.8), 1.0, 0.5});
+  const Field field(node, 0.5);
+  const MeshMeasures m = measure(mesh_of(field, 64));
+  expect_closed(m);
+  EXPECT_EQ(m.euler_characteristic, 0);
+  EXPECT_EQ(m.components, 1);
+  const double tube = 0.25, major = 1.0;  // wyvill: surface where d = R / 2
+  EXPECT_NEAR(m.volume / (2 * kPi * kPi * major * tube * tube), 1, 0.02);
+}
+
+TEST(Polygonize, TwoFarPointsAreTwoSpheres) {
+  const Node node = op(NodeKind::blend, {point(Vec3(-3, 0, 0), 1), point(Vec3(3, 1, 0), 1)});
+  const Field field(node, 0.5);
+  const MeshMeasures m = measure(mesh_of(field, 96));
+  expect_closed(m);
+  EXPECT_EQ(m.components, 2);
+  EXPECT_EQ(m.euler_characteristic, 4);
+  EXPECT_NEAR(m.volume / (2 * 4.0 / 3 * kPi * 0.125), 1, 0.02);
+}
+
+TEST(Polygonize, SegmentIsACapsule) {
+  const Node node = primitive(SegmentSkeleton{Vec3(-1, 0, 0), Vec3(1, 0.5, 0), 0.8, 0.8});
+  const Field field(node, 0.5);
+  const MeshMeasures m = measure(mesh_of(field, 96));
+  expect_closed(m);
+  EXPECT_EQ(m.euler_characteristic, 2);
+  const double r = 0.4, length = std::sqrt(4.25);
+  EXPECT_NEAR(m.volume / (kPi * r * r * length + 4.0 / 3 * kPi * r * r * r), 1, 0.02);
+  EXPECT_NEAR(m.area / (2 * kPi * r * length + 4 * kPi * r * r), 1, 0.02);
+}
+
+TEST(Polygonize, IntersectionIsALens) {
+  const double d = 0.5, r = 0.5;  // spheres of radius r, centres d apart
+  const Node node = op(NodeKind::intersection, {point(Vec3(0, 0, 0), 1), point(Vec3(d, 0, 0), 1)});
+  const Field field(node, 0.5);
+  const MeshMeasures m = measure(mesh_of(field, 80));
+  expect_closed(m);
+  EXPECT_EQ(m.euler_characteristic, 2);
+  EXPECT_NEAR(m.volume / (kPi * (4 * r + d) * (2 * r - d) * (2 * r - d) / 12), 1, 0.03);
+}
+
+TEST(Polygonize, DifferenceBitesAndHollows) {
+  const Node bite = op(NodeKind::difference, {point(Vec3::Zero(), 1), point(Vec3(0.5, 0, 0), 0.6)});
+  const Field bite_field(bite, 0.5);
+  const MeshMeasures b = measure(mesh_of(bite_field, 64));
+  expect_closed(b);
+  EXPECT_EQ(b.euler_characteristic, 2);
+  EXPECT_EQ(b.components, 1);
+  // A small ball removed from inside a big one: an outer and an inward-facing inner sphere.
+  const Node hollow = op(NodeKind::difference, {point(Vec3::Zero(), 2), point(Vec3(0.1, 0, 0), 0.8)});
+  const Field hollow_field(hollow, 0.5);
+  const MeshMeasures h = measure(mesh_of(hollow_field, 96));
+  expect_closed(h);
+  EXPECT_EQ(h.components, 2);
+  EXPECT_EQ(h.euler_characteristic, 4);
+  EXPECT_NEAR(h.volume / (4.0 / 3 * kPi * (1 - 0.4 * 0.4 * 0.4)), 1, 0.015);
+}
+
+TEST(Polygonize, ManySmallBlobsAtCoarseResolutionStayManifold) {
+  for (unsigned seed : {1u, 2u, 3u, 4u, 5u, 6u}) {
+    std::mt19937 rng(seed);
+    std::uniform_real_distribution<double> u(0, 1);
+    Node node = op(NodeKind::blend, {});
+    for (int i = 0; i < 30; ++i) node.children.push_back(point(Vec3(u(rng), u(rng), u(rng)), 0.3));
+    const Field field(node, 0.5);
+    for (int resolution : {9, 13, 24}) {
+      const TriangleMesh mesh = mesh_of(field, resolution);
+      const MeshMeasures m = measure(mesh);
+      SCOPED_TRACE("seed " + std::to_string(seed) + " resolution " + std::to_string(resolution));
+      expect_closed(m);
+      EXPECT_EQ(m.euler_characteristic % 2, 0);
+      EXPECT_GT(m.volume, 0);
+      for (const Vec3& n : mesh.normals) ASSERT_NEAR(n.norm(), 1, 1e-9);
+    }
+  }
+}
+
+TEST(Polygonize, SameMeshWhateverTheThreads) {
+  std::mt19937 rng(7);
+  std::uniform_real_distribution<double> u(-1, 1);
+  Node node = op(NodeKind::blend, {});
+  for (int i = 0; i < 40; ++i) node.children.push_back(point(Vec3(u(rng), u(rng), u(rng)), 0.4));
+  const Field field(node, 0.5);
+  const TriangleMesh many = mesh_of(field, 100);
+  TriangleMesh one;
+  {
+    tbb::global_control limit(tbb::global_control::max_allowed_parallelism, 1);
+    one = mesh_of(field, 100);
+  }
+  ASSERT_GT(many.triangles.size(), 1000u);
+  ASSERT_EQ(many.positions.size(), one.positions.size());
+  ASSERT_EQ(many.triangles.size(), one.triangles.size());
+  EXPECT_TRUE(many.positions == one.positions);
+  EXPECT_TRUE(many.normals == one.normals);
+  EXPECT_TRUE(many.triangles == one.triangles);
+  expect_closed(measure(many));
+}
+
+TEST(Polygonize, WorkFollowsTheSurface) {
+  const Node node = op(NodeKind::blend, {point(Vec3(-9, -9, -9), 0.5), point(Vec3(9, 9, 9), 0.5)});
+  const Field field(node, 0.5);
+  PolygonizeSettings s;
+  s.resolution = 256;
+  s.bounds = Aabb{Vec3::Constant(-10), Vec3::Constant(10)};
+  PolygonizeStats stats;
+  const MeshMeasures m = measure(polygonize(field, s, &stats));
+  EXPECT_EQ(stats.cells_total, 256LL * 256 * 256);
+  EXPECT_LT(stats.cells_visited, stats.cells_total / 20);
+  EXPECT_LT(stats.field_evaluations, stats.cells_total / 20);
+  expect_closed(m);
+  EXPECT_EQ(m.euler_characteristic, 4);
+}
+
+TEST(Polygonize, ExplicitBoundsGiveCubicCells) {
+  const Node node = point(Vec3(1, 0.5, 0.25), 0.8);
+  const Field field(node, 0.5);
+  PolygonizeSettings s;
+  s.resolution = 40;
+  s.bounds = Aabb{Vec3(0, 0, 0), Vec3(2, 1, 0.5)};
+  PolygonizeStats stats;
+  polygonize(field, s, &stats);
+  EXPECT_EQ(stats.cells_total, 40LL * 20 * 10);
+}
+
+TEST(Polygonize, ProgressCancellationAndBadInput) {
+  const Node node = point(Vec3::Zero(), 1);
+  const Field field(node, 0.5);
+  PolygonizeSettings s;
+  s.resolution = 48;
+  std::atomic<int> calls{0};
+  std::atomic<bool> saw_end{false};
+  s.progress.report = [&](double f) {
+    ++calls;
+    if (f == 1.0) saw_end = true;
+    EXPECT_GE(f, 0);
+    EXPECT_LE(f, 1);
+  };
+  polygonize(field, s);
+  EXPECT_GT(calls.load(), 2);
+  EXPECT_TRUE(saw_end.load());
+  std::atomic<bool> cancel{true};
+  s.progress.cancel = &cancel;
+  EXPECT_THROW(polygonize(field, s), Cancelled);
+  s.progress.cancel = nullptr;
+  s.resolution = 0;
+  EXPECT_THROW(polygonize(field, s), InputError);
+  s.resolution = 16;
+  s.bounds = Aabb{Vec3::Constant(5), Vec3::Constant(6)};  // far from the blob: nothing there
+  PolygonizeStats stats;
+  EXPECT_TRUE(polygonize(field, s, &stats).triangles.empty());
+  EXPECT_EQ(stats.cells_visited, 0);
+}
+
+TEST(Polygonize, NoNewtonStepsStillClosed) {
+  const Node node = point(Vec3::Zero(), 1);
+  const Field field(node, 0.5);
+  PolygonizeSettings s;
+  s.resolution = 32;
+  s.newton_steps = 0;
+  const TriangleMesh mesh = polygonize(field, s);
+  expect_closed(measure(mesh));
+  for (const Vec3& p : mesh.positions) ASSERT_NEAR(p.norm(), 0.5, 1e-3);  // edge roots only
+}
+
+namespace {
+TriangleMesh small_mesh(bool uvs) {
+  const Node node = point(Vec3(0.25, 0, 0), 1);
+  const Field field(node, 0.5);
+  TriangleMesh mesh = mesh_of(field, 12);
+  if (uvs)
+    for (const Vec3& p : mesh.positions) mesh.uvs.emplace_back(p.x() + 0.5, p.y() * 0.25);
+  return mesh;
+}
+
+std::string read_all(const fs::path& p) {
+  std::ifstream in(p, std::ios::binary);
+  return {std::istreambuf_iterator<char>(in), {}};
+}
+}  // namespace
+
+TEST(MeshIo, ObjRoundTrip) {
+  for (bool uvs : {false, true}) {
+    const TriangleMesh mesh = small_mesh(uvs);
+    const fs::path file = temp_dir() / (uvs ? "uv.obj" : "plain.obj");
+    write_obj(mesh, file, uvs ? std::optional<fs::path>("/some/where/skin.mtl") : std::nullopt);
+    std::istringstream in(read_all(file));
+    std::string line, tag;
+    size_t v = 0, vn = 0, vt = 0, f = 0, mtllib = 0, usemtl = 0;
+    while (std::getline(in, line)) {
+      std::istringstream ls(line);
+      ls >> tag;
+      if (tag == "v") {
+        Vec3 p;
+        ls >> p.x() >> p.y() >> p.z();
+        ASSERT_LT((p - mesh.positions[v]).norm(), 1e-6);
+        ++v;
+      } else if (tag == "vn") ++vn;
+      else if (tag == "vt") ++vt;
+      else if (tag == "mtllib") { ++mtllib; EXPECT_EQ(line, "mtllib skin.mtl"); }
+      else if (tag == "usemtl") { ++usemtl; EXPECT_EQ(line, "usemtl blobtex"); }
+      else if (tag == "f") {
+        const Eigen::Vector3i& t = mesh.triangles[f];
+        std::ostringstream want;
+        want << "f";
+        for (int c = 0; c < 3; ++c) want << ' ' << t[c] + 1 << (uvs ? "/" : "//") << (uvs ? std::to_string(t[c] + 1) + "/" : "") << t[c] + 1;
+        ASSERT_EQ(line, want.str());
+        ++f;
+      }
+    }
+    EXPECT_EQ(v, mesh.positions.size());
+    EXPECT_EQ(vn, mesh.normals.size());
+    EXPECT_EQ(vt, uvs ? mesh.positions.size() : 0u);
+    EXPECT_EQ(f, mesh.triangles.size());
+    EXPECT_EQ(mtllib, uvs ? 1u : 0u);
+    EXPECT_EQ(usemtl, uvs ? 1u : 0u);
+  }
+}
+
+TEST(MeshIo, PlyRoundTrip) {
+  for (bool uvs : {false, true}) {
+    const TriangleMesh mesh = small_mesh(uvs);
+    const fs::path file = temp_dir() / "mesh.ply";
+    write_ply(mesh, file);
+    const std::string data = read_all(file);
+    const size_t end = data.find("end_header\n");
+    ASSERT_NE(end, std::string::npos);
+    std::istringstream header(data.substr(0, end));
+    std::string line;
+    size_t vertices = 0, faces = 0, properties = 0;
+    std::getline(header, line);
+    EXPECT_EQ(line, "ply");
+    std::getline(header, line);
+    EXPECT_EQ(line, "format binary_little_endian 1.0");
+    while (std::getline(header, line)) {
+      if (line.rfind("element vertex ", 0) == 0) vertices = std::stoul(line.substr(15));
+      if (line.rfind("element face ", 0) == 0) faces = std::stoul(line.substr(13));
+      if (line.rfind("property float ", 0) == 0) ++properties;
+    }
+    EXPECT_EQ(vertices, mesh.positions.size());
+    EXPECT_EQ(faces, mesh.triangles.size());
+    EXPECT_EQ(properties, uvs ? 8u : 6u);
+    const char* body = data.data() + end + 11;
+    ASSERT_EQ(data.size() - (end + 11), vertices * properties * 4 + faces * 13);
+    const auto f32 = [&](size_t offset) { float x; std::memcpy(&x, body + offset, 4); return x; };
+    const size_t last = vertices - 1, stride = properties * 4;
+    EXPECT_FLOAT_EQ(f32(last * stride + 4), float(mesh.positions[last].y()));
+    EXPECT_FLOAT_EQ(f32(last * stride + 20), float(mesh.normals[last].z()));
+    if (uvs) {
+      EXPECT_FLOAT_EQ(f32(last * stride + 28), float(mesh.uvs[last].y()));
+    }
+    const char* face = body + vertices * stride + (faces - 1) * 13;
+    EXPECT_EQ(face[0], 3);
+    std::int32_t idx[3];
+    std::memcpy(idx, face + 1, 12);
+    EXPECT_EQ(Eigen::Vector3i(idx[0], idx[1], idx[2]), mesh.triangles.back());
+  }
+}
+
+TEST(MeshIo, MissingDirectoryThrowsAndLeavesNothing) {
+  const TriangleMesh mesh = small_mesh(false);
+  const fs::path dir = temp_dir() / "does" / "not" / "exist";
+  EXPECT_THROW(write_obj(mesh, dir / "a.obj"), RunError);
+  EXPECT_THROW(write_ply(mesh, dir / "a.ply"), RunError);
+  EXPECT_FALSE(fs::exists(dir));
+  // A failed write never clobbers a good file.
+  const fs::path good = temp_dir() / "keep.obj";
+  write_obj(mesh, good);
+  const std::string before = read_all(good);
+  TriangleMesh bad = mesh;
+  bad.triangles.push_back({0, 1, 1 << 30});
+  EXPECT_THROW(write_obj(bad, good), std::invalid_argument);
+  EXPECT_EQ(read_all(good), before);
+}

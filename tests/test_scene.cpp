@@ -1,0 +1,658 @@
+// The scene loader: values land in the structs, every kind of bad input is refused with one
+// line naming the file and JSON pointer, and every bundled scene loads.
+#include "blobtex/scene.hpp"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <fstream>
+#include <numbers>
+#include <unistd.h>
+
+namespace fs = std::filesystem;
+using namespace blobtex;
+
+namespace {
+
+const fs::path kSource = BLOBTEX_SOURCE_DIR;
+
+// A scratch folder holding the image files the malformed cases refer to.
+const fs::path& scratch() {
+  static const fs::path dir = [] {
+    fs::path d = fs::temp_directory_path() / ("blobtex_test_scene_" + std::to_string(::getpid()));
+    fs::create_directories(d);
+    std::ofstream(d / "garbage.png", std::ios::binary) << "this is not an image at all\x01\x02\x03";
+    // A real PNG cut short: the header decodes, the pixels do not.
+    std::ifstream label(kSource / "scenes/textures/label.png", std::ios::binary);
+    std::string bytes((std::istreambuf_iterator<char>(label)), std::istreambuf_iterator<char>());
+    std::ofstream(d / "truncated.png", std::ios::binary) << bytes.substr(0, 60);
+    // A PNG header claiming 20000×1 pixels (stbi_info reads only the header).
+    const unsigned char huge[] = {0x89, 'P', 'N', 'G', '\r', '\n', 0x1a, '\n', 0, 0, 0, 13, 'I', 'H', 'D', 'R',
+                                  0,    0,   0x4e, 0x20, 0, 0, 0, 1, 8, 2, 0, 0, 0, 0, 0, 0, 0};
+    std::ofstream(d / "huge.png", std::ios::binary).write(reinterpret_cast<const char*>(huge), sizeof huge);
+    return d;
+  }();
+  return dir;
+}
+
+const std::string kPoint = R"({"point": {"center": [0, 0, 0], "radius": 1}})";
+
+// A minimal valid scene around `model`, with `extra` top-level keys.
+std::string scene(const std::string& model, const std::string& extra = "") {
+  return R"({"blobtex": 1, "textures": {"t": {"checker": {}}}, "model": )" + model +
+         (extra.empty() ? "" : ", " + extra) + "}";
+}
+
+std::string repeat(const std::string& s, int n) {
+  std::string out;
+  for (int i = 0; i < n; ++i) out += s;
+  return out;
+}
+
+}  // namespace
+
+// ---------------------------------------------------------------- a full scene, every key
+
+TEST(Scene, FullSceneFillsEveryField) {
+  const std::string text = R"(// every key of the format
+{
+  "blobtex": 1,
+  "iso": 0.6,
+  /* textures, one of each kind */
+  "textures": {
+    "checker": {"checker": {"cells": [16, 8], "colors": ["#f0f0f0", "#c03028"]},
+                "wrap": "mirror", "scale": [2, 3], "offset": [0.1, 0.2], "rotation": 30},
+    "label": {"image": "textures/label.png", "wrap": "clamp", "scale": -2},
+    "grid": {"uvgrid": {"cells": 4}},
+    "plain": {"uvgrid": {}}
+  },
+  "model": {
+    "name": "root",
+    "blend": [
+      {"name": "p", "point": {"center": [1, 2, 3], "radius": 1.5}, "kernel": "blinn", "blobbiness": 4,
+       "weight": 1.5, "texture": "label",
+       "support": {"sphere": {"center": [1, 2, 3], "radius": 2}, "transform": {"translate": [0, 0, 1]}},
+       "transform": {"translate": [1, 0, 0], "rotate": {"axis": [0, 0, 2], "degrees": 90},
+                     "scale": [1, 2, 3], "pivot": [0.5, 0, 0]}},
+      {"name": "s", "segment": {"a": [0, 0, 0], "b": [2, 0, 0], "radius": 1, "radius_b": 0.5},
+       "kernel": "metaball",
+       "keys": [{"time": 0, "translate": [0, 0, 0]},
+                {"time": 1.5, "quaternion": [2, 0, 0, 0], "scale": 2},
+                {"time": 3, "rotate": {"axis": [1, 0, 0], "degrees": 45}, "pivot": [1, 1, 1]}]},
+      {"segment": {"a": [0, 0, 0], "b": [0, 0, 0], "radius": 0.7}},
+      {"polyline": {"points": [[0, 0, 0], [1, 0, 0], [1, 1, 0]], "radii": [0.5, 0.6, 0.7]}},
+      {"polyline": {"points": [[0, 0, 0], [0, 1, 0]], "radii": 0.4}},
+      {"ring": {"center": [0, 0, 1], "normal": [0, 0, 3], "major": 1.2, "radius": 0.3}, "weight": 1e0},
+      {"ricci": {"n": 8, "children": [
+          {"point": {"center": [0, 0, 0], "radius": 1}},
+          {"union": [{"point": {"center": [1, 0, 0], "radius": 1}}]}]},
+       "texture": "grid",
+       "support": {"plane": {"point": [0, 0, -1], "normal": [0, 0, 2], "u_axis": [1, 0, 1], "extent": [2, 4]},
+                   "keys": [{"time": 0}, {"time": 1, "translate": [0, 0, 1]}]}},
+      {"intersection": [{"point": {"center": [0, 0, 0], "radius": 1}}]},
+      {"difference": [{"point": {"center": [0, 0, 0], "radius": 1}}, {"point": {"center": [0.5, 0, 0], "radius": 1}}],
+       "transform": {"matrix": [[1, 0, 0, 5], [0, 2, 0, 6], [0, 0, 3, 7], [0, 0, 0, 1]]},
+       "support": {"plane": {"point": [0, 0, 0], "normal": [1, 0, 0], "extent": 3}}}
+    ]
+  },
+  "texturing": {"method": "color-blend", "blend": "rigid",
+                "support": {"cylinder": {"center": [0, 0, 0], "axis": [0, 2, 0], "radius": 4, "height": 6}},
+                "texture": "checker", "motion": "electric", "viscosity": 2.5, "direction": "inward",
+                "trace_field": "composite", "integrator": "rk4", "step": 0.02, "tolerance": 1e-6,
+                "max_steps": 500, "max_length": 12, "epsilon": 0.01},
+  "mesh": {"resolution": 96, "bounds": {"min": [-3, -2, -1], "max": [3, 2, 1]}},
+  "camera": {"eye": [0, -6, 2], "target": [0, 0, 0.5], "up": [0, 0, 2], "fov": 35},
+  "image": {"width": 640, "height": 480, "background": "#102030", "samples": 8, "shadows": false,
+            "ambient": 0.3, "specular": 0.4, "shininess": 16},
+  "lights": [{"direction": [0, 0, -2], "intensity": 0.7, "color": "#ff8000"}, {"direction": [1, 0, 0]}],
+  "animation": {"start": 0.5, "end": 2.5, "frames": 30, "fps": 12}
+})";
+  const fs::path file = kSource / "scenes" / "full.json";  // anchors the relative image path
+  const Scene s = parse_scene(text, file);
+
+  EXPECT_EQ(s.file, file);
+  EXPECT_EQ(s.version, 1);
+  EXPECT_DOUBLE_EQ(s.iso, 0.6);
+
+  // Textures.
+  ASSERT_EQ(s.textures.size(), 4u);
+  const TextureSpec& checker = s.textures.at("checker");
+  const auto& cp = std::get<CheckerPattern>(checker.pattern);
+  EXPECT_EQ(cp.cells_u, 16);
+  EXPECT_EQ(cp.cells_v, 8);
+  EXPECT_FLOAT_EQ(cp.a.x(), 0xf0 / 255.0f);
+  EXPECT_FLOAT_EQ(cp.b.x(), 0xc0 / 255.0f);
+  EXPECT_FLOAT_EQ(cp.b.y(), 0x30 / 255.0f);
+  EXPECT_FLOAT_EQ(cp.b.z(), 0x28 / 255.0f);
+  EXPECT_EQ(checker.wrap, Wrap::mirror);
+  EXPECT_EQ(checker.scale, Vec2(2, 3));
+  EXPECT_EQ(checker.offset, Vec2(0.1, 0.2));
+  EXPECT_DOUBLE_EQ(checker.rotation_degrees, 30);
+  const TextureSpec& label = s.textures.at("label");
+  EXPECT_EQ(std::get<ImagePattern>(label.pattern).path, (kSource / "scenes/textures/label.png").lexically_normal());
+  EXPECT_EQ(label.wrap, Wrap::clamp);
+  EXPECT_EQ(label.scale, Vec2(-2, -2));
+  EXPECT_EQ(label.offset, Vec2(0, 0));
+  const auto& grid = std::get<UvGridPattern>(s.textures.at("grid").pattern);
+  EXPECT_EQ(grid.cells_u, 4);
+  EXPECT_EQ(grid.cells_v, 4);
+  EXPECT_EQ(std::get<UvGridPattern>(s.textures.at("plain").pattern).cells_u, 8);
+
+  // Model tree.
+  const Node& root = s.model;
+  EXPECT_EQ(root.kind, NodeKind::blend);
+  EXPECT_EQ(root.name, "root");
+  EXPECT_EQ(root.pointer, "/model");
+  ASSERT_EQ(root.children.size(), 9u);
+
+  const Node& p = root.children[0];
+  EXPECT_EQ(p.pointer, "/model/blend/0");
+  EXPECT_EQ(p.name, "p");
+  EXPECT_EQ(p.kind, NodeKind::primitive);
+  const auto& point = std::get<PointSkeleton>(p.primitive.skeleton);
+  EXPECT_EQ(point.center, Vec3(1, 2, 3));
+  EXPECT_DOUBLE_EQ(point.radius, 1.5);
+  EXPECT_EQ(p.primitive.kernel, Kernel::blinn);
+  EXPECT_DOUBLE_EQ(p.primitive.blobbiness, 4);
+  EXPECT_DOUBLE_EQ(p.primitive.weight, 1.5);
+  EXPECT_EQ(p.texture, "label");
+  ASSERT_TRUE(p.support);
+  EXPECT_EQ(std::get<SphereShape>(p.support->shape).center, Vec3(1, 2, 3));
+  EXPECT_DOUBLE_EQ(std::get<SphereShape>(p.support->shape).radius, 2);
+  EXPECT_EQ(p.support->transform.fixed.translate, Vec3(0, 0, 1));
+  EXPECT_FALSE(p.transform.animated());
+  const TransformSpec& pt = p.transform.fixed;
+  EXPECT_EQ(pt.translate, Vec3(1, 0, 0));
+  EXPECT_EQ(pt.scale, Vec3(1, 2, 3));
+  EXPECT_EQ(pt.pivot, Vec3(0.5, 0, 0));
+  EXPECT_FALSE(pt.matrix);
+  const Eigen::Quaterniond quarter_turn(Eigen::AngleAxisd(std::numbers::pi / 2, Vec3::UnitZ()));
+  EXPECT_NEAR((pt.rotation.coeffs() - quarter_turn.coeffs()).norm(), 0, 1e-12);
+  EXPECT_NEAR(pt.rotation.w(), std::sqrt(0.5), 1e-12);
+  EXPECT_NEAR(pt.rotation.z(), std::sqrt(0.5), 1e-12);
+
+  const Node& seg = root.children[1];
+  const auto& sk = std::get<SegmentSkeleton>(seg.primitive.skeleton);
+  EXPECT_EQ(sk.a, Vec3(0, 0, 0));
+  EXPECT_EQ(sk.b, Vec3(2, 0, 0));
+  EXPECT_DOUBLE_EQ(sk.radius, 1);
+  EXPECT_DOUBLE_EQ(sk.radius_b, 0.5);
+  EXPECT_EQ(seg.primitive.kernel, Kernel::metaball);
+  EXPECT_DOUBLE_EQ(seg.primitive.blobbiness, 3);  // default
+  ASSERT_EQ(seg.transform.keys.size(), 3u);
+  EXPECT_DOUBLE_EQ(seg.transform.keys[0].time, 0);
+  EXPECT_DOUBLE_EQ(seg.transform.keys[1].time, 1.5);
+  EXPECT_DOUBLE_EQ(seg.transform.keys[2].time, 3);
+  EXPECT_NEAR(seg.transform.keys[1].transform.rotation.w(), 1, 1e-15);  // [2,0,0,0] normalized
+  EXPECT_EQ(seg.transform.keys[1].transform.scale, Vec3(2, 2, 2));
+  EXPECT_EQ(seg.transform.keys[1].transform.translate, Vec3::Zero());  // missing: identity
+  const Eigen::Quaterniond eighth_x(Eigen::AngleAxisd(std::numbers::pi / 4, Vec3::UnitX()));
+  EXPECT_NEAR((seg.transform.keys[2].transform.rotation.coeffs() - eighth_x.coeffs()).norm(), 0, 1e-12);
+  EXPECT_EQ(seg.transform.keys[2].transform.pivot, Vec3(1, 1, 1));
+  EXPECT_EQ(seg.transform.keys[2].transform.scale, Vec3::Ones());
+
+  const auto& degenerate = std::get<SegmentSkeleton>(root.children[2].primitive.skeleton);
+  EXPECT_EQ(degenerate.a, degenerate.b);
+  EXPECT_DOUBLE_EQ(degenerate.radius_b, 0.7);  // defaults to radius
+
+  const auto& poly = std::get<PolylineSkeleton>(root.children[3].primitive.skeleton);
+  ASSERT_EQ(poly.points.size(), 3u);
+  EXPECT_EQ(poly.points[2], Vec3(1, 1, 0));
+  EXPECT_EQ(poly.radii, (std::vector<double>{0.5, 0.6, 0.7}));
+  const auto& poly2 = std::get<PolylineSkeleton>(root.children[4].primitive.skeleton);
+  EXPECT_EQ(poly2.radii, (std::vector<double>{0.4, 0.4}));
+
+  const auto& ring = std::get<RingSkeleton>(root.children[5].primitive.skeleton);
+  EXPECT_EQ(ring.center, Vec3(0, 0, 1));
+  EXPECT_NEAR((ring.normal - Vec3::UnitZ()).norm(), 0, 1e-15);
+  EXPECT_DOUBLE_EQ(ring.major, 1.2);
+  EXPECT_DOUBLE_EQ(ring.radius, 0.3);
+
+  const Node& ricci = root.children[6];
+  EXPECT_EQ(ricci.kind, NodeKind::ricci);
+  EXPECT_DOUBLE_EQ(ricci.ricci_n, 8);
+  ASSERT_EQ(ricci.children.size(), 2u);
+  EXPECT_EQ(ricci.children[1].kind, NodeKind::union_);
+  EXPECT_EQ(ricci.children[1].children[0].pointer, "/model/blend/6/ricci/children/1/union/0");
+  EXPECT_EQ(ricci.texture, "grid");
+  ASSERT_TRUE(ricci.support);
+  const auto& plane = std::get<PlaneShape>(ricci.support->shape);
+  EXPECT_EQ(plane.point, Vec3(0, 0, -1));
+  EXPECT_NEAR((plane.normal - Vec3::UnitZ()).norm(), 0, 1e-15);
+  ASSERT_TRUE(plane.u_axis);
+  EXPECT_NEAR((*plane.u_axis - Vec3::UnitX()).norm(), 0, 1e-15);  // orthogonalized against the normal
+  EXPECT_EQ(plane.extent, Vec2(2, 4));
+  ASSERT_EQ(ricci.support->transform.keys.size(), 2u);
+  EXPECT_EQ(ricci.support->transform.keys[1].transform.translate, Vec3(0, 0, 1));
+
+  EXPECT_EQ(root.children[7].kind, NodeKind::intersection);
+  const Node& diff = root.children[8];
+  EXPECT_EQ(diff.kind, NodeKind::difference);
+  ASSERT_EQ(diff.children.size(), 2u);
+  ASSERT_TRUE(diff.transform.fixed.matrix);
+  Mat4 m;
+  m << 1, 0, 0, 5, 0, 2, 0, 6, 0, 0, 3, 7, 0, 0, 0, 1;
+  EXPECT_EQ(*diff.transform.fixed.matrix, m);
+  const auto& plane2 = std::get<PlaneShape>(diff.support->shape);
+  EXPECT_EQ(plane2.extent, Vec2(3, 3));
+  EXPECT_FALSE(plane2.u_axis);
+
+  // Texturing.
+  const TexturingSettings& t = s.texturing;
+  EXPECT_EQ(t.method, Method::color_blend);
+  EXPECT_EQ(t.blend, BlendMode::rigid);
+  ASSERT_TRUE(t.support);
+  const auto& cyl = std::get<CylinderShape>(t.support->shape);
+  EXPECT_NEAR((cyl.axis - Vec3::UnitY()).norm(), 0, 1e-15);
+  EXPECT_DOUBLE_EQ(cyl.radius, 4);
+  EXPECT_DOUBLE_EQ(cyl.height, 6);
+  EXPECT_EQ(t.texture, "checker");
+  EXPECT_EQ(t.motion, MotionModel::electric);
+  EXPECT_DOUBLE_EQ(t.viscosity, 2.5);
+  EXPECT_EQ(t.direction, Direction::inward);
+  EXPECT_EQ(t.trace_field, TraceField::composite);
+  EXPECT_EQ(t.effective_trace_field(), TraceField::composite);
+  EXPECT_EQ(t.integrator, Integrator::rk4);
+  EXPECT_DOUBLE_EQ(t.step, 0.02);
+  EXPECT_DOUBLE_EQ(t.tolerance, 1e-6);
+  EXPECT_EQ(t.max_steps, 500);
+  EXPECT_EQ(t.max_length, 12.0);
+  EXPECT_DOUBLE_EQ(t.contribution_epsilon, 0.01);
+
+  // Mesh, camera, image, lights, animation.
+  EXPECT_EQ(s.mesh.resolution, 96);
+  ASSERT_TRUE(s.mesh.bounds);
+  EXPECT_EQ(s.mesh.bounds->min, Vec3(-3, -2, -1));
+  EXPECT_EQ(s.mesh.bounds->max, Vec3(3, 2, 1));
+  ASSERT_TRUE(s.camera);
+  EXPECT_EQ(s.camera->eye, Vec3(0, -6, 2));
+  EXPECT_EQ(s.camera->target, Vec3(0, 0, 0.5));
+  EXPECT_NEAR((s.camera->up - Vec3::UnitZ()).norm(), 0, 1e-15);
+  EXPECT_DOUBLE_EQ(s.camera->fov, 35);
+  EXPECT_EQ(s.image.width, 640);
+  EXPECT_EQ(s.image.height, 480);
+  EXPECT_FLOAT_EQ(s.image.background.x(), 0x10 / 255.0f);
+  EXPECT_FLOAT_EQ(s.image.background.y(), 0x20 / 255.0f);
+  EXPECT_FLOAT_EQ(s.image.background.z(), 0x30 / 255.0f);
+  EXPECT_EQ(s.image.samples, 8);
+  EXPECT_FALSE(s.image.shadows);
+  EXPECT_DOUBLE_EQ(s.image.ambient, 0.3);
+  EXPECT_DOUBLE_EQ(s.image.specular, 0.4);
+  EXPECT_DOUBLE_EQ(s.image.shininess, 16);
+  ASSERT_EQ(s.lights.size(), 2u);
+  EXPECT_NEAR((s.lights[0].direction - Vec3(0, 0, -1)).norm(), 0, 1e-15);
+  EXPECT_DOUBLE_EQ(s.lights[0].intensity, 0.7);
+  EXPECT_EQ(s.lights[0].color, Color(1, 0x80 / 255.0f, 0));
+  EXPECT_DOUBLE_EQ(s.lights[1].intensity, 0.9);  // default
+  EXPECT_EQ(s.lights[1].color, Color(1, 1, 1));
+  ASSERT_TRUE(s.animation);
+  EXPECT_DOUBLE_EQ(s.animation->start, 0.5);
+  EXPECT_DOUBLE_EQ(s.animation->end, 2.5);
+  EXPECT_EQ(s.animation->frames, 30);
+  EXPECT_DOUBLE_EQ(s.animation->fps, 12);
+}
+
+TEST(Scene, DefaultsWhenOptionalSectionsAreAbsent) {
+  const Scene s = parse_scene(R"({"blobtex": 1.0, "model": )" + kPoint + "}", "min.json");
+  EXPECT_DOUBLE_EQ(s.iso, 0.5);
+  EXPECT_TRUE(s.textures.empty());
+  EXPECT_EQ(s.model.kind, NodeKind::primitive);
+  EXPECT_EQ(s.model.pointer, "/model");
+  EXPECT_EQ(s.model.primitive.kernel, Kernel::wyvill);
+  EXPECT_DOUBLE_EQ(s.model.primitive.weight, 1);
+  // No texturing: still a valid scene (a mesh can be exported); nothing to texture with.
+  EXPECT_EQ(s.texturing.method, Method::single);
+  EXPECT_FALSE(s.texturing.support);
+  EXPECT_FALSE(s.texturing.texture);
+  EXPECT_FALSE(s.texturing.trace_field);
+  EXPECT_EQ(s.mesh.resolution, 128);
+  EXPECT_FALSE(s.mesh.bounds);
+  EXPECT_FALSE(s.camera);
+  EXPECT_EQ(s.image.width, 800);
+  EXPECT_TRUE(s.lights.empty());
+  EXPECT_FALSE(s.animation);
+}
+
+TEST(Scene, IntegersWrittenAsFloatsAndSingleCellCounts) {
+  const Scene s = parse_scene(
+      scene(kPoint, R"("mesh": {"resolution": 1e2}, "image": {"width": 64.0, "height": 32, "samples": 1})"), "x.json");
+  EXPECT_EQ(s.mesh.resolution, 100);
+  EXPECT_EQ(s.image.width, 64);
+  const auto& c = std::get<CheckerPattern>(s.textures.at("t").pattern);
+  EXPECT_EQ(c.cells_u, 8);  // defaults
+}
+
+TEST(Scene, TransformBlendAcceptsRepeatsOfTheCommonSupportAndTexture) {
+  const std::string support = R"({"sphere": {"center": [0, 0, 0], "radius": 3}})";
+  const std::string model = R"({"blend": [)" + kPoint.substr(0, kPoint.size() - 1) + R"(, "support": )" + support +
+                            R"(, "texture": "t"}, )" + kPoint + "]}";
+  const Scene s = parse_scene(
+      scene(model, R"("texturing": {"method": "transform-blend", "support": )" + support + R"(, "texture": "t"})"),
+      "tb.json");
+  EXPECT_EQ(s.texturing.method, Method::transform_blend);
+  EXPECT_EQ(s.texturing.blend, BlendMode::linear);
+  EXPECT_EQ(s.texturing.effective_trace_field(), TraceField::composite);
+}
+
+TEST(Scene, ColorBlendInheritsFromAncestorsAndDefaultsToOwnField) {
+  const std::string model = R"({"blend": [)" + kPoint + "," + kPoint +
+                            R"(], "texture": "t", "support": {"sphere": {"center": [0, 0, 0], "radius": 2}}})";
+  const Scene s = parse_scene(scene(model, R"("texturing": {"method": "color-blend"})"), "cb.json");
+  EXPECT_EQ(s.texturing.method, Method::color_blend);
+  EXPECT_FALSE(s.texturing.trace_field);
+  EXPECT_EQ(s.texturing.effective_trace_field(), TraceField::own);
+  EXPECT_FALSE(s.model.children[0].texture);  // inherited, not copied
+}
+
+TEST(Scene, ModelAtTheDepthLimitLoads) {
+  const int depth = SceneLimits::max_depth;
+  const std::string model = repeat(R"({"blend": [)", depth - 1) + kPoint + repeat("]}", depth - 1);
+  const Scene s = parse_scene(scene(model), "deep_ok.json");
+  const Node* n = &s.model;
+  int levels = 1;
+  while (!n->children.empty()) n = &n->children[0], ++levels;
+  EXPECT_EQ(levels, depth);
+  EXPECT_EQ(n->pointer, "/model" + repeat("/blend/0", depth - 1));
+}
+
+// ---------------------------------------------------------------- malformed scenes
+
+struct BadCase {
+  std::string label;
+  std::string text;
+  std::string where;    // "/pointer" (→ "file: /pointer: ") or ":line:column:" (→ "file:line:column:")
+  std::string message;  // a part of the message after the pointer
+};
+
+std::ostream& operator<<(std::ostream& os, const BadCase& c) { return os << c.label; }
+
+class Malformed : public ::testing::TestWithParam<BadCase> {};
+
+TEST_P(Malformed, IsRefusedWithItsPointer) {
+  const BadCase& c = GetParam();
+  const fs::path file = scratch() / "bad.json";
+  const std::string expected = file.string() + (c.where[0] == '/' ? ": " + c.where + ": " : c.where);
+  try {
+    parse_scene(c.text, file);
+    FAIL() << "accepted: " << c.text.substr(0, 300);
+  } catch (const InputError& e) {
+    const std::string what = e.what();
+    EXPECT_NE(what.find(expected), std::string::npos) << what.substr(0, 500) << "\nexpected: " << expected;
+    EXPECT_NE(what.find(c.message), std::string::npos) << what << "\nexpected message part: " << c.message;
+    EXPECT_EQ(what.find('\n'), std::string::npos) << "more than one line: " << what;
+    EXPECT_EQ(what.rfind(file.string(), 0), 0u) << "does not start with the file name: " << what;
+  }
+}
+
+namespace {
+
+std::string point_with(const std::string& body_extra, const std::string& node_extra = "") {
+  return R"({"point": {"center": [0, 0, 0], "radius": 1)" + body_extra + "}" + node_extra + "}";
+}
+std::string single(const std::string& support) {
+  return R"("texturing": {"method": "single", "texture": "t", "support": )" + support + "}";
+}
+std::string with_texture(const std::string& texture) {
+  return R"({"blobtex": 1, "textures": {"t": )" + texture + R"(}, "model": )" + kPoint + "}";
+}
+const std::string kSphere = R"({"sphere": {"center": [0, 0, 0], "radius": 2}})";
+
+std::vector<BadCase> bad_cases() {
+  return {
+      {"SyntaxError", "{\n  \"blobtex\": 1,\n  \"model\": {\"point\": {\"center\": [0,0,0] \"radius\": 1}}\n}", ":3:41: ",
+       "syntax error: "},
+      {"UnterminatedComment", "{\"blobtex\": 1 /* never closed", ":1:", "syntax error: "},
+      {"EmptyFile", "", ":1:1: ", "syntax error: "},
+      {"NotAnObject", "[1, 2]", "/", "must be an object"},
+      {"WrongType", scene(R"({"point": {"center": [0, 0, 0], "radius": "1"}})"), "/model/point/radius",
+       "must be a positive number, got \"1\""},
+      {"VectorTooShort", scene(R"({"point": {"center": [0, 0], "radius": 1}})"), "/model/point/center",
+       "must be an array of 3 numbers"},
+      {"VectorComponent", scene(R"({"point": {"center": [0, null, 0], "radius": 1}})"), "/model/point/center/1",
+       "must be a number, got null"},
+      {"UnknownKey", scene(R"({"point": {"center": [0, 0, 0], "radus": 1}})"), "/model/point/radus",
+       "unknown key (did you mean \"radius\"?)"},
+      {"UnknownTopLevelKey", scene(kPoint, R"("camra": {})"), "/camra", "did you mean \"camera\""},
+      {"DuplicateKey", scene(R"({"point": {"center": [0, 0, 0], "radius": 1, "radius": 2}})"), "/model/point/radius",
+       "duplicate key \"radius\""},
+      {"MissingKey", scene(R"({"point": {"center": [0, 0, 0]}})"), "/model/point", "missing required key \"radius\""},
+      {"NegativeRadius", scene(R"({"point": {"center": [0, 0, 0], "radius": -1}})"), "/model/point/radius",
+       "must be a positive number, got -1"},
+      {"InfiniteNumber", scene(R"({"point": {"center": [0, 0, 0], "radius": 1e999}})"), "/model/point/radius",
+       "must be a finite number"},
+      {"InfiniteInArray", scene(R"({"point": {"center": [0, -1e999, 0], "radius": 1}})"), "/model/point/center/1",
+       "must be a finite number"},
+      {"MissingImage", with_texture(R"({"image": "no_such_file.png"})"), "/textures/t/image", "image file not found"},
+      {"GarbageImage", with_texture(R"({"image": "garbage.png"})"), "/textures/t/image", "cannot decode image file"},
+      {"TruncatedImage", with_texture(R"({"image": "truncated.png"})"), "/textures/t/image",
+       "cannot decode image file"},
+      {"HugeImage", with_texture(R"({"image": "huge.png"})"), "/textures/t/image", "20000×1 pixels"},
+      {"ImageIsAFolder", with_texture(R"({"image": "."})"), "/textures/t/image", "not a regular file"},
+      {"EmptyModel", scene("{}"), "/model", "a node needs one of"},
+      {"ModelMissing", R"({"blobtex": 1})", "/", "missing required key \"model\""},
+      {"BlendWithoutChildren", scene(R"({"blend": []})"), "/model/blend", "at least 1 element"},
+      {"DifferenceWithoutChildren", scene(R"({"difference": []})"), "/model/difference", "at least 1 element"},
+      {"RicciZeroN", scene(R"({"ricci": {"n": 0, "children": [)" + kPoint + "]}}"), "/model/ricci/n",
+       "must be a positive number"},
+      {"TwoKinds", scene(R"({"point": {"center": [0, 0, 0], "radius": 1}, "segment": {}})"), "/model/segment",
+       "cannot be combined with \"point\""},
+      {"KernelOnOperator", scene(R"({"blend": [)" + kPoint + R"(], "kernel": "wyvill"})"), "/model/kernel",
+       "only primitives"},
+      {"ZeroAxis",
+       scene(kPoint, single(R"({"cylinder": {"center": [0, 0, 0], "axis": [0, 0, 0], "radius": 2, "height": 3}})")),
+       "/texturing/support/cylinder/axis", "must be a non-zero vector"},
+      {"ZeroNormal", scene(R"({"ring": {"center": [0, 0, 0], "normal": [0, 0, 0], "major": 1, "radius": 0.2}})"),
+       "/model/ring/normal", "must be a non-zero vector"},
+      {"ZeroPlaneNormal", scene(kPoint, single(R"({"plane": {"point": [0, 0, 0], "normal": [0, 0, 0], "extent": 1}})")),
+       "/texturing/support/plane/normal", "must be a non-zero vector"},
+      {"UAxisParallel",
+       scene(kPoint, single(R"({"plane": {"point": [0, 0, 0], "normal": [0, 0, 1], "u_axis": [0, 0, -2], "extent": 1}})")),
+       "/texturing/support/plane/u_axis", "must not be parallel to the normal"},
+      {"RingMajorZero", scene(R"({"ring": {"center": [0, 0, 0], "normal": [0, 0, 1], "major": 0, "radius": 0.2}})"),
+       "/model/ring/major", "must be a positive number, got 0"},
+      {"TaperRadiusZero", scene(R"({"segment": {"a": [0, 0, 0], "b": [1, 0, 0], "radius": 1, "radius_b": 0}})"),
+       "/model/segment/radius_b", "must be a positive number"},
+      {"PolylineOnePoint", scene(R"({"polyline": {"points": [[0, 0, 0]], "radii": 1}})"), "/model/polyline/points",
+       "at least 2 elements"},
+      {"PolylineRadiiMismatch", scene(R"({"polyline": {"points": [[0, 0, 0], [1, 0, 0]], "radii": [1]}})"),
+       "/model/polyline/radii", "one radius per point (2), got 1"},
+      {"ZeroScaleComponent", scene(point_with("", R"(, "transform": {"scale": [1, 0, 1]})")), "/model/transform/scale/1",
+       "must be non-zero"},
+      {"SingularScale", scene(point_with("", R"(, "transform": {"scale": 1e-5})")), "/model/transform/scale",
+       "singular transform"},
+      {"SingularMatrix",
+       scene(point_with("", R"(, "transform": {"matrix": [[1, 0, 0, 0], [2, 0, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]]})")),
+       "/model/transform/matrix", "singular transform"},
+      {"MatrixNot4x4", scene(point_with("", R"(, "transform": {"matrix": [[1, 0, 0], [0, 1, 0], [0, 0, 1]]})")),
+       "/model/transform/matrix", "4×4"},
+      {"MatrixLastRow",
+       scene(point_with("", R"(, "transform": {"matrix": [[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 1, 1]]})")),
+       "/model/transform/matrix/3", "[0, 0, 0, 1]"},
+      {"MatrixWithTranslate",
+       scene(point_with("",
+                        R"(, "transform": {"translate": [1, 0, 0], "matrix": [[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]]})")),
+       "/model/transform/matrix", "cannot be combined with \"translate\""},
+      {"RotateAndQuaternion",
+       scene(point_with("", R"(, "transform": {"rotate": {"axis": [0, 0, 1], "degrees": 9}, "quaternion": [1, 0, 0, 0]})")),
+       "/model/transform/quaternion", "cannot be combined with \"rotate\""},
+      {"ZeroQuaternion", scene(point_with("", R"(, "transform": {"quaternion": [0, 0, 0, 0]})")),
+       "/model/transform/quaternion", "non-zero quaternion"},
+      {"TransformAndKeys", scene(point_with("", R"(, "transform": {}, "keys": [{"time": 0}])")), "/model/keys",
+       "cannot be combined with \"transform\""},
+      {"KeyTimesNotIncreasing",
+       scene(point_with("", R"(, "keys": [{"time": 0}, {"time": 1}, {"time": 1, "translate": [1, 0, 0]}])")),
+       "/model/keys/2/time", "strictly increasing, got 1 after 1"},
+      {"KeyWithoutTime", scene(point_with("", R"(, "keys": [{"translate": [1, 0, 0]}])")), "/model/keys/0",
+       "missing required key \"time\""},
+      {"MatrixInKeys",
+       scene(point_with("", R"(, "keys": [{"time": 0, "matrix": [[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]]}])")),
+       "/model/keys/0/matrix", "cannot be keyed"},
+      {"UnknownTexture", scene(point_with("", R"(, "texture": "tt")")), "/model/texture",
+       "undefined texture \"tt\" (did you mean \"t\"?)"},
+      {"UnknownTexturingTexture", scene(kPoint, R"("texturing": {"texture": "nope", "support": )" + kSphere + "}"),
+       "/texturing/texture", "undefined texture \"nope\""},
+      {"BadVersion", R"({"blobtex": 2, "model": )" + kPoint + "}", "/blobtex", "unsupported format version 2"},
+      {"VersionAsString", R"({"blobtex": "1", "model": )" + kPoint + "}", "/blobtex", "format version 1"},
+      {"MissingVersion", R"({"model": )" + kPoint + "}", "/", "missing required key \"blobtex\""},
+      {"ResolutionTooLarge", scene(kPoint, R"("mesh": {"resolution": 5000})"), "/mesh/resolution",
+       "from 1 to 4096, got 5000"},
+      {"ResolutionNotInteger", scene(kPoint, R"("mesh": {"resolution": 64.5})"), "/mesh/resolution",
+       "must be an integer, got 64.5"},
+      {"ResolutionHuge", scene(kPoint, R"("mesh": {"resolution": 99999999999999999999})"), "/mesh/resolution",
+       "from 1 to 4096"},
+      {"BoundsInverted", scene(kPoint, R"("mesh": {"bounds": {"min": [0, 0, 0], "max": [1, 0, 1]}})"), "/mesh/bounds",
+       "below \"max\""},
+      {"ImageTooWide", scene(kPoint, R"("image": {"width": 20000})"), "/image/width", "from 1 to 16384"},
+      {"ImageTooManySamples", scene(kPoint, R"("image": {"width": 16384, "height": 16384, "samples": 8})"), "/image",
+       "width × height × samples"},
+      {"SamplesZero", scene(kPoint, R"("image": {"samples": 0})"), "/image/samples", "from 1 to 256"},
+      {"AmbientAboveOne", scene(kPoint, R"("image": {"ambient": 1.5})"), "/image/ambient", "from 0 to 1"},
+      {"ShadowsNotBool", scene(kPoint, R"("image": {"shadows": 1})"), "/image/shadows", "true or false"},
+      {"BadColor", with_texture(R"({"checker": {"colors": ["#ffffff", "#ff00"]}})"), "/textures/t/checker/colors/1",
+       "must be a color \"#rrggbb\", got \"#ff00\""},
+      {"BadBackground", scene(kPoint, R"("image": {"background": "red"})"), "/image/background", "#rrggbb"},
+      {"CheckerCellsZero", with_texture(R"({"checker": {"cells": [0, 4]}})"), "/textures/t/checker/cells/0",
+       "from 1 to 4096"},
+      {"CheckerCellsFraction", with_texture(R"({"checker": {"cells": 2.5}})"), "/textures/t/checker/cells",
+       "must be an integer"},
+      {"BadWrap", with_texture(R"({"checker": {}, "wrap": "repaet"})"), "/textures/t/wrap",
+       "must be one of \"repeat\", \"clamp\", \"mirror\", got \"repaet\" (did you mean \"repeat\"?)"},
+      {"TextureScaleZero", with_texture(R"({"checker": {}, "scale": [0, 1]})"), "/textures/t/scale/0", "non-zero"},
+      {"TextureWithoutPattern", with_texture(R"({"wrap": "clamp"})"), "/textures/t", "needs one of"},
+      {"EscapedTextureName", R"({"blobtex": 1, "textures": {"a/b~c": {"uvgrid": {}, "wrap": 3}}, "model": )" + kPoint + "}",
+       "/textures/a~1b~0c/wrap", "must be one of"},
+      {"BadKernel", scene(point_with("", R"(, "kernel": "wyvil")")), "/model/kernel",
+       "must be one of \"wyvill\", \"metaball\", \"blinn\", got \"wyvil\" (did you mean \"wyvill\"?)"},
+      {"BadMethod", scene(kPoint, R"("texturing": {"method": "colour-blend"})"), "/texturing/method",
+       "\"single\", \"color-blend\", \"transform-blend\", \"projection\", \"solid\""},
+      {"BadMotion", scene(kPoint, R"("texturing": {"method": "color-blend", "motion": "magnetic"})"),
+       "/texturing/motion", "\"kinematic\", \"dynamic\", \"electric\""},
+      {"BadIntegrator", scene(kPoint, R"("texturing": {"method": "color-blend", "integrator": "rk5"})"),
+       "/texturing/integrator", "\"euler\", \"rk4\", \"rk45\""},
+      {"StepZero", scene(kPoint, R"("texturing": {"method": "color-blend", "step": 0})"), "/texturing/step",
+       "positive"},
+      {"MaxStepsTooLarge", scene(kPoint, R"("texturing": {"method": "color-blend", "max_steps": 1e9})"),
+       "/texturing/max_steps", "from 1 to 100000000"},
+      {"ViscosityNegative", scene(kPoint, R"("texturing": {"method": "color-blend", "viscosity": -1})"),
+       "/texturing/viscosity", "non-negative"},
+      {"EpsilonOne", scene(kPoint, R"("texturing": {"method": "color-blend", "epsilon": 1})"), "/texturing/epsilon",
+       "between 0 and 1"},
+      {"SingleWithoutSupport", scene(kPoint, R"("texturing": {"texture": "t"})"), "/texturing",
+       "method \"single\" needs a \"support\""},
+      {"ProjectionWithoutTexture", scene(kPoint, R"("texturing": {"method": "projection", "support": )" + kSphere + "}"),
+       "/texturing", "needs a \"texture\""},
+      {"SupportWithoutShape", scene(kPoint, single(R"({"transform": {}})")), "/texturing/support", "needs one of"},
+      {"TransformBlendOwnSupport",
+       scene(R"({"blend": [)" + kPoint + ", " + point_with("", R"(, "support": {"sphere": {"center": [0, 0, 0], "radius": 5}})") +
+                 "]}",
+             R"("texturing": {"method": "transform-blend", "texture": "t", "support": )" + kSphere + "}"),
+       "/model/blend/1/support", "transform-blend needs one common support and texture"},
+      {"TransformBlendOwnTexture",
+       R"({"blobtex": 1, "textures": {"t": {"checker": {}}, "u": {"uvgrid": {}}}, "model": {"blend": [)" + kPoint +
+           ", " + point_with("", R"(, "texture": "u")") +
+           R"(]}, "texturing": {"method": "transform-blend", "texture": "t", "support": )" + kSphere + "}}",
+       "/model/blend/1/texture", "/model/blend/1 has its own"},
+      {"ColorBlendPrimitiveWithoutTexture",
+       scene(R"({"blend": [)" + point_with("", R"(, "texture": "t")") + ", " + kPoint + "]}",
+             R"("texturing": {"method": "color-blend", "support": )" + kSphere + "}"),
+       "/model/blend/1", "color-blend needs a texture for every primitive"},
+      {"ColorBlendPrimitiveWithoutSupport",
+       scene(R"({"blend": [)" + kPoint + "]}", R"("texturing": {"method": "color-blend", "texture": "t"})"),
+       "/model/blend/0", "color-blend needs a support for every primitive"},
+      {"CameraEyeIsTarget", scene(kPoint, R"("camera": {"eye": [1, 1, 1], "target": [1, 1, 1]})"), "/camera",
+       "must differ"},
+      {"CameraUpParallel", scene(kPoint, R"("camera": {"eye": [0, 0, 5], "target": [0, 0, 0]})"), "/camera",
+       "parallel to the view direction"},
+      {"CameraFov180", scene(kPoint, R"("camera": {"eye": [0, -5, 0], "target": [0, 0, 0], "fov": 180})"),
+       "/camera/fov", "between 0 and 180"},
+      {"LightDirectionZero", scene(kPoint, R"("lights": [{"direction": [0, 0, 0]}])"), "/lights/0/direction",
+       "non-zero"},
+      {"LightIntensityNegative", scene(kPoint, R"("lights": [{"direction": [0, 0, -1], "intensity": -0.5}])"),
+       "/lights/0/intensity", "non-negative"},
+      {"FramesZero", scene(kPoint, R"("animation": {"frames": 0})"), "/animation/frames", "from 1 to 100000"},
+      {"EndBeforeStart", scene(kPoint, R"("animation": {"start": 2, "end": 1})"), "/animation/end",
+       "must not be before \"start\""},
+      {"FpsZero", scene(kPoint, R"("animation": {"fps": 0})"), "/animation/fps", "positive"},
+      {"IsoZero", scene(kPoint, R"("iso": 0)"), "/iso", "must be a positive number, got 0"},
+      {"WeightNegative", scene(point_with("", R"(, "weight": -2)")), "/model/weight", "positive"},
+      {"DeepNesting100000", "{\"blobtex\": 1, \"model\": " + repeat("[", 100000) + repeat("]", 100000) + "}", ":1:",
+       "nested deeper than"},
+      {"ModelDeeperThanLimit",
+       scene(repeat(R"({"blend": [)", SceneLimits::max_depth) + kPoint + repeat("]}", SceneLimits::max_depth)),
+       "/model" + repeat("/blend/0", SceneLimits::max_depth), "nested deeper than 256 levels"},
+  };
+}
+
+}  // namespace
+
+INSTANTIATE_TEST_SUITE_P(Scene, Malformed, ::testing::ValuesIn(bad_cases()),
+                         [](const ::testing::TestParamInfo<BadCase>& info) { return info.param.label; });
+
+TEST(Scene, BracketsInStringsAndCommentsDoNotCountAsNesting) {
+  const std::string many = repeat("[{", 2000);
+  const std::string text = "// " + many + "\n/* " + many + " */\n" +
+                           scene(R"({"name": ")" + many + R"(", "point": {"center": [0, 0, 0], "radius": 1}})");
+  const Scene s = parse_scene(text, "brackets.json");
+  EXPECT_EQ(s.model.name, many);
+}
+
+TEST(Scene, ExactMessageOfANegativeRadius) {
+  const std::string text = scene(R"({"blend": [)" + kPoint + R"(, {"point": {"center": [0, 0, 0], "radius": -1}}]})");
+  try {
+    parse_scene(text, "arm.json");
+    FAIL();
+  } catch (const InputError& e) {
+    EXPECT_STREQ(e.what(), "arm.json: /model/blend/1/point/radius: must be a positive number, got -1");
+  }
+}
+
+TEST(Scene, SyntaxErrorPositionCountsCharacters) {
+  // "é" is two bytes of UTF-8 but one column.
+  try {
+    parse_scene("{\"blobtex\": 1, \"é\": x}", "u.json");
+    FAIL();
+  } catch (const InputError& e) {
+    EXPECT_EQ(std::string(e.what()).rfind("u.json:1:21: syntax error: ", 0), 0u) << e.what();
+  }
+}
+
+TEST(Scene, LoadSceneReportsUnreadableFiles) {
+  try {
+    load_scene(scratch() / "missing.json");
+    FAIL();
+  } catch (const InputError& e) {
+    EXPECT_EQ(std::string(e.what()), (scratch() / "missing.json").string() + ": cannot open: No such file or directory");
+  }
+  EXPECT_THROW(load_scene(scratch()), InputError);
+}
+
+// ---------------------------------------------------------------- bundled scenes
+
+TEST(Scene, EveryBundledSceneLoads) {
+  int count = 0;
+  bool demo = false;
+  for (const auto& entry : fs::recursive_directory_iterator(kSource / "scenes")) {
+    if (entry.path().extension() != ".json") continue;
+    SCOPED_TRACE(entry.path().string());
+    Scene s;
+    EXPECT_NO_THROW(s = load_scene(entry.path()));
+    EXPECT_FALSE(primitives_depth_first(s.model).empty());
+    demo = demo || entry.path().filename() == "demo.json";
+    ++count;
+  }
+  EXPECT_TRUE(demo);
+  EXPECT_GE(count, 14);
+}
+
+TEST(Scene, DemoIsASingleTexturingOfABlendWithAnEnclosingSphere) {
+  const Scene s = load_scene(kSource / "scenes/demo.json");
+  EXPECT_EQ(s.model.kind, NodeKind::blend);
+  EXPECT_EQ(primitives_depth_first(s.model).size(), 4u);
+  EXPECT_EQ(s.texturing.method, Method::single);
+  ASSERT_TRUE(s.texturing.support);
+  EXPECT_TRUE(std::holds_alternative<SphereShape>(s.texturing.support->shape));
+  ASSERT_TRUE(s.texturing.texture);
+  EXPECT_TRUE(std::holds_alternative<CheckerPattern>(s.textures.at(*s.texturing.texture).pattern));
+  EXPECT_TRUE(s.camera);
+  EXPECT_FALSE(s.lights.empty());
+}

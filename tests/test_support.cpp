@@ -1,0 +1,291 @@
+// Support surfaces: frames, implicit values, closest/centre points and (u,v) against DESIGN §2.
+#include "blobtex/support.hpp"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <numbers>
+#include <random>
+
+using namespace blobtex;
+
+namespace {
+
+constexpr double pi = std::numbers::pi;
+
+Vec3 random_unit(std::mt19937& rng) {
+  std::normal_distribution<double> n;
+  Vec3 d;
+  do d = Vec3(n(rng), n(rng), n(rng));
+  while (d.norm() < 1e-3);
+  return d.normalized();
+}
+
+void expect_near(const Vec3& a, const Vec3& b, double tol) {
+  EXPECT_LT((a - b).norm(), tol) << "a = " << a.transpose() << ", b = " << b.transpose();
+}
+
+void expect_rotation_taking_z_to(const Mat3& r, const Vec3& axis) {
+  EXPECT_LT((r.transpose() * r - Mat3::Identity()).norm(), 1e-12);
+  EXPECT_NEAR(r.determinant(), 1.0, 1e-12);
+  expect_near(r.col(2), axis.normalized(), 1e-12);
+}
+
+// A rotation + translation + uniform scale.
+Affine similarity(double scale) {
+  Affine m = Affine::Identity();
+  m.translate(Vec3(0.4, -2.5, 3.0));
+  m.rotate(Eigen::AngleAxisd(1.1, Vec3(1, 2, -0.5).normalized()));
+  m.scale(scale);
+  return m;
+}
+
+}  // namespace
+
+TEST(Sphere, UvMatchesSphericalCoordinates) {
+  std::mt19937 rng(7);
+  const SphereShape shape{Vec3(0.5, -1.0, 2.0), 1.7};
+  const SupportSurface t(shape);
+  for (int k = 0; k < 200; ++k) {
+    const Vec3 d = random_unit(rng);
+    const Vec2 uv = t.uv(shape.center + shape.radius * d);
+    EXPECT_NEAR(uv.x(), std::atan2(d.y(), d.x()) / (2 * pi) + 0.5, 1e-12);
+    EXPECT_NEAR(uv.y(), std::acos(d.z()) / pi, 1e-12);
+  }
+  // Poles and a point on the +x meridian: v = 0 at +z, 1 at −z, u = 0.5 at +x.
+  EXPECT_NEAR(t.uv(shape.center + Vec3(0, 0, 1.7)).y(), 0.0, 1e-12);
+  EXPECT_NEAR(t.uv(shape.center - Vec3(0, 0, 1.7)).y(), 1.0, 1e-12);
+  EXPECT_NEAR(t.uv(shape.center + Vec3(1.7, 0, 0)).x(), 0.5, 1e-12);
+  EXPECT_NEAR(t.uv(shape.center + Vec3(0, 1.7, 0)).x(), 0.75, 1e-12);
+}
+
+TEST(Sphere, ImplicitIsSignedDistance) {
+  std::mt19937 rng(8);
+  const SphereShape shape{Vec3(-1, 2, 0.25), 2.0};
+  const SupportSurface t(shape);
+  for (int k = 0; k < 100; ++k) {
+    const Vec3 d = random_unit(rng);
+    for (double dist : {0.1, 1.0, 1.999, 2.0, 2.5, 7.0}) {
+      const Vec3 x = shape.center + dist * d;
+      EXPECT_NEAR(t.implicit(x), dist - 2.0, 1e-12);
+      if (dist < 2.0) { EXPECT_TRUE(t.inside(x)); }
+      if (dist > 2.0) { EXPECT_FALSE(t.inside(x)); }
+    }
+  }
+  EXPECT_NEAR(t.implicit(shape.center), -2.0, 1e-15);
+}
+
+TEST(Sphere, ClosestAndCenterPoints) {
+  std::mt19937 rng(9);
+  const SphereShape shape{Vec3(3, 0, -1), 0.8};
+  const SupportSurface t(shape);
+  for (int k = 0; k < 100; ++k) {
+    const Vec3 d = random_unit(rng);
+    for (double dist : {0.05, 0.8, 3.0}) {
+      const Vec3 c = t.closest_point(shape.center + dist * d);
+      EXPECT_NEAR((c - shape.center).norm(), 0.8, 1e-12);
+      expect_near((c - shape.center) / 0.8, d, 1e-12);  // on the ray from the centre
+      EXPECT_NEAR(t.implicit(c), 0.0, 1e-12);
+    }
+    expect_near(t.center_point(shape.center + 2 * d), shape.center, 1e-15);
+  }
+  // Degenerate: the centre itself maps to the +z pole, and its uv is finite.
+  expect_near(t.closest_point(shape.center), shape.center + Vec3(0, 0, 0.8), 1e-15);
+  const Vec2 uv = t.uv(shape.center);
+  EXPECT_DOUBLE_EQ(uv.x(), 0.5);
+  EXPECT_DOUBLE_EQ(uv.y(), 0.0);
+  EXPECT_DOUBLE_EQ(t.size(), 0.8);
+}
+
+// Under a placement, implicit and uv are those of the unplaced shape at the mapped-back point
+// (shape units); the world signed distance is scale × implicit.
+TEST(Sphere, PlacementMovesEverything) {
+  std::mt19937 rng(10);
+  const double s = 2.5;
+  const SphereShape shape{Vec3(0.3, 0.2, -0.1), 1.2};
+  const Affine m = similarity(s);
+  const SupportSurface placed(shape, m), plain(shape);
+  EXPECT_NEAR(placed.placement_scale(), s, 1e-12);
+  EXPECT_NEAR(placed.size(), s * 1.2, 1e-12);
+  std::uniform_real_distribution<double> dist(0.1, 3.0);
+  for (int k = 0; k < 100; ++k) {
+    const Vec3 p = shape.center + dist(rng) * random_unit(rng);
+    const Vec3 x = m * p;
+    EXPECT_NEAR(placed.implicit(x), plain.implicit(p), 1e-12);
+    EXPECT_NEAR(placed.implicit(x), (p - shape.center).norm() - 1.2, 1e-12);
+    EXPECT_NEAR(s * placed.implicit(x), (x - m * shape.center).norm() - s * 1.2, 1e-11);
+    const Vec2 a = placed.uv(x), b = plain.uv(p);
+    EXPECT_NEAR(a.x(), b.x(), 1e-12);
+    EXPECT_NEAR(a.y(), b.y(), 1e-12);
+    expect_near(placed.closest_point(x), m * plain.closest_point(p), 1e-11);
+    expect_near(placed.center_point(x), m * shape.center, 1e-12);
+    expect_near(placed.to_canonical(x), p - shape.center, 1e-12);
+    expect_near(placed.from_canonical(p - shape.center), x, 1e-12);
+  }
+}
+
+TEST(Frame, ShortestArcRotations) {
+  // +x: a quarter turn about +y, so the frame's x is −z.
+  const Mat3 rx = frame_for_axis(Vec3(1, 0, 0));
+  expect_rotation_taking_z_to(rx, Vec3(1, 0, 0));
+  expect_near(rx.col(0), Vec3(0, 0, -1), 1e-15);
+  expect_near(rx.col(1), Vec3(0, 1, 0), 1e-15);
+  // +y: a quarter turn about −x.
+  const Mat3 ry = frame_for_axis(Vec3(0, 3, 0));  // not unit on purpose
+  expect_rotation_taking_z_to(ry, Vec3(0, 1, 0));
+  expect_near(ry.col(0), Vec3(1, 0, 0), 1e-15);
+  EXPECT_EQ(frame_for_axis(Vec3(0, 0, 2)), Mat3::Identity());
+  // −z, exactly and nearly: a half-turn about x.
+  const Mat3 half = Vec3(1, -1, -1).asDiagonal();
+  EXPECT_EQ(frame_for_axis(Vec3(0, 0, -1)), half);
+  EXPECT_EQ(frame_for_axis(Vec3(1e-14, -2e-14, -1)), half);
+  // Close to −z but beyond the snap: still an exact rotation onto the axis.
+  expect_rotation_taking_z_to(frame_for_axis(Vec3(1e-7, 0, -1)), Vec3(1e-7, 0, -1));
+  expect_rotation_taking_z_to(frame_for_axis(Vec3(0, 1e-11, -1)), Vec3(0, 1e-11, -1));
+  std::mt19937 rng(11);
+  for (int k = 0; k < 200; ++k) {
+    const Vec3 a = random_unit(rng);
+    const Mat3 r = frame_for_axis(a);
+    expect_rotation_taking_z_to(r, a);
+    // Shortest arc: the rotation axis is perpendicular to both z and a, so z × a is fixed.
+    const Vec3 v = Vec3::UnitZ().cross(a);
+    if (v.norm() > 1e-6) expect_near(r * v, v, 1e-12);
+  }
+  EXPECT_EQ(frame_for_axis(Vec3::Zero()), Mat3::Identity());
+}
+
+TEST(Cylinder, AlongXUvAndDistances) {
+  const Vec3 c(1, 2, 3);
+  const CylinderShape shape{c, Vec3(1, 0, 0), 0.5, 4.0};
+  const SupportSurface t(shape);
+  // Frame columns for axis +x: x' = −z, y' = +y, z' = +x.
+  const Vec3 ex(0, 0, -1), ey(0, 1, 0), ez(1, 0, 0);
+  for (double theta : {-3.0, -1.5, -0.2, 0.0, 0.7, 2.0, 3.1}) {
+    for (double z : {-2.0, -0.5, 0.0, 1.25, 2.0}) {
+      const Vec3 p = c + 0.5 * std::cos(theta) * ex + 0.5 * std::sin(theta) * ey + z * ez;
+      const Vec2 uv = t.uv(p);
+      EXPECT_NEAR(uv.x(), theta / (2 * pi) + 0.5, 1e-12);
+      EXPECT_NEAR(uv.y(), z / 4.0 + 0.5, 1e-12);
+      EXPECT_NEAR(t.implicit(p), 0.0, 1e-12);
+      // Off the surface along the radial direction: implicit = radial distance − r.
+      const Vec3 radial = std::cos(theta) * ex + std::sin(theta) * ey;
+      EXPECT_NEAR(t.implicit(c + z * ez + 1.3 * radial), 0.8, 1e-12);
+      EXPECT_NEAR(t.implicit(c + z * ez + 0.1 * radial), -0.4, 1e-12);
+      expect_near(t.closest_point(c + z * ez + 1.3 * radial), p, 1e-12);
+      expect_near(t.center_point(c + z * ez + 1.3 * radial), c + z * ez, 1e-12);
+    }
+  }
+  // Infinite for crossing tests: far along the axis is still inside.
+  EXPECT_NEAR(t.implicit(c + Vec3(100, 0.1, 0)), -0.4, 1e-12);
+  // On the axis the closest point is the frame's +x side.
+  expect_near(t.closest_point(c + Vec3(0.7, 0, 0)), c + Vec3(0.7, 0, 0) + 0.5 * ex, 1e-12);
+  EXPECT_DOUBLE_EQ(t.size(), 0.5);
+}
+
+TEST(Cylinder, AlongMinusZ) {
+  const CylinderShape shape{Vec3::Zero(), Vec3(0, 0, -1), 2.0, 1.0};
+  const SupportSurface t(shape);
+  // Frame diag(1,−1,−1): the angle runs clockwise seen from +z, and v grows downwards.
+  EXPECT_NEAR(t.uv(Vec3(2, 0, 0)).x(), 0.5, 1e-12);
+  EXPECT_NEAR(t.uv(Vec3(0, -2, 0)).x(), 0.75, 1e-12);
+  EXPECT_NEAR(t.uv(Vec3(0, 2, 0)).x(), 0.25, 1e-12);
+  EXPECT_NEAR(t.uv(Vec3(2, 0, -0.25)).y(), 0.75, 1e-12);
+  EXPECT_NEAR(t.uv(Vec3(2, 0, 0.5)).y(), 0.0, 1e-12);
+  expect_near(t.center_point(Vec3(5, -3, 0.3)), Vec3(0, 0, 0.3), 1e-15);
+}
+
+TEST(Cylinder, ArbitraryAxisAndPlacement) {
+  std::mt19937 rng(12);
+  std::uniform_real_distribution<double> uni(-1, 1);
+  for (int k = 0; k < 50; ++k) {
+    const Vec3 a = random_unit(rng), c(uni(rng), uni(rng), uni(rng));
+    const CylinderShape shape{c, a, 0.9, 2.0};
+    const Affine m = similarity(0.5);
+    const SupportSurface plain(shape), placed(shape, m);
+    const Mat3 r = frame_for_axis(a);
+    const double theta = pi * uni(rng), z = uni(rng);
+    const Vec3 p = c + r * Vec3(0.9 * std::cos(theta), 0.9 * std::sin(theta), z);
+    for (const Vec2& uv : {plain.uv(p), placed.uv(m * p)}) {
+      EXPECT_NEAR(uv.x(), theta / (2 * pi) + 0.5, 1e-12);
+      EXPECT_NEAR(uv.y(), z / 2.0 + 0.5, 1e-12);
+    }
+    // Nearest axis point of an arbitrary point, in world and placed.
+    const Vec3 x = c + Vec3(uni(rng), uni(rng), uni(rng)) * 3;
+    const Vec3 foot = c + (x - c).dot(a) * a;
+    expect_near(plain.center_point(x), foot, 1e-12);
+    expect_near(placed.center_point(m * x), m * foot, 1e-12);
+    EXPECT_NEAR(plain.implicit(x), (x - foot).norm() - 0.9, 1e-12);
+    EXPECT_NEAR(placed.implicit(m * x), (x - foot).norm() - 0.9, 1e-12);
+    EXPECT_NEAR(placed.size(), 0.45, 1e-12);
+  }
+}
+
+TEST(Plane, UvImplicitAndFrame) {
+  const Vec3 p0(1, -1, 2);
+  const PlaneShape shape{p0, Vec3(0, 0, 1), std::nullopt, Vec2(2, 3)};
+  const SupportSurface t(shape);
+  for (double a : {-1.5, 0.0, 0.5, 4.0})
+    for (double b : {-2.0, 0.25, 3.0}) {
+      const Vec2 uv = t.uv(p0 + Vec3(a, b, 0));
+      EXPECT_NEAR(uv.x(), a / 2, 1e-12);
+      EXPECT_NEAR(uv.y(), b / 3, 1e-12);
+      for (double h : {-5.0, -0.1, 0.0, 0.3}) {
+        const Vec3 x = p0 + Vec3(a, b, h);
+        EXPECT_NEAR(t.implicit(x), h, 1e-12);
+        expect_near(t.closest_point(x), p0 + Vec3(a, b, 0), 1e-12);
+        // The "centre" lies behind both x and the plane, straight down the normal.
+        const Vec3 m = t.center_point(x);
+        expect_near((x - m).normalized(), Vec3(0, 0, 1), 1e-12);
+        EXPECT_LT(t.implicit(m), std::min(h, 0.0));
+      }
+    }
+  EXPECT_DOUBLE_EQ(t.size(), 3.0);
+}
+
+TEST(Plane, UAxisHonoured) {
+  const Vec3 p0(0.5, 0.5, 0.5), n = Vec3(1, 1, 0).normalized();
+  // u_axis not quite in the plane: its in-plane projection is used.
+  const Vec3 u_axis(-1, 1, 0.0);
+  const PlaneShape shape{p0, n, Vec3(u_axis + 0.3 * n), Vec2(0.5, 0.25)};
+  const SupportSurface t(shape);
+  const Vec3 ex = u_axis.normalized(), ey = n.cross(ex);  // (0, 0, 1)
+  expect_near(ey, Vec3(0, 0, 1), 1e-15);
+  for (double a : {-1.0, 0.2})
+    for (double b : {-0.3, 0.7})
+      for (double h : {-0.4, 0.0, 1.1}) {
+        const Vec3 x = p0 + a * ex + b * ey + h * n;
+        EXPECT_NEAR(t.implicit(x), h, 1e-12);
+        if (h == 0) {
+          const Vec2 uv = t.uv(x);
+          EXPECT_NEAR(uv.x(), a / 0.5, 1e-12);
+          EXPECT_NEAR(uv.y(), b / 0.25, 1e-12);
+        }
+      }
+  // Without u_axis the frame's x is used: for normal (1,1,0)/√2 the shortest-arc frame.
+  const SupportSurface d(PlaneShape{p0, n, std::nullopt, Vec2(1, 1)});
+  const Mat3 r = frame_for_axis(n);
+  const Vec2 uv = d.uv(p0 + 0.3 * r.col(0) - 0.2 * r.col(1));
+  EXPECT_NEAR(uv.x(), 0.3, 1e-12);
+  EXPECT_NEAR(uv.y(), -0.2, 1e-12);
+  // A u_axis along the normal has no in-plane part: the frame's x is kept.
+  const SupportSurface e(PlaneShape{p0, n, Vec3(2 * n), Vec2(1, 1)});
+  EXPECT_NEAR(e.uv(p0 + r.col(0)).x(), 1.0, 1e-12);
+}
+
+TEST(Plane, Placed) {
+  const Affine m = similarity(3.0);
+  const PlaneShape shape{Vec3(0, 0, 1), Vec3(0, 0, -1), Vec3(1, 0, 0), Vec2(1, 2)};
+  const SupportSurface placed(shape, m), plain(shape);
+  for (const Vec3& p : {Vec3(0.2, 0.3, 1.0), Vec3(-1, 2, 0.5), Vec3(3, -1, 4)}) {
+    EXPECT_NEAR(placed.implicit(m * p), 1.0 - p.z(), 1e-12);  // normal −z: inside is above
+    const Vec2 a = placed.uv(m * p), b = plain.uv(p);
+    EXPECT_NEAR(a.x(), b.x(), 1e-12);
+    EXPECT_NEAR(a.y(), b.y(), 1e-12);
+    // u along +x, y = z × x = (0,0,−1) × (1,0,0) = (0,−1,0).
+    EXPECT_NEAR(b.x(), p.x(), 1e-12);
+    EXPECT_NEAR(b.y(), -p.y() / 2, 1e-12);
+    const Vec3 world_normal = (m.linear() * Vec3(0, 0, -1)).normalized();
+    expect_near((m * p - placed.center_point(m * p)).normalized(), world_normal, 1e-12);
+  }
+  EXPECT_NEAR(placed.size(), 6.0, 1e-12);
+}

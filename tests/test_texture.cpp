@@ -1,0 +1,328 @@
+// Textures: (u,v) transform and wraps, patterns, mip pyramid, filtering and PNG I/O.
+#include "blobtex/texture.hpp"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <fstream>
+#include <numbers>
+#include <random>
+#include <unistd.h>
+
+using namespace blobtex;
+namespace fs = std::filesystem;
+
+namespace {
+
+constexpr float byte_tol = 1.0f / 255.0f + 1e-6f;
+
+// A scratch folder removed at the end of each test.
+struct TempDir {
+  fs::path path;
+  TempDir() {
+    const auto* info = ::testing::UnitTest::GetInstance()->current_test_info();
+    path = fs::temp_directory_path() /
+           ("blobtex_test_texture_" + std::to_string(::getpid()) + "_" + info->name());
+    fs::remove_all(path);
+    fs::create_directories(path);
+  }
+  ~TempDir() {
+    std::error_code ec;
+    fs::remove_all(path, ec);
+  }
+};
+
+Texture tiny(Wrap wrap, Vec2 scale = Vec2::Ones(), Vec2 offset = Vec2::Zero(), double rotation = 0) {
+  TextureSpec spec;
+  spec.pattern = CheckerPattern{1, 1};
+  spec.wrap = wrap;
+  spec.scale = scale;
+  spec.offset = offset;
+  spec.rotation_degrees = rotation;
+  return Texture(spec);
+}
+
+void expect_uv(const Vec2& got, double u, double v) {
+  EXPECT_NEAR(got.x(), u, 1e-12) << "got (" << got.x() << ", " << got.y() << ")";
+  EXPECT_NEAR(got.y(), v, 1e-12) << "got (" << got.x() << ", " << got.y() << ")";
+}
+
+void expect_color(const Color& a, const Color& b, float tol = byte_tol) {
+  EXPECT_LE((a - b).cwiseAbs().maxCoeff(), tol) << "a = " << a.transpose() << ", b = " << b.transpose();
+}
+
+Image random_image(int w, int h, unsigned seed) {
+  std::mt19937 rng(seed);
+  Image im = Image::filled(w, h, Color::Zero());
+  for (auto& b : im.rgb) b = static_cast<unsigned char>(rng() & 0xff);
+  return im;
+}
+
+Color mean_color(const Image& im) {
+  Eigen::Vector3d sum = Eigen::Vector3d::Zero();
+  for (int y = 0; y < im.height; ++y)
+    for (int x = 0; x < im.width; ++x) sum += im.at(x, y).cast<double>();
+  return (sum / (double(im.width) * im.height)).cast<float>();
+}
+
+// Texture-space point at the centre of texel (x, y) of an image w × h (row 0 at the top).
+Vec2 texel_center(int x, int y, int w, int h) { return {(x + 0.5) / w, 1 - (y + 0.5) / h}; }
+
+Texture image_texture(const fs::path& file, Wrap wrap = Wrap::repeat) {
+  TextureSpec spec;
+  spec.pattern = ImagePattern{file};
+  spec.wrap = wrap;
+  return Texture(spec);
+}
+
+}  // namespace
+
+TEST(MapUv, Repeat) {
+  const Texture t = tiny(Wrap::repeat);
+  expect_uv(t.map_uv({0.25, 0.75}), 0.25, 0.75);
+  expect_uv(t.map_uv({-0.25, 1.25}), 0.75, 0.25);
+  expect_uv(t.map_uv({-3.75, 7.5}), 0.25, 0.5);
+  expect_uv(t.map_uv({1.0, 2.0}), 0.0, 0.0);  // repeat maps to [0,1)
+  const Vec2 tiny_negative = t.map_uv({-1e-20, -1e-300});
+  EXPECT_GE(tiny_negative.x(), 0.0);
+  EXPECT_LT(tiny_negative.x(), 1.0);
+  EXPECT_LT(tiny_negative.y(), 1.0);
+  expect_uv(t.map_uv({std::nan(""), INFINITY}), 0.0, 0.0);
+}
+
+TEST(MapUv, Clamp) {
+  const Texture t = tiny(Wrap::clamp);
+  expect_uv(t.map_uv({-0.5, 1.5}), 0.0, 1.0);
+  expect_uv(t.map_uv({1.0, 0.3}), 1.0, 0.3);
+}
+
+TEST(MapUv, Mirror) {
+  const Texture t = tiny(Wrap::mirror);
+  expect_uv(t.map_uv({-0.25, 1.25}), 0.25, 0.75);
+  expect_uv(t.map_uv({1.5, 2.5}), 0.5, 0.5);
+  expect_uv(t.map_uv({1.0, 3.0}), 1.0, 1.0);
+  expect_uv(t.map_uv({-1.0, 2.0}), 1.0, 0.0);
+  expect_uv(t.map_uv({-2.75, 0.4}), 0.75, 0.4);
+}
+
+TEST(MapUv, ScaleOffsetRotation) {
+  expect_uv(tiny(Wrap::repeat, {2, 3}, {0.1, 0.2}).map_uv({0.3, 0.1}), 0.7, 0.5);
+  expect_uv(tiny(Wrap::repeat, {-1, 1}).map_uv({0.25, 0.5}), 0.75, 0.5);
+  // Rotation applies to the scaled uv, before the offset and the wrap.
+  const Texture r90 = tiny(Wrap::repeat, {1, 1}, {0, 0}, 90);
+  expect_uv(r90.map_uv({0.25, 0}), 0.0, 0.25);
+  expect_uv(r90.map_uv({0, 0.25}), 0.75, 0.0);  // (−0.25, 0) wrapped
+  const Texture r30 = tiny(Wrap::clamp, {2, 1}, {0.5, 0.25}, 30);
+  const double c = std::cos(std::numbers::pi / 6), s = std::sin(std::numbers::pi / 6);
+  const double su = 2 * 0.1, sv = 0.2;
+  expect_uv(r30.map_uv({0.1, 0.2}), c * su - s * sv + 0.5, s * su + c * sv + 0.25);
+}
+
+TEST(Checker, CellCentresAlternate) {
+  const CheckerPattern pattern{4, 3, Color(0.9f, 0.8f, 0.1f), Color(0.1f, 0.2f, 0.7f)};
+  TextureSpec spec;
+  spec.pattern = pattern;
+  const Texture t(spec);
+  EXPECT_EQ(t.width(), 4 * 64);
+  EXPECT_EQ(t.height(), 3 * 64);
+  for (int j = 0; j < 3; ++j)
+    for (int i = 0; i < 4; ++i) {
+      const Vec2 uv((i + 0.5) / 4, (j + 0.5) / 3);
+      expect_color(t.sample(uv), (i + j) % 2 ? pattern.b : pattern.a);
+    }
+  // Cell (0,0) is at the bottom-left: the last image row.
+  expect_color(t.level(0).at(0, t.height() - 1), pattern.a);
+  expect_color(t.level(0).at(0, 0), pattern.a);  // 3 rows: the top-left cell is (0,2), even
+  expect_color(t.level(0).at(t.width() - 1, t.height() - 1), pattern.b);
+}
+
+TEST(Checker, TexelDensityIsCapped) {
+  TextureSpec spec;
+  spec.pattern = CheckerPattern{100, 10};  // 4096/100 = 40 texels a cell
+  const Texture a(spec);
+  EXPECT_EQ(a.width(), 4000);
+  EXPECT_EQ(a.height(), 400);
+  spec.pattern = CheckerPattern{5000, 1};  // one texel a cell
+  const Texture b(spec);
+  EXPECT_EQ(b.width(), 5000);
+  EXPECT_EQ(b.height(), 1);
+  const CheckerPattern p;
+  for (int i : {0, 1, 2, 4999})
+    expect_color(b.sample({(i + 0.5) / 5000, 0.5}), i % 2 ? p.b : p.a);
+  spec.pattern = CheckerPattern{0, 4};
+  EXPECT_THROW(Texture{spec}, InputError);
+  spec.pattern = UvGridPattern{4, 100000};
+  EXPECT_THROW(Texture{spec}, InputError);
+}
+
+TEST(UvGrid, CellsAreDistinctAndNumbered) {
+  TextureSpec spec;
+  spec.pattern = UvGridPattern{4, 3};
+  const Texture t(spec);
+  ASSERT_EQ(t.width(), 256);
+  ASSERT_EQ(t.height(), 192);
+  const Image& im = t.level(0);
+  std::vector<Color> colors;
+  for (int j = 0; j < 3; ++j)
+    for (int i = 0; i < 4; ++i) colors.push_back(t.sample({(i + 0.5) / 4, (j + 0.15) / 3}));  // below the digits
+  for (size_t a = 0; a < colors.size(); ++a)
+    for (size_t b = a + 1; b < colors.size(); ++b)
+      EXPECT_GT((colors[a] - colors[b]).cwiseAbs().maxCoeff(), 3.0f / 255) << "cells " << a << " and " << b;
+  // Within a cell the color changes smoothly along u and along v (orientation is visible).
+  const Color left = t.sample({0.1 / 4, 0.5 / 3}), right = t.sample({0.9 / 4, 0.5 / 3});
+  const Color low = t.sample({0.5 / 4, 0.1 / 3}), high = t.sample({0.5 / 4, 0.25 / 3});
+  EXPECT_GT((left - right).cwiseAbs().maxCoeff(), 2.0f / 255);
+  EXPECT_GT(high.maxCoeff(), low.maxCoeff() + 2.0f / 255);  // brighter upwards
+  // Dark grid lines on every cell border.
+  for (int x : {0, 63, 64, 127, 255}) EXPECT_LT(im.at(x, 100).maxCoeff(), 0.2f);
+  for (int y : {0, 63, 64, 191}) EXPECT_LT(im.at(30, y).maxCoeff(), 0.2f);
+  // Digits: the ink texels of cell k are 25 (5×5 pixel blocks) per lit glyph bit.
+  const int bits[12] = {12, 8, 11, 11, 9, 11, 12, 7, 13, 12, 8 + 12, 8 + 8};  // "0".."9", "10", "11"
+  for (int k = 0; k < 12; ++k) {
+    const int i = k % 4, j = k / 4, x0 = i * 64, y0 = 192 - (j + 1) * 64;
+    int ink = 0;
+    for (int y = y0; y < y0 + 64; ++y)
+      for (int x = x0; x < x0 + 64; ++x) ink += im.at(x, y).maxCoeff() < 0.08f;
+    EXPECT_EQ(ink, 25 * bits[k]) << "cell " << k;
+  }
+}
+
+TEST(Mipmap, OddSizesAndMean) {
+  TempDir dir;
+  const Image im = random_image(13, 7, 1);
+  write_png(im, dir.path / "odd.png");
+  const Texture t = image_texture(dir.path / "odd.png");
+  ASSERT_EQ(t.level_count(), 5);  // 13×7, 7×4, 4×2, 2×1, 1×1
+  for (int k = 0; k < t.level_count(); ++k) {
+    EXPECT_EQ(t.level(k).width, (13 + (1 << k) - 1) >> k) << "level " << k;
+    EXPECT_EQ(t.level(k).height, std::max(1, (7 + (1 << k) - 1) >> k)) << "level " << k;
+  }
+  const Color mean = mean_color(im);
+  expect_color(t.level(4).at(0, 0), mean);
+  // A huge footprint reads the 1×1 top level in every wrap mode.
+  for (Wrap w : {Wrap::repeat, Wrap::clamp, Wrap::mirror}) {
+    const Texture tw = image_texture(dir.path / "odd.png", w);
+    expect_color(tw.sample({0.3, 0.8}, 1e6), mean);
+    expect_color(tw.sample({0.9, 0.1}, INFINITY), mean);
+  }
+  // Level 1's first texel is the mean of the top-left 2×2 block.
+  Color block = (im.at(0, 0) + im.at(1, 0) + im.at(0, 1) + im.at(1, 1)) / 4;
+  expect_color(t.level(1).at(0, 0), block);
+  // Its last column covers one source column: the mean of that column's 2 texels.
+  block = (im.at(12, 0) + im.at(12, 1)) / 2;
+  expect_color(t.level(1).at(6, 0), block);
+}
+
+TEST(Mipmap, PowerOfTwoLevels) {
+  TextureSpec spec;
+  spec.pattern = CheckerPattern{2, 2};  // 128×128
+  const Texture t(spec);
+  ASSERT_EQ(t.level_count(), 8);
+  for (int k = 0; k < 8; ++k) EXPECT_EQ(t.level(k).width, 128 >> k);
+  const CheckerPattern p;
+  const Color mean = 0.5f * (p.a + p.b);
+  expect_color(t.level(7).at(0, 0), mean);
+  expect_color(t.level(6).at(0, 0), p.b);  // 2×2: each texel is one cell (top-left cell is (0,1))
+  expect_color(t.level(6).at(0, 1), p.a);
+}
+
+TEST(Sampling, BilinearAndWraps) {
+  TempDir dir;
+  const Image im = random_image(8, 4, 2);
+  write_png(im, dir.path / "a.png");
+  const Texture rep = image_texture(dir.path / "a.png", Wrap::repeat);
+  const Texture cla = image_texture(dir.path / "a.png", Wrap::clamp);
+  const Texture mir = image_texture(dir.path / "a.png", Wrap::mirror);
+  // Texel centres are exact; v = 0 is the bottom row.
+  for (int y = 0; y < 4; ++y)
+    for (int x = 0; x < 8; ++x) expect_color(rep.sample(texel_center(x, y, 8, 4)), im.at(x, y), 1e-6f);
+  expect_color(rep.sample({0.5 / 8, 0.5 / 4}), im.at(0, 3), 1e-6f);
+  // Halfway between two texel centres: their mean.
+  expect_color(rep.sample({2.0 / 8, 1 - 1.5 / 4}), 0.5f * (im.at(1, 1) + im.at(2, 1)), 1e-6f);
+  // At the left edge u = 0: repeat blends with the last column, clamp and mirror with itself.
+  const Vec2 edge(0.0, 1 - 2.5 / 4);
+  expect_color(rep.sample(edge), 0.5f * (im.at(0, 2) + im.at(7, 2)), 1e-6f);
+  expect_color(cla.sample(edge), im.at(0, 2), 1e-6f);
+  expect_color(mir.sample(edge), im.at(0, 2), 1e-6f);
+  // At the top edge v = 1 (row 0): repeat blends with the bottom row.
+  const Vec2 top((3.5) / 8, 1.0);
+  expect_color(rep.sample(top), 0.5f * (im.at(3, 0) + im.at(3, 3)), 1e-6f);
+  expect_color(cla.sample(top), im.at(3, 0), 1e-6f);
+}
+
+TEST(Sampling, TrilinearLevelChoice) {
+  TempDir dir;
+  const Image im = random_image(64, 32, 3);
+  write_png(im, dir.path / "b.png");
+  TextureSpec spec;
+  spec.pattern = ImagePattern{dir.path / "b.png"};
+  spec.scale = Vec2(2, 1);  // footprint in texels = footprint · max(2·64, 1·32) = 128 footprint
+  const Texture t(spec);
+  const Vec2 uv(0.23, 0.61), st = t.map_uv(uv);
+  // Footprint of 1 texel or less: the finest level.
+  expect_color(t.sample(uv, 1.0 / 128), t.sample_level(st, 0), 1e-6f);
+  expect_color(t.sample(uv, 0.1 / 128), t.sample_level(st, 0), 1e-6f);
+  // 4 texels → level 2; 2^1.5 → halfway between levels 1 and 2.
+  expect_color(t.sample(uv, 4.0 / 128), t.sample_level(st, 2), 1e-6f);
+  const Color mid = 0.5f * (t.sample_level(st, 1) + t.sample_level(st, 2));
+  expect_color(t.sample(uv, std::pow(2.0, 1.5) / 128), mid, 1e-5f);
+  // Level 1 at a texel centre of level 1 is that texel.
+  expect_color(t.sample_level(texel_center(5, 3, 32, 16), 1), t.level(1).at(5, 3), 1e-6f);
+}
+
+TEST(ImageIo, PngRoundTrip) {
+  TempDir dir;
+  const Image im = random_image(17, 9, 4);
+  const fs::path file = dir.path / "round.png";
+  write_png(im, file);
+  const Image back = read_image(file);
+  EXPECT_EQ(back.width, 17);
+  EXPECT_EQ(back.height, 9);
+  EXPECT_EQ(back.rgb, im.rgb);
+  // Overwriting replaces the file and leaves no temporary behind.
+  write_png(random_image(3, 2, 5), file);
+  EXPECT_EQ(read_image(file).width, 3);
+  int entries = 0;
+  for ([[maybe_unused]] const auto& e : fs::directory_iterator(dir.path)) ++entries;
+  EXPECT_EQ(entries, 1);
+}
+
+TEST(ImageIo, SetAndAt) {
+  Image im = Image::filled(2, 1, Color(1, 0, 0.5f));
+  EXPECT_EQ(im.rgb, (std::vector<unsigned char>{255, 0, 128, 255, 0, 128}));
+  im.set(1, 0, Color(-1, 2, 0.2f));
+  EXPECT_EQ(im.rgb[3], 0);
+  EXPECT_EQ(im.rgb[4], 255);
+  EXPECT_EQ(im.rgb[5], 51);
+  expect_color(im.at(1, 0), Color(0, 1, 0.2f), 1e-6f);
+}
+
+TEST(ImageIo, WriteFailureLeavesNoFile) {
+  TempDir dir;
+  const fs::path file = dir.path / "missing" / "out.png";
+  EXPECT_THROW(write_png(random_image(4, 4, 6), file), RunError);
+  EXPECT_FALSE(fs::exists(file));
+  EXPECT_FALSE(fs::exists(dir.path / "missing"));
+  EXPECT_TRUE(fs::is_empty(dir.path));
+  EXPECT_THROW(write_png(Image{}, dir.path / "empty.png"), RunError);
+  EXPECT_TRUE(fs::is_empty(dir.path));
+}
+
+TEST(ImageIo, BadInputNamesTheFile) {
+  TempDir dir;
+  const fs::path garbage = dir.path / "garbage.png";
+  std::ofstream(garbage) << "this is not an image at all";
+  try {
+    read_image(garbage);
+    FAIL() << "no exception";
+  } catch (const InputError& e) {
+    const std::string what = e.what();
+    EXPECT_EQ(what.rfind(garbage.string() + ": cannot read image: ", 0), 0u) << what;
+  }
+  try {
+    image_texture(dir.path / "nope.png");
+    FAIL() << "no exception";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("nope.png: cannot read image"), std::string::npos) << e.what();
+  }
+}
