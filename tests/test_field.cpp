@@ -300,3 +300,16 @@ TEST(Transform, PivotIsFixedByRotationAndScale) {
   s.translate = Vec3(0.5, 0, 0);
   EXPECT_LT((s.to_affine() * s.pivot - (s.pivot + s.translate)).norm(), 1e-14);
 }
+
+TEST(Field, HeldCreaseChoicesFollowTheStartSide) {
+  Node model = op(NodeKind::union_, {primitive(PointSkeleton{Vec3(-0.4, 0, 0), 1}), primitive(PointSkeleton{Vec3(0.4, 0, 0), 1})});
+  const Field field(model, 0.5);
+  const Vec3 left(-0.3, 0.2, 0), right(0.35, 0.1, 0);
+  const auto held = field.crease_choices(left);
+  ASSERT_FALSE(held.empty());
+  // At the start point the held field is the field; across the crease it is still the left child's.
+  EXPECT_EQ(field.sample(left, held).value, field.sample(left).value);
+  EXPECT_NEAR(field.sample(right, held).value, field.primitive_sample(0, right).value, 1e-15);
+  EXPECT_LT(field.sample(right, held).value, field.sample(right).value);
+  EXPECT_TRUE(Field(op(NodeKind::blend, {primitive(PointSkeleton{Vec3::Zero(), 1})}), 0.5).crease_choices(left).empty());
+}

@@ -51,6 +51,22 @@ TriangleMesh mesh_of(const Field& field, int resolution, PolygonizeStats* stats 
   return polygonize(field, s, stats);
 }
 
+// Every triangle has three distinct vertices and (but for `flips_allowed`, a fraction) winds
+// the way its vertex normals point; positions are finite and normals unit.
+void expect_clean(const TriangleMesh& mesh, double flips_allowed = 0) {
+  size_t flipped = 0;
+  for (const Eigen::Vector3i& t : mesh.triangles) {
+    ASSERT_TRUE(t[0] != t[1] && t[1] != t[2] && t[2] != t[0]);
+    const Vec3 n = (mesh.positions[t[1]] - mesh.positions[t[0]]).cross(mesh.positions[t[2]] - mesh.positions[t[0]]);
+    flipped += n.dot(mesh.normals[t[0]] + mesh.normals[t[1]] + mesh.normals[t[2]]) < 0;
+  }
+  EXPECT_LE(double(flipped), flips_allowed * double(mesh.triangles.size()));
+  for (size_t v = 0; v < mesh.positions.size(); ++v) {
+    ASSERT_TRUE(mesh.positions[v].allFinite());
+    ASSERT_NEAR(mesh.normals[v].norm(), 1, 1e-9);
+  }
+}
+
 void expect_closed(const MeshMeasures& m) {
   EXPECT_GT(m.triangles, 0);
   EXPECT_EQ(m.boundary_edges, 0);
@@ -146,6 +162,7 @@ TEST(Polygonize, LoneWyvillPointIsAnAccurateSphere) {
   expect_closed(m);
   EXPECT_EQ(m.euler_characteristic, 2);
   EXPECT_EQ(m.components, 1);
+  expect_clean(mesh);
   const double r = wyvill_half_q();
   EXPECT_NEAR(r, 0.5, 1e-12);
   EXPECT_NEAR(m.area / (4 * kPi * r * r), 1, 0.01);
@@ -206,6 +223,35 @@ TEST(Polygonize, IntersectionIsALens) {
   EXPECT_NEAR(m.volume / (kPi * (4 * r + d) * (2 * r - d) * (2 * r - d) / 12), 1, 0.03);
 }
 
+TEST(Polygonize, UnionAndRicciOfOverlappingPointsAreOneClosedSurface) {
+  for (NodeKind kind : {NodeKind::union_, NodeKind::ricci, NodeKind::blend}) {
+    const Node node = op(kind, {point(Vec3(0, 0, 0), 1), point(Vec3(0.6, 0.2, 0), 0.9)});
+    const Field field(node, 0.5);
+    const TriangleMesh mesh = mesh_of(field, 64);
+    const MeshMeasures m = measure(mesh);
+    expect_closed(m);
+    expect_clean(mesh);
+    EXPECT_EQ(m.euler_characteristic, 2);
+    EXPECT_EQ(m.components, 1);
+    EXPECT_GT(m.volume, 4.0 / 3 * kPi * 0.125);  // more than the larger ball alone
+  }
+}
+
+// Explicit bounds that cut the surface leave it open along the cut (no capping).
+TEST(Polygonize, BoundsCuttingTheSurfaceLeaveItOpen) {
+  const Node node = point(Vec3::Zero(), 1);
+  const Field field(node, 0.5);
+  PolygonizeSettings s;
+  s.resolution = 32;
+  s.bounds = Aabb{Vec3(-1, -1, 0), Vec3(1, 1, 1)};  // the upper half of the sphere
+  const TriangleMesh mesh = polygonize(field, s);
+  const MeshMeasures m = measure(mesh);
+  EXPECT_GT(m.boundary_edges, 0);
+  EXPECT_EQ(m.nonmanifold_edges, 0);
+  EXPECT_EQ(m.euler_characteristic, 1);  // a disc
+  EXPECT_NEAR(m.area / (2 * kPi * 0.25), 1, 0.03);
+}
+
 TEST(Polygonize, DifferenceBitesAndHollows) {
   const Node bite = op(NodeKind::difference, {point(Vec3::Zero(), 1), point(Vec3(0.5, 0, 0), 0.6)});
   const Field bite_field(bite, 0.5);
@@ -235,9 +281,9 @@ TEST(Polygonize, ManySmallBlobsAtCoarseResolutionStayManifold) {
       const MeshMeasures m = measure(mesh);
       SCOPED_TRACE("seed " + std::to_string(seed) + " resolution " + std::to_string(resolution));
       expect_closed(m);
+      expect_clean(mesh, 0.03);  // blobs of a cell or two: plain MC folds a few triangles there
       EXPECT_EQ(m.euler_characteristic % 2, 0);
       EXPECT_GT(m.volume, 0);
-      for (const Vec3& n : mesh.normals) ASSERT_NEAR(n.norm(), 1, 1e-9);
     }
   }
 }
@@ -261,6 +307,7 @@ TEST(Polygonize, SameMeshWhateverTheThreads) {
   EXPECT_TRUE(many.normals == one.normals);
   EXPECT_TRUE(many.triangles == one.triangles);
   expect_closed(measure(many));
+  expect_clean(many);
 }
 
 TEST(Polygonize, WorkFollowsTheSurface) {

@@ -545,6 +545,10 @@ TEST(RenderProgress, ReportsAndCancels) {
   std::atomic<bool> cancel{true};
   s.progress.cancel = &cancel;
   EXPECT_THROW(rasterize(in, s), Cancelled);
+  // Raised while rendering (after the first tile): the remaining tiles stop and it throws.
+  cancel = false;
+  s.progress.report = [&](double) { cancel = true; };
+  EXPECT_THROW(rasterize(in, s), Cancelled);
 }
 
 TEST(RenderRaster, EmptyMeshGivesBackgroundAndBadInputThrows) {

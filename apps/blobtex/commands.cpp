@@ -3,6 +3,7 @@
 #include "progress.hpp"
 
 #include "blobtex/pipeline.hpp"
+#include "blobtex/raytrace.hpp"
 #include "blobtex/scene.hpp"
 
 #include <filesystem>
@@ -27,22 +28,32 @@ void require_texturing(const Scene& scene) {
 
 int run_render(const Options& o) {
   const Scene scene = load_scene(o.scene);
-  if (o.renderer == "ray")
-    throw InputError("--renderer ray: the ray tracer is not available in this build yet (use raster)");
+  const bool ray = o.renderer == "ray";
+  if (ray && o.trajectories)
+    throw InputError("--trajectories: only the raster renderer draws trajectories (use --renderer raster)");
   require_texturing(scene);
   ProgressBar bar("render", o.quiet);
-  PipelineSettings settings;
-  settings.time = scene_time(scene, o);
-  settings.record_paths = o.trajectories;
-  settings.path_every = o.every;
-  settings.progress = bar.callback();
-  const TexturedMesh mesh = build_textured_mesh(scene, settings);
-  const Image image = render_textured_mesh(scene, mesh, o.width.value_or(scene.image.width),
-                                           o.height.value_or(scene.image.height), bar.callback());
+  const double time = scene_time(scene, o);
+  const int width = o.width.value_or(scene.image.width), height = o.height.value_or(scene.image.height);
+  Image image;
+  TraceCounts c;
+  if (ray) {
+    RayImage r = render_ray_traced(scene, time, width, height, bar.callback());
+    image = std::move(r.image);
+    c = r.stats.counts;
+  } else {
+    PipelineSettings settings;
+    settings.time = time;
+    settings.record_paths = o.trajectories;
+    settings.path_every = o.every;
+    settings.progress = bar.callback();
+    const TexturedMesh mesh = build_textured_mesh(scene, settings);
+    image = render_textured_mesh(scene, mesh, width, height, bar.callback());
+    c = mesh.texturing.counts;
+  }
   const fs::path out = o.output.empty() ? fs::path(o.scene).filename().replace_extension(".png") : fs::path(o.output);
   write_png(image, out);
   bar.done();
-  const TraceCounts& c = mesh.texturing.counts;
   if (c.lost > 0)
     std::cerr << "blobtex: warning: " << c.lost << " of " << c.particles()
               << " particles did not reach the support (given its closest point)\n";

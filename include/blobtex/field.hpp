@@ -48,6 +48,14 @@ class Field {
   // Box that contains every point where F_c ≥ iso (from the primitives' supports).
   Aabb bounds() const;
 
+  // Which child decides each one-hot operator (union, intersection, difference) at x, indexed
+  // by the field's internal node numbering; empty when the model has no such operator. A
+  // particle holds these from its start point, so it stays on its own side of a crease instead
+  // of chattering across the gradient's jump there (as α is held, DESIGN §2).
+  std::vector<int> crease_choices(const Vec3& x) const;
+  // F_c and ∇F_c with the one-hot operators' choices held as given by crease_choices.
+  FieldSample sample(const Vec3& x, std::span<const int> choices) const;
+
   // Batch evaluation: out[k] = F_c(points[k]).
   void values(std::span<const Vec3> points, std::span<double> out) const;
 

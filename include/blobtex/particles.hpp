@@ -7,17 +7,21 @@
 #include "blobtex/scene.hpp"
 #include "blobtex/support.hpp"
 
+#include <span>
 #include <vector>
 
 namespace blobtex {
 
 // The field that drives a particle: F_c, or one primitive's own density f_i (trace_field own).
+// With `choices` (Field::crease_choices at the start point) the one-hot operators stay fixed.
 struct DrivingField {
   const Field* field = nullptr;
-  int primitive = -1;  // < 0: the composite field
+  int primitive = -1;           // < 0: the composite field
+  std::span<const int> choices; // held crease choices; empty: evaluate F_c as it is
 
   FieldSample sample(const Vec3& x) const {
-    return primitive < 0 ? field->sample(x) : field->primitive_sample(primitive, x);
+    if (primitive >= 0) return field->primitive_sample(primitive, x);
+    return choices.empty() ? field->sample(x) : field->sample(x, choices);
   }
 };
 

@@ -84,6 +84,7 @@ struct Polyline3 {
 
 // What to draw. Color of a fragment = Σ_l w_l · texture_l(uv_l) / Σ_l w_l, with uv and w
 // interpolated perspective-correctly; base_color when there are no layers (or all w_l = 0).
+// A layer's uv at a vertex of weight 0 still enters the interpolation: give it a sensible value.
 struct RasterInput {
   const TriangleMesh* mesh = nullptr;
   std::vector<TextureLayer> layers;
@@ -111,9 +112,12 @@ struct RenderStats {
   double seconds = 0;
 };
 
-// Renders the mesh with a z-buffer, image.samples samples per pixel (a regular
-// ceil(√samples)² grid, box-filtered), in 64×64 tiles in parallel. The result is the same bytes
-// for any thread count. Throws Cancelled when settings.progress is cancelled.
+// Renders the mesh with a z-buffer and image.samples samples per pixel (a regular
+// ceil(√samples)² grid, at most 16², box-filtered), in 64×64 tiles in parallel; the result is
+// the same bytes for any thread count. Textures are sampled per sample with a footprint of
+// max(|∂uv/∂x|, |∂uv/∂y|) per sample spacing, from the exact derivatives of the perspective-
+// correct interpolant. Throws Cancelled when settings.progress is cancelled, std::invalid_argument
+// for inconsistent input (no mesh, attribute arrays of the wrong size, bad indices).
 Image rasterize(const RasterInput& input, const RenderSettings& settings, RenderStats* stats = nullptr);
 
 }  // namespace blobtex

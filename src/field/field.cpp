@@ -195,6 +195,61 @@ struct Field::Impl {
     return {};
   }
 
+  bool has_creases = false;
+
+  // The deciding child of every one-hot operator (−1 for the others).
+  void choose(int index, const Vec3& x, std::vector<int>& out) const {
+    const CompiledNode& n = nodes[index];
+    if (n.kind == NodeKind::primitive) return;
+    for (int c : n.children) choose(c, x, out);
+    if (n.kind != NodeKind::union_ && n.kind != NodeKind::intersection && n.kind != NodeKind::difference) return;
+    std::vector<double> v;
+    for (int c : n.children) v.push_back(value(c, x));
+    if (n.kind == NodeKind::union_) out[index] = static_cast<int>(std::max_element(v.begin(), v.end()) - v.begin());
+    else if (n.kind == NodeKind::intersection) out[index] = static_cast<int>(std::min_element(v.begin(), v.end()) - v.begin());
+    else if (v.size() == 1) out[index] = 0;
+    else {
+      const auto b = std::max_element(v.begin() + 1, v.end()) - v.begin();
+      out[index] = v[0] <= 2 * iso - v[b] ? 0 : static_cast<int>(b);
+    }
+  }
+
+  FieldSample sample_held(int index, const Vec3& x, std::span<const int> choices) const {
+    const CompiledNode& n = nodes[index];
+    switch (n.kind) {
+      case NodeKind::union_:
+      case NodeKind::intersection: return sample_held(n.children[choices[index]], x, choices);
+      case NodeKind::difference: {
+        const int k = choices[index];
+        const FieldSample s = sample_held(n.children[k], x, choices);
+        return k == 0 ? s : FieldSample{2 * iso - s.value, -s.gradient};
+      }
+      case NodeKind::blend: {
+        FieldSample s;
+        for (int c : n.children) {
+          const FieldSample cs = sample_held(c, x, choices);
+          s.value += cs.value;
+          s.gradient += cs.gradient;
+        }
+        return s;
+      }
+      case NodeKind::ricci: {
+        double sum = 0;
+        Vec3 weighted = Vec3::Zero();
+        for (int c : n.children) {
+          const FieldSample cs = sample_held(c, x, choices);
+          if (cs.value <= 0) continue;
+          sum += std::pow(cs.value, n.n);
+          weighted += std::pow(cs.value, n.n - 1) * cs.gradient;
+        }
+        if (sum <= 0) return {};
+        return {std::pow(sum, 1 / n.n), std::pow(sum, 1 / n.n - 1) * weighted};
+      }
+      case NodeKind::primitive: return prims[n.primitive].sample(x);
+    }
+    return {};
+  }
+
   // Hands `share` down the tree as DESIGN §2 defines α.
   void contribute(int index, const Vec3& x, double share, std::span<double> alpha) const {
     const CompiledNode& n = nodes[index];
@@ -244,6 +299,8 @@ Field::Field(const Node& model, double iso, double time) : impl_(std::make_uniqu
                        std::all_of(root.children.begin(), root.children.end(),
                                    [&](int c) { return impl_->nodes[c].kind == NodeKind::primitive; }));
   impl_->bounds = impl_->node_bounds(impl_->root);
+  for (const CompiledNode& n : impl_->nodes)
+    impl_->has_creases |= n.kind == NodeKind::union_ || n.kind == NodeKind::intersection || n.kind == NodeKind::difference;
   impl_->build_grid();
 }
 
@@ -273,6 +330,18 @@ FieldSample Field::sample(const Vec3& x) const {
     return s;
   }
   return impl_->sample(impl_->root, x);
+}
+
+std::vector<int> Field::crease_choices(const Vec3& x) const {
+  if (!impl_->has_creases) return {};
+  std::vector<int> out(impl_->nodes.size(), -1);
+  impl_->choose(impl_->root, x, out);
+  return out;
+}
+
+FieldSample Field::sample(const Vec3& x, std::span<const int> choices) const {
+  if (choices.empty()) return sample(x);
+  return impl_->sample_held(impl_->root, x, choices);
 }
 
 void Field::contributions(const Vec3& x, std::span<double> alpha) const {

@@ -8,6 +8,7 @@
 #include <tbb/parallel_for.h>
 
 #include <algorithm>
+#include <array>
 #include <atomic>
 #include <chrono>
 #include <climits>
@@ -85,6 +86,10 @@ std::vector<long long> active_blocks(const Field& field, const Grid& grid) {
     return ids;
   }
   const double side = kBlock * grid.h;
+  const auto block_index = [&](double x, int a) {  // clamped in floating point: boxes may be infinite
+    const double q = std::floor((x - grid.origin[a]) / side);
+    return q > 0 ? static_cast<long long>(std::min(q, double(grid.blocks[a] - 1))) : 0LL;
+  };
   for (int p = 0; p < field.primitive_count(); ++p) {
     const Aabb b = field.primitive_bounds(p);
     if (b.empty()) continue;
@@ -93,8 +98,8 @@ std::vector<long long> active_blocks(const Field& field, const Grid& grid) {
     for (int a = 0; a < 3; ++a) {
       const double far = grid.origin[a] + grid.h * double(grid.cells[a]);
       if (b.max[a] < grid.origin[a] || b.min[a] > far) overlaps = false;
-      lo[a] = std::clamp(static_cast<long long>(std::floor((b.min[a] - grid.origin[a]) / side)), 0LL, grid.blocks[a] - 1);
-      hi[a] = std::clamp(static_cast<long long>(std::floor((b.max[a] - grid.origin[a]) / side)), 0LL, grid.blocks[a] - 1);
+      lo[a] = block_index(b.min[a], a);
+      hi[a] = block_index(b.max[a], a);
     }
     if (!overlaps) continue;
     for (long long z = lo[2]; z <= hi[2]; ++z)
@@ -151,8 +156,7 @@ class BlockMesher {
   void run() {
     if (sample())
       for (int k = 0; k < n_[2]; ++k)
-        for (int j = 0; j < n_[1]; ++j)
-          for (int i = 0; i < n_[0]; ++i) cell(i, j, k);
+        for (int j = 0; j < n_[1]; ++j) row(j, k);
     for (int slot : s_.touched) s_.slots[slot] = kUnset;
     s_.touched.clear();
     std::sort(out_.keys.begin(), out_.keys.end());
@@ -218,11 +222,30 @@ class BlockMesher {
     return (num > 0 && den > 0) || (num < 0 && den < 0);  // bilinear saddle value > 0
   }
 
-  void cell(int i, int j, int k) {
+  // The cells of one x-row: each corner column's 4 inside bits are read once, not per cell.
+  void row(int j, int k) {
+    static constexpr std::array<int, 16> spread = [] {  // column bit b → corner bit 2b (x = 0)
+      std::array<int, 16> out{};
+      for (int m = 0; m < 16; ++m)
+        for (int b = 0; b < 4; ++b) out[m] |= (m >> b & 1) << (2 * b);
+      return out;
+    }();
+    const double* v = s_.values.data() + sample_index(0, j, k);
+    const auto column = [&](int i) {
+      return int(v[i] > 0) | int(v[i + stride_y_] > 0) << 1 | int(v[i + stride_z_] > 0) << 2 |
+             int(v[i + stride_y_ + stride_z_] > 0) << 3;
+    };
+    int left = column(0);
+    for (int i = 0; i < n_[0]; ++i) {
+      const int right = column(i + 1);
+      const int config = spread[left] | spread[right] << 1;
+      left = right;
+      if (config != 0 && config != 255) cell(i, j, k, config);
+    }
+  }
+
+  void cell(int i, int j, int k, int config) {
     const int base = sample_index(i, j, k);
-    int config = 0;
-    for (int c = 0; c < 8; ++c) config |= (s_.values[corner_index(base, c)] > 0) << c;
-    if (config == 0 || config == 255) return;
     int joined_mask = 0;
     for (int amb = ambiguous_faces(config), f = 0; amb; amb >>= 1, ++f)
       if ((amb & 1) && joined(base, f)) joined_mask |= 1 << f;

@@ -30,7 +30,7 @@ Color albedo(const Frame& f, const ScreenTriangle& s, const double* A, const dou
     const double dvdx = (combine(s.a, A, m, o + 1) - v * s.dqdx) * inv_q;
     const double dudy = (combine(s.b, A, m, o) - u * s.dqdy) * inv_q;
     const double dvdy = (combine(s.b, A, m, o + 1) - v * s.dqdy) * inv_q;
-    const double footprint = std::max(std::hypot(dudx, dvdx), std::hypot(dudy, dvdy)) / f.grid;
+    const double footprint = std::sqrt(std::max(dudx * dudx + dvdx * dvdx, dudy * dudy + dvdy * dvdy)) / f.grid;
     sum += w * layers[l].texture->sample(Vec2(u, v), footprint).cast<double>();
     total += w;
   }

@@ -35,6 +35,8 @@ namespace {
 
 using namespace render_detail;
 
+constexpr int max_grid = 16;
+
 void check_size(size_t n, size_t expected, const char* what) {
   if (n != expected)
     throw std::invalid_argument(std::string("rasterize: ") + what + " has " + std::to_string(n) + " entries, expected " +
@@ -64,7 +66,8 @@ Frame make_frame(const RasterInput& in, const RenderSettings& s) {
   f.view = make_view(s.camera, s.image.width, s.image.height, s.z_near);
   f.image = s.image;
   f.lights = s.lights.empty() ? std::vector<Light>{default_light(s.camera)} : s.lights;
-  f.grid = std::max(1, int(std::ceil(std::sqrt(double(std::max(1, s.image.samples))) - 1e-9)));
+  // ceil(√samples)² samples on a regular grid, at most 16² (a tile's buffers stay small).
+  f.grid = std::clamp(int(std::ceil(std::sqrt(double(std::max(1, s.image.samples))) - 1e-9)), 1, max_grid);
   f.attr_count = 3 + 3 * int(in.layers.size());
   f.has_normals = !in.mesh->normals.empty();
   f.line_bias = std::max(0.0, s.line_depth_bias);

@@ -171,7 +171,6 @@ Scene read_scene(const Value& root, const std::filesystem::path& file) {
 
   ModelContext context;
   context.textures = &scene.textures;
-  context.texturing_given = o.has("texturing");
   context.method = scene.texturing.method;
   context.common_support = texturing.support_json;
   context.common_texture = scene.texturing.texture;

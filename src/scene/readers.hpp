@@ -25,7 +25,6 @@ std::string read_texture_name(const Value& value, const std::map<std::string, Te
 // What the model reader needs to know of the rest of the scene for its cross-checks.
 struct ModelContext {
   const std::map<std::string, TextureSpec>* textures = nullptr;
-  bool texturing_given = false;
   Method method = Method::single;
   const json* common_support = nullptr;        // texturing.support as written, when given
   std::optional<std::string> common_texture;   // texturing.texture

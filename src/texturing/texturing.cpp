@@ -117,7 +117,8 @@ void texture_single(const Scene& scene, const Field& field, double time, std::sp
     result.counts = parallel_traces(points.size(), options.progress, [&](std::size_t i, TraceCounts& counts) {
       TraceSettings s = settings;
       s.record_path = records(options, i);
-      const TraceResult t = ParticleTracer({&field}, support, s).trace(points[i]);
+      const std::vector<int> held = field.crease_choices(points[i]);
+      const TraceResult t = ParticleTracer({&field, -1, held}, support, s).trace(points[i]);
       layer.uvs[i] = t.uv;
       result.outcomes[i] = t.outcome;
       counts.add(t);
@@ -170,7 +171,8 @@ void texture_color_blend(const Scene& scene, const Field& field, double time, st
     const auto [k, i] = jobs[j];
     TraceSettings s = settings;
     s.record_path = records(options, k);
-    const TraceResult t = ParticleTracer({&field, own ? i : -1}, supports[i], s).trace(points[k]);
+    const std::vector<int> held = own ? std::vector<int>{} : field.crease_choices(points[k]);
+    const TraceResult t = ParticleTracer({&field, own ? i : -1, held}, supports[i], s).trace(points[k]);
     result.layers[i].uvs[k] = t.uv;
     outcome[j] = t.outcome;
     counts.add(t);
@@ -204,7 +206,8 @@ void texture_transform_blend(const Scene& scene, const Field& field, double time
     const SupportSurface support(spec.shape, blended[k].transform * support_own);
     TraceSettings s = settings;
     s.record_path = records(options, k);
-    const TraceResult t = ParticleTracer({&field}, support, s).trace(points[k]);
+    const std::vector<int> held = field.crease_choices(points[k]);
+    const TraceResult t = ParticleTracer({&field, -1, held}, support, s).trace(points[k]);
     layer.uvs[k] = t.uv;
     result.outcomes[k] = t.outcome;
     counts.add(t);

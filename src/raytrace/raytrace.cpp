@@ -1,0 +1,337 @@
+// The ray-traced renderer: primary hits per band of rows, one particle per hit, per-sample
+// texture blending with ray-differential-like footprints, shadow rays, box filter.
+#include "blobtex/raytrace.hpp"
+
+#include "blobtex/mesh.hpp"
+#include "blobtex/texturing.hpp"
+
+#include <tbb/blocked_range2d.h>
+#include <tbb/parallel_for.h>
+
+#include <atomic>
+#include <chrono>
+#include <cmath>
+#include <cstdint>
+#include <limits>
+#include <numeric>
+
+namespace blobtex {
+
+namespace {
+
+constexpr double inf = std::numeric_limits<double>::infinity();
+
+std::uint64_t mix64(std::uint64_t x) {  // splitmix64 finalizer: a stateless hash
+  x += 0x9e3779b97f4a7c15ULL;
+  x = (x ^ (x >> 30)) * 0xbf58476d1ce4e5b9ULL;
+  x = (x ^ (x >> 27)) * 0x94d049bb133111ebULL;
+  return x ^ (x >> 31);
+}
+double hash01(std::uint64_t key) { return double(mix64(key) >> 11) * 0x1.0p-53; }
+
+// Where sample k of a pixel lies in it: a jittered √n×√n grid when n is square, else n-rooks
+// (x stratum k, y stratum perm(k)); the pixel centre when n = 1.
+struct Pattern {
+  int n = 1, grid = 0, stride = 1;  // grid: √n when square; stride: n-rooks permutation k ↦ k·stride mod n
+
+  explicit Pattern(int samples) : n(std::max(1, samples)) {
+    const int g = int(std::lround(std::sqrt(double(n))));
+    if (g * g == n) {
+      grid = g;
+      return;
+    }
+    stride = std::max(1, int(std::lround(0.618 * n)));
+    while (std::gcd(stride, n) != 1) ++stride;
+  }
+  Vec2 offset(int px, int py, int k) const {
+    if (n == 1) return {0.5, 0.5};
+    const std::uint64_t key = mix64((std::uint64_t(std::uint32_t(py)) << 32) | std::uint32_t(px)) ^ std::uint64_t(k);
+    const double jx = hash01(2 * key), jy = hash01(2 * key + 1);
+    if (grid) return {(k % grid + jx) / grid, (k / grid + jy) / grid};
+    return {(k + jx) / n, ((std::int64_t(k) * stride) % n + jy) / n};
+  }
+};
+
+// Everything constant over one render.
+struct Context {
+  const Scene* scene = nullptr;
+  const Field* field = nullptr;
+  const RaySettings* settings = nullptr;
+  SurfaceIntersector isect;
+  View view;
+  std::vector<Light> lights;
+  Pattern pattern;
+  double shadow_offset = 0;
+  double epsilon = 0;  // layers weighted at most this were not traced
+
+  Context(const Scene& s, const Field& f, const RaySettings& rs)
+      : scene(&s), field(&f), settings(&rs), isect(f, &s.model), pattern(rs.render.image.samples) {
+    const ImageSettings& im = rs.render.image;
+    view = make_view(rs.render.camera, im.width, im.height, rs.render.z_near);
+    lights = rs.render.lights;
+    if (lights.empty()) lights.push_back(default_light(rs.render.camera));
+    shadow_offset = 1e-4 * isect.scene_size();
+    epsilon = s.texturing.contribution_epsilon;
+  }
+  Vec2 sample_position(int px, int py, int k) const { return Vec2(px, py) + pattern.offset(px, py, k); }
+};
+
+// One primary sample of a band.
+struct Sample {
+  Vec3 point = Vec3::Zero(), normal = Vec3::Zero(), direction = Vec3::Zero();
+  double t = inf;
+  int point_index = -1;  // into the band's hit points; −1: a miss
+};
+
+struct Counters {
+  std::atomic<long long> primary{0}, shadow{0}, hits{0}, shadowed{0}, evaluations{0};
+};
+
+// Rows [y0, y1) of the image, all samples.
+struct Band {
+  int y0 = 0, y1 = 0, width = 0, n = 1;
+  std::vector<Sample> samples;  // ((y − y0)·width + x)·n + k
+  std::vector<Vec3> points;     // hit points, in sample order
+  TexturingResult texturing;
+  std::vector<const Texture*> layer_textures;
+  size_t index(int x, int y, int k) const { return (size_t(y - y0) * size_t(width) + size_t(x)) * size_t(n) + size_t(k); }
+};
+
+template <class Body>
+void for_pixels(const Band& band, const Progress& progress, Body&& body) {
+  tbb::parallel_for(tbb::blocked_range2d<int>(band.y0, band.y1, 8, 0, band.width, 32), [&](const auto& r) {
+    progress.check();
+    for (int y = r.rows().begin(); y != r.rows().end(); ++y)
+      for (int x = r.cols().begin(); x != r.cols().end(); ++x) body(x, y);
+  });
+}
+
+void trace_primary(const Context& c, Band& band, Counters& counters) {
+  const double z_near = c.view.z_near;
+  for_pixels(band, c.settings->render.progress, [&](int x, int y) {
+    long long evaluations = 0, hits = 0;
+    for (int k = 0; k < band.n; ++k) {
+      const Vec2 p = c.sample_position(x, y, k);
+      const Ray ray = c.view.primary_ray(p.x(), p.y());
+      Sample& s = band.samples[band.index(x, y, k)];
+      s = Sample{};
+      s.direction = ray.direction;
+      IntersectOptions o;
+      o.t_min = z_near / std::max(ray.direction.dot(c.view.forward), 1e-12);  // the raster's near plane
+      o.evaluations = &evaluations;
+      if (auto hit = c.isect.intersect(ray, inf, o)) {
+        s.point = hit->point;
+        s.normal = hit->normal;
+        s.t = hit->t;
+        s.point_index = 0;  // numbered in gather_points
+        ++hits;
+      }
+    }
+    counters.primary += band.n;
+    counters.hits += hits;
+    counters.evaluations += evaluations;
+  });
+}
+
+Progress sub_progress(const Progress& p, double from, double to) {
+  Progress s;
+  s.cancel = p.cancel;
+  if (p.report) s.report = [p, from, to](double f) { p.report(from + (to - from) * f); };
+  return s;
+}
+
+void texture_band(const Context& c, Band& band, const std::map<std::string, Texture>& textures, const Progress& progress) {
+  band.points.clear();
+  for (Sample& s : band.samples)
+    if (s.point_index >= 0) {
+      s.point_index = int(band.points.size());
+      band.points.push_back(s.point);
+    }
+  band.texturing = TexturingResult{};
+  band.layer_textures.clear();
+  if (!c.settings->texture || band.points.empty()) return;
+  TexturingOptions options;
+  options.progress = progress;
+  band.texturing = compute_texture_coordinates(*c.scene, *c.field, c.settings->time, band.points, options);
+  for (const UvLayer& l : band.texturing.layers) {
+    auto it = textures.find(l.texture);
+    if (it == textures.end())
+      throw InputError(c.scene->file.string() + ": texture '" + l.texture + "' is not defined");
+    band.layer_textures.push_back(&it->second);
+  }
+}
+
+double layer_weight(const UvLayer& l, int point) { return l.weights.empty() ? 1.0 : double(l.weights[size_t(point)]); }
+
+// |Δuv| per pixel from the same sample of the neighbouring pixels: the smaller of the two sides
+// (a silhouette or seam on one side does not blur), the larger of the two axes.
+double pixel_footprint(const Context& c, const Band& band, const UvLayer& l, int x, int y, int k) {
+  const int self = band.samples[band.index(x, y, k)].point_index;
+  const Vec2 uv = l.uvs[size_t(self)];
+  const Vec2 at = c.sample_position(x, y, k);
+  auto derivative = [&](int nx, int ny) {
+    if (nx < 0 || nx >= band.width || ny < band.y0 || ny >= band.y1) return inf;
+    const int other = band.samples[band.index(nx, ny, k)].point_index;
+    if (other < 0 || !(layer_weight(l, other) > c.epsilon)) return inf;
+    Vec2 d = l.uvs[size_t(other)] - uv;
+    if (l.periodic) d.x() -= std::round(d.x());
+    return d.norm() / (c.sample_position(nx, ny, k) - at).norm();
+  };
+  const double dx = std::min(derivative(x - 1, y), derivative(x + 1, y));
+  const double dy = std::min(derivative(x, y - 1), derivative(x, y + 1));
+  const double fx = std::isfinite(dx) ? dx : 0.0, fy = std::isfinite(dy) ? dy : 0.0;
+  return std::max(fx, fy);
+}
+
+Color albedo(const Context& c, const Band& band, int x, int y, int k, int point) {
+  const auto& layers = band.texturing.layers;
+  if (layers.empty()) return c.settings->base_color;
+  const double per_sample = 1 / std::sqrt(double(band.n));
+  Vec3 sum = Vec3::Zero();
+  double total = 0;
+  for (size_t i = 0; i < layers.size(); ++i) {
+    const double w = layer_weight(layers[i], point);
+    if (!(w > c.epsilon) && !layers[i].weights.empty()) continue;  // not traced
+    const double footprint = pixel_footprint(c, band, layers[i], x, y, k) * per_sample;
+    sum += w * band.layer_textures[i]->sample(layers[i].uvs[size_t(point)], footprint).cast<double>();
+    total += w;
+  }
+  return total > 0 ? Color((sum / total).cast<float>()) : c.settings->base_color;
+}
+
+// Light visibility (0 or 1) by one shadow ray per light that faces the point.
+void visibility(const Context& c, const Vec3& point, const Vec3& normal, std::vector<float>& vis, long long& rays,
+                long long& blocked, long long& evaluations) {
+  vis.assign(c.lights.size(), 1.0f);
+  if (!c.settings->render.image.shadows) return;
+  const Vec3 origin = point + c.shadow_offset * normal;
+  for (size_t l = 0; l < c.lights.size(); ++l) {
+    const double len = c.lights[l].direction.norm();
+    if (!(len > 0)) continue;
+    const Vec3 to_light = -c.lights[l].direction / len;
+    if (normal.dot(to_light) <= 0) continue;  // unlit anyway
+    IntersectOptions o;
+    o.any_hit = true;
+    o.evaluations = &evaluations;
+    ++rays;
+    if (c.isect.intersect(Ray{origin, to_light}, inf, o)) {
+      vis[l] = 0.0f;
+      ++blocked;
+    }
+  }
+}
+
+void shade_band(const Context& c, const Band& band, Image& image, RayAovs* aovs, Counters& counters) {
+  const ImageSettings& im = c.settings->render.image;
+  for_pixels(band, c.settings->render.progress, [&](int x, int y) {
+    std::vector<float> vis;
+    long long rays = 0, blocked = 0, evaluations = 0;
+    Vec3 sum = Vec3::Zero();
+    for (int k = 0; k < band.n; ++k) {
+      const Sample& s = band.samples[band.index(x, y, k)];
+      if (s.point_index < 0) {
+        sum += im.background.cast<double>();
+        continue;
+      }
+      const Vec3 normal = s.normal.dot(s.direction) > 0 ? Vec3(-s.normal) : s.normal;  // two-sided
+      visibility(c, s.point, normal, vis, rays, blocked, evaluations);
+      const Color a = albedo(c, band, x, y, k, s.point_index);
+      sum += shade(a, normal, -s.direction, c.lights, im, vis).cast<double>();
+    }
+    image.set(x, y, Color((sum / band.n).cast<float>()));
+    counters.shadow += rays;
+    counters.shadowed += blocked;
+    counters.evaluations += evaluations;
+    if (!aovs) return;
+    const Sample& s = band.samples[band.index(x, y, 0)];
+    const size_t at = size_t(y) * size_t(im.width) + size_t(x);
+    if (s.point_index < 0) return;
+    aovs->hit[at] = 1;
+    aovs->position[at] = s.point;
+    aovs->normal[at] = s.normal;
+    aovs->depth[at] = s.t;
+    if (!band.texturing.layers.empty()) aovs->uv[at] = band.texturing.layers[0].uvs[size_t(s.point_index)];
+  });
+}
+
+RayAovs empty_aovs(int w, int h) {
+  RayAovs a;
+  a.width = w;
+  a.height = h;
+  const size_t n = size_t(w) * size_t(h);
+  a.hit.assign(n, 0);
+  a.position.assign(n, Vec3::Zero());
+  a.normal.assign(n, Vec3::Zero());
+  a.depth.assign(n, inf);
+  a.uv.assign(n, Vec2::Constant(std::numeric_limits<double>::quiet_NaN()));
+  return a;
+}
+
+}  // namespace
+
+RayImage ray_trace(const Scene& scene, const Field& field, const RaySettings& settings) {
+  const auto start = std::chrono::steady_clock::now();
+  const ImageSettings& im = settings.render.image;
+  if (im.width <= 0 || im.height <= 0) throw std::invalid_argument("ray_trace: the image has no pixels");
+  const Context c(scene, field, settings);
+  const auto textures = settings.texture ? load_textures(scene) : std::map<std::string, Texture>{};
+  RayImage out;
+  out.image = Image::filled(im.width, im.height, im.background);
+  if (settings.aovs) out.aovs = empty_aovs(im.width, im.height);
+  Counters counters;
+  const Progress& progress = settings.render.progress;
+  const int n = c.pattern.n;
+  // Bands of up to 64 rows, about 2^18 samples each: memory stays bounded, the textured batches large.
+  const int rows = std::clamp(int((1 << 18) / (std::max(1, im.width) * n)), 1, 64);
+  const int bands = (im.height + rows - 1) / rows;
+  Band band;
+  band.width = im.width;
+  band.n = n;
+  for (int b = 0; b < bands; ++b) {
+    band.y0 = b * rows;
+    band.y1 = std::min(im.height, band.y0 + rows);
+    band.samples.assign(size_t(band.y1 - band.y0) * size_t(im.width) * size_t(n), Sample{});
+    trace_primary(c, band, counters);
+    progress((b + 0.25) / bands);
+    texture_band(c, band, textures, sub_progress(progress, (b + 0.25) / bands, (b + 0.85) / bands));
+    out.stats.counts.add(band.texturing.counts);
+    out.stats.particles += band.texturing.counts.particles();
+    out.stats.texture_seconds += band.texturing.seconds;
+    shade_band(c, band, out.image, settings.aovs ? &out.aovs : nullptr, counters);
+    progress(double(b + 1) / bands);
+  }
+  out.stats.primary_rays = counters.primary;
+  out.stats.shadow_rays = counters.shadow;
+  out.stats.hits = counters.hits;
+  out.stats.shadowed = counters.shadowed;
+  out.stats.field_evaluations = counters.evaluations;
+  out.stats.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  return out;
+}
+
+RenderSettings ray_render_settings(const Scene& scene, const Field& field, int width, int height) {
+  Aabb box;
+  if (!scene.camera) {  // frame the same vertex box as render_textured_mesh
+    PolygonizeSettings poly;
+    poly.resolution = scene.mesh.resolution;
+    poly.bounds = scene.mesh.bounds;
+    for (const Vec3& p : polygonize(field, poly).positions) box.extend(p);
+    if (box.empty()) box = poly.bounds ? *poly.bounds : field.bounds();
+  }
+  RenderSettings s = render_settings(scene, box);
+  s.image.width = width;
+  s.image.height = height;
+  if (!scene.camera) s.camera = frame_bounds(box, double(width) / height, s.camera.fov);
+  return s;
+}
+
+RayImage render_ray_traced(const Scene& scene, double time, int width, int height, const Progress& progress) {
+  const Field field(scene.model, scene.iso, time);
+  RaySettings settings;
+  settings.render = ray_render_settings(scene, field, width, height);
+  settings.render.progress = progress;
+  settings.time = time;
+  return ray_trace(scene, field, settings);
+}
+
+}  // namespace blobtex

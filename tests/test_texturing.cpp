@@ -1,0 +1,209 @@
+// Texturing methods: single, color-blend, transform-blend (paper §5), blending math, ghosting.
+#include "blobtex/blending.hpp"
+#include "blobtex/mesh.hpp"
+#include "blobtex/scene.hpp"
+#include "blobtex/texturing.hpp"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <random>
+
+using namespace blobtex;
+
+namespace {
+
+// Two point blobs. Under color-blend each has its own checker and a sphere support about its
+// centre; otherwise they share texturing's support and texture, placed in each one's frame.
+Scene two_blobs(const std::string& method, const std::string& extra_a = "", const std::string& extra_b = "",
+                double separation = 0.9) {
+  const bool own = method == "color-blend";
+  const std::string sep = std::to_string(separation);
+  const std::string own_a = own ? R"(, "texture": "red", "support": {"sphere": {"center": [0, 0, 0], "radius": 0.9}})" : "";
+  const std::string own_b =
+      own ? R"(, "texture": "blue", "support": {"sphere": {"center": [)" + sep + R"(, 0, 0], "radius": 0.9}})" : "";
+  const std::string text = R"({
+    "blobtex": 1,
+    "textures": {"red": {"checker": {"cells": [8, 4], "colors": ["#ffffff", "#ff0000"]}},
+                 "blue": {"checker": {"cells": [8, 4], "colors": ["#ffffff", "#0000ff"]}}},
+    "model": {"blend": [
+      {"name": "a", "point": {"center": [0, 0, 0], "radius": 1})" + own_a + extra_a + R"(},
+      {"name": "b", "point": {"center": [)" + sep + R"(, 0, 0], "radius": 1})" + own_b + extra_b + R"(}]},
+    "texturing": {"method": ")" + method + R"(", "integrator": "rk45", "tolerance": 1e-10,
+                  "support": {"sphere": {"center": [0, 0, 0], "radius": 0.9}}, "texture": "red"}
+  })";
+  return parse_scene(text, "inline.json");
+}
+
+// Random points projected onto the surface.
+std::vector<Vec3> surface_points(const Field& field, int count, unsigned seed, const Vec3& centre = Vec3::Zero(),
+                                 double spread = 0.45) {
+  std::mt19937 rng(seed);
+  std::normal_distribution<double> g;
+  std::vector<Vec3> out;
+  for (int k = 0; k < count; ++k) {
+    Vec3 d(g(rng), g(rng), 0.7 * g(rng));
+    out.push_back(project_to_surface(field, centre + spread * d.normalized(), 12));
+  }
+  return out;
+}
+
+double uv_distance(const Vec2& a, const Vec2& b) {
+  const double du = std::abs(a.x() - b.x());
+  return std::hypot(std::min(du, 1 - du), a.y() - b.y());
+}
+
+}  // namespace
+
+TEST(Blending, LinearBlendOfOppositeTurnsShrinksAndCollapses) {
+  const double deg = M_PI / 180;
+  for (double angle : {45.0, 90.0}) {
+    Affine a = Affine::Identity(), b = Affine::Identity();
+    a.linear() = Eigen::AngleAxisd(angle * deg, Vec3::UnitZ()).toRotationMatrix();
+    b.linear() = Eigen::AngleAxisd(-angle * deg, Vec3::UnitZ()).toRotationMatrix();
+    const std::vector<Affine> m = {a, b};
+    const std::vector<double> alpha = {0.5, 0.5};
+    const BlendedTransform linear = blend_transforms(m, alpha, BlendMode::linear);
+    const double expected = std::pow(std::cos(angle * deg), 2);
+    EXPECT_NEAR(linear.determinant, expected, 1e-12);
+    EXPECT_EQ(linear.collapsed, angle == 90.0);
+    EXPECT_TRUE(linear.transform.matrix().allFinite());
+    if (linear.collapsed) {
+      EXPECT_TRUE(linear.transform.isApprox(a, 1e-15));  // the largest α (first on ties)
+    }
+    const BlendedTransform rigid = blend_transforms(m, alpha, BlendMode::rigid);
+    EXPECT_NEAR(rigid.determinant, 1.0, 1e-9);
+    EXPECT_LT((rigid.transform.linear() - Mat3::Identity()).norm(), 1e-9);
+    EXPECT_FALSE(rigid.collapsed);
+  }
+}
+
+TEST(Blending, RigidBlendKeepsScaleAndRotatesHalfway) {
+  Affine a = Affine::Identity(), b = Affine::Identity();
+  a.linear() = 2.0 * Mat3::Identity();
+  b.linear() = Eigen::AngleAxisd(M_PI / 2, Vec3::UnitX()).toRotationMatrix() * 2.0;
+  b.translation() = Vec3(0, 0, 4);
+  const std::vector<Affine> m = {a, b};
+  const std::vector<double> alpha = {0.5, 0.5};
+  const BlendedTransform r = blend_transforms(m, alpha, BlendMode::rigid);
+  EXPECT_NEAR(r.determinant, 8.0, 1e-9);
+  const PolarDecomposition p = polar_decompose(r.transform.linear());
+  EXPECT_NEAR(Eigen::AngleAxisd(p.rotation).angle(), M_PI / 4, 1e-9);
+  EXPECT_LT((p.stretch - 2.0 * Mat3::Identity()).norm(), 1e-9);
+  // Antipodal inputs (q and −q are the same turn) blend the same way.
+  const PolarDecomposition reflect = polar_decompose(Vec3(1, 1, -1).asDiagonal());
+  EXPECT_NEAR(reflect.rotation.determinant(), 1.0, 1e-12);
+  EXPECT_LT((reflect.rotation * reflect.stretch - Mat3(Vec3(1, 1, -1).asDiagonal())).norm(), 1e-12);
+}
+
+TEST(TransformBlend, IdenticalTransformsEqualSingleWithThatSupport) {
+  const std::string t = R"(, "transform": {"translate": [0.2, -0.1, 0.3], "rotate": {"axis": [1, 1, 0], "degrees": 35}})";
+  Scene blended = two_blobs("transform-blend", t, t);
+  // The same support in world space, moved by that transform.
+  Scene single = blended;
+  single.texturing.method = Method::single;
+  single.texturing.support->transform.fixed = blended.model.children[0].transform.fixed;
+  const Field field(blended.model, blended.iso);
+  const auto points = surface_points(field, 200, 1, Vec3(0.65, -0.1, 0.3));
+  const TexturingResult a = compute_texture_coordinates(blended, field, 0, points);
+  const TexturingResult b = compute_texture_coordinates(single, field, 0, points);
+  ASSERT_EQ(a.layers.size(), 1u);
+  for (std::size_t k = 0; k < points.size(); ++k) EXPECT_LT(uv_distance(a.layers[0].uvs[k], b.layers[0].uvs[k]), 1e-9);
+  EXPECT_NEAR(a.blend.det_min, 1.0, 1e-12);
+  EXPECT_NEAR(a.blend.det_max, 1.0, 1e-12);
+}
+
+TEST(CompositeMethods, WhereOnePrimitiveAloneContributesBothMethodsGiveItsOwnMapping) {
+  // Far apart: around blob a, α = (1, 0) and f_b = 0 along every trajectory.
+  const std::string move = R"(, "transform": {"rotate": {"axis": [0, 0, 1], "degrees": 30}, "translate": [0.1, 0, 0]})";
+  Scene tb = two_blobs("transform-blend", move, "", 4.0);
+  Scene cb = two_blobs("color-blend", move, "", 4.0);
+  Scene own = cb;
+  own.texturing.method = Method::single;
+  own.texturing.support->transform.fixed = tb.model.children[0].transform.fixed;  // primitive a's frame
+  const Field field(tb.model, tb.iso);
+  const auto points = surface_points(field, 120, 2, field.primitive_to_world(0) * Vec3::Zero());
+  for (const Vec3& x : points) ASSERT_EQ(field.contributions(x)[0], 1.0);
+  const TexturingResult expected = compute_texture_coordinates(own, field, 0, points);
+  const TexturingResult t = compute_texture_coordinates(tb, field, 0, points);
+  const TexturingResult c = compute_texture_coordinates(cb, field, 0, points);
+  ASSERT_EQ(c.layers.size(), 2u);
+  for (std::size_t k = 0; k < points.size(); ++k) {
+    EXPECT_LT(uv_distance(t.layers[0].uvs[k], expected.layers[0].uvs[k]), 1e-9);
+    EXPECT_LT(uv_distance(c.layers[0].uvs[k], expected.layers[0].uvs[k]), 1e-9);
+    EXPECT_EQ(c.layers[0].weights[k], 1.0f);
+    EXPECT_EQ(c.layers[1].weights[k], 0.0f);
+  }
+  EXPECT_EQ(c.primitive_particles[1], 0);
+}
+
+TEST(CompositeMethods, RigidlyMovedPrimitiveKeepsItsLocalTextureCoordinates) {
+  // Blob b far from a; move b rigidly between two poses: its vertices' (u,v) in its own frame stay.
+  // b is modelled at its local origin and placed by its transform, so its support goes with it.
+  const std::string pose1 = R"(, "transform": {"translate": [5, 0, 0]})";
+  const std::string pose2 = R"(, "transform": {"translate": [6.5, 2, -0.5], "rotate": {"axis": [0.3, 1, 0.2], "degrees": 70}})";
+  for (const char* method : {"color-blend", "transform-blend"}) {
+    Scene s1 = two_blobs(method, "", pose1, 0.0), s2 = two_blobs(method, "", pose2, 0.0);
+    const Field f1(s1.model, s1.iso), f2(s2.model, s2.iso);
+    const Affine m1 = f1.primitive_to_world(1), m2 = f2.primitive_to_world(1);
+    const auto points1 = surface_points(f1, 100, 3, m1 * Vec3::Zero());
+    std::vector<Vec3> points2;
+    for (const Vec3& x : points1) points2.push_back(m2 * (m1.inverse() * x));
+    const TexturingResult r1 = compute_texture_coordinates(s1, f1, 0, points1);
+    const TexturingResult r2 = compute_texture_coordinates(s2, f2, 0, points2);
+    const std::size_t layer = r1.layers.size() == 2 ? 1 : 0;
+    EXPECT_EQ(r1.counts.lost + r2.counts.lost, 0);
+    for (std::size_t k = 0; k < points1.size(); ++k)
+      EXPECT_LT(uv_distance(r1.layers[layer].uvs[k], r2.layers[layer].uvs[k]), 1e-6) << method;
+  }
+}
+
+TEST(CompositeMethods, UnionCreaseUsesEachSidesOwnPrimitive) {
+  // b modelled at its origin and placed by its transform, so the common support sits on it.
+  Scene s = two_blobs("transform-blend", "", R"(, "transform": {"translate": [0.9, 0, 0], "rotate": {"axis": [0, 0, 1], "degrees": 40}})", 0.0);
+  s.model.kind = NodeKind::union_;
+  const Field field(s.model, s.iso);
+  Scene left = s, right = s;
+  left.texturing.method = right.texturing.method = Method::single;
+  left.texturing.support->transform.fixed = s.model.children[0].transform.fixed;
+  right.texturing.support->transform.fixed = s.model.children[1].transform.fixed;
+  const auto points = surface_points(field, 200, 4, Vec3(0.45, 0, 0), 0.5);
+  const TexturingResult r = compute_texture_coordinates(s, field, 0, points);
+  EXPECT_EQ(r.counts.lost, 0);
+  int on_a = 0, on_b = 0;
+  for (std::size_t k = 0; k < points.size(); ++k) {
+    const auto alpha = field.contributions(points[k]);
+    ASSERT_TRUE(alpha[0] == 1.0 || alpha[1] == 1.0);  // one-hot
+    const Scene& side = alpha[0] == 1.0 ? left : right;
+    (alpha[0] == 1.0 ? on_a : on_b)++;
+    const std::vector<Vec3> one = {points[k]};
+    const Vec2 expected = compute_texture_coordinates(side, field, 0, one).layers[0].uvs[0];
+    EXPECT_LT(uv_distance(r.layers[0].uvs[k], expected), 1e-9);
+  }
+  EXPECT_GT(on_a, 20);
+  EXPECT_GT(on_b, 20);
+}
+
+TEST(Ghosting, ColorBlendGhostsInTheBlendAndTransformBlendDoesNot) {
+  Scene cb = two_blobs("color-blend", "", "", 0.9);
+  Scene tb = two_blobs("transform-blend", "", "", 0.9);
+  const Field field(cb.model, cb.iso);
+  PolygonizeSettings ps;
+  ps.resolution = 40;
+  const TriangleMesh mesh = polygonize(field, ps);
+  const auto textures = load_textures(cb);
+  TexturingOptions o;
+  o.triangles = &mesh.triangles;
+  const TexturingResult c = compute_texture_coordinates(cb, field, 0, mesh.positions, o);
+  const TexturingResult t = compute_texture_coordinates(tb, field, 0, mesh.positions, o);
+  const double g_color = ghosting(mesh, c, textures), g_transform = ghosting(mesh, t, textures);
+  EXPECT_GT(g_color, 0.02);
+  EXPECT_EQ(g_transform, 0.0);
+  EXPECT_EQ(c.counts.lost, 0);
+}
+
+TEST(SceneRules, TransformBlendRefusesMismatchedSupports) {
+  const std::string own = R"(, "support": {"sphere": {"center": [0, 0, 0], "radius": 1.5}})";
+  EXPECT_THROW(two_blobs("transform-blend", own), InputError);
+  EXPECT_NO_THROW(two_blobs("transform-blend"));
+}
