@@ -1,0 +1,164 @@
+// The command line: exit codes, one-line errors, no partial outputs, and the demo render.
+#include "blobtex/texture.hpp"
+
+#include <gtest/gtest.h>
+
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <set>
+#include <sstream>
+#include <sys/wait.h>
+
+namespace fs = std::filesystem;
+
+namespace {
+
+struct CliRun {
+  int code = -1;
+  std::string err;
+};
+
+fs::path scratch() {
+  static const fs::path dir = [] {
+    fs::path d = fs::temp_directory_path() / ("blobtex-cli-" + std::to_string(::getpid()));
+    fs::create_directories(d);
+    return d;
+  }();
+  return dir;
+}
+
+CliRun run(const std::string& args) {
+  const fs::path err = scratch() / "stderr.txt";
+  const std::string cmd = std::string(BLOBTEX_CLI) + " " + args + " 2>" + err.string() + " >/dev/null";
+  const int status = std::system(cmd.c_str());
+  CliRun r;
+  r.code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+  std::ifstream in(err);
+  std::stringstream ss;
+  ss << in.rdbuf();
+  r.err = ss.str();
+  return r;
+}
+
+fs::path write_scene(const std::string& name, const std::string& text) {
+  const fs::path p = scratch() / name;
+  std::ofstream(p) << text;
+  return p;
+}
+
+const char* kValidModel = R"("model": {"point": {"center": [0, 0, 0], "radius": 1}})";
+
+std::string scene_with(const std::string& body) { return "{\"blobtex\": 1, " + body + "}"; }
+
+}  // namespace
+
+TEST(Cli, MalformedScenesExitTwoWithOneLineNamingThePointerAndWriteNothing) {
+  struct Case { std::string name, text, pointer; };
+  const std::vector<Case> cases = {
+      {"syntax", "{\"blobtex\": 1, \"model\": {", "syntax"},
+      {"wrong-type", scene_with(R"("model": {"point": {"center": [0, 0, 0], "radius": "big"}})"), "/model/point/radius"},
+      {"unknown-key", scene_with(std::string(kValidModel) + R"(, "colour": 1)"), "/colour"},
+      {"negative-radius", scene_with(R"("model": {"point": {"center": [0, 0, 0], "radius": -1}})"), "/model/point/radius"},
+      {"infinite", scene_with(R"("model": {"point": {"center": [0, 1e999, 0], "radius": 1}})"), "/model/point/center"},
+      {"missing-image", scene_with(std::string(kValidModel) + R"(, "textures": {"t": {"image": "nope.png"}})"), "/textures/t"},
+      {"empty-model", scene_with(R"("model": {"blend": []})"), "/model/blend"},
+      {"zero-axis", scene_with(std::string(kValidModel) +
+                               R"(, "textures": {"c": {"checker": {"cells": 4}}}, "texturing": {"support": {"cylinder": {"center": [0,0,0], "axis": [0,0,0], "radius": 2, "height": 2}}, "texture": "c"})"),
+       "/texturing/support/cylinder/axis"},
+      {"zero-normal", scene_with(R"("model": {"ring": {"center": [0,0,0], "normal": [0,0,0], "major": 1, "radius": 0.3}})"), "/model/ring/normal"},
+      {"singular", scene_with(R"("model": {"point": {"center": [0,0,0], "radius": 1}, "transform": {"scale": [1, 0, 1]}})"), "/model/transform"},
+      {"key-order", scene_with(R"("model": {"point": {"center": [0,0,0], "radius": 1}, "keys": [{"time": 1}, {"time": 0.5}]})"), "/model/keys/1"},
+      {"bad-version", R"({"blobtex": 7, "model": {"point": {"center": [0,0,0], "radius": 1}}})", "/blobtex"},
+      {"no-version", R"({"model": {"point": {"center": [0,0,0], "radius": 1}}})", "/blobtex"},
+      {"undefined-texture", scene_with(R"("model": {"point": {"center": [0,0,0], "radius": 1}, "texture": "ghost"})"), "/model/texture"},
+      {"huge-resolution", scene_with(std::string(kValidModel) + R"(, "mesh": {"resolution": 100000})"), "/mesh/resolution"},
+      {"huge-image", scene_with(std::string(kValidModel) + R"(, "image": {"width": 100000, "height": 100000})"), "/image/width"},
+      {"bad-enum", scene_with(std::string(kValidModel) + R"(, "texturing": {"motion": "teleport"})"), "/texturing/motion"},
+      {"zero-iso", scene_with(std::string(kValidModel) + R"(, "iso": 0)"), "/iso"},
+      {"mismatched-supports",
+       scene_with(R"("textures": {"c": {"checker": {"cells": 4}}},
+         "model": {"blend": [{"point": {"center": [0,0,0], "radius": 1}, "support": {"sphere": {"center": [0,0,0], "radius": 3}}},
+                             {"point": {"center": [1,0,0], "radius": 1}}]},
+         "texturing": {"method": "transform-blend", "support": {"sphere": {"center": [0,0,0], "radius": 2}}, "texture": "c"})"),
+       "/model/blend/0"},
+  };
+  for (const Case& c : cases) {
+    const fs::path scene = write_scene(c.name + ".json", c.text);
+    for (const std::string& verb : {std::string("export"), std::string("render")}) {
+      const fs::path out = scratch() / (c.name + (verb == "export" ? ".obj" : ".png"));
+      const CliRun r = run(verb + " " + scene.string() + " -o " + out.string());
+      EXPECT_EQ(r.code, 2) << c.name << ": " << r.err;
+      EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << c.name << ": " << r.err;
+      EXPECT_EQ(r.err.rfind("blobtex: ", 0), 0u) << c.name << ": " << r.err;
+      EXPECT_NE(r.err.find(c.pointer), std::string::npos) << c.name << " wants " << c.pointer << ": " << r.err;
+      EXPECT_FALSE(fs::exists(out)) << c.name;
+    }
+  }
+}
+
+TEST(Cli, BadUsageExitsTwo) {
+  EXPECT_EQ(run("").code, 2);
+  EXPECT_EQ(run("frobnicate x.json").code, 2);
+  EXPECT_EQ(run("export").code, 2);
+  const CliRun missing = run("export /nonexistent/scene.json -o " + (scratch() / "m.obj").string());
+  EXPECT_EQ(missing.code, 2);
+  EXPECT_NE(missing.err.find("/nonexistent/scene.json"), std::string::npos);
+  const fs::path demo = fs::path(BLOBTEX_SOURCE_DIR) / "scenes/demo.json";
+  EXPECT_EQ(run("export " + demo.string() + " -o " + (scratch() / "x.stl").string()).code, 2);
+  EXPECT_EQ(run("render " + demo.string() + " --width 0").code, 2);
+}
+
+TEST(Cli, FailedWriteExitsOneAndKeepsNoPartialFile) {
+  const fs::path scene = fs::path(BLOBTEX_SOURCE_DIR) / "scenes/primitives/point.json";
+  const CliRun r = run("export " + scene.string() + " -o /nonexistent-dir/out.ply --resolution 16");
+  EXPECT_EQ(r.code, 1) << r.err;
+  EXPECT_EQ(r.err.rfind("blobtex: ", 0), 0u);
+}
+
+TEST(Cli, DemoRendersBothCheckerColorsOverAPlausibleAreaAndRepeatsExactly) {
+  const fs::path demo = fs::path(BLOBTEX_SOURCE_DIR) / "scenes/demo.json";
+  const fs::path a = scratch() / "demo-a.png", b = scratch() / "demo-b.png";
+  ASSERT_EQ(run("render " + demo.string() + " -o " + a.string() + " --width 320 --height 240").code, 0);
+  ASSERT_EQ(run("render " + demo.string() + " -o " + b.string() + " --width 320 --height 240").code, 0);
+  std::ifstream fa(a, std::ios::binary), fb(b, std::ios::binary);
+  const std::string bytes_a((std::istreambuf_iterator<char>(fa)), {}), bytes_b((std::istreambuf_iterator<char>(fb)), {});
+  EXPECT_EQ(bytes_a, bytes_b);
+  const blobtex::Image img = blobtex::read_image(a);
+  const blobtex::Color bg(0x1e / 255.0f, 0x1e / 255.0f, 0x1e / 255.0f);
+  long object = 0, reddish = 0, whitish = 0;
+  for (int y = 0; y < img.height; ++y)
+    for (int x = 0; x < img.width; ++x) {
+      const blobtex::Color c = img.at(x, y);
+      if ((c - bg).norm() < 0.02f) continue;
+      ++object;
+      if (c.x() > 1.6f * c.y() && c.x() > 0.25f) ++reddish;              // #c03028 under light
+      else if (std::abs(c.x() - c.y()) < 0.08f && std::abs(c.y() - c.z()) < 0.08f && c.x() > 0.35f) ++whitish;  // #f0f0f0
+    }
+  const double coverage = double(object) / (img.width * img.height);
+  EXPECT_GT(coverage, 0.15);
+  EXPECT_LT(coverage, 0.8);
+  EXPECT_GT(reddish, object / 5);
+  EXPECT_GT(whitish, object / 5);
+}
+
+TEST(Cli, ExportWritesObjWithMaterialAndTexture) {
+  const fs::path demo = fs::path(BLOBTEX_SOURCE_DIR) / "scenes/demo.json";
+  const fs::path obj = scratch() / "demo.obj";
+  ASSERT_EQ(run("export " + demo.string() + " -o " + obj.string() + " --resolution 32").code, 0);
+  EXPECT_TRUE(fs::exists(scratch() / "demo.mtl"));
+  EXPECT_TRUE(fs::exists(scratch() / "demo.png"));
+  std::ifstream in(obj);
+  std::string line;
+  long v = 0, vt = 0, f = 0;
+  bool mtllib = false;
+  while (std::getline(in, line)) {
+    if (line.rfind("v ", 0) == 0) ++v;
+    else if (line.rfind("vt ", 0) == 0) ++vt;
+    else if (line.rfind("f ", 0) == 0) ++f;
+    else if (line.rfind("mtllib demo.mtl", 0) == 0) mtllib = true;
+  }
+  EXPECT_TRUE(mtllib);
+  EXPECT_GT(f, 100);
+  EXPECT_EQ(v, vt);  // one uv per (seam-split) vertex
+}
