@@ -1,0 +1,105 @@
+// Particles traced per second for each motion model × integrator, and the full demo render.
+#include "blobtex/pipeline.hpp"
+#include "blobtex/scene.hpp"
+
+#include <benchmark/benchmark.h>
+#include <tbb/global_control.h>
+#include <tbb/task_arena.h>
+
+#include <map>
+#include <memory>
+
+using namespace blobtex;
+
+namespace {
+
+struct Prepared {
+  Scene scene;
+  std::unique_ptr<Field> field;
+  std::vector<Vec3> points;
+};
+
+// The scene's mesh vertices (polygonized once). Scenes without texturing get a sphere support
+// enclosing them and a checker.
+Prepared& prepared(const std::string& path, int resolution) {
+  static std::map<std::string, std::unique_ptr<Prepared>> cache;
+  auto& slot = cache[path];
+  if (!slot) {
+    slot = std::make_unique<Prepared>();
+    slot->scene = load_scene(path);
+    Scene& s = slot->scene;
+    s.mesh.resolution = resolution;
+    slot->field = std::make_unique<Field>(s.model, s.iso, 0);
+    if (!s.texturing.support) {
+      const Aabb b = slot->field->bounds();
+      s.texturing.support = SupportSpec{SphereShape{b.center(), 0.5 * b.size().maxCoeff()}, {}};
+      s.textures["bench"] = TextureSpec{CheckerPattern{16, 8}};
+      s.texturing.texture = "bench";
+    }
+    PolygonizeSettings ps;
+    ps.resolution = resolution;
+    ps.bounds = s.mesh.bounds;
+    slot->points = polygonize(*slot->field, ps).positions;
+  }
+  return *slot;
+}
+
+const std::string kDemo = BLOBTEX_SOURCE_DIR "/scenes/demo.json";
+const std::string kBlobs64 = BLOBTEX_SOURCE_DIR "/../shared/bench/bench_blobs_64.json";
+
+void trace(benchmark::State& state, const std::string& path, int resolution, MotionModel motion, Integrator integrator) {
+  Prepared& p = prepared(path, resolution);
+  Scene scene = p.scene;
+  scene.texturing.method = Method::single;
+  scene.texturing.motion = motion;
+  scene.texturing.integrator = integrator;
+  TraceCounts counts;
+  for (auto _ : state) {
+    const TexturingResult r = compute_texture_coordinates(scene, *p.field, 0, p.points);
+    counts = r.counts;
+    benchmark::DoNotOptimize(r.layers.data());
+  }
+  const double n = static_cast<double>(p.points.size());
+  state.counters["particles/s"] = benchmark::Counter(n, benchmark::Counter::kIsIterationInvariantRate);
+  state.counters["particles"] = n;
+  state.counters["steps/particle"] = counts.steps / n;
+  state.counters["evals/particle"] = counts.field_evaluations / n;
+  state.counters["lost"] = static_cast<double>(counts.lost);
+  state.counters["threads"] = tbb::this_task_arena::max_concurrency();
+}
+
+void register_traces() {
+  const std::pair<const char*, MotionModel> motions[] = {
+      {"kinematic", MotionModel::kinematic}, {"dynamic", MotionModel::dynamic}, {"electric", MotionModel::electric}};
+  const std::pair<const char*, Integrator> integrators[] = {
+      {"euler", Integrator::euler}, {"rk4", Integrator::rk4}, {"rk45", Integrator::rk45}};
+  for (const auto& [scene_name, path, res] : {std::tuple{"demo", kDemo, 128}, std::tuple{"blobs64", kBlobs64, 128}})
+    for (const auto& [mname, m] : motions)
+      for (const auto& [iname, i] : integrators)
+        benchmark::RegisterBenchmark((std::string("trace/") + scene_name + "/" + mname + "/" + iname).c_str(),
+                                     [path = path, res = res, m = m, i = i](benchmark::State& s) { trace(s, path, res, m, i); })
+            ->Unit(benchmark::kMillisecond)
+            ->Iterations(2)
+            ->UseRealTime();
+}
+
+void BM_RenderDemo(benchmark::State& state) {
+  const Scene scene = load_scene(kDemo);
+  for (auto _ : state) {
+    const TexturedMesh mesh = build_textured_mesh(scene, {});
+    const Image image = render_textured_mesh(scene, mesh, 800, 600);
+    benchmark::DoNotOptimize(image.rgb.data());
+  }
+  state.counters["threads"] = tbb::this_task_arena::max_concurrency();
+}
+BENCHMARK(BM_RenderDemo)->Unit(benchmark::kMillisecond)->Iterations(3)->UseRealTime();
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  register_traces();
+  benchmark::Initialize(&argc, argv);
+  benchmark::RunSpecifiedBenchmarks();
+  benchmark::Shutdown();
+  return 0;
+}
