@@ -64,9 +64,10 @@ int run_render(const Options& o) {
 int run_export(const Options& o) {
   const Scene scene = load_scene(o.scene);
   const fs::path out = o.output;
-  const std::string ext = out.extension().string();
-  if (ext != ".obj" && ext != ".ply" && ext != ".OBJ" && ext != ".PLY")
-    throw InputError(out.string() + ": unknown mesh format '" + ext + "' (use .obj or .ply)");
+  std::string ext = out.extension().string();
+  for (char& c : ext) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+  if (ext != ".obj" && ext != ".ply" && ext != ".glb")
+    throw InputError(out.string() + ": unknown mesh format '" + ext + "' (use .obj, .ply or .glb)");
   ProgressBar bar("export", o.quiet);
   PipelineSettings settings;
   settings.time = scene_time(scene, o);

@@ -37,9 +37,9 @@ int main(int argc, char** argv) {
   render->add_flag("--trajectories", o.trajectories, "draw particle trajectories over the surface");
   render->add_option("--every", o.every, "with --trajectories: one path every K vertices")->check(CLI::Range(1, 1 << 30));
 
-  auto* exp = app.add_subcommand("export", "write the textured mesh (.obj + .mtl + .png, or .ply)");
+  auto* exp = app.add_subcommand("export", "write the textured mesh (.obj + .mtl + .png, .ply, or .glb)");
   add_scene(exp, o);
-  exp->add_option("-o,--output", o.output, "output mesh: .obj or .ply")->required();
+  exp->add_option("-o,--output", o.output, "output mesh: .obj, .ply or .glb")->required();
   add_time(exp, o);
   exp->add_option("--resolution", o.resolution, "grid cells along the longest side")->check(CLI::Range(2, 4096));
 

@@ -1,4 +1,6 @@
 // Mesh and trajectory files.
+#include "gltf.hpp"
+
 #include "blobtex/output.hpp"
 #include "blobtex/pipeline.hpp"
 
@@ -69,16 +71,25 @@ void write_layered_ply(const TexturedMesh& t, const fs::path& path) {
 
 void export_textured_mesh(const Scene& scene, const TexturedMesh& textured, const fs::path& path) {
   const std::string ext = lower_extension(path);
-  if (ext != ".obj" && ext != ".ply")
-    throw InputError(path.string() + ": unknown mesh format '" + ext + "' (use .obj or .ply)");
+  if (ext != ".obj" && ext != ".ply" && ext != ".glb")
+    throw InputError(path.string() + ": unknown mesh format '" + ext + "' (use .obj, .ply or .glb)");
   if (textured.textured && textured.texturing.layers.size() > 1) {
     if (ext != ".ply")
       throw InputError(path.string() + ": a color-blend mesh carries one uv set and weight per primitive; "
-                       "only .ply can hold them (OBJ has one uv set)");
+                       "only .ply can hold them (" + ext + " would keep one)");
     return write_layered_ply(textured, path);
   }
   const TriangleMesh mesh = textured.textured ? split_seams(textured.mesh, textured.periodic) : textured.mesh;
   if (ext == ".ply") return write_ply(mesh, path);
+  if (ext == ".glb") {
+    const auto textures = load_textures(scene);
+    const Texture* texture = nullptr;
+    if (textured.textured && scene.texturing.texture) {
+      auto it = textures.find(*scene.texturing.texture);
+      if (it != textures.end()) texture = &it->second;
+    }
+    return write_glb(mesh, texture ? &texture->level(0) : nullptr, path);
+  }
   if (!textured.textured) return write_obj(mesh, path);
   // OBJ with its material and texture image beside it; the OBJ goes last so a complete OBJ
   // never points at a missing material.

@@ -1,0 +1,15 @@
+// Private: binary glTF export.
+#pragma once
+
+#include "blobtex/mesh.hpp"
+#include "blobtex/texture.hpp"
+
+#include <filesystem>
+
+namespace blobtex {
+
+// Writes a .glb with positions, normals, TEXCOORD_0 (when uvs are present) and the texture
+// embedded as PNG (when given), through a temporary file.
+void write_glb(const TriangleMesh& mesh, const Image* texture, const std::filesystem::path& path);
+
+}  // namespace blobtex
