@@ -207,3 +207,37 @@ TEST(SceneRules, TransformBlendRefusesMismatchedSupports) {
   EXPECT_THROW(two_blobs("transform-blend", own), InputError);
   EXPECT_NO_THROW(two_blobs("transform-blend"));
 }
+
+TEST(SingleSupport, FollowingANodeCarriesTheSupportWithIt) {
+  const std::string text = R"({"blobtex": 1, "textures": {"c": {"checker": {"cells": 8}}},
+    "model": {"blend": [{"name": "body", "point": {"center": [0, 0, 0], "radius": 1},
+                         "keys": [{"time": 0}, {"time": 1, "translate": [3, 1, 0], "rotate": {"axis": [0, 0, 1], "degrees": 50}}]}]},
+    "texturing": {"support": {"sphere": {"center": [0, 0, 0], "radius": 0.9}}, "texture": "c", "follow": "body"}})";
+  const Scene scene = parse_scene(text, "follow.json");
+  const Field f0(scene.model, scene.iso, 0), f1(scene.model, scene.iso, 1);
+  const auto points0 = surface_points(f0, 80, 9);
+  std::vector<Vec3> points1;
+  for (const Vec3& x : points0) points1.push_back(f1.primitive_to_world(0) * x);
+  const TexturingResult r0 = compute_texture_coordinates(scene, f0, 0, points0);
+  const TexturingResult r1 = compute_texture_coordinates(scene, f1, 1, points1);
+  for (std::size_t k = 0; k < points0.size(); ++k) EXPECT_LT(uv_distance(r0.layers[0].uvs[k], r1.layers[0].uvs[k]), 1e-6);
+  EXPECT_THROW(parse_scene(std::string(text).replace(text.find("\"body\"", 200), 6, "\"nobody\""), "f.json"), InputError);
+}
+
+TEST(Baselines, ProjectionAndSolidReadTheSupportFrameDirectly) {
+  Scene scene = two_blobs("projection");
+  scene.texturing.support->transform.fixed.translate = Vec3(0.1, 0.2, 0);
+  const Field field(scene.model, scene.iso);
+  const auto points = surface_points(field, 50, 5, Vec3(0.45, 0, 0));
+  const TexturingResult proj = compute_texture_coordinates(scene, field, 0, points);
+  scene.texturing.method = Method::solid;
+  const TexturingResult solid = compute_texture_coordinates(scene, field, 0, points);
+  for (std::size_t k = 0; k < points.size(); ++k) {
+    const Vec3 d = points[k] - Vec3(0.1, 0.2, 0);
+    const Vec2 radial(std::atan2(d.y(), d.x()) / (2 * M_PI) + 0.5, std::acos(d.z() / d.norm()) / M_PI);
+    EXPECT_LT(uv_distance(proj.layers[0].uvs[k], radial), 1e-12);
+    EXPECT_LT((solid.layers[0].uvs[k] - Vec2(0.5 + 0.5 * d.x() / 0.9, 0.5 + 0.5 * d.y() / 0.9)).norm(), 1e-12);
+  }
+  EXPECT_FALSE(solid.layers[0].periodic);
+  EXPECT_EQ(proj.counts.steps, 0);
+}

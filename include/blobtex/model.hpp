@@ -65,4 +65,10 @@ struct Node {
 // Primitives of a tree in depth-first file order (the numbering `stats` uses).
 std::vector<const Node*> primitives_depth_first(const Node& root);
 
+// The first node (depth-first) with this name, or nullptr.
+const Node* find_node(const Node& root, const std::string& name);
+
+// A node's transform to world at time t (its own times every ancestor's); identity if absent.
+Affine node_to_world(const Node& root, const Node* node, double time);
+
 }  // namespace blobtex

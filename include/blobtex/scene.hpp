@@ -38,6 +38,7 @@ struct TexturingSettings {
   int max_steps = 20000;
   std::optional<double> max_length;     // path length limit; unset: 10 × scene size
   double contribution_epsilon = 1e-3;   // color-blend: primitives with α_i ≤ ε get no particle
+  std::optional<std::string> follow;    // the global support is carried by this node's transform
 
   TraceField effective_trace_field() const {
     if (trace_field) return *trace_field;

@@ -83,6 +83,7 @@ std::vector<PrimitiveSupport> primitive_supports(const Scene& scene, double time
 // Texture coordinates for `points` (already on S) by the scene's method at `time`:
 // single: one particle per point against the global support (paper §3);
 // projection: radial projection onto T from its centre/axis (no particles);
+// solid: the point's position in the support's frame, the texture extruded along local z;
 // color-blend: one particle per primitive with α_i > ε against that primitive's support (§5.1);
 // transform-blend: one particle against the support moved by M_c = Σ α_i M_i (§5.2).
 // α_i and M_c are taken at the start point. Runs in parallel; deterministic.

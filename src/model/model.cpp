@@ -18,4 +18,30 @@ std::vector<const Node*> primitives_depth_first(const Node& root) {
   return out;
 }
 
+const Node* find_node(const Node& root, const std::string& name) {
+  if (root.name == name) return &root;
+  for (const Node& child : root.children)
+    if (const Node* hit = find_node(child, name)) return hit;
+  return nullptr;
+}
+
+namespace {
+bool world_of(const Node& node, const Node* target, const Affine& parent, double time, Affine& out) {
+  const Affine world = parent * node.transform.at(time);
+  if (&node == target) {
+    out = world;
+    return true;
+  }
+  for (const Node& child : node.children)
+    if (world_of(child, target, world, time, out)) return true;
+  return false;
+}
+}  // namespace
+
+Affine node_to_world(const Node& root, const Node* node, double time) {
+  Affine out = Affine::Identity();
+  if (node) world_of(root, node, Affine::Identity(), time, out);
+  return out;
+}
+
 }  // namespace blobtex

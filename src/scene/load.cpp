@@ -18,12 +18,13 @@ constexpr int kMaxBracketDepth = 4 * SceneLimits::max_depth + 32;
 struct Texturing {
   TexturingSettings settings;
   const json* support_json = nullptr;  // as written, for transform-blend's comparison
+  std::optional<Value> follow;         // `follow`, checked against the model's names
 };
 
 Texturing read_texturing(const Value& value, const std::map<std::string, TextureSpec>& textures) {
   const Object o = value.object({"method", "blend", "support", "texture", "motion", "viscosity", "direction",
                                  "trace_field", "integrator", "step", "tolerance", "max_steps", "max_length",
-                                 "epsilon"});
+                                 "epsilon", "follow"});
   Texturing t;
   TexturingSettings& s = t.settings;
   if (auto v = o.find("method"))
@@ -54,6 +55,10 @@ Texturing read_texturing(const Value& value, const std::map<std::string, Texture
   if (auto v = o.find("tolerance")) s.tolerance = v->positive();
   if (auto v = o.find("max_steps")) s.max_steps = static_cast<int>(v->integer(1, 100'000'000));
   if (auto v = o.find("max_length")) s.max_length = v->positive();
+  if (auto v = o.find("follow")) {
+    s.follow = v->string();
+    t.follow = *v;
+  }
   if (auto v = o.find("epsilon")) {
     const double e = v->number();
     if (!(e > 0 && e < 1)) v->fail("must be a number between 0 and 1 (exclusive), got " + describe(v->raw()));
@@ -175,6 +180,12 @@ Scene read_scene(const Value& root, const std::filesystem::path& file) {
   context.common_support = texturing.support_json;
   context.common_texture = scene.texturing.texture;
   scene.model = read_model(o.required("model"), context);
+  if (texturing.follow) {
+    if (scene.texturing.method == Method::color_blend || scene.texturing.method == Method::transform_blend)
+      texturing.follow->fail("only a global support (single, projection, solid) can follow a node");
+    if (!find_node(scene.model, *scene.texturing.follow))
+      texturing.follow->fail("no node is named \"" + *scene.texturing.follow + "\"");
+  }
 
   if (auto v = o.find("mesh")) scene.mesh = read_mesh(*v);
   if (auto v = o.find("camera")) scene.camera = read_camera(*v);

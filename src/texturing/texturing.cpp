@@ -14,7 +14,11 @@ namespace blobtex {
 SupportSurface global_support(const Scene& scene, double time) {
   const auto& spec = scene.texturing.support;
   if (!spec) throw InputError(scene.file.string() + ": /texturing/support: the method needs a support surface");
-  return SupportSurface(spec->shape, spec->transform.at(time));
+  // A support that follows a node is carried by that node's motion (paper §4, Figure 4).
+  const Affine carrier = scene.texturing.follow
+                             ? node_to_world(scene.model, find_node(scene.model, *scene.texturing.follow), time)
+                             : Affine::Identity();
+  return SupportSurface(spec->shape, carrier * spec->transform.at(time));
 }
 
 bool periodic_u(const SupportShape& shape) { return !std::holds_alternative<PlaneShape>(shape); }
@@ -106,7 +110,17 @@ void texture_single(const Scene& scene, const Field& field, double time, std::sp
                     const TexturingOptions& options, TexturingResult& result) {
   const SupportSurface support = global_support(scene, time);
   UvLayer layer = layer_for(support.shape(), scene.texturing.texture.value_or(""), -1, points.size());
-  if (scene.texturing.method == Method::projection) {
+  if (scene.texturing.method == Method::solid) {
+    // A solid texture made of the 2D one extruded along the support's local z axis: the point's
+    // position in the support's frame, x and y scaled so the support's size spans [0,1].
+    layer.periodic = layer.poles = false;
+    const double r = support.size() / support.placement_scale();
+    for (std::size_t i = 0; i < points.size(); ++i) {
+      const Vec3 p = support.to_canonical(points[i]);
+      layer.uvs[i] = Vec2(0.5 + 0.5 * p.x() / r, 0.5 + 0.5 * p.y() / r);
+    }
+    result.counts.reached = static_cast<long long>(points.size());
+  } else if (scene.texturing.method == Method::projection) {
     // The support's parametrization is itself the radial (sphere, cylinder) or orthogonal
     // (plane) projection, so reading it at the point is the projection baseline.
     for (std::size_t i = 0; i < points.size(); ++i) layer.uvs[i] = support.uv(points[i]);
@@ -237,14 +251,13 @@ TexturingResult compute_texture_coordinates(const Scene& scene, const Field& fie
   result.outcomes.assign(points.size(), Outcome::reached);
   switch (scene.texturing.method) {
     case Method::single:
-    case Method::projection: texture_single(scene, field, time, points, options, result); break;
+    case Method::projection:
+    case Method::solid: texture_single(scene, field, time, points, options, result); break;
     case Method::color_blend: texture_color_blend(scene, field, time, points, options, result); break;
     case Method::transform_blend:
       if (!scene.texturing.support) global_support(scene, time);  // throws the clear error
       texture_transform_blend(scene, field, time, points, options, result);
       break;
-    case Method::solid:
-      throw InputError(scene.file.string() + ": /texturing/method: 'solid' is not available in this build yet");
   }
   result.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   return result;
