@@ -83,6 +83,50 @@ void register_traces() {
             ->UseRealTime();
 }
 
+// A Figure 6-like object: a generalized cylinder blended with four spheres, each primitive with a
+// support of its own (color-blend) or one common support placed in each frame (transform-blend).
+Scene composite_scene(const std::string& method) {
+  const bool own = method == "color-blend";
+  auto prim = [&](const std::string& body, const std::string& at, const std::string& support) {
+    return "{" + body + ", \"transform\": {\"translate\": " + at + "}" + (own ? ", \"support\": " + support : "") + "}";
+  };
+  const std::string ball = R"({"sphere": {"center": [0,0,0], "radius": 0.8}})";
+  const std::string text = R"({"blobtex": 1, "textures": {"c": {"checker": {"cells": [16, 8]}}},
+    "model": {"blend": [)" +
+      prim(R"("polyline": {"points": [[-1.5,0,0],[0,0.3,0],[1.5,0,0]], "radii": [0.9, 1.1, 0.9]})", "[0,0,0]",
+           R"({"cylinder": {"center": [0,0,0], "axis": [1,0,0], "radius": 1.2, "height": 4}})") + "," +
+      prim(R"("point": {"center": [0,0,0], "radius": 0.9})", "[-1.7,0,0.6]", ball) + "," +
+      prim(R"("point": {"center": [0,0,0], "radius": 0.9})", "[1.7,0,0.6]", ball) + "," +
+      prim(R"("point": {"center": [0,0,0], "radius": 0.9})", "[-1.7,0,-0.6]", ball) + "," +
+      prim(R"("point": {"center": [0,0,0], "radius": 0.9})", "[1.7,0,-0.6]", ball) + R"(]},
+    "texturing": {"method": ")" + method + R"(", "support": {"sphere": {"center": [0,0,0], "radius": 2.6}}, "texture": "c"}})";
+  return parse_scene(text, "composite.json");
+}
+
+void composite(benchmark::State& state, const std::string& method) {
+  const Scene scene = composite_scene(method);
+  const Field field(scene.model, scene.iso, 0);
+  PolygonizeSettings ps;
+  ps.resolution = 96;
+  const TriangleMesh mesh = polygonize(field, ps);
+  TexturingOptions options;
+  options.triangles = &mesh.triangles;
+  TraceCounts counts;
+  for (auto _ : state) {
+    const TexturingResult r = compute_texture_coordinates(scene, field, 0, mesh.positions, options);
+    counts = r.counts;
+  }
+  const double n = static_cast<double>(mesh.positions.size());
+  state.counters["vertices/s"] = benchmark::Counter(n, benchmark::Counter::kIsIterationInvariantRate);
+  state.counters["particles/s"] = benchmark::Counter(static_cast<double>(counts.particles()), benchmark::Counter::kIsIterationInvariantRate);
+  state.counters["particles/vertex"] = counts.particles() / n;
+  state.counters["lost"] = static_cast<double>(counts.lost);
+  state.counters["threads"] = tbb::this_task_arena::max_concurrency();
+}
+BENCHMARK_CAPTURE(composite, single, std::string("single"))->Unit(benchmark::kMillisecond)->Iterations(2)->UseRealTime();
+BENCHMARK_CAPTURE(composite, color_blend, std::string("color-blend"))->Unit(benchmark::kMillisecond)->Iterations(2)->UseRealTime();
+BENCHMARK_CAPTURE(composite, transform_blend, std::string("transform-blend"))->Unit(benchmark::kMillisecond)->Iterations(2)->UseRealTime();
+
 void BM_RenderDemo(benchmark::State& state) {
   const Scene scene = load_scene(kDemo);
   for (auto _ : state) {

@@ -170,6 +170,14 @@ TraceResult ParticleTracer::trace(const Vec3& start) const {
   const bool adaptive = settings_.integrator == Integrator::rk45;
   const double side = inside ? -1.0 : 1.0;  // sign of g_T before the crossing
 
+  // Stall detection: a particle caught where the force cancels (a skeleton, the axis of a ring)
+  // goes back and forth without getting anywhere; it is lost, and waiting for max_steps would
+  // only burn time. Checked over windows of accepted steps: net displacement against path.
+  constexpr int kWindow = 64;
+  int window_steps = 0;
+  Vec3 window_start = start;
+  double window_length = 0;
+
   while (result.steps < settings_.max_steps && result.length <= settings_.max_length) {
     double error = 0;
     motion.flat_stages = 0;
@@ -216,6 +224,16 @@ TraceResult ParticleTracer::trace(const Vec3& start) const {
     result.length += moved.norm();
     if (moved.norm() > 0) motion.last_direction = moved.normalized();
     y = next;
+    window_length += moved.norm();
+    if (++window_steps == kWindow) {
+      if (window_length > 0 && (position(y) - window_start).norm() < 0.01 * window_length) {
+        result.field_evaluations = motion.evaluations;
+        return finish_lost();
+      }
+      window_steps = 0;
+      window_start = position(y);
+      window_length = 0;
+    }
     if (settings_.record_path) result.path.push_back(position(y));
   }
   result.field_evaluations = motion.evaluations;
