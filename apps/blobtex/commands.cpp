@@ -19,8 +19,13 @@ double scene_time(const Scene& scene, const Options& o) {
   return scene.animation ? scene.animation->start : 0.0;
 }
 
+// color-blend takes its supports and textures from the primitives (the loader checked them).
+bool has_texturing(const Scene& scene) {
+  return scene.texturing.method == Method::color_blend || (scene.texturing.support && scene.texturing.texture);
+}
+
 void require_texturing(const Scene& scene) {
-  if (!scene.texturing.support || !scene.texturing.texture)
+  if (!has_texturing(scene))
     throw InputError(scene.file.string() + ": /texturing: rendering needs a texturing with a support and a texture");
 }
 
@@ -72,7 +77,7 @@ int run_export(const Options& o) {
   PipelineSettings settings;
   settings.time = scene_time(scene, o);
   settings.resolution = o.resolution;
-  settings.texture = scene.texturing.support && scene.texturing.texture;
+  settings.texture = has_texturing(scene);
   settings.progress = bar.callback();
   const TexturedMesh mesh = build_textured_mesh(scene, settings);
   export_textured_mesh(scene, mesh, out);

@@ -96,6 +96,29 @@ struct SurfaceIntersector::Impl {
   double size = 1, tolerance = 1e-7, min_step = 1e-5;
 };
 
+namespace {
+
+// The model's operator tree when it can tighten the sum bound: its primitives must be exactly the
+// field's (same depth-first order), and it must be more than one blend of primitives.
+std::vector<TreeNode> useful_tree(const Field& field, const Node* model) {
+  if (!model) return {};
+  const auto order = primitives_depth_first(*model);
+  if (int(order.size()) != field.primitive_count()) return {};
+  for (int i = 0; i < field.primitive_count(); ++i)
+    if (order[size_t(i)] != &field.primitive_node(i)) return {};
+  const bool flat = model->kind == NodeKind::primitive ||
+                    (model->kind == NodeKind::blend &&
+                     std::all_of(model->children.begin(), model->children.end(),
+                                 [](const Node& c) { return c.kind == NodeKind::primitive; }));
+  if (flat) return {};
+  std::vector<TreeNode> tree;
+  int next = 0;
+  build_tree(*model, tree, next);
+  return tree;
+}
+
+}  // namespace
+
 SurfaceIntersector::SurfaceIntersector(const Field& field, const Node* model) {
   auto impl = std::make_shared<Impl>();
   impl->field = &field;
@@ -104,20 +127,8 @@ SurfaceIntersector::SurfaceIntersector(const Field& field, const Node* model) {
   impl->tolerance = 1e-7 * impl->size;
   impl->min_step = 1e-5 * impl->size;
   for (int i = 0; i < field.primitive_count(); ++i) impl->prims.push_back(make_prim_bound(field, i));
-  impl_ = impl;
-  if (!model) return;
-  // The tree is usable only when its primitives are exactly the field's, in the same order.
-  const auto order = primitives_depth_first(*model);
-  if (int(order.size()) != field.primitive_count()) return;
-  for (int i = 0; i < field.primitive_count(); ++i)
-    if (order[size_t(i)] != &field.primitive_node(i)) return;
-  const bool flat = model->kind == NodeKind::primitive ||
-                    (model->kind == NodeKind::blend &&
-                     std::all_of(model->children.begin(), model->children.end(),
-                                 [](const Node& c) { return c.kind == NodeKind::primitive; }));
-  if (flat) return;  // the plain sum is the tree's bound
-  int next = 0;
-  build_tree(*model, impl->tree, next);
+  impl->tree = useful_tree(field, model);
+  impl_ = std::move(impl);
 }
 
 const Field& SurfaceIntersector::field() const { return *impl_->field; }
@@ -173,6 +184,18 @@ bool build_spans(const std::vector<PrimBound>& prims, const std::vector<TreeNode
   return true;
 }
 
+// The largest step from t (in span j) that cannot cross F_c = iso: gap / L with L the largest
+// bound of the spans the step covers; at least min_step.
+double safe_step(const std::vector<Span>& spans, size_t j, double t, double gap, double min_step) {
+  double L = spans[j].L, step = gap / L;
+  for (size_t k = j; k + 1 < spans.size() && t + step > spans[k].end; ++k)
+    if (spans[k + 1].L > L) {
+      L = spans[k + 1].L;
+      step = gap / L;
+    }
+  return std::max(step, min_step);
+}
+
 }  // namespace
 
 std::optional<RayHit> SurfaceIntersector::intersect(const Ray& ray, double t_max, const IntersectOptions& options) const {
@@ -200,20 +223,8 @@ std::optional<RayHit> SurfaceIntersector::intersect(const Ray& ray, double t_max
   while (true) {
     while (j < spans.size() && spans[j].end <= t) ++j;
     if (j == spans.size()) return finish(std::nullopt);
-    double next;
-    if (spans[j].L <= 0) {
-      next = spans[j].end;  // no primitive reaches here: F_c = 0 throughout
-    } else {
-      // Largest step whose bound holds over every span it covers.
-      const double gap = std::abs(f - iso);
-      double L = spans[j].L, step = gap / L;
-      for (size_t k = j; k + 1 < spans.size() && t + step > spans[k].end; ++k)
-        if (spans[k + 1].L > L) {
-          L = spans[k + 1].L;
-          step = gap / L;
-        }
-      next = std::min(t + std::max(step, im.min_step), hi);
-    }
+    // No primitive reaches span j: F_c = 0 throughout, jump over it.
+    const double next = spans[j].L <= 0 ? spans[j].end : std::min(t + safe_step(spans, j, t, std::abs(f - iso), im.min_step), hi);
     const double fn = F(next);
     if ((fn >= iso) != inside) {
       RayHit hit;
