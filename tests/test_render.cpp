@@ -294,7 +294,8 @@ TEST(RenderRaster, NearerQuadWinsRegardlessOfOrder) {
   const Texture tex(checker(2, 1));
   // Constant uv per quad picks one checker cell each: near = cell at u 0.25, far = u 0.75.
   const TriangleMesh near_quad = quad(Vec3(-1, -1, -1), Vec3(2, 0, 0), Vec3(0, 0, 2), Vec2(0.25, 0.5), Vec2(0.25, 0.5));
-  const TriangleMesh far_quad = quad(Vec3(-0.5, 1, -1.5), Vec3(3, 0, 0), Vec3(0, 0, 3), Vec2(0.75, 0.5), Vec2(0.75, 0.5));
+  const TriangleMesh far_quad =
+      quad(Vec3(-0.5, 1, -1.5), Vec3(3, 0, 0), Vec3(0, 0, 3), Vec2(0.75, 0.5), Vec2(0.75, 0.5));
   const Color near_color = tex.sample(Vec2(0.25, 0.5)), far_color = tex.sample(Vec2(0.75, 0.5));
   const Camera cam = front_camera(5);
   const RenderSettings s = settings_for(cam);

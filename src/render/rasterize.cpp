@@ -39,8 +39,8 @@ constexpr int max_grid = 16;
 
 void check_size(size_t n, size_t expected, const char* what) {
   if (n != expected)
-    throw std::invalid_argument(std::string("rasterize: ") + what + " has " + std::to_string(n) + " entries, expected " +
-                                std::to_string(expected));
+    throw std::invalid_argument(std::string("rasterize: ") + what + " has " + std::to_string(n) +
+                                " entries, expected " + std::to_string(expected));
 }
 
 void validate(const RasterInput& in, const RenderSettings& s) {
@@ -93,7 +93,8 @@ struct Bins {
   }
   Rect tile_rect(int index, int width, int height) const {
     const int tx = index % cols, ty = index / cols;
-    return {tx * tile_size, ty * tile_size, std::min(width, (tx + 1) * tile_size), std::min(height, (ty + 1) * tile_size)};
+    return {tx * tile_size, ty * tile_size, std::min(width, (tx + 1) * tile_size),
+            std::min(height, (ty + 1) * tile_size)};
   }
 };
 

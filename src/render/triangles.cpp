@@ -86,11 +86,13 @@ void cover(const ScreenTriangle& s, int index, Tile& tile) {
     top_left[k] = gx > 0 || (gx == 0 && gy > 0);
   }
   const double g = tile.grid;
-  auto first = [&](double lo, int origin) { return int(std::ceil(std::max((lo - origin) * g - 0.5, -1.0))); };
-  auto last = [&](double hi, int origin, int n) { return int(std::floor(std::min((hi - origin) * g - 0.5, double(n)))); };
-  const int sx0 = std::max(0, first(std::min({s.x[0], s.x[1], s.x[2]}), tile.rect.x0));
+  // Sample index ranges, clamped in floating point first (vertices may be far off the tile).
+  auto grid_index = [&](double at, int origin, int n) { return std::clamp((at - origin) * g - 0.5, -1.0, double(n)); };
+  auto first = [&](double lo, int origin, int n) { return int(std::ceil(grid_index(lo, origin, n))); };
+  auto last = [&](double hi, int origin, int n) { return int(std::floor(grid_index(hi, origin, n))); };
+  const int sx0 = std::max(0, first(std::min({s.x[0], s.x[1], s.x[2]}), tile.rect.x0, tile.sw));
   const int sx1 = std::min(tile.sw - 1, last(std::max({s.x[0], s.x[1], s.x[2]}), tile.rect.x0, tile.sw));
-  const int sy0 = std::max(0, first(std::min({s.y[0], s.y[1], s.y[2]}), tile.rect.y0));
+  const int sy0 = std::max(0, first(std::min({s.y[0], s.y[1], s.y[2]}), tile.rect.y0, tile.sh));
   const int sy1 = std::min(tile.sh - 1, last(std::max({s.y[0], s.y[1], s.y[2]}), tile.rect.y0, tile.sh));
   const double inv_area = 1.0 / std::abs(area2);
   for (int sy = sy0; sy <= sy1; ++sy) {
@@ -133,7 +135,10 @@ int clip_near(const Vec3 in[3], const int ids[3], const double* in_attrs, int m,
     const double s = (z_near - in[a].z()) / (in[b].z() - in[a].z());
     out[n] = in[a] + s * (in[b] - in[a]);
     out[n].z() = z_near;
-    for (int d = 0; d < m; ++d) out_attrs[n * m + d] = in_attrs[a * m + d] + s * (in_attrs[b * m + d] - in_attrs[a * m + d]);
+    for (int d = 0; d < m; ++d) {
+      const double from = in_attrs[a * m + d], to = in_attrs[b * m + d];
+      out_attrs[n * m + d] = from + s * (to - from);
+    }
     ++n;
   }
   return n;
