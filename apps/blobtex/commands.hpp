@@ -1,8 +1,14 @@
 // The CLI's subcommands: each parses nothing, calls the library, prints.
 #pragma once
 
+#include <nlohmann/json_fwd.hpp>
+
 #include <optional>
 #include <string>
+
+namespace blobtex {
+struct Scene;
+}
 
 namespace blobtex::cli {
 
@@ -19,11 +25,20 @@ struct Options {
   bool json = false;
   bool sliding = false;
   bool quiet = false;
+  std::string frames;  // animate --frames A:B (half-open)
+  std::string video;   // animate --video out.mp4|out.gif
+  std::string only;    // figures --only 3,10
 };
 
 int run_render(const Options& o);
 int run_export(const Options& o);
 int run_trace(const Options& o);
 int run_stats(const Options& o);
+int run_animate(const Options& o);
+int run_figures(const Options& o);
+
+// stats --sliding: sliding (and ghosting at `time`) of every comparison variant of the scene.
+nlohmann::json sliding_json(const Scene& scene, const Options& o, double time);
+void print_sliding(const nlohmann::json& sliding);
 
 }  // namespace blobtex::cli

@@ -57,6 +57,21 @@ int main(int argc, char** argv) {
   stats->add_flag("--json", o.json, "machine-readable output");
   stats->add_flag("--sliding", o.sliding, "texture sliding over the animation");
 
+  auto* animate = app.add_subcommand("animate", "render the animation's frames (DIR/frame_0000.png ...), optionally a video");
+  add_scene(animate, o);
+  animate->add_option("-o,--output", o.output, "output folder for the frames")->required();
+  animate->add_option("--frames", o.frames, "frames A:B to render (half-open; default: all)");
+  animate->add_option("--renderer", o.renderer, "raster | ray")->check(CLI::IsMember({"raster", "ray"}));
+  animate->add_option("--video", o.video, "also assemble out.mp4 or out.gif with ffmpeg");
+  animate->add_option("--width", o.width, "image width (pixels)")->check(CLI::Range(1, 16384));
+  animate->add_option("--height", o.height, "image height (pixels)")->check(CLI::Range(1, 16384));
+
+  auto* figures = app.add_subcommand("figures", "regenerate the paper's figures 2-11 from scenes/paper/");
+  figures->add_option("-o,--output", o.output, "output folder")->required();
+  figures->add_option("--scenes", o.scene, "folder of the figure scenes (default: scenes/paper of the source tree)");
+  figures->add_option("--only", o.only, "comma-separated figure numbers, e.g. 3,10");
+  figures->add_flag("-q,--quiet", o.quiet, "no progress output");
+
   try {
     app.parse(argc, argv);
   } catch (const CLI::CallForHelp& e) {
@@ -73,6 +88,8 @@ int main(int argc, char** argv) {
     if (exp->parsed()) return blobtex::cli::run_export(o);
     if (trace->parsed()) return blobtex::cli::run_trace(o);
     if (stats->parsed()) return blobtex::cli::run_stats(o);
+    if (animate->parsed()) return blobtex::cli::run_animate(o);
+    if (figures->parsed()) return blobtex::cli::run_figures(o);
   } catch (const blobtex::InputError& e) {
     std::cerr << "blobtex: " << e.what() << "\n";
     return 2;

@@ -89,18 +89,19 @@ void print_text(const nlohmann::json& j) {
 
 int run_stats(const Options& o) {
   const Scene scene = load_scene(o.scene);
-  if (o.sliding) throw InputError("--sliding: the sliding measure needs the animation support, not in this build yet");
   ProgressBar bar("stats", o.quiet);
   PipelineSettings settings;
   settings.time = o.time ? *o.time : (scene.animation ? scene.animation->start : 0.0);
   settings.resolution = o.resolution;
-  settings.texture = scene.texturing.support && scene.texturing.texture;
+  settings.texture = scene.texturing.method == Method::color_blend || (scene.texturing.support && scene.texturing.texture);
   settings.progress = bar.callback();
   const TexturedMesh mesh = build_textured_mesh(scene, settings);
   bar.done();
-  const nlohmann::json j = collect(scene, mesh, settings.time);
+  nlohmann::json j = collect(scene, mesh, settings.time);
+  if (o.sliding) j["sliding"] = sliding_json(scene, o, settings.time);
   if (o.json) std::cout << j.dump(2) << "\n";
   else print_text(j);
+  if (o.sliding && !o.json) print_sliding(j["sliding"]);
   return 0;
 }
 

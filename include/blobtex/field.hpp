@@ -16,6 +16,18 @@ struct FieldSample {
   Vec3 gradient = Vec3::Zero();
 };
 
+// Bounds of a field over a region: lo ≤ F(x) ≤ hi for every x in it (conservative).
+struct ValueRange {
+  double lo = 0, hi = 0;
+};
+
+// One x-row of a lattice to evaluate: samples [begin, end) (empty: skip the row).
+struct LatticeRow {
+  int begin = 0, end = 0;
+};
+
+class FieldWindow;
+
 // The kernel k(q) and dk/dq (DESIGN §2).
 double kernel_value(Kernel kernel, double q, double blobbiness = 3);
 double kernel_derivative(Kernel kernel, double q, double blobbiness = 3);
@@ -56,14 +68,66 @@ class Field {
   // F_c and ∇F_c with the one-hot operators' choices held as given by crease_choices.
   FieldSample sample(const Vec3& x, std::span<const int> choices) const;
 
-  // Batch evaluation: out[k] = F_c(points[k]).
+  // Batch evaluation: out[k] = F_c(points[k]). Same bits as value(); points that lie close
+  // together (rays, rows, particle batches) are evaluated many at a time, structure-of-arrays.
   void values(std::span<const Vec3> points, std::span<double> out) const;
+  // Batch gradients: out[k] = sample(points[k]), same bits.
+  void samples(std::span<const Vec3> points, std::span<FieldSample> out) const;
+
+  // Bounds of F_c over the box, composed through the operator tree from per-primitive
+  // bounds of the kernel over the box. Conservative (padded for rounding): a box whose range
+  // lies wholly above or below iso cannot hold the surface.
+  ValueRange value_range(const Aabb& box) const;
 
   struct Impl;
 
  private:
+  friend class FieldWindow;
   std::unique_ptr<Impl> impl_;
   double iso_ = 0.5;
+};
+
+// The field seen through a box: the primitives whose supports meet the box are gathered once,
+// so that evaluations in it visit only those, many points at a time. Results are the same
+// bits as the Field's own (outside the box it defers to the whole field). Reusable: reset()
+// keeps the storage, so a thread can keep one window for many boxes. Not for concurrent use.
+class FieldWindow {
+ public:
+  FieldWindow();
+  ~FieldWindow();
+  FieldWindow(FieldWindow&&) noexcept;
+  FieldWindow& operator=(FieldWindow&&) noexcept;
+
+  void reset(const Field& field, const Aabb& box);
+  const Aabb& box() const { return box_; }
+  int gathered() const { return static_cast<int>(prims_.size()); }  // primitives meeting the box
+
+  // value_range of a box inside box() (only the gathered primitives are looked at).
+  ValueRange value_range(const Aabb& box) const;
+  double value(const Vec3& x) const;
+  FieldSample sample(const Vec3& x) const;
+  void values(std::span<const Vec3> points, std::span<double> out) const;
+  void samples(std::span<const Vec3> points, std::span<FieldSample> out) const;
+  // project_to_surface of every point, in place, many at a time (same steps, same bits).
+  // With `tolerance` > 0 a point stops instead of taking a step shorter than that, which
+  // leaves it within a few tolerances of where the remaining steps would have taken it.
+  // `start` / `end`, when given (one per point), receive F and ∇F at each point's start and
+  // at its final position; `known`, when given, holds them at the start already (they are not
+  // evaluated again). Returns the number of samples evaluated.
+  long long project(std::span<Vec3> points, int steps, double tolerance = 0, std::span<FieldSample> start = {},
+                    std::span<FieldSample> end = {}, std::span<const FieldSample> known = {}) const;
+  // A lattice (coordinates ascending): out[i + nx·(j + ny·k)] = F_c(xs[i], ys[j], zs[k]) (nx, ny, nz = the spans'
+  // sizes) for i in rows[j + ny·k]; entries of other samples are left as they are.
+  void values_lattice(std::span<const double> xs, std::span<const double> ys, std::span<const double> zs,
+                      std::span<const LatticeRow> rows, std::span<double> out) const;
+
+  struct Scratch;
+
+ private:
+  const Field* field_ = nullptr;
+  Aabb box_;
+  std::vector<int> prims_;  // gathered primitives, in index order
+  std::unique_ptr<Scratch> scratch_;
 };
 
 // Moves x onto the surface F_c = iso with a few Newton steps x ← x − (F−c)∇F/|∇F|².

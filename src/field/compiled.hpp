@@ -3,6 +3,7 @@
 
 #include "blobtex/field.hpp"
 
+#include <cmath>
 #include <vector>
 
 namespace blobtex::detail {
@@ -25,10 +26,122 @@ struct CompiledPrimitive {
   std::vector<Vec3> points;      // polyline
   std::vector<double> radii;
   const Node* node = nullptr;
+  // A point with the wyvill kernel, the blobby hot path: k is a polynomial in s = |p − a|²/r².
+  bool wyvill_point = false;
+  bool diagonal = false;         // L is diagonal: the local coordinates separate per axis
+  double r2 = 1, inv_r2 = 1, two_inv_r2 = 2;
 
   double value(const Vec3& x) const;
   FieldSample sample(const Vec3& x) const;
 };
+
+// The hot kernels. They repeat the exact arithmetic the plain evaluation has always had (the
+// operation order of Eigen's 3×3 product and squaredNorm as compiled here, the division by r²,
+// the polynomial as written), so that meshes stay bit for bit what they were; every fused
+// multiply-add is explicit and the files that inline them compile with fp-contract=off, so
+// the scalar, batch and lattice paths round alike.
+[[gnu::always_inline]] inline double wyvill_of_s(double s) {
+  return std::fma(s, std::fma(s, 17.0 / 9 - s * 4.0 / 9, -22.0 / 9), 1.0);
+}
+[[gnu::always_inline]] inline double wyvill_ds(double s) { return std::fma(s, std::fma(s, -12.0 / 9, 34.0 / 9), -22.0 / 9); }  // dk/ds
+
+// One local coordinate: row `row` of L times x, plus the offset (rows 0 and 1 went as a packet,
+// row 2 alone in the old product). With L diagonal the off-diagonal terms add exact zeros, so
+// the lattice path can evaluate a coordinate from its own axis alone.
+[[gnu::always_inline]] inline double local_coordinate(const CompiledPrimitive& c, int row, double x, double y, double z) {
+  const Mat3& L = c.to_local_linear;
+  if (row == 2) return std::fma(L(2, 0), x, std::fma(L(2, 2), z, L(2, 1) * y)) + c.to_local_offset[2];
+  return std::fma(L(row, 2), z, std::fma(L(row, 1), y, L(row, 0) * x)) + c.to_local_offset[row];
+}
+
+[[gnu::always_inline]] inline bool in_box(const Aabb& b, double x, double y, double z) {
+  return (x >= b.min.x()) & (x <= b.max.x()) & (y >= b.min.y()) & (y <= b.max.y()) & (z >= b.min.z()) & (z <= b.max.z());
+}
+
+// s = |p − a|²/r² of a wyvill point, from the squares of the first two local offsets p − a and
+// the third offset.
+[[gnu::always_inline]] inline double wyvill_s(const CompiledPrimitive& c, double wx2_plus_wy2, double wz) {
+  return std::fma(wz, wz, wx2_plus_wy2) / c.r2;
+}
+
+// f of a wyvill point at a world point in its box (branch-free: vectorizes).
+[[gnu::always_inline]] inline double wyvill_point_value(const CompiledPrimitive& c, double x, double y, double z) {
+  const double wx = local_coordinate(c, 0, x, y, z) - c.a.x();
+  const double wy = local_coordinate(c, 1, x, y, z) - c.a.y();
+  const double wz = local_coordinate(c, 2, x, y, z) - c.a.z();
+  const double s = wyvill_s(c, wx * wx + wy * wy, wz);
+  const double f = wyvill_of_s(s) * c.weight;  // computed either way: the select vectorizes
+  return s < 1 ? f : 0.0;
+}
+
+// f and ∇f (world) of a wyvill point at a world point in its box: ∇_p f = w k'(s) 2(p − a)/r²,
+// then Lᵀ to world. Gradients had no bits to keep (they were computed through q = d/r before),
+// so this one multiplies by 1/r² and evaluates k by Horner: no division, no square root.
+struct PointSample {
+  double f, gx, gy, gz;
+};
+[[gnu::always_inline]] inline PointSample wyvill_point_sample(const CompiledPrimitive& c, double x, double y, double z) {
+  const double wx = local_coordinate(c, 0, x, y, z) - c.a.x();
+  const double wy = local_coordinate(c, 1, x, y, z) - c.a.y();
+  const double wz = local_coordinate(c, 2, x, y, z) - c.a.z();
+  const double s = std::fma(wz, wz, std::fma(wy, wy, wx * wx)) * c.inv_r2;
+  const bool inside = s < 1;
+  const double k = std::fma(s, std::fma(s, std::fma(s, -4.0 / 9, 17.0 / 9), -22.0 / 9), 1.0) * c.weight;
+  const double dk = c.weight * wyvill_ds(s) * c.two_inv_r2;
+  const double d = inside ? dk : 0.0;
+  const double lx = d * wx, ly = d * wy, lz = d * wz;
+  const Mat3& L = c.to_local_linear;
+  return {inside ? k : 0.0, std::fma(L(2, 0), lz, std::fma(L(1, 0), ly, L(0, 0) * lx)),
+          std::fma(L(2, 1), lz, std::fma(L(1, 1), ly, L(0, 1) * lx)),
+          std::fma(L(2, 2), lz, std::fma(L(1, 2), ly, L(0, 2) * lx))};
+}
+// The same as out-of-line functions compiled with fp-contract=off (window.cpp), for the scalar path.
+double wyvill_point_value_at(const CompiledPrimitive& c, const Vec3& x);
+FieldSample wyvill_point_sample_at(const CompiledPrimitive& c, const Vec3& x);
+
+// One step x ← x − (F−c)∇F/|∇F|² of project_to_surface; false where it stops (flat, on S, or
+// with tolerance > 0 a step shorter than that, not taken). Explicit fma, so that the batch
+// projection (FieldWindow) takes the same steps.
+inline bool newton_step(const FieldSample& s, double iso, Vec3& p, double tolerance = 0) {
+  const Vec3& g = s.gradient;
+  const double g2 = std::fma(g.z(), g.z(), std::fma(g.y(), g.y(), g.x() * g.x()));
+  if (!(g2 > 1e-300)) return false;
+  const double delta = s.value - iso;
+  if (delta == 0) return false;
+  const double f = delta / g2;
+  if (tolerance > 0 && f * f * g2 <= tolerance * tolerance) return false;
+  p = Vec3(std::fma(-f, g.x(), p.x()), std::fma(-f, g.y(), p.y()), std::fma(-f, g.z(), p.z()));
+  return true;
+}
+
+// Bounds of one primitive's f over a world box (padded for rounding).
+ValueRange primitive_range(const CompiledPrimitive& c, const Aabb& box);
+
+// The same for a wyvill point with L diagonal, inline (the polygonizer bounds many small boxes):
+// the local box is axis-aligned, so s ranges exactly over [near², far²]/r² of its distances
+// to the centre, and k is decreasing in s.
+[[gnu::always_inline]] inline ValueRange wyvill_diagonal_range(const CompiledPrimitive& c, const Aabb& box) {
+  double near2 = 0, far2 = 0;
+  bool whole = true;
+  for (int k = 0; k < 3; ++k) {
+    const double w_lo = std::max(box.min[k], c.world_bounds.min[k]), w_hi = std::min(box.max[k], c.world_bounds.max[k]);
+    if (!(w_lo <= w_hi)) return {0, 0};  // outside its box f = 0
+    whole = whole && box.min[k] >= c.world_bounds.min[k] && box.max[k] <= c.world_bounds.max[k];
+    double lo = c.to_local_linear(k, k) * w_lo + c.to_local_offset[k] - c.a[k];
+    double hi = c.to_local_linear(k, k) * w_hi + c.to_local_offset[k] - c.a[k];
+    if (lo > hi) std::swap(lo, hi);
+    const double gap = lo > 0 ? lo : (hi < 0 ? -hi : 0.0), reach = std::max(-lo, hi);
+    near2 += gap * gap, far2 += reach * reach;
+  }
+  const auto k_of = [](double s) { return s < 1 ? std::fma(s, std::fma(s, std::fma(s, -4.0 / 9, 17.0 / 9), -22.0 / 9), 1.0) : 0.0; };
+  double lo = c.weight * k_of(far2 * c.inv_r2), hi = c.weight * k_of(near2 * c.inv_r2);
+  if (lo > hi) std::swap(lo, hi);
+  if (!whole) lo = std::min(lo, 0.0), hi = std::max(hi, 0.0);
+  return {lo - 1e-9 * (1 + std::abs(lo)), hi + 1e-9 * (1 + std::abs(hi))};
+}
+inline ValueRange fast_range(const CompiledPrimitive& c, const Aabb& box) {
+  return c.wyvill_point && c.diagonal ? wyvill_diagonal_range(c, box) : primitive_range(c, box);
+}
 
 // An operator node of the flattened tree; children are indices into the node array.
 struct CompiledNode {

@@ -1,5 +1,8 @@
 // The composite field: operators over the compiled primitives, contributions, a spatial index.
-#include "compiled.hpp"
+// fp-contract=off as in window.cpp, so that both compile the tree's operators alike.
+#pragma GCC optimize("fp-contract=off")
+
+#include "field_impl.hpp"
 
 #include <algorithm>
 #include <cmath>
@@ -9,299 +12,198 @@ namespace blobtex {
 using detail::CompiledNode;
 using detail::CompiledPrimitive;
 
-// A uniform grid over the field's bounds; each cell lists the primitives whose support box meets it.
-// Used when the model is one blend of primitives, the common blobby case, so a point sums only
-// the primitives that can be non-zero there.
-struct PrimitiveGrid {
-  Aabb box;
-  Eigen::Vector3i cells = Eigen::Vector3i::Zero();
-  Vec3 inv_cell = Vec3::Zero();
-  std::vector<int> offsets;   // CSR: cell c lists items[offsets[c] .. offsets[c+1])
-  std::vector<int> items;
-
-  bool built() const { return !offsets.empty(); }
-  int cell_of(const Vec3& x) const {
-    Eigen::Vector3i c;
-    for (int k = 0; k < 3; ++k)
-      c[k] = std::clamp(static_cast<int>((x[k] - box.min[k]) * inv_cell[k]), 0, cells[k] - 1);
-    return (c.z() * cells.y() + c.y()) * cells.x() + c.x();
+int Field::Impl::compile(const Node& node, const Affine& parent, double time) {
+  const Affine to_world = parent * node.transform.at(time);
+  CompiledNode out;
+  out.kind = node.kind;
+  out.n = node.ricci_n;
+  if (node.kind == NodeKind::primitive) {
+    out.primitive = static_cast<int>(prims.size());
+    prims.push_back(detail::compile_primitive(node, to_world));
+  } else {
+    for (const Node& child : node.children) out.children.push_back(compile(child, to_world, time));
   }
-};
+  nodes.push_back(std::move(out));
+  return static_cast<int>(nodes.size()) - 1;
+}
 
-struct Field::Impl {
-  std::vector<CompiledPrimitive> prims;
-  std::vector<CompiledNode> nodes;
-  int root = 0;
-  double iso = 0.5;
-  bool flat_blend = false;  // root is a blend of primitives (or one primitive)
-  PrimitiveGrid grid;
-  Aabb bounds;
-
-  int compile(const Node& node, const Affine& parent, double time) {
-    const Affine to_world = parent * node.transform.at(time);
-    CompiledNode out;
-    out.kind = node.kind;
-    out.n = node.ricci_n;
-    if (node.kind == NodeKind::primitive) {
-      out.primitive = static_cast<int>(prims.size());
-      prims.push_back(detail::compile_primitive(node, to_world));
-    } else {
-      for (const Node& child : node.children) out.children.push_back(compile(child, to_world, time));
-    }
-    nodes.push_back(std::move(out));
-    return static_cast<int>(nodes.size()) - 1;
+Aabb Field::Impl::node_bounds(int index) const {
+  const CompiledNode& n = nodes[index];
+  if (n.kind == NodeKind::primitive) return prims[n.primitive].world_bounds;
+  if (n.children.empty()) return {};
+  Aabb box = node_bounds(n.children[0]);
+  if (n.kind == NodeKind::difference) return box;
+  for (std::size_t k = 1; k < n.children.size(); ++k) {
+    const Aabb child = node_bounds(n.children[k]);
+    box = n.kind == NodeKind::intersection ? box.intersected(child) : (box.extend(child), box);
   }
+  return box;
+}
 
-  Aabb node_bounds(int index) const {
-    const CompiledNode& n = nodes[index];
-    if (n.kind == NodeKind::primitive) return prims[n.primitive].world_bounds;
-    if (n.children.empty()) return {};
-    Aabb box = node_bounds(n.children[0]);
-    if (n.kind == NodeKind::difference) return box;
-    for (std::size_t k = 1; k < n.children.size(); ++k) {
-      const Aabb child = node_bounds(n.children[k]);
-      box = n.kind == NodeKind::intersection ? box.intersected(child) : (box.extend(child), box);
-    }
-    return box;
+void Field::Impl::build_grid() {
+  const int count = static_cast<int>(prims.size());
+  if (!flat_blend || count < 8 || bounds.empty()) return;
+  grid.box = bounds;
+  const int per_axis = std::clamp(static_cast<int>(std::ceil(2.5 * std::cbrt(count))), 2, 48);
+  const double h = bounds.size().maxCoeff() / per_axis;
+  for (int k = 0; k < 3; ++k) {
+    grid.cells[k] = std::max(1, static_cast<int>(std::ceil(bounds.size()[k] / h)));
+    grid.inv_cell[k] = grid.cells[k] / std::max(bounds.size()[k], 1e-300);
   }
-
-  void build_grid() {
-    const int count = static_cast<int>(prims.size());
-    if (!flat_blend || count < 8 || bounds.empty()) return;
-    grid.box = bounds;
-    const int per_axis = std::clamp(static_cast<int>(std::ceil(2.5 * std::cbrt(count))), 2, 48);
-    const double h = bounds.size().maxCoeff() / per_axis;
+  const int total = grid.cells.prod();
+  std::vector<std::vector<int>> lists(total);
+  for (int i = 0; i < count; ++i) {
+    const Aabb& b = prims[i].world_bounds;
+    Eigen::Vector3i lo, hi;
     for (int k = 0; k < 3; ++k) {
-      grid.cells[k] = std::max(1, static_cast<int>(std::ceil(bounds.size()[k] / h)));
-      grid.inv_cell[k] = grid.cells[k] / std::max(bounds.size()[k], 1e-300);
+      lo[k] = std::clamp(static_cast<int>(std::floor((b.min[k] - bounds.min[k]) * grid.inv_cell[k])), 0, grid.cells[k] - 1);
+      hi[k] = std::clamp(static_cast<int>(std::floor((b.max[k] - bounds.min[k]) * grid.inv_cell[k])), 0, grid.cells[k] - 1);
     }
-    const int total = grid.cells.prod();
-    std::vector<std::vector<int>> lists(total);
-    for (int i = 0; i < count; ++i) {
-      const Aabb& b = prims[i].world_bounds;
-      Eigen::Vector3i lo, hi;
-      for (int k = 0; k < 3; ++k) {
-        lo[k] = std::clamp(static_cast<int>(std::floor((b.min[k] - bounds.min[k]) * grid.inv_cell[k])), 0, grid.cells[k] - 1);
-        hi[k] = std::clamp(static_cast<int>(std::floor((b.max[k] - bounds.min[k]) * grid.inv_cell[k])), 0, grid.cells[k] - 1);
-      }
-      for (int z = lo.z(); z <= hi.z(); ++z)
-        for (int y = lo.y(); y <= hi.y(); ++y)
-          for (int x = lo.x(); x <= hi.x(); ++x) lists[(z * grid.cells.y() + y) * grid.cells.x() + x].push_back(i);
-    }
-    grid.offsets.assign(total + 1, 0);
-    for (int c = 0; c < total; ++c) grid.offsets[c + 1] = grid.offsets[c] + static_cast<int>(lists[c].size());
-    grid.items.reserve(grid.offsets[total]);
-    for (auto& list : lists) grid.items.insert(grid.items.end(), list.begin(), list.end());
+    for (int z = lo.z(); z <= hi.z(); ++z)
+      for (int y = lo.y(); y <= hi.y(); ++y)
+        for (int x = lo.x(); x <= hi.x(); ++x) lists[(z * grid.cells.y() + y) * grid.cells.x() + x].push_back(i);
   }
+  grid.offsets.assign(total + 1, 0);
+  for (int c = 0; c < total; ++c) grid.offsets[c + 1] = grid.offsets[c] + static_cast<int>(lists[c].size());
+  grid.items.reserve(grid.offsets[total]);
+  for (auto& list : lists) grid.items.insert(grid.items.end(), list.begin(), list.end());
+}
 
-  // Σ f_i over the primitives near x (flat blend only). Sums in index order, like the plain loop,
-  // so both paths give the same bits.
-  template <class F>
-  void for_candidates(const Vec3& x, F&& f) const {
-    if (grid.built()) {
-      if (!grid.box.contains(x)) return;
-      const int c = grid.cell_of(x);
-      for (int k = grid.offsets[c]; k < grid.offsets[c + 1]; ++k) f(grid.items[k]);
-    } else {
-      for (int i = 0; i < static_cast<int>(prims.size()); ++i) f(i);
-    }
+void Field::Impl::gather(const Aabb& box, std::vector<int>& out) const {
+  out.clear();
+  if (box.empty()) return;
+  const int count = static_cast<int>(prims.size());
+  if (!grid.built()) {
+    for (int i = 0; i < count; ++i)
+      if (prims[i].world_bounds.overlaps(box)) out.push_back(i);
+    return;
   }
-
-  double value(int index, const Vec3& x) const {
-    const CompiledNode& n = nodes[index];
-    switch (n.kind) {
-      case NodeKind::primitive: return prims[n.primitive].value(x);
-      case NodeKind::blend: {
-        double sum = 0;
-        for (int c : n.children) sum += value(c, x);
-        return sum;
+  if (!box.overlaps(grid.box)) return;
+  Eigen::Vector3i lo, hi;
+  for (int k = 0; k < 3; ++k) lo[k] = grid.axis_cell(box.min[k], k), hi[k] = grid.axis_cell(box.max[k], k);
+  for (int z = lo.z(); z <= hi.z(); ++z)
+    for (int y = lo.y(); y <= hi.y(); ++y)
+      for (int x = lo.x(); x <= hi.x(); ++x) {
+        const int c = (z * grid.cells.y() + y) * grid.cells.x() + x;
+        for (int k = grid.offsets[c]; k < grid.offsets[c + 1]; ++k)
+          if (prims[grid.items[k]].world_bounds.overlaps(box)) out.push_back(grid.items[k]);
       }
-      case NodeKind::union_: {
-        double best = value(n.children[0], x);
-        for (std::size_t k = 1; k < n.children.size(); ++k) best = std::max(best, value(n.children[k], x));
-        return best;
-      }
-      case NodeKind::intersection: {
-        double best = value(n.children[0], x);
-        for (std::size_t k = 1; k < n.children.size(); ++k) best = std::min(best, value(n.children[k], x));
-        return best;
-      }
-      case NodeKind::difference: {
-        const double fa = value(n.children[0], x);
-        if (n.children.size() == 1) return fa;
-        double fb = value(n.children[1], x);
-        for (std::size_t k = 2; k < n.children.size(); ++k) fb = std::max(fb, value(n.children[k], x));
-        return std::min(fa, 2 * iso - fb);
-      }
-      case NodeKind::ricci: {
-        double sum = 0;
-        for (int c : n.children) {
-          const double v = value(c, x);
-          if (v > 0) sum += std::pow(v, n.n);
-        }
-        return sum > 0 ? std::pow(sum, 1 / n.n) : 0;
-      }
-    }
-    return 0;
+  if (lo != hi) {
+    std::sort(out.begin(), out.end());
+    out.erase(std::unique(out.begin(), out.end()), out.end());
   }
+}
 
-  FieldSample sample(int index, const Vec3& x) const {
-    const CompiledNode& n = nodes[index];
-    switch (n.kind) {
-      case NodeKind::primitive: return prims[n.primitive].sample(x);
-      case NodeKind::blend: {
-        FieldSample s;
-        for (int c : n.children) {
-          const FieldSample cs = sample(c, x);
-          s.value += cs.value;
-          s.gradient += cs.gradient;
-        }
-        return s;
-      }
-      case NodeKind::union_:
-      case NodeKind::intersection: {
-        FieldSample best = sample(n.children[0], x);
-        for (std::size_t k = 1; k < n.children.size(); ++k) {
-          const FieldSample cs = sample(n.children[k], x);
-          const bool better = n.kind == NodeKind::union_ ? cs.value > best.value : cs.value < best.value;
-          if (better) best = cs;
-        }
-        return best;
-      }
-      case NodeKind::difference: {
-        const FieldSample a = sample(n.children[0], x);
-        if (n.children.size() == 1) return a;
-        FieldSample b = sample(n.children[1], x);
-        for (std::size_t k = 2; k < n.children.size(); ++k) {
-          const FieldSample cs = sample(n.children[k], x);
-          if (cs.value > b.value) b = cs;
-        }
-        if (a.value <= 2 * iso - b.value) return a;
-        return {2 * iso - b.value, -b.gradient};
-      }
-      case NodeKind::ricci: {
-        double sum = 0;
-        Vec3 weighted = Vec3::Zero();
-        for (int c : n.children) {
-          const FieldSample cs = sample(c, x);
-          if (cs.value <= 0) continue;
-          sum += std::pow(cs.value, n.n);
-          weighted += std::pow(cs.value, n.n - 1) * cs.gradient;
-        }
-        if (sum <= 0) return {};
-        return {std::pow(sum, 1 / n.n), std::pow(sum, 1 / n.n - 1) * weighted};
-      }
-    }
-    return {};
+void Field::Impl::finish() {
+  const CompiledNode& top = nodes[root];
+  flat_blend = top.kind == NodeKind::primitive ||
+               (top.kind == NodeKind::blend && std::all_of(top.children.begin(), top.children.end(),
+                                                           [&](int c) { return nodes[c].kind == NodeKind::primitive; }));
+  bounds = node_bounds(root);
+  for (const CompiledNode& n : nodes)
+    has_creases |= n.kind == NodeKind::union_ || n.kind == NodeKind::intersection || n.kind == NodeKind::difference;
+  zero_value.assign(nodes.size(), 0.0);  // children come before parents
+  for (std::size_t i = 0; i < nodes.size(); ++i)
+    if (nodes[i].kind != NodeKind::primitive) zero_value[i] = combine(nodes[i], [&](int c) { return zero_value[c]; });
+  build_grid();
+}
+
+// The deciding child of every one-hot operator (−1 for the others).
+void Field::Impl::choose(int index, const Vec3& x, std::vector<int>& out) const {
+  const CompiledNode& n = nodes[index];
+  if (n.kind == NodeKind::primitive) return;
+  for (int c : n.children) choose(c, x, out);
+  if (n.kind != NodeKind::union_ && n.kind != NodeKind::intersection && n.kind != NodeKind::difference) return;
+  std::vector<double> v;
+  for (int c : n.children) v.push_back(value(c, x));
+  if (n.kind == NodeKind::union_) out[index] = static_cast<int>(std::max_element(v.begin(), v.end()) - v.begin());
+  else if (n.kind == NodeKind::intersection) out[index] = static_cast<int>(std::min_element(v.begin(), v.end()) - v.begin());
+  else if (v.size() == 1) out[index] = 0;
+  else {
+    const auto b = std::max_element(v.begin() + 1, v.end()) - v.begin();
+    out[index] = v[0] <= 2 * iso - v[b] ? 0 : static_cast<int>(b);
   }
+}
 
-  bool has_creases = false;
-
-  // The deciding child of every one-hot operator (−1 for the others).
-  void choose(int index, const Vec3& x, std::vector<int>& out) const {
-    const CompiledNode& n = nodes[index];
-    if (n.kind == NodeKind::primitive) return;
-    for (int c : n.children) choose(c, x, out);
-    if (n.kind != NodeKind::union_ && n.kind != NodeKind::intersection && n.kind != NodeKind::difference) return;
-    std::vector<double> v;
-    for (int c : n.children) v.push_back(value(c, x));
-    if (n.kind == NodeKind::union_) out[index] = static_cast<int>(std::max_element(v.begin(), v.end()) - v.begin());
-    else if (n.kind == NodeKind::intersection) out[index] = static_cast<int>(std::min_element(v.begin(), v.end()) - v.begin());
-    else if (v.size() == 1) out[index] = 0;
-    else {
-      const auto b = std::max_element(v.begin() + 1, v.end()) - v.begin();
-      out[index] = v[0] <= 2 * iso - v[b] ? 0 : static_cast<int>(b);
+FieldSample Field::Impl::sample_held(int index, const Vec3& x, std::span<const int> choices) const {
+  const CompiledNode& n = nodes[index];
+  switch (n.kind) {
+    case NodeKind::union_:
+    case NodeKind::intersection: return sample_held(n.children[choices[index]], x, choices);
+    case NodeKind::difference: {
+      const int k = choices[index];
+      const FieldSample s = sample_held(n.children[k], x, choices);
+      return k == 0 ? s : FieldSample{2 * iso - s.value, -s.gradient};
     }
-  }
-
-  FieldSample sample_held(int index, const Vec3& x, std::span<const int> choices) const {
-    const CompiledNode& n = nodes[index];
-    switch (n.kind) {
-      case NodeKind::union_:
-      case NodeKind::intersection: return sample_held(n.children[choices[index]], x, choices);
-      case NodeKind::difference: {
-        const int k = choices[index];
-        const FieldSample s = sample_held(n.children[k], x, choices);
-        return k == 0 ? s : FieldSample{2 * iso - s.value, -s.gradient};
+    case NodeKind::blend: {
+      FieldSample s;
+      for (int c : n.children) {
+        const FieldSample cs = sample_held(c, x, choices);
+        s.value += cs.value;
+        s.gradient += cs.gradient;
       }
-      case NodeKind::blend: {
-        FieldSample s;
-        for (int c : n.children) {
-          const FieldSample cs = sample_held(c, x, choices);
-          s.value += cs.value;
-          s.gradient += cs.gradient;
-        }
-        return s;
-      }
-      case NodeKind::ricci: {
-        double sum = 0;
-        Vec3 weighted = Vec3::Zero();
-        for (int c : n.children) {
-          const FieldSample cs = sample_held(c, x, choices);
-          if (cs.value <= 0) continue;
-          sum += std::pow(cs.value, n.n);
-          weighted += std::pow(cs.value, n.n - 1) * cs.gradient;
-        }
-        if (sum <= 0) return {};
-        return {std::pow(sum, 1 / n.n), std::pow(sum, 1 / n.n - 1) * weighted};
-      }
-      case NodeKind::primitive: return prims[n.primitive].sample(x);
+      return s;
     }
-    return {};
+    case NodeKind::ricci: {
+      double sum = 0;
+      Vec3 weighted = Vec3::Zero();
+      for (int c : n.children) {
+        const FieldSample cs = sample_held(c, x, choices);
+        if (cs.value <= 0) continue;
+        sum += std::pow(cs.value, n.n);
+        weighted += std::pow(cs.value, n.n - 1) * cs.gradient;
+      }
+      if (sum <= 0) return {};
+      return {std::pow(sum, 1 / n.n), std::pow(sum, 1 / n.n - 1) * weighted};
+    }
+    case NodeKind::primitive: return prims[n.primitive].sample(x);
   }
+  return {};
+}
 
-  // Hands `share` down the tree as DESIGN §2 defines α.
-  void contribute(int index, const Vec3& x, double share, std::span<double> alpha) const {
-    const CompiledNode& n = nodes[index];
-    if (n.kind == NodeKind::primitive) {
-      alpha[n.primitive] += share;
+// Hands `share` down the tree as DESIGN §2 defines α.
+void Field::Impl::contribute(int index, const Vec3& x, double share, std::span<double> alpha) const {
+  const CompiledNode& n = nodes[index];
+  if (n.kind == NodeKind::primitive) {
+    alpha[n.primitive] += share;
+    return;
+  }
+  const std::size_t count = n.children.size();
+  std::vector<double> v(count);
+  for (std::size_t k = 0; k < count; ++k) v[k] = value(n.children[k], x);
+  auto give_one = [&](std::size_t k) { contribute(n.children[k], x, share, alpha); };
+  switch (n.kind) {
+    case NodeKind::blend:
+    case NodeKind::ricci: {
+      std::vector<double> w(count);
+      double total = 0;
+      for (std::size_t k = 0; k < count; ++k) {
+        w[k] = n.kind == NodeKind::blend ? v[k] : (v[k] > 0 ? std::pow(v[k], n.n) : 0.0);
+        total += w[k];
+      }
+      for (std::size_t k = 0; k < count; ++k)
+        contribute(n.children[k], x, total > 0 ? share * w[k] / total : share / count, alpha);
       return;
     }
-    const std::size_t count = n.children.size();
-    std::vector<double> v(count);
-    for (std::size_t k = 0; k < count; ++k) v[k] = value(n.children[k], x);
-    auto give_one = [&](std::size_t k) { contribute(n.children[k], x, share, alpha); };
-    switch (n.kind) {
-      case NodeKind::blend:
-      case NodeKind::ricci: {
-        std::vector<double> w(count);
-        double total = 0;
-        for (std::size_t k = 0; k < count; ++k) {
-          w[k] = n.kind == NodeKind::blend ? v[k] : (v[k] > 0 ? std::pow(v[k], n.n) : 0.0);
-          total += w[k];
-        }
-        for (std::size_t k = 0; k < count; ++k)
-          contribute(n.children[k], x, total > 0 ? share * w[k] / total : share / count, alpha);
-        return;
-      }
-      case NodeKind::union_:
-        give_one(std::max_element(v.begin(), v.end()) - v.begin());  // first on ties
-        return;
-      case NodeKind::intersection:
-        give_one(std::min_element(v.begin(), v.end()) - v.begin());
-        return;
-      case NodeKind::difference: {
-        if (count == 1) return give_one(0);
-        const std::size_t b = std::max_element(v.begin() + 1, v.end()) - v.begin();
-        return give_one(v[0] <= 2 * iso - v[b] ? 0 : b);
-      }
-      case NodeKind::primitive: return;
+    case NodeKind::union_:
+      give_one(std::max_element(v.begin(), v.end()) - v.begin());  // first on ties
+      return;
+    case NodeKind::intersection:
+      give_one(std::min_element(v.begin(), v.end()) - v.begin());
+      return;
+    case NodeKind::difference: {
+      if (count == 1) return give_one(0);
+      const std::size_t b = std::max_element(v.begin() + 1, v.end()) - v.begin();
+      return give_one(v[0] <= 2 * iso - v[b] ? 0 : b);
     }
+    case NodeKind::primitive: return;
   }
-};
+}
 
 Field::Field(const Node& model, double iso, double time) : impl_(std::make_unique<Impl>()), iso_(iso) {
   impl_->iso = iso;
   impl_->root = impl_->compile(model, Affine::Identity(), time);
-  const CompiledNode& root = impl_->nodes[impl_->root];
-  impl_->flat_blend = root.kind == NodeKind::primitive ||
-                      (root.kind == NodeKind::blend &&
-                       std::all_of(root.children.begin(), root.children.end(),
-                                   [&](int c) { return impl_->nodes[c].kind == NodeKind::primitive; }));
-  impl_->bounds = impl_->node_bounds(impl_->root);
-  for (const CompiledNode& n : impl_->nodes)
-    impl_->has_creases |= n.kind == NodeKind::union_ || n.kind == NodeKind::intersection || n.kind == NodeKind::difference;
-  impl_->build_grid();
+  impl_->finish();
 }
 
 Field::~Field() = default;
@@ -361,20 +263,25 @@ const Node& Field::primitive_node(int i) const { return *impl_->prims[i].node; }
 Aabb Field::primitive_bounds(int i) const { return impl_->prims[i].world_bounds; }
 Aabb Field::bounds() const { return impl_->bounds; }
 
-void Field::values(std::span<const Vec3> points, std::span<double> out) const {
-  for (std::size_t k = 0; k < points.size(); ++k) out[k] = value(points[k]);
+ValueRange Field::value_range(const Aabb& box) const {
+  if (box.empty()) return {0, 0};
+  if (impl_->flat_blend) {  // only the primitives meeting the box
+    thread_local std::vector<int> near;
+    impl_->gather(box, near);
+    double lo = 0, hi = 0;
+    for (int i : near) {
+      const ValueRange r = detail::fast_range(impl_->prims[i], box);
+      lo += r.lo, hi += r.hi;
+    }
+    return near.size() <= 1 ? ValueRange{lo, hi} : detail::padded(lo, hi);
+  }
+  return impl_->range(impl_->root, [&](int i) { return detail::fast_range(impl_->prims[i], box); });
 }
 
 Vec3 project_to_surface(const Field& field, const Vec3& x, int steps) {
   Vec3 p = x;
-  for (int k = 0; k < steps; ++k) {
-    const FieldSample s = field.sample(p);
-    const double g2 = s.gradient.squaredNorm();
-    if (!(g2 > 1e-300)) break;
-    const double delta = s.value - field.iso();
-    if (delta == 0) break;
-    p -= (delta / g2) * s.gradient;
-  }
+  for (int k = 0; k < steps; ++k)
+    if (!detail::newton_step(field.sample(p), field.iso(), p)) break;
   return p;
 }
 

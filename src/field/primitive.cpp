@@ -75,25 +75,91 @@ static double skeleton_q(const CompiledPrimitive& c, const Vec3& p, Vec3* grad) 
 
 double CompiledPrimitive::value(const Vec3& x) const {
   if (!world_bounds.contains(x)) return 0;
+  if (wyvill_point) return wyvill_point_value_at(*this, x);
   const Vec3 p = to_local_linear * x + to_local_offset;
-  if (kind == SkeletonKind::point && kernel == Kernel::wyvill) {
-    // Hot path of blobby models: k is a polynomial in q², no square root needed.
-    const double s = (p - a).squaredNorm() / (r * r);
-    if (s >= 1) return 0;
-    return weight * (1 + s * (-22.0 / 9 + s * (17.0 / 9 - s * 4.0 / 9)));
-  }
   return weight * kernel_value(kernel, skeleton_q(*this, p, nullptr), blobbiness);
 }
 
 FieldSample CompiledPrimitive::sample(const Vec3& x) const {
   if (!world_bounds.contains(x)) return {};
+  if (wyvill_point) return wyvill_point_sample_at(*this, x);
+  FieldSample s;
   const Vec3 p = to_local_linear * x + to_local_offset;
   Vec3 grad_q;
   const double q = skeleton_q(*this, p, &grad_q);
-  FieldSample s;
   s.value = weight * kernel_value(kernel, q, blobbiness);
   s.gradient = to_local_linear_t * (weight * kernel_derivative(kernel, q, blobbiness) * grad_q);
   return s;
+}
+
+// Distance from a local point to the skeleton, and the range of the radius along it.
+static double skeleton_distance(const CompiledPrimitive& c, const Vec3& p, double& r_min, double& r_max) {
+  switch (c.kind) {
+    case SkeletonKind::point: r_min = r_max = c.r; return (p - c.a).norm();
+    case SkeletonKind::segment: {
+      r_min = std::min(c.r, c.rb), r_max = std::max(c.r, c.rb);
+      double d;
+      segment_q(p, c.a, c.b, c.r, c.rb, nullptr, &d);
+      return d;
+    }
+    case SkeletonKind::ring: r_min = r_max = c.r; return ring_q(p, c.a, c.b, c.major, 1.0, nullptr);
+    case SkeletonKind::polyline: {
+      r_min = *std::min_element(c.radii.begin(), c.radii.end());
+      r_max = *std::max_element(c.radii.begin(), c.radii.end());
+      double best = std::numeric_limits<double>::infinity();
+      for (std::size_t k = 0; k + 1 < c.points.size(); ++k) {
+        double d;
+        segment_q(p, c.points[k], c.points[k + 1], c.radii[k], c.radii[k + 1], nullptr, &d);
+        best = std::min(best, d);
+      }
+      return best;
+    }
+  }
+  return 0;
+}
+
+// The distance to the skeleton is 1-Lipschitz in the local frame, and a world box maps into a
+// local ball of radius ‖L‖·(half diagonal); every kernel is non-increasing in q. So over the
+// box q lies in [(d_c − ρ)/R_max, (d_c + ρ)/R_min]. A point with L diagonal gets the exact
+// distance range to its (axis-aligned) local box instead.
+ValueRange primitive_range(const CompiledPrimitive& c, const Aabb& box) {
+  if (box.empty() || !box.overlaps(c.world_bounds)) return {0, 0};
+  const Aabb part = box.intersected(c.world_bounds);  // outside its box f = 0
+  const bool whole = (box.min.array() >= c.world_bounds.min.array()).all() &&
+                     (box.max.array() <= c.world_bounds.max.array()).all();
+  double d_lo = 0, d_hi = 0, r_min = c.r, r_max = c.r;
+  if (c.diagonal && c.kind == SkeletonKind::point) {
+    double near2 = 0, far2 = 0;
+    for (int k = 0; k < 3; ++k) {
+      double lo = c.to_local_linear(k, k) * part.min[k] + c.to_local_offset[k];
+      double hi = c.to_local_linear(k, k) * part.max[k] + c.to_local_offset[k];
+      if (lo > hi) std::swap(lo, hi);
+      const double gap = std::max({0.0, lo - c.a[k], c.a[k] - hi});
+      const double reach = std::max(std::abs(c.a[k] - lo), std::abs(hi - c.a[k]));
+      near2 += gap * gap;
+      far2 += reach * reach;
+    }
+    d_lo = std::sqrt(near2), d_hi = std::sqrt(far2);
+    r_min = r_max = c.r;
+  } else {
+    const Vec3 centre = c.to_local_linear * part.center() + c.to_local_offset;
+    const double rho = c.to_local_linear.norm() * 0.5 * part.size().norm();  // Frobenius ≥ spectral norm
+    const double d = skeleton_distance(c, centre, r_min, r_max);
+    d_lo = std::max(0.0, d - rho), d_hi = d + rho;
+  }
+  double k_lo, k_hi;
+  if (c.wyvill_point) {
+    const double s_lo = d_lo * d_lo / c.r2, s_hi = d_hi * d_hi / c.r2;
+    k_hi = s_lo < 1 ? wyvill_of_s(s_lo) : 0.0;
+    k_lo = s_hi < 1 ? wyvill_of_s(s_hi) : 0.0;
+  } else {
+    k_hi = kernel_value(c.kernel, d_lo / r_max, c.blobbiness);
+    k_lo = kernel_value(c.kernel, d_hi / r_min, c.blobbiness);
+  }
+  double lo = c.weight * k_lo, hi = c.weight * k_hi;
+  if (lo > hi) std::swap(lo, hi);
+  if (!whole) lo = std::min(lo, 0.0), hi = std::max(hi, 0.0);
+  return {lo - 1e-9 * (1 + std::abs(lo)), hi + 1e-9 * (1 + std::abs(hi))};
 }
 
 namespace {
@@ -161,6 +227,12 @@ CompiledPrimitive compile_primitive(const Node& node, const Affine& to_world) {
   c.to_local_offset = inv.translation();
   c.to_local_linear_t = c.to_local_linear.transpose();
   c.world_bounds = transformed(local_bounds(c), to_world);
+  c.wyvill_point = c.kind == SkeletonKind::point && c.kernel == Kernel::wyvill;
+  const Mat3& L = c.to_local_linear;
+  c.diagonal = L(0, 1) == 0 && L(0, 2) == 0 && L(1, 0) == 0 && L(1, 2) == 0 && L(2, 0) == 0 && L(2, 1) == 0;
+  c.r2 = c.r * c.r;
+  c.inv_r2 = 1 / c.r2;
+  c.two_inv_r2 = 2 * c.inv_r2;
   return c;
 }
 

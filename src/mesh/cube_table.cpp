@@ -121,17 +121,41 @@ struct Tracer {
   }
 };
 
-std::vector<CubeCase> build_table() {
-  std::vector<CubeCase> table(256 * 64);
+// Only the ambiguous faces' bits of `joined` matter: each configuration stores 2^(its
+// ambiguous faces) cases, the joined bits of those faces packed in face order.
+struct Table {
+  std::array<int, 257> offset{};
+  std::array<std::uint8_t, 256> ambiguous{};
+  std::vector<CubeCase> cases;
+};
+
+int face_ambiguity(int config);
+
+Table build_table() {
+  Table t;
   for (int config = 0; config < 256; ++config) {
-    for (int joined = 0; joined < 64; ++joined) {
+    t.ambiguous[config] = static_cast<std::uint8_t>(face_ambiguity(config));
+    t.offset[config + 1] = t.offset[config] + (1 << __builtin_popcount(t.ambiguous[config]));
+  }
+  t.cases.resize(t.offset[256]);
+  for (int config = 0; config < 256; ++config) {
+    const int amb = t.ambiguous[config];
+    for (int packed = 0; packed < (1 << __builtin_popcount(amb)); ++packed) {
+      int joined = 0;
+      for (int f = 0, b = 0; f < 6; ++f)
+        if (amb >> f & 1) joined |= (packed >> b++ & 1) << f;
       Tracer tracer{config, {}};
       tracer.next.fill(-1);
       for (int f = 0; f < 6; ++f) tracer.trace_face(f, joined >> f & 1);
-      table[config * 64 + joined] = tracer.chain();
+      t.cases[t.offset[config] + packed] = tracer.chain();
     }
   }
-  return table;
+  return t;
+}
+
+const Table& table() {
+  static const Table t = build_table();
+  return t;
 }
 
 }  // namespace
@@ -170,7 +194,8 @@ const std::array<std::array<int, 4>, 6>& face_corners() {
   return faces;
 }
 
-int ambiguous_faces(int config) {
+namespace {
+int face_ambiguity(int config) {
   int mask = 0;
   for (int f = 0; f < 6; ++f) {
     const auto& q = face_corners()[f];
@@ -179,10 +204,17 @@ int ambiguous_faces(int config) {
   }
   return mask;
 }
+}  // namespace
+
+int ambiguous_faces(int config) { return table().ambiguous[config]; }
 
 const CubeCase& cube_case(int config, int joined) {
-  static const std::vector<CubeCase> table = build_table();
-  return table[config * 64 + (joined & ambiguous_faces(config))];
+  const Table& t = table();
+  const int amb = t.ambiguous[config];
+  int packed = 0;
+  for (int f = 0, b = 0; amb >> f; ++f)
+    if (amb >> f & 1) packed |= (joined >> f & 1) << b++;
+  return t.cases[t.offset[config] + packed];
 }
 
 }  // namespace blobtex::mesh_detail

@@ -1,10 +1,13 @@
-// Marching cubes over a uniform grid, processed in blocks that some primitive's support
-// reaches; ambiguous faces resolved by the asymptotic decider (cube_table.hpp).
+// Marching cubes over a uniform grid, processed in blocks of 16³ cells. A block, and within it
+// each 4³ sub-block, is skipped when the field's value range over it lies wholly on one side
+// of iso (Field::value_range), so only a band of samples around the surface is evaluated, and
+// those in x-rows through the block's gathered primitives (FieldWindow::values_lattice).
+// Vertices are created in one pass over the cells and then refined, projected and given
+// normals in batches. Ambiguous faces are resolved by the asymptotic decider (cube_table.hpp).
 #include "blobtex/mesh.hpp"
 #include "mesh/cube_table.hpp"
 
 #include <tbb/blocked_range.h>
-#include <tbb/enumerable_thread_specific.h>
 #include <tbb/parallel_for.h>
 
 #include <algorithm>
@@ -27,6 +30,9 @@ namespace {
 using namespace mesh_detail;
 
 constexpr int kBlock = 16;      // cells per block side
+constexpr int kSub = 4;         // cells per sub-block side (the finer skipping unit)
+constexpr int kSubs = kBlock / kSub;
+constexpr int kGroup = 4;       // blocks per side of the groups that gather for classification
 constexpr int kRootSteps = 4;   // Illinois steps on a crossed edge before Newton projection
 constexpr int kUnset = INT_MIN;
 
@@ -76,38 +82,41 @@ std::optional<Grid> make_grid(const Field& field, const PolygonizeSettings& sett
   return grid;
 }
 
-// Blocks whose box meets some primitive's support box, in block-id order. Outside every
-// support F_c = 0 < iso, so no other block can hold an inside corner.
+// Which side of iso a box lies on by the field's bounds: +1 all inside (F > iso), −1 all
+// outside (F ≤ iso), 0 either.
+int side_of(const ValueRange& r, double iso) { return r.lo > iso ? 1 : (r.hi <= iso ? -1 : 0); }
+
+// The blocks that may hold the surface, in block-id order: each group of kGroup³ blocks
+// gathers its primitives once, then each block is bounded over its closed box of corners.
 std::vector<long long> active_blocks(const Field& field, const Grid& grid) {
-  std::vector<long long> ids;
-  if (!(field.iso() > 0)) {  // F = 0 counts as inside: the surface may be anywhere
-    ids.resize(grid.blocks[0] * grid.blocks[1] * grid.blocks[2]);
-    std::iota(ids.begin(), ids.end(), 0LL);
-    return ids;
-  }
-  const double side = kBlock * grid.h;
-  const auto block_index = [&](double x, int a) {  // clamped in floating point: boxes may be infinite
-    const double q = std::floor((x - grid.origin[a]) / side);
-    return q > 0 ? static_cast<long long>(std::min(q, double(grid.blocks[a] - 1))) : 0LL;
+  const std::array<long long, 3> groups{(grid.blocks[0] + kGroup - 1) / kGroup, (grid.blocks[1] + kGroup - 1) / kGroup,
+                                        (grid.blocks[2] + kGroup - 1) / kGroup};
+  std::vector<char> active(grid.blocks[0] * grid.blocks[1] * grid.blocks[2], 0);
+  const auto corner = [&](const std::array<long long, 3>& block, int offset) {  // a block corner's grid index
+    std::array<long long, 3> c{};
+    for (int a = 0; a < 3; ++a) c[a] = std::min((block[a] + offset) * kBlock, grid.cells[a]);
+    return grid.point(c[0], c[1], c[2]);
   };
-  for (int p = 0; p < field.primitive_count(); ++p) {
-    const Aabb b = field.primitive_bounds(p);
-    if (b.empty()) continue;
-    std::array<long long, 3> lo{}, hi{};
-    bool overlaps = true;
-    for (int a = 0; a < 3; ++a) {
-      const double far = grid.origin[a] + grid.h * double(grid.cells[a]);
-      if (b.max[a] < grid.origin[a] || b.min[a] > far) overlaps = false;
-      lo[a] = block_index(b.min[a], a);
-      hi[a] = block_index(b.max[a], a);
+  tbb::parallel_for(tbb::blocked_range<long long>(0, groups[0] * groups[1] * groups[2], 1),
+                    [&](const tbb::blocked_range<long long>& range) {
+    FieldWindow window;
+    for (long long g = range.begin(); g != range.end(); ++g) {
+      const std::array<long long, 3> first{g % groups[0] * kGroup, g / groups[0] % groups[1] * kGroup,
+                                           g / groups[0] / groups[1] * kGroup};
+      std::array<long long, 3> last{};
+      for (int a = 0; a < 3; ++a) last[a] = std::min(first[a] + kGroup, grid.blocks[a]);
+      window.reset(field, Aabb{corner(first, 0), corner({last[0] - 1, last[1] - 1, last[2] - 1}, 1)});
+      for (long long z = first[2]; z < last[2]; ++z)
+        for (long long y = first[1]; y < last[1]; ++y)
+          for (long long x = first[0]; x < last[0]; ++x) {
+            const Aabb box{corner({x, y, z}, 0), corner({x, y, z}, 1)};
+            active[grid.block_id(x, y, z)] = side_of(window.value_range(box), field.iso()) == 0;
+          }
     }
-    if (!overlaps) continue;
-    for (long long z = lo[2]; z <= hi[2]; ++z)
-      for (long long y = lo[1]; y <= hi[1]; ++y)
-        for (long long x = lo[0]; x <= hi[0]; ++x) ids.push_back(grid.block_id(x, y, z));
-  }
-  std::sort(ids.begin(), ids.end());
-  ids.erase(std::unique(ids.begin(), ids.end()), ids.end());
+  });
+  std::vector<long long> ids;
+  for (long long b = 0; b < static_cast<long long>(active.size()); ++b)
+    if (active[b]) ids.push_back(b);
   return ids;
 }
 
@@ -122,15 +131,47 @@ struct BlockResult {
   bool flat_normals = false;  // some normal could not come from ∇F
 };
 
+// A vertex waiting for its position: on a crossed edge (p0 → p1, values f0, f1), or a loop's
+// centre (p0, kept inside its cell `box` by the projection).
+struct Pending {
+  int index;
+  Vec3 p0, p1;
+  double f0, f1;
+};
+struct PendingCentre {
+  int index;
+  Aabb box;
+};
+// A cell edge met in this block: its vertex reference and its linear-interpolation point.
+struct EdgeSlot {
+  int ref;
+  Vec3 guess;
+};
+
+// Per-thread storage, reused from block to block and from call to call (first touches of
+// fresh pages are expensive on our machines).
 struct Scratch {
-  std::vector<Vec3> points;             // samples to evaluate, and where they go in `values`
-  std::vector<int> where;
-  std::vector<double> batch, values;
-  std::vector<Aabb> boxes;              // support boxes meeting the block
-  std::vector<std::pair<double, double>> spans;
+  FieldWindow window;
+  std::vector<double> values;           // the block's corner values minus iso
+  std::vector<double> xs, ys, zs;       // sample coordinates per axis
+  std::vector<LatticeRow> rows;
+  std::array<signed char, kSubs * kSubs * kSubs> sub{};  // side_of per sub-block
   std::vector<int> slots = std::vector<int>((kBlock + 1) * (kBlock + 1) * (kBlock + 1) * 3, kUnset);
   std::vector<int> touched;
+  std::vector<EdgeSlot> entries;        // what slots[] points at
+  std::vector<Pending> edges;
+  std::vector<PendingCentre> centres;
+  std::vector<Vec3> points, moved;
+  std::vector<double> batch;
+  std::vector<FieldSample> start, end;
+  std::vector<double> t, a, b, fa, fb;  // Illinois state per edge
+  std::vector<int> side, live;
 };
+
+Scratch& thread_scratch() {
+  thread_local Scratch scratch;
+  return scratch;
+}
 
 double triangle_quality(const Vec3& a, const Vec3& b, const Vec3& c) {
   const double l2 = (b - a).squaredNorm() + (c - b).squaredNorm() + (a - c).squaredNorm();
@@ -154,63 +195,77 @@ class BlockMesher {
   }
 
   void run() {
-    if (sample())
+    if (sample()) {
+      s_.edges.clear();
+      s_.centres.clear();
       for (int k = 0; k < n_[2]; ++k)
         for (int j = 0; j < n_[1]; ++j) row(j, k);
+      refine_edges();
+      finish_vertices();
+    }
     for (int slot : s_.touched) s_.slots[slot] = kUnset;
     s_.touched.clear();
+    s_.entries.clear();
     std::sort(out_.keys.begin(), out_.keys.end());
-    out_.cells = static_cast<long long>(n_[0]) * n_[1] * n_[2];
   }
 
  private:
   int sample_index(int i, int j, int k) const { return i + stride_y_ * j + stride_z_ * k; }
   int corner_index(int base, int c) const { return base + (c & 1) + stride_y_ * (c >> 1 & 1) + stride_z_ * (c >> 2); }
+  int sub_index(int a, int b, int c) const { return a + kSubs * (b + kSubs * c); }
+  // Cells [lo, hi) of sub-block q on axis a (empty past the grid's end).
+  int sub_lo(int q) const { return q * kSub; }
+  int sub_hi(int a, int q) const { return std::min((q + 1) * kSub, n_[a]); }
 
-  // The block's (n+1)³ corner values, minus iso. A sample outside every support box is
-  // F = 0 without evaluation (a rule of position alone, so neighbouring blocks agree); the
-  // others go to the field in one batch. False when all samples are on one side.
+  // The block's (n+1)³ corner values minus iso. Sub-blocks whose bounds lie on one side get
+  // a stand-in of that sign (no cell there crosses); the corners of the others are evaluated
+  // exactly, row by row. False when no sub-block may cross.
   bool sample() {
+    Scratch& s = s_;
+    s.xs.resize(n_[0] + 1), s.ys.resize(n_[1] + 1), s.zs.resize(n_[2] + 1);
+    for (int i = 0; i <= n_[0]; ++i) s.xs[i] = grid_.point(first_[0] + i, 0, 0).x();
+    for (int j = 0; j <= n_[1]; ++j) s.ys[j] = grid_.point(0, first_[1] + j, 0).y();
+    for (int k = 0; k <= n_[2]; ++k) s.zs[k] = grid_.point(0, 0, first_[2] + k).z();
+    const double h = grid_.h;
+    s.window.reset(field_, Aabb{Vec3(s.xs.front(), s.ys.front(), s.zs.front()) - Vec3::Constant(2 * h),
+                                Vec3(s.xs.back(), s.ys.back(), s.zs.back()) + Vec3::Constant(2 * h)});
     const int count = stride_z_ * (n_[2] + 1);
-    s_.values.assign(count, -field_.iso());
-    s_.points.clear();
-    s_.where.clear();
-    const Aabb block{grid_.point(first_[0], first_[1], first_[2]),
-                     grid_.point(first_[0] + n_[0], first_[1] + n_[1], first_[2] + n_[2])};
-    s_.boxes.clear();
-    for (int p = 0; p < field_.primitive_count(); ++p) {
-      const Aabb b = field_.primitive_bounds(p);
-      if (!b.empty() && b.overlaps(block)) s_.boxes.push_back(b);
-    }
-    if (!(field_.iso() > 0)) s_.boxes.assign(1, block);  // F = 0 is inside: evaluate everything
-    for (int k = 0; k <= n_[2]; ++k)
-      for (int j = 0; j <= n_[1]; ++j) {
-        const Vec3 row = grid_.point(first_[0], first_[1] + j, first_[2] + k);
-        s_.spans.clear();  // x-ranges of the boxes this row passes through
-        for (const Aabb& b : s_.boxes)
-          if (b.min.y() <= row.y() && row.y() <= b.max.y() && b.min.z() <= row.z() && row.z() <= b.max.z())
-            s_.spans.emplace_back(b.min.x(), b.max.x());
-        if (s_.spans.empty()) continue;
-        for (int i = 0; i <= n_[0]; ++i) {
-          const Vec3 p = grid_.point(first_[0] + i, first_[1] + j, first_[2] + k);
-          for (const auto& [lo, hi] : s_.spans)
-            if (lo <= p.x() && p.x() <= hi) {
-              s_.points.push_back(p);
-              s_.where.push_back(sample_index(i, j, k));
-              break;
+    s.values.resize(count);
+    s.rows.assign((n_[1] + 1) * (n_[2] + 1), LatticeRow{INT_MAX, INT_MIN});
+    bool any = false;
+    for (int c = 0; c * kSub < n_[2]; ++c)
+      for (int b = 0; b * kSub < n_[1]; ++b)
+        for (int a = 0; a * kSub < n_[0]; ++a) {
+          const int i0 = sub_lo(a), i1 = sub_hi(0, a), j0 = sub_lo(b), j1 = sub_hi(1, b), k0 = sub_lo(c), k1 = sub_hi(2, c);
+          const Aabb box{Vec3(s.xs[i0], s.ys[j0], s.zs[k0]), Vec3(s.xs[i1], s.ys[j1], s.zs[k1])};
+          const int side = side_of(s.window.value_range(box), field_.iso());
+          s.sub[sub_index(a, b, c)] = static_cast<signed char>(side);
+          if (side != 0) {
+            for (int k = k0; k <= k1; ++k)
+              for (int j = j0; j <= j1; ++j) std::fill_n(&s.values[sample_index(i0, j, k)], i1 - i0 + 1, double(side));
+            continue;
+          }
+          any = true;
+          out_.cells += static_cast<long long>(i1 - i0) * (j1 - j0) * (k1 - k0);
+          for (int k = k0; k <= k1; ++k)
+            for (int j = j0; j <= j1; ++j) {
+              LatticeRow& r = s.rows[j + (n_[1] + 1) * k];
+              r.begin = std::min(r.begin, i0), r.end = std::max(r.end, i1 + 1);
             }
         }
+    if (!any) return false;
+    for (LatticeRow& r : s.rows)
+      if (r.begin >= r.end) r = {0, 0};
+    s.window.values_lattice(s.xs, s.ys, s.zs, s.rows, s.values);
+    const double iso = field_.iso();
+    for (int k = 0; k <= n_[2]; ++k)
+      for (int j = 0; j <= n_[1]; ++j) {
+        const LatticeRow r = s.rows[j + (n_[1] + 1) * k];
+        double* v = &s.values[sample_index(0, j, k)];
+        for (int i = r.begin; i < r.end; ++i) v[i] -= iso;
+        out_.evaluations += r.end - r.begin;
       }
-    s_.batch.resize(s_.points.size());
-    field_.values(s_.points, s_.batch);
-    int inside = 0;
-    for (size_t m = 0; m < s_.where.size(); ++m) {
-      s_.values[s_.where[m]] = s_.batch[m] - field_.iso();
-      inside += s_.values[s_.where[m]] > 0;
-    }
-    out_.evaluations += static_cast<long long>(s_.points.size());
-    const int outside = count - inside;
-    return inside > 0 && outside > 0;
+    return true;
   }
 
   // Asymptotic decider: are the inside corners of an ambiguous face joined through it?
@@ -222,7 +277,8 @@ class BlockMesher {
     return (num > 0 && den > 0) || (num < 0 && den < 0);  // bilinear saddle value > 0
   }
 
-  // The cells of one x-row: each corner column's 4 inside bits are read once, not per cell.
+  // The cells of one x-row that lie in sub-blocks which may cross (the others cannot), in x
+  // order; each corner column's 4 inside bits are read once, not per cell.
   void row(int j, int k) {
     static constexpr std::array<int, 16> spread = [] {  // column bit b → corner bit 2b (x = 0)
       std::array<int, 16> out{};
@@ -230,13 +286,17 @@ class BlockMesher {
         for (int b = 0; b < 4; ++b) out[m] |= (m >> b & 1) << (2 * b);
       return out;
     }();
+    int lo = INT_MAX, hi = INT_MIN;
+    for (int a = 0; a * kSub < n_[0]; ++a)
+      if (s_.sub[sub_index(a, j / kSub, k / kSub)] == 0) lo = std::min(lo, sub_lo(a)), hi = sub_hi(0, a);
+    if (lo >= hi) return;
     const double* v = s_.values.data() + sample_index(0, j, k);
     const auto column = [&](int i) {
       return int(v[i] > 0) | int(v[i + stride_y_] > 0) << 1 | int(v[i + stride_z_] > 0) << 2 |
              int(v[i + stride_y_ + stride_z_] > 0) << 3;
     };
-    int left = column(0);
-    for (int i = 0; i < n_[0]; ++i) {
+    int left = column(lo);
+    for (int i = lo; i < hi; ++i) {
       const int right = column(i + 1);
       const int config = spread[left] | spread[right] << 1;
       left = right;
@@ -261,11 +321,18 @@ class BlockMesher {
     }
   }
 
-  // The vertex of a cell's edge: looked up, created (owned edge) or referenced (foreign edge).
-  // `guess` gets the linear-interpolation point, used to choose the triangulation.
+  // The vertex of a cell's edge: looked up, created (owned edge; refined later) or referenced
+  // (foreign edge). `guess` gets the linear-interpolation point, used to choose the
+  // triangulation; it is kept with the slot, as the four cells around an edge all ask.
   int edge_vertex(int i, int j, int k, int base, int e, Vec3& guess) {
     const CubeEdge& edge = cube_edges()[e];
     const std::array<int, 3> lc{i + (edge.corner0 & 1), j + (edge.corner0 >> 1 & 1), k + (edge.corner0 >> 2)};
+    const int slot = sample_index(lc[0], lc[1], lc[2]) * 3 + edge.axis;
+    if (s_.slots[slot] != kUnset) {
+      const EdgeSlot& known = s_.entries[s_.slots[slot]];
+      guess = known.guess;
+      return known.ref;
+    }
     const std::array<long long, 3> gc{first_[0] + lc[0], first_[1] + lc[1], first_[2] + lc[2]};
     const double f0 = s_.values[corner_index(base, edge.corner0)], f1 = s_.values[corner_index(base, edge.corner1)];
     std::array<long long, 3> g1 = gc;
@@ -273,62 +340,105 @@ class BlockMesher {
     const Vec3 p0 = grid_.point(gc[0], gc[1], gc[2]), p1 = grid_.point(g1[0], g1[1], g1[2]);
     guess = p0 + (f0 / (f0 - f1)) * (p1 - p0);
 
-    const int slot = sample_index(lc[0], lc[1], lc[2]) * 3 + edge.axis;
-    if (s_.slots[slot] != kUnset) return s_.slots[slot];
     s_.touched.push_back(slot);
+    s_.slots[slot] = static_cast<int>(s_.entries.size());
     const long long key = grid_.edge_key(gc[0], gc[1], gc[2], edge.axis);
     bool owned = true;
     for (int a = 0; a < 3; ++a) owned = owned && grid_.owner(a, gc[a]) == block_[a];
     if (!owned) {
       out_.foreign.push_back(key);
-      return s_.slots[slot] = -static_cast<int>(out_.foreign.size());
+      s_.entries.push_back({-static_cast<int>(out_.foreign.size()), guess});
+      return s_.entries.back().ref;
     }
-    const int index = add_vertex(refine_on_edge(p0, p1, f0, f1), grid_.h, nullptr);
+    const int index = new_vertex();
+    s_.edges.push_back({index, p0, p1, f0, f1});
     out_.keys.emplace_back(key, index);
-    return s_.slots[slot] = index;
+    s_.entries.push_back({index, guess});
+    return index;
   }
 
-  // Illinois (modified regula falsi) on the edge; one end has F > iso, the other F ≤ iso.
-  Vec3 refine_on_edge(const Vec3& p0, const Vec3& p1, double f0, double f1) {
-    double a = 0, b = 1, fa = f0, fb = f1;
-    double t = fa / (fa - fb);
-    int side = 0;
-    for (int step = 0; step < kRootSteps; ++step) {
-      const double ft = field_.value(p0 + t * (p1 - p0)) - field_.iso();
-      ++out_.evaluations;
-      if (ft == 0) break;
-      if ((ft > 0) == (fa > 0)) {
-        a = t, fa = ft;
-        if (side == -1) fb *= 0.5;
-        side = -1;
-      } else {
-        b = t, fb = ft;
-        if (side == 1) fa *= 0.5;
-        side = 1;
-      }
-      t = (a * fb - b * fa) / (fb - fa);
-    }
-    return p0 + t * (p1 - p0);
-  }
-
-  // Projects x onto the surface (kept only if it stays within `reach` of x, or inside `cell`
-  // when given) and adds it with its normal −∇F/|∇F|.
-  int add_vertex(Vec3 x, double reach, const Aabb* cell) {
-    if (settings_.newton_steps > 0) {
-      const Vec3 y = project_to_surface(field_, x, settings_.newton_steps);
-      out_.evaluations += settings_.newton_steps;
-      const bool near = cell ? cell->contains(y) : (y - x).norm() <= reach;
-      if (y.allFinite() && near) x = y;
-    }
-    const FieldSample s = field_.sample(x);
-    ++out_.evaluations;
-    const double g = s.gradient.norm();
-    Vec3 normal = Vec3::Zero();
-    if (std::isfinite(g) && g * grid_.h > 1e-9) normal = -s.gradient / g;
-    else out_.flat_normals = true;
-    out_.positions.push_back(x);
-    out_.normals.push_back(normal);
+  int new_vertex() {
+    out_.positions.emplace_back(Vec3::Zero());
     return static_cast<int>(out_.positions.size()) - 1;
+  }
+
+  // Illinois (modified regula falsi) on every crossed edge at once; one end has F > iso, the
+  // other F ≤ iso. Each round evaluates the edges still refining in one batch. (A faster root
+  // would move the vertices: Newton projects from where these four steps end, not from the
+  // edge's exact root.)
+  void refine_edges() {
+    Scratch& s = s_;
+    const size_t n = s.edges.size();
+    s.t.resize(n), s.a.assign(n, 0.0), s.b.assign(n, 1.0), s.fa.resize(n), s.fb.resize(n), s.side.assign(n, 0);
+    s.live.resize(n);
+    std::iota(s.live.begin(), s.live.end(), 0);
+    for (size_t e = 0; e < n; ++e) {
+      s.fa[e] = s.edges[e].f0, s.fb[e] = s.edges[e].f1;
+      s.t[e] = s.fa[e] / (s.fa[e] - s.fb[e]);
+    }
+    const double iso = field_.iso();
+    for (int step = 0; step < kRootSteps && !s.live.empty(); ++step) {
+      s.points.resize(s.live.size());
+      for (size_t m = 0; m < s.live.size(); ++m) {
+        const Pending& p = s.edges[s.live[m]];
+        s.points[m] = p.p0 + s.t[s.live[m]] * (p.p1 - p.p0);
+      }
+      s.batch.resize(s.points.size());
+      s.window.values(s.points, s.batch);
+      out_.evaluations += static_cast<long long>(s.live.size());
+      size_t kept = 0;
+      for (size_t m = 0; m < s.live.size(); ++m) {
+        const int e = s.live[m];
+        const double ft = s.batch[m] - iso;
+        if (ft == 0) continue;  // exact root: done
+        if ((ft > 0) == (s.fa[e] > 0)) {
+          s.a[e] = s.t[e], s.fa[e] = ft;
+          if (s.side[e] == -1) s.fb[e] *= 0.5;
+          s.side[e] = -1;
+        } else {
+          s.b[e] = s.t[e], s.fb[e] = ft;
+          if (s.side[e] == 1) s.fa[e] *= 0.5;
+          s.side[e] = 1;
+        }
+        s.t[e] = (s.a[e] * s.fb[e] - s.b[e] * s.fa[e]) / (s.fb[e] - s.fa[e]);
+        s.live[kept++] = e;
+      }
+      s.live.resize(kept);
+    }
+    for (size_t e = 0; e < n; ++e) {
+      const Pending& p = s.edges[e];
+      out_.positions[p.index] = p.p0 + s.t[e] * (p.p1 - p.p0);
+    }
+  }
+
+  // Projects every vertex onto the surface (kept only if it stays within a cell's size of an
+  // edge vertex, or inside its cell for a centre) and gives it the normal −∇F/|∇F|. Newton
+  // stops once its step is below 1e-10 cells: the positions then differ from those of the
+  // full steps by far less than 1e-9 cells, and the samples at the final points come free.
+  void finish_vertices() {
+    Scratch& s = s_;
+    std::vector<Vec3>& pos = out_.positions;
+    const size_t ne = s.edges.size(), n = ne + s.centres.size();
+    s.moved.resize(n), s.start.resize(n), s.end.resize(n);
+    for (size_t e = 0; e < ne; ++e) s.moved[e] = pos[s.edges[e].index];
+    for (size_t c = 0; c < s.centres.size(); ++c) s.moved[ne + c] = pos[s.centres[c].index];
+    const int steps = std::max(settings_.newton_steps, 0);
+    const double tolerance = 1e-10 * grid_.h;
+    out_.evaluations += s.window.project(s.moved, steps, tolerance, s.start, s.end);
+    out_.normals.resize(pos.size());
+    const auto place = [&](size_t m, int v, bool near) {
+      const bool keep = steps > 0 && near && s.moved[m].allFinite();
+      if (keep) pos[v] = s.moved[m];
+      const Vec3& gradient = (keep ? s.end[m] : s.start[m]).gradient;  // F at where it stays
+      const double g = gradient.norm();
+      Vec3 normal = Vec3::Zero();
+      if (std::isfinite(g) && g * grid_.h > 1e-9) normal = -gradient / g;
+      else out_.flat_normals = true;
+      out_.normals[v] = normal;
+    };
+    for (size_t e = 0; e < ne; ++e) place(e, s.edges[e].index, (s.moved[e] - pos[s.edges[e].index]).norm() <= grid_.h);
+    for (size_t c = 0; c < s.centres.size(); ++c)
+      place(ne + c, s.centres[c].index, s.centres[c].box.contains(s.moved[ne + c]));
   }
 
   void emit(int a, int b, int c) {
@@ -340,16 +450,16 @@ class BlockMesher {
   void triangulate(const int* refs, const Vec3* guess, int m, unsigned apex_mask, int i, int j, int k) {
     if (m == 3) return emit(refs[0], refs[1], refs[2]);
     if (apex_mask) {
-      int best = -1;
+      const auto wrap = [m](int v) { return v < m ? v : v - m; };  // (v mod m) for v < 2m, no division
+      int best = __builtin_ctz(apex_mask);
       double best_q = -1;
-      for (int a = 0; a < m; ++a) {
+      for (int a = best; a < m && (apex_mask & (apex_mask - 1)); ++a) {  // a choice only among several
         if (!(apex_mask >> a & 1)) continue;
         double q = 1;
-        for (int t = 1; t + 1 < m; ++t)
-          q = std::min(q, triangle_quality(guess[a], guess[(a + t) % m], guess[(a + t + 1) % m]));
+        for (int t = 1; t + 1 < m; ++t) q = std::min(q, triangle_quality(guess[a], guess[wrap(a + t)], guess[wrap(a + t + 1)]));
         if (q > best_q) best_q = q, best = a;
       }
-      for (int t = 1; t + 1 < m; ++t) emit(refs[best], refs[(best + t) % m], refs[(best + t + 1) % m]);
+      for (int t = 1; t + 1 < m; ++t) emit(refs[best], refs[wrap(best + t)], refs[wrap(best + t + 1)]);
       return;
     }
     Vec3 centre = Vec3::Zero();
@@ -357,8 +467,10 @@ class BlockMesher {
     centre /= m;
     const Aabb box{grid_.point(first_[0] + i, first_[1] + j, first_[2] + k),
                    grid_.point(first_[0] + i + 1, first_[1] + j + 1, first_[2] + k + 1)};
-    const int c = add_vertex(centre, 0, &box);
-    for (int v = 0; v < m; ++v) emit(c, refs[v], refs[(v + 1) % m]);
+    const int c = new_vertex();
+    out_.positions[c] = centre;
+    s_.centres.push_back({c, box});
+    for (int v = 0; v < m; ++v) emit(c, refs[v], refs[v + 1 < m ? v + 1 : 0]);
   }
 
   const Field& field_;
@@ -439,13 +551,14 @@ TriangleMesh polygonize(const Field& field, const PolygonizeSettings& settings, 
   if (const std::optional<Grid> grid = make_grid(field, settings)) {
     st.cells_total = grid->cells_total();
     const std::vector<long long> ids = active_blocks(field, *grid);
+    settings.progress.check();
     std::vector<BlockResult> results(ids.size());
-    tbb::enumerable_thread_specific<Scratch> scratch;
     std::atomic<size_t> done{0};
     tbb::parallel_for(tbb::blocked_range<size_t>(0, ids.size(), 1), [&](const tbb::blocked_range<size_t>& range) {
+      Scratch& scratch = thread_scratch();
       for (size_t b = range.begin(); b != range.end(); ++b) {
         settings.progress.check();
-        BlockMesher(field, *grid, settings, scratch.local(), results[b], ids[b]).run();
+        BlockMesher(field, *grid, settings, scratch, results[b], ids[b]).run();
         const size_t finished = ++done;
         if (finished * 100 / ids.size() != (finished - 1) * 100 / ids.size()) settings.progress(0.95 * finished / ids.size());
       }

@@ -1,0 +1,136 @@
+// `blobtex animate` (frames and video) and the sliding table of `blobtex stats --sliding`.
+#include "commands.hpp"
+
+#include "progress.hpp"
+
+#include "blobtex/animation.hpp"
+
+#include <nlohmann/json.hpp>
+
+#include <charconv>
+#include <cstdio>
+#include <iostream>
+
+namespace blobtex::cli {
+namespace fs = std::filesystem;
+
+namespace {
+
+int parse_int(std::string_view text, const std::string& what) {
+  int value = 0;
+  const auto [end, ec] = std::from_chars(text.data(), text.data() + text.size(), value);
+  if (ec != std::errc() || end != text.data() + text.size())
+    throw InputError("--frames: '" + what + "': expected A:B with integer frame indices");
+  return value;
+}
+
+// "A:B" (half-open), "A:" (to the end), ":B", or "A" (one frame).
+std::pair<int, int> parse_frames(const std::string& text, int frames) {
+  if (text.empty()) return {0, frames};
+  const auto colon = text.find(':');
+  if (colon == std::string::npos) {
+    const int a = parse_int(text, text);
+    return {a, a + 1};
+  }
+  const std::string a = text.substr(0, colon), b = text.substr(colon + 1);
+  const int first = a.empty() ? 0 : parse_int(a, text);
+  const int last = b.empty() ? frames : parse_int(b, text);
+  if (first < 0 || last > frames || first >= last)
+    throw InputError("--frames " + text + ": not a non-empty range within 0:" + std::to_string(frames) +
+                     " (the animation has " + std::to_string(frames) + " frames)");
+  return {first, last};
+}
+
+void check_video(const std::string& video) {
+  if (video.empty()) return;
+  std::string ext = fs::path(video).extension().string();
+  for (char& c : ext) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+  if (ext != ".mp4" && ext != ".gif")
+    throw InputError("--video " + video + ": unknown video format '" + ext + "' (use .mp4 or .gif)");
+  if (!find_ffmpeg())  // before rendering, so no one waits for frames that cannot become a video
+    throw RunError("--video: ffmpeg not found on PATH (scripts/setup.sh installs Debian's ffmpeg); nothing rendered");
+}
+
+}  // namespace
+
+int run_animate(const Options& o) {
+  const Scene scene = load_scene(o.scene);
+  if (!scene.texturing.support && scene.texturing.method != Method::color_blend)
+    throw InputError(scene.file.string() + ": /texturing: rendering needs a texturing with a support and a texture");
+  const AnimationSettings anim = animation_of(scene);
+  const auto [first, last] = parse_frames(o.frames, anim.frames);
+  check_video(o.video);
+  ProgressBar bar("animate", o.quiet);
+  FrameSettings s;
+  s.first = first;
+  s.last = last;
+  s.renderer = o.renderer == "ray" ? Renderer::ray : Renderer::raster;
+  s.width = o.width;
+  s.height = o.height;
+  s.output_dir = o.output;
+  s.progress = bar.callback();
+  const FramesResult r = render_frames(scene, s);
+  bar.done();
+  if (r.counts.lost > 0)
+    std::cerr << "blobtex: warning: " << r.counts.lost << " of " << r.counts.particles()
+              << " particles did not reach the support (given its closest point)\n";
+  if (!o.quiet)
+    std::cerr << "blobtex: wrote frames " << first << ".." << last - 1 << " to " << o.output << " ("
+              << r.seconds / (last - first) << " s per frame)\n";
+  if (!o.video.empty()) {
+    assemble_video(o.output, first, last - first, anim.fps, o.video);
+    if (!o.quiet) std::cerr << "blobtex: wrote " << o.video << "\n";
+  }
+  return 0;
+}
+
+nlohmann::json sliding_json(const Scene& scene, const Options& o, double time) {
+  ProgressBar bar("sliding", o.quiet);
+  SlidingSettings s;
+  s.resolution = o.resolution;
+  s.progress = bar.callback();
+  const std::vector<MethodVariant> variants = comparison_variants(scene);
+  const std::vector<MethodReport> reports = compare_methods(scene, variants, s, time);
+  bar.done();
+  nlohmann::json methods = nlohmann::json::array();
+  nlohmann::json j;
+  for (const MethodReport& r : reports) {
+    nlohmann::json m = {{"label", r.variant.label}, {"available", r.available}};
+    if (!r.available) {
+      m["error"] = r.error;
+      methods.push_back(m);
+      continue;
+    }
+    const SlidingMeasure& x = r.sliding;
+    m.update({{"mean", x.mean}, {"p95", x.p95}, {"max", x.max}, {"samples", x.samples},
+              {"skipped", x.skipped}, {"lost", x.counts.lost}});
+    if (r.ghosting) m["ghosting"] = *r.ghosting;
+    methods.push_back(m);
+    j["first_frame"] = x.first_frame;
+    j["first_time"] = x.first_time;
+    j["points"] = x.points;
+    j["frames"] = x.frames;
+  }
+  j["units"] = "texels";
+  j["ghosting_time"] = time;
+  j["methods"] = methods;
+  return j;
+}
+
+void print_sliding(const nlohmann::json& j) {
+  std::printf("sliding (texels; points dominated by one primitive from frame %d, %d frames after it; "
+              "ghosting at t = %g)\n",
+              j.value("first_frame", -1), j.value("frames", 0), j["ghosting_time"].get<double>());
+  std::printf("  %-26s %10s %10s %10s %10s\n", "method", "mean", "p95", "max", "ghosting");
+  for (const auto& m : j["methods"]) {
+    const std::string label = m["label"].get<std::string>();
+    if (!m["available"].get<bool>()) {
+      std::printf("  %-26s unavailable: %s\n", label.c_str(), m["error"].get<std::string>().c_str());
+      continue;
+    }
+    std::printf("  %-26s %10.4g %10.4g %10.4g %10.4g\n", label.c_str(), m["mean"].get<double>(),
+                m["p95"].get<double>(), m["max"].get<double>(), m.value("ghosting", 0.0));
+  }
+}
+
+}  // namespace blobtex::cli

@@ -1,0 +1,168 @@
+// Animation (issue 6): frame sequences, video assembly, the sliding measure of DESIGN §2, the
+// comparison of texturing methods on one scene, and image strips for the paper's figures.
+#pragma once
+
+#include "blobtex/common.hpp"
+#include "blobtex/particles.hpp"
+#include "blobtex/scene.hpp"
+#include "blobtex/texture.hpp"
+#include "blobtex/texturing.hpp"
+
+#include <atomic>
+#include <filesystem>
+#include <optional>
+#include <span>
+#include <string>
+#include <string_view>
+#include <vector>
+
+namespace blobtex {
+
+enum class Renderer { raster, ray };
+
+// ---- Frames -------------------------------------------------------------------------------
+
+// The scene's `animation`, or the format's default (0…1, 48 frames, 24 fps) when it has none.
+AnimationSettings animation_of(const Scene& scene);
+
+// DIR/frame_0000.png: the 4-digit index of the frame in the full animation.
+std::filesystem::path frame_path(const std::filesystem::path& dir, int frame);
+
+// A scene whose camera is fixed over the whole animation: the scene itself when it has a
+// camera, else a camera framing the surface's extent over every frame (sampled at up to 16
+// frames of the full animation), so that frames of any slice agree.
+Scene with_animation_camera(const Scene& scene, double aspect);
+
+// One frame at `time`: the rasterized textured mesh, or the ray tracer's image.
+// `counts` (optional) receives the particle outcomes.
+Image render_frame(const Scene& scene, double time, Renderer renderer, int width, int height,
+                   const Progress& progress = {}, TraceCounts* counts = nullptr);
+
+struct FrameSettings {
+  int first = 0;                    // first frame index rendered
+  int last = -1;                    // one past the last; < 0: animation.frames
+  Renderer renderer = Renderer::raster;
+  std::optional<int> width, height; // unset: image.width / image.height
+  std::filesystem::path output_dir;
+  Progress progress;                // fraction of [first, last) done
+  const std::atomic<bool>* cancel = nullptr;  // raise to stop (throws Cancelled)
+};
+
+struct FramesResult {
+  std::vector<std::filesystem::path> files;  // in frame order
+  TraceCounts counts;                        // particles over all frames
+  double seconds = 0;
+};
+
+// Renders frames [first, last) at AnimationSettings::time_of_frame(i) to DIR/frame_NNNN.png,
+// frames in parallel, one per thread (each frame's meshing, texturing and rendering are parallel
+// too and help out once frames run short); the bytes of a frame depend neither on the slice nor
+// on the thread count. Each PNG is written to a temporary
+// name and renamed. InputError for a bad range; RunError when the folder cannot be made.
+FramesResult render_frames(const Scene& scene, const FrameSettings& settings);
+
+// The ffmpeg binary on PATH, if any.
+std::optional<std::filesystem::path> find_ffmpeg();
+
+// Assembles DIR/frame_NNNN.png for frames [first, first + count) into `out` (.mp4: H.264,
+// yuv420p; .gif: a palette generated from the frames, then applied). Written to a temporary
+// name beside `out`, then renamed. InputError: unknown extension or a missing frame;
+// RunError: ffmpeg missing or failing (its last message quoted).
+void assemble_video(const std::filesystem::path& dir, int first, int count, double fps,
+                    const std::filesystem::path& out);
+
+// ---- Methods compared on one scene ------------------------------------------------------------
+
+// A texturing method to try on a scene.
+struct MethodVariant {
+  std::string label;                 // "single", "transform-blend rigid", …
+  Method method = Method::single;
+  BlendMode blend = BlendMode::linear;
+  bool fixed_support = false;        // hold texturing.support at the animation start (no keys, no follow)
+};
+
+// The scene textured by another method: a copy with texturing.method/blend changed (and the
+// global support held when `fixed_support`). Throws InputError when the scene lacks what the
+// method needs (e.g. no texturing.support for single or transform-blend).
+Scene with_method(const Scene& scene, const MethodVariant& variant);
+
+// The variants a side-by-side comparison shows: the scene's own method first, then single,
+// color-blend, transform-blend linear and rigid, then the baselines projection and solid.
+// When the global support moves (keys or follow), "single" keeps it and "single fixed" holds it,
+// and the blend methods hold it too (their supports move with the primitives instead).
+std::vector<MethodVariant> comparison_variants(const Scene& scene);
+
+// ---- Sliding (DESIGN §2 "Quality measures") --------------------------------------------------
+
+struct SlidingSettings {
+  std::optional<int> resolution;  // polygonizer grid for the start points; unset: min(mesh.resolution, 64)
+  int max_points = 1500;          // start points kept (an even stride through the candidates)
+  int max_frames = 0;             // 0: every frame after the first; else at most this many, evenly spaced
+  double dominance = 0.99;        // α_i above which primitive i dominates a point
+  Progress progress;
+};
+
+// Surface points where one primitive dominates, at the first frame that has any.
+struct SlidingSamples {
+  std::vector<Vec3> points;      // on S at first_time
+  std::vector<int> primitive;    // the dominant primitive of each
+  int first_frame = -1;          // -1: no frame has a dominated point
+  double first_time = 0;
+};
+SlidingSamples sliding_samples(const Scene& scene, const SlidingSettings& settings);
+
+struct SlidingMeasure {
+  double mean = 0, p95 = 0, max = 0;  // texels of the layer's texture (u wrapped when periodic)
+  long long samples = 0;               // (point, frame) pairs measured
+  long long skipped = 0;               // color-blend: the dominant primitive had no particle there
+  int points = 0, frames = 0;          // frames compared with the first
+  int first_frame = -1;
+  double first_time = 0;
+  TraceCounts counts;                  // particles traced over all frames
+};
+
+// Carries each sample with its primitive's motion M_i(t)·M_i(t0)⁻¹, projects it onto S(t), maps
+// it by the scene's method (color-blend: the dominant primitive's layer) and measures how far its
+// (u,v) moved from t0, in texels (the texture's scale and rotation applied). InputError when the
+// scene has no animation.
+SlidingMeasure measure_sliding(const Scene& scene, const SlidingSamples& samples, const SlidingSettings& settings);
+SlidingMeasure measure_sliding(const Scene& scene, const SlidingSettings& settings);
+
+// One row of a side-by-side table.
+struct MethodReport {
+  MethodVariant variant;
+  bool available = true;
+  std::string error;                  // why not, when unavailable
+  SlidingMeasure sliding;
+  std::optional<double> ghosting;     // at the ghosting time, over the whole mesh
+};
+
+// Sliding of every variant over the same start points (and ghosting at `ghosting_time` when set).
+std::vector<MethodReport> compare_methods(const Scene& scene, std::span<const MethodVariant> variants,
+                                          const SlidingSettings& settings,
+                                          std::optional<double> ghosting_time = std::nullopt);
+
+// ---- Image strips -------------------------------------------------------------------------------
+
+struct MontageSettings {
+  int columns = 0;                   // ≤ 0: all in one row
+  int gap = 2;                       // pixels between tiles and around the edge
+  Color background{1, 1, 1};
+  Color caption_color{0.1f, 0.1f, 0.1f};
+  int caption_scale = 1;             // pixel size of the built-in 5×7 font
+};
+
+// Tiles in rows of `columns`, each centred in its cell (as wide as the column's widest tile, as
+// tall as the row's tallest), with its caption (when given and non-empty) centred below it. Captions use a built-in 5×7 font: letters (drawn
+// as capitals), digits and - . , : / ( ) = + _ %.
+Image montage(std::span<const Image> tiles, std::span<const std::string> captions = {},
+              const MontageSettings& settings = {});
+
+// Draws text with its top-left at (x, y); returns the width drawn.
+int draw_text(Image& image, int x, int y, std::string_view text, const Color& color, int scale = 1);
+int text_width(std::string_view text, int scale = 1);
+
+// Box-filtered downscale / nearest upscale to width × height.
+Image resize_image(const Image& image, int width, int height);
+
+}  // namespace blobtex

@@ -1,0 +1,125 @@
+// Frame sequences of an animation (issue 6): one PNG per frame, two frames in flight.
+#include "blobtex/animation.hpp"
+
+#include "blobtex/pipeline.hpp"
+#include "blobtex/raytrace.hpp"
+
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
+#include <tbb/task_arena.h>
+
+#include <chrono>
+#include <cstdio>
+#include <mutex>
+
+namespace blobtex {
+namespace fs = std::filesystem;
+
+AnimationSettings animation_of(const Scene& scene) { return scene.animation.value_or(AnimationSettings{}); }
+
+fs::path frame_path(const fs::path& dir, int frame) {
+  char name[32];
+  std::snprintf(name, sizeof name, "frame_%04d.png", frame);
+  return dir / name;
+}
+
+Scene with_animation_camera(const Scene& scene, double aspect) {
+  if (scene.camera) return scene;
+  const AnimationSettings anim = animation_of(scene);
+  const int samples = std::min(anim.frames, 16);
+  Aabb box;
+  for (int k = 0; k < samples; ++k) {
+    const int frame = samples == 1 ? 0 : k * (anim.frames - 1) / (samples - 1);
+    const Field field(scene.model, scene.iso, anim.time_of_frame(frame));
+    PolygonizeSettings poly;
+    poly.resolution = std::min(scene.mesh.resolution, 48);  // the extent only
+    poly.bounds = scene.mesh.bounds;
+    for (const Vec3& p : polygonize(field, poly).positions) box.extend(p);
+  }
+  Scene out = scene;
+  if (!box.empty()) out.camera = frame_bounds(box, aspect);
+  return out;
+}
+
+Image render_frame(const Scene& scene, double time, Renderer renderer, int width, int height,
+                   const Progress& progress, TraceCounts* counts) {
+  if (renderer == Renderer::ray) {
+    RayImage r = render_ray_traced(scene, time, width, height, progress);
+    if (counts) *counts = r.stats.counts;
+    return std::move(r.image);
+  }
+  PipelineSettings settings;
+  settings.time = time;
+  Progress half = progress;  // meshing and texturing: the first half, rasterizing the second
+  if (progress.report) half.report = [&progress](double f) { progress(0.5 * f); };
+  settings.progress = half;
+  const TexturedMesh mesh = build_textured_mesh(scene, settings);
+  Progress second = progress;
+  if (progress.report) second.report = [&progress](double f) { progress(0.5 + 0.5 * f); };
+  if (counts) *counts = mesh.texturing.counts;
+  return render_textured_mesh(scene, mesh, width, height, second);
+}
+
+namespace {
+
+void check_range(const Scene& scene, int first, int last, int frames) {
+  if (first < 0 || last > frames || first >= last)
+    throw InputError(scene.file.string() + ": frames " + std::to_string(first) + ":" + std::to_string(last) +
+                     ": not a non-empty range within the animation's 0:" + std::to_string(frames));
+}
+
+void make_folder(const fs::path& dir) {
+  std::error_code ec;
+  fs::create_directories(dir, ec);
+  if (ec || !fs::is_directory(dir)) throw RunError(dir.string() + ": cannot create the output folder: " + ec.message());
+}
+
+}  // namespace
+
+FramesResult render_frames(const Scene& input, const FrameSettings& s) {
+  const auto start = std::chrono::steady_clock::now();
+  const AnimationSettings anim = animation_of(input);
+  const int first = s.first, last = s.last < 0 ? anim.frames : s.last;
+  check_range(input, first, last, anim.frames);
+  const int width = s.width.value_or(input.image.width), height = s.height.value_or(input.image.height);
+  if (width < 1 || height < 1) throw InputError("frame size must be positive");
+  make_folder(s.output_dir);
+  const Scene scene = with_animation_camera(input, double(width) / height);
+
+  const int n = last - first;
+  FramesResult result;
+  result.files.resize(n);
+  std::vector<double> fraction(n, 0.0);  // progress of each frame, under `mutex`
+  std::mutex mutex;
+  Progress frame_progress;
+  frame_progress.cancel = s.cancel ? s.cancel : s.progress.cancel;
+  auto report = [&](int k, double f) {
+    std::lock_guard lock(mutex);
+    fraction[k] = f;
+    double sum = 0;
+    for (double x : fraction) sum += x;
+    s.progress(sum / n);
+  };
+  tbb::parallel_for(tbb::blocked_range<int>(0, n, 1), [&](const tbb::blocked_range<int>& r) {
+    for (int k = r.begin(); k != r.end(); ++k) {
+      frame_progress.check();
+      // Isolated: a thread waiting inside this frame helps with this frame only, so frames finish
+      // in about the order they started.
+      tbb::this_task_arena::isolate([&] {
+        Progress p = frame_progress;
+        if (s.progress.report) p.report = [&report, k](double f) { report(k, f); };
+        TraceCounts counts;
+        const Image image = render_frame(scene, anim.time_of_frame(first + k), s.renderer, width, height, p, &counts);
+        result.files[k] = frame_path(s.output_dir, first + k);
+        write_png(image, result.files[k]);
+        std::lock_guard lock(mutex);
+        result.counts.add(counts);
+      });
+      report(k, 1.0);
+    }
+  });
+  result.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  return result;
+}
+
+}  // namespace blobtex

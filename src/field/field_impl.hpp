@@ -1,0 +1,241 @@
+// Private: Field::Impl, the compiled tree with its spatial index, shared by field.cpp and
+// window.cpp (the batch paths).
+#pragma once
+
+#include "compiled.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <vector>
+
+namespace blobtex {
+
+// A uniform grid over the field's bounds; each cell lists the primitives whose support box meets it.
+// Used when the model is one blend of primitives, the common blobby case, so a point sums only
+// the primitives that can be non-zero there.
+struct PrimitiveGrid {
+  Aabb box;
+  Eigen::Vector3i cells = Eigen::Vector3i::Zero();
+  Vec3 inv_cell = Vec3::Zero();
+  std::vector<int> offsets;   // CSR: cell c lists items[offsets[c] .. offsets[c+1]), ascending
+  std::vector<int> items;
+
+  bool built() const { return !offsets.empty(); }
+  int axis_cell(double x, int k) const {
+    return std::clamp(static_cast<int>(std::floor((x - box.min[k]) * inv_cell[k])), 0, cells[k] - 1);
+  }
+  int cell_of(const Vec3& x) const {
+    Eigen::Vector3i c;
+    for (int k = 0; k < 3; ++k)
+      c[k] = std::clamp(static_cast<int>((x[k] - box.min[k]) * inv_cell[k]), 0, cells[k] - 1);
+    return (c.z() * cells.y() + c.y()) * cells.x() + c.x();
+  }
+};
+
+struct Field::Impl {
+  std::vector<detail::CompiledPrimitive> prims;
+  std::vector<detail::CompiledNode> nodes;  // children before parents
+  int root = 0;
+  double iso = 0.5;
+  bool flat_blend = false;  // root is a blend of primitives (or one primitive)
+  bool has_creases = false;
+  PrimitiveGrid grid;
+  Aabb bounds;
+  std::vector<double> zero_value;  // each node's value where all its primitives are 0
+
+  int compile(const Node& node, const Affine& parent, double time);
+  Aabb node_bounds(int index) const;
+  void build_grid();
+  void finish();
+
+  // The primitives whose support box meets `box`, ascending (through the grid when built).
+  void gather(const Aabb& box, std::vector<int>& out) const;
+  // Longest gather for which a batch beats point-by-point evaluation through the grid.
+  std::size_t batch_limit() const {
+    if (!grid.built()) return prims.size();
+    return 4 * grid.items.size() / std::max<std::size_t>(1, grid.offsets.size() - 1) + 8;
+  }
+
+  // Σ f_i over the primitives near x (flat blend only). Sums in index order, like the plain loop,
+  // so both paths give the same bits.
+  template <class F>
+  void for_candidates(const Vec3& x, F&& f) const {
+    if (grid.built()) {
+      if (!grid.box.contains(x)) return;
+      const int c = grid.cell_of(x);
+      for (int k = grid.offsets[c]; k < grid.offsets[c + 1]; ++k) f(grid.items[k]);
+    } else {
+      for (int i = 0; i < static_cast<int>(prims.size()); ++i) f(i);
+    }
+  }
+
+  // An operator's value from its children's (child(c) gives child node c's value).
+  template <class Child>
+  double combine(const detail::CompiledNode& n, Child&& child) const {
+    switch (n.kind) {
+      case NodeKind::primitive: return 0;
+      case NodeKind::blend: {
+        double sum = 0;
+        for (int c : n.children) sum += child(c);
+        return sum;
+      }
+      case NodeKind::union_: {
+        double best = child(n.children[0]);
+        for (std::size_t k = 1; k < n.children.size(); ++k) best = std::max(best, child(n.children[k]));
+        return best;
+      }
+      case NodeKind::intersection: {
+        double best = child(n.children[0]);
+        for (std::size_t k = 1; k < n.children.size(); ++k) best = std::min(best, child(n.children[k]));
+        return best;
+      }
+      case NodeKind::difference: {
+        const double fa = child(n.children[0]);
+        if (n.children.size() == 1) return fa;
+        double fb = child(n.children[1]);
+        for (std::size_t k = 2; k < n.children.size(); ++k) fb = std::max(fb, child(n.children[k]));
+        return std::min(fa, 2 * iso - fb);
+      }
+      case NodeKind::ricci: {
+        double sum = 0;
+        for (int c : n.children) {
+          const double v = child(c);
+          if (v > 0) sum += std::pow(v, n.n);
+        }
+        return sum > 0 ? std::pow(sum, 1 / n.n) : 0;
+      }
+    }
+    return 0;
+  }
+
+  template <class Child>
+  FieldSample combine_sample(const detail::CompiledNode& n, Child&& child) const {
+    switch (n.kind) {
+      case NodeKind::primitive: return {};
+      case NodeKind::blend: {
+        FieldSample s;
+        for (int c : n.children) {
+          const FieldSample cs = child(c);
+          s.value += cs.value;
+          s.gradient += cs.gradient;
+        }
+        return s;
+      }
+      case NodeKind::union_:
+      case NodeKind::intersection: {
+        FieldSample best = child(n.children[0]);
+        for (std::size_t k = 1; k < n.children.size(); ++k) {
+          const FieldSample cs = child(n.children[k]);
+          const bool better = n.kind == NodeKind::union_ ? cs.value > best.value : cs.value < best.value;
+          if (better) best = cs;
+        }
+        return best;
+      }
+      case NodeKind::difference: {
+        const FieldSample a = child(n.children[0]);
+        if (n.children.size() == 1) return a;
+        FieldSample b = child(n.children[1]);
+        for (std::size_t k = 2; k < n.children.size(); ++k) {
+          const FieldSample cs = child(n.children[k]);
+          if (cs.value > b.value) b = cs;
+        }
+        if (a.value <= 2 * iso - b.value) return a;
+        return {2 * iso - b.value, -b.gradient};
+      }
+      case NodeKind::ricci: {
+        double sum = 0;
+        Vec3 weighted = Vec3::Zero();
+        for (int c : n.children) {
+          const FieldSample cs = child(c);
+          if (cs.value <= 0) continue;
+          sum += std::pow(cs.value, n.n);
+          weighted += std::pow(cs.value, n.n - 1) * cs.gradient;
+        }
+        if (sum <= 0) return {};
+        return {std::pow(sum, 1 / n.n), std::pow(sum, 1 / n.n - 1) * weighted};
+      }
+    }
+    return {};
+  }
+
+  double value(int index, const Vec3& x) const {
+    const detail::CompiledNode& n = nodes[index];
+    if (n.kind == NodeKind::primitive) return prims[n.primitive].value(x);
+    return combine(n, [&](int c) { return value(c, x); });
+  }
+  FieldSample sample(int index, const Vec3& x) const {
+    const detail::CompiledNode& n = nodes[index];
+    if (n.kind == NodeKind::primitive) return prims[n.primitive].sample(x);
+    return combine_sample(n, [&](int c) { return sample(c, x); });
+  }
+  // The same with only the nodes marked `live` evaluated; the others hold their zero_value
+  // (exact where their primitives' boxes do not contain x).
+  double value_live(int index, const Vec3& x, const std::vector<char>& live) const {
+    if (!live[index]) return zero_value[index];
+    const detail::CompiledNode& n = nodes[index];
+    if (n.kind == NodeKind::primitive) return prims[n.primitive].value(x);
+    return combine(n, [&](int c) { return value_live(c, x, live); });
+  }
+  FieldSample sample_live(int index, const Vec3& x, const std::vector<char>& live) const {
+    if (!live[index]) return {zero_value[index], Vec3::Zero()};
+    const detail::CompiledNode& n = nodes[index];
+    if (n.kind == NodeKind::primitive) return prims[n.primitive].sample(x);
+    return combine_sample(n, [&](int c) { return sample_live(c, x, live); });
+  }
+
+  // value_range composed through the tree; `prim_range(i)` gives primitive i's.
+  template <class PrimRange>
+  ValueRange range(int index, PrimRange&& prim_range) const;
+
+  FieldSample sample_held(int index, const Vec3& x, std::span<const int> choices) const;
+  void choose(int index, const Vec3& x, std::vector<int>& out) const;
+  void contribute(int index, const Vec3& x, double share, std::span<double> alpha) const;
+};
+
+namespace detail {
+// Rounding slack added to composed bounds.
+inline ValueRange padded(double lo, double hi) { return {lo - 1e-9 * (1 + std::abs(lo)), hi + 1e-9 * (1 + std::abs(hi))}; }
+}  // namespace detail
+
+template <class PrimRange>
+ValueRange Field::Impl::range(int index, PrimRange&& prim_range) const {
+  const detail::CompiledNode& n = nodes[index];
+  if (n.kind == NodeKind::primitive) return prim_range(n.primitive);
+  if (n.children.empty()) return {0, 0};
+  std::vector<ValueRange> r;
+  r.reserve(n.children.size());
+  for (int c : n.children) r.push_back(range(c, prim_range));
+  double lo = r[0].lo, hi = r[0].hi;
+  switch (n.kind) {
+    case NodeKind::blend:
+      for (std::size_t k = 1; k < r.size(); ++k) lo += r[k].lo, hi += r[k].hi;
+      break;
+    case NodeKind::union_:
+      for (std::size_t k = 1; k < r.size(); ++k) lo = std::max(lo, r[k].lo), hi = std::max(hi, r[k].hi);
+      break;
+    case NodeKind::intersection:
+      for (std::size_t k = 1; k < r.size(); ++k) lo = std::min(lo, r[k].lo), hi = std::min(hi, r[k].hi);
+      break;
+    case NodeKind::difference: {  // min(F_a, 2c − max of the others)
+      if (r.size() == 1) break;
+      double b_lo = r[1].lo, b_hi = r[1].hi;
+      for (std::size_t k = 2; k < r.size(); ++k) b_lo = std::max(b_lo, r[k].lo), b_hi = std::max(b_hi, r[k].hi);
+      lo = std::min(lo, 2 * iso - b_hi), hi = std::min(hi, 2 * iso - b_lo);
+      break;
+    }
+    case NodeKind::ricci: {  // (Σ max(F, 0)^n)^(1/n) grows with every child
+      if (!(n.n > 0)) return {-std::numeric_limits<double>::infinity(), std::numeric_limits<double>::infinity()};
+      double s_lo = 0, s_hi = 0;
+      for (const ValueRange& c : r) {
+        if (c.lo > 0) s_lo += std::pow(c.lo, n.n);
+        if (c.hi > 0) s_hi += std::pow(c.hi, n.n);
+      }
+      lo = s_lo > 0 ? std::pow(s_lo, 1 / n.n) : 0, hi = s_hi > 0 ? std::pow(s_hi, 1 / n.n) : 0;
+      break;
+    }
+    case NodeKind::primitive: break;
+  }
+  return detail::padded(lo, hi);
+}
+
+}  // namespace blobtex

@@ -1,0 +1,273 @@
+// Animation (issue 6): sliding of the paper's Figure 3, the split of Figure 11, rigid blending of
+// Figure 10, frame slices of `animate`, video assembly and image strips.
+#include "blobtex/animation.hpp"
+#include "blobtex/pipeline.hpp"
+
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <set>
+#include <sstream>
+#include <sys/wait.h>
+#include <unistd.h>
+
+using namespace blobtex;
+namespace fs = std::filesystem;
+
+namespace {
+
+Scene paper(const std::string& name) { return load_scene(fs::path(BLOBTEX_SOURCE_DIR) / "scenes/paper" / name); }
+
+MethodVariant variant(Method m, BlendMode b = BlendMode::linear) {
+  MethodVariant v;
+  v.method = m;
+  v.blend = b;
+  return v;
+}
+
+fs::path scratch() {
+  static const fs::path dir = [] {
+    fs::path d = fs::temp_directory_path() / ("blobtex-anim-" + std::to_string(::getpid()));
+    fs::remove_all(d);
+    fs::create_directories(d);
+    return d;
+  }();
+  return dir;
+}
+
+int run_cli(const std::string& args, std::string* err = nullptr, const std::string& env = "") {
+  const fs::path log = scratch() / "stderr.txt";
+  const std::string cmd = env + " " + BLOBTEX_CLI + " " + args + " 2>" + log.string() + " >/dev/null";
+  const int status = std::system(cmd.c_str());
+  if (err) {
+    std::ifstream in(log);
+    std::stringstream ss;
+    ss << in.rdbuf();
+    *err = ss.str();
+  }
+  return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+}
+
+std::string bytes(const fs::path& p) {
+  std::ifstream in(p, std::ios::binary);
+  std::stringstream ss;
+  ss << in.rdbuf();
+  return ss.str();
+}
+
+std::set<std::string> names(const fs::path& dir) {
+  std::set<std::string> out;
+  for (const auto& e : fs::directory_iterator(dir)) out.insert(e.path().filename().string());
+  return out;
+}
+
+// Removes the scratch folder after the last test.
+struct ScratchCleanup : ::testing::Environment {
+  void TearDown() override { fs::remove_all(scratch()); }
+};
+const auto* const kCleanup = ::testing::AddGlobalTestEnvironment(new ScratchCleanup);
+
+// A small animated scene: a point moving past another, 5 frames of 40×30 pixels. No camera: the
+// one framing the whole animation must come out the same for a slice.
+fs::path tiny_scene() {
+  const fs::path p = scratch() / "tiny.json";
+  std::ofstream(p) << R"({"blobtex": 1,
+    "textures": {"c": {"checker": {"cells": [8, 4]}}},
+    "model": {"blend": [{"point": {"center": [0, 0, 0], "radius": 2}},
+                        {"point": {"center": [1, 0, 0], "radius": 1.5},
+                         "keys": [{"time": 0}, {"time": 1, "translate": [0, 0, 1]}]}]},
+    "texturing": {"method": "transform-blend", "support": {"sphere": {"center": [0, 0, 0], "radius": 2}},
+                  "texture": "c"},
+    "mesh": {"resolution": 16},
+    "image": {"width": 40, "height": 30, "samples": 1},
+    "animation": {"frames": 5, "fps": 10}})";
+  return p;
+}
+
+}  // namespace
+
+// Figure 3: one fixed support under a moving part slides; supports carried by the primitives don't.
+TEST(Sliding, Figure3FixedSupportSlidesPerPrimitiveSupportsDoNot) {
+  const Scene scene = paper("fig03.json");
+  SlidingSettings s;
+  s.resolution = 40;
+  s.max_points = 300;
+  s.max_frames = 5;
+  const std::vector<MethodVariant> variants = {variant(Method::single), variant(Method::color_blend),
+                                               variant(Method::transform_blend),
+                                               variant(Method::transform_blend, BlendMode::rigid)};
+  const std::vector<MethodReport> r = compare_methods(scene, variants, s);
+  ASSERT_EQ(r.size(), 4u);
+  for (const MethodReport& m : r) {
+    ASSERT_TRUE(m.available) << m.error;
+    EXPECT_EQ(m.sliding.first_frame, 0);
+    EXPECT_EQ(m.sliding.frames, 5);
+    EXPECT_GT(m.sliding.samples, 1000);
+    EXPECT_LE(m.sliding.p95, m.sliding.max);
+  }
+  const double single = r[0].sliding.mean;
+  EXPECT_GT(single, 1.0);
+  for (std::size_t k = 1; k < r.size(); ++k) {
+    SCOPED_TRACE(r[k].variant.label);
+    EXPECT_LT(r[k].sliding.mean, 0.5);
+    EXPECT_LT(10 * r[k].sliding.mean, single);
+  }
+}
+
+// A lone primitive turning rigidly with its support (transform-blend) does not slide at all.
+TEST(Sliding, RigidMotionOfALonePrimitiveIsZero) {
+  Scene scene = parse_scene(R"({"blobtex": 1, "textures": {"c": {"checker": {}}},
+    "model": {"segment": {"a": [-1, 0, 0], "b": [1, 0, 0], "radius": 1.5},
+              "keys": [{"time": 0}, {"time": 1, "rotate": {"axis": [0, 0, 1], "degrees": 50}, "translate": [0.5, 0, 0]}]},
+    "texturing": {"method": "transform-blend", "support": {"sphere": {"center": [0, 0, 0], "radius": 2}}, "texture": "c"},
+    "animation": {"frames": 4}})",
+                               "lone.json");
+  SlidingSettings s;
+  s.resolution = 24;
+  const SlidingMeasure m = measure_sliding(scene, s);
+  EXPECT_EQ(m.frames, 3);
+  EXPECT_GT(m.samples, 100);
+  EXPECT_LT(m.max, 1e-3);
+  // The same support held still instead (single) slides by many texels.
+  const SlidingMeasure fixed = measure_sliding(with_method(scene, variant(Method::single)), s);
+  EXPECT_GT(fixed.mean, 10);
+}
+
+TEST(Sliding, NeedsAnAnimation) {
+  const Scene scene = paper("fig08.json");
+  EXPECT_THROW(measure_sliding(scene, SlidingSettings{}), InputError);
+}
+
+// Figure 11: two sources split the surface in two; the texture follows, no particle is lost.
+TEST(Figure11, SplitsIntoTwoComponentsWithEveryVertexTextured) {
+  const Scene scene = paper("fig11.json");
+  for (double t : {0.0, 1.0}) {
+    SCOPED_TRACE(t);
+    PipelineSettings p;
+    p.time = t;
+    p.resolution = 48;
+    const TexturedMesh mesh = build_textured_mesh(scene, p);
+    EXPECT_EQ(measure(mesh.mesh).components, t == 0 ? 1 : 2);
+    ASSERT_EQ(mesh.mesh.uvs.size(), mesh.mesh.positions.size());
+    for (const Vec2& uv : mesh.mesh.uvs) ASSERT_TRUE(uv.allFinite());
+    EXPECT_EQ(mesh.texturing.counts.lost, 0);
+    EXPECT_EQ(mesh.texturing.counts.particles(), static_cast<long long>(mesh.mesh.positions.size()));
+  }
+}
+
+// Figure 10: blending the elbow's transforms rigidly keeps det(M_c) = 1; linearly it shrinks.
+TEST(Figure10, RigidKeepsDeterminantOneLinearDoesNot) {
+  const Scene scene = paper("fig10.json");
+  const AnimationSettings anim = animation_of(scene);
+  double linear_min = 1;
+  for (int f = 0; f < anim.frames; f += 4) {
+    const int frame = f + 4 >= anim.frames ? anim.frames - 1 : f;
+    PipelineSettings p;
+    p.time = anim.time_of_frame(frame);
+    p.resolution = 28;
+    const TexturedMesh rigid = build_textured_mesh(with_method(scene, variant(Method::transform_blend, BlendMode::rigid)), p);
+    EXPECT_NEAR(rigid.texturing.blend.det_min, 1, 1e-6) << "frame " << frame;
+    EXPECT_NEAR(rigid.texturing.blend.det_max, 1, 1e-6) << "frame " << frame;
+    const TexturedMesh linear = build_textured_mesh(with_method(scene, variant(Method::transform_blend)), p);
+    linear_min = std::min(linear_min, linear.texturing.blend.det_min);
+    if (frame == anim.frames - 1) break;
+  }
+  EXPECT_LT(linear_min, 0.75);  // a 50/50 blend of 0° and 90° turns has det 1/2
+}
+
+// The comparison variants of a file and what with_method changes.
+TEST(Methods, VariantsOfAKeyedSingleSupport) {
+  const Scene scene = paper("fig04.json");
+  const std::vector<MethodVariant> v = comparison_variants(scene);
+  ASSERT_GE(v.size(), 6u);
+  EXPECT_EQ(v[0].label, "single");
+  EXPECT_EQ(v[1].label, "single fixed");
+  const Scene held = with_method(scene, v[1]);
+  EXPECT_FALSE(held.texturing.support->transform.animated());
+  const Scene tb = with_method(scene, variant(Method::transform_blend, BlendMode::rigid));
+  EXPECT_EQ(tb.texturing.method, Method::transform_blend);
+  EXPECT_EQ(tb.texturing.blend, BlendMode::rigid);
+  Scene none = scene;
+  none.texturing.support.reset();
+  EXPECT_THROW(with_method(none, variant(Method::single)), InputError);
+}
+
+// `animate --frames 2:4` writes exactly frames 2 and 3, byte for byte those of a full run.
+TEST(AnimateCli, SliceMatchesTheFullRun) {
+  const fs::path scene = tiny_scene(), full = scratch() / "full", part = scratch() / "part";
+  ASSERT_EQ(run_cli("animate " + scene.string() + " -o " + full.string() + " -q"), 0);
+  ASSERT_EQ(run_cli("animate " + scene.string() + " -o " + part.string() + " --frames 2:4 -q"), 0);
+  EXPECT_EQ(names(full), (std::set<std::string>{"frame_0000.png", "frame_0001.png", "frame_0002.png",
+                                                "frame_0003.png", "frame_0004.png"}));
+  EXPECT_EQ(names(part), (std::set<std::string>{"frame_0002.png", "frame_0003.png"}));
+  for (const char* f : {"frame_0002.png", "frame_0003.png"}) EXPECT_EQ(bytes(full / f), bytes(part / f)) << f;
+  EXPECT_NE(bytes(full / "frame_0000.png"), bytes(full / "frame_0004.png"));  // it moves
+  const Image im = read_image(full / "frame_0000.png");
+  EXPECT_EQ(im.width, 40);
+  EXPECT_EQ(im.height, 30);
+}
+
+TEST(AnimateCli, BadRangesAreUsageErrors) {
+  const fs::path scene = tiny_scene(), dir = scratch() / "bad";
+  for (const char* range : {"4:2", "0:6", "-1:2", "3:3", "a:b", "1:2:3"}) {
+    std::string err;
+    EXPECT_EQ(run_cli("animate " + scene.string() + " -o " + dir.string() + " --frames " + range + " -q", &err), 2)
+        << range;
+    EXPECT_NE(err.find("blobtex: "), std::string::npos) << err;
+    EXPECT_EQ(std::count(err.begin(), err.end(), '\n'), 1) << err;
+  }
+  EXPECT_FALSE(fs::exists(dir));
+}
+
+TEST(AnimateCli, VideoWithoutFfmpegSaysSoAndRendersNothing) {
+  const fs::path scene = tiny_scene(), dir = scratch() / "noffmpeg";
+  std::string err;
+  EXPECT_EQ(run_cli("animate " + scene.string() + " -o " + dir.string() + " --video " + (scratch() / "a.gif").string(),
+                    &err, "PATH=/nonexistent"),
+            1);
+  EXPECT_NE(err.find("ffmpeg not found"), std::string::npos) << err;
+  EXPECT_FALSE(fs::exists(dir));
+  EXPECT_EQ(run_cli("animate " + scene.string() + " -o " + dir.string() + " --video out.avi -q", &err), 2);
+}
+
+TEST(Video, AssemblesGifAndMp4) {
+  if (!find_ffmpeg()) GTEST_SKIP() << "ffmpeg not installed";
+  const fs::path dir = scratch() / "video";
+  fs::create_directories(dir);
+  for (int i = 3; i < 7; ++i) write_png(Image::filled(33, 21, Color(0.1f * i, 0.5f, 1 - 0.1f * i)), frame_path(dir, i));
+  assemble_video(dir, 3, 4, 8, scratch() / "clip.gif");
+  EXPECT_EQ(bytes(scratch() / "clip.gif").substr(0, 6), "GIF89a");
+  assemble_video(dir, 3, 4, 8, scratch() / "clip.mp4");  // odd sides are padded for yuv420p
+  EXPECT_EQ(bytes(scratch() / "clip.mp4").substr(4, 4), "ftyp");
+  EXPECT_THROW(assemble_video(dir, 3, 5, 8, scratch() / "more.gif"), InputError);  // frame 7 missing
+  EXPECT_FALSE(fs::exists(scratch() / "more.gif"));
+  EXPECT_THROW(assemble_video(dir, 3, 4, 8, scratch() / "clip.webm"), InputError);
+}
+
+TEST(Montage, LaysOutTilesWithGapsAndCaptions) {
+  const Image a = Image::filled(10, 8, Color(1, 0, 0)), b = Image::filled(6, 4, Color(0, 0, 1));
+  const std::vector<Image> tiles = {a, b, b};
+  MontageSettings s;
+  s.columns = 2;
+  s.gap = 2;
+  const Image m = montage(tiles, {}, s);
+  EXPECT_EQ(m.width, 2 + 10 + 2 + 6 + 2);
+  EXPECT_EQ(m.height, 2 + 8 + 2 + 4 + 2);
+  EXPECT_EQ(m.at(2, 2), Color(1, 0, 0));
+  EXPECT_EQ(m.at(14, 4), Color(0, 0, 1));  // b centred in its 6×8 cell: rows 4..7
+  EXPECT_EQ(m.at(0, 0), Color(1, 1, 1));
+  const Image c = montage(tiles, std::vector<std::string>{"ab", "", "9"}, s);
+  EXPECT_EQ(c.height, m.height + 2 * (7 + 2 * 2 + 1));
+  EXPECT_EQ(text_width("ab"), 11);
+  Image t = Image::filled(20, 10, Color(1, 1, 1));
+  EXPECT_EQ(draw_text(t, 1, 1, "I", Color(0, 0, 0)), 5);
+  EXPECT_EQ(t.at(3, 1), Color(0, 0, 0));  // the I's top bar
+  EXPECT_EQ(t.at(1, 4), Color(1, 1, 1));
+  const Image half = resize_image(Image::filled(8, 6, Color(0, 1, 0)), 4, 3);
+  EXPECT_EQ(half.width, 4);
+  EXPECT_EQ(half.at(3, 2), Color(0, 1, 0));
+}

@@ -1,0 +1,281 @@
+// The fast paths (grid index, batch, window, lattice, batch projection, value bounds, block
+// skipping in the polygonizer) against the plain ones, on random scenes.
+#include "blobtex/field.hpp"
+#include "blobtex/mesh.hpp"
+
+#include <gtest/gtest.h>
+#include <tbb/global_control.h>
+
+#include <algorithm>
+#include <array>
+#include <cmath>
+#include <map>
+#include <random>
+#include <set>
+#include <string>
+
+using namespace blobtex;
+
+namespace {
+
+Node primitive(Skeleton skeleton, Kernel kernel = Kernel::wyvill) {
+  Node n;
+  n.kind = NodeKind::primitive;
+  n.primitive.skeleton = std::move(skeleton);
+  n.primitive.kernel = kernel;
+  return n;
+}
+
+Node op(NodeKind kind, std::vector<Node> children) {
+  Node n;
+  n.kind = kind;
+  n.children = std::move(children);
+  return n;
+}
+
+struct Rng {
+  std::mt19937 gen;
+  explicit Rng(unsigned seed) : gen(seed) {}
+  double operator()(double lo = -1, double hi = 1) { return std::uniform_real_distribution<double>(lo, hi)(gen); }
+  int pick(int n) { return std::uniform_int_distribution<int>(0, n - 1)(gen); }
+  Vec3 vec(double s = 1) { return Vec3((*this)(-s, s), (*this)(-s, s), (*this)(-s, s)); }
+};
+
+// A transform of one of the kinds the fast paths tell apart: none, translation, axis scale
+// (diagonal), rotation and scale (general).
+TransformSpec random_transform(Rng& r) {
+  TransformSpec t;
+  const int kind = r.pick(4);
+  if (kind >= 1) t.translate = r.vec(0.3);
+  if (kind >= 2) t.scale = Vec3(r(0.6, 1.4), r(0.6, 1.4), r(0.6, 1.4));
+  if (kind == 3) t.rotation = Eigen::Quaterniond(Eigen::AngleAxisd(r(0, 3), r.vec().normalized()));
+  return t;
+}
+
+// A blend of `count` blobs: mostly wyvill points, some other kernels and skeletons with `mixed`.
+Node random_blend(Rng& r, int count, bool mixed, double radius = 0.35) {
+  Node node = op(NodeKind::blend, {});
+  for (int i = 0; i < count; ++i) {
+    const Vec3 c = r.vec();
+    Node p = primitive(PointSkeleton{c, radius * r(0.7, 1.3)});
+    if (mixed) {
+      switch (r.pick(6)) {
+        case 0: p.primitive.kernel = Kernel::metaball; break;
+        case 1: p.primitive.kernel = Kernel::blinn; break;
+        case 2: p.primitive.skeleton = SegmentSkeleton{c, c + r.vec(0.4), radius, radius * r(0.5, 1.2)}; break;
+        case 3: p.primitive.skeleton = RingSkeleton{c, r.vec().normalized(), 0.3, 0.12}; break;
+        case 4:
+          p.primitive.skeleton = PolylineSkeleton{{c, c + r.vec(0.3), c + r.vec(0.5)}, {0.2, 0.3, 0.25}};
+          break;
+        default: break;
+      }
+      p.primitive.weight = r(0.7, 1.5);
+    }
+    if (r.pick(2)) p.transform.fixed = random_transform(r);
+    node.children.push_back(std::move(p));
+  }
+  return node;
+}
+
+// A CSG tree over small blends.
+Node random_tree(Rng& r) {
+  static const NodeKind kinds[] = {NodeKind::union_, NodeKind::intersection, NodeKind::difference, NodeKind::ricci,
+                                   NodeKind::blend};
+  Node node = op(kinds[r.pick(5)], {random_blend(r, 6, true, 0.5), random_blend(r, 5, false, 0.5)});
+  node.ricci_n = r(1.5, 4);
+  if (r.pick(2)) node.children.push_back(random_blend(r, 3, true, 0.6));
+  return node;
+}
+
+// Σ f_i in index order through primitive_sample: the plain sum, no index, no batching (its
+// value comes from the gradient's arithmetic, so it agrees to rounding, not bit for bit).
+double plain_sum(const Field& f, const Vec3& x) {
+  double sum = 0;
+  for (int i = 0; i < f.primitive_count(); ++i) sum += f.primitive_sample(i, x).value;
+  return sum;
+}
+
+std::vector<Vec3> random_points(Rng& r, int n, double spread) {
+  std::vector<Vec3> pts;
+  for (int k = 0; k < n; ++k) pts.push_back(r.vec(spread));
+  return pts;
+}
+
+// Clusters of nearby points (what rays and particles batch), then scattered ones.
+std::vector<Vec3> batch_points(Rng& r) {
+  std::vector<Vec3> pts;
+  for (int c = 0; c < 20; ++c) {
+    const Vec3 centre = r.vec(1.3);
+    for (int k = 0; k < 37; ++k) pts.push_back(centre + r.vec(0.05));
+  }
+  for (const Vec3& p : random_points(r, 300, 1.6)) pts.push_back(p);
+  return pts;
+}
+
+void expect_same_sample(const FieldSample& a, const FieldSample& b, const std::string& what) {
+  ASSERT_EQ(a.value, b.value) << what;
+  ASSERT_EQ(a.gradient.x(), b.gradient.x()) << what;
+  ASSERT_EQ(a.gradient.y(), b.gradient.y()) << what;
+  ASSERT_EQ(a.gradient.z(), b.gradient.z()) << what;
+}
+
+// Every fast evaluation path of `field` against its scalar value()/sample(), bit for bit.
+void check_paths(const Field& field, Rng& r, const std::string& what) {
+  const std::vector<Vec3> pts = batch_points(r);
+  std::vector<double> values(pts.size());
+  std::vector<FieldSample> samples(pts.size());
+  field.values(pts, values);
+  field.samples(pts, samples);
+  for (std::size_t k = 0; k < pts.size(); ++k) {
+    ASSERT_EQ(values[k], field.value(pts[k])) << what << " batch value " << k;
+    expect_same_sample(samples[k], field.sample(pts[k]), what + " batch sample");
+  }
+  FieldWindow window;
+  for (int w = 0; w < 6; ++w) {
+    const Vec3 c = r.vec(1.0), half = Vec3(r(0.05, 0.6), r(0.05, 0.6), r(0.05, 0.6));
+    window.reset(field, Aabb{c - half, c + half});
+    std::vector<Vec3> local;
+    for (int k = 0; k < 200; ++k) local.push_back(c + half.cwiseProduct(r.vec(1.2)));  // some outside the box
+    std::vector<double> v(local.size());
+    std::vector<FieldSample> s(local.size());
+    window.values(local, v);
+    window.samples(local, s);
+    for (std::size_t k = 0; k < local.size(); ++k) {
+      ASSERT_EQ(window.value(local[k]), field.value(local[k])) << what << " window value";
+      ASSERT_EQ(v[k], field.value(local[k])) << what << " window batch";
+      expect_same_sample(window.sample(local[k]), field.sample(local[k]), what + " window sample");
+      expect_same_sample(s[k], field.sample(local[k]), what + " window batch sample");
+    }
+    std::vector<Vec3> projected = local;
+    window.project(projected, 4);
+    for (std::size_t k = 0; k < local.size(); ++k) {
+      const Vec3 p = project_to_surface(field, local[k], 4);
+      ASSERT_TRUE(p.x() == projected[k].x() && p.y() == projected[k].y() && p.z() == projected[k].z())
+          << what << " projection of " << local[k].transpose();
+    }
+    // A lattice over the box, with some rows skipped and some partial.
+    const int nx = 13, ny = 9, nz = 7;
+    std::vector<double> xs(nx), ys(ny), zs(nz);
+    for (int i = 0; i < nx; ++i) xs[i] = c.x() - half.x() + 2 * half.x() * i / (nx - 1);
+    for (int j = 0; j < ny; ++j) ys[j] = c.y() - half.y() + 2 * half.y() * j / (ny - 1);
+    for (int k = 0; k < nz; ++k) zs[k] = c.z() - half.z() + 2 * half.z() * k / (nz - 1);
+    std::vector<LatticeRow> rows(ny * nz);
+    for (LatticeRow& row : rows) {
+      const int a = r.pick(nx + 1), b = r.pick(nx + 1);
+      row = r.pick(4) ? LatticeRow{std::min(a, b), std::max(a, b)} : LatticeRow{0, nx};
+    }
+    std::vector<double> out(nx * ny * nz, -7.0);
+    window.values_lattice(xs, ys, zs, rows, out);
+    for (int k = 0; k < nz; ++k)
+      for (int j = 0; j < ny; ++j)
+        for (int i = 0; i < nx; ++i) {
+          const LatticeRow row = rows[j + ny * k];
+          const double got = out[i + nx * (j + ny * k)];
+          if (i < row.begin || i >= row.end) ASSERT_EQ(got, -7.0) << what << " lattice wrote a skipped sample";
+          else ASSERT_EQ(got, field.value(Vec3(xs[i], ys[j], zs[k]))) << what << " lattice";
+        }
+  }
+}
+
+// value_range really bounds F over random boxes (sampled densely, corners included).
+void check_ranges(const Field& field, Rng& r, const std::string& what) {
+  FieldWindow window;
+  for (int b = 0; b < 40; ++b) {
+    const Vec3 c = r.vec(1.2), half = Vec3::Constant(r(0.01, 0.5)).cwiseProduct(Vec3(r(0.5, 1), r(0.5, 1), r(0.5, 1)));
+    const Aabb box{c - half, c + half};
+    const ValueRange range = field.value_range(box);
+    window.reset(field, box);
+    const ValueRange wrange = window.value_range(box);
+    ASSERT_LE(range.lo, range.hi) << what;
+    for (int k = 0; k < 300; ++k) {
+      Vec3 p = c + half.cwiseProduct(r.vec(1));
+      if (k < 8) p = Vec3(k & 1 ? box.max.x() : box.min.x(), k & 2 ? box.max.y() : box.min.y(), k & 4 ? box.max.z() : box.min.z());
+      const double v = field.value(p);
+      ASSERT_LE(range.lo, v) << what << " box " << b;
+      ASSERT_GE(range.hi, v) << what << " box " << b;
+      ASSERT_LE(wrange.lo, v) << what << " window box " << b;
+      ASSERT_GE(wrange.hi, v) << what << " window box " << b;
+    }
+  }
+}
+
+// DESIGN §2's wyvill point evaluated from its formula in q (square root and all), as an
+// independent check of the q²-polynomial fast kernel.
+FieldSample formula_point(const Field& field, int i, const Vec3& x) {
+  const Node& node = field.primitive_node(i);
+  const auto& skel = std::get<PointSkeleton>(node.primitive.skeleton);
+  const Affine to_local = field.primitive_to_world(i).inverse();
+  const Vec3 w = to_local * x - skel.center;
+  const double q = w.norm() / skel.radius;
+  if (q >= 1) return {};
+  const double k = 1 - 4.0 / 9 * std::pow(q, 6) + 17.0 / 9 * std::pow(q, 4) - 22.0 / 9 * q * q;
+  const double dk = -24.0 / 9 * std::pow(q, 5) + 68.0 / 9 * std::pow(q, 3) - 44.0 / 9 * q;
+  const Vec3 grad_q = q > 0 ? Vec3(w / (w.norm() * skel.radius)) : Vec3::Zero();
+  return {node.primitive.weight * k, to_local.linear().transpose() * (node.primitive.weight * dk * grad_q)};
+}
+
+}  // namespace
+
+TEST(FastPaths, WyvillPointKernelMatchesTheFormula) {
+  Rng r(11);
+  for (int scene = 0; scene < 5; ++scene) {
+    const Node model = random_blend(r, 20, false);
+    const Field field(model, 0.5);
+    for (int k = 0; k < 3000; ++k) {
+      const int i = r.pick(field.primitive_count());
+      const Aabb box = field.primitive_bounds(i);
+      const Vec3 x = box.center() + 0.5 * box.size().cwiseProduct(r.vec(1));
+      const FieldSample fast = field.primitive_sample(i, x), ref = formula_point(field, i, x);
+      ASSERT_NEAR(fast.value, ref.value, 1e-12);
+      ASSERT_LT((fast.gradient - ref.gradient).norm(), 1e-12 * std::max(1.0, ref.gradient.norm()));
+    }
+  }
+}
+
+TEST(FastPaths, FlatBlendsGiveThePlainBits) {
+  Rng r(1);
+  for (int scene = 0; scene < 12; ++scene) {
+    const int count = std::array<int, 4>{3, 12, 40, 90}[scene % 4];
+    const Node model = random_blend(r, count, scene % 2 == 1);
+    const Field field(model, 0.5);
+    const Node nested_model = op(NodeKind::blend, {model});  // a tree: no index, no batching
+    const Field nested(nested_model, 0.5);
+    const std::string what = "scene " + std::to_string(scene);
+    for (const Vec3& x : random_points(r, 2000, 1.6)) {
+      ASSERT_NEAR(field.value(x), plain_sum(field, x), 1e-12) << what;
+      ASSERT_NEAR(field.sample(x).value, field.value(x), 1e-12) << what;
+      ASSERT_EQ(field.value(x), nested.value(x)) << what;
+      expect_same_sample(field.sample(x), nested.sample(x), what);
+    }
+    check_paths(field, r, what);
+    check_paths(nested, r, what + " nested");
+  }
+}
+
+TEST(FastPaths, TreesGiveThePlainBits) {
+  Rng r(2);
+  for (int scene = 0; scene < 10; ++scene) {
+    const Node model = random_tree(r);
+    const Field field(model, 0.5);
+    check_paths(field, r, "tree " + std::to_string(scene));
+  }
+}
+
+TEST(FastPaths, ValueRangeBoundsTheField) {
+  Rng r(3);
+  for (int scene = 0; scene < 8; ++scene) {
+    const Node flat = random_blend(r, 30, scene % 2 == 1);
+    check_ranges(Field(flat, 0.5), r, "blend " + std::to_string(scene));
+    const Node tree = random_tree(r);
+    check_ranges(Field(tree, 0.5), r, "tree " + std::to_string(scene));
+  }
+  // A box far from everything is exactly zero; one around a lone blob's centre reaches its peak.
+  const Node lone = primitive(PointSkeleton{Vec3::Zero(), 1});
+  const Field field(lone, 0.5);
+  const ValueRange far = field.value_range(Aabb{Vec3::Constant(5), Vec3::Constant(6)});
+  EXPECT_EQ(far.lo, 0);
+  EXPECT_EQ(far.hi, 0);
+  const ValueRange centre = field.value_range(Aabb{Vec3::Constant(-0.1), Vec3::Constant(0.1)});
+  EXPECT_NEAR(centre.hi, 1, 1e-6);
+  EXPECT_GT(centre.lo, 0.9);
+}
