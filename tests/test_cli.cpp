@@ -2,6 +2,7 @@
 #include "blobtex/texture.hpp"
 
 #include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
 
 #include <cstdlib>
 #include <filesystem>
@@ -161,4 +162,20 @@ TEST(Cli, ExportWritesObjWithMaterialAndTexture) {
   EXPECT_TRUE(mtllib);
   EXPECT_GT(f, 100);
   EXPECT_EQ(v, vt);  // one uv per (seam-split) vertex
+}
+
+TEST(Cli, StatsReportsRayTracerCounts) {
+  const fs::path scene = fs::path(BLOBTEX_SOURCE_DIR) / "scenes/primitives/point.json";
+  const fs::path out = scratch() / "stats.json";
+  const std::string cmd = std::string(BLOBTEX_CLI) + " stats " + scene.string() +
+                          " --renderer ray --width 40 --height 30 --json --resolution 16 > " + out.string() + " 2>/dev/null";
+  ASSERT_EQ(std::system(cmd.c_str()), 0);
+  std::ifstream in(out);
+  const nlohmann::json j = nlohmann::json::parse(in);
+  const int samples = j.contains("rays") ? 1 : 0;
+  ASSERT_EQ(samples, 1);
+  EXPECT_GT(j["rays"]["hits"].get<long long>(), 0);
+  EXPECT_EQ(j["rays"]["particles"].get<long long>(), j["rays"]["hits"].get<long long>());  // one per hit (single)
+  EXPECT_EQ(j["rays"]["primary"].get<long long>() % (40 * 30), 0);
+  EXPECT_EQ(j["rays"]["lost"].get<long long>(), 0);
 }

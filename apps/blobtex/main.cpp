@@ -56,6 +56,10 @@ int main(int argc, char** argv) {
   stats->add_option("--resolution", o.resolution, "grid cells along the longest side")->check(CLI::Range(2, 4096));
   stats->add_flag("--json", o.json, "machine-readable output");
   stats->add_flag("--sliding", o.sliding, "texture sliding over the animation");
+  stats->add_option("--renderer", o.renderer, "ray: also ray-trace the image and report rays, hits, particles/s")
+      ->check(CLI::IsMember({"raster", "ray"}));
+  stats->add_option("--width", o.width, "with --renderer ray: image width")->check(CLI::Range(1, 16384));
+  stats->add_option("--height", o.height, "with --renderer ray: image height")->check(CLI::Range(1, 16384));
 
   auto* animate = app.add_subcommand("animate", "render the animation's frames (DIR/frame_0000.png ...), optionally a video");
   add_scene(animate, o);

@@ -4,6 +4,7 @@
 #include "progress.hpp"
 
 #include "blobtex/pipeline.hpp"
+#include "blobtex/raytrace.hpp"
 #include "blobtex/scene.hpp"
 
 #include <nlohmann/json.hpp>
@@ -68,7 +69,7 @@ void print_text(const nlohmann::json& j) {
   std::printf("bounds      [%.4g %.4g %.4g] .. [%.4g %.4g %.4g]\n", b["min"][0].get<double>(), b["min"][1].get<double>(),
               b["min"][2].get<double>(), b["max"][0].get<double>(), b["max"][1].get<double>(), b["max"][2].get<double>());
   if (j.contains("ghosting")) std::printf("ghosting    %s\n", num(j["ghosting"]).c_str());
-  for (const char* section : {"mesh", "polygonizer", "seconds", "particles", "blend", "stretch"}) {
+  for (const char* section : {"mesh", "polygonizer", "seconds", "particles", "blend", "stretch", "rays"}) {
     if (!j.contains(section)) continue;
     std::printf("%s\n", section);
     for (const auto& [key, value] : j[section].items()) {
@@ -99,6 +100,17 @@ int run_stats(const Options& o) {
   bar.done();
   nlohmann::json j = collect(scene, mesh, settings.time);
   if (o.sliding) j["sliding"] = sliding_json(scene, o, settings.time);
+  if (o.renderer == "ray" && settings.texture) {
+    // The ray tracer at the scene's image size: rays, hits and particles per second.
+    const RayImage r = render_ray_traced(scene, settings.time, o.width.value_or(scene.image.width),
+                                         o.height.value_or(scene.image.height));
+    const RayStats& rs = r.stats;
+    const double sec = rs.seconds > 0 ? rs.seconds : 1e-300;
+    j["rays"] = {{"primary", rs.primary_rays}, {"shadow", rs.shadow_rays}, {"hits", rs.hits},
+                 {"shadowed", rs.shadowed}, {"particles", rs.particles}, {"reached", rs.counts.reached},
+                 {"coasted", rs.counts.coasted}, {"lost", rs.counts.lost}, {"seconds", rs.seconds},
+                 {"rays_per_second", rs.rays() / sec}, {"particles_per_second", rs.particles / sec}};
+  }
   if (o.json) std::cout << j.dump(2) << "\n";
   else print_text(j);
   if (o.sliding && !o.json) print_sliding(j["sliding"]);
