@@ -1,19 +1,27 @@
-// Polygonizer throughput on the shared blob scenes and the demo scene.
-//   build-mesh/bench/bench_polygonize [--benchmark_filter=blobs_64]
-// Rates are per wall-clock second (UseRealTime): the work runs on TBB worker threads.
+// Polygonizer throughput on the shared blob scenes and the demo scene, and scene-to-mesh time
+// (parse, field, polygonize with projection and normals) in one process.
+//   build/bench/bench_polygonize [--benchmark_filter=blobs_64]
+//   build/bench/bench_polygonize --scene=FILE [--benchmark_filter=^scene_to_mesh/]   (any scene)
+// Rates are per wall-clock second (UseRealTime): the work runs on TBB worker threads. The
+// "threads" counter is the concurrency the run had; */1thread rows are limited to one.
+// Steady state: freed memory stays in the process (mallopt below), so that repeated runs reuse
+// their buffers, as the numpy/VTK reference of bench/compare_vtk.py reuses its arrays.
 #include "blobtex/mesh.hpp"
 #include "blobtex/scene.hpp"
 
 #include <benchmark/benchmark.h>
+#include <malloc.h>
 #include <tbb/global_control.h>
 #include <tbb/task_arena.h>
 
 #include <algorithm>
+#include <cstring>
 #include <filesystem>
 #include <map>
 #include <memory>
 #include <optional>
 #include <string>
+#include <vector>
 
 namespace {
 
@@ -37,6 +45,23 @@ const Loaded* load(const std::string& file) {
   return slot.get();
 }
 
+int concurrency() {
+  return static_cast<int>(std::min<size_t>(tbb::this_task_arena::max_concurrency(),
+                                           tbb::global_control::active_value(tbb::global_control::max_allowed_parallelism)));
+}
+
+void report(benchmark::State& state, const PolygonizeStats& stats, const TriangleMesh& mesh, double evaluations,
+            double triangles, int resolution) {
+  state.counters["evals/s"] = benchmark::Counter(evaluations, benchmark::Counter::kIsRate);
+  state.counters["tris/s"] = benchmark::Counter(triangles, benchmark::Counter::kIsRate);
+  state.counters["triangles"] = double(mesh.triangles.size());
+  state.counters["cells_visited"] = double(stats.cells_visited);
+  state.counters["visited_%"] = 100.0 * double(stats.cells_visited) / double(std::max(1LL, stats.cells_total));
+  state.counters["evals"] = double(stats.field_evaluations);
+  state.counters["threads"] = concurrency();
+  state.SetLabel("grid " + std::to_string(resolution) + " cells");
+}
+
 // `resolution` 0: the scene's own mesh.resolution. `threads` 0: TBB's default.
 void polygonize_scene(benchmark::State& state, const std::string& file, int resolution, int threads) {
   const Loaded* loaded = load(file);
@@ -58,17 +83,34 @@ void polygonize_scene(benchmark::State& state, const std::string& file, int reso
     evaluations += double(stats.field_evaluations);
     triangles += double(mesh.triangles.size());
   }
-  const int concurrency = static_cast<int>(std::min<size_t>(
-      tbb::this_task_arena::max_concurrency(),
-      tbb::global_control::active_value(tbb::global_control::max_allowed_parallelism)));
-  state.counters["evals/s"] = benchmark::Counter(evaluations, benchmark::Counter::kIsRate);
-  state.counters["tris/s"] = benchmark::Counter(triangles, benchmark::Counter::kIsRate);
-  state.counters["triangles"] = double(mesh.triangles.size());
-  state.counters["cells_visited"] = double(stats.cells_visited);
-  state.counters["visited_%"] = 100.0 * double(stats.cells_visited) / double(std::max(1LL, stats.cells_total));
-  state.counters["evals"] = double(stats.field_evaluations);
-  state.counters["threads"] = concurrency;
-  state.SetLabel("grid " + std::to_string(settings.resolution) + " cells");
+  report(state, stats, mesh, evaluations, triangles, settings.resolution);
+}
+
+// The whole in-process scene-to-mesh: parse the file, compile the field, polygonize (vertex
+// projection and normals included), as `blobtex export` does before writing the file.
+void scene_to_mesh(benchmark::State& state, const std::string& file, int threads) {
+  if (!std::filesystem::exists(file)) {
+    state.SkipWithError(("missing scene " + file).c_str());
+    return;
+  }
+  std::optional<tbb::global_control> limit;
+  if (threads > 0) limit.emplace(tbb::global_control::max_allowed_parallelism, threads);
+  double evaluations = 0, triangles = 0;
+  PolygonizeStats stats;
+  TriangleMesh mesh;
+  int resolution = 0;
+  for (auto _ : state) {
+    const Scene scene = load_scene(file);
+    const Field field(scene.model, scene.iso);
+    PolygonizeSettings settings;
+    settings.resolution = resolution = scene.mesh.resolution;
+    settings.bounds = scene.mesh.bounds;
+    mesh = polygonize(field, settings, &stats);
+    benchmark::DoNotOptimize(mesh.triangles.data());
+    evaluations += double(stats.field_evaluations);
+    triangles += double(mesh.triangles.size());
+  }
+  report(state, stats, mesh, evaluations, triangles, resolution);
 }
 
 const std::string kShared = BLOBTEX_SOURCE_DIR "/../shared/bench/";
@@ -78,11 +120,38 @@ const std::string kDemo = BLOBTEX_SOURCE_DIR "/scenes/demo.json";
 BENCHMARK_CAPTURE(polygonize_scene, blobs_16, kShared + "bench_blobs_16.json", 0, 0)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK_CAPTURE(polygonize_scene, blobs_64, kShared + "bench_blobs_64.json", 0, 0)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK_CAPTURE(polygonize_scene, blobs_256, kShared + "bench_blobs_256.json", 0, 0)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK_CAPTURE(polygonize_scene, blobs_64_512, kShared + "bench_blobs_64.json", 511, 0)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK_CAPTURE(polygonize_scene, demo_256, kDemo, 256, 0)->Unit(benchmark::kMillisecond)->UseRealTime();
 // One thread, for the scaling figure (compare with the rows above).
 BENCHMARK_CAPTURE(polygonize_scene, blobs_64_1thread, kShared + "bench_blobs_64.json", 0, 1)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK_CAPTURE(polygonize_scene, blobs_256_1thread, kShared + "bench_blobs_256.json", 0, 1)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK_CAPTURE(polygonize_scene, demo_256_1thread, kDemo, 256, 1)->Unit(benchmark::kMillisecond)->UseRealTime();
 
 }  // namespace
 
-BENCHMARK_MAIN();
+// --scene=FILE (repeatable) adds scene_to_mesh/<name> and scene_to_mesh/<name>/1thread for
+// that file; without it they run on bench_blobs_64.json.
+int main(int argc, char** argv) {
+  mallopt(M_MMAP_THRESHOLD, 1 << 30);  // steady state: keep freed buffers for reuse
+  mallopt(M_TRIM_THRESHOLD, 1 << 30);
+  std::vector<std::string> scenes;
+  std::vector<char*> rest;
+  for (int a = 0; a < argc; ++a) {
+    if (std::strncmp(argv[a], "--scene=", 8) == 0) scenes.emplace_back(argv[a] + 8);
+    else rest.push_back(argv[a]);
+  }
+  if (scenes.empty()) scenes.push_back(kShared + "bench_blobs_64.json");
+  for (const std::string& file : scenes) {
+    const std::string name = std::filesystem::path(file).stem().string();
+    benchmark::RegisterBenchmark(("scene_to_mesh/" + name).c_str(), scene_to_mesh, file, 0)
+        ->Unit(benchmark::kMillisecond)->UseRealTime();
+    benchmark::RegisterBenchmark(("scene_to_mesh/" + name + "/1thread").c_str(), scene_to_mesh, file, 1)
+        ->Unit(benchmark::kMillisecond)->UseRealTime();
+  }
+  int count = static_cast<int>(rest.size());
+  benchmark::Initialize(&count, rest.data());
+  if (benchmark::ReportUnrecognizedArguments(count, rest.data())) return 1;
+  benchmark::RunSpecifiedBenchmarks();
+  benchmark::Shutdown();
+  return 0;
+}

@@ -110,13 +110,22 @@ class Reference:
                 sl.append((i0, i1))
             if any(i0 >= i1 for i0, i1 in sl):
                 continue
-            dx = (xs[sl[0][0]:sl[0][1]] - c[0]) ** 2
-            dy = (ys[sl[1][0]:sl[1][1]] - c[1]) ** 2
-            dz = (zs[sl[2][0]:sl[2][1]] - c[2]) ** 2
-            s = (dz[:, None, None] + dy[None, :, None] + dx[None, None, :]) * (1.0 / (r * r))
-            k = 1 + s * (-22.0 / 9 + s * (17.0 / 9 - s * (4.0 / 9)))
-            k[s >= 1] = 0
-            out[sl[2][0]:sl[2][1], sl[1][0]:sl[1][1], sl[0][0]:sl[0][1]] += w * k
+            inv = 1.0 / (r * r)
+            dx = (xs[sl[0][0]:sl[0][1]] - c[0]) ** 2 * inv
+            dy = (ys[sl[1][0]:sl[1][1]] - c[1]) ** 2 * inv
+            dz = (zs[sl[2][0]:sl[2][1]] - c[2]) ** 2 * inv
+            s = dz[:, None, None] + dy[None, :, None]  # one (nz, ny, nx) temporary, then in place
+            s = s + dx[None, None, :]
+            k = s * (-4.0 / 9)
+            k += 17.0 / 9
+            k *= s
+            k -= 22.0 / 9
+            k *= s
+            k += 1
+            np.multiply(k, s < 1, out=k)
+            if w != 1:
+                k *= w
+            out[sl[2][0]:sl[2][1], sl[1][0]:sl[1][1], sl[0][0]:sl[0][1]] += k
         return out
 
     def extract(self, values, reuse):
@@ -161,8 +170,9 @@ def blobtex_fresh(build, scene, out):
 
 def blobtex_steady(build, scene, reps):
     """Median wall time of bench_polygonize's scene_to_mesh benchmark for SCENE."""
+    stem = os.path.splitext(os.path.basename(scene))[0]
     cmd = [os.path.join(build, "bench", "bench_polygonize"), f"--scene={scene}",
-           "--benchmark_filter=^scene_to_mesh/", "--benchmark_format=json",
+           f"--benchmark_filter=^scene_to_mesh/{re.escape(stem)}(/real_time)?$", "--benchmark_format=json",
            f"--benchmark_repetitions={reps}", "--benchmark_min_time=0.05"]
     data = json.loads(subprocess.run(cmd, check=True, capture_output=True, text=True).stdout)
     for b in data["benchmarks"]:

@@ -146,12 +146,22 @@ void check_paths(const Field& field, Rng& r, const std::string& what) {
       expect_same_sample(window.sample(local[k]), field.sample(local[k]), what + " window sample");
       expect_same_sample(s[k], field.sample(local[k]), what + " window batch sample");
     }
-    std::vector<Vec3> projected = local;
+    std::vector<Vec3> projected = local, stopped = local;
     window.project(projected, 4);
+    std::vector<FieldSample> start(local.size()), end(local.size());
+    const double tolerance = 1e-9;
+    window.project(stopped, 4, tolerance, start, end);
     for (std::size_t k = 0; k < local.size(); ++k) {
       const Vec3 p = project_to_surface(field, local[k], 4);
       ASSERT_TRUE(p.x() == projected[k].x() && p.y() == projected[k].y() && p.z() == projected[k].z())
           << what << " projection of " << local[k].transpose();
+      expect_same_sample(start[k], field.sample(local[k]), what + " projection start");
+      expect_same_sample(end[k], field.sample(stopped[k]), what + " projection end");
+      // Stopping below the tolerance leaves the point where the full steps go, give or take a
+      // few tolerances (where Newton converges: from points already near the surface).
+      if (std::abs(start[k].value - 0.5) < 0.05 && start[k].gradient.norm() > 0.5) {
+        ASSERT_LT((stopped[k] - p).norm(), 10 * tolerance) << what << " tolerance stop at " << local[k].transpose();
+      }
     }
     // A lattice over the box, with some rows skipped and some partial.
     const int nx = 13, ny = 9, nz = 7;
@@ -187,6 +197,15 @@ void check_ranges(const Field& field, Rng& r, const std::string& what) {
     window.reset(field, box);
     const ValueRange wrange = window.value_range(box);
     ASSERT_LE(range.lo, range.hi) << what;
+    // The same box as one cell of a 3×2×2 grid of boxes (value_ranges), its neighbours around it.
+    const std::vector<double> xs{box.min.x() - half.x(), box.min.x(), box.max.x(), box.max.x() + half.x()};
+    const std::vector<double> ys{box.min.y(), box.max.y(), box.max.y() + half.y()};
+    const std::vector<double> zs{box.min.z() - half.z(), box.min.z(), box.max.z()};
+    std::vector<ValueRange> grid(3 * 2 * 2);
+    window.reset(field, Aabb{Vec3(xs.front(), ys.front(), zs.front()), Vec3(xs.back(), ys.back(), zs.back())});
+    window.value_ranges(xs, ys, zs, grid);
+    const ValueRange grange = grid[1 + 3 * (0 + 2 * 1)];
+    window.reset(field, box);
     for (int k = 0; k < 300; ++k) {
       Vec3 p = c + half.cwiseProduct(r.vec(1));
       if (k < 8) p = Vec3(k & 1 ? box.max.x() : box.min.x(), k & 2 ? box.max.y() : box.min.y(), k & 4 ? box.max.z() : box.min.z());
@@ -195,6 +214,8 @@ void check_ranges(const Field& field, Rng& r, const std::string& what) {
       ASSERT_GE(range.hi, v) << what << " box " << b;
       ASSERT_LE(wrange.lo, v) << what << " window box " << b;
       ASSERT_GE(wrange.hi, v) << what << " window box " << b;
+      ASSERT_LE(grange.lo, v) << what << " grid of boxes " << b;
+      ASSERT_GE(grange.hi, v) << what << " grid of boxes " << b;
     }
   }
 }
@@ -278,4 +299,80 @@ TEST(FastPaths, ValueRangeBoundsTheField) {
   const ValueRange centre = field.value_range(Aabb{Vec3::Constant(-0.1), Vec3::Constant(0.1)});
   EXPECT_NEAR(centre.hi, 1, 1e-6);
   EXPECT_GT(centre.lo, 0.9);
+}
+
+namespace {
+
+TriangleMesh mesh_of(const Field& field, int resolution, PolygonizeStats* stats = nullptr) {
+  PolygonizeSettings s;
+  s.resolution = resolution;
+  return polygonize(field, s, stats);
+}
+
+// Same vertices (within 1e-9, in order and after sorting), same triangles, same V, E, F, χ.
+void expect_same_mesh(const TriangleMesh& a, const TriangleMesh& b, const std::string& what) {
+  ASSERT_EQ(a.positions.size(), b.positions.size()) << what;
+  ASSERT_EQ(a.triangles.size(), b.triangles.size()) << what;
+  double worst = 0;
+  for (std::size_t v = 0; v < a.positions.size(); ++v) worst = std::max(worst, (a.positions[v] - b.positions[v]).norm());
+  EXPECT_LE(worst, 1e-9) << what;
+  auto sorted = [](std::vector<Vec3> p) {
+    std::sort(p.begin(), p.end(), [](const Vec3& x, const Vec3& y) {
+      return std::lexicographical_compare(x.data(), x.data() + 3, y.data(), y.data() + 3);
+    });
+    return p;
+  };
+  const std::vector<Vec3> sa = sorted(a.positions), sb = sorted(b.positions);
+  for (std::size_t v = 0; v < sa.size(); ++v) ASSERT_LE((sa[v] - sb[v]).norm(), 1e-9) << what << " sorted vertex " << v;
+  EXPECT_TRUE(a.triangles == b.triangles) << what;
+  const MeshMeasures ma = measure(a), mb = measure(b);
+  EXPECT_EQ(ma.vertices, mb.vertices) << what;
+  EXPECT_EQ(ma.edges, mb.edges) << what;
+  EXPECT_EQ(ma.triangles, mb.triangles) << what;
+  EXPECT_EQ(ma.euler_characteristic, mb.euler_characteristic) << what;
+  EXPECT_EQ(ma.boundary_edges, 0) << what;
+  EXPECT_EQ(ma.nonmanifold_edges, 0) << what;
+}
+
+}  // namespace
+
+// The polygonizer on a flat blend (grid index, separable lattice, SoA batches, per-primitive
+// bounds) against the same model as a tree (no index, point-by-point, bounds composed through
+// the operators): the same mesh, on one thread or two.
+TEST(FastPaths, FlatAndTreeFieldsGiveTheSameMesh) {
+  Rng r(4);
+  for (int scene = 0; scene < 6; ++scene) {
+    const Node model = random_blend(r, std::array<int, 3>{10, 30, 60}[scene % 3], scene % 2 == 1);
+    const Node nested_model = op(NodeKind::blend, {model});
+    const Field flat(model, 0.5), nested(nested_model, 0.5);
+    const std::string what = "scene " + std::to_string(scene);
+    PolygonizeStats fast_stats, plain_stats;
+    const TriangleMesh fast = mesh_of(flat, 70, &fast_stats), plain = mesh_of(nested, 70, &plain_stats);
+    ASSERT_GT(fast.triangles.size(), 500u) << what;
+    expect_same_mesh(fast, plain, what);
+    TriangleMesh one;
+    {
+      tbb::global_control limit(tbb::global_control::max_allowed_parallelism, 1);
+      one = mesh_of(flat, 70);
+    }
+    expect_same_mesh(fast, one, what + " one thread");
+    EXPECT_TRUE(fast.normals == one.normals) << what;
+  }
+}
+
+// Trees whose bounds skip blocks (inside and outside) get closed meshes, the same on any
+// thread count.
+TEST(FastPaths, TreesMeshTheSameOnAnyThreadCount) {
+  Rng r(5);
+  for (int scene = 0; scene < 5; ++scene) {
+    const Node model = random_tree(r);
+    const Field field(model, 0.5);
+    const TriangleMesh many = mesh_of(field, 60);
+    TriangleMesh one;
+    {
+      tbb::global_control limit(tbb::global_control::max_allowed_parallelism, 1);
+      one = mesh_of(field, 60);
+    }
+    expect_same_mesh(many, one, "tree " + std::to_string(scene));
+  }
 }

@@ -104,6 +104,11 @@ class FieldWindow {
 
   // value_range of a box inside box() (only the gathered primitives are looked at).
   ValueRange value_range(const Aabb& box) const;
+  // value_range of each box of a grid of boxes inside box(): box (a, b, c) spans
+  // [xs[a], xs[a+1]] × [ys[b], ys[b+1]] × [zs[c], zs[c+1]] and goes to out[a + na·(b + nb·c)],
+  // na = xs.size() − 1, nb = ys.size() − 1 (bounds of wyvill points computed per axis).
+  void value_ranges(std::span<const double> xs, std::span<const double> ys, std::span<const double> zs,
+                    std::span<ValueRange> out) const;
   double value(const Vec3& x) const;
   FieldSample sample(const Vec3& x) const;
   void values(std::span<const Vec3> points, std::span<double> out) const;
@@ -112,12 +117,11 @@ class FieldWindow {
   // With `tolerance` > 0 a point stops instead of taking a step shorter than that, which
   // leaves it within a few tolerances of where the remaining steps would have taken it.
   // `start` / `end`, when given (one per point), receive F and ∇F at each point's start and
-  // at its final position; `known`, when given, holds them at the start already (they are not
-  // evaluated again). Returns the number of samples evaluated.
+  // at its final position. Returns the number of samples evaluated.
   long long project(std::span<Vec3> points, int steps, double tolerance = 0, std::span<FieldSample> start = {},
-                    std::span<FieldSample> end = {}, std::span<const FieldSample> known = {}) const;
-  // A lattice (coordinates ascending): out[i + nx·(j + ny·k)] = F_c(xs[i], ys[j], zs[k]) (nx, ny, nz = the spans'
-  // sizes) for i in rows[j + ny·k]; entries of other samples are left as they are.
+                    std::span<FieldSample> end = {}) const;
+  // A lattice (coordinates ascending): out[i + nx·(j + ny·k)] = F_c(xs[i], ys[j], zs[k]),
+  // nx, ny, nz the spans' sizes, for i in rows[j + ny·k]; other entries are left as they are.
   void values_lattice(std::span<const double> xs, std::span<const double> ys, std::span<const double> zs,
                       std::span<const LatticeRow> rows, std::span<double> out) const;
 

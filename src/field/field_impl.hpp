@@ -50,6 +50,13 @@ struct Field::Impl {
 
   // The primitives whose support box meets `box`, ascending (through the grid when built).
   void gather(const Aabb& box, std::vector<int>& out) const;
+  // Whether a batch's box is small enough (a few grid cells) to gather for it at all.
+  bool near_enough(const Aabb& box) const {
+    if (!grid.built() || !box.overlaps(grid.box)) return true;
+    long long cells = 1;
+    for (int k = 0; k < 3; ++k) cells *= grid.axis_cell(box.max[k], k) - grid.axis_cell(box.min[k], k) + 1;
+    return cells <= 8;
+  }
   // Longest gather for which a batch beats point-by-point evaluation through the grid.
   std::size_t batch_limit() const {
     if (!grid.built()) return prims.size();

@@ -145,6 +145,76 @@ ValueRange FieldWindow::value_range(const Aabb& box) const {
   return f.range(f.root, [&](int i) { return detail::fast_range(f.prims[i], box); });
 }
 
+void FieldWindow::value_ranges(std::span<const double> xs, std::span<const double> ys, std::span<const double> zs,
+                               std::span<ValueRange> out) const {
+  const Field::Impl& f = *field_->impl_;
+  const int na = static_cast<int>(xs.size()) - 1, nb = static_cast<int>(ys.size()) - 1, nc = static_cast<int>(zs.size()) - 1;
+  const auto box_of = [&](int a, int b, int c) {
+    return Aabb{Vec3(xs[a], ys[b], zs[c]), Vec3(xs[a + 1], ys[b + 1], zs[c + 1])};
+  };
+  if (!f.flat_blend) {
+    for (int c = 0; c < nc; ++c)
+      for (int b = 0; b < nb; ++b)
+        for (int a = 0; a < na; ++a) out[a + na * (b + nb * c)] = value_range(box_of(a, b, c));
+    return;
+  }
+  std::fill(out.begin(), out.end(), ValueRange{0, 0});
+  // Per axis and interval: does the primitive's box meet it, hold it, and how near and far is
+  // its centre (squared, local frame)? A box's bounds then come from three table entries.
+  struct Axis {
+    std::vector<char> meets, holds;
+    std::vector<double> near2, far2;
+  };
+  thread_local std::array<Axis, 3> axes;
+  const std::array<std::span<const double>, 3> edges{xs, ys, zs};
+  for (int p : prims_) {
+    const CompiledPrimitive& c = f.prims[p];
+    if (!(c.wyvill_point && c.diagonal)) {
+      for (int k = 0; k < nc; ++k)
+        for (int j = 0; j < nb; ++j)
+          for (int i = 0; i < na; ++i) {
+            const ValueRange r = detail::fast_range(c, box_of(i, j, k));
+            out[i + na * (j + nb * k)].lo += r.lo, out[i + na * (j + nb * k)].hi += r.hi;
+          }
+      continue;
+    }
+    for (int k = 0; k < 3; ++k) {
+      Axis& ax = axes[k];
+      const std::span<const double> e = edges[k];
+      const int n = static_cast<int>(e.size()) - 1;
+      ax.meets.resize(n), ax.holds.resize(n), ax.near2.resize(n), ax.far2.resize(n);
+      for (int q = 0; q < n; ++q) {
+        const double w_lo = std::max(e[q], c.world_bounds.min[k]), w_hi = std::min(e[q + 1], c.world_bounds.max[k]);
+        ax.meets[q] = w_lo <= w_hi;
+        ax.holds[q] = e[q] >= c.world_bounds.min[k] && e[q + 1] <= c.world_bounds.max[k];
+        double lo = c.to_local_linear(k, k) * w_lo + c.to_local_offset[k] - c.a[k];
+        double hi = c.to_local_linear(k, k) * w_hi + c.to_local_offset[k] - c.a[k];
+        if (lo > hi) std::swap(lo, hi);
+        const double gap = lo > 0 ? lo : (hi < 0 ? -hi : 0.0), reach = std::max(-lo, hi);
+        ax.near2[q] = gap * gap, ax.far2[q] = reach * reach;
+      }
+    }
+    const auto k_of = [](double s) { return s < 1 ? std::fma(s, std::fma(s, std::fma(s, -4.0 / 9, 17.0 / 9), -22.0 / 9), 1.0) : 0.0; };
+    for (int k = 0; k < nc; ++k) {
+      if (!axes[2].meets[k]) continue;
+      for (int j = 0; j < nb; ++j) {
+        if (!axes[1].meets[j]) continue;
+        for (int i = 0; i < na; ++i) {
+          if (!axes[0].meets[i]) continue;
+          const double near2 = axes[0].near2[i] + axes[1].near2[j] + axes[2].near2[k];
+          const double far2 = axes[0].far2[i] + axes[1].far2[j] + axes[2].far2[k];
+          double lo = c.weight * k_of(far2 * c.inv_r2), hi = c.weight * k_of(near2 * c.inv_r2);
+          if (lo > hi) std::swap(lo, hi);
+          if (!(axes[0].holds[i] && axes[1].holds[j] && axes[2].holds[k])) lo = std::min(lo, 0.0), hi = std::max(hi, 0.0);
+          ValueRange& r = out[i + na * (j + nb * k)];
+          r.lo += lo - 1e-9 * (1 + std::abs(lo)), r.hi += hi + 1e-9 * (1 + std::abs(hi));
+        }
+      }
+    }
+  }
+  for (ValueRange& r : out) r = detail::padded(r.lo, r.hi);
+}
+
 double FieldWindow::value(const Vec3& x) const {
   const Field::Impl& f = *field_->impl_;
   if (!box_.contains(x)) return field_->value(x);
@@ -200,15 +270,15 @@ void FieldWindow::samples(std::span<const Vec3> points, std::span<FieldSample> o
 }
 
 long long FieldWindow::project(std::span<Vec3> points, int steps, double tolerance, std::span<FieldSample> start,
-                              std::span<FieldSample> end, std::span<const FieldSample> known) const {
+                              std::span<FieldSample> end) const {
   const Field::Impl& f = *field_->impl_;
   const double iso = field_->iso();
   long long evaluations = 0;
   if (!f.flat_blend) {
     for (std::size_t k = 0; k < points.size(); ++k) {
       Vec3& p = points[k];
-      FieldSample s = known.empty() ? sample(p) : known[k];
-      evaluations += known.empty();
+      FieldSample s = sample(p);
+      ++evaluations;
       if (!start.empty()) start[k] = s;
       for (int step = 0; step < steps; ++step) {
         if (!detail::newton_step(s, iso, p, tolerance)) break;
@@ -229,23 +299,18 @@ long long FieldWindow::project(std::span<Vec3> points, int steps, double toleran
     for (int k = 0; k < n; ++k) moving[k] = k;
     const bool want_end = !end.empty();
     for (int round = 0; count > 0 && (round < steps || (round == steps && want_end) || round == 0); ++round) {
-      const bool given = round == 0 && !known.empty();
-      if (!given) {
-        for (int m = 0; m < count; ++m) {
-          const Vec3& p = points[first + moving[m]];
-          ch.x[m] = p.x(), ch.y[m] = p.y(), ch.z[m] = p.z();
-        }
-        ch.n = count;
-        sum_primitives<true>(f.prims, prims_, ch);
-        evaluations += count;
+      for (int m = 0; m < count; ++m) {
+        const Vec3& p = points[first + moving[m]];
+        ch.x[m] = p.x(), ch.y[m] = p.y(), ch.z[m] = p.z();
       }
+      ch.n = count;
+      sum_primitives<true>(f.prims, prims_, ch);
+      evaluations += count;
       int kept = 0;
       for (int m = 0; m < count; ++m) {
         const int k = moving[m];
         Vec3& p = points[first + k];
-        const FieldSample s = given ? known[first + k]
-                              : box_.contains(p) ? FieldSample{ch.v[m], Vec3(ch.gx[m], ch.gy[m], ch.gz[m])}
-                                                 : field_->sample(p);
+        const FieldSample s = box_.contains(p) ? FieldSample{ch.v[m], Vec3(ch.gx[m], ch.gy[m], ch.gz[m])} : field_->sample(p);
         if (round == 0 && !start.empty()) start[first + k] = s;
         if (want_end) end[first + k] = s;
         if (round < steps && detail::newton_step(s, iso, p, tolerance)) moving[kept++] = k;
@@ -342,8 +407,7 @@ void Field::values(std::span<const Vec3> points, std::span<double> out) const {
     ch.load(points, first);
     Aabb box;
     for (int k = 0; k < ch.n; ++k) box.extend(points[first + k]);
-    impl_->gather(box, near);
-    if (near.size() > limit) {  // scattered points
+    if (!impl_->near_enough(box) || (impl_->gather(box, near), near.size() > limit)) {  // scattered points
       for (int k = 0; k < ch.n; ++k) out[first + k] = value(points[first + k]);
       continue;
     }
@@ -364,8 +428,7 @@ void Field::samples(std::span<const Vec3> points, std::span<FieldSample> out) co
     ch.load(points, first);
     Aabb box;
     for (int k = 0; k < ch.n; ++k) box.extend(points[first + k]);
-    impl_->gather(box, near);
-    if (near.size() > limit) {  // scattered points
+    if (!impl_->near_enough(box) || (impl_->gather(box, near), near.size() > limit)) {  // scattered points
       for (int k = 0; k < ch.n; ++k) out[first + k] = sample(points[first + k]);
       continue;
     }

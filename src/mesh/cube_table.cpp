@@ -121,18 +121,10 @@ struct Tracer {
   }
 };
 
-// Only the ambiguous faces' bits of `joined` matter: each configuration stores 2^(its
-// ambiguous faces) cases, the joined bits of those faces packed in face order.
-struct Table {
-  std::array<int, 257> offset{};
-  std::array<std::uint8_t, 256> ambiguous{};
-  std::vector<CubeCase> cases;
-};
-
 int face_ambiguity(int config);
 
-Table build_table() {
-  Table t;
+CubeTable build_table() {
+  CubeTable t;
   for (int config = 0; config < 256; ++config) {
     t.ambiguous[config] = static_cast<std::uint8_t>(face_ambiguity(config));
     t.offset[config + 1] = t.offset[config] + (1 << __builtin_popcount(t.ambiguous[config]));
@@ -153,46 +145,7 @@ Table build_table() {
   return t;
 }
 
-const Table& table() {
-  static const Table t = build_table();
-  return t;
-}
-
 }  // namespace
-
-const std::array<CubeEdge, 12>& cube_edges() {
-  static const std::array<CubeEdge, 12> edges = [] {
-    std::array<CubeEdge, 12> out;
-    for (int e = 0; e < 12; ++e) {
-      const int axis = e / 4;
-      std::array<int, 3> xyz{};
-      xyz[(axis + 1) % 3] = e & 1;
-      xyz[(axis + 2) % 3] = e >> 1 & 1;
-      const int c0 = corner_at(xyz);
-      out[e] = {axis, c0, c0 | 1 << axis};
-    }
-    return out;
-  }();
-  return edges;
-}
-
-const std::array<std::array<int, 4>, 6>& face_corners() {
-  static const std::array<std::array<int, 4>, 6> faces = [] {
-    std::array<std::array<int, 4>, 6> out;
-    for (int f = 0; f < 6; ++f) {
-      const int d = f / 2, u = (d + 1) % 3, v = (d + 2) % 3;
-      for (int k = 0; k < 4; ++k) {
-        std::array<int, 3> xyz{};
-        xyz[d] = f & 1;
-        xyz[u] = k & 1;
-        xyz[v] = k >> 1;
-        out[f][k] = corner_at(xyz);
-      }
-    }
-    return out;
-  }();
-  return faces;
-}
 
 namespace {
 int face_ambiguity(int config) {
@@ -206,15 +159,9 @@ int face_ambiguity(int config) {
 }
 }  // namespace
 
-int ambiguous_faces(int config) { return table().ambiguous[config]; }
-
-const CubeCase& cube_case(int config, int joined) {
-  const Table& t = table();
-  const int amb = t.ambiguous[config];
-  int packed = 0;
-  for (int f = 0, b = 0; amb >> f; ++f)
-    if (amb >> f & 1) packed |= (joined >> f & 1) << b++;
-  return t.cases[t.offset[config] + packed];
+const CubeTable& cube_table() {
+  static const CubeTable t = build_table();
+  return t;
 }
 
 }  // namespace blobtex::mesh_detail

@@ -10,6 +10,7 @@
 
 #include <array>
 #include <cstdint>
+#include <vector>
 
 namespace blobtex::mesh_detail {
 
@@ -30,13 +31,51 @@ struct CubeCase {
   std::array<std::uint16_t, 4> apex_mask{};
 };
 
-const std::array<CubeEdge, 12>& cube_edges();
+// The tables are constexpr (edges, faces) or built once (cases), and inline to look up: the
+// polygonizer asks for them per crossed cell.
+inline constexpr std::array<CubeEdge, 12> kCubeEdges = [] {
+  std::array<CubeEdge, 12> out{};
+  for (int e = 0; e < 12; ++e) {
+    const int axis = e / 4;
+    const int c0 = (e & 1) << (axis + 1) % 3 | (e >> 1 & 1) << (axis + 2) % 3;
+    out[e] = {axis, c0, c0 | 1 << axis};
+  }
+  return out;
+}();
+inline constexpr std::array<std::array<int, 4>, 6> kFaceCorners = [] {
+  std::array<std::array<int, 4>, 6> out{};
+  for (int f = 0; f < 6; ++f) {
+    const int d = f / 2, u = (d + 1) % 3, v = (d + 2) % 3;
+    for (int k = 0; k < 4; ++k) out[f][k] = (f & 1) << d | (k & 1) << u | (k >> 1) << v;
+  }
+  return out;
+}();
+
+inline const std::array<CubeEdge, 12>& cube_edges() { return kCubeEdges; }
 // The corners of face f in (u, v) order: (0,0), (1,0), (0,1), (1,1).
-const std::array<std::array<int, 4>, 6>& face_corners();
+inline const std::array<std::array<int, 4>, 6>& face_corners() { return kFaceCorners; }
+
+// Only the ambiguous faces' bits of `joined` matter: each configuration stores 2^(its
+// ambiguous faces) cases, the joined bits of those faces packed in face order.
+struct CubeTable {
+  std::array<int, 257> offset{};
+  std::array<std::uint8_t, 256> ambiguous{};
+  std::vector<CubeCase> cases;
+
+  const CubeCase& lookup(int config, int joined) const {
+    const int amb = ambiguous[config];
+    int packed = 0;
+    for (int f = 0, b = 0; amb >> f; ++f)
+      if (amb >> f & 1) packed |= (joined >> f & 1) << b++;
+    return cases[offset[config] + packed];
+  }
+};
+const CubeTable& cube_table();
+
 // Faces of a configuration whose two inside corners are diagonal (6-bit mask).
-int ambiguous_faces(int config);
+inline int ambiguous_faces(int config) { return cube_table().ambiguous[config]; }
 // The loops of `config` given, for its ambiguous faces, whether the inside corners are joined
 // across the face (bit f of `joined`; other bits ignored).
-const CubeCase& cube_case(int config, int joined);
+inline const CubeCase& cube_case(int config, int joined) { return cube_table().lookup(config, joined); }
 
 }  // namespace blobtex::mesh_detail

@@ -5,10 +5,13 @@
 // Vertices are created in one pass over the cells and then refined, projected and given
 // normals in batches. Ambiguous faces are resolved by the asymptotic decider (cube_table.hpp).
 #include "blobtex/mesh.hpp"
+#include "mesh/blocks.hpp"
 #include "mesh/cube_table.hpp"
 
 #include <tbb/blocked_range.h>
+#include <tbb/enumerable_thread_specific.h>
 #include <tbb/parallel_for.h>
+#include <tbb/task_arena.h>
 
 #include <algorithm>
 #include <array>
@@ -17,6 +20,7 @@
 #include <climits>
 #include <cmath>
 #include <cstdint>
+#include <span>
 #include <numeric>
 #include <optional>
 #include <stdexcept>
@@ -29,38 +33,11 @@ namespace {
 
 using namespace mesh_detail;
 
-constexpr int kBlock = 16;      // cells per block side
 constexpr int kSub = 4;         // cells per sub-block side (the finer skipping unit)
 constexpr int kSubs = kBlock / kSub;
 constexpr int kGroup = 4;       // blocks per side of the groups that gather for classification
 constexpr int kRootSteps = 4;   // Illinois steps on a crossed edge before Newton projection
 constexpr int kUnset = INT_MIN;
-
-struct Grid {
-  Vec3 origin = Vec3::Zero();
-  double h = 1;
-  std::array<long long, 3> cells{};   // cells per axis
-  std::array<long long, 3> blocks{};  // blocks per axis
-
-  // Every sample position is computed by this one expression, so shared samples agree bitwise.
-  Vec3 point(long long i, long long j, long long k) const {
-    return {origin.x() + h * double(i), origin.y() + h * double(j), origin.z() + h * double(k)};
-  }
-  long long edge_key(long long i, long long j, long long k, int axis) const {
-    return ((k * (cells[1] + 1) + j) * (cells[0] + 1) + i) * 3 + axis;
-  }
-  // The block owning a corner index on an axis (the last block also owns the grid's far face).
-  long long owner(int axis, long long index) const { return std::min(index / kBlock, blocks[axis] - 1); }
-  long long block_id(long long bx, long long by, long long bz) const { return (bz * blocks[1] + by) * blocks[0] + bx; }
-  long long owner_of_key(long long key) const {
-    long long corner = key / 3;
-    const long long i = corner % (cells[0] + 1);
-    corner /= cells[0] + 1;
-    const long long j = corner % (cells[1] + 1), k = corner / (cells[1] + 1);
-    return block_id(owner(0, i), owner(1, j), owner(2, k));
-  }
-  long long cells_total() const { return cells[0] * cells[1] * cells[2]; }
-};
 
 // A grid with cubic cells, centred on the box, `resolution` cells along its longest side.
 std::optional<Grid> make_grid(const Field& field, const PolygonizeSettings& settings) {
@@ -120,17 +97,6 @@ std::vector<long long> active_blocks(const Field& field, const Grid& grid) {
   return ids;
 }
 
-// What one block produced. Vertex references r ≥ 0 are this block's vertices; r < 0 names
-// foreign[−1 − r], the key of an edge whose vertex another block owns.
-struct BlockResult {
-  std::vector<Vec3> positions, normals;
-  std::vector<std::pair<long long, int>> keys;  // owned edge key → local vertex, sorted
-  std::vector<long long> foreign;
-  std::vector<Eigen::Vector3i> triangles;
-  long long cells = 0, evaluations = 0;
-  bool flat_normals = false;  // some normal could not come from ∇F
-};
-
 // A vertex waiting for its position: on a crossed edge (p0 → p1, values f0, f1), or a loop's
 // centre (p0, kept inside its cell `box` by the projection).
 struct Pending {
@@ -164,7 +130,10 @@ struct Scratch {
   std::vector<Vec3> points, moved;
   std::vector<double> batch;
   std::vector<FieldSample> start, end;
-  std::vector<double> t, a, b, fa, fb;  // Illinois state per edge
+  BlockOutput out;
+  std::vector<std::uint8_t> vertex_key;  // per vertex of the block: its sub-block
+  std::vector<int> vertex_centre, order;
+  std::vector<double> t, a, b, fa, fb, root;  // Illinois state per edge
   std::vector<int> side, live;
 };
 
@@ -173,15 +142,48 @@ Scratch& thread_scratch() {
   return scratch;
 }
 
+// 2√3 |(b − a)×(c − a)| / (|ab|² + |bc|² + |ca|²): 1 for an equilateral triangle.
 double triangle_quality(const Vec3& a, const Vec3& b, const Vec3& c) {
   const double l2 = (b - a).squaredNorm() + (c - b).squaredNorm() + (a - c).squaredNorm();
   return l2 > 0 ? 2 * std::sqrt(3.0) * (b - a).cross(c - a).norm() / l2 : 0;
 }
 
+// The fans of a quad: q[a] = the worse quality of the two triangles of the fan from corner a. Bit for bit triangle_quality's arithmetic as GCC
+// compiles it (the x, y pairs of Eigen's packets, the fused multiply-adds it chose), written
+// out with no contraction left to chance, so that the eight triangles go through together.
+#pragma GCC push_options
+#pragma GCC optimize("fp-contract=off", "no-math-errno")
+[[gnu::noinline]] void quad_qualities(const Vec3* g, std::array<double, 12>& q) {
+  static constexpr int tri[8][3] = {{0, 1, 2}, {0, 2, 3}, {1, 2, 3}, {1, 3, 0}, {2, 3, 0}, {2, 0, 1}, {3, 0, 1}, {3, 1, 2}};
+  std::array<double, 8> l2, n2;
+  for (int t = 0; t < 8; ++t) {
+    const Vec3 &a = g[tri[t][0]], &b = g[tri[t][1]], &c = g[tri[t][2]];
+    const double ux = b.x() - a.x(), uy = b.y() - a.y(), uz = b.z() - a.z();
+    const double vx = c.x() - a.x(), vy = c.y() - a.y(), vz = c.z() - a.z();
+    const double wx = c.x() - b.x(), wy = c.y() - b.y(), wz = c.z() - b.z();
+    const double sx = a.x() - c.x(), sy = a.y() - c.y(), sz = a.z() - c.z();
+    const double ab = std::fma(uz, uz, ux * ux + uy * uy), bc = std::fma(wz, wz, wx * wx + wy * wy);
+    const double ca = std::fma(sz, sz, sx * sx + sy * sy);
+    l2[t] = (ab + bc) + ca;
+    const double cx = std::fma(-vy, uz, uy * vz), cy = std::fma(-ux, vz, uz * vx), cz = std::fma(ux, vy, -(uy * vx));
+    n2[t] = std::fma(cz, cz, cx * cx + cy * cy);
+  }
+  std::array<double, 8> r;
+  for (int t = 0; t < 8; ++t) {
+    const double v = 2 * std::sqrt(3.0) * std::sqrt(n2[t]) / l2[t];
+    r[t] = l2[t] > 0 ? v : 0.0;
+  }
+  for (int a = 0; a < 4; ++a) {
+    const double first = r[2 * a] < 1.0 ? r[2 * a] : 1.0;  // std::min(1, r), then std::min(·, r')
+    q[a] = r[2 * a + 1] < first ? r[2 * a + 1] : first;
+  }
+}
+#pragma GCC pop_options
+
 class BlockMesher {
  public:
   BlockMesher(const Field& field, const Grid& grid, const PolygonizeSettings& settings, Scratch& scratch,
-              BlockResult& out, long long block)
+              BlockOutput& out, long long block)
       : field_(field), grid_(grid), settings_(settings), s_(scratch), out_(out) {
     long long rest = block;
     for (int a = 0; a < 3; ++a) {
@@ -198,6 +200,8 @@ class BlockMesher {
     if (sample()) {
       s_.edges.clear();
       s_.centres.clear();
+      s_.vertex_key.clear();
+      s_.vertex_centre.clear();
       for (int k = 0; k < n_[2]; ++k)
         for (int j = 0; j < n_[1]; ++j) row(j, k);
       refine_edges();
@@ -217,9 +221,11 @@ class BlockMesher {
   int sub_lo(int q) const { return q * kSub; }
   int sub_hi(int a, int q) const { return std::min((q + 1) * kSub, n_[a]); }
 
-  // The block's (n+1)³ corner values minus iso. Sub-blocks whose bounds lie on one side get
-  // a stand-in of that sign (no cell there crosses); the corners of the others are evaluated
-  // exactly, row by row. False when no sub-block may cross.
+  // The block's (n+1)³ corner values minus iso, where they are needed: the closed boxes of
+  // corners of the sub-blocks whose bounds straddle iso, evaluated row by row over the hull of
+  // those along x. Other sub-blocks hold no crossing cell; row() visits only cells whose
+  // corners all lie in those rows' hulls, so other entries are never read. False when no
+  // sub-block may cross.
   bool sample() {
     Scratch& s = s_;
     s.xs.resize(n_[0] + 1), s.ys.resize(n_[1] + 1), s.zs.resize(n_[2] + 1);
@@ -233,18 +239,23 @@ class BlockMesher {
     s.values.resize(count);
     s.rows.assign((n_[1] + 1) * (n_[2] + 1), LatticeRow{INT_MAX, INT_MIN});
     bool any = false;
-    for (int c = 0; c * kSub < n_[2]; ++c)
-      for (int b = 0; b * kSub < n_[1]; ++b)
-        for (int a = 0; a * kSub < n_[0]; ++a) {
+    std::array<int, 3> subs{};  // sub-blocks per axis, and their corner coordinates
+    std::array<std::array<double, kSubs + 1>, 3> edges{};
+    for (int a = 0; a < 3; ++a) {
+      subs[a] = (n_[a] + kSub - 1) / kSub;
+      const std::vector<double>& coords = a == 0 ? s.xs : a == 1 ? s.ys : s.zs;
+      for (int q = 0; q <= subs[a]; ++q) edges[a][q] = coords[std::min(q * kSub, n_[a])];
+    }
+    std::array<ValueRange, kSubs * kSubs * kSubs> ranges;
+    s.window.value_ranges(std::span(edges[0].data(), subs[0] + 1), std::span(edges[1].data(), subs[1] + 1),
+                          std::span(edges[2].data(), subs[2] + 1), std::span(ranges.data(), subs[0] * subs[1] * subs[2]));
+    for (int c = 0; c < subs[2]; ++c)
+      for (int b = 0; b < subs[1]; ++b)
+        for (int a = 0; a < subs[0]; ++a) {
           const int i0 = sub_lo(a), i1 = sub_hi(0, a), j0 = sub_lo(b), j1 = sub_hi(1, b), k0 = sub_lo(c), k1 = sub_hi(2, c);
-          const Aabb box{Vec3(s.xs[i0], s.ys[j0], s.zs[k0]), Vec3(s.xs[i1], s.ys[j1], s.zs[k1])};
-          const int side = side_of(s.window.value_range(box), field_.iso());
+          const int side = side_of(ranges[a + subs[0] * (b + subs[1] * c)], field_.iso());
           s.sub[sub_index(a, b, c)] = static_cast<signed char>(side);
-          if (side != 0) {
-            for (int k = k0; k <= k1; ++k)
-              for (int j = j0; j <= j1; ++j) std::fill_n(&s.values[sample_index(i0, j, k)], i1 - i0 + 1, double(side));
-            continue;
-          }
+          if (side != 0) continue;
           any = true;
           out_.cells += static_cast<long long>(i1 - i0) * (j1 - j0) * (k1 - k0);
           for (int k = k0; k <= k1; ++k)
@@ -350,16 +361,33 @@ class BlockMesher {
       s_.entries.push_back({-static_cast<int>(out_.foreign.size()), guess});
       return s_.entries.back().ref;
     }
-    const int index = new_vertex();
+    const int index = new_vertex(sub_key(lc[0], lc[1], lc[2]), -1);
     s_.edges.push_back({index, p0, p1, f0, f1});
     out_.keys.emplace_back(key, index);
     s_.entries.push_back({index, guess});
     return index;
   }
 
-  int new_vertex() {
+  // A new vertex of this block; `key` is the sub-block it lies in (batches go through the
+  // vertices sub-block by sub-block, so that each batch meets few primitives), `centre` its
+  // index among the loop centres or −1 for an edge vertex.
+  int new_vertex(int key, int centre) {
     out_.positions.emplace_back(Vec3::Zero());
+    s_.vertex_key.push_back(static_cast<std::uint8_t>(key));
+    s_.vertex_centre.push_back(centre);
     return static_cast<int>(out_.positions.size()) - 1;
+  }
+  int sub_key(int i, int j, int k) const {
+    return sub_index(std::min(i / kSub, kSubs - 1), std::min(j / kSub, kSubs - 1), std::min(k / kSub, kSubs - 1));
+  }
+  // Indices 0…n−1 ordered by key(index) (a counting sort over the 64 sub-blocks).
+  template <class Key>
+  void order_by_sub_block(size_t n, Key&& key, std::vector<int>& out) {
+    std::array<int, kSubs * kSubs * kSubs + 1> start{};
+    for (size_t v = 0; v < n; ++v) ++start[key(v) + 1];
+    for (size_t b = 1; b < start.size(); ++b) start[b] += start[b - 1];
+    out.resize(n);
+    for (size_t v = 0; v < n; ++v) out[start[key(v)]++] = static_cast<int>(v);
   }
 
   // Illinois (modified regula falsi) on every crossed edge at once; one end has F > iso, the
@@ -369,45 +397,51 @@ class BlockMesher {
   void refine_edges() {
     Scratch& s = s_;
     const size_t n = s.edges.size();
+    order_by_sub_block(n, [&](size_t e) { return s.vertex_key[s.edges[e].index]; }, s.live);
+    // The state of the edges still refining, packed in their order (live[m] is the edge).
     s.t.resize(n), s.a.assign(n, 0.0), s.b.assign(n, 1.0), s.fa.resize(n), s.fb.resize(n), s.side.assign(n, 0);
-    s.live.resize(n);
-    std::iota(s.live.begin(), s.live.end(), 0);
-    for (size_t e = 0; e < n; ++e) {
-      s.fa[e] = s.edges[e].f0, s.fb[e] = s.edges[e].f1;
-      s.t[e] = s.fa[e] / (s.fa[e] - s.fb[e]);
+    s.root.resize(n);
+    for (size_t m = 0; m < n; ++m) {
+      const Pending& p = s.edges[s.live[m]];
+      s.fa[m] = p.f0, s.fb[m] = p.f1;
+      s.t[m] = s.fa[m] / (s.fa[m] - s.fb[m]);
     }
     const double iso = field_.iso();
-    for (int step = 0; step < kRootSteps && !s.live.empty(); ++step) {
-      s.points.resize(s.live.size());
-      for (size_t m = 0; m < s.live.size(); ++m) {
+    size_t count = n;
+    for (int step = 0; step < kRootSteps && count > 0; ++step) {
+      s.points.resize(count);
+      for (size_t m = 0; m < count; ++m) {
         const Pending& p = s.edges[s.live[m]];
-        s.points[m] = p.p0 + s.t[s.live[m]] * (p.p1 - p.p0);
+        s.points[m] = p.p0 + s.t[m] * (p.p1 - p.p0);
       }
-      s.batch.resize(s.points.size());
+      s.batch.resize(count);
       s.window.values(s.points, s.batch);
-      out_.evaluations += static_cast<long long>(s.live.size());
+      out_.evaluations += static_cast<long long>(count);
       size_t kept = 0;
-      for (size_t m = 0; m < s.live.size(); ++m) {
-        const int e = s.live[m];
-        const double ft = s.batch[m] - iso;
-        if (ft == 0) continue;  // exact root: done
-        if ((ft > 0) == (s.fa[e] > 0)) {
-          s.a[e] = s.t[e], s.fa[e] = ft;
-          if (s.side[e] == -1) s.fb[e] *= 0.5;
-          s.side[e] = -1;
-        } else {
-          s.b[e] = s.t[e], s.fb[e] = ft;
-          if (s.side[e] == 1) s.fa[e] *= 0.5;
-          s.side[e] = 1;
+      for (size_t m = 0; m < count; ++m) {
+        const double ft = s.batch[m] - iso, t = s.t[m];
+        if (ft == 0) {  // exact root: done
+          s.root[s.live[m]] = t;
+          continue;
         }
-        s.t[e] = (s.a[e] * s.fb[e] - s.b[e] * s.fa[e]) / (s.fb[e] - s.fa[e]);
-        s.live[kept++] = e;
+        // The Illinois step without branches: the end on ft's side moves to t, the other end's
+        // value is halved when the same side moved last time too.
+        const bool same = (ft > 0) == (s.fa[m] > 0);
+        const int side = s.side[m];
+        const double a = same ? t : s.a[m], b = same ? s.b[m] : t;
+        const double fa = same ? ft : s.fa[m] * (side == 1 ? 0.5 : 1.0);
+        const double fb = same ? s.fb[m] * (side == -1 ? 0.5 : 1.0) : ft;
+        s.live[kept] = s.live[m];
+        s.a[kept] = a, s.b[kept] = b, s.fa[kept] = fa, s.fb[kept] = fb, s.side[kept] = same ? -1 : 1;
+        s.t[kept] = (a * fb - b * fa) / (fb - fa);
+        ++kept;
       }
-      s.live.resize(kept);
+      count = kept;
     }
+    for (size_t m = 0; m < count; ++m) s.root[s.live[m]] = s.t[m];
     for (size_t e = 0; e < n; ++e) {
       const Pending& p = s.edges[e];
-      out_.positions[p.index] = p.p0 + s.t[e] * (p.p1 - p.p0);
+      out_.positions[p.index] = p.p0 + s.root[e] * (p.p1 - p.p0);
     }
   }
 
@@ -418,27 +452,25 @@ class BlockMesher {
   void finish_vertices() {
     Scratch& s = s_;
     std::vector<Vec3>& pos = out_.positions;
-    const size_t ne = s.edges.size(), n = ne + s.centres.size();
+    const size_t n = pos.size();
+    order_by_sub_block(n, [&](size_t v) { return s.vertex_key[v]; }, s.order);
     s.moved.resize(n), s.start.resize(n), s.end.resize(n);
-    for (size_t e = 0; e < ne; ++e) s.moved[e] = pos[s.edges[e].index];
-    for (size_t c = 0; c < s.centres.size(); ++c) s.moved[ne + c] = pos[s.centres[c].index];
+    for (size_t m = 0; m < n; ++m) s.moved[m] = pos[s.order[m]];
     const int steps = std::max(settings_.newton_steps, 0);
-    const double tolerance = 1e-10 * grid_.h;
-    out_.evaluations += s.window.project(s.moved, steps, tolerance, s.start, s.end);
-    out_.normals.resize(pos.size());
-    const auto place = [&](size_t m, int v, bool near) {
+    out_.evaluations += s.window.project(s.moved, steps, 1e-10 * grid_.h, s.start, s.end);
+    out_.normals.resize(n);
+    for (size_t m = 0; m < n; ++m) {
+      const int v = s.order[m], c = s.vertex_centre[v];
+      const bool near = c < 0 ? (s.moved[m] - pos[v]).norm() <= grid_.h : s.centres[c].box.contains(s.moved[m]);
       const bool keep = steps > 0 && near && s.moved[m].allFinite();
       if (keep) pos[v] = s.moved[m];
-      const Vec3& gradient = (keep ? s.end[m] : s.start[m]).gradient;  // F at where it stays
+      const Vec3& gradient = (keep ? s.end[m] : s.start[m]).gradient;  // F where it stays
       const double g = gradient.norm();
       Vec3 normal = Vec3::Zero();
       if (std::isfinite(g) && g * grid_.h > 1e-9) normal = -gradient / g;
       else out_.flat_normals = true;
       out_.normals[v] = normal;
-    };
-    for (size_t e = 0; e < ne; ++e) place(e, s.edges[e].index, (s.moved[e] - pos[s.edges[e].index]).norm() <= grid_.h);
-    for (size_t c = 0; c < s.centres.size(); ++c)
-      place(ne + c, s.centres[c].index, s.centres[c].box.contains(s.moved[ne + c]));
+    }
   }
 
   void emit(int a, int b, int c) {
@@ -452,12 +484,24 @@ class BlockMesher {
     if (apex_mask) {
       const auto wrap = [m](int v) { return v < m ? v : v - m; };  // (v mod m) for v < 2m, no division
       int best = __builtin_ctz(apex_mask);
-      double best_q = -1;
-      for (int a = best; a < m && (apex_mask & (apex_mask - 1)); ++a) {  // a choice only among several
-        if (!(apex_mask >> a & 1)) continue;
-        double q = 1;
-        for (int t = 1; t + 1 < m; ++t) q = std::min(q, triangle_quality(guess[a], guess[wrap(a + t)], guess[wrap(a + t + 1)]));
-        if (q > best_q) best_q = q, best = a;
+      if (apex_mask & (apex_mask - 1)) {  // a choice only among several
+        std::array<double, 12> q;
+        if (m == 4) {  // all four fans, whichever are allowed: the picker skips the others
+          quad_qualities(guess, q);
+        } else {
+          for (int a = best; a < m; ++a) {
+            q[a] = 1;
+            if (apex_mask >> a & 1)
+              for (int t = 1; t + 1 < m; ++t)
+                q[a] = std::min(q[a], triangle_quality(guess[a], guess[wrap(a + t)], guess[wrap(a + t + 1)]));
+          }
+        }
+        double best_q = -1;
+        for (int a = best; a < m; ++a) {
+          const bool better = (apex_mask >> a & 1) && q[a] > best_q;
+          best = better ? a : best;
+          best_q = better ? q[a] : best_q;
+        }
       }
       for (int t = 1; t + 1 < m; ++t) emit(refs[best], refs[wrap(best + t)], refs[wrap(best + t + 1)]);
       return;
@@ -467,7 +511,7 @@ class BlockMesher {
     centre /= m;
     const Aabb box{grid_.point(first_[0] + i, first_[1] + j, first_[2] + k),
                    grid_.point(first_[0] + i + 1, first_[1] + j + 1, first_[2] + k + 1)};
-    const int c = new_vertex();
+    const int c = new_vertex(sub_key(i, j, k), static_cast<int>(s_.centres.size()));
     out_.positions[c] = centre;
     s_.centres.push_back({c, box});
     for (int v = 0; v < m; ++v) emit(c, refs[v], refs[v + 1 < m ? v + 1 : 0]);
@@ -477,69 +521,11 @@ class BlockMesher {
   const Grid& grid_;
   const PolygonizeSettings& settings_;
   Scratch& s_;
-  BlockResult& out_;
+  BlockOutput& out_;
   std::array<long long, 3> block_{}, first_{};
   std::array<int, 3> n_{};
   int stride_y_ = 0, stride_z_ = 0;
 };
-
-// Global index of every foreign vertex a block references, through its owner's sorted keys.
-std::vector<int> resolve_foreign(const BlockResult& block, const Grid& grid, const std::vector<long long>& ids,
-                                 const std::vector<BlockResult>& results, const std::vector<long long>& offsets) {
-  std::vector<int> out(block.foreign.size());
-  for (size_t f = 0; f < block.foreign.size(); ++f) {
-    const long long key = block.foreign[f];
-    const auto owner = std::lower_bound(ids.begin(), ids.end(), grid.owner_of_key(key));
-    if (owner == ids.end() || *owner != grid.owner_of_key(key)) throw std::logic_error("polygonize: owner block not processed");
-    const size_t o = owner - ids.begin();
-    const auto& keys = results[o].keys;
-    const auto hit = std::lower_bound(keys.begin(), keys.end(), std::pair<long long, int>{key, INT_MIN});
-    if (hit == keys.end() || hit->first != key) throw std::logic_error("polygonize: shared edge vertex missing");
-    out[f] = static_cast<int>(offsets[o] + hit->second);
-  }
-  return out;
-}
-
-TriangleMesh assemble(const Grid& grid, const std::vector<long long>& ids, const std::vector<BlockResult>& results) {
-  const size_t n = results.size();
-  std::vector<long long> vertex_offset(n + 1, 0), triangle_offset(n + 1, 0);
-  for (size_t b = 0; b < n; ++b) {
-    vertex_offset[b + 1] = vertex_offset[b] + static_cast<long long>(results[b].positions.size());
-    triangle_offset[b + 1] = triangle_offset[b] + static_cast<long long>(results[b].triangles.size());
-  }
-  if (vertex_offset[n] > INT_MAX) throw RunError("polygonize: mesh too large (over 2^31 vertices)");
-  TriangleMesh mesh;
-  mesh.positions.resize(vertex_offset[n]);
-  mesh.normals.resize(vertex_offset[n]);
-  mesh.triangles.resize(triangle_offset[n]);
-  tbb::parallel_for(size_t(0), n, [&](size_t b) {
-    const BlockResult& r = results[b];
-    std::copy(r.positions.begin(), r.positions.end(), mesh.positions.begin() + vertex_offset[b]);
-    std::copy(r.normals.begin(), r.normals.end(), mesh.normals.begin() + vertex_offset[b]);
-    const std::vector<int> foreign = resolve_foreign(r, grid, ids, results, vertex_offset);
-    const auto global = [&](int ref) { return ref >= 0 ? static_cast<int>(vertex_offset[b] + ref) : foreign[-1 - ref]; };
-    for (size_t t = 0; t < r.triangles.size(); ++t) {
-      const Eigen::Vector3i& tri = r.triangles[t];
-      mesh.triangles[triangle_offset[b] + t] = {global(tri[0]), global(tri[1]), global(tri[2])};
-    }
-  });
-  return mesh;
-}
-
-// Where ∇F vanished, the area-weighted normal of the surrounding triangles.
-void fix_flat_normals(TriangleMesh& mesh) {
-  std::vector<Vec3> sum(mesh.positions.size(), Vec3::Zero());
-  for (const Eigen::Vector3i& t : mesh.triangles) {
-    const Vec3 n = (mesh.positions[t[1]] - mesh.positions[t[0]]).cross(mesh.positions[t[2]] - mesh.positions[t[0]]);
-    for (int c = 0; c < 3; ++c)
-      if (mesh.normals[t[c]].isZero(0)) sum[t[c]] += n;
-  }
-  for (size_t v = 0; v < mesh.positions.size(); ++v) {
-    if (!mesh.normals[v].isZero(0)) continue;
-    const double len = sum[v].norm();
-    mesh.normals[v] = len > 0 ? Vec3(sum[v] / len) : Vec3::UnitZ();
-  }
-}
 
 }  // namespace
 
@@ -554,11 +540,29 @@ TriangleMesh polygonize(const Field& field, const PolygonizeSettings& settings, 
     settings.progress.check();
     std::vector<BlockResult> results(ids.size());
     std::atomic<size_t> done{0};
+    // Arenas from the pool, one per thread that takes part; back to the pool however this ends.
+    // Each reserves room for a generous share up front (blocks make some 200 vertices): growing
+    // by copies would touch the pages twice, and reserved pages cost nothing until touched.
+    const size_t share = 3 * ids.size() / (2 * std::max(1, tbb::this_task_arena::max_concurrency())) + 1;
+    tbb::enumerable_thread_specific<Arena*> arenas([share] {
+      Arena* a = take_arena();
+      a->reserve(256 * share, 512 * share);
+      return a;
+    });
+    struct GiveBack {
+      tbb::enumerable_thread_specific<Arena*>& arenas;
+      ~GiveBack() {
+        for (Arena* a : arenas) give_arena(a);
+      }
+    } give_back{arenas};
     tbb::parallel_for(tbb::blocked_range<size_t>(0, ids.size(), 1), [&](const tbb::blocked_range<size_t>& range) {
       Scratch& scratch = thread_scratch();
+      Arena& arena = *arenas.local();
       for (size_t b = range.begin(); b != range.end(); ++b) {
         settings.progress.check();
-        BlockMesher(field, *grid, settings, scratch, results[b], ids[b]).run();
+        scratch.out.clear();
+        BlockMesher(field, *grid, settings, scratch, scratch.out, ids[b]).run();
+        results[b] = commit(scratch.out, arena);
         const size_t finished = ++done;
         if (finished * 100 / ids.size() != (finished - 1) * 100 / ids.size()) settings.progress(0.95 * finished / ids.size());
       }
