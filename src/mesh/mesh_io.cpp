@@ -4,6 +4,7 @@
 #include "blobtex/output.hpp"
 
 #include <algorithm>
+#include <array>
 #include <bit>
 #include <charconv>
 #include <cstdint>
@@ -12,6 +13,7 @@
 #include <stdexcept>
 #include <string>
 #include <string_view>
+#include <vector>
 
 namespace blobtex {
 namespace {
@@ -20,24 +22,44 @@ constexpr size_t kFlushBytes = 1 << 20;
 
 class Buffer {
  public:
-  explicit Buffer(std::ostream& out) : out_(out) { data_.reserve(kFlushBytes + 4096); }
+  explicit Buffer(std::ostream& out) : out_(out), data_(kFlushBytes + 4096) {}
   ~Buffer() = default;
 
-  Buffer& text(std::string_view s) { data_.append(s); return maybe_flush(); }
+  Buffer& text(std::string_view s) { append(s.data(), s.size()); return maybe_flush(); }
   Buffer& number(float x) { return chars(x); }
   Buffer& number(long long x) { return chars(x); }
+  // Little-endian bytes of x (PLY's binary_little_endian), appended in place.
   template <class T>
   Buffer& raw(T x) {
     static_assert(sizeof(T) == 1 || sizeof(T) == 4);
     char bytes[sizeof(T)];
     std::memcpy(bytes, &x, sizeof(T));
     if constexpr (std::endian::native == std::endian::big) std::reverse(bytes, bytes + sizeof(T));
-    data_.append(bytes, sizeof(T));
+    append(bytes, sizeof(T));
+    return maybe_flush();
+  }
+  // A run of little-endian floats, copied in one go (the common case: vertex records).
+  Buffer& floats(const float* x, size_t n) {
+    if constexpr (std::endian::native == std::endian::big) {
+      for (size_t i = 0; i < n; ++i) raw(x[i]);
+      return *this;
+    }
+    append(reinterpret_cast<const char*>(x), n * sizeof(float));
+    return maybe_flush();
+  }
+  // A PLY face record: count 3, then three int32 indices.
+  Buffer& face(const Eigen::Vector3i& t) {
+    if constexpr (std::endian::native == std::endian::big) return raw(std::uint8_t(3)).raw(t[0]).raw(t[1]).raw(t[2]);
+    char bytes[13];
+    bytes[0] = 3;
+    const std::int32_t idx[3] = {t[0], t[1], t[2]};
+    std::memcpy(bytes + 1, idx, sizeof idx);
+    append(bytes, sizeof bytes);
     return maybe_flush();
   }
   void flush() {
-    out_.write(data_.data(), static_cast<std::streamsize>(data_.size()));
-    data_.clear();
+    out_.write(data_.data(), static_cast<std::streamsize>(used_));
+    used_ = 0;
   }
 
  private:
@@ -45,16 +67,27 @@ class Buffer {
   Buffer& chars(T x) {
     char tmp[40];
     const auto result = std::to_chars(tmp, tmp + sizeof(tmp), x);
-    data_.append(tmp, result.ptr);
+    append(tmp, static_cast<size_t>(result.ptr - tmp));
     return maybe_flush();
   }
   Buffer& maybe_flush() {
-    if (data_.size() >= kFlushBytes) flush();
+    if (used_ >= kFlushBytes) flush();
     return *this;
   }
 
+  // Appends below kFlushBytes' slack go in place; a longer one (a long header line) is written through.
+  void append(const char* p, size_t n) {
+    if (used_ + n > data_.size()) {
+      flush();
+      if (n > data_.size()) return void(out_.write(p, static_cast<std::streamsize>(n)));
+    }
+    std::memcpy(data_.data() + used_, p, n);
+    used_ += n;
+  }
+
   std::ostream& out_;
-  std::string data_;
+  std::vector<char> data_;
+  size_t used_ = 0;
 };
 
 // Which optional per-vertex attributes the mesh carries; a size mismatch is a caller's bug.
@@ -121,15 +154,15 @@ void write_ply(const TriangleMesh& mesh, const std::filesystem::path& path) {
     b.text("element face ").number(static_cast<long long>(mesh.triangles.size())).text("\n");
     b.text("property list uchar int vertex_indices\nend_header\n");
     for (size_t v = 0; v < mesh.positions.size(); ++v) {
-      for (int c = 0; c < 3; ++c) b.raw(float(mesh.positions[v][c]));
+      std::array<float, 8> record;
+      size_t n = 0;
+      for (int c = 0; c < 3; ++c) record[n++] = float(mesh.positions[v][c]);
       if (at.normals)
-        for (int c = 0; c < 3; ++c) b.raw(float(mesh.normals[v][c]));
-      if (at.uvs) b.raw(float(mesh.uvs[v].x())).raw(float(mesh.uvs[v].y()));
+        for (int c = 0; c < 3; ++c) record[n++] = float(mesh.normals[v][c]);
+      if (at.uvs) record[n++] = float(mesh.uvs[v].x()), record[n++] = float(mesh.uvs[v].y());
+      b.floats(record.data(), n);
     }
-    for (const Eigen::Vector3i& t : mesh.triangles) {
-      b.raw(std::uint8_t(3));
-      for (int c = 0; c < 3; ++c) b.raw(std::int32_t(t[c]));
-    }
+    for (const Eigen::Vector3i& t : mesh.triangles) b.face(t);
     b.flush();
   });
 }

@@ -5,6 +5,7 @@
 #include "blobtex/pipeline.hpp"
 
 #include <charconv>
+#include <optional>
 #include <string>
 
 namespace blobtex {
@@ -79,7 +80,10 @@ void export_textured_mesh(const Scene& scene, const TexturedMesh& textured, cons
                        "only .ply can hold them (" + ext + " would keep one)");
     return write_layered_ply(textured, path);
   }
-  const TriangleMesh mesh = textured.textured ? split_seams(textured.mesh, textured.periodic) : textured.mesh;
+  // Seams are split into a copy only when there are uvs to split by.
+  std::optional<TriangleMesh> split;
+  if (textured.textured) split = split_seams(textured.mesh, textured.periodic);
+  const TriangleMesh& mesh = split ? *split : textured.mesh;
   if (ext == ".ply") return write_ply(mesh, path);
   if (ext == ".glb") {
     const auto textures = load_textures(scene);
