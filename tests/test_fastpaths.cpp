@@ -282,6 +282,25 @@ TEST(FastPaths, TreesGiveThePlainBits) {
   }
 }
 
+// Blends of many children inside a tree get a grid over their children: the same bits as the
+// window paths (which walk every live child) and as each blend evaluated on its own.
+TEST(FastPaths, IndexedBlendsInTreesGiveThePlainBits) {
+  Rng r(4);
+  static const NodeKind kinds[] = {NodeKind::union_, NodeKind::intersection, NodeKind::difference, NodeKind::ricci};
+  for (int scene = 0; scene < 8; ++scene) {
+    const Node a = random_blend(r, 12 + r.pick(30), scene % 2 == 1), b = random_blend(r, 9 + r.pick(20), false);
+    const Field field(op(kinds[scene % 4], {a, op(NodeKind::blend, {b})}), 0.5);
+    const Field fa(a, 0.5), fb(b, 0.5);
+    const std::string what = "tree of large blends " + std::to_string(scene);
+    check_paths(field, r, what);
+    const Field sum(op(NodeKind::blend, {a, b}), 0.5);
+    for (const Vec3& x : random_points(r, 2000, 1.6)) {
+      ASSERT_NEAR(sum.value(x), fa.value(x) + fb.value(x), 1e-12) << what;
+      ASSERT_LT((sum.sample(x).gradient - fa.sample(x).gradient - fb.sample(x).gradient).norm(), 1e-12) << what;
+    }
+  }
+}
+
 TEST(FastPaths, ValueRangeBoundsTheField) {
   Rng r(3);
   for (int scene = 0; scene < 8; ++scene) {

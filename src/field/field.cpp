@@ -40,9 +40,12 @@ Aabb Field::Impl::node_bounds(int index) const {
   return box;
 }
 
-void Field::Impl::build_grid() {
-  const int count = static_cast<int>(prims.size());
-  if (!flat_blend || count < 8 || bounds.empty()) return;
+// A grid over `bounds` listing, per cell, the boxes (by position, ascending) that meet it; about
+// 2.5 cells per axis per cube root of the count. Empty (not built) for fewer than 8 boxes.
+static PrimitiveGrid index_boxes(const std::vector<Aabb>& boxes, const Aabb& bounds) {
+  PrimitiveGrid grid;
+  const int count = static_cast<int>(boxes.size());
+  if (count < 8 || bounds.empty()) return grid;
   grid.box = bounds;
   const int per_axis = std::clamp(static_cast<int>(std::ceil(2.5 * std::cbrt(count))), 2, 48);
   const double h = bounds.size().maxCoeff() / per_axis;
@@ -53,7 +56,8 @@ void Field::Impl::build_grid() {
   const int total = grid.cells.prod();
   std::vector<std::vector<int>> lists(total);
   for (int i = 0; i < count; ++i) {
-    const Aabb& b = prims[i].world_bounds;
+    const Aabb& b = boxes[i];
+    if (b.empty()) continue;
     Eigen::Vector3i lo, hi;
     for (int k = 0; k < 3; ++k) {
       lo[k] = std::clamp(static_cast<int>(std::floor((b.min[k] - bounds.min[k]) * grid.inv_cell[k])), 0, grid.cells[k] - 1);
@@ -67,6 +71,31 @@ void Field::Impl::build_grid() {
   for (int c = 0; c < total; ++c) grid.offsets[c + 1] = grid.offsets[c] + static_cast<int>(lists[c].size());
   grid.items.reserve(grid.offsets[total]);
   for (auto& list : lists) grid.items.insert(grid.items.end(), list.begin(), list.end());
+  return grid;
+}
+
+void Field::Impl::build_grid() {
+  if (flat_blend) {
+    std::vector<Aabb> boxes;
+    for (const CompiledPrimitive& p : prims) boxes.push_back(p.world_bounds);
+    grid = index_boxes(boxes, bounds);
+    return;
+  }
+  // A tree: each blend with many children gets a grid over its children's reach, so that a
+  // point visits only the children that can be non-zero there.
+  node_grid.assign(nodes.size(), -1);
+  for (std::size_t i = 0; i < nodes.size(); ++i) {
+    const CompiledNode& n = nodes[i];
+    if (n.kind != NodeKind::blend || n.children.size() < 8) continue;
+    // Skipping a child adds its zero_value, which must then be an exact 0.
+    if (!std::all_of(n.children.begin(), n.children.end(), [&](int c) { return zero_value[c] == 0; })) continue;
+    std::vector<Aabb> boxes;
+    for (int c : n.children) boxes.push_back(reach[c]);
+    PrimitiveGrid g = index_boxes(boxes, reach[i]);
+    if (!g.built()) continue;
+    node_grid[i] = static_cast<int>(child_grids.size());
+    child_grids.push_back(std::move(g));
+  }
 }
 
 void Field::Impl::gather(const Aabb& box, std::vector<int>& out) const {
@@ -103,8 +132,18 @@ void Field::Impl::finish() {
   for (const CompiledNode& n : nodes)
     has_creases |= n.kind == NodeKind::union_ || n.kind == NodeKind::intersection || n.kind == NodeKind::difference;
   zero_value.assign(nodes.size(), 0.0);  // children come before parents
-  for (std::size_t i = 0; i < nodes.size(); ++i)
-    if (nodes[i].kind != NodeKind::primitive) zero_value[i] = combine(nodes[i], [&](int c) { return zero_value[c]; });
+  reach.assign(nodes.size(), Aabb{});
+  crease_below.assign(nodes.size(), 0);
+  for (std::size_t i = 0; i < nodes.size(); ++i) {
+    const CompiledNode& n = nodes[i];
+    if (n.kind == NodeKind::primitive) {
+      reach[i] = prims[n.primitive].world_bounds;
+      continue;
+    }
+    zero_value[i] = combine(n, [&](int c) { return zero_value[c]; });
+    crease_below[i] = n.kind == NodeKind::union_ || n.kind == NodeKind::intersection || n.kind == NodeKind::difference;
+    for (int c : n.children) reach[i].extend(reach[c]), crease_below[i] |= crease_below[c];
+  }
   build_grid();
 }
 
@@ -127,6 +166,8 @@ void Field::Impl::choose(int index, const Vec3& x, std::vector<int>& out) const 
 
 FieldSample Field::Impl::sample_held(int index, const Vec3& x, std::span<const int> choices) const {
   const CompiledNode& n = nodes[index];
+  // Without a one-hot operator below, held choices change nothing: prune as sample() does.
+  if (!crease_below[index]) return sample(index, x);
   switch (n.kind) {
     case NodeKind::union_:
     case NodeKind::intersection: return sample_held(n.children[choices[index]], x, choices);

@@ -42,6 +42,13 @@ struct Field::Impl {
   PrimitiveGrid grid;
   Aabb bounds;
   std::vector<double> zero_value;  // each node's value where all its primitives are 0
+  // Per node: the union of its primitives' support boxes (outside it the node is zero_value
+  // with a zero gradient), and whether a one-hot operator lies below (held choices differ there).
+  std::vector<Aabb> reach;
+  std::vector<char> crease_below;
+  // Trees: per node, its index in child_grids (a grid over a blend's children), or −1.
+  std::vector<int> node_grid;
+  std::vector<PrimitiveGrid> child_grids;
 
   int compile(const Node& node, const Affine& parent, double time);
   Aabb node_bounds(int index) const;
@@ -165,15 +172,40 @@ struct Field::Impl {
     return {};
   }
 
+  // The tree evaluated at x; a subtree none of whose supports contains x is not visited (its
+  // primitives are all 0 there, so it is its zero_value, up to the sign of a zero).
+  // A grid-indexed blend visits only the children listed for x's cell (ascending, so the sum
+  // runs in child order; the others add zeros).
   double value(int index, const Vec3& x) const {
     const detail::CompiledNode& n = nodes[index];
     if (n.kind == NodeKind::primitive) return prims[n.primitive].value(x);
+    if (!reach[index].contains(x)) return zero_value[index];
+    if (const PrimitiveGrid* g = blend_grid(index)) {
+      double sum = 0;
+      const int c = g->cell_of(x);
+      for (int k = g->offsets[c]; k < g->offsets[c + 1]; ++k) sum += value(n.children[g->items[k]], x);
+      return sum;
+    }
     return combine(n, [&](int c) { return value(c, x); });
   }
   FieldSample sample(int index, const Vec3& x) const {
     const detail::CompiledNode& n = nodes[index];
     if (n.kind == NodeKind::primitive) return prims[n.primitive].sample(x);
+    if (!reach[index].contains(x)) return {zero_value[index], Vec3::Zero()};
+    if (const PrimitiveGrid* g = blend_grid(index)) {
+      FieldSample s;
+      const int c = g->cell_of(x);
+      for (int k = g->offsets[c]; k < g->offsets[c + 1]; ++k) {
+        const FieldSample cs = sample(n.children[g->items[k]], x);
+        s.value += cs.value;
+        s.gradient += cs.gradient;
+      }
+      return s;
+    }
     return combine_sample(n, [&](int c) { return sample(c, x); });
+  }
+  const PrimitiveGrid* blend_grid(int index) const {
+    return node_grid.empty() || node_grid[index] < 0 ? nullptr : &child_grids[node_grid[index]];
   }
   // The same with only the nodes marked `live` evaluated; the others hold their zero_value
   // (exact where their primitives' boxes do not contain x).
