@@ -4,6 +4,7 @@
 #include "blobtex/raytrace.hpp"
 
 #include <benchmark/benchmark.h>
+#include <tbb/global_control.h>
 #include <tbb/task_arena.h>
 
 #include <filesystem>
@@ -49,7 +50,10 @@ const Prepared* prepare(const std::string& file) {
 }
 
 // `texture` false: rays only (primary + shadow), no particles — the cost of the ray caster itself.
-void ray_trace_scene(benchmark::State& state, const std::string& file, int samples, bool texture) {
+// `threads` > 0 caps TBB (tbb::global_control) to show the 1 → 2 thread speed-up.
+void ray_trace_scene(benchmark::State& state, const std::string& file, int samples, bool texture, int threads = 0) {
+  std::optional<tbb::global_control> limit;
+  if (threads > 0) limit.emplace(tbb::global_control::max_allowed_parallelism, threads);
   const Prepared* p = prepare(file);
   if (!p) {
     state.SkipWithError(("missing scene " + file).c_str());
@@ -70,7 +74,7 @@ void ray_trace_scene(benchmark::State& state, const std::string& file, int sampl
   state.counters["rays/s"] = benchmark::Counter(rays, benchmark::Counter::kIsRate);
   state.counters["particles/s"] = benchmark::Counter(particles, benchmark::Counter::kIsRate);
   state.counters["hits"] = benchmark::Counter(hits, benchmark::Counter::kAvgIterations);
-  state.counters["threads"] = tbb::this_task_arena::max_concurrency();
+  state.counters["threads"] = double(tbb::global_control::active_value(tbb::global_control::max_allowed_parallelism));
 }
 
 const std::string demo = BLOBTEX_SOURCE_DIR "/scenes/demo.json";
@@ -86,5 +90,10 @@ BENCHMARK_CAPTURE(ray_trace_scene, blobs_64_800x600_1spp, blobs64, 1, true)->Uni
 BENCHMARK_CAPTURE(ray_trace_scene, blobs_64_800x600_4spp, blobs64, 4, true)->Unit(benchmark::kSecond)->Iterations(1)->UseRealTime();
 BENCHMARK_CAPTURE(ray_trace_scene, blobs_64_800x600_1spp_rays_only, blobs64, 1, false)->Unit(benchmark::kSecond)->Iterations(1)->UseRealTime();
 BENCHMARK_CAPTURE(ray_trace_scene, blobs_64_800x600_4spp_rays_only, blobs64, 4, false)->Unit(benchmark::kSecond)->Iterations(1)->UseRealTime();
+
+BENCHMARK_CAPTURE(ray_trace_scene, demo_800x600_1spp_rays_only_1thread, demo, 1, false, 1)->Unit(benchmark::kSecond)->Iterations(1)->UseRealTime();
+BENCHMARK_CAPTURE(ray_trace_scene, demo_800x600_1spp_rays_only_2threads, demo, 1, false, 2)->Unit(benchmark::kSecond)->Iterations(1)->UseRealTime();
+BENCHMARK_CAPTURE(ray_trace_scene, demo_800x600_1spp_1thread, demo, 1, true, 1)->Unit(benchmark::kSecond)->Iterations(1)->UseRealTime();
+BENCHMARK_CAPTURE(ray_trace_scene, demo_800x600_1spp_2threads, demo, 1, true, 2)->Unit(benchmark::kSecond)->Iterations(1)->UseRealTime();
 
 BENCHMARK_MAIN();

@@ -1,0 +1,59 @@
+// Rasterizer throughput on its own (the mesh is built and textured once, outside the timing):
+// samples shaded and triangles drawn per second at 800×600, 4 samples per pixel, on 1 and 2
+// threads (tbb::global_control), to show both cores busy.
+//   build/bench/bench_render [--benchmark_filter=demo]
+#include "blobtex/pipeline.hpp"
+
+#include <benchmark/benchmark.h>
+#include <tbb/global_control.h>
+
+#include <map>
+#include <memory>
+#include <string>
+
+namespace {
+
+using namespace blobtex;
+
+struct Prepared {
+  Scene scene;
+  TexturedMesh mesh;
+};
+
+const Prepared& prepare(const std::string& file) {
+  static std::map<std::string, std::unique_ptr<Prepared>> cache;
+  auto& slot = cache[file];
+  if (!slot) {
+    slot = std::make_unique<Prepared>();
+    slot->scene = load_scene(file);
+    PipelineSettings settings;
+    settings.texture = slot->scene.texturing.support.has_value();
+    slot->mesh = build_textured_mesh(slot->scene, settings);
+  }
+  return *slot;
+}
+
+void rasterize_scene(benchmark::State& state, const std::string& file, int threads) {
+  const Prepared& p = prepare(file);
+  tbb::global_control limit(tbb::global_control::max_allowed_parallelism, threads);
+  double fragments = 0, triangles = 0;
+  for (auto _ : state) {
+    RenderStats stats;
+    const Image image = render_textured_mesh(p.scene, p.mesh, 800, 600, {}, &stats);
+    benchmark::DoNotOptimize(image.rgb.data());
+    fragments += double(stats.fragments_shaded);
+    triangles += double(stats.triangles_drawn);
+  }
+  state.counters["samples/s"] = benchmark::Counter(fragments, benchmark::Counter::kIsRate);
+  state.counters["triangles/s"] = benchmark::Counter(triangles, benchmark::Counter::kIsRate);
+  state.counters["threads"] = double(tbb::global_control::active_value(tbb::global_control::max_allowed_parallelism));
+}
+
+const std::string demo = BLOBTEX_SOURCE_DIR "/scenes/demo.json";
+
+}  // namespace
+
+BENCHMARK_CAPTURE(rasterize_scene, demo_800x600_1thread, demo, 1)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK_CAPTURE(rasterize_scene, demo_800x600_2threads, demo, 2)->Unit(benchmark::kMillisecond)->UseRealTime();
+
+BENCHMARK_MAIN();
