@@ -11,6 +11,7 @@
 
 #include <algorithm>
 #include <array>
+#include <deque>
 
 
 namespace blobtex {
@@ -55,34 +56,48 @@ void add_wyvill_point(const CompiledPrimitive& c, int n, const double* __restric
   }
 }
 
-// Σ f_i (and ∇f_i with Grad) over `prims` at the chunk's points, in index order; a primitive
-// adds exactly 0 where its box does not contain the point, as the scalar path skips it.
+// Sums of f (and ∇f) at a chunk's points.
+struct ChunkSums {
+  alignas(64) std::array<double, kChunk> v, gx, gy, gz;
+  void zero(int n, bool grad) {
+    std::fill_n(v.begin(), n, 0.0);
+    if (grad) std::fill_n(gx.begin(), n, 0.0), std::fill_n(gy.begin(), n, 0.0), std::fill_n(gz.begin(), n, 0.0);
+  }
+};
+
+// Adds f_c (and ∇f_c) at the chunk's points to the sums; exactly 0 where c's box does not
+// contain a point, as the scalar path skips it there. `box` bounds the chunk's points.
 template <bool Grad>
-void sum_primitives(const std::vector<CompiledPrimitive>& all, std::span<const int> prims, Chunk& ch) {
+void add_primitive(const CompiledPrimitive& c, const Chunk& ch, const Aabb& box, double* v, double* gx, double* gy,
+                   double* gz) {
   const int n = ch.n;
-  std::fill_n(ch.v.begin(), n, 0.0);
-  if constexpr (Grad) std::fill_n(ch.gx.begin(), n, 0.0), std::fill_n(ch.gy.begin(), n, 0.0), std::fill_n(ch.gz.begin(), n, 0.0);
-  Aabb box;  // of the chunk: primitives missing it add nothing
-  for (int k = 0; k < n; ++k) box.extend(Vec3(ch.x[k], ch.y[k], ch.z[k]));
-  for (int i : prims) {
-    const CompiledPrimitive& c = all[i];
-    if (!c.world_bounds.overlaps(box)) continue;
-    if (c.wyvill_point) {
-      add_wyvill_point<Grad>(c, n, ch.x.data(), ch.y.data(), ch.z.data(), ch.v.data(), ch.gx.data(), ch.gy.data(),
-                             ch.gz.data());
-      continue;
-    }
-    for (int k = 0; k < n; ++k) {
-      if (!detail::in_box(c.world_bounds, ch.x[k], ch.y[k], ch.z[k])) continue;
-      const Vec3 p(ch.x[k], ch.y[k], ch.z[k]);
-      if constexpr (Grad) {
-        const FieldSample s = c.sample(p);
-        ch.v[k] += s.value, ch.gx[k] += s.gradient.x(), ch.gy[k] += s.gradient.y(), ch.gz[k] += s.gradient.z();
-      } else {
-        ch.v[k] += c.value(p);
-      }
+  if (!c.world_bounds.overlaps(box)) return;
+  if (c.wyvill_point) return add_wyvill_point<Grad>(c, n, ch.x.data(), ch.y.data(), ch.z.data(), v, gx, gy, gz);
+  for (int k = 0; k < n; ++k) {
+    if (!detail::in_box(c.world_bounds, ch.x[k], ch.y[k], ch.z[k])) continue;
+    const Vec3 p(ch.x[k], ch.y[k], ch.z[k]);
+    if constexpr (Grad) {
+      const FieldSample s = c.sample(p);
+      v[k] += s.value, gx[k] += s.gradient.x(), gy[k] += s.gradient.y(), gz[k] += s.gradient.z();
+    } else {
+      v[k] += c.value(p);
     }
   }
+}
+
+Aabb chunk_box(const Chunk& ch) {
+  Aabb box;
+  for (int k = 0; k < ch.n; ++k) box.extend(Vec3(ch.x[k], ch.y[k], ch.z[k]));
+  return box;
+}
+
+// Σ f_i (and ∇f_i with Grad) over `prims` at the chunk's points, in index order.
+template <bool Grad>
+void sum_primitives(const std::vector<CompiledPrimitive>& all, std::span<const int> prims, Chunk& ch) {
+  std::fill_n(ch.v.begin(), ch.n, 0.0);
+  if constexpr (Grad) std::fill_n(ch.gx.begin(), ch.n, 0.0), std::fill_n(ch.gy.begin(), ch.n, 0.0), std::fill_n(ch.gz.begin(), ch.n, 0.0);
+  const Aabb box = chunk_box(ch);  // primitives missing it add nothing
+  for (int i : prims) add_primitive<Grad>(all[i], ch, box, ch.v.data(), ch.gx.data(), ch.gy.data(), ch.gz.data());
 }
 
 // First index in [0, n) with xs[i] ≥ lo, and one past the last with xs[i] ≤ hi (xs ascending).
@@ -107,6 +122,12 @@ struct FieldWindow::Scratch {
   std::vector<char> live;        // per node, for trees: has a gathered primitive below
   std::vector<double> wx2, wy2, wz;
   std::vector<int> outside;      // chunk points outside the box
+  std::deque<std::vector<double>> arrays;  // trees on a lattice: per-node value arrays, a stack (stable references)
+  std::size_t arrays_used = 0;
+  std::vector<const double*> node_arrays;
+  std::deque<ChunkSums> sums;           // trees on a chunk: per-node sums, a stack
+  std::size_t sums_used = 0;
+  std::vector<const ChunkSums*> node_sums;
 };
 
 FieldWindow::FieldWindow() : scratch_(std::make_unique<Scratch>()) {}
@@ -130,6 +151,83 @@ void FieldWindow::reset(const Field& field, const Aabb& box) {
     else for (int c : node.children) live[n] |= live[c];
   }
 }
+
+namespace {
+
+// A tree at a chunk's points, node by node as tree_lattice does on a lattice (same bits as
+// value_live / sample_live): a blend adds its live children in order, any other operator
+// combines its children's sums point by point with the scalar combine.
+template <bool Grad>
+void tree_chunk(const Field::Impl& f, FieldWindow::Scratch& s, int index, const Chunk& ch, const Aabb& box, ChunkSums& out) {
+  const detail::CompiledNode& node = f.nodes[index];
+  const int n = ch.n;
+  out.zero(n, Grad);
+  const auto add = [&](const CompiledPrimitive& c) {
+    add_primitive<Grad>(c, ch, box, out.v.data(), out.gx.data(), out.gy.data(), out.gz.data());
+  };
+  if (node.kind == NodeKind::primitive) return add(f.prims[node.primitive]);
+  const std::size_t mark = s.sums_used;
+  const auto child_sums = [&](int c) -> const ChunkSums* {
+    if (s.sums_used == s.sums.size()) s.sums.emplace_back();
+    ChunkSums& a = s.sums[s.sums_used++];
+    tree_chunk<Grad>(f, s, c, ch, box, a);
+    return &a;
+  };
+  if (node.kind == NodeKind::blend) {
+    for (int c : node.children) {
+      if (!s.live[c]) continue;
+      if (f.nodes[c].kind == NodeKind::primitive) {
+        add(f.prims[f.nodes[c].primitive]);
+        continue;
+      }
+      const ChunkSums& a = *child_sums(c);
+      for (int k = 0; k < n; ++k) out.v[k] += a.v[k];
+      if constexpr (Grad)
+        for (int k = 0; k < n; ++k) out.gx[k] += a.gx[k], out.gy[k] += a.gy[k], out.gz[k] += a.gz[k];
+      s.sums_used = mark;
+    }
+    return;
+  }
+  std::vector<const ChunkSums*>& sums = s.node_sums;  // by child node: its sums, or null (dead)
+  sums.resize(f.nodes.size());
+  for (int c : node.children) sums[c] = s.live[c] ? child_sums(c) : nullptr;
+  for (int k = 0; k < n; ++k) {
+    if constexpr (Grad) {
+      const FieldSample r = f.combine_sample(node, [&](int c) {
+        const ChunkSums* a = sums[c];
+        return a ? FieldSample{a->v[k], Vec3(a->gx[k], a->gy[k], a->gz[k])} : FieldSample{f.zero_value[c], Vec3::Zero()};
+      });
+      out.v[k] = r.value, out.gx[k] = r.gradient.x(), out.gy[k] = r.gradient.y(), out.gz[k] = r.gradient.z();
+    } else {
+      out.v[k] = f.combine(node, [&](int c) { return sums[c] ? sums[c]->v[k] : f.zero_value[c]; });
+    }
+  }
+  s.sums_used = mark;
+}
+
+}  // namespace
+
+namespace {
+
+// F (and ∇F) of a window (its gathered primitives, its live nodes) at the chunk's points,
+// into ch.v (ch.gx, …); right for the points inside the window's box.
+template <bool Grad>
+void evaluate_chunk(const Field::Impl& f, FieldWindow::Scratch& s, std::span<const int> prims, Chunk& ch) {
+  if (f.flat_blend) return sum_primitives<Grad>(f.prims, prims, ch);
+  if (s.sums.empty()) s.sums.emplace_back();
+  s.sums_used = 1;
+  ChunkSums& out = s.sums[0];
+  if (!s.live[f.root]) out.zero(ch.n, Grad);
+  else tree_chunk<Grad>(f, s, f.root, ch, chunk_box(ch), out);
+  std::copy_n(out.v.begin(), ch.n, ch.v.begin());
+  if constexpr (Grad) {
+    std::copy_n(out.gx.begin(), ch.n, ch.gx.begin());
+    std::copy_n(out.gy.begin(), ch.n, ch.gy.begin());
+    std::copy_n(out.gz.begin(), ch.n, ch.gz.begin());
+  }
+}
+
+}  // namespace
 
 ValueRange FieldWindow::value_range(const Aabb& box) const {
   const Field::Impl& f = *field_->impl_;
@@ -239,14 +337,10 @@ FieldSample FieldWindow::sample(const Vec3& x) const {
 
 void FieldWindow::values(std::span<const Vec3> points, std::span<double> out) const {
   const Field::Impl& f = *field_->impl_;
-  if (!f.flat_blend) {
-    for (std::size_t k = 0; k < points.size(); ++k) out[k] = value(points[k]);
-    return;
-  }
   Chunk& ch = scratch_->chunk;
   for (std::size_t first = 0; first < points.size(); first += kChunk) {
     ch.load(points, first);
-    sum_primitives<false>(f.prims, prims_, ch);
+    evaluate_chunk<false>(f, *scratch_, prims_, ch);
     for (int k = 0; k < ch.n; ++k)
       out[first + k] = box_.contains(points[first + k]) ? ch.v[k] : field_->value(points[first + k]);
   }
@@ -254,14 +348,10 @@ void FieldWindow::values(std::span<const Vec3> points, std::span<double> out) co
 
 void FieldWindow::samples(std::span<const Vec3> points, std::span<FieldSample> out) const {
   const Field::Impl& f = *field_->impl_;
-  if (!f.flat_blend) {
-    for (std::size_t k = 0; k < points.size(); ++k) out[k] = sample(points[k]);
-    return;
-  }
   Chunk& ch = scratch_->chunk;
   for (std::size_t first = 0; first < points.size(); first += kChunk) {
     ch.load(points, first);
-    sum_primitives<true>(f.prims, prims_, ch);
+    evaluate_chunk<true>(f, *scratch_, prims_, ch);
     for (int k = 0; k < ch.n; ++k) {
       const Vec3& p = points[first + k];
       out[first + k] = box_.contains(p) ? FieldSample{ch.v[k], Vec3(ch.gx[k], ch.gy[k], ch.gz[k])} : field_->sample(p);
@@ -274,22 +364,6 @@ long long FieldWindow::project(std::span<Vec3> points, int steps, double toleran
   const Field::Impl& f = *field_->impl_;
   const double iso = field_->iso();
   long long evaluations = 0;
-  if (!f.flat_blend) {
-    for (std::size_t k = 0; k < points.size(); ++k) {
-      Vec3& p = points[k];
-      FieldSample s = sample(p);
-      ++evaluations;
-      if (!start.empty()) start[k] = s;
-      for (int step = 0; step < steps; ++step) {
-        if (!detail::newton_step(s, iso, p, tolerance)) break;
-        if (step + 1 == steps && end.empty()) break;  // nobody needs F at the final point
-        s = sample(p);
-        ++evaluations;
-      }
-      if (!end.empty()) end[k] = s;
-    }
-    return evaluations;
-  }
   // Chunk by chunk; each round evaluates the points still moving, gathered together.
   Chunk& ch = scratch_->chunk;
   std::array<int, kChunk> moving;
@@ -304,7 +378,7 @@ long long FieldWindow::project(std::span<Vec3> points, int steps, double toleran
         ch.x[m] = p.x(), ch.y[m] = p.y(), ch.z[m] = p.z();
       }
       ch.n = count;
-      sum_primitives<true>(f.prims, prims_, ch);
+      evaluate_chunk<true>(f, *scratch_, prims_, ch);
       evaluations += count;
       int kept = 0;
       for (int m = 0; m < count; ++m) {
@@ -321,76 +395,145 @@ long long FieldWindow::project(std::span<Vec3> points, int steps, double toleran
   return evaluations;
 }
 
+namespace {
+
+// The lattice a FieldWindow evaluates: coordinates per axis and the rows wanted.
+struct Lattice {
+  std::span<const double> xs, ys, zs;
+  std::span<const LatticeRow> rows;
+  int nx() const { return static_cast<int>(xs.size()); }
+  int ny() const { return static_cast<int>(ys.size()); }
+  int nz() const { return static_cast<int>(zs.size()); }
+  std::size_t size() const { return xs.size() * ys.size() * zs.size(); }
+  double* row_of(double* out, int j, int k) const { return out + static_cast<std::ptrdiff_t>(nx()) * (j + ny() * k); }
+  // f(j, k, row, first sample of the row in the layout) for every non-empty row.
+  template <class F>
+  void for_rows(F&& f) const {
+    for (int k = 0; k < nz(); ++k)
+      for (int j = 0; j < ny(); ++j) {
+        const LatticeRow r = rows[j + ny() * k];
+        if (r.begin < r.end) f(j, k, r, static_cast<std::ptrdiff_t>(nx()) * (j + ny() * k));
+      }
+  }
+  void zero(double* out) const {
+    for_rows([&](int, int, LatticeRow r, std::ptrdiff_t at) { std::fill(out + at + r.begin, out + at + r.end, 0.0); });
+  }
+};
+
+// Adds primitive c's f at the lattice's wanted samples inside its box to `out` (the others
+// get nothing: f is 0 there). wx2, wy2, wz: scratch for the separable per-axis offsets.
+void add_primitive_lattice(const CompiledPrimitive& c, const Lattice& l, double* out, std::vector<double>& wx2v,
+                           std::vector<double>& wy2v, std::vector<double>& wzv) {
+  const std::span<const double> xs = l.xs, ys = l.ys, zs = l.zs;
+  const auto [i0, i1] = index_range(xs, c.world_bounds.min.x(), c.world_bounds.max.x());
+  const auto [j0, j1] = index_range(ys, c.world_bounds.min.y(), c.world_bounds.max.y());
+  const auto [k0, k1] = index_range(zs, c.world_bounds.min.z(), c.world_bounds.max.z());
+  if (i0 >= i1 || j0 >= j1 || k0 >= k1) return;
+  const bool separable = c.wyvill_point && c.diagonal;
+  if (separable) {  // the local coordinates per axis; off-diagonal terms are exact zeros
+    wx2v.resize(xs.size()), wy2v.resize(ys.size()), wzv.resize(zs.size());
+    for (int i = i0; i < i1; ++i) {
+      const double w = detail::local_coordinate(c, 0, xs[i], 0, 0) - c.a.x();
+      wx2v[i] = w * w;
+    }
+    for (int j = j0; j < j1; ++j) {
+      const double w = detail::local_coordinate(c, 1, 0, ys[j], 0) - c.a.y();
+      wy2v[j] = w * w;
+    }
+    for (int k = k0; k < k1; ++k) wzv[k] = detail::local_coordinate(c, 2, 0, 0, zs[k]) - c.a.z();
+  }
+  const double r2 = c.r2, weight = c.weight;
+  for (int k = k0; k < k1; ++k)
+    for (int j = j0; j < j1; ++j) {
+      const LatticeRow r = l.rows[j + l.ny() * k];
+      const int lo = std::max(r.begin, i0), hi = std::min(r.end, i1);
+      if (lo >= hi) continue;
+      double* __restrict o = l.row_of(out, j, k);
+      if (separable) {
+        const double wy2 = wy2v[j], wz = wzv[k];
+        const double* __restrict wx2 = wx2v.data();
+        // Only where the row passes through the ball s < 1 is f non-zero: skip the ends of
+        // the box's span where wx² exceeds what is left of r² by more than rounding could
+        // explain (a conservative cut; the test s < 1 below still decides).
+        const double room = (r2 - (wy2 + wz * wz)) + 1e-12 * r2;
+        if (room <= 0) continue;
+        int from = lo, to = hi;
+        while (from < to && wx2[from] > room) ++from;
+        while (to > from && wx2[to - 1] > room) --to;
+        for (int i = from; i < to; ++i) {
+          const double q = std::fma(wz, wz, wx2[i] + wy2) / r2;  // = wyvill_s
+          const double f = detail::wyvill_of_s(q) * weight;
+          o[i] += q < 1 ? f : 0.0;
+        }
+      } else if (c.wyvill_point) {
+        const double y = ys[j], z = zs[k];
+        for (int i = lo; i < hi; ++i) o[i] += detail::wyvill_point_value(c, xs[i], y, z);
+      } else {
+        for (int i = lo; i < hi; ++i) o[i] += c.value(Vec3(xs[i], ys[j], zs[k]));
+      }
+    }
+}
+
+}  // namespace
+
+namespace {
+
+// A tree, node by node over the whole lattice (children before parents): a blend adds its
+// live children in order, primitives straight into its array; any other operator combines its
+// children's arrays sample by sample with the scalar path's own combine. Dead children hold
+// their zero_value, as in value_live, so the bits are value()'s.
+void tree_lattice(const Field::Impl& f, FieldWindow::Scratch& s, int index, const Lattice& l, double* out) {
+  const detail::CompiledNode& node = f.nodes[index];
+  l.zero(out);
+  if (node.kind == NodeKind::primitive) return add_primitive_lattice(f.prims[node.primitive], l, out, s.wx2, s.wy2, s.wz);
+  const auto child_array = [&](int c) {  // a fresh array for child c, filled
+    if (s.arrays_used == s.arrays.size()) s.arrays.emplace_back();
+    std::vector<double>& a = s.arrays[s.arrays_used++];
+    a.resize(l.size());
+    tree_lattice(f, s, c, l, a.data());
+    return a.data();
+  };
+  const std::size_t mark = s.arrays_used;
+  if (node.kind == NodeKind::blend) {
+    for (int c : node.children) {
+      if (!s.live[c]) continue;
+      const detail::CompiledNode& child = f.nodes[c];
+      if (child.kind == NodeKind::primitive) {
+        add_primitive_lattice(f.prims[child.primitive], l, out, s.wx2, s.wy2, s.wz);
+        continue;
+      }
+      const double* a = child_array(c);
+      l.for_rows([&](int, int, LatticeRow r, std::ptrdiff_t at) {
+        for (int i = r.begin; i < r.end; ++i) out[at + i] += a[at + i];
+      });
+      s.arrays_used = mark;
+    }
+    return;
+  }
+  std::vector<const double*>& arrays = s.node_arrays;  // by child node: its array, or null (dead)
+  arrays.resize(f.nodes.size());
+  for (int c : node.children) arrays[c] = s.live[c] ? child_array(c) : nullptr;
+  l.for_rows([&](int, int, LatticeRow r, std::ptrdiff_t at) {
+    for (int i = r.begin; i < r.end; ++i)
+      out[at + i] = f.combine(node, [&](int c) { return arrays[c] ? arrays[c][at + i] : f.zero_value[c]; });
+  });
+  s.arrays_used = mark;
+}
+
+}  // namespace
+
 void FieldWindow::values_lattice(std::span<const double> xs, std::span<const double> ys, std::span<const double> zs,
                                  std::span<const LatticeRow> rows, std::span<double> out) const {
   const Field::Impl& f = *field_->impl_;
-  const int nx = static_cast<int>(xs.size()), ny = static_cast<int>(ys.size()), nz = static_cast<int>(zs.size());
-  const auto row_of = [&](int j, int k) { return out.data() + static_cast<std::ptrdiff_t>(nx) * (j + ny * k); };
-  if (!f.flat_blend) {
-    for (int k = 0; k < nz; ++k)
-      for (int j = 0; j < ny; ++j) {
-        const LatticeRow r = rows[j + ny * k];
-        double* o = row_of(j, k);
-        for (int i = r.begin; i < r.end; ++i) o[i] = value(Vec3(xs[i], ys[j], zs[k]));
-      }
-    return;
-  }
-  for (int k = 0; k < nz; ++k)
-    for (int j = 0; j < ny; ++j) {
-      const LatticeRow r = rows[j + ny * k];
-      if (r.begin < r.end) std::fill(row_of(j, k) + r.begin, row_of(j, k) + r.end, 0.0);
-    }
+  const Lattice l{xs, ys, zs, rows};
   Scratch& s = *scratch_;
-  s.wx2.resize(nx), s.wy2.resize(ny), s.wz.resize(nz);
-  for (int p : prims_) {
-    const CompiledPrimitive& c = f.prims[p];
-    const auto [i0, i1] = index_range(xs, c.world_bounds.min.x(), c.world_bounds.max.x());
-    const auto [j0, j1] = index_range(ys, c.world_bounds.min.y(), c.world_bounds.max.y());
-    const auto [k0, k1] = index_range(zs, c.world_bounds.min.z(), c.world_bounds.max.z());
-    if (i0 >= i1 || j0 >= j1 || k0 >= k1) continue;
-    const bool separable = c.wyvill_point && c.diagonal;
-    if (separable) {  // the local coordinates per axis; off-diagonal terms are exact zeros
-      for (int i = i0; i < i1; ++i) {
-        const double w = detail::local_coordinate(c, 0, xs[i], 0, 0) - c.a.x();
-        s.wx2[i] = w * w;
-      }
-      for (int j = j0; j < j1; ++j) {
-        const double w = detail::local_coordinate(c, 1, 0, ys[j], 0) - c.a.y();
-        s.wy2[j] = w * w;
-      }
-      for (int k = k0; k < k1; ++k) s.wz[k] = detail::local_coordinate(c, 2, 0, 0, zs[k]) - c.a.z();
-    }
-    const double r2 = c.r2, weight = c.weight;
-    for (int k = k0; k < k1; ++k)
-      for (int j = j0; j < j1; ++j) {
-        const LatticeRow r = rows[j + ny * k];
-        const int lo = std::max(r.begin, i0), hi = std::min(r.end, i1);
-        if (lo >= hi) continue;
-        double* __restrict o = row_of(j, k);
-        if (separable) {
-          const double wy2 = s.wy2[j], wz = s.wz[k];
-          const double* __restrict wx2 = s.wx2.data();
-          // Only where the row passes through the ball s < 1 is f non-zero: skip the ends of
-          // the box's span where wx² exceeds what is left of r² by more than rounding could
-          // explain (a conservative cut; the test s < 1 below still decides).
-          const double room = (r2 - (wy2 + wz * wz)) + 1e-12 * r2;
-          if (room <= 0) continue;
-          int from = lo, to = hi;
-          while (from < to && wx2[from] > room) ++from;
-          while (to > from && wx2[to - 1] > room) --to;
-          for (int i = from; i < to; ++i) {
-            const double q = std::fma(wz, wz, wx2[i] + wy2) / r2;  // = wyvill_s
-            const double f = detail::wyvill_of_s(q) * weight;
-            o[i] += q < 1 ? f : 0.0;
-          }
-        } else if (c.wyvill_point) {
-          const double y = ys[j], z = zs[k];
-          for (int i = lo; i < hi; ++i) o[i] += detail::wyvill_point_value(c, xs[i], y, z);
-        } else {
-          for (int i = lo; i < hi; ++i) o[i] += c.value(Vec3(xs[i], ys[j], zs[k]));
-        }
-      }
+  if (!f.flat_blend) {
+    if (!s.live[f.root]) return l.zero(out.data());
+    s.arrays_used = 0;
+    return tree_lattice(f, s, f.root, l, out.data());
   }
+  l.zero(out.data());
+  for (int p : prims_) add_primitive_lattice(f.prims[p], l, out.data(), s.wx2, s.wy2, s.wz);
 }
 
 // Field's own batch paths: a chunk of nearby points gathers its primitives once through the
