@@ -222,9 +222,10 @@ struct Field::Impl {
     return combine_sample(n, [&](int c) { return sample_live(c, x, live); });
   }
 
-  // value_range composed through the tree; `prim_range(i)` gives primitive i's.
+  // value_range composed through the tree; `prim_range(i)` gives primitive i's. With `live`
+  // (a window's), dead nodes are exactly their zero_value over the window's box.
   template <class PrimRange>
-  ValueRange range(int index, PrimRange&& prim_range) const;
+  ValueRange range(int index, PrimRange&& prim_range, const std::vector<char>* live = nullptr) const;
 
   FieldSample sample_held(int index, const Vec3& x, std::span<const int> choices) const;
   void choose(int index, const Vec3& x, std::vector<int>& out) const;
@@ -237,13 +238,14 @@ inline ValueRange padded(double lo, double hi) { return {lo - 1e-9 * (1 + std::a
 }  // namespace detail
 
 template <class PrimRange>
-ValueRange Field::Impl::range(int index, PrimRange&& prim_range) const {
+ValueRange Field::Impl::range(int index, PrimRange&& prim_range, const std::vector<char>* live) const {
   const detail::CompiledNode& n = nodes[index];
+  if (live && !(*live)[index]) return {zero_value[index], zero_value[index]};
   if (n.kind == NodeKind::primitive) return prim_range(n.primitive);
   if (n.children.empty()) return {0, 0};
   std::vector<ValueRange> r;
   r.reserve(n.children.size());
-  for (int c : n.children) r.push_back(range(c, prim_range));
+  for (int c : n.children) r.push_back(range(c, prim_range, live));
   double lo = r[0].lo, hi = r[0].hi;
   switch (n.kind) {
     case NodeKind::blend:

@@ -240,7 +240,7 @@ ValueRange FieldWindow::value_range(const Aabb& box) const {
     return prims_.size() <= 1 ? ValueRange{lo, hi} : detail::padded(lo, hi);
   }
   // Primitives whose boxes miss the box give [0, 0] there.
-  return f.range(f.root, [&](int i) { return detail::fast_range(f.prims[i], box); });
+  return f.range(f.root, [&](int i) { return detail::fast_range(f.prims[i], box); }, &scratch_->live);
 }
 
 void FieldWindow::value_ranges(std::span<const double> xs, std::span<const double> ys, std::span<const double> zs,
