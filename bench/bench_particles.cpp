@@ -4,8 +4,11 @@
 
 #include <benchmark/benchmark.h>
 #include <tbb/global_control.h>
+#include <tbb/parallel_for.h>
 #include <tbb/task_arena.h>
 
+#include <algorithm>
+#include <chrono>
 #include <map>
 #include <memory>
 
@@ -83,6 +86,97 @@ void register_traces() {
             ->UseRealTime();
 }
 
+// The tracer against the field that drives it (issue 7): particles in lockstep batches of 64
+// consecutive mesh vertices as texturing runs them (`batch`), or one at a time (`scalar`), on 1
+// or 2 threads. The reference is one *batched* gradient evaluation at the points the particles
+// visit: paths are recorded once, then Field::samples is timed over each particle batch's path
+// points, concatenated particle by particle (so each chunk of 64 holds consecutive points of
+// one or two paths: at least as clustered as the tracer's stage points), with the same threads.
+// ratio = tracer ns per evaluation / reference ns per evaluation (target ≤ 1.3).
+constexpr std::size_t kBatch = 64;
+
+template <class F>
+void for_batches(std::size_t count, F&& f) {
+  tbb::parallel_for(std::size_t(0), (count + kBatch - 1) / kBatch,
+                    [&](std::size_t b) { f(b * kBatch, std::min(kBatch, count - b * kBatch)); });
+}
+
+double seconds_since(std::chrono::steady_clock::time_point t) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t).count();
+}
+
+double median(std::vector<double> v) {
+  std::sort(v.begin(), v.end());
+  return v[v.size() / 2];
+}
+
+// Median wall seconds of Field::samples over the recorded path points of each batch.
+double reference_seconds(const Field& field, const std::vector<std::vector<Vec3>>& batches) {
+  std::vector<std::vector<FieldSample>> out(batches.size());
+  for (std::size_t b = 0; b < batches.size(); ++b) out[b].resize(batches[b].size());
+  std::vector<double> times;
+  for (int rep = 0; rep < 5; ++rep) {
+    const auto t0 = std::chrono::steady_clock::now();
+    tbb::parallel_for(std::size_t(0), batches.size(), [&](std::size_t b) { field.samples(batches[b], out[b]); });
+    times.push_back(seconds_since(t0));
+  }
+  return median(times);
+}
+
+void tracer(benchmark::State& state, const std::string& path, bool batched, int threads) {
+  Prepared& p = prepared(path, 128);
+  tbb::global_control limit(tbb::global_control::max_allowed_parallelism, threads);
+  const Field& field = *p.field;
+  const SupportSurface support = global_support(p.scene, 0);
+  TraceSettings settings = resolve_trace_settings(p.scene.texturing, field.bounds().diagonal());
+  const std::size_t n = p.points.size();
+  const std::span<const Vec3> points(p.points);
+  std::vector<TraceResult> results(n);
+  auto run = [&](const ParticleTracer& t) {
+    for_batches(n, [&](std::size_t first, std::size_t m) {
+      if (batched) return t.trace(points.subspan(first, m), std::span(results).subspan(first, m));
+      for (std::size_t k = first; k < first + m; ++k) results[k] = t.trace(points[k]);
+    });
+  };
+  const ParticleTracer tracer({&field, -1, {}}, support, settings);
+  std::vector<double> times;
+  for (auto _ : state) {
+    const auto t0 = std::chrono::steady_clock::now();
+    run(tracer);
+    times.push_back(seconds_since(t0));
+  }
+  TraceCounts counts;
+  for (const TraceResult& r : results) counts.add(r);
+  settings.record_path = true;  // once more with paths, for the reference points
+  run(ParticleTracer({&field, -1, {}}, support, settings));
+  std::vector<std::vector<Vec3>> visited((n + kBatch - 1) / kBatch);
+  for (std::size_t k = 0; k < n; ++k)
+    visited[k / kBatch].insert(visited[k / kBatch].end(), results[k].path.begin(), results[k].path.end());
+  const double evals = static_cast<double>(counts.field_evaluations);
+  const double tracer_ns = 1e9 * median(times) / evals;
+  std::size_t ref_points = 0;
+  for (const auto& v : visited) ref_points += v.size();
+  const double ref_ns = 1e9 * reference_seconds(field, visited) / static_cast<double>(ref_points);
+  state.counters["particles/s"] = static_cast<double>(n) / median(times);
+  state.counters["evals/particle"] = evals / static_cast<double>(n);
+  state.counters["ns/eval"] = tracer_ns;
+  state.counters["ref_ns/eval"] = ref_ns;
+  state.counters["ratio"] = tracer_ns / ref_ns;
+  state.counters["threads"] = tbb::global_control::active_value(tbb::global_control::max_allowed_parallelism);
+}
+
+void register_tracers() {
+  for (const auto& [scene_name, path] : {std::pair{"demo", kDemo}, std::pair{"blobs64", kBlobs64}})
+    for (bool batched : {true, false})
+      for (int threads : {1, 2})
+        benchmark::RegisterBenchmark((std::string("tracer/") + scene_name + (batched ? "/batch" : "/scalar") +
+                                      "/threads:" + std::to_string(threads)).c_str(),
+                                     [path = path, batched, threads](benchmark::State& s) { tracer(s, path, batched, threads); })
+            ->Unit(benchmark::kMillisecond)
+            ->Iterations(3)
+            ->UseRealTime();
+}
+
 // A Figure 6-like object: a generalized cylinder blended with four spheres, each primitive with a
 // support of its own (color-blend) or one common support placed in each frame (transform-blend).
 Scene composite_scene(const std::string& method) {
@@ -142,6 +236,7 @@ BENCHMARK(BM_RenderDemo)->Unit(benchmark::kMillisecond)->Iterations(3)->UseRealT
 
 int main(int argc, char** argv) {
   register_traces();
+  register_tracers();
   benchmark::Initialize(&argc, argv);
   benchmark::RunSpecifiedBenchmarks();
   benchmark::Shutdown();

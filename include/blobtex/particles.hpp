@@ -57,11 +57,25 @@ struct TraceResult {
   std::vector<Vec3> path;      // start, each step, hit (when record_path)
 };
 
+// One particle of a batch: where it starts, what drives it, the support it aims for.
+struct TraceJob {
+  Vec3 start = Vec3::Zero();
+  DrivingField field;
+  const SupportSurface* support = nullptr;
+  bool record_path = false;  // overrides TraceSettings::record_path
+};
+
+// Traces the jobs in lockstep, each Runge–Kutta stage of all live particles in one batched field
+// call; out[k] has the same bits as the scalar trace of jobs[k]. Best with ~64 nearby starts.
+void trace_batch(std::span<const TraceJob> jobs, const TraceSettings& settings, std::span<TraceResult> out);
+
 // Traces particles from points of S to one support surface.
 class ParticleTracer {
  public:
   ParticleTracer(DrivingField field, const SupportSurface& support, const TraceSettings& settings);
   TraceResult trace(const Vec3& start) const;
+  // A batch of starts in lockstep (trace_batch): out[k] is trace(starts[k]), bit for bit.
+  void trace(std::span<const Vec3> starts, std::span<TraceResult> out) const;
 
  private:
   DrivingField field_;

@@ -6,8 +6,10 @@
 #include <tbb/blocked_range.h>
 #include <tbb/parallel_for.h>
 
+#include <algorithm>
 #include <chrono>
 #include <mutex>
+#include <optional>
 
 namespace blobtex {
 
@@ -68,19 +70,44 @@ void collect_supports(const Scene& scene, const Node& node, const Affine& parent
 
 Outcome worse(Outcome a, Outcome b) { return static_cast<int>(a) > static_cast<int>(b) ? a : b; }
 
-// Runs `body(index, counts)` over [0, count) in parallel chunks; merges the counts in order.
-template <class Body>
-TraceCounts parallel_traces(std::size_t count, const Progress& progress, Body&& body) {
+// One particle of a batch with what its job points to (held choices, its own support).
+struct TraceSlot {
+  std::vector<int> held;
+  std::optional<SupportSurface> support;
+  TraceJob job;
+};
+
+constexpr std::size_t kTraceBatch = 64;  // consecutive starts lie close: one batch stays clustered
+
+// Traces [0, count) in lockstep batches of kTraceBatch, in parallel: `make(index, slot)` fills a
+// particle's slot, `store(index, result)` takes its result. Each result depends on its particle
+// alone, so neither thread count nor batching changes any bit; the counts are integer sums.
+template <class Make, class Store>
+TraceCounts parallel_traces(std::size_t count, const TraceSettings& settings, const Progress& progress, Make&& make,
+                            Store&& store) {
   std::mutex merge;
   TraceCounts total;
   std::size_t done = 0;
-  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, count, 64), [&](const tbb::blocked_range<std::size_t>& r) {
+  const std::size_t batches = (count + kTraceBatch - 1) / kTraceBatch;
+  tbb::parallel_for(std::size_t(0), batches, [&](std::size_t b) {
     progress.check();
+    const std::size_t first = b * kTraceBatch, n = std::min(kTraceBatch, count - first);
+    std::vector<TraceSlot> slots(n);
+    std::vector<TraceJob> jobs(n);
+    for (std::size_t m = 0; m < n; ++m) {
+      make(first + m, slots[m]);
+      jobs[m] = slots[m].job;
+    }
+    std::vector<TraceResult> results(n);
+    trace_batch(jobs, settings, results);
     TraceCounts local;
-    for (std::size_t i = r.begin(); i != r.end(); ++i) body(i, local);
+    for (std::size_t m = 0; m < n; ++m) {
+      local.add(results[m]);
+      store(first + m, results[m]);
+    }
     std::lock_guard lock(merge);
     total.add(local);
-    done += r.size();
+    done += n;
     progress(static_cast<double>(done) / static_cast<double>(count));
   });
   return total;
@@ -128,15 +155,14 @@ void texture_single(const Scene& scene, const Field& field, double time, std::sp
   } else {
     TraceSettings settings = trace_settings(scene, field, options);
     std::vector<std::vector<Vec3>> paths(options.record_paths ? points.size() : 0);
-    result.counts = parallel_traces(points.size(), options.progress, [&](std::size_t i, TraceCounts& counts) {
-      TraceSettings s = settings;
-      s.record_path = records(options, i);
-      const std::vector<int> held = field.crease_choices(points[i]);
-      const TraceResult t = ParticleTracer({&field, -1, held}, support, s).trace(points[i]);
+    const auto make = [&](std::size_t i, TraceSlot& slot) {
+      slot.held = field.crease_choices(points[i]);
+      slot.job = {points[i], {&field, -1, slot.held}, &support, records(options, i)};
+    };
+    result.counts = parallel_traces(points.size(), settings, options.progress, make, [&](std::size_t i, TraceResult& t) {
       layer.uvs[i] = t.uv;
       result.outcomes[i] = t.outcome;
-      counts.add(t);
-      if (s.record_path) paths[i] = t.path;
+      if (records(options, i)) paths[i] = std::move(t.path);
     });
     for (std::size_t i = 0; i < paths.size(); ++i)
       if (!paths[i].empty()) result.trajectories.push_back({static_cast<int>(i), -1, std::move(paths[i])});
@@ -181,16 +207,16 @@ void texture_color_blend(const Scene& scene, const Field& field, double time, st
   const TraceSettings settings = trace_settings(scene, field, options);
   std::vector<Outcome> outcome(jobs.size(), Outcome::reached);
   std::vector<std::vector<Vec3>> paths(options.record_paths ? jobs.size() : 0);
-  result.counts = parallel_traces(jobs.size(), options.progress, [&](std::size_t j, TraceCounts& counts) {
+  const auto make = [&](std::size_t j, TraceSlot& slot) {
     const auto [k, i] = jobs[j];
-    TraceSettings s = settings;
-    s.record_path = records(options, k);
-    const std::vector<int> held = own ? std::vector<int>{} : field.crease_choices(points[k]);
-    const TraceResult t = ParticleTracer({&field, own ? i : -1, held}, supports[i], s).trace(points[k]);
+    if (!own) slot.held = field.crease_choices(points[k]);
+    slot.job = {points[k], {&field, own ? i : -1, slot.held}, &supports[i], records(options, k)};
+  };
+  result.counts = parallel_traces(jobs.size(), settings, options.progress, make, [&](std::size_t j, TraceResult& t) {
+    const auto [k, i] = jobs[j];
     result.layers[i].uvs[k] = t.uv;
     outcome[j] = t.outcome;
-    counts.add(t);
-    if (s.record_path) paths[j] = t.path;
+    if (records(options, k)) paths[j] = std::move(t.path);
   });
   result.primitive_particles.assign(count, 0);
   for (std::size_t j = 0; j < jobs.size(); ++j) {
@@ -212,20 +238,19 @@ void texture_transform_blend(const Scene& scene, const Field& field, double time
   const TraceSettings settings = trace_settings(scene, field, options);
   std::vector<BlendedTransform> blended(points.size());
   std::vector<std::vector<Vec3>> paths(options.record_paths ? points.size() : 0);
-  result.counts = parallel_traces(points.size(), options.progress, [&](std::size_t k, TraceCounts& counts) {
+  const auto make = [&](std::size_t k, TraceSlot& slot) {
     std::vector<double> alpha(count);
     field.contributions(points[k], alpha);
     blended[k] = blend_transforms(transforms, alpha, scene.texturing.blend);
     // T moved by M_c; its canonical frame is M_c⁻¹ of the world, so uv is read at M_c⁻¹(hit).
-    const SupportSurface support(spec.shape, blended[k].transform * support_own);
-    TraceSettings s = settings;
-    s.record_path = records(options, k);
-    const std::vector<int> held = field.crease_choices(points[k]);
-    const TraceResult t = ParticleTracer({&field, -1, held}, support, s).trace(points[k]);
+    slot.support.emplace(spec.shape, blended[k].transform * support_own);
+    slot.held = field.crease_choices(points[k]);
+    slot.job = {points[k], {&field, -1, slot.held}, &*slot.support, records(options, k)};
+  };
+  result.counts = parallel_traces(points.size(), settings, options.progress, make, [&](std::size_t k, TraceResult& t) {
     layer.uvs[k] = t.uv;
     result.outcomes[k] = t.outcome;
-    counts.add(t);
-    if (s.record_path) paths[k] = t.path;
+    if (records(options, k)) paths[k] = std::move(t.path);
   });
   for (std::size_t k = 0; k < points.size(); ++k) {
     result.blend.det_min = std::min(result.blend.det_min, blended[k].determinant);

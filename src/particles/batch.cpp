@@ -1,0 +1,111 @@
+// Lockstep batches of particles: each round every live particle takes one step (its own h and
+// mode, see particle.hpp), and each Runge–Kutta stage's points of all live particles go through
+// one batched field call. Every decision stays the particle's own, so the bits are the scalar
+// tracer's whatever the batch.
+#include "blobtex/particles.hpp"
+
+#include "particle.hpp"
+
+#include <vector>
+
+namespace blobtex {
+
+namespace {
+
+using detail::Particle;
+
+// F_c as it is has a batched form with the same bits (Field::samples). An own primitive's f_i
+// and F_c with held crease choices have none, and evaluate point by point: choices exist only
+// in trees with one-hot operators, which Field::samples itself evaluates point by point.
+bool batchable(const DrivingField& f) { return f.primitive < 0 && f.choices.empty(); }
+
+// The particles of one batch and the buffers of their stage samples.
+class Lockstep {
+ public:
+  Lockstep(std::span<const TraceJob> jobs, const TraceSettings& settings) : particles_(jobs.size()) {
+    for (std::size_t k = 0; k < jobs.size(); ++k) {
+      if (!particles_[k].begin(jobs[k], settings)) continue;
+      live_.push_back(static_cast<int>(k));
+      if (!common_ && batchable(jobs[k].field)) common_ = jobs[k].field.field;
+    }
+  }
+
+  void run() {
+    start();
+    while (!live_.empty()) round();
+  }
+
+  void results(std::span<TraceResult> out) {
+    for (std::size_t k = 0; k < particles_.size(); ++k) out[k] = std::move(particles_[k].result());
+  }
+
+ private:
+  // ∇F at the starts orients each particle's force.
+  void start() {
+    points_.resize(live_.size());
+    for (std::size_t m = 0; m < live_.size(); ++m) points_[m] = particles_[live_[m]].start();
+    sample();
+    for (std::size_t m = 0; m < live_.size(); ++m) particles_[live_[m]].start_field(samples_[m]);
+    drop_finished();
+  }
+
+  // One step of every live particle, stage by stage.
+  void round() {
+    const int stages = particles_[live_.front()].stages();  // one integrator for the batch
+    points_.resize(live_.size());
+    for (int i = 0; i < stages; ++i) {
+      for (std::size_t m = 0; m < live_.size(); ++m) points_[m] = particles_[live_[m]].stage_point(i);
+      sample();
+      for (std::size_t m = 0; m < live_.size(); ++m) particles_[live_[m]].stage_sample(i, samples_[m]);
+    }
+    for (int k : live_) particles_[k].end_step();
+    drop_finished();
+  }
+
+  // samples_[m] = the driving field of particle live_[m] at points_[m].
+  void sample() {
+    const std::size_t n = live_.size();
+    samples_.resize(n);
+    sub_points_.clear();
+    sub_slots_.clear();
+    for (std::size_t m = 0; m < n; ++m) {
+      const DrivingField& f = particles_[live_[m]].field();
+      if (batchable(f) && f.field == common_) {
+        sub_points_.push_back(points_[m]);
+        sub_slots_.push_back(static_cast<int>(m));
+      } else {
+        samples_[m] = f.sample(points_[m]);
+      }
+    }
+    if (sub_slots_.empty()) return;
+    // Field::samples on the points as they are, not a FieldWindow over their box: a batch
+    // spreads out along its paths, and gathering for that box cost more than it saved
+    // (3× slower on bench_blobs_64, no gain on the demo, measured).
+    if (sub_slots_.size() == n) return common_->samples(points_, samples_);
+    sub_samples_.resize(sub_slots_.size());
+    common_->samples(sub_points_, sub_samples_);
+    for (std::size_t j = 0; j < sub_slots_.size(); ++j) samples_[sub_slots_[j]] = sub_samples_[j];
+  }
+
+  // Keeps the live particles in their order (consecutive starts stay together in the batch call).
+  void drop_finished() {
+    std::erase_if(live_, [&](int k) { return !particles_[k].live(); });
+  }
+
+  std::vector<Particle> particles_;
+  std::vector<int> live_;
+  const Field* common_ = nullptr;  // the field of the batchable particles
+  std::vector<Vec3> points_, sub_points_;
+  std::vector<FieldSample> samples_, sub_samples_;
+  std::vector<int> sub_slots_;
+};
+
+}  // namespace
+
+void trace_batch(std::span<const TraceJob> jobs, const TraceSettings& settings, std::span<TraceResult> out) {
+  Lockstep batch(jobs, settings);
+  batch.run();
+  batch.results(out);
+}
+
+}  // namespace blobtex

@@ -1,0 +1,269 @@
+// One particle's trajectory (paper §3.1–3.2, DESIGN §2 "Motion models", "Integrators"), one
+// Runge–Kutta stage at a time. The expressions are those of the former one-call integrator,
+// in the same order, so the results kept their bits.
+#include "particle.hpp"
+
+#include <algorithm>
+#include <cmath>
+
+namespace blobtex::detail {
+
+namespace {
+
+[[gnu::always_inline]] inline Vec3 position(const State& y) { return y.head<3>(); }
+
+// Butcher tableau of Dormand–Prince 5(4).
+constexpr double kA[7][6] = {{0, 0, 0, 0, 0, 0},
+                             {1.0 / 5, 0, 0, 0, 0, 0},
+                             {3.0 / 40, 9.0 / 40, 0, 0, 0, 0},
+                             {44.0 / 45, -56.0 / 15, 32.0 / 9, 0, 0, 0},
+                             {19372.0 / 6561, -25360.0 / 2187, 64448.0 / 6561, -212.0 / 729, 0, 0},
+                             {9017.0 / 3168, -355.0 / 33, 46732.0 / 5247, 49.0 / 176, -5103.0 / 18656, 0},
+                             {35.0 / 384, 0, 500.0 / 1113, 125.0 / 192, -2187.0 / 6784, 11.0 / 84}};
+constexpr double kB5[7] = {35.0 / 384, 0, 500.0 / 1113, 125.0 / 192, -2187.0 / 6784, 11.0 / 84, 0};
+constexpr double kB4[7] = {5179.0 / 57600, 0, 7571.0 / 16695, 393.0 / 640, -92097.0 / 339200, 187.0 / 2100, 1.0 / 40};
+
+// Stall detection: a particle caught where the force cancels (a skeleton, the axis of a ring)
+// goes back and forth without getting anywhere; it is lost, and waiting for max_steps would
+// only burn time. Checked over windows of accepted steps: net displacement against path.
+constexpr int kWindow = 64;
+
+}  // namespace
+
+bool Particle::begin(const TraceJob& job, const TraceSettings& settings) {
+  job_ = job;
+  settings_ = &settings;
+  const SupportSurface& T = *job.support;
+  if (job.record_path) result_.path.push_back(job.start);
+  const double g0 = T.implicit(job.start);
+  if (std::abs(g0) <= settings.crossing_tolerance) {
+    result_.hit = job.start;
+    result_.uv = T.uv(job.start);
+    mode_ = Mode::done;
+    return false;
+  }
+  const bool inside = g0 < 0;
+  s_ = settings.direction == Direction::outward  ? -1.0
+       : settings.direction == Direction::inward ? 1.0
+       : (inside ? -1.0 : 1.0);
+  attract_sign_ = inside ? 1.0 : -1.0;
+  side_ = inside ? -1.0 : 1.0;
+  mode_ = Mode::integrate;
+  return true;
+}
+
+void Particle::start_field(const FieldSample& f0) {
+  vanishing_ = 1e-9 * f0.gradient.norm();
+  last_direction_ = f0.gradient.norm() > 0 ? Vec3(s_ * f0.gradient.normalized()) : attraction(job_.start);
+  y_ = State::Zero();
+  y_.head<3>() = job_.start;
+  h_ = settings_->step;
+  window_start_ = job_.start;
+  plan_step();
+}
+
+int Particle::stages() const {
+  switch (settings_->integrator) {
+    case Integrator::euler: return 1;
+    case Integrator::rk4: return 4;
+    case Integrator::rk45: return 7;
+  }
+  return 1;
+}
+
+Vec3 Particle::unit_force(const FieldSample& f) {
+  const double g = f.gradient.norm();
+  if (!(g > vanishing_)) {
+    coasted_ = true;
+    ++flat_stages_;
+    return last_direction_;
+  }
+  return (s_ / g) * f.gradient;
+}
+
+Vec3 Particle::attraction(const Vec3& x) const {
+  const Vec3 d = x - job_.support->center_point(x);
+  const double len = d.norm();
+  return len > 0 ? Vec3(attract_sign_ * d / len) : last_direction_;
+}
+
+State Particle::derivative(const State& y, const FieldSample& f) {
+  const Vec3 x = position(y);
+  ++evaluations_;
+  State dy = State::Zero();
+  switch (settings_->motion) {
+    case MotionModel::kinematic: dy.head<3>() = unit_force(f); break;
+    case MotionModel::electric: {
+      const double k0 = std::clamp(f.value, 0.0, 1.0);
+      const Vec3 mix = k0 * (k0 > 0 ? unit_force(f) : Vec3::Zero()) + (1 - k0) * attraction(x);
+      const double len = mix.norm();
+      dy.head<3>() = len > 0 ? Vec3(mix / len) : last_direction_;
+      break;
+    }
+    case MotionModel::dynamic: {
+      if (!(f.gradient.norm() > vanishing_)) {
+        // No force here: coast on in a straight line at unit speed, velocity frozen.
+        coasted_ = true;
+        ++flat_stages_;
+        dy.head<3>() = last_direction_;
+        break;
+      }
+      dy.head<3>() = y.tail<3>();
+      dy.tail<3>() = s_ * f.gradient - settings_->viscosity * y.tail<3>();
+      break;
+    }
+  }
+  return dy;
+}
+
+[[gnu::flatten]] Vec3 Particle::stage_point(int i) {
+  const double h = h_step_;
+  switch (settings_->integrator) {
+    case Integrator::euler: stage_y_ = y_; break;
+    case Integrator::rk4:
+      stage_y_ = i == 0 ? y_ : i == 3 ? State(y_ + h * k_[2]) : State(y_ + 0.5 * h * k_[i - 1]);
+      break;
+    case Integrator::rk45:
+      stage_y_ = y_;
+      for (int j = 0; j < i; ++j) stage_y_ += h * kA[i][j] * k_[j];
+      break;
+  }
+  return position(stage_y_);
+}
+
+[[gnu::flatten]] void Particle::stage_sample(int i, const FieldSample& f) { k_[i] = derivative(stage_y_, f); }
+
+// The state at the end of the current step (and rk45's embedded error estimate).
+[[gnu::flatten]] State Particle::combine(bool want_error, double* error) const {
+  const double h = h_step_;
+  switch (settings_->integrator) {
+    case Integrator::euler: return y_ + h * k_[0];
+    case Integrator::rk4: return y_ + (h / 6) * (k_[0] + 2 * k_[1] + 2 * k_[2] + k_[3]);
+    case Integrator::rk45: {
+      State y5 = y_, y4 = y_;
+      for (int i = 0; i < 7; ++i) {
+        y5 += h * kB5[i] * k_[i];
+        y4 += h * kB4[i] * k_[i];
+      }
+      if (want_error) *error = (y5 - y4).norm();
+      return y5;
+    }
+  }
+  return y_;
+}
+
+void Particle::end_step() {
+  if (mode_ == Mode::integrate) end_integration_step();
+  else if (mode_ == Mode::bisect) end_bisection_step();
+}
+
+void Particle::end_integration_step() {
+  const TraceSettings& s = *settings_;
+  const bool adaptive = s.integrator == Integrator::rk45;
+  double error = 0;
+  const State next = combine(adaptive, &error);
+  ++result_.steps;
+  if (adaptive) {
+    const double tol = s.error_tolerance;
+    const double factor = error > 0 ? std::clamp(0.9 * std::pow(tol / error, 0.2), 0.2, 5.0) : 5.0;
+    if (error > tol && h_ > 1e-12) {  // reject and retry smaller
+      h_ *= factor;
+      plan_step();
+      return;
+    }
+    h_ = std::min(h_ * factor, s.max_step);
+  } else {
+    // Fixed-step integrators still stride through flat space, where the path is a straight line.
+    h_ = flat_stages_ == stages() ? std::min(2 * h_, s.max_step) : s.step;
+  }
+  const Vec3 moved = position(next) - position(y_);
+  if (!next.allFinite()) {  // lost; the scalar tracer reported no evaluation count here
+    finish_lost();
+    return;
+  }
+  const double g = job_.support->implicit(position(next));
+  if (side_ * g <= 0) {
+    // Crossed T during this step: bisect its length, re-integrating from the step's start.
+    lo_ = 0, hi_ = h_used_;
+    best_ = next;
+    best_g_ = g;
+    iteration_ = 0;
+    continue_bisection();
+    return;
+  }
+  result_.length += moved.norm();
+  if (moved.norm() > 0) last_direction_ = moved.normalized();
+  y_ = next;
+  window_length_ += moved.norm();
+  if (++window_steps_ == kWindow) {
+    if (window_length_ > 0 && (position(y_) - window_start_).norm() < 0.01 * window_length_) {
+      result_.field_evaluations = evaluations_;
+      finish_lost();
+      return;
+    }
+    window_steps_ = 0;
+    window_start_ = position(y_);
+    window_length_ = 0;
+  }
+  if (job_.record_path) result_.path.push_back(position(y_));
+  plan_step();
+}
+
+// The next integration step, or lost when out of steps or length.
+void Particle::plan_step() {
+  if (!(result_.steps < settings_->max_steps && result_.length <= settings_->max_length)) {
+    result_.field_evaluations = evaluations_;
+    finish_lost();
+    return;
+  }
+  flat_stages_ = 0;
+  h_used_ = h_;
+  h_step_ = h_;
+  mode_ = Mode::integrate;
+}
+
+void Particle::continue_bisection() {
+  if (iteration_ < 100 && std::abs(best_g_) > settings_->crossing_tolerance) {
+    h_step_ = 0.5 * (lo_ + hi_);
+    mode_ = Mode::bisect;
+    return;
+  }
+  finish_crossing();
+}
+
+void Particle::end_bisection_step() {
+  const State trial = combine(false, nullptr);
+  ++result_.steps;
+  const double gt = job_.support->implicit(position(trial));
+  const double mid = h_step_;
+  if (side_ * gt > 0) lo_ = mid; else { hi_ = mid; best_ = trial; best_g_ = gt; }
+  if (std::abs(gt) <= settings_->crossing_tolerance) {
+    best_ = trial;
+    best_g_ = gt;
+    finish_crossing();
+    return;
+  }
+  ++iteration_;
+  continue_bisection();
+}
+
+void Particle::finish_crossing() {
+  result_.length += (position(best_) - position(y_)).norm();
+  result_.hit = position(best_);
+  result_.uv = job_.support->uv(result_.hit);
+  result_.outcome = coasted_ ? Outcome::coasted : Outcome::reached;
+  result_.field_evaluations = evaluations_;
+  if (job_.record_path) result_.path.push_back(result_.hit);
+  mode_ = Mode::done;
+}
+
+void Particle::finish_lost() {
+  const SupportSurface& T = *job_.support;
+  result_.outcome = Outcome::lost;
+  result_.hit = T.closest_point(job_.start);
+  result_.uv = T.uv(result_.hit);
+  if (job_.record_path) result_.path.push_back(result_.hit);
+  mode_ = Mode::done;
+}
+
+}  // namespace blobtex::detail

@@ -1,0 +1,82 @@
+// Private: one particle's trace as a state machine, driven stage by stage, so that the scalar
+// tracer (one particle) and the batch tracer (many in lockstep) run the very same arithmetic
+// and decisions; only where the field samples come from differs.
+#pragma once
+
+#include "blobtex/particles.hpp"
+
+namespace blobtex::detail {
+
+// Position and velocity; kinematic and electric particles use only the position.
+using State = Eigen::Matrix<double, 6, 1>;
+
+class Particle {
+ public:
+  // Sets up the trace of `job`. False when there is nothing to integrate (the start lies on T,
+  // the result is final); otherwise start_field() comes next, with the field at job.start.
+  bool begin(const TraceJob& job, const TraceSettings& settings);
+  // Orients the force from ∇F at the start (not counted as an evaluation) and plans step one.
+  void start_field(const FieldSample& f0);
+
+  bool live() const { return mode_ != Mode::done; }
+  int stages() const;  // field evaluations per step (1, 4 or 7)
+  // The current step's stage i (in order 0 … stages()−1): where the field is needed, then its sample.
+  Vec3 stage_point(int i);
+  void stage_sample(int i, const FieldSample& f);
+  // After the last stage: the step's outcome (accept, reject, cross, bisect, finish) and the next step.
+  void end_step();
+
+  const DrivingField& field() const { return job_.field; }
+  const Vec3& start() const { return job_.start; }
+  TraceResult& result() { return result_; }
+
+ private:
+  enum class Mode : unsigned char { integrate, bisect, done };
+
+  // The force (paper §3.2) at a stage's state, given the field there.
+  State derivative(const State& y, const FieldSample& f);
+  Vec3 unit_force(const FieldSample& f);  // s∇F/|∇F|, or the last direction where ∇F vanishes
+  Vec3 attraction(const Vec3& x) const;
+  State combine(bool want_error, double* error) const;
+  void end_integration_step();
+  void end_bisection_step();
+  void continue_bisection();
+  void finish_crossing();
+  void finish_lost();
+  void plan_step();
+
+  TraceJob job_;
+  const TraceSettings* settings_ = nullptr;
+  TraceResult result_;
+  Mode mode_ = Mode::done;
+
+  // Motion: sign and orientation fixed at the start.
+  double s_ = 1;             // +1: inward (+∇F), −1: outward (−∇F)
+  double attract_sign_ = 1;  // orientation of a(x) on the start side of T
+  double vanishing_ = 0;     // |∇F| below this counts as zero
+  double side_ = 1;          // sign of g_T before the crossing
+  Vec3 last_direction_ = Vec3::UnitX();
+  bool coasted_ = false;
+  int evaluations_ = 0;
+  int flat_stages_ = 0;      // stages of the current step where the field was flat
+
+  // Integration: y is the accepted state, the current step goes from y by h_step_.
+  State y_ = State::Zero();
+  double h_ = 0;             // next integration step
+  double h_used_ = 0;        // the integration step that crossed T (bisection bracket)
+  double h_step_ = 0;        // the step being taken (h_, or a bisection's trial length)
+  State k_[7];
+  State stage_y_;            // the state at the stage being evaluated
+
+  // Crossing bisection.
+  double lo_ = 0, hi_ = 0, best_g_ = 0;
+  State best_;
+  int iteration_ = 0;
+
+  // Stall detection over windows of accepted steps.
+  int window_steps_ = 0;
+  Vec3 window_start_ = Vec3::Zero();
+  double window_length_ = 0;
+};
+
+}  // namespace blobtex::detail
