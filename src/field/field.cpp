@@ -253,10 +253,17 @@ Field& Field::operator=(Field&&) noexcept = default;
 
 int Field::primitive_count() const { return static_cast<int>(impl_->prims.size()); }
 
+// Flat blends inline the wyvill point kernel (the same arithmetic as CompiledPrimitive's, with
+// fp-contract off here too, so the same bits): scattered points — rays, particles that have
+// spread apart — come this way one at a time.
 double Field::value(const Vec3& x) const {
   if (impl_->flat_blend) {
     double sum = 0;
-    impl_->for_candidates(x, [&](int i) { sum += impl_->prims[i].value(x); });
+    impl_->for_candidates(x, [&](int i) {
+      const CompiledPrimitive& c = impl_->prims[i];
+      if (!c.world_bounds.contains(x)) return;
+      sum += c.wyvill_point ? detail::wyvill_point_value(c, x.x(), x.y(), x.z()) : c.value(x);
+    });
     return sum;
   }
   return impl_->value(impl_->root, x);
@@ -264,13 +271,19 @@ double Field::value(const Vec3& x) const {
 
 FieldSample Field::sample(const Vec3& x) const {
   if (impl_->flat_blend) {
-    FieldSample s;
+    double v = 0, gx = 0, gy = 0, gz = 0;
     impl_->for_candidates(x, [&](int i) {
-      const FieldSample p = impl_->prims[i].sample(x);
-      s.value += p.value;
-      s.gradient += p.gradient;
+      const CompiledPrimitive& c = impl_->prims[i];
+      if (!c.world_bounds.contains(x)) return;
+      if (c.wyvill_point) {
+        const detail::PointSample p = detail::wyvill_point_sample(c, x.x(), x.y(), x.z());
+        v += p.f, gx += p.gx, gy += p.gy, gz += p.gz;
+      } else {
+        const FieldSample p = c.sample(x);
+        v += p.value, gx += p.gradient.x(), gy += p.gradient.y(), gz += p.gradient.z();
+      }
     });
-    return s;
+    return {v, Vec3(gx, gy, gz)};
   }
   return impl_->sample(impl_->root, x);
 }
