@@ -71,7 +71,7 @@ TEST(Tracer, LonePointMapsToSphericalCoordinatesForEveryModelAndIntegrator) {
   const SupportSurface support(SphereShape{c, 0.8});
   for (MotionModel m : {MotionModel::kinematic, MotionModel::dynamic, MotionModel::electric})
     for (Integrator i : {Integrator::euler, Integrator::rk4, Integrator::rk45}) {
-      const ParticleTracer tracer({&field}, support, settings_for(m, i));
+      const ParticleTracer tracer({&field, -1, {}}, support, settings_for(m, i));
       for (const Vec3& d : directions(40, 11)) {
         const TraceResult r = tracer.trace(c + r0 * d);
         ASSERT_EQ(r.outcome, Outcome::reached) << int(m) << " " << int(i);
@@ -92,7 +92,7 @@ TEST(Tracer, SegmentWithCoaxialCylinderMapsToAngleAndHeightOutwardAndInward) {
   for (double support_radius : {0.8, 0.25}) {  // outside the surface (outward flow), inside it (inward)
     const SupportSurface support(CylinderShape{Vec3::Zero(), Vec3::UnitZ(), support_radius, height});
     for (MotionModel m : {MotionModel::kinematic, MotionModel::dynamic, MotionModel::electric}) {
-      const ParticleTracer tracer({&field}, support, settings_for(m, Integrator::rk45));
+      const ParticleTracer tracer({&field, -1, {}}, support, settings_for(m, Integrator::rk45));
       std::mt19937 rng(5);
       std::uniform_real_distribution<double> angle(-M_PI, M_PI), z(-0.9, 0.9);
       for (int k = 0; k < 30; ++k) {
@@ -136,7 +136,7 @@ struct EllipsoidCase {
   }
   double max_error(const Field& field, const TraceSettings& s) const {
     const SupportSurface support(SphereShape{Vec3::Zero(), support_radius});
-    const ParticleTracer tracer({&field}, support, s);
+    const ParticleTracer tracer({&field, -1, {}}, support, s);
     double worst = 0;
     for (const Vec3& x0 : starts) {
       const TraceResult r = tracer.trace(x0);
@@ -197,7 +197,7 @@ TEST(Tracer, ParticlesCoastBeyondTheKernelReachAndStillArrive) {
   const double r0 = wyvill_iso_radius(0.5);
   const SupportSurface support(SphereShape{c, 2.5});  // the field is 0 beyond radius 1
   for (Integrator i : {Integrator::euler, Integrator::rk4, Integrator::rk45}) {
-    const ParticleTracer tracer({&field}, support, settings_for(MotionModel::kinematic, i));
+    const ParticleTracer tracer({&field, -1, {}}, support, settings_for(MotionModel::kinematic, i));
     TraceCounts counts;
     for (const Vec3& d : directions(20, 2)) {
       const TraceResult r = tracer.trace(c + r0 * d);
@@ -218,7 +218,7 @@ TEST(Tracer, UnreachableSupportLosesParticlesAndGivesTheClosestPoint) {
   const SupportSurface support(SphereShape{Vec3(0, 0, 10), 0.5});  // encloses nothing of the object
   TraceSettings s = settings_for(MotionModel::kinematic, Integrator::rk4);
   s.max_steps = 3000;
-  const ParticleTracer tracer({&field}, support, s);
+  const ParticleTracer tracer({&field, -1, {}}, support, s);
   TraceCounts counts;
   for (const Vec3& d : directions(10, 4)) {
     const Vec3 x0 = r0 * d;
@@ -239,7 +239,7 @@ TEST(Tracer, RecordedPathStartsAtTheStartAndEndsAtTheHit) {
   TraceSettings s = settings_for(MotionModel::dynamic, Integrator::rk4);
   s.record_path = true;
   const Vec3 x0(wyvill_iso_radius(0.5), 0, 0);
-  const TraceResult r = ParticleTracer({&field}, support, s).trace(x0);
+  const TraceResult r = ParticleTracer({&field, -1, {}}, support, s).trace(x0);
   ASSERT_GE(r.path.size(), 3u);
   EXPECT_EQ(r.path.front(), x0);
   EXPECT_EQ(r.path.back(), r.hit);
@@ -255,7 +255,7 @@ TEST(Tracer, ForcedDirectionOverridesTheSideRule) {
   TraceSettings s = settings_for(MotionModel::kinematic, Integrator::rk45);
   s.max_length = 3;
   const Vec3 x0(wyvill_iso_radius(0.5), 0, 0);
-  EXPECT_EQ(ParticleTracer({&field}, support, s).trace(x0).outcome, Outcome::reached);
+  EXPECT_EQ(ParticleTracer({&field, -1, {}}, support, s).trace(x0).outcome, Outcome::reached);
   s.direction = Direction::outward;  // away from T: never gets there
-  EXPECT_EQ(ParticleTracer({&field}, support, s).trace(x0).outcome, Outcome::lost);
+  EXPECT_EQ(ParticleTracer({&field, -1, {}}, support, s).trace(x0).outcome, Outcome::lost);
 }

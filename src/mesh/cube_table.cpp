@@ -10,7 +10,6 @@
 namespace blobtex::mesh_detail {
 namespace {
 
-int corner_at(const std::array<int, 3>& xyz) { return xyz[0] | xyz[1] << 1 | xyz[2] << 2; }
 int bit(int corner, int axis) { return corner >> axis & 1; }
 
 int edge_between(int c0, int c1) {
