@@ -538,46 +538,48 @@ void FieldWindow::values_lattice(std::span<const double> xs, std::span<const dou
 
 // Field's own batch paths: a chunk of nearby points gathers its primitives once through the
 // grid; scattered points (a gather much longer than a grid cell's list) go one by one.
-void Field::values(std::span<const Vec3> points, std::span<double> out) const {
-  if (!impl_->flat_blend) {
-    for (std::size_t k = 0; k < points.size(); ++k) out[k] = value(points[k]);
-    return;
-  }
+namespace {
+
+// A flat blend at `points`, chunk by chunk: `scalar(k)` evaluates point k the plain way,
+// `store(k, ch, m)` takes it from slot m of the evaluated chunk.
+template <bool Grad, class Scalar, class Store>
+void batch_flat(const Field::Impl& f, std::span<const Vec3> points, Scalar&& scalar, Store&& store) {
   thread_local Chunk ch;
   thread_local std::vector<int> near;
-  const std::size_t limit = impl_->batch_limit();
+  const std::size_t limit = f.batch_limit();
   for (std::size_t first = 0; first < points.size(); first += kChunk) {
     ch.load(points, first);
     Aabb box;
-    for (int k = 0; k < ch.n; ++k) box.extend(points[first + k]);
-    if (!impl_->near_enough(box) || (impl_->gather(box, near), near.size() > limit)) {  // scattered points
-      for (int k = 0; k < ch.n; ++k) out[first + k] = value(points[first + k]);
+    for (int m = 0; m < ch.n; ++m) box.extend(points[first + m]);
+    if (!f.near_enough(box) || (f.gather(box, near), near.size() > limit)) {  // scattered points
+      for (int m = 0; m < ch.n; ++m) scalar(first + m);
       continue;
     }
-    sum_primitives<false>(impl_->prims, near, ch);
-    std::copy_n(ch.v.begin(), ch.n, out.begin() + first);
+    sum_primitives<Grad>(f.prims, near, ch);
+    for (int m = 0; m < ch.n; ++m) store(first + m, ch, m);
   }
 }
 
-void Field::samples(std::span<const Vec3> points, std::span<FieldSample> out) const {
+}  // namespace
+
+void Field::values(std::span<const Vec3> points, std::span<double> out) const {
+  const auto scalar = [&](std::size_t k) { out[k] = value(points[k]); };
   if (!impl_->flat_blend) {
-    for (std::size_t k = 0; k < points.size(); ++k) out[k] = sample(points[k]);
+    for (std::size_t k = 0; k < points.size(); ++k) scalar(k);
     return;
   }
-  thread_local Chunk ch;
-  thread_local std::vector<int> near;
-  const std::size_t limit = impl_->batch_limit();
-  for (std::size_t first = 0; first < points.size(); first += kChunk) {
-    ch.load(points, first);
-    Aabb box;
-    for (int k = 0; k < ch.n; ++k) box.extend(points[first + k]);
-    if (!impl_->near_enough(box) || (impl_->gather(box, near), near.size() > limit)) {  // scattered points
-      for (int k = 0; k < ch.n; ++k) out[first + k] = sample(points[first + k]);
-      continue;
-    }
-    sum_primitives<true>(impl_->prims, near, ch);
-    for (int k = 0; k < ch.n; ++k) out[first + k] = {ch.v[k], Vec3(ch.gx[k], ch.gy[k], ch.gz[k])};
+  batch_flat<false>(*impl_, points, scalar, [&](std::size_t k, const Chunk& ch, int m) { out[k] = ch.v[m]; });
+}
+
+void Field::samples(std::span<const Vec3> points, std::span<FieldSample> out) const {
+  const auto scalar = [&](std::size_t k) { out[k] = sample(points[k]); };
+  if (!impl_->flat_blend) {
+    for (std::size_t k = 0; k < points.size(); ++k) scalar(k);
+    return;
   }
+  batch_flat<true>(*impl_, points, scalar, [&](std::size_t k, const Chunk& ch, int m) {
+    out[k] = {ch.v[m], Vec3(ch.gx[m], ch.gy[m], ch.gz[m])};
+  });
 }
 
 }  // namespace blobtex
