@@ -1,5 +1,6 @@
 // The fast paths (grid index, batch, window, lattice, batch projection, value bounds, block
 // skipping in the polygonizer) against the plain ones, on random scenes.
+#include "model_builders.hpp"
 #include "blobtex/field.hpp"
 #include "blobtex/mesh.hpp"
 
@@ -15,31 +16,9 @@
 #include <string>
 
 using namespace blobtex;
+using namespace blobtex::test_models;
 
 namespace {
-
-Node primitive(Skeleton skeleton, Kernel kernel = Kernel::wyvill) {
-  Node n;
-  n.kind = NodeKind::primitive;
-  n.primitive.skeleton = std::move(skeleton);
-  n.primitive.kernel = kernel;
-  return n;
-}
-
-Node op(NodeKind kind, std::vector<Node> children) {
-  Node n;
-  n.kind = kind;
-  n.children = std::move(children);
-  return n;
-}
-
-struct Rng {
-  std::mt19937 gen;
-  explicit Rng(unsigned seed) : gen(seed) {}
-  double operator()(double lo = -1, double hi = 1) { return std::uniform_real_distribution<double>(lo, hi)(gen); }
-  int pick(int n) { return std::uniform_int_distribution<int>(0, n - 1)(gen); }
-  Vec3 vec(double s = 1) { return Vec3((*this)(-s, s), (*this)(-s, s), (*this)(-s, s)); }
-};
 
 // A transform of one of the kinds the fast paths tell apart: none, translation, axis scale
 // (diagonal), rotation and scale (general).

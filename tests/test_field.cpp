@@ -1,4 +1,5 @@
 // Field: kernels, primitives, operators, transforms, contributions and keyframes (DESIGN §2).
+#include "model_builders.hpp"
 #include "blobtex/field.hpp"
 
 #include <gtest/gtest.h>
@@ -7,24 +8,9 @@
 #include <random>
 
 using namespace blobtex;
+using namespace blobtex::test_models;
 
 namespace {
-
-Node primitive(Skeleton skeleton, Kernel kernel = Kernel::wyvill) {
-  Node n;
-  n.kind = NodeKind::primitive;
-  n.primitive.skeleton = std::move(skeleton);
-  n.primitive.kernel = kernel;
-  return n;
-}
-
-Node op(NodeKind kind, std::vector<Node> children, double ricci_n = 2) {
-  Node n;
-  n.kind = kind;
-  n.children = std::move(children);
-  n.ricci_n = ricci_n;
-  return n;
-}
 
 std::vector<Skeleton> all_skeletons() {
   return {PointSkeleton{Vec3(0.1, 0, 0), 1.0},

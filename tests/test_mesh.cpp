@@ -1,4 +1,5 @@
 // Polygonizer, mesh measures and OBJ/PLY export.
+#include "model_builders.hpp"
 #include "blobtex/mesh.hpp"
 #include "mesh/cube_table.hpp"
 
@@ -17,25 +18,14 @@
 #include <string>
 
 using namespace blobtex;
+using namespace blobtex::test_models;
 namespace fs = std::filesystem;
 
 namespace {
 
 constexpr double kPi = std::numbers::pi;
 
-Node primitive(Skeleton skeleton) {
-  Node n;
-  n.kind = NodeKind::primitive;
-  n.primitive.skeleton = std::move(skeleton);
-  return n;
-}
 Node point(const Vec3& c, double radius) { return primitive(PointSkeleton{c, radius}); }
-Node op(NodeKind kind, std::vector<Node> children) {
-  Node n;
-  n.kind = kind;
-  n.children = std::move(children);
-  return n;
-}
 
 // q with wyvill k(q) = 0.5, by bisection on the formula of DESIGN §2.
 double wyvill_half_q() {

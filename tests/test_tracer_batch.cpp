@@ -1,6 +1,7 @@
 // The lockstep batch tracer against the scalar one, bit for bit, on random scenes: every motion
 // model × integrator, the composite field, held crease choices, own primitives, lost and coasted
 // particles, recorded paths; any batch size; texturing on any thread count.
+#include "model_builders.hpp"
 #include "blobtex/mesh.hpp"
 #include "blobtex/particles.hpp"
 #include "blobtex/scene.hpp"
@@ -12,27 +13,13 @@
 #include <random>
 
 using namespace blobtex;
+using namespace blobtex::test_models;
 
 namespace {
-
-struct Rng {
-  std::mt19937 gen;
-  explicit Rng(unsigned seed) : gen(seed) {}
-  double operator()(double lo = -1, double hi = 1) { return std::uniform_real_distribution<double>(lo, hi)(gen); }
-  int pick(int n) { return std::uniform_int_distribution<int>(0, n - 1)(gen); }
-  Vec3 vec(double s = 1) { return Vec3((*this)(-s, s), (*this)(-s, s), (*this)(-s, s)); }
-};
 
 Node blob(const Vec3& c, double radius) {
   Node n;
   n.primitive.skeleton = PointSkeleton{c, radius};
-  return n;
-}
-
-Node op(NodeKind kind, std::vector<Node> children) {
-  Node n;
-  n.kind = kind;
-  n.children = std::move(children);
   return n;
 }
 
