@@ -213,3 +213,40 @@ TEST(TracerBatch, TexturingGivesTheSameBitsOnAnyThreadCount) {
       EXPECT_EQ(runs[0].trajectories[t].path, runs[1].trajectories[t].path);
   }
 }
+
+// The same blobs as a flat blend (grid index, SoA batches) and nested one level down (the
+// tree paths): the same uv, outcome and step count at every vertex, bit for bit (issue 7:
+// fast paths against plain ones, "same UVs").
+TEST(TracerBatch, IndexedAndTreeFieldsTextureAlike) {
+  Rng r(7);
+  std::string blobs;
+  for (int i = 0; i < 24; ++i) {
+    const Vec3 c = r.vec(1.0);
+    blobs += std::string(i ? "," : "") + R"({"point": {"center": [)" + std::to_string(c.x()) + "," +
+             std::to_string(c.y()) + "," + std::to_string(c.z()) + R"(], "radius": )" + std::to_string(r(0.35, 0.5)) +
+             "}}";
+  }
+  for (const char* method : {"single", "transform-blend"}) {
+    const std::string texturing = std::string(R"("texturing": {"method": ")") + method +
+                                  R"(", "support": {"sphere": {"center": [0, 0, 0], "radius": 2}}, "texture": "c"})";
+    const std::string head = R"({"blobtex": 1, "textures": {"c": {"checker": {"cells": [8, 4]}}}, )";
+    const Scene flat = parse_scene(head + R"("model": {"blend": [)" + blobs + "]}, " + texturing + "}", "flat.json");
+    const Scene nested =
+        parse_scene(head + R"("model": {"blend": [{"blend": [)" + blobs + "]}]}, " + texturing + "}", "nested.json");
+    const Field flat_field(flat.model, flat.iso, 0), nested_field(nested.model, nested.iso, 0);
+    const std::vector<Vec3> points = surface_points(flat_field, 3, 40);
+    ASSERT_GT(points.size(), 500u);
+    const TexturingResult a = compute_texture_coordinates(flat, flat_field, 0, points, {});
+    const TexturingResult b = compute_texture_coordinates(nested, nested_field, 0, points, {});
+    SCOPED_TRACE(method);
+    ASSERT_EQ(a.layers.size(), b.layers.size());
+    for (std::size_t l = 0; l < a.layers.size(); ++l)
+      for (std::size_t k = 0; k < points.size(); ++k) {
+        ASSERT_EQ(a.layers[l].uvs[k].x(), b.layers[l].uvs[k].x()) << k;
+        ASSERT_EQ(a.layers[l].uvs[k].y(), b.layers[l].uvs[k].y()) << k;
+      }
+    EXPECT_EQ(a.outcomes, b.outcomes);
+    EXPECT_EQ(a.counts.steps, b.counts.steps);
+    EXPECT_EQ(a.counts.field_evaluations, b.counts.field_evaluations);
+  }
+}
