@@ -560,13 +560,33 @@ void batch_flat(const Field::Impl& f, std::span<const Vec3> points, Scalar&& sca
   }
 }
 
+// A tree at `points`, chunk by chunk through a window over the chunk's box (the window's
+// results are the plain bits); chunks whose window gathers many primitives go point by point.
+template <class Scalar, class Batch>
+void batch_tree(const Field& field, std::span<const Vec3> points, Scalar&& scalar, Batch&& batch) {
+  thread_local FieldWindow window;
+  const int limit = std::max(8, field.primitive_count() / 4);
+  for (std::size_t first = 0; first < points.size(); first += kChunk) {
+    const std::size_t n = std::min<std::size_t>(kChunk, points.size() - first);
+    Aabb box;
+    for (std::size_t m = 0; m < n; ++m) box.extend(points[first + m]);
+    window.reset(field, box);
+    if (window.gathered() <= limit) {
+      batch(window, first, n);
+      continue;
+    }
+    for (std::size_t k = first; k < first + n; ++k) scalar(k);
+  }
+}
+
 }  // namespace
 
 void Field::values(std::span<const Vec3> points, std::span<double> out) const {
   const auto scalar = [&](std::size_t k) { out[k] = value(points[k]); };
   if (!impl_->flat_blend) {
-    for (std::size_t k = 0; k < points.size(); ++k) scalar(k);
-    return;
+    return batch_tree(*this, points, scalar, [&](const FieldWindow& w, std::size_t first, std::size_t n) {
+      w.values(points.subspan(first, n), out.subspan(first, n));
+    });
   }
   batch_flat<false>(*impl_, points, scalar, [&](std::size_t k, const Chunk& ch, int m) { out[k] = ch.v[m]; });
 }
@@ -574,8 +594,9 @@ void Field::values(std::span<const Vec3> points, std::span<double> out) const {
 void Field::samples(std::span<const Vec3> points, std::span<FieldSample> out) const {
   const auto scalar = [&](std::size_t k) { out[k] = sample(points[k]); };
   if (!impl_->flat_blend) {
-    for (std::size_t k = 0; k < points.size(); ++k) scalar(k);
-    return;
+    return batch_tree(*this, points, scalar, [&](const FieldWindow& w, std::size_t first, std::size_t n) {
+      w.samples(points.subspan(first, n), out.subspan(first, n));
+    });
   }
   batch_flat<true>(*impl_, points, scalar, [&](std::size_t k, const Chunk& ch, int m) {
     out[k] = {ch.v[m], Vec3(ch.gx[m], ch.gy[m], ch.gz[m])};
