@@ -47,7 +47,7 @@ static PrimitiveGrid index_boxes(const std::vector<Aabb>& boxes, const Aabb& bou
   const int count = static_cast<int>(boxes.size());
   if (count < 8 || bounds.empty()) return grid;
   grid.box = bounds;
-  const int per_axis = std::clamp(static_cast<int>(std::ceil(2.5 * std::cbrt(count))), 2, 48);
+  const int per_axis = std::clamp(static_cast<int>(std::ceil(6 * std::cbrt(count))), 2, 48);
   const double h = bounds.size().maxCoeff() / per_axis;
   for (int k = 0; k < 3; ++k) {
     grid.cells[k] = std::max(1, static_cast<int>(std::ceil(bounds.size()[k] / h)));
@@ -102,14 +102,18 @@ void Field::Impl::gather(const Aabb& box, std::vector<int>& out) const {
   out.clear();
   if (box.empty()) return;
   const int count = static_cast<int>(prims.size());
-  if (!grid.built()) {
+  const auto scan_all = [&] {
     for (int i = 0; i < count; ++i)
       if (prims[i].world_bounds.overlaps(box)) out.push_back(i);
-    return;
-  }
+  };
+  if (!grid.built()) return scan_all();
   if (!box.overlaps(grid.box)) return;
   Eigen::Vector3i lo, hi;
   for (int k = 0; k < 3; ++k) lo[k] = grid.axis_cell(box.min[k], k), hi[k] = grid.axis_cell(box.max[k], k);
+  // A box over many cells would visit each primitive several times: one pass over all is less.
+  const long long cells = static_cast<long long>(hi.x() - lo.x() + 1) * (hi.y() - lo.y() + 1) * (hi.z() - lo.z() + 1);
+  if (cells * static_cast<long long>(grid.items.size()) > static_cast<long long>(count) * static_cast<long long>(grid.offsets.size() - 1))
+    return scan_all();
   for (int z = lo.z(); z <= hi.z(); ++z)
     for (int y = lo.y(); y <= hi.y(); ++y)
       for (int x = lo.x(); x <= hi.x(); ++x) {
