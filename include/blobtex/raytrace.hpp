@@ -9,8 +9,10 @@
 #include "blobtex/scene.hpp"
 #include "blobtex/texture.hpp"
 
+#include <limits>
 #include <memory>
 #include <optional>
+#include <span>
 #include <vector>
 
 namespace blobtex {
@@ -30,6 +32,13 @@ struct IntersectOptions {
   long long* evaluations = nullptr;  // when set, field evaluations are added here
 };
 
+// One query of a batch: the first crossing along `ray` in [t_min, t_max].
+struct RayQuery {
+  Ray ray;
+  double t_min = 0;
+  double t_max = std::numeric_limits<double>::infinity();
+};
+
 // Ray–surface intersection of one Field, with the per-primitive data precomputed.
 // Method: the ray is clipped to the primitives' support boxes (outside all of them F_c = 0 < iso),
 // then sphere-traced with steps |F_c − iso| / L, where L bounds |dF_c/dt| on the step: the sum
@@ -40,12 +49,18 @@ struct IntersectOptions {
 // n < 1 (not Lipschitz) is scaled by count^(1/n − 1), its slope where the children are equal.
 // Steps are at least 1e-5 × scene size (a crossing with a shorter chord can be missed). The
 // bracketing step is refined (Illinois false position with bisection) to 1e-7 × scene size.
+// The batched query (returning the total evaluation count) marches its rays in lockstep, one
+// Field::values call per step for all of them, and culls the boxes once per 64 rays: coherent
+// batches (a tile of camera rays, a light's shadow rays) are the fast ones.
 // Thread-safe; keeps a reference to the field (and the model, when given).
 class SurfaceIntersector {
  public:
   explicit SurfaceIntersector(const Field& field, const Node* model = nullptr);
 
   std::optional<RayHit> intersect(const Ray& ray, double t_max, const IntersectOptions& options = {}) const;
+  // out[k] = intersect(q.ray, q.t_max, {q.t_min, any_hit}) for q = queries[k], same bits; evaluations[k] = its count.
+  long long intersect(std::span<const RayQuery> queries, std::span<std::optional<RayHit>> out, bool any_hit = false,
+                      std::span<long long> evaluations = {}) const;
 
   const Field& field() const;
   double scene_size() const;   // diagonal of field.bounds()

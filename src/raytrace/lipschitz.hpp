@@ -1,4 +1,4 @@
-// Private to the ray tracer: slope bounds of one primitive along a ray, and the root refiner.
+// Private to the ray tracer: slope bounds of one primitive along a ray.
 #pragma once
 
 #include "blobtex/raytrace.hpp"
@@ -39,35 +39,5 @@ PrimBound make_prim_bound(const Field& field, int primitive);
 
 // Distance between segments p0–p1 and q0–q1.
 double segment_distance(const Vec3& p0, const Vec3& p1, const Vec3& q0, const Vec3& q1);
-
-// A root of F − iso in [a, b], where F(a) − iso and F(b) − iso have opposite signs (F(a) ≥ iso
-// counting as the positive side), to |b − a| ≤ tol: Illinois false position, bisecting every
-// third step so that the bracket always shrinks. Returns the secant point of the last bracket.
-template <class Fn>
-double refine_crossing(Fn&& F, double iso, double a, double fa, double b, double fb, double tol) {
-  const bool a_inside = fa >= iso;
-  double ga = fa - iso, gb = fb - iso;
-  int side = 0;
-  for (int it = 0; it < 200 && b - a > tol; ++it) {
-    double m = it % 3 == 2 || ga == gb ? 0.5 * (a + b) : a + (b - a) * ga / (ga - gb);
-    if (!(m > a && m < b)) m = 0.5 * (a + b);
-    const double fm = F(m);
-    const double gm = fm - iso;
-    if ((fm >= iso) == a_inside) {
-      a = m;
-      ga = gm;
-      if (side < 0) gb *= 0.5;
-      side = -1;
-    } else {
-      b = m;
-      gb = gm;
-      if (side > 0) ga *= 0.5;
-      side = 1;
-    }
-  }
-  // ga, gb may carry Illinois halvings; the secant point still lies in [a, b].
-  const double m = ga == gb ? 0.5 * (a + b) : a + (b - a) * ga / (ga - gb);
-  return std::clamp(m, a, b);
-}
 
 }  // namespace blobtex::raytrace_detail

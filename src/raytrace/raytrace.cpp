@@ -97,39 +97,59 @@ struct Band {
   size_t index(int x, int y, int k) const { return (size_t(y - y0) * size_t(width) + size_t(x)) * size_t(n) + size_t(k); }
 };
 
+// The band in tiles of up to 8 × 32 pixels, in parallel: body(rows, cols).
 template <class Body>
-void for_pixels(const Band& band, const Progress& progress, Body&& body) {
+void for_tiles(const Band& band, const Progress& progress, Body&& body) {
   tbb::parallel_for(tbb::blocked_range2d<int>(band.y0, band.y1, 8, 0, band.width, 32), [&](const auto& r) {
     progress.check();
-    for (int y = r.rows().begin(); y != r.rows().end(); ++y)
-      for (int x = r.cols().begin(); x != r.cols().end(); ++x) body(x, y);
+    body(r.rows(), r.cols());
   });
 }
 
+// Per thread: one tile's rays and answers.
+struct TileRays {
+  std::vector<RayQuery> queries;
+  std::vector<std::optional<RayHit>> hits;
+  void run(const SurfaceIntersector& isect, bool any_hit, Counters& counters, std::atomic<long long>& rays) {
+    hits.resize(queries.size());
+    counters.evaluations += isect.intersect(queries, hits, any_hit);
+    rays += (long long)queries.size();
+  }
+};
+
+// Each tile's samples (rows, columns, samples in order) go to the intersector as one batch.
 void trace_primary(const Context& c, Band& band, Counters& counters) {
   const double z_near = c.view.z_near;
-  for_pixels(band, c.settings->render.progress, [&](int x, int y) {
-    long long evaluations = 0, hits = 0;
-    for (int k = 0; k < band.n; ++k) {
-      const Vec2 p = c.sample_position(x, y, k);
-      const Ray ray = c.view.primary_ray(p.x(), p.y());
-      Sample& s = band.samples[band.index(x, y, k)];
-      s = Sample{};
-      s.direction = ray.direction;
-      IntersectOptions o;
-      o.t_min = z_near / std::max(ray.direction.dot(c.view.forward), 1e-12);  // the raster's near plane
-      o.evaluations = &evaluations;
-      if (auto hit = c.isect.intersect(ray, inf, o)) {
-        s.point = hit->point;
-        s.normal = hit->normal;
-        s.t = hit->t;
-        s.point_index = 0;  // numbered in gather_points
-        ++hits;
-      }
-    }
-    counters.primary += band.n;
+  for_tiles(band, c.settings->render.progress, [&](const auto& rows, const auto& cols) {
+    thread_local TileRays tile;
+    tile.queries.clear();
+    for (int y = rows.begin(); y != rows.end(); ++y)
+      for (int x = cols.begin(); x != cols.end(); ++x)
+        for (int k = 0; k < band.n; ++k) {
+          const Vec2 p = c.sample_position(x, y, k);
+          const Ray ray = c.view.primary_ray(p.x(), p.y());
+          Sample& s = band.samples[band.index(x, y, k)];
+          s = Sample{};
+          s.direction = ray.direction;
+          // t_min: the raster's near plane
+          tile.queries.push_back({ray, z_near / std::max(ray.direction.dot(c.view.forward), 1e-12), inf});
+        }
+    tile.run(c.isect, false, counters, counters.primary);
+    size_t q = 0;
+    long long hits = 0;
+    for (int y = rows.begin(); y != rows.end(); ++y)
+      for (int x = cols.begin(); x != cols.end(); ++x)
+        for (int k = 0; k < band.n; ++k, ++q) {
+          const auto& hit = tile.hits[q];
+          if (!hit) continue;
+          Sample& s = band.samples[band.index(x, y, k)];
+          s.point = hit->point;
+          s.normal = hit->normal;
+          s.t = hit->t;
+          s.point_index = 0;  // numbered in gather_points
+          ++hits;
+        }
     counters.hits += hits;
-    counters.evaluations += evaluations;
   });
 }
 
@@ -199,58 +219,81 @@ Color albedo(const Context& c, const Band& band, int x, int y, int k, int point)
   return total > 0 ? Color((sum / total).cast<float>()) : c.settings->base_color;
 }
 
-// Light visibility (0 or 1) by one shadow ray per light that faces the point.
-void visibility(const Context& c, const Vec3& point, const Vec3& normal, std::vector<float>& vis, long long& rays,
-                long long& blocked, long long& evaluations) {
-  vis.assign(c.lights.size(), 1.0f);
-  if (!c.settings->render.image.shadows) return;
-  const Vec3 origin = point + c.shadow_offset * normal;
-  for (size_t l = 0; l < c.lights.size(); ++l) {
-    const double len = c.lights[l].direction.norm();
-    if (!(len > 0)) continue;
-    const Vec3 to_light = -c.lights[l].direction / len;
-    if (normal.dot(to_light) <= 0) continue;  // unlit anyway
-    IntersectOptions o;
-    o.any_hit = true;
-    o.evaluations = &evaluations;
-    ++rays;
-    if (c.isect.intersect(Ray{origin, to_light}, inf, o)) {
-      vis[l] = 0.0f;
-      ++blocked;
+Vec3 facing_normal(const Sample& s) { return s.normal.dot(s.direction) > 0 ? Vec3(-s.normal) : s.normal; }  // two-sided
+
+// One shadow ray per hit sample and light that faces it, the tile's in one any-hit batch, light
+// by light (a packet of one direction culls well); query[sample · lights + l] is the ray's index,
+// −1 where the light is not tested (visible).
+struct TileShadows {
+  TileRays rays;
+  std::vector<int> query;
+
+  template <class Rows, class Cols>
+  void trace(const Context& c, const Band& band, const Rows& rows, const Cols& cols, Counters& counters) {
+    const size_t lights = c.lights.size();
+    rays.queries.clear();
+    query.assign(size_t(rows.size()) * size_t(cols.size()) * size_t(band.n) * lights, -1);
+    if (!c.settings->render.image.shadows) return;
+    for (size_t l = 0; l < lights; ++l) {
+      const double len = c.lights[l].direction.norm();
+      if (!(len > 0)) continue;
+      const Vec3 to_light = -c.lights[l].direction / len;
+      size_t at = l;
+      for (int y = rows.begin(); y != rows.end(); ++y)
+        for (int x = cols.begin(); x != cols.end(); ++x)
+          for (int k = 0; k < band.n; ++k, at += lights) add(c, band.samples[band.index(x, y, k)], to_light, at);
     }
+    rays.run(c.isect, true, counters, counters.shadow);
+    long long blocked = 0;
+    for (const auto& hit : rays.hits) blocked += hit ? 1 : 0;
+    counters.shadowed += blocked;
   }
+  void add(const Context& c, const Sample& s, const Vec3& to_light, size_t at) {
+    if (s.point_index < 0) return;
+    const Vec3 normal = facing_normal(s);
+    if (normal.dot(to_light) <= 0) return;  // unlit anyway
+    query[at] = int(rays.queries.size());
+    rays.queries.push_back({Ray{s.point + c.shadow_offset * normal, to_light}, 0, inf});
+  }
+};
+
+// The first sample's buffers of pixel (x, y).
+void store_aovs(const Band& band, int x, int y, int width, RayAovs& aovs) {
+  const Sample& s = band.samples[band.index(x, y, 0)];
+  const size_t at = size_t(y) * size_t(width) + size_t(x);
+  if (s.point_index < 0) return;
+  aovs.hit[at] = 1;
+  aovs.position[at] = s.point;
+  aovs.normal[at] = s.normal;
+  aovs.depth[at] = s.t;
+  if (!band.texturing.layers.empty()) aovs.uv[at] = band.texturing.layers[0].uvs[size_t(s.point_index)];
 }
 
 void shade_band(const Context& c, const Band& band, Image& image, RayAovs* aovs, Counters& counters) {
   const ImageSettings& im = c.settings->render.image;
-  for_pixels(band, c.settings->render.progress, [&](int x, int y) {
+  for_tiles(band, c.settings->render.progress, [&](const auto& rows, const auto& cols) {
+    thread_local TileShadows shadows;
+    shadows.trace(c, band, rows, cols, counters);
     std::vector<float> vis;
-    long long rays = 0, blocked = 0, evaluations = 0;
-    Vec3 sum = Vec3::Zero();
-    for (int k = 0; k < band.n; ++k) {
-      const Sample& s = band.samples[band.index(x, y, k)];
-      if (s.point_index < 0) {
-        sum += im.background.cast<double>();
-        continue;
+    size_t at = 0;
+    for (int y = rows.begin(); y != rows.end(); ++y)
+      for (int x = cols.begin(); x != cols.end(); ++x) {
+        Vec3 sum = Vec3::Zero();
+        for (int k = 0; k < band.n; ++k, at += c.lights.size()) {
+          const Sample& s = band.samples[band.index(x, y, k)];
+          if (s.point_index < 0) {
+            sum += im.background.cast<double>();
+            continue;
+          }
+          vis.assign(c.lights.size(), 1.0f);
+          for (size_t l = 0; l < c.lights.size(); ++l)
+            if (const int q = shadows.query[at + l]; q >= 0 && shadows.rays.hits[size_t(q)]) vis[l] = 0.0f;
+          const Color a = albedo(c, band, x, y, k, s.point_index);
+          sum += shade(a, facing_normal(s), -s.direction, c.lights, im, vis).cast<double>();
+        }
+        image.set(x, y, Color((sum / band.n).cast<float>()));
+        if (aovs) store_aovs(band, x, y, im.width, *aovs);
       }
-      const Vec3 normal = s.normal.dot(s.direction) > 0 ? Vec3(-s.normal) : s.normal;  // two-sided
-      visibility(c, s.point, normal, vis, rays, blocked, evaluations);
-      const Color a = albedo(c, band, x, y, k, s.point_index);
-      sum += shade(a, normal, -s.direction, c.lights, im, vis).cast<double>();
-    }
-    image.set(x, y, Color((sum / band.n).cast<float>()));
-    counters.shadow += rays;
-    counters.shadowed += blocked;
-    counters.evaluations += evaluations;
-    if (!aovs) return;
-    const Sample& s = band.samples[band.index(x, y, 0)];
-    const size_t at = size_t(y) * size_t(im.width) + size_t(x);
-    if (s.point_index < 0) return;
-    aovs->hit[at] = 1;
-    aovs->position[at] = s.point;
-    aovs->normal[at] = s.normal;
-    aovs->depth[at] = s.t;
-    if (!band.texturing.layers.empty()) aovs->uv[at] = band.texturing.layers[0].uvs[size_t(s.point_index)];
   });
 }
 
