@@ -81,11 +81,22 @@ void ray_trace_scene(benchmark::State& state, const std::string& file, int sampl
   state.counters["threads"] = double(tbb::global_control::active_value(tbb::global_control::max_allowed_parallelism));
 }
 
-// The 1 spp primary rays of the render's view in tiles of 8 × 32 pixels (as ray_trace batches
-// them), and per tile the shadow rays of its hits towards the first light (as shade_band does).
+// The 1 spp primary rays of the render's view in tiles of 8 × 32 pixels, ordered as ray_trace
+// batches them, and per tile the shadow rays of its hits towards the first light.
 struct Rays {
   std::vector<std::vector<RayQuery>> primary, shadow;
 };
+
+// Pixel (x, y)'s primary ray, and its shadow ray when it hits a point the light faces.
+void add_pixel(const View& view, const SurfaceIntersector& isect, const Vec3& to_light, int x, int y, std::vector<RayQuery>& primary,
+               std::vector<RayQuery>& shadow) {
+  const Ray ray = view.primary_ray(x + 0.5, y + 0.5);
+  primary.push_back({ray, view.z_near / std::max(ray.direction.dot(view.forward), 1e-12)});
+  const auto hit = isect.intersect(primary.back().ray, primary.back().t_max, {primary.back().t_min});
+  if (!hit) return;
+  const Vec3 n = hit->normal.dot(ray.direction) > 0 ? Vec3(-hit->normal) : hit->normal;
+  if (n.dot(to_light) > 0) shadow.push_back({Ray{hit->point + 1e-4 * isect.scene_size() * n, to_light}});
+}
 
 const Rays* tile_rays(const std::string& file) {
   static std::map<std::string, std::unique_ptr<Rays>> cache;
@@ -103,15 +114,10 @@ const Rays* tile_rays(const std::string& file) {
     for (int x0 = 0; x0 < im.width; x0 += 32) {
       auto& primary = slot->primary.emplace_back();
       auto& shadow = slot->shadow.emplace_back();
-      for (int y = y0; y < std::min(im.height, y0 + 8); ++y)
-        for (int x = x0; x < std::min(im.width, x0 + 32); ++x) {
-          const Ray ray = view.primary_ray(x + 0.5, y + 0.5);
-          primary.push_back({ray, view.z_near / std::max(ray.direction.dot(view.forward), 1e-12)});
-          const auto hit = isect.intersect(primary.back().ray, primary.back().t_max, {primary.back().t_min});
-          if (!hit) continue;
-          const Vec3 n = hit->normal.dot(ray.direction) > 0 ? Vec3(-hit->normal) : hit->normal;
-          if (n.dot(to_light) > 0) shadow.push_back({Ray{hit->point + 1e-4 * isect.scene_size() * n, to_light}});
-        }
+      const int x1 = std::min(im.width, x0 + 32), y1 = std::min(im.height, y0 + 8);
+      for (int xb = x0; xb < x1; xb += 8)  // 8 × 8 blocks, as ray_trace orders them
+        for (int y = y0; y < y1; ++y)
+          for (int x = xb; x < std::min(x1, xb + 8); ++x) add_pixel(view, isect, to_light, x, y, primary, shadow);
     }
   return slot.get();
 }

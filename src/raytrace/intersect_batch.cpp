@@ -10,6 +10,39 @@ namespace blobtex {
 
 namespace raytrace_detail {
 
+void PacketBounds::add(const Ray& ray, double lo, double hi) {
+  o_lo = o_lo.cwiseMin(ray.origin), o_hi = o_hi.cwiseMax(ray.origin);
+  d_lo = d_lo.cwiseMin(ray.direction), d_hi = d_hi.cwiseMax(ray.direction);
+  t_lo = std::min(t_lo, lo), t_hi = std::max(t_hi, hi);
+}
+
+namespace {
+
+// Rounding is monotone, so the bounds below already hold for clip_box's rounded parameters; this
+// moves them out by a further 1e-12 relative (never NaN for an infinite x) as a margin.
+double widen(double x, bool grow) { return x * (grow == (x > 0) ? 1 + 1e-12 : 1 - 1e-12); }
+
+}  // namespace
+
+// Interval slab test. An axis along which some direction may be zero gives no bound (clip_box's
+// d == 0 case); a negative one is mirrored, so that entry is always through the min face.
+bool may_hit(const Aabb& box, const PacketBounds& p) {
+  if (box.empty() || p.empty()) return false;
+  double lo = p.t_lo, hi = p.t_hi;
+  for (int k = 0; k < 3; ++k) {
+    double o_lo = p.o_lo[k], o_hi = p.o_hi[k], d_lo = p.d_lo[k], d_hi = p.d_hi[k], b_min = box.min[k], b_max = box.max[k];
+    if (!(d_lo > 0 || d_hi < 0)) continue;
+    if (d_hi < 0) {
+      std::swap(o_lo, o_hi), std::swap(d_lo, d_hi), std::swap(b_min, b_max);
+      o_lo = -o_lo, o_hi = -o_hi, d_lo = -d_lo, d_hi = -d_hi, b_min = -b_min, b_max = -b_max;
+    }
+    const double enter = b_min - o_hi, leave = b_max - o_lo;  // least and greatest numerators
+    lo = std::max(lo, widen(enter / (enter >= 0 ? d_hi : d_lo), false));
+    hi = std::min(hi, widen(leave / (leave >= 0 ? d_lo : d_hi), true));
+  }
+  return lo <= hi;
+}
+
 namespace {
 
 constexpr size_t kPacket = 64;  // rays per culling packet, consecutive in the caller's order
@@ -78,39 +111,6 @@ void march_all(const Field& field, Batch& b) {
 }
 
 }  // namespace
-
-void PacketBounds::add(const Ray& ray, double lo, double hi) {
-  o_lo = o_lo.cwiseMin(ray.origin), o_hi = o_hi.cwiseMax(ray.origin);
-  d_lo = d_lo.cwiseMin(ray.direction), d_hi = d_hi.cwiseMax(ray.direction);
-  t_lo = std::min(t_lo, lo), t_hi = std::max(t_hi, hi);
-}
-
-namespace {
-
-// Rounding is monotone, so the bounds below already hold for clip_box's rounded parameters; this
-// moves them out by a further 1e-12 relative (never NaN for an infinite x) as a margin.
-double widen(double x, bool grow) { return x * (grow == (x > 0) ? 1 + 1e-12 : 1 - 1e-12); }
-
-}  // namespace
-
-// Interval slab test. An axis along which some direction may be zero gives no bound (clip_box's
-// d == 0 case); a negative one is mirrored, so that entry is always through the min face.
-bool may_hit(const Aabb& box, const PacketBounds& p) {
-  if (box.empty() || p.empty()) return false;
-  double lo = p.t_lo, hi = p.t_hi;
-  for (int k = 0; k < 3; ++k) {
-    double o_lo = p.o_lo[k], o_hi = p.o_hi[k], d_lo = p.d_lo[k], d_hi = p.d_hi[k], b_min = box.min[k], b_max = box.max[k];
-    if (!(d_lo > 0 || d_hi < 0)) continue;
-    if (d_hi < 0) {
-      std::swap(o_lo, o_hi), std::swap(d_lo, d_hi), std::swap(b_min, b_max);
-      o_lo = -o_lo, o_hi = -o_hi, d_lo = -d_lo, d_hi = -d_hi, b_min = -b_min, b_max = -b_max;
-    }
-    const double enter = b_min - o_hi, leave = b_max - o_lo;  // least and greatest numerators
-    lo = std::max(lo, widen(enter / (enter >= 0 ? d_hi : d_lo), false));
-    hi = std::min(hi, widen(leave / (leave >= 0 ? d_lo : d_hi), true));
-  }
-  return lo <= hi;
-}
 
 }  // namespace raytrace_detail
 

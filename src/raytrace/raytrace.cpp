@@ -106,6 +106,17 @@ void for_tiles(const Band& band, const Progress& progress, Body&& body) {
   });
 }
 
+// A tile's pixels in a fixed order: columns of `width` pixels, row by row within a column, so
+// that a batch's 64-point chunks (Field::values) hold neighbouring rays: 8 × 8 pixels at 1
+// sample, 4 × 4 at 4.
+template <class Range, class Fn>
+void for_tile_pixels(const Range& rows, const Range& cols, int samples, Fn&& fn) {
+  const int width = std::max(1, int(std::lround(8 / std::sqrt(double(samples)))));
+  for (int x0 = cols.begin(); x0 < cols.end(); x0 += width)
+    for (int y = rows.begin(); y != rows.end(); ++y)
+      for (int x = x0; x < std::min(x0 + width, cols.end()); ++x) fn(x, y);
+}
+
 // Per thread: one tile's rays and answers.
 struct TileRays {
   std::vector<RayQuery> queries;
@@ -117,38 +128,43 @@ struct TileRays {
   }
 };
 
-// Each tile's samples (rows, columns, samples in order) go to the intersector as one batch.
+// The primary ray of every sample of the tile, in for_tile_pixels order.
+template <class Range>
+void queue_primary(const Context& c, Band& band, const Range& rows, const Range& cols, TileRays& tile) {
+  tile.queries.clear();
+  for_tile_pixels(rows, cols, band.n, [&](int x, int y) {
+    for (int k = 0; k < band.n; ++k) {
+      const Vec2 p = c.sample_position(x, y, k);
+      const Ray ray = c.view.primary_ray(p.x(), p.y());
+      Sample& s = band.samples[band.index(x, y, k)];
+      s = Sample{};
+      s.direction = ray.direction;
+      // t_min: the raster's near plane
+      tile.queries.push_back({ray, c.view.z_near / std::max(ray.direction.dot(c.view.forward), 1e-12), inf});
+    }
+  });
+}
+
+// Each tile's primary rays go to the intersector as one batch.
 void trace_primary(const Context& c, Band& band, Counters& counters) {
-  const double z_near = c.view.z_near;
   for_tiles(band, c.settings->render.progress, [&](const auto& rows, const auto& cols) {
     thread_local TileRays tile;
-    tile.queries.clear();
-    for (int y = rows.begin(); y != rows.end(); ++y)
-      for (int x = cols.begin(); x != cols.end(); ++x)
-        for (int k = 0; k < band.n; ++k) {
-          const Vec2 p = c.sample_position(x, y, k);
-          const Ray ray = c.view.primary_ray(p.x(), p.y());
-          Sample& s = band.samples[band.index(x, y, k)];
-          s = Sample{};
-          s.direction = ray.direction;
-          // t_min: the raster's near plane
-          tile.queries.push_back({ray, z_near / std::max(ray.direction.dot(c.view.forward), 1e-12), inf});
-        }
+    queue_primary(c, band, rows, cols, tile);
     tile.run(c.isect, false, counters, counters.primary);
     size_t q = 0;
     long long hits = 0;
-    for (int y = rows.begin(); y != rows.end(); ++y)
-      for (int x = cols.begin(); x != cols.end(); ++x)
-        for (int k = 0; k < band.n; ++k, ++q) {
-          const auto& hit = tile.hits[q];
-          if (!hit) continue;
-          Sample& s = band.samples[band.index(x, y, k)];
-          s.point = hit->point;
-          s.normal = hit->normal;
-          s.t = hit->t;
-          s.point_index = 0;  // numbered in gather_points
-          ++hits;
-        }
+    for_tile_pixels(rows, cols, band.n, [&](int x, int y) {
+      for (int k = 0; k < band.n; ++k, ++q) {
+        const auto& hit = tile.hits[q];
+        if (!hit) continue;
+        Sample& s = band.samples[band.index(x, y, k)];
+        s.point = hit->point;
+        s.normal = hit->normal;
+        s.t = hit->t;
+        s.point_index = 0;  // numbered in gather_points
+        ++hits;
+      }
+    });
     counters.hits += hits;
   });
 }
@@ -239,9 +255,9 @@ struct TileShadows {
       if (!(len > 0)) continue;
       const Vec3 to_light = -c.lights[l].direction / len;
       size_t at = l;
-      for (int y = rows.begin(); y != rows.end(); ++y)
-        for (int x = cols.begin(); x != cols.end(); ++x)
-          for (int k = 0; k < band.n; ++k, at += lights) add(c, band.samples[band.index(x, y, k)], to_light, at);
+      for_tile_pixels(rows, cols, band.n, [&](int x, int y) {
+        for (int k = 0; k < band.n; ++k, at += lights) add(c, band.samples[band.index(x, y, k)], to_light, at);
+      });
     }
     rays.run(c.isect, true, counters, counters.shadow);
     long long blocked = 0;
@@ -269,31 +285,37 @@ void store_aovs(const Band& band, int x, int y, int width, RayAovs& aovs) {
   if (!band.texturing.layers.empty()) aovs.uv[at] = band.texturing.layers[0].uvs[size_t(s.point_index)];
 }
 
-void shade_band(const Context& c, const Band& band, Image& image, RayAovs* aovs, Counters& counters) {
+// Pixel (x, y): its samples shaded, lights blocked where their shadow ray hit; `at` is the
+// pixel's first entry in shadows.query.
+Color shade_pixel(const Context& c, const Band& band, const TileShadows& shadows, int x, int y, size_t at, std::vector<float>& vis) {
   const ImageSettings& im = c.settings->render.image;
+  Vec3 sum = Vec3::Zero();
+  for (int k = 0; k < band.n; ++k, at += c.lights.size()) {
+    const Sample& s = band.samples[band.index(x, y, k)];
+    if (s.point_index < 0) {
+      sum += im.background.cast<double>();
+      continue;
+    }
+    vis.assign(c.lights.size(), 1.0f);
+    for (size_t l = 0; l < c.lights.size(); ++l)
+      if (const int q = shadows.query[at + l]; q >= 0 && shadows.rays.hits[size_t(q)]) vis[l] = 0.0f;
+    const Color a = albedo(c, band, x, y, k, s.point_index);
+    sum += shade(a, facing_normal(s), -s.direction, c.lights, im, vis).cast<double>();
+  }
+  return Color((sum / band.n).cast<float>());
+}
+
+void shade_band(const Context& c, const Band& band, Image& image, RayAovs* aovs, Counters& counters) {
   for_tiles(band, c.settings->render.progress, [&](const auto& rows, const auto& cols) {
     thread_local TileShadows shadows;
     shadows.trace(c, band, rows, cols, counters);
     std::vector<float> vis;
     size_t at = 0;
-    for (int y = rows.begin(); y != rows.end(); ++y)
-      for (int x = cols.begin(); x != cols.end(); ++x) {
-        Vec3 sum = Vec3::Zero();
-        for (int k = 0; k < band.n; ++k, at += c.lights.size()) {
-          const Sample& s = band.samples[band.index(x, y, k)];
-          if (s.point_index < 0) {
-            sum += im.background.cast<double>();
-            continue;
-          }
-          vis.assign(c.lights.size(), 1.0f);
-          for (size_t l = 0; l < c.lights.size(); ++l)
-            if (const int q = shadows.query[at + l]; q >= 0 && shadows.rays.hits[size_t(q)]) vis[l] = 0.0f;
-          const Color a = albedo(c, band, x, y, k, s.point_index);
-          sum += shade(a, facing_normal(s), -s.direction, c.lights, im, vis).cast<double>();
-        }
-        image.set(x, y, Color((sum / band.n).cast<float>()));
-        if (aovs) store_aovs(band, x, y, im.width, *aovs);
-      }
+    for_tile_pixels(rows, cols, band.n, [&](int x, int y) {
+      image.set(x, y, shade_pixel(c, band, shadows, x, y, at, vis));
+      at += size_t(band.n) * c.lights.size();
+      if (aovs) store_aovs(band, x, y, c.settings->render.image.width, *aovs);
+    });
   });
 }
 
