@@ -280,6 +280,50 @@ TEST(FastPaths, IndexedBlendsInTreesGiveThePlainBits) {
   }
 }
 
+// Field::flat_until (the tracer's flat-space strides): along [a, a + t(b − a)) every primitive
+// is exactly 0 with a zero gradient; the flat blend (grid) and its tree form agree exactly; a
+// segment starting in a support gets 0; a lone point's ball is entered where the sphere is.
+void check_flat_until(const Field& field, const Field* twin, Rng& r, const std::string& what) {
+  int partial = 0;
+  for (int k = 0; k < 400; ++k) {
+    const Vec3 a = r.vec(1.8), b = a + r.vec(k % 2 ? 0.2 : 1.5);
+    const double t = field.flat_until(a, b);
+    ASSERT_TRUE(t >= 0 && t <= 1) << what;
+    if (twin) {
+      ASSERT_EQ(t, twin->flat_until(a, b)) << what << " segment " << k;
+    }
+    partial += t > 0 && t < 1;
+    for (int j = 0; t > 0 && j < 40; ++j) {  // [a, a + t(b − a)) is flat
+      const Vec3 x = a + (t * j / 40.0) * (b - a);
+      for (int i = 0; i < field.primitive_count(); ++i) {
+        const FieldSample f = field.primitive_sample(i, x);
+        ASSERT_TRUE(f.value == 0 && f.gradient.isZero(0)) << what << ": primitive " << i << " at t = " << t * j / 40;
+      }
+    }
+  }
+  EXPECT_GT(partial, 20) << what;  // the segments do meet supports part way
+  for (int i = 0; i < field.primitive_count(); ++i) {  // from inside a support
+    const Vec3 inside = field.primitive_bounds(i).center();
+    if (field.primitive_sample(i, inside).value > 0) {
+      ASSERT_EQ(field.flat_until(inside, Vec3(5, 5, 5)), 0.0) << what;
+    }
+  }
+}
+
+TEST(FastPaths, FlatUntilIsSoundAndTheSameForFlatAndTreeForms) {
+  Rng r(6);
+  for (int scene = 0; scene < 6; ++scene) {
+    const Node model = random_blend(r, 30, scene % 2 == 1);
+    const Field field(model, 0.5), nested(op(NodeKind::blend, {model}), 0.5);
+    check_flat_until(field, &nested, r, "blend " + std::to_string(scene));
+    check_flat_until(Field(random_tree(r), 0.5), nullptr, r, "tree " + std::to_string(scene));
+  }
+  const Field lone(primitive(PointSkeleton{Vec3(0.2, 0, 0), 0.5}), 0.5);
+  EXPECT_NEAR(lone.flat_until(Vec3(3.2, 0, 0), Vec3(0.2, 0, 0)), 2.5 / 3, 1e-9);  // the ball, not its box
+  EXPECT_EQ(lone.flat_until(Vec3(3, 0.51, 0), Vec3(-3, 0.51, 0)), 1.0);            // passes above it
+  EXPECT_EQ(lone.flat_until(Vec3(0.2, 0, 0), Vec3(3, 0, 0), 0), 0.0);              // own primitive, inside
+}
+
 TEST(FastPaths, ValueRangeBoundsTheField) {
   Rng r(3);
   for (int scene = 0; scene < 8; ++scene) {

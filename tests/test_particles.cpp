@@ -211,6 +211,31 @@ TEST(Tracer, ParticlesCoastBeyondTheKernelReachAndStillArrive) {
   }
 }
 
+// Beyond the kernel's reach the field is flat, and particles stride to T on their line with no
+// field evaluations: a support 4× as far costs the same evaluations and still maps radially.
+TEST(Tracer, FlatSpaceCostsNoFieldEvaluations) {
+  const Vec3 c(0.1, -0.2, 0.3);
+  Node blob = point_blob(c, 1.0);
+  const Field field(blob, 0.5);
+  const double r0 = wyvill_iso_radius(0.5);
+  const SupportSurface near_support(SphereShape{c, 2.5}), far_support(SphereShape{c, 10});
+  for (MotionModel m : {MotionModel::kinematic, MotionModel::dynamic})
+    for (Integrator i : {Integrator::euler, Integrator::rk4, Integrator::rk45}) {
+      const TraceSettings s = settings_for(m, i);
+      const ParticleTracer near_tracer({&field, -1, {}}, near_support, s), far_tracer({&field, -1, {}}, far_support, s);
+      for (const Vec3& d : directions(8, 5)) {
+        const TraceResult a = near_tracer.trace(c + r0 * d), b = far_tracer.trace(c + r0 * d);
+        EXPECT_EQ(a.field_evaluations, b.field_evaluations);
+        EXPECT_LT(b.field_evaluations, 2000);  // stepping 9 flat units at max_step 0.05 would take 180 steps
+        EXPECT_LT((b.hit - (c + 10 * d)).norm(), 1e-6);
+        const Vec2 expected = spherical_uv(d);
+        EXPECT_LT(wrap_distance(b.uv.x(), expected.x()), 1e-7);
+        EXPECT_NEAR(b.uv.y(), expected.y(), 1e-7);
+        EXPECT_EQ(b.outcome, Outcome::coasted);
+      }
+    }
+}
+
 TEST(Tracer, UnreachableSupportLosesParticlesAndGivesTheClosestPoint) {
   Node blob = point_blob(Vec3::Zero(), 1.0);
   const Field field(blob, 0.5);

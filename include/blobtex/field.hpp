@@ -59,6 +59,11 @@ class Field {
   Aabb primitive_bounds(int i) const;                        // world box outside which f_i = 0
   // Box that contains every point where F_c ≥ iso (from the primitives' supports).
   Aabb bounds() const;
+  // The largest t in [0, 1] such that no primitive's support (with `primitive` ≥ 0: that
+  // primitive's) meets the segment from a to a + t(b − a): F_c (f_i) is constant there, with
+  // ∇ = 0, so a particle crosses it in a straight line (the tracer's flat-space stride).
+  // Supports: boxes, and balls for wyvill points; 0 when a lies in one.
+  double flat_until(const Vec3& a, const Vec3& b, int primitive = -1) const;
 
   // Which child decides each one-hot operator (union, intersection, difference) at x, indexed
   // by the field's internal node numbering; empty when the model has no such operator. A

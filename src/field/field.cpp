@@ -321,6 +321,102 @@ const Node& Field::primitive_node(int i) const { return *impl_->prims[i].node; }
 Aabb Field::primitive_bounds(int i) const { return impl_->prims[i].world_bounds; }
 Aabb Field::bounds() const { return impl_->bounds; }
 
+namespace {
+
+constexpr double kNone = 2;  // "the segment does not enter": any value past its end, t = 1
+
+// Where the segment a + t(b − a), t in [0, 1], first enters the closed box (slabs), or kNone.
+double box_entry(const Aabb& box, const Vec3& a, const Vec3& b) {
+  if (box.empty()) return kNone;
+  double lo = 0, hi = 1;
+  for (int k = 0; k < 3; ++k) {
+    const double d = b[k] - a[k];
+    if (d == 0) {
+      if (a[k] < box.min[k] || a[k] > box.max[k]) return kNone;
+      continue;
+    }
+    double t0 = (box.min[k] - a[k]) / d, t1 = (box.max[k] - a[k]) / d;
+    if (t0 > t1) std::swap(t0, t1);
+    lo = std::max(lo, t0), hi = std::min(hi, t1);
+    if (lo > hi) return kNone;
+  }
+  return lo;
+}
+
+// Squared distance between segments [p0, p1] and [q0, q1] (closest points by clamped
+// parameters; degenerate segments handled as points).
+double segment_distance2(const Vec3& p0, const Vec3& p1, const Vec3& q0, const Vec3& q1) {
+  const Vec3 d1 = p1 - p0, d2 = q1 - q0, r = p0 - q0;
+  const double a = d1.squaredNorm(), e = d2.squaredNorm(), f = d2.dot(r);
+  double s = 0, t = 0;
+  if (a <= 0 && e <= 0) return r.squaredNorm();
+  if (a <= 0) {
+    t = std::clamp(f / e, 0.0, 1.0);
+  } else {
+    const double c = d1.dot(r);
+    if (e <= 0) {
+      s = std::clamp(-c / a, 0.0, 1.0);
+    } else {
+      const double b = d1.dot(d2), denom = a * e - b * b;
+      s = denom > 0 ? std::clamp((b * f - c * e) / denom, 0.0, 1.0) : 0.0;
+      t = (b * s + f) / e;
+      if (t < 0) t = 0, s = std::clamp(-c / a, 0.0, 1.0);
+      else if (t > 1) t = 1, s = std::clamp((b - c) / a, 0.0, 1.0);
+    }
+  }
+  return (p0 + s * d1 - (q0 + t * d2)).squaredNorm();
+}
+
+// Where the segment first enters primitive c's support, or kNone. The support lies in c's box;
+// a point's is also a ball (radius r × kernel reach, local coordinates), whose entry is solved
+// for, and a segment's a capsule, which the segment must come near for the box entry to count.
+// Both are grown by a relative 1e-9, so that rounding cannot let a segment slip past them.
+double support_entry(const CompiledPrimitive& c, const Vec3& a, const Vec3& b) {
+  const double in_box = box_entry(c.world_bounds, a, b);
+  if (in_box == kNone) return in_box;
+  const bool point = c.kind == detail::SkeletonKind::point, segment = c.kind == detail::SkeletonKind::segment;
+  if (!point && !segment) return in_box;
+  const Vec3 pa = c.to_local_linear * a + c.to_local_offset, pb = c.to_local_linear * b + c.to_local_offset;
+  const double R = (point ? c.r : std::max(c.r, c.rb)) * kernel_reach(c.kernel, c.blobbiness);
+  const double r2 = R * R * (1 + 1e-9);
+  if (segment) return segment_distance2(pa, pb, c.a, c.b) <= r2 ? in_box : kNone;
+  const Vec3 w = pa - c.a, ab = pb - pa;
+  const double C = w.squaredNorm() - r2;
+  if (C <= 0) return 0;
+  const double A = ab.squaredNorm(), B = w.dot(ab), disc = B * B - A * C;
+  if (!(A > 0) || disc < 0 || B >= 0) return kNone;  // B ≥ 0: moving away from the centre
+  const double t = (-B - std::sqrt(disc)) / A;
+  return t <= 1 ? std::max(t, in_box) : kNone;
+}
+
+// The first entry below `index`, if before `best`; nodes' reach boxes prune the descent.
+double entry_below(const Field::Impl& f, int index, const Vec3& a, const Vec3& b, double best) {
+  if (box_entry(f.reach[index], a, b) >= best) return best;
+  const CompiledNode& n = f.nodes[index];
+  if (n.kind == NodeKind::primitive) return std::min(best, support_entry(f.prims[n.primitive], a, b));
+  for (int c : n.children) best = entry_below(f, c, a, b, best);
+  return best;
+}
+
+}  // namespace
+
+double Field::flat_until(const Vec3& a, const Vec3& b, int primitive) const {
+  const Impl& f = *impl_;
+  double best = kNone;
+  if (primitive >= 0) {
+    best = support_entry(f.prims[primitive], a, b);
+  } else if (!f.flat_blend || !f.grid.built()) {
+    best = entry_below(f, f.root, a, b, kNone);
+  } else {
+    Aabb box;
+    box.extend(a), box.extend(b);
+    thread_local std::vector<int> near;
+    f.gather(box, near);
+    for (int i : near) best = std::min(best, support_entry(f.prims[i], a, b));
+  }
+  return std::min(best, 1.0);
+}
+
 ValueRange Field::value_range(const Aabb& box) const {
   if (box.empty()) return {0, 0};
   if (impl_->flat_blend) {  // only the primitives meeting the box

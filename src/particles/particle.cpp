@@ -206,7 +206,63 @@ void Particle::end_integration_step() {
     window_length_ = 0;
   }
   if (job_.record_path) result_.path.push_back(position(y_));
+  if (flat_stages_ == stages() && s.motion != MotionModel::electric) return stride();
   plan_step();
+}
+
+// Flat space (paper §3.2: no force): a kinematic or coasting dynamic particle whose whole last
+// step was flat moves on in a straight line along last_direction_, at unit speed, until its
+// path meets a primitive's support. Its steps there are taken on the line itself, as the
+// integrator would take them (same step growth, same crossing bisection), with no field
+// evaluations; a step that would enter a support stops at its edge, and the integrator takes
+// over from there.
+void Particle::stride() {
+  const TraceSettings& s = *settings_;
+  const Vec3 d = last_direction_;
+  const bool adaptive = s.integrator == Integrator::rk45;
+  const DrivingField& f = job_.field;
+  while (result_.steps < s.max_steps && result_.length <= s.max_length) {  // else plan_step ends it
+    const Vec3 from = position(y_);
+    const double t = f.field->flat_until(from, from + h_ * d, f.primitive);
+    if (!(t > 0)) break;
+    const double h = t * h_;
+    const Vec3 to = from + h * d;
+    ++result_.steps;
+    const double g = job_.support->implicit(to);
+    if (side_ * g <= 0) return bisect_line(d, h, g);
+    result_.length += h;
+    y_.head<3>() = to;
+    if (job_.record_path) result_.path.push_back(to);
+    if (t < 1) break;  // at a support's edge
+    h_ = std::min(h_ * (adaptive ? 5.0 : 2.0), s.max_step);  // the integrators' growth where all is flat
+  }
+  window_steps_ = 0;  // the stall window starts again where integration resumes
+  window_start_ = position(y_);
+  window_length_ = 0;
+  plan_step();
+}
+
+// The crossing of T on the line y + t·d, t in (0, h], bisected as end_bisection_step does.
+void Particle::bisect_line(const Vec3& d, double h, double g_end) {
+  const TraceSettings& s = *settings_;
+  double lo = 0, hi = h;
+  best_ = y_;
+  best_.head<3>() += h * d;
+  best_g_ = g_end;
+  for (int iteration = 0; iteration < 100 && std::abs(best_g_) > s.crossing_tolerance; ++iteration) {
+    const double mid = 0.5 * (lo + hi);
+    const Vec3 trial = position(y_) + mid * d;
+    ++result_.steps;
+    const double gt = job_.support->implicit(trial);
+    if (side_ * gt > 0 && std::abs(gt) > s.crossing_tolerance) {
+      lo = mid;
+      continue;
+    }
+    hi = mid;  // (or within tolerance on the near side: taken, and the loop ends)
+    best_.head<3>() = trial;
+    best_g_ = gt;
+  }
+  finish_crossing();
 }
 
 // The next integration step, or lost when out of steps or length.

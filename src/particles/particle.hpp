@@ -44,6 +44,8 @@ class Particle {
   void finish_crossing();
   void finish_lost();
   void plan_step();
+  void stride();
+  void bisect_line(const Vec3& d, double h, double g_end);
 
   TraceJob job_;
   const TraceSettings* settings_ = nullptr;
