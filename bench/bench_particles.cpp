@@ -92,7 +92,8 @@ void register_traces() {
 // visit: paths are recorded once, then Field::samples is timed over each particle batch's path
 // points, concatenated particle by particle (so each chunk of 64 holds consecutive points of
 // one or two paths: at least as clustered as the tracer's stage points), with the same threads.
-// ratio = tracer ns per evaluation / reference ns per evaluation (target ≤ 1.3).
+// ratio = tracer ns per evaluation / reference ns per evaluation (target ≤ 1.3). Path points
+// reached through flat space (strides) are not in the reference: the tracer evaluates nothing there.
 constexpr std::size_t kBatch = 64;
 
 template <class F>
@@ -149,14 +150,25 @@ void tracer(benchmark::State& state, const std::string& path, bool batched, int 
   for (const TraceResult& r : results) counts.add(r);
   settings.record_path = true;  // once more with paths, for the reference points
   run(ParticleTracer({&field, -1, {}}, support, settings));
-  std::vector<std::vector<Vec3>> visited((n + kBatch - 1) / kBatch);
-  for (std::size_t k = 0; k < n; ++k)
-    visited[k / kBatch].insert(visited[k / kBatch].end(), results[k].path.begin(), results[k].path.end());
+  // Reference points: the path points the tracer integrated to. Those it reached by a flat
+  // segment (a stride, or the flat step before one) cost it no (or only trivial) evaluations,
+  // so they are left out; `ratio_all_points` keeps them, as this benchmark did before strides.
+  std::vector<std::vector<Vec3>> visited((n + kBatch - 1) / kBatch), all_points(visited.size());
+  for (std::size_t k = 0; k < n; ++k) {
+    const std::vector<Vec3>& path = results[k].path;
+    all_points[k / kBatch].insert(all_points[k / kBatch].end(), path.begin(), path.end());
+    for (std::size_t j = 0; j < path.size(); ++j)
+      if (j == 0 || field.flat_until(path[j - 1], path[j]) < 1) visited[k / kBatch].push_back(path[j]);
+  }
   const double evals = static_cast<double>(counts.field_evaluations);
   const double tracer_ns = 1e9 * median(times) / evals;
-  std::size_t ref_points = 0;
-  for (const auto& v : visited) ref_points += v.size();
-  const double ref_ns = 1e9 * reference_seconds(field, visited) / static_cast<double>(ref_points);
+  const auto ns_per_point = [&](const std::vector<std::vector<Vec3>>& batches) {
+    std::size_t points = 0;
+    for (const auto& v : batches) points += v.size();
+    return 1e9 * reference_seconds(field, batches) / static_cast<double>(points);
+  };
+  const double ref_ns = ns_per_point(visited);
+  state.counters["ratio_all_points"] = tracer_ns / ns_per_point(all_points);
   state.counters["particles/s"] = static_cast<double>(n) / median(times);
   state.counters["evals/particle"] = evals / static_cast<double>(n);
   state.counters["ns/eval"] = tracer_ns;

@@ -213,6 +213,7 @@ TEST(Tracer, ParticlesCoastBeyondTheKernelReachAndStillArrive) {
 
 // Beyond the kernel's reach the field is flat, and particles stride to T on their line with no
 // field evaluations: a support 4× as far costs the same evaluations and still maps radially.
+// (Euler steps on: one evaluation a step is cheaper than a stride's segment test.)
 TEST(Tracer, FlatSpaceCostsNoFieldEvaluations) {
   const Vec3 c(0.1, -0.2, 0.3);
   Node blob = point_blob(c, 1.0);
@@ -220,7 +221,7 @@ TEST(Tracer, FlatSpaceCostsNoFieldEvaluations) {
   const double r0 = wyvill_iso_radius(0.5);
   const SupportSurface near_support(SphereShape{c, 2.5}), far_support(SphereShape{c, 10});
   for (MotionModel m : {MotionModel::kinematic, MotionModel::dynamic})
-    for (Integrator i : {Integrator::euler, Integrator::rk4, Integrator::rk45}) {
+    for (Integrator i : {Integrator::rk4, Integrator::rk45}) {
       const TraceSettings s = settings_for(m, i);
       const ParticleTracer near_tracer({&field, -1, {}}, near_support, s), far_tracer({&field, -1, {}}, far_support, s);
       for (const Vec3& d : directions(8, 5)) {

@@ -206,12 +206,14 @@ void Particle::end_integration_step() {
     window_length_ = 0;
   }
   if (job_.record_path) result_.path.push_back(position(y_));
-  if (flat_stages_ == stages() && s.motion != MotionModel::electric) return stride();
+  // Euler takes one evaluation a step, less than a stride's segment test costs (bench_blobs_64:
+  // 125 k → 60 k particles/s with strides), so only the multi-stage integrators stride.
+  if (flat_stages_ == stages() && stages() > 1 && s.motion != MotionModel::electric) return stride();
   plan_step();
 }
 
-// Flat space (paper §3.2: no force): a kinematic or coasting dynamic particle whose whole last
-// step was flat moves on in a straight line along last_direction_, at unit speed, until its
+// Flat space (paper §3.2: no force): a kinematic or coasting dynamic particle (rk4, rk45) whose
+// whole last step was flat moves on in a straight line along last_direction_, at unit speed, until its
 // path meets a primitive's support. Its steps there are taken on the line itself, as the
 // integrator would take them (same step growth, same crossing bisection), with no field
 // evaluations; a step that would enter a support stops at its edge, and the integrator takes
