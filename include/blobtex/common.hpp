@@ -7,6 +7,7 @@
 #include <atomic>
 #include <functional>
 #include <limits>
+#include <utility>
 #include <stdexcept>
 #include <string>
 
@@ -33,6 +34,23 @@ struct Aabb {
   Vec3 size() const { return max - min; }
   Vec3 center() const { return 0.5 * (min + max); }
   double diagonal() const { return empty() ? 0.0 : size().norm(); }
+  // Narrows [lo, hi] to the parameters t at which origin + t·direction lies in the box (slabs);
+  // false when nothing of it does. Shared by ray clipping and segment tests, so both round alike.
+  bool clip(const Vec3& origin, const Vec3& direction, double& lo, double& hi) const {
+    if (empty()) return false;
+    for (int k = 0; k < 3; ++k) {
+      const double o = origin[k], d = direction[k];
+      if (d == 0) {
+        if (o < min[k] || o > max[k]) return false;
+        continue;
+      }
+      double a = (min[k] - o) / d, b = (max[k] - o) / d;
+      if (a > b) std::swap(a, b);
+      lo = a > lo ? a : lo;
+      hi = b < hi ? b : hi;
+    }
+    return lo <= hi;
+  }
 };
 
 // Bad input (scene file, arguments): the CLI prints what() and exits with code 2.

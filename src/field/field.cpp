@@ -325,22 +325,10 @@ namespace {
 
 constexpr double kNone = 2;  // "the segment does not enter": any value past its end, t = 1
 
-// Where the segment a + t(b − a), t in [0, 1], first enters the closed box (slabs), or kNone.
+// Where the segment a + t(b − a), t in [0, 1], first enters the closed box, or kNone.
 double box_entry(const Aabb& box, const Vec3& a, const Vec3& b) {
-  if (box.empty()) return kNone;
   double lo = 0, hi = 1;
-  for (int k = 0; k < 3; ++k) {
-    const double d = b[k] - a[k];
-    if (d == 0) {
-      if (a[k] < box.min[k] || a[k] > box.max[k]) return kNone;
-      continue;
-    }
-    double t0 = (box.min[k] - a[k]) / d, t1 = (box.max[k] - a[k]) / d;
-    if (t0 > t1) std::swap(t0, t1);
-    lo = std::max(lo, t0), hi = std::min(hi, t1);
-    if (lo > hi) return kNone;
-  }
-  return lo;
+  return box.clip(a, b - a, lo, hi) ? lo : kNone;
 }
 
 // Squared distance between segments [p0, p1] and [q0, q1] (closest points by clamped

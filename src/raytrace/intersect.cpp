@@ -48,19 +48,7 @@ double tree_bound(const std::vector<TreeNode>& tree, int index, const std::vecto
 }  // namespace
 
 bool raytrace_detail::clip_box(const Aabb& box, const Ray& ray, double& lo, double& hi) {
-  if (box.empty()) return false;
-  for (int k = 0; k < 3; ++k) {
-    const double o = ray.origin[k], d = ray.direction[k];
-    if (d == 0) {
-      if (o < box.min[k] || o > box.max[k]) return false;
-      continue;
-    }
-    double a = (box.min[k] - o) / d, b = (box.max[k] - o) / d;
-    if (a > b) std::swap(a, b);
-    lo = std::max(lo, a);
-    hi = std::min(hi, b);
-  }
-  return lo <= hi;
+  return box.clip(ray.origin, ray.direction, lo, hi);
 }
 
 namespace {
