@@ -12,6 +12,7 @@
 #include <algorithm>
 #include <array>
 #include <deque>
+#include <new>
 
 
 namespace blobtex {
@@ -591,15 +592,18 @@ void Field::values(std::span<const Vec3> points, std::span<double> out) const {
   batch_flat<false>(*impl_, points, scalar, [&](std::size_t k, const Chunk& ch, int m) { out[k] = ch.v[m]; });
 }
 
+// Results are written in place, component by component: a FieldSample temporary copied in
+// with 16-byte moves stalled on store forwarding (perf: ~6% of a particle batch).
 void Field::samples(std::span<const Vec3> points, std::span<FieldSample> out) const {
-  const auto scalar = [&](std::size_t k) { out[k] = sample(points[k]); };
+  const auto scalar = [&](std::size_t k) { ::new (&out[k]) FieldSample(sample(points[k])); };
   if (!impl_->flat_blend) {
     return batch_tree(*this, points, scalar, [&](const FieldWindow& w, std::size_t first, std::size_t n) {
       w.samples(points.subspan(first, n), out.subspan(first, n));
     });
   }
   batch_flat<true>(*impl_, points, scalar, [&](std::size_t k, const Chunk& ch, int m) {
-    out[k] = {ch.v[m], Vec3(ch.gx[m], ch.gy[m], ch.gz[m])};
+    FieldSample& o = out[k];
+    o.value = ch.v[m], o.gradient.x() = ch.gx[m], o.gradient.y() = ch.gy[m], o.gradient.z() = ch.gz[m];
   });
 }
 

@@ -6,6 +6,7 @@
 
 #include "particle.hpp"
 
+#include <algorithm>
 #include <vector>
 
 namespace blobtex {
@@ -28,6 +29,10 @@ class Lockstep {
       live_.push_back(static_cast<int>(k));
       if (!common_ && batchable(jobs[k].field)) common_ = jobs[k].field.field;
     }
+    all_common_ = std::all_of(live_.begin(), live_.end(), [&](int k) {
+      const DrivingField& f = particles_[k].field();
+      return batchable(f) && f.field == common_;
+    });
   }
 
   void run() {
@@ -52,11 +57,18 @@ class Lockstep {
   // One step of every live particle, stage by stage.
   void round() {
     const int stages = particles_[live_.front()].stages();  // one integrator for the batch
-    points_.resize(live_.size());
+    const std::size_t n = live_.size();
+    points_.resize(n);
+    for (std::size_t m = 0; m < n; ++m) particles_[live_[m]].stage_point(0, points_[m]);
+    // One pass over the particles per stage: each takes its sample and gives its next point.
     for (int i = 0; i < stages; ++i) {
-      for (std::size_t m = 0; m < live_.size(); ++m) points_[m] = particles_[live_[m]].stage_point(i);
       sample();
-      for (std::size_t m = 0; m < live_.size(); ++m) particles_[live_[m]].stage_sample(i, samples_[m]);
+      const bool last = i + 1 == stages;
+      for (std::size_t m = 0; m < n; ++m) {
+        Particle& p = particles_[live_[m]];
+        p.stage_sample(i, samples_[m]);
+        if (!last) p.stage_point(i + 1, points_[m]);
+      }
     }
     for (int k : live_) particles_[k].end_step();
     drop_finished();
@@ -66,6 +78,7 @@ class Lockstep {
   void sample() {
     const std::size_t n = live_.size();
     samples_.resize(n);
+    if (all_common_) return common_->samples(points_, samples_);  // the usual case: one field for all
     sub_points_.clear();
     sub_slots_.clear();
     for (std::size_t m = 0; m < n; ++m) {
@@ -95,6 +108,7 @@ class Lockstep {
   std::vector<Particle> particles_;
   std::vector<int> live_;
   const Field* common_ = nullptr;  // the field of the batchable particles
+  bool all_common_ = false;        // every particle samples common_ in batch
   std::vector<Vec3> points_, sub_points_;
   std::vector<FieldSample> samples_, sub_samples_;
   std::vector<int> sub_slots_;

@@ -87,36 +87,46 @@ Vec3 Particle::attraction(const Vec3& x) const {
   return len > 0 ? Vec3(attract_sign_ * d / len) : last_direction_;
 }
 
-State Particle::derivative(const State& y, const FieldSample& f) {
-  const Vec3 x = position(y);
+// dy is written in place (component by component): a returned State copied into k_[i] stalled
+// on store forwarding.
+void Particle::derivative(const State& y, const FieldSample& f, State& dy) {
   ++evaluations_;
-  State dy = State::Zero();
+  const auto set = [&dy](const Vec3& position_rate, const Vec3& velocity_rate) {
+    for (int c = 0; c < 3; ++c) dy[c] = position_rate[c], dy[3 + c] = velocity_rate[c];
+  };
   switch (settings_->motion) {
-    case MotionModel::kinematic: dy.head<3>() = unit_force(f); break;
+    case MotionModel::kinematic: {  // unit_force(f), spelled out so that no Vec3 goes through memory
+      const double g = f.gradient.norm();
+      if (!(g > vanishing_)) {
+        coasted_ = true;
+        ++flat_stages_;
+        return set(last_direction_, Vec3::Zero());
+      }
+      const double q = s_ / g;
+      dy[0] = q * f.gradient.x(), dy[1] = q * f.gradient.y(), dy[2] = q * f.gradient.z();
+      dy[3] = dy[4] = dy[5] = 0;
+      return;
+    }
     case MotionModel::electric: {
       const double k0 = std::clamp(f.value, 0.0, 1.0);
-      const Vec3 mix = k0 * (k0 > 0 ? unit_force(f) : Vec3::Zero()) + (1 - k0) * attraction(x);
+      const Vec3 mix = k0 * (k0 > 0 ? unit_force(f) : Vec3::Zero()) + (1 - k0) * attraction(position(y));
       const double len = mix.norm();
-      dy.head<3>() = len > 0 ? Vec3(mix / len) : last_direction_;
-      break;
+      return set(len > 0 ? Vec3(mix / len) : last_direction_, Vec3::Zero());
     }
     case MotionModel::dynamic: {
       if (!(f.gradient.norm() > vanishing_)) {
         // No force here: coast on in a straight line at unit speed, velocity frozen.
         coasted_ = true;
         ++flat_stages_;
-        dy.head<3>() = last_direction_;
-        break;
+        return set(last_direction_, Vec3::Zero());
       }
-      dy.head<3>() = y.tail<3>();
-      dy.tail<3>() = s_ * f.gradient - settings_->viscosity * y.tail<3>();
-      break;
+      return set(y.tail<3>(), Vec3(s_ * f.gradient - settings_->viscosity * y.tail<3>()));
     }
   }
-  return dy;
+  dy.setZero();
 }
 
-[[gnu::flatten]] Vec3 Particle::stage_point(int i) {
+[[gnu::flatten]] void Particle::stage_point(int i, Vec3& out) {
   const double h = h_step_;
   switch (settings_->integrator) {
     case Integrator::euler: stage_y_ = y_; break;
@@ -124,14 +134,24 @@ State Particle::derivative(const State& y, const FieldSample& f) {
       stage_y_ = i == 0 ? y_ : i == 3 ? State(y_ + h * k_[2]) : State(y_ + 0.5 * h * k_[i - 1]);
       break;
     case Integrator::rk45:
-      stage_y_ = y_;
-      for (int j = 0; j < i; ++j) stage_y_ += h * kA[i][j] * k_[j];
+      // Kinematic and electric particles keep a zero velocity: only the position is integrated
+      // (the same arithmetic per component, so the same bits as the 6-component sums).
+      if (settings_->motion == MotionModel::dynamic) {
+        stage_y_ = y_;
+        for (int j = 0; j < i; ++j) stage_y_ += h * kA[i][j] * k_[j];
+      } else {
+        Vec3 x = position(y_);
+        for (int j = 0; j < i; ++j) x += h * kA[i][j] * k_[j].head<3>();
+        stage_y_.head<3>() = x;
+        out = x;
+        return;
+      }
       break;
   }
-  return position(stage_y_);
+  out = position(stage_y_);
 }
 
-[[gnu::flatten]] void Particle::stage_sample(int i, const FieldSample& f) { k_[i] = derivative(stage_y_, f); }
+[[gnu::flatten]] void Particle::stage_sample(int i, const FieldSample& f) { derivative(stage_y_, f, k_[i]); }
 
 // The state at the end of the current step (and rk45's embedded error estimate).
 [[gnu::flatten]] State Particle::combine(bool want_error, double* error) const {
@@ -140,6 +160,7 @@ State Particle::derivative(const State& y, const FieldSample& f) {
     case Integrator::euler: return y_ + h * k_[0];
     case Integrator::rk4: return y_ + (h / 6) * (k_[0] + 2 * k_[1] + 2 * k_[2] + k_[3]);
     case Integrator::rk45: {
+      if (settings_->motion != MotionModel::dynamic) return combine_position(want_error, error);
       State y5 = y_, y4 = y_;
       for (int i = 0; i < 7; ++i) {
         y5 += h * kB5[i] * k_[i];
@@ -150,6 +171,24 @@ State Particle::derivative(const State& y, const FieldSample& f) {
     }
   }
   return y_;
+}
+
+// combine() for rk45 when the velocity stays zero: the position's sums alone; the error is
+// the norm of the 6-component difference, whose velocity half is zero, as it always was.
+State Particle::combine_position(bool want_error, double* error) const {
+  const double h = h_step_;
+  Vec3 x5 = position(y_), x4 = position(y_);
+  for (int i = 0; i < 7; ++i) {
+    x5 += h * kB5[i] * k_[i].head<3>();
+    x4 += h * kB4[i] * k_[i].head<3>();
+  }
+  State out = State::Zero();
+  if (want_error) {
+    out.head<3>() = x5 - x4;
+    *error = out.norm();
+  }
+  out.head<3>() = x5;
+  return out;
 }
 
 void Particle::end_step() {

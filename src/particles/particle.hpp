@@ -21,7 +21,12 @@ class Particle {
   bool live() const { return mode_ != Mode::done; }
   int stages() const;  // field evaluations per step (1, 4 or 7)
   // The current step's stage i (in order 0 … stages()−1): where the field is needed, then its sample.
-  Vec3 stage_point(int i);
+  void stage_point(int i, Vec3& out);  // written in place: a returned copy stalled on store forwarding
+  Vec3 stage_point(int i) {
+    Vec3 p;
+    stage_point(i, p);
+    return p;
+  }
   void stage_sample(int i, const FieldSample& f);
   // After the last stage: the step's outcome (accept, reject, cross, bisect, finish) and the next step.
   void end_step();
@@ -34,10 +39,11 @@ class Particle {
   enum class Mode : unsigned char { integrate, bisect, done };
 
   // The force (paper §3.2) at a stage's state, given the field there.
-  State derivative(const State& y, const FieldSample& f);
+  void derivative(const State& y, const FieldSample& f, State& dy);
   Vec3 unit_force(const FieldSample& f);  // s∇F/|∇F|, or the last direction where ∇F vanishes
   Vec3 attraction(const Vec3& x) const;
   State combine(bool want_error, double* error) const;
+  State combine_position(bool want_error, double* error) const;
   void end_integration_step();
   void end_bisection_step();
   void continue_bisection();
@@ -68,7 +74,7 @@ class Particle {
   double h_used_ = 0;        // the integration step that crossed T (bisection bracket)
   double h_step_ = 0;        // the step being taken (h_, or a bisection's trial length)
   State k_[7];
-  State stage_y_;            // the state at the stage being evaluated
+  State stage_y_ = State::Zero();  // the state at the stage being evaluated
 
   // Crossing bisection.
   double lo_ = 0, hi_ = 0, best_g_ = 0;
