@@ -41,13 +41,15 @@ Aabb Field::Impl::node_bounds(int index) const {
 }
 
 // A grid over `bounds` listing, per cell, the boxes (by position, ascending) that meet it; about
-// 2.5 cells per axis per cube root of the count. Empty (not built) for fewer than 8 boxes.
-static PrimitiveGrid index_boxes(const std::vector<Aabb>& boxes, const Aabb& bounds) {
+// 9 cells per axis per cube root of the count (at most 48). Empty (not built) for fewer than 8
+// boxes. `touches(i, cell)` may drop box i from a cell its box meets but where it is exactly zero.
+template <class Touches>
+static PrimitiveGrid index_boxes(const std::vector<Aabb>& boxes, const Aabb& bounds, Touches&& touches) {
   PrimitiveGrid grid;
   const int count = static_cast<int>(boxes.size());
   if (count < 8 || bounds.empty()) return grid;
   grid.box = bounds;
-  const int per_axis = std::clamp(static_cast<int>(std::ceil(6 * std::cbrt(count))), 2, 48);
+  const int per_axis = std::clamp(static_cast<int>(std::ceil(9 * std::cbrt(count))), 2, 48);
   const double h = bounds.size().maxCoeff() / per_axis;
   for (int k = 0; k < 3; ++k) {
     grid.cells[k] = std::max(1, static_cast<int>(std::ceil(bounds.size()[k] / h)));
@@ -65,7 +67,13 @@ static PrimitiveGrid index_boxes(const std::vector<Aabb>& boxes, const Aabb& bou
     }
     for (int z = lo.z(); z <= hi.z(); ++z)
       for (int y = lo.y(); y <= hi.y(); ++y)
-        for (int x = lo.x(); x <= hi.x(); ++x) lists[(z * grid.cells.y() + y) * grid.cells.x() + x].push_back(i);
+        for (int x = lo.x(); x <= hi.x(); ++x) {
+          // The cell as the index maps points to it, padded for that mapping's rounding.
+          const Vec3 pad = Vec3::Constant(1e-6).cwiseQuotient(grid.inv_cell);
+          const Vec3 c0 = bounds.min + Vec3(x, y, z).cwiseQuotient(grid.inv_cell);
+          const Vec3 c1 = bounds.min + Vec3(x + 1, y + 1, z + 1).cwiseQuotient(grid.inv_cell);
+          if (touches(i, Aabb{c0 - pad, c1 + pad})) lists[(z * grid.cells.y() + y) * grid.cells.x() + x].push_back(i);
+        }
   }
   grid.offsets.assign(total + 1, 0);
   for (int c = 0; c < total; ++c) grid.offsets[c + 1] = grid.offsets[c] + static_cast<int>(lists[c].size());
@@ -74,11 +82,29 @@ static PrimitiveGrid index_boxes(const std::vector<Aabb>& boxes, const Aabb& bou
   return grid;
 }
 
+// Does a wyvill point's ball (an axis-aligned ellipsoid: L diagonal) meet the box? Its f is
+// exactly 0 (and ∇f 0) outside the ball, so a cell it misses need not list it: skipping an exact
+// zero leaves every sum's bits as they were. Other primitives: their boxes decide.
+static bool support_touches(const CompiledPrimitive& c, const Aabb& cell) {
+  if (!(c.wyvill_point && c.diagonal)) return true;
+  double near2 = 0;
+  for (int k = 0; k < 3; ++k) {
+    const double w_lo = std::max(cell.min[k], c.world_bounds.min[k]), w_hi = std::min(cell.max[k], c.world_bounds.max[k]);
+    if (!(w_lo <= w_hi)) return false;
+    double lo = c.to_local_linear(k, k) * w_lo + c.to_local_offset[k] - c.a[k];
+    double hi = c.to_local_linear(k, k) * w_hi + c.to_local_offset[k] - c.a[k];
+    if (lo > hi) std::swap(lo, hi);
+    const double gap = lo > 0 ? lo : (hi < 0 ? -hi : 0.0);
+    near2 += gap * gap;
+  }
+  return near2 * c.inv_r2 < 1 + 1e-6;  // margin over s's rounding at points in the cell
+}
+
 void Field::Impl::build_grid() {
   if (flat_blend) {
     std::vector<Aabb> boxes;
     for (const CompiledPrimitive& p : prims) boxes.push_back(p.world_bounds);
-    grid = index_boxes(boxes, bounds);
+    grid = index_boxes(boxes, bounds, [&](int i, const Aabb& cell) { return support_touches(prims[i], cell); });
     return;
   }
   // A tree: each blend with many children gets a grid over its children's reach, so that a
@@ -91,7 +117,7 @@ void Field::Impl::build_grid() {
     if (!std::all_of(n.children.begin(), n.children.end(), [&](int c) { return zero_value[c] == 0; })) continue;
     std::vector<Aabb> boxes;
     for (int c : n.children) boxes.push_back(reach[c]);
-    PrimitiveGrid g = index_boxes(boxes, reach[i]);
+    PrimitiveGrid g = index_boxes(boxes, reach[i], [](int, const Aabb&) { return true; });
     if (!g.built()) continue;
     node_grid[i] = static_cast<int>(child_grids.size());
     child_grids.push_back(std::move(g));
