@@ -214,7 +214,51 @@ FieldSample formula_point(const Field& field, int i, const Vec3& x) {
   return {node.primitive.weight * k, to_local.linear().transpose() * (node.primitive.weight * dk * grad_q)};
 }
 
+// DESIGN §2's tapered wyvill segment from its formula in q = d/R(t) (square root and all):
+// ∇q = ∇d/R − (d/R²)∇R, with ∇R = (rb − ra) ab/|ab|² where the nearest point is interior.
+FieldSample formula_segment(const Field& field, int i, const Vec3& x) {
+  const Node& node = field.primitive_node(i);
+  const auto& skel = std::get<SegmentSkeleton>(node.primitive.skeleton);
+  const Affine to_local = field.primitive_to_world(i).inverse();
+  const Vec3 p = to_local * x, ab = skel.b - skel.a;
+  const double len2 = ab.squaredNorm();
+  const double t_raw = len2 > 0 ? (p - skel.a).dot(ab) / len2 : 0.0, t = std::clamp(t_raw, 0.0, 1.0);
+  const Vec3 w = p - (skel.a + t * ab);
+  const double d = w.norm(), R = skel.radius + t * (skel.radius_b - skel.radius), q = d / R;
+  if (q >= 1) return {};
+  const double k = 1 - 4.0 / 9 * std::pow(q, 6) + 17.0 / 9 * std::pow(q, 4) - 22.0 / 9 * q * q;
+  const double dk = -24.0 / 9 * std::pow(q, 5) + 68.0 / 9 * std::pow(q, 3) - 44.0 / 9 * q;
+  const Vec3 grad_d = d > 0 ? Vec3(w / d) : Vec3::Zero();
+  const Vec3 grad_R = t_raw > 0 && t_raw < 1 ? Vec3((skel.radius_b - skel.radius) * ab / len2) : Vec3::Zero();
+  const Vec3 grad_q = grad_d / R - (d / (R * R)) * grad_R;
+  return {node.primitive.weight * k, to_local.linear().transpose() * (node.primitive.weight * dk * grad_q)};
+}
+
 }  // namespace
+
+TEST(FastPaths, WyvillSegmentKernelMatchesTheFormula) {
+  Rng r(12);
+  for (int scene = 0; scene < 6; ++scene) {
+    Node model = op(NodeKind::blend, {});
+    for (int i = 0; i < 12; ++i) {
+      const Vec3 a = r.vec();
+      const Vec3 b = i == 0 ? a : Vec3(a + r.vec(0.6));  // one degenerate segment: a point
+      Node p = primitive(SegmentSkeleton{a, b, r(0.2, 0.5), r(0.1, 0.6)});
+      p.primitive.weight = r(0.7, 1.5);
+      if (r.pick(2)) p.transform.fixed = random_transform(r);
+      model.children.push_back(std::move(p));
+    }
+    const Field field(model, 0.5);
+    for (int k = 0; k < 3000; ++k) {
+      const int i = r.pick(field.primitive_count());
+      const Aabb box = field.primitive_bounds(i);
+      const Vec3 x = box.center() + 0.5 * box.size().cwiseProduct(r.vec(1));
+      const FieldSample fast = field.primitive_sample(i, x), ref = formula_segment(field, i, x);
+      ASSERT_NEAR(fast.value, ref.value, 1e-12);
+      ASSERT_LT((fast.gradient - ref.gradient).norm(), 1e-12 * std::max(1.0, ref.gradient.norm())) << "primitive " << i;
+    }
+  }
+}
 
 TEST(FastPaths, WyvillPointKernelMatchesTheFormula) {
   Rng r(11);

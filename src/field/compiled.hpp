@@ -28,8 +28,13 @@ struct CompiledPrimitive {
   const Node* node = nullptr;
   // A point with the wyvill kernel, the blobby hot path: k is a polynomial in s = |p − a|²/r².
   bool wyvill_point = false;
+  // A segment with the wyvill kernel: k is a polynomial in s = d²/R(t)², no square root.
+  bool wyvill_segment = false;
   bool diagonal = false;         // L is diagonal: the local coordinates separate per axis
   double r2 = 1, inv_r2 = 1, two_inv_r2 = 2;
+  Vec3 ab = Vec3::Zero();        // segment: b − a,
+  double inv_len2 = 0;           // 1/|ab|² (0 for a degenerate segment),
+  double dr = 0;                 // rb − r (the taper)
 
   double value(const Vec3& x) const;
   FieldSample sample(const Vec3& x) const;
@@ -98,6 +103,49 @@ struct PointSample {
 // The same as out-of-line functions compiled with fp-contract=off (window.cpp), for the scalar path.
 double wyvill_point_value_at(const CompiledPrimitive& c, const Vec3& x);
 FieldSample wyvill_point_sample_at(const CompiledPrimitive& c, const Vec3& x);
+
+// A wyvill segment at a world point in its box (branch-free: vectorizes). With p the local
+// point, t = clamp((p − a)·ab/|ab|², 0, 1) its nearest skeleton parameter, w = p − (a + t ab),
+// d² = |w|² and R = r + t (rb − r): s = d²/R², f = weight k(s). Since ∇d² = 2w and
+// ∇R = (rb − r) ab/|ab|² where t is interior (0 where clamped),
+// ∇f = weight k'(s) (2/R²) (w − (d²/R) ∇R), then Lᵀ to world. No square root, and no
+// division by d: on the skeleton w = 0 and so is the gradient.
+struct SegmentPoint {
+  double wx, wy, wz, d2, R, t_raw;
+};
+[[gnu::always_inline]] inline SegmentPoint wyvill_segment_point(const CompiledPrimitive& c, double x, double y, double z) {
+  const double px = local_coordinate(c, 0, x, y, z) - c.a.x();
+  const double py = local_coordinate(c, 1, x, y, z) - c.a.y();
+  const double pz = local_coordinate(c, 2, x, y, z) - c.a.z();
+  const double t_raw = std::fma(pz, c.ab.z(), std::fma(py, c.ab.y(), px * c.ab.x())) * c.inv_len2;
+  const double t0 = t_raw > 0 ? t_raw : 0.0, t = t0 < 1 ? t0 : 1.0;
+  const double wx = std::fma(-t, c.ab.x(), px), wy = std::fma(-t, c.ab.y(), py), wz = std::fma(-t, c.ab.z(), pz);
+  return {wx, wy, wz, std::fma(wz, wz, std::fma(wy, wy, wx * wx)), std::fma(t, c.dr, c.r), t_raw};
+}
+[[gnu::always_inline]] inline double wyvill_segment_value(const CompiledPrimitive& c, double x, double y, double z) {
+  const SegmentPoint p = wyvill_segment_point(c, x, y, z);
+  const double s = p.d2 / (p.R * p.R);
+  const double f = wyvill_of_s(s) * c.weight;
+  return s < 1 ? f : 0.0;
+}
+[[gnu::always_inline]] inline PointSample wyvill_segment_sample(const CompiledPrimitive& c, double x, double y, double z) {
+  const SegmentPoint p = wyvill_segment_point(c, x, y, z);
+  const double inv_R2 = 1 / (p.R * p.R);
+  const double s = p.d2 * inv_R2;
+  const bool inside = s < 1;
+  const double k = wyvill_of_s(s) * c.weight;
+  const double d = inside ? c.weight * wyvill_ds(s) * (2 * inv_R2) : 0.0;
+  const bool interior = (p.t_raw > 0) & (p.t_raw < 1);
+  const double taper = interior ? p.d2 / p.R * c.dr * c.inv_len2 : 0.0;  // (d²/R) ∇R = taper ab
+  const double lx = d * std::fma(-taper, c.ab.x(), p.wx), ly = d * std::fma(-taper, c.ab.y(), p.wy);
+  const double lz = d * std::fma(-taper, c.ab.z(), p.wz);
+  const Mat3& L = c.to_local_linear;
+  return {inside ? k : 0.0, std::fma(L(2, 0), lz, std::fma(L(1, 0), ly, L(0, 0) * lx)),
+          std::fma(L(2, 1), lz, std::fma(L(1, 1), ly, L(0, 1) * lx)),
+          std::fma(L(2, 2), lz, std::fma(L(1, 2), ly, L(0, 2) * lx))};
+}
+double wyvill_segment_value_at(const CompiledPrimitive& c, const Vec3& x);
+FieldSample wyvill_segment_sample_at(const CompiledPrimitive& c, const Vec3& x);
 
 // One step x ← x − (F−c)∇F/|∇F|² of project_to_surface; false where it stops (flat, on S, or
 // with tolerance > 0 a step shorter than that, not taken). Explicit fma, so that the batch

@@ -292,7 +292,9 @@ double Field::value(const Vec3& x) const {
     impl_->for_candidates(x, [&](int i) {
       const CompiledPrimitive& c = impl_->prims[i];
       if (!c.world_bounds.contains(x)) return;
-      sum += c.wyvill_point ? detail::wyvill_point_value(c, x.x(), x.y(), x.z()) : c.value(x);
+      sum += c.wyvill_point     ? detail::wyvill_point_value(c, x.x(), x.y(), x.z())
+             : c.wyvill_segment ? detail::wyvill_segment_value(c, x.x(), x.y(), x.z())
+                                : c.value(x);
     });
     return sum;
   }
@@ -305,8 +307,9 @@ FieldSample Field::sample(const Vec3& x) const {
     impl_->for_candidates(x, [&](int i) {
       const CompiledPrimitive& c = impl_->prims[i];
       if (!c.world_bounds.contains(x)) return;
-      if (c.wyvill_point) {
-        const detail::PointSample p = detail::wyvill_point_sample(c, x.x(), x.y(), x.z());
+      if (c.wyvill_point || c.wyvill_segment) {
+        const detail::PointSample p = c.wyvill_point ? detail::wyvill_point_sample(c, x.x(), x.y(), x.z())
+                                                     : detail::wyvill_segment_sample(c, x.x(), x.y(), x.z());
         v += p.f, gx += p.gx, gy += p.gy, gz += p.gz;
       } else {
         const FieldSample p = c.sample(x);

@@ -57,6 +57,26 @@ void add_wyvill_point(const CompiledPrimitive& c, int n, const double* __restric
   }
 }
 
+// One wyvill segment added at n points.
+template <bool Grad>
+void add_wyvill_segment(const CompiledPrimitive& c, int n, const double* __restrict x, const double* __restrict y,
+                        const double* __restrict z, double* __restrict v, double* __restrict gx, double* __restrict gy,
+                        double* __restrict gz) {
+  for (int k = 0; k < n; ++k) {
+    const bool in = detail::in_box(c.world_bounds, x[k], y[k], z[k]);
+    if constexpr (Grad) {
+      const detail::PointSample p = detail::wyvill_segment_sample(c, x[k], y[k], z[k]);
+      v[k] += in ? p.f : 0.0;
+      gx[k] += in ? p.gx : 0.0;
+      gy[k] += in ? p.gy : 0.0;
+      gz[k] += in ? p.gz : 0.0;
+    } else {
+      const double f = detail::wyvill_segment_value(c, x[k], y[k], z[k]);
+      v[k] += in ? f : 0.0;
+    }
+  }
+}
+
 // Sums of f (and ∇f) at a chunk's points.
 struct ChunkSums {
   alignas(64) std::array<double, kChunk> v, gx, gy, gz;
@@ -74,6 +94,7 @@ void add_primitive(const CompiledPrimitive& c, const Chunk& ch, const Aabb& box,
   const int n = ch.n;
   if (!c.world_bounds.overlaps(box)) return;
   if (c.wyvill_point) return add_wyvill_point<Grad>(c, n, ch.x.data(), ch.y.data(), ch.z.data(), v, gx, gy, gz);
+  if (c.wyvill_segment) return add_wyvill_segment<Grad>(c, n, ch.x.data(), ch.y.data(), ch.z.data(), v, gx, gy, gz);
   for (int k = 0; k < n; ++k) {
     if (!detail::in_box(c.world_bounds, ch.x[k], ch.y[k], ch.z[k])) continue;
     const Vec3 p(ch.x[k], ch.y[k], ch.z[k]);
@@ -114,6 +135,11 @@ namespace detail {
 double wyvill_point_value_at(const CompiledPrimitive& c, const Vec3& x) { return wyvill_point_value(c, x.x(), x.y(), x.z()); }
 FieldSample wyvill_point_sample_at(const CompiledPrimitive& c, const Vec3& x) {
   const PointSample p = wyvill_point_sample(c, x.x(), x.y(), x.z());
+  return {p.f, Vec3(p.gx, p.gy, p.gz)};
+}
+double wyvill_segment_value_at(const CompiledPrimitive& c, const Vec3& x) { return wyvill_segment_value(c, x.x(), x.y(), x.z()); }
+FieldSample wyvill_segment_sample_at(const CompiledPrimitive& c, const Vec3& x) {
+  const PointSample p = wyvill_segment_sample(c, x.x(), x.y(), x.z());
   return {p.f, Vec3(p.gx, p.gy, p.gz)};
 }
 }  // namespace detail
@@ -469,6 +495,9 @@ void add_primitive_lattice(const CompiledPrimitive& c, const Lattice& l, double*
       } else if (c.wyvill_point) {
         const double y = ys[j], z = zs[k];
         for (int i = lo; i < hi; ++i) o[i] += detail::wyvill_point_value(c, xs[i], y, z);
+      } else if (c.wyvill_segment) {
+        const double y = ys[j], z = zs[k];
+        for (int i = lo; i < hi; ++i) o[i] += detail::wyvill_segment_value(c, xs[i], y, z);
       } else {
         for (int i = lo; i < hi; ++i) o[i] += c.value(Vec3(xs[i], ys[j], zs[k]));
       }
