@@ -60,15 +60,13 @@ class Lockstep {
     const std::size_t n = live_.size();
     points_.resize(n);
     for (std::size_t m = 0; m < n; ++m) particles_[live_[m]].stage_point(0, points_[m]);
-    // One pass over the particles per stage: each takes its sample and gives its next point.
     for (int i = 0; i < stages; ++i) {
       sample();
-      const bool last = i + 1 == stages;
-      for (std::size_t m = 0; m < n; ++m) {
-        Particle& p = particles_[live_[m]];
-        p.stage_sample(i, samples_[m]);
-        if (!last) p.stage_point(i + 1, points_[m]);
-      }
+      // Two passes: each is a chain of dependent latencies per particle (a square root and a
+      // division; Runge–Kutta sums), and independent particles overlap within a pass.
+      for (std::size_t m = 0; m < n; ++m) particles_[live_[m]].stage_sample(i, samples_[m]);
+      if (i + 1 < stages)
+        for (std::size_t m = 0; m < n; ++m) particles_[live_[m]].stage_point(i + 1, points_[m]);
     }
     for (int k : live_) particles_[k].end_step();
     drop_finished();

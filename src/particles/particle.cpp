@@ -87,40 +87,46 @@ Vec3 Particle::attraction(const Vec3& x) const {
   return len > 0 ? Vec3(attract_sign_ * d / len) : last_direction_;
 }
 
-// dy is written in place (component by component): a returned State copied into k_[i] stalled
-// on store forwarding.
+// dy is written in place, with Eigen's packet stores: a returned State copied into k_[i], or
+// scalar stores read back as packets by stage_point, stall on store forwarding. The sample is
+// read component by component for the same reason (Field::samples writes it so).
 void Particle::derivative(const State& y, const FieldSample& f, State& dy) {
   ++evaluations_;
-  const auto set = [&dy](const Vec3& position_rate, const Vec3& velocity_rate) {
-    for (int c = 0; c < 3; ++c) dy[c] = position_rate[c], dy[3 + c] = velocity_rate[c];
-  };
+  const Vec3 gradient(f.gradient.x(), f.gradient.y(), f.gradient.z());
   switch (settings_->motion) {
-    case MotionModel::kinematic: {  // unit_force(f), spelled out so that no Vec3 goes through memory
-      const double g = f.gradient.norm();
+    case MotionModel::kinematic: {  // unit_force(f), spelled out on the register copy
+      const double g = gradient.norm();
       if (!(g > vanishing_)) {
         coasted_ = true;
         ++flat_stages_;
-        return set(last_direction_, Vec3::Zero());
+        dy.head<3>() = last_direction_;
+      } else {
+        dy.head<3>() = (s_ / g) * gradient;
       }
-      const double q = s_ / g;
-      dy[0] = q * f.gradient.x(), dy[1] = q * f.gradient.y(), dy[2] = q * f.gradient.z();
-      dy[3] = dy[4] = dy[5] = 0;
+      dy.tail<3>().setZero();
       return;
     }
     case MotionModel::electric: {
       const double k0 = std::clamp(f.value, 0.0, 1.0);
       const Vec3 mix = k0 * (k0 > 0 ? unit_force(f) : Vec3::Zero()) + (1 - k0) * attraction(position(y));
       const double len = mix.norm();
-      return set(len > 0 ? Vec3(mix / len) : last_direction_, Vec3::Zero());
+      dy.head<3>() = len > 0 ? Vec3(mix / len) : last_direction_;
+      dy.tail<3>().setZero();
+      return;
     }
     case MotionModel::dynamic: {
-      if (!(f.gradient.norm() > vanishing_)) {
+      if (!(gradient.norm() > vanishing_)) {
         // No force here: coast on in a straight line at unit speed, velocity frozen.
         coasted_ = true;
         ++flat_stages_;
-        return set(last_direction_, Vec3::Zero());
+        dy.head<3>() = last_direction_;
+        dy.tail<3>().setZero();
+        return;
       }
-      return set(y.tail<3>(), Vec3(s_ * f.gradient - settings_->viscosity * y.tail<3>()));
+      const Vec3 velocity = y.tail<3>();
+      dy.tail<3>() = s_ * gradient - settings_->viscosity * velocity;
+      dy.head<3>() = velocity;
+      return;
     }
   }
   dy.setZero();
@@ -204,7 +210,10 @@ void Particle::end_integration_step() {
   ++result_.steps;
   if (adaptive) {
     const double tol = s.error_tolerance;
-    const double factor = error > 0 ? std::clamp(0.9 * std::pow(tol / error, 0.2), 0.2, 5.0) : 5.0;
+    // 0.9 (tol/error)^0.2 clamped to [0.2, 5]; the clamp decides far from its bounds, where the
+    // power need not be taken ((5/0.9)^5 ≈ 5293, (0.2/0.9)^5 ≈ 5.4e-4): same factor, no pow.
+    const double ratio = error > 0 ? tol / error : 1e300;
+    const double factor = ratio > 6000 ? 5.0 : ratio < 5e-4 ? 0.2 : std::clamp(0.9 * std::pow(ratio, 0.2), 0.2, 5.0);
     if (error > tol && h_ > 1e-12) {  // reject and retry smaller
       h_ *= factor;
       plan_step();
