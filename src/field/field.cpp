@@ -5,7 +5,9 @@
 #include "field_impl.hpp"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
+#include <limits>
 
 namespace blobtex {
 
@@ -42,9 +44,12 @@ Aabb Field::Impl::node_bounds(int index) const {
 
 // A grid over `bounds` listing, per cell, the boxes (by position, ascending) that meet it; about
 // 9 cells per axis per cube root of the count (at most 48). Empty (not built) for fewer than 8
-// boxes. `touches(i, cell)` may drop box i from a cell its box meets but where it is exactly zero.
-template <class Touches>
-static PrimitiveGrid index_boxes(const std::vector<Aabb>& boxes, const Aabb& bounds, Touches&& touches) {
+// boxes. A box may also be left out of cells it meets but where its primitive is exactly zero:
+// `gap2(i, axis, lo, hi)` is a squared distance along one axis from primitive i's support centre
+// to the slab [lo, hi], and the cell is dropped when the three sum to `reach2(i)` or more
+// (separable, so the test is three additions per cell).
+template <class Gap2, class Reach2>
+static PrimitiveGrid index_boxes(const std::vector<Aabb>& boxes, const Aabb& bounds, Gap2&& gap2, Reach2&& reach2) {
   PrimitiveGrid grid;
   const int count = static_cast<int>(boxes.size());
   if (count < 8 || bounds.empty()) return grid;
@@ -56,55 +61,67 @@ static PrimitiveGrid index_boxes(const std::vector<Aabb>& boxes, const Aabb& bou
     grid.inv_cell[k] = grid.cells[k] / std::max(bounds.size()[k], 1e-300);
   }
   const int total = grid.cells.prod();
-  std::vector<std::vector<int>> lists(total);
-  for (int i = 0; i < count; ++i) {
-    const Aabb& b = boxes[i];
-    if (b.empty()) continue;
-    Eigen::Vector3i lo, hi;
-    for (int k = 0; k < 3; ++k) {
-      lo[k] = std::clamp(static_cast<int>(std::floor((b.min[k] - bounds.min[k]) * grid.inv_cell[k])), 0, grid.cells[k] - 1);
-      hi[k] = std::clamp(static_cast<int>(std::floor((b.max[k] - bounds.min[k]) * grid.inv_cell[k])), 0, grid.cells[k] - 1);
-    }
-    for (int z = lo.z(); z <= hi.z(); ++z)
-      for (int y = lo.y(); y <= hi.y(); ++y)
-        for (int x = lo.x(); x <= hi.x(); ++x) {
-          // The cell as the index maps points to it, padded for that mapping's rounding.
-          const Vec3 pad = Vec3::Constant(1e-6).cwiseQuotient(grid.inv_cell);
-          const Vec3 c0 = bounds.min + Vec3(x, y, z).cwiseQuotient(grid.inv_cell);
-          const Vec3 c1 = bounds.min + Vec3(x + 1, y + 1, z + 1).cwiseQuotient(grid.inv_cell);
-          if (touches(i, Aabb{c0 - pad, c1 + pad})) lists[(z * grid.cells.y() + y) * grid.cells.x() + x].push_back(i);
+  // Two passes over the (box, cell) pairs, counting then filling, straight into the CSR arrays.
+  std::array<std::vector<double>, 3> gaps;
+  const auto for_pairs = [&](auto&& f) {
+    for (int i = 0; i < count; ++i) {
+      const Aabb& b = boxes[i];
+      if (b.empty()) continue;
+      Eigen::Vector3i lo, hi;
+      for (int k = 0; k < 3; ++k) {
+        lo[k] = std::clamp(static_cast<int>(std::floor((b.min[k] - bounds.min[k]) * grid.inv_cell[k])), 0, grid.cells[k] - 1);
+        hi[k] = std::clamp(static_cast<int>(std::floor((b.max[k] - bounds.min[k]) * grid.inv_cell[k])), 0, grid.cells[k] - 1);
+        // The cells' slabs as the index maps points to them, padded for that mapping's rounding.
+        const double pad = 1e-6 / grid.inv_cell[k];
+        gaps[k].resize(hi[k] - lo[k] + 1);
+        for (int c = lo[k]; c <= hi[k]; ++c)
+          gaps[k][c - lo[k]] = gap2(i, k, bounds.min[k] + c / grid.inv_cell[k] - pad, bounds.min[k] + (c + 1) / grid.inv_cell[k] + pad);
+      }
+      const double limit = reach2(i);
+      for (int z = lo.z(); z <= hi.z(); ++z)
+        for (int y = lo.y(); y <= hi.y(); ++y) {
+          const double yz = gaps[2][z - lo.z()] + gaps[1][y - lo.y()];
+          if (!(yz < limit)) continue;
+          for (int x = lo.x(); x <= hi.x(); ++x)
+            if (yz + gaps[0][x - lo.x()] < limit) f((z * grid.cells.y() + y) * grid.cells.x() + x, i);
         }
-  }
+    }
+  };
   grid.offsets.assign(total + 1, 0);
-  for (int c = 0; c < total; ++c) grid.offsets[c + 1] = grid.offsets[c] + static_cast<int>(lists[c].size());
-  grid.items.reserve(grid.offsets[total]);
-  for (auto& list : lists) grid.items.insert(grid.items.end(), list.begin(), list.end());
+  for_pairs([&](int c, int) { ++grid.offsets[c + 1]; });
+  for (int c = 0; c < total; ++c) grid.offsets[c + 1] += grid.offsets[c];
+  grid.items.resize(grid.offsets[total]);
+  std::vector<int> fill(grid.offsets.begin(), grid.offsets.end() - 1);
+  for_pairs([&](int c, int i) { grid.items[fill[c]++] = i; });  // boxes in ascending order per cell
   return grid;
 }
 
-// Does a wyvill point's ball (an axis-aligned ellipsoid: L diagonal) meet the box? Its f is
-// exactly 0 (and ∇f 0) outside the ball, so a cell it misses need not list it: skipping an exact
-// zero leaves every sum's bits as they were. Other primitives: their boxes decide.
-static bool support_touches(const CompiledPrimitive& c, const Aabb& cell) {
-  if (!(c.wyvill_point && c.diagonal)) return true;
-  double near2 = 0;
-  for (int k = 0; k < 3; ++k) {
-    const double w_lo = std::max(cell.min[k], c.world_bounds.min[k]), w_hi = std::min(cell.max[k], c.world_bounds.max[k]);
-    if (!(w_lo <= w_hi)) return false;
-    double lo = c.to_local_linear(k, k) * w_lo + c.to_local_offset[k] - c.a[k];
-    double hi = c.to_local_linear(k, k) * w_hi + c.to_local_offset[k] - c.a[k];
-    if (lo > hi) std::swap(lo, hi);
-    const double gap = lo > 0 ? lo : (hi < 0 ? -hi : 0.0);
-    near2 += gap * gap;
-  }
-  return near2 * c.inv_r2 < 1 + 1e-6;  // margin over s's rounding at points in the cell
+// A wyvill point with L diagonal is exactly zero (value and gradient) outside its ball, an
+// axis-aligned ellipsoid: the squared local distance from its centre to the world slab
+// [lo, hi] along axis k (infinite where the slab misses its box). Skipping an exact zero leaves
+// every sum's bits as they were. Other primitives: gap 0, their boxes decide.
+static double support_gap2(const CompiledPrimitive& c, int k, double lo, double hi) {
+  if (!(c.wyvill_point && c.diagonal)) return 0;
+  const double w_lo = std::max(lo, c.world_bounds.min[k]), w_hi = std::min(hi, c.world_bounds.max[k]);
+  if (!(w_lo <= w_hi)) return std::numeric_limits<double>::infinity();
+  double l0 = c.to_local_linear(k, k) * w_lo + c.to_local_offset[k] - c.a[k];
+  double l1 = c.to_local_linear(k, k) * w_hi + c.to_local_offset[k] - c.a[k];
+  if (l0 > l1) std::swap(l0, l1);
+  const double gap = l0 > 0 ? l0 : (l1 < 0 ? -l1 : 0.0);
+  return gap * gap;
+}
+
+static double support_reach2(const CompiledPrimitive& c) {
+  return c.wyvill_point && c.diagonal ? (1 + 1e-6) * c.r2 : std::numeric_limits<double>::infinity();  // margin over s's rounding
 }
 
 void Field::Impl::build_grid() {
   if (flat_blend) {
     std::vector<Aabb> boxes;
     for (const CompiledPrimitive& p : prims) boxes.push_back(p.world_bounds);
-    grid = index_boxes(boxes, bounds, [&](int i, const Aabb& cell) { return support_touches(prims[i], cell); });
+    grid = index_boxes(
+        boxes, bounds, [&](int i, int k, double lo, double hi) { return support_gap2(prims[i], k, lo, hi); },
+        [&](int i) { return support_reach2(prims[i]); });
     return;
   }
   // A tree: each blend with many children gets a grid over its children's reach, so that a
@@ -117,7 +134,9 @@ void Field::Impl::build_grid() {
     if (!std::all_of(n.children.begin(), n.children.end(), [&](int c) { return zero_value[c] == 0; })) continue;
     std::vector<Aabb> boxes;
     for (int c : n.children) boxes.push_back(reach[c]);
-    PrimitiveGrid g = index_boxes(boxes, reach[i], [](int, const Aabb&) { return true; });
+    PrimitiveGrid g = index_boxes(
+        boxes, reach[i], [](int, int, double, double) { return 0.0; },
+        [](int) { return std::numeric_limits<double>::infinity(); });
     if (!g.built()) continue;
     node_grid[i] = static_cast<int>(child_grids.size());
     child_grids.push_back(std::move(g));
