@@ -234,6 +234,19 @@ FieldSample formula_segment(const Field& field, int i, const Vec3& x) {
   return {node.primitive.weight * k, to_local.linear().transpose() * (node.primitive.weight * dk * grad_q)};
 }
 
+// Each primitive's fast kernel (primitive_sample) against `formula` at random points of its box.
+template <class Formula>
+void expect_kernel_matches(const Field& field, Rng& r, Formula&& formula) {
+  for (int k = 0; k < 3000; ++k) {
+    const int i = r.pick(field.primitive_count());
+    const Aabb box = field.primitive_bounds(i);
+    const Vec3 x = box.center() + 0.5 * box.size().cwiseProduct(r.vec(1));
+    const FieldSample fast = field.primitive_sample(i, x), ref = formula(field, i, x);
+    ASSERT_NEAR(fast.value, ref.value, 1e-12) << "primitive " << i;
+    ASSERT_LT((fast.gradient - ref.gradient).norm(), 1e-12 * std::max(1.0, ref.gradient.norm())) << "primitive " << i;
+  }
+}
+
 }  // namespace
 
 TEST(FastPaths, WyvillSegmentKernelMatchesTheFormula) {
@@ -248,15 +261,7 @@ TEST(FastPaths, WyvillSegmentKernelMatchesTheFormula) {
       if (r.pick(2)) p.transform.fixed = random_transform(r);
       model.children.push_back(std::move(p));
     }
-    const Field field(model, 0.5);
-    for (int k = 0; k < 3000; ++k) {
-      const int i = r.pick(field.primitive_count());
-      const Aabb box = field.primitive_bounds(i);
-      const Vec3 x = box.center() + 0.5 * box.size().cwiseProduct(r.vec(1));
-      const FieldSample fast = field.primitive_sample(i, x), ref = formula_segment(field, i, x);
-      ASSERT_NEAR(fast.value, ref.value, 1e-12);
-      ASSERT_LT((fast.gradient - ref.gradient).norm(), 1e-12 * std::max(1.0, ref.gradient.norm())) << "primitive " << i;
-    }
+    expect_kernel_matches(Field(model, 0.5), r, formula_segment);
   }
 }
 
@@ -264,15 +269,7 @@ TEST(FastPaths, WyvillPointKernelMatchesTheFormula) {
   Rng r(11);
   for (int scene = 0; scene < 5; ++scene) {
     const Node model = random_blend(r, 20, false);
-    const Field field(model, 0.5);
-    for (int k = 0; k < 3000; ++k) {
-      const int i = r.pick(field.primitive_count());
-      const Aabb box = field.primitive_bounds(i);
-      const Vec3 x = box.center() + 0.5 * box.size().cwiseProduct(r.vec(1));
-      const FieldSample fast = field.primitive_sample(i, x), ref = formula_point(field, i, x);
-      ASSERT_NEAR(fast.value, ref.value, 1e-12);
-      ASSERT_LT((fast.gradient - ref.gradient).norm(), 1e-12 * std::max(1.0, ref.gradient.norm()));
-    }
+    expect_kernel_matches(Field(model, 0.5), r, formula_point);
   }
 }
 

@@ -85,6 +85,13 @@ struct CompiledPrimitive {
 struct PointSample {
   double f, gx, gy, gz;
 };
+// f and Lᵀ l, the local gradient l taken to the world.
+[[gnu::always_inline]] inline PointSample world_sample(const CompiledPrimitive& c, double f, double lx, double ly, double lz) {
+  const Mat3& L = c.to_local_linear;
+  return {f, std::fma(L(2, 0), lz, std::fma(L(1, 0), ly, L(0, 0) * lx)),
+          std::fma(L(2, 1), lz, std::fma(L(1, 1), ly, L(0, 1) * lx)),
+          std::fma(L(2, 2), lz, std::fma(L(1, 2), ly, L(0, 2) * lx))};
+}
 [[gnu::always_inline]] inline PointSample wyvill_point_sample(const CompiledPrimitive& c, double x, double y, double z) {
   const double wx = local_coordinate(c, 0, x, y, z) - c.a.x();
   const double wy = local_coordinate(c, 1, x, y, z) - c.a.y();
@@ -94,11 +101,7 @@ struct PointSample {
   const double k = std::fma(s, std::fma(s, std::fma(s, -4.0 / 9, 17.0 / 9), -22.0 / 9), 1.0) * c.weight;
   const double dk = c.weight * wyvill_ds(s) * c.two_inv_r2;
   const double d = inside ? dk : 0.0;
-  const double lx = d * wx, ly = d * wy, lz = d * wz;
-  const Mat3& L = c.to_local_linear;
-  return {inside ? k : 0.0, std::fma(L(2, 0), lz, std::fma(L(1, 0), ly, L(0, 0) * lx)),
-          std::fma(L(2, 1), lz, std::fma(L(1, 1), ly, L(0, 1) * lx)),
-          std::fma(L(2, 2), lz, std::fma(L(1, 2), ly, L(0, 2) * lx))};
+  return world_sample(c, inside ? k : 0.0, d * wx, d * wy, d * wz);
 }
 // The same as out-of-line functions compiled with fp-contract=off (window.cpp), for the scalar path.
 double wyvill_point_value_at(const CompiledPrimitive& c, const Vec3& x);
@@ -137,12 +140,8 @@ struct SegmentPoint {
   const double d = inside ? c.weight * wyvill_ds(s) * (2 * inv_R2) : 0.0;
   const bool interior = (p.t_raw > 0) & (p.t_raw < 1);
   const double taper = interior ? p.d2 / p.R * c.dr * c.inv_len2 : 0.0;  // (d²/R) ∇R = taper ab
-  const double lx = d * std::fma(-taper, c.ab.x(), p.wx), ly = d * std::fma(-taper, c.ab.y(), p.wy);
-  const double lz = d * std::fma(-taper, c.ab.z(), p.wz);
-  const Mat3& L = c.to_local_linear;
-  return {inside ? k : 0.0, std::fma(L(2, 0), lz, std::fma(L(1, 0), ly, L(0, 0) * lx)),
-          std::fma(L(2, 1), lz, std::fma(L(1, 1), ly, L(0, 1) * lx)),
-          std::fma(L(2, 2), lz, std::fma(L(1, 2), ly, L(0, 2) * lx))};
+  return world_sample(c, inside ? k : 0.0, d * std::fma(-taper, c.ab.x(), p.wx), d * std::fma(-taper, c.ab.y(), p.wy),
+                      d * std::fma(-taper, c.ab.z(), p.wz));
 }
 double wyvill_segment_value_at(const CompiledPrimitive& c, const Vec3& x);
 FieldSample wyvill_segment_sample_at(const CompiledPrimitive& c, const Vec3& x);

@@ -37,44 +37,38 @@ struct Chunk {
   }
 };
 
-// One wyvill point added at n points (restrict parameters: GCC then needs no alias checks).
-template <bool Grad>
-void add_wyvill_point(const CompiledPrimitive& c, int n, const double* __restrict x, const double* __restrict y,
-                      const double* __restrict z, double* __restrict v, double* __restrict gx, double* __restrict gy,
-                      double* __restrict gz) {
+// One inline kernel (Value, Sample: a wyvill point or segment) added at n points, exactly 0
+// outside c's box (restrict parameters: GCC then needs no alias checks).
+template <bool Grad, class Value, class Sample>
+[[gnu::always_inline]] inline void add_kernel(const CompiledPrimitive& c, int n, const double* __restrict x,
+                                              const double* __restrict y, const double* __restrict z,
+                                              double* __restrict v, double* __restrict gx, double* __restrict gy,
+                                              double* __restrict gz, Value&& value, Sample&& sample) {
   for (int k = 0; k < n; ++k) {
     const bool in = detail::in_box(c.world_bounds, x[k], y[k], z[k]);
     if constexpr (Grad) {
-      const detail::PointSample p = detail::wyvill_point_sample(c, x[k], y[k], z[k]);
+      const detail::PointSample p = sample(c, x[k], y[k], z[k]);
       v[k] += in ? p.f : 0.0;
       gx[k] += in ? p.gx : 0.0;
       gy[k] += in ? p.gy : 0.0;
       gz[k] += in ? p.gz : 0.0;
     } else {
-      const double f = detail::wyvill_point_value(c, x[k], y[k], z[k]);
+      const double f = value(c, x[k], y[k], z[k]);
       v[k] += in ? f : 0.0;
     }
   }
 }
 
-// One wyvill segment added at n points.
 template <bool Grad>
-void add_wyvill_segment(const CompiledPrimitive& c, int n, const double* __restrict x, const double* __restrict y,
-                        const double* __restrict z, double* __restrict v, double* __restrict gx, double* __restrict gy,
-                        double* __restrict gz) {
-  for (int k = 0; k < n; ++k) {
-    const bool in = detail::in_box(c.world_bounds, x[k], y[k], z[k]);
-    if constexpr (Grad) {
-      const detail::PointSample p = detail::wyvill_segment_sample(c, x[k], y[k], z[k]);
-      v[k] += in ? p.f : 0.0;
-      gx[k] += in ? p.gx : 0.0;
-      gy[k] += in ? p.gy : 0.0;
-      gz[k] += in ? p.gz : 0.0;
-    } else {
-      const double f = detail::wyvill_segment_value(c, x[k], y[k], z[k]);
-      v[k] += in ? f : 0.0;
-    }
-  }
+void add_wyvill_point(const CompiledPrimitive& c, int n, const double* x, const double* y, const double* z, double* v,
+                      double* gx, double* gy, double* gz) {
+  add_kernel<Grad>(c, n, x, y, z, v, gx, gy, gz, detail::wyvill_point_value, detail::wyvill_point_sample);
+}
+
+template <bool Grad>
+void add_wyvill_segment(const CompiledPrimitive& c, int n, const double* x, const double* y, const double* z, double* v,
+                        double* gx, double* gy, double* gz) {
+  add_kernel<Grad>(c, n, x, y, z, v, gx, gy, gz, detail::wyvill_segment_value, detail::wyvill_segment_sample);
 }
 
 // Sums of f (and ∇f) at a chunk's points.
