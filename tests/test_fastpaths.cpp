@@ -10,6 +10,7 @@
 #include <algorithm>
 #include <array>
 #include <cmath>
+#include <limits>
 #include <map>
 #include <random>
 #include <set>
@@ -216,22 +217,48 @@ FieldSample formula_point(const Field& field, int i, const Vec3& x) {
 
 // DESIGN §2's tapered wyvill segment from its formula in q = d/R(t) (square root and all):
 // ∇q = ∇d/R − (d/R²)∇R, with ∇R = (rb − ra) ab/|ab|² where the nearest point is interior.
-FieldSample formula_segment(const Field& field, int i, const Vec3& x) {
-  const Node& node = field.primitive_node(i);
-  const auto& skel = std::get<SegmentSkeleton>(node.primitive.skeleton);
-  const Affine to_local = field.primitive_to_world(i).inverse();
-  const Vec3 p = to_local * x, ab = skel.b - skel.a;
+// One piece a → b with radii ra → rb at local point p: its distance d and f, ∇f (local).
+struct PieceFormula {
+  double d = 0;
+  FieldSample local;
+};
+PieceFormula formula_piece(const Vec3& p, const Vec3& a, const Vec3& b, double ra, double rb, double weight) {
+  const Vec3 ab = b - a;
   const double len2 = ab.squaredNorm();
-  const double t_raw = len2 > 0 ? (p - skel.a).dot(ab) / len2 : 0.0, t = std::clamp(t_raw, 0.0, 1.0);
-  const Vec3 w = p - (skel.a + t * ab);
-  const double d = w.norm(), R = skel.radius + t * (skel.radius_b - skel.radius), q = d / R;
-  if (q >= 1) return {};
+  const double t_raw = len2 > 0 ? (p - a).dot(ab) / len2 : 0.0, t = std::clamp(t_raw, 0.0, 1.0);
+  const Vec3 w = p - (a + t * ab);
+  const double d = w.norm(), R = ra + t * (rb - ra), q = d / R;
+  if (q >= 1) return {d, {}};
   const double k = 1 - 4.0 / 9 * std::pow(q, 6) + 17.0 / 9 * std::pow(q, 4) - 22.0 / 9 * q * q;
   const double dk = -24.0 / 9 * std::pow(q, 5) + 68.0 / 9 * std::pow(q, 3) - 44.0 / 9 * q;
   const Vec3 grad_d = d > 0 ? Vec3(w / d) : Vec3::Zero();
-  const Vec3 grad_R = t_raw > 0 && t_raw < 1 ? Vec3((skel.radius_b - skel.radius) * ab / len2) : Vec3::Zero();
+  const Vec3 grad_R = t_raw > 0 && t_raw < 1 ? Vec3((rb - ra) * ab / len2) : Vec3::Zero();
   const Vec3 grad_q = grad_d / R - (d / (R * R)) * grad_R;
-  return {node.primitive.weight * k, to_local.linear().transpose() * (node.primitive.weight * dk * grad_q)};
+  return {d, {weight * k, weight * dk * grad_q}};
+}
+
+// DESIGN §2's tapered wyvill segment, or a polyline's nearest piece (the first of equally near
+// ones), from the formula in q = d/R(t) (square root and all): ∇q = ∇d/R − (d/R²)∇R, with
+// ∇R = (rb − ra) ab/|ab|² where the nearest point is interior.
+FieldSample formula_segments(const Field& field, int i, const Vec3& x) {
+  const Node& node = field.primitive_node(i);
+  std::vector<Vec3> points;
+  std::vector<double> radii;
+  if (const auto* s = std::get_if<SegmentSkeleton>(&node.primitive.skeleton)) {
+    points = {s->a, s->b}, radii = {s->radius, s->radius_b};
+  } else {
+    const auto& poly = std::get<PolylineSkeleton>(node.primitive.skeleton);
+    points = poly.points, radii = poly.radii;
+  }
+  const Affine to_local = field.primitive_to_world(i).inverse();
+  const Vec3 p = to_local * x;
+  PieceFormula best;
+  best.d = std::numeric_limits<double>::infinity();
+  for (std::size_t k = 0; k + 1 < points.size(); ++k) {
+    const PieceFormula f = formula_piece(p, points[k], points[k + 1], radii[k], radii[k + 1], node.primitive.weight);
+    if (f.d < best.d) best = f;
+  }
+  return {best.local.value, to_local.linear().transpose() * best.local.gradient};
 }
 
 // Each primitive's fast kernel (primitive_sample) against `formula` at random points of its box.
@@ -249,7 +276,7 @@ void expect_kernel_matches(const Field& field, Rng& r, Formula&& formula) {
 
 }  // namespace
 
-TEST(FastPaths, WyvillSegmentKernelMatchesTheFormula) {
+TEST(FastPaths, WyvillSegmentAndPolylineKernelsMatchTheFormula) {
   Rng r(12);
   for (int scene = 0; scene < 6; ++scene) {
     Node model = op(NodeKind::blend, {});
@@ -257,11 +284,19 @@ TEST(FastPaths, WyvillSegmentKernelMatchesTheFormula) {
       const Vec3 a = r.vec();
       const Vec3 b = i == 0 ? a : Vec3(a + r.vec(0.6));  // one degenerate segment: a point
       Node p = primitive(SegmentSkeleton{a, b, r(0.2, 0.5), r(0.1, 0.6)});
+      if (i % 3 == 2) {  // a polyline of 2 to 4 pieces, one of them degenerate at times
+        PolylineSkeleton poly{{a}, {r(0.2, 0.5)}};
+        for (int k = 0, n = 2 + r.pick(3); k < n; ++k) {
+          poly.points.push_back(r.pick(5) == 0 ? poly.points.back() : Vec3(poly.points.back() + r.vec(0.5)));
+          poly.radii.push_back(r(0.1, 0.5));
+        }
+        p.primitive.skeleton = poly;
+      }
       p.primitive.weight = r(0.7, 1.5);
       if (r.pick(2)) p.transform.fixed = random_transform(r);
       model.children.push_back(std::move(p));
     }
-    expect_kernel_matches(Field(model, 0.5), r, formula_segment);
+    expect_kernel_matches(Field(model, 0.5), r, formula_segments);
   }
 }
 

@@ -10,6 +10,13 @@ namespace blobtex::detail {
 
 enum class SkeletonKind { point, segment, polyline, ring };
 
+// One piece of a segment or polyline skeleton (local frame): from a along ab, radius r + t dr.
+struct SkeletonSegment {
+  Vec3 a = Vec3::Zero(), ab = Vec3::Zero();
+  double inv_len2 = 0;  // 1/|ab|² (0 for a degenerate piece)
+  double r = 1, dr = 0;
+};
+
 // One primitive with its skeleton expressed in its local frame and world→local resolved.
 struct CompiledPrimitive {
   SkeletonKind kind = SkeletonKind::point;
@@ -28,13 +35,12 @@ struct CompiledPrimitive {
   const Node* node = nullptr;
   // A point with the wyvill kernel, the blobby hot path: k is a polynomial in s = |p − a|²/r².
   bool wyvill_point = false;
-  // A segment with the wyvill kernel: k is a polynomial in s = d²/R(t)², no square root.
-  bool wyvill_segment = false;
+  // A segment, or a polyline of several, with the wyvill kernel: k is a polynomial in
+  // s = d²/R(t)² of the nearest piece, no square root.
+  bool wyvill_segment = false, wyvill_polyline = false;
+  std::vector<SkeletonSegment> segments;  // segment and polyline skeletons, piece by piece
   bool diagonal = false;         // L is diagonal: the local coordinates separate per axis
   double r2 = 1, inv_r2 = 1, two_inv_r2 = 2;
-  Vec3 ab = Vec3::Zero();        // segment: b − a,
-  double inv_len2 = 0;           // 1/|ab|² (0 for a degenerate segment),
-  double dr = 0;                 // rb − r (the taper)
 
   double value(const Vec3& x) const;
   FieldSample sample(const Vec3& x) const;
@@ -112,39 +118,72 @@ FieldSample wyvill_point_sample_at(const CompiledPrimitive& c, const Vec3& x);
 // d² = |w|² and R = r + t (rb − r): s = d²/R², f = weight k(s). Since ∇d² = 2w and
 // ∇R = (rb − r) ab/|ab|² where t is interior (0 where clamped),
 // ∇f = weight k'(s) (2/R²) (w − (d²/R) ∇R), then Lᵀ to world. No square root, and no
-// division by d: on the skeleton w = 0 and so is the gradient.
+// division by d: on the skeleton w = 0 and so is the gradient. A polyline takes the piece
+// nearest to p (the first of equally near ones), as skeleton_q does.
 struct SegmentPoint {
   double wx, wy, wz, d2, R, t_raw;
 };
-[[gnu::always_inline]] inline SegmentPoint wyvill_segment_point(const CompiledPrimitive& c, double x, double y, double z) {
-  const double px = local_coordinate(c, 0, x, y, z) - c.a.x();
-  const double py = local_coordinate(c, 1, x, y, z) - c.a.y();
-  const double pz = local_coordinate(c, 2, x, y, z) - c.a.z();
-  const double t_raw = std::fma(pz, c.ab.z(), std::fma(py, c.ab.y(), px * c.ab.x())) * c.inv_len2;
+[[gnu::always_inline]] inline SegmentPoint nearest_on(const SkeletonSegment& g, double lx, double ly, double lz) {
+  const double px = lx - g.a.x(), py = ly - g.a.y(), pz = lz - g.a.z();
+  const double t_raw = std::fma(pz, g.ab.z(), std::fma(py, g.ab.y(), px * g.ab.x())) * g.inv_len2;
   const double t0 = t_raw > 0 ? t_raw : 0.0, t = t0 < 1 ? t0 : 1.0;
-  const double wx = std::fma(-t, c.ab.x(), px), wy = std::fma(-t, c.ab.y(), py), wz = std::fma(-t, c.ab.z(), pz);
-  return {wx, wy, wz, std::fma(wz, wz, std::fma(wy, wy, wx * wx)), std::fma(t, c.dr, c.r), t_raw};
+  const double wx = std::fma(-t, g.ab.x(), px), wy = std::fma(-t, g.ab.y(), py), wz = std::fma(-t, g.ab.z(), pz);
+  return {wx, wy, wz, std::fma(wz, wz, std::fma(wy, wy, wx * wx)), std::fma(t, g.dr, g.r), t_raw};
 }
-[[gnu::always_inline]] inline double wyvill_segment_value(const CompiledPrimitive& c, double x, double y, double z) {
-  const SegmentPoint p = wyvill_segment_point(c, x, y, z);
+// The nearest piece of c's skeleton to world point (x, y, z), and where on it.
+[[gnu::always_inline]] inline SegmentPoint nearest_piece(const CompiledPrimitive& c, double x, double y, double z,
+                                                          const SkeletonSegment*& piece) {
+  const double lx = local_coordinate(c, 0, x, y, z), ly = local_coordinate(c, 1, x, y, z);
+  const double lz = local_coordinate(c, 2, x, y, z);
+  const SkeletonSegment* g = c.segments.data();
+  piece = g;
+  SegmentPoint best = nearest_on(g[0], lx, ly, lz);
+  for (std::size_t k = 1; k < c.segments.size(); ++k) {
+    const SegmentPoint q = nearest_on(g[k], lx, ly, lz);
+    if (q.d2 < best.d2) best = q, piece = g + k;
+  }
+  return best;
+}
+[[gnu::always_inline]] inline double wyvill_piece_value(const CompiledPrimitive& c, const SegmentPoint& p) {
   const double s = p.d2 / (p.R * p.R);
   const double f = wyvill_of_s(s) * c.weight;
   return s < 1 ? f : 0.0;
 }
-[[gnu::always_inline]] inline PointSample wyvill_segment_sample(const CompiledPrimitive& c, double x, double y, double z) {
-  const SegmentPoint p = wyvill_segment_point(c, x, y, z);
+[[gnu::always_inline]] inline PointSample wyvill_piece_sample(const CompiledPrimitive& c, const SegmentPoint& p,
+                                                              const SkeletonSegment& g) {
   const double inv_R2 = 1 / (p.R * p.R);
   const double s = p.d2 * inv_R2;
   const bool inside = s < 1;
   const double k = wyvill_of_s(s) * c.weight;
   const double d = inside ? c.weight * wyvill_ds(s) * (2 * inv_R2) : 0.0;
   const bool interior = (p.t_raw > 0) & (p.t_raw < 1);
-  const double taper = interior ? p.d2 / p.R * c.dr * c.inv_len2 : 0.0;  // (d²/R) ∇R = taper ab
-  return world_sample(c, inside ? k : 0.0, d * std::fma(-taper, c.ab.x(), p.wx), d * std::fma(-taper, c.ab.y(), p.wy),
-                      d * std::fma(-taper, c.ab.z(), p.wz));
+  const double taper = interior ? p.d2 / p.R * g.dr * g.inv_len2 : 0.0;  // (d²/R) ∇R = taper ab
+  return world_sample(c, inside ? k : 0.0, d * std::fma(-taper, g.ab.x(), p.wx), d * std::fma(-taper, g.ab.y(), p.wy),
+                      d * std::fma(-taper, g.ab.z(), p.wz));
 }
-double wyvill_segment_value_at(const CompiledPrimitive& c, const Vec3& x);
-FieldSample wyvill_segment_sample_at(const CompiledPrimitive& c, const Vec3& x);
+// One segment: the loop over pieces is gone, so that the batches' point loop vectorizes.
+[[gnu::always_inline]] inline double wyvill_segment_value(const CompiledPrimitive& c, double x, double y, double z) {
+  const SkeletonSegment& g = c.segments.front();
+  return wyvill_piece_value(c, nearest_on(g, local_coordinate(c, 0, x, y, z), local_coordinate(c, 1, x, y, z),
+                                          local_coordinate(c, 2, x, y, z)));
+}
+[[gnu::always_inline]] inline PointSample wyvill_segment_sample(const CompiledPrimitive& c, double x, double y, double z) {
+  const SkeletonSegment& g = c.segments.front();
+  return wyvill_piece_sample(
+      c, nearest_on(g, local_coordinate(c, 0, x, y, z), local_coordinate(c, 1, x, y, z), local_coordinate(c, 2, x, y, z)), g);
+}
+[[gnu::always_inline]] inline double wyvill_polyline_value(const CompiledPrimitive& c, double x, double y, double z) {
+  const SkeletonSegment* piece;
+  return wyvill_piece_value(c, nearest_piece(c, x, y, z, piece));
+}
+[[gnu::always_inline]] inline PointSample wyvill_polyline_sample(const CompiledPrimitive& c, double x, double y, double z) {
+  const SkeletonSegment* piece;
+  const SegmentPoint p = nearest_piece(c, x, y, z, piece);
+  return wyvill_piece_sample(c, p, *piece);
+}
+// Either form, out of line (window.cpp), for the scalar path.
+double wyvill_segments_value_at(const CompiledPrimitive& c, const Vec3& x);
+FieldSample wyvill_segments_sample_at(const CompiledPrimitive& c, const Vec3& x);
 
 // One step x ← x − (F−c)∇F/|∇F|² of project_to_surface; false where it stops (flat, on S, or
 // with tolerance > 0 a step shorter than that, not taken). Explicit fma, so that the batch

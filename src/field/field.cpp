@@ -313,7 +313,7 @@ double Field::value(const Vec3& x) const {
       if (!c.world_bounds.contains(x)) return;
       sum += c.wyvill_point     ? detail::wyvill_point_value(c, x.x(), x.y(), x.z())
              : c.wyvill_segment ? detail::wyvill_segment_value(c, x.x(), x.y(), x.z())
-                                : c.value(x);
+                                : c.value(x);  // polylines too, out of line
     });
     return sum;
   }

@@ -76,7 +76,7 @@ static double skeleton_q(const CompiledPrimitive& c, const Vec3& p, Vec3* grad) 
 double CompiledPrimitive::value(const Vec3& x) const {
   if (!world_bounds.contains(x)) return 0;
   if (wyvill_point) return wyvill_point_value_at(*this, x);
-  if (wyvill_segment) return wyvill_segment_value_at(*this, x);
+  if (wyvill_segment || wyvill_polyline) return wyvill_segments_value_at(*this, x);
   const Vec3 p = to_local_linear * x + to_local_offset;
   return weight * kernel_value(kernel, skeleton_q(*this, p, nullptr), blobbiness);
 }
@@ -84,7 +84,7 @@ double CompiledPrimitive::value(const Vec3& x) const {
 FieldSample CompiledPrimitive::sample(const Vec3& x) const {
   if (!world_bounds.contains(x)) return {};
   if (wyvill_point) return wyvill_point_sample_at(*this, x);
-  if (wyvill_segment) return wyvill_segment_sample_at(*this, x);
+  if (wyvill_segment || wyvill_polyline) return wyvill_segments_sample_at(*this, x);
   FieldSample s;
   const Vec3 p = to_local_linear * x + to_local_offset;
   Vec3 grad_q;
@@ -230,10 +230,17 @@ CompiledPrimitive compile_primitive(const Node& node, const Affine& to_world) {
   c.to_local_linear_t = c.to_local_linear.transpose();
   c.world_bounds = transformed(local_bounds(c), to_world);
   c.wyvill_point = c.kind == SkeletonKind::point && c.kernel == Kernel::wyvill;
-  c.wyvill_segment = c.kind == SkeletonKind::segment && c.kernel == Kernel::wyvill;
-  c.ab = c.b - c.a;
-  c.inv_len2 = c.ab.squaredNorm() > 0 ? 1 / c.ab.squaredNorm() : 0.0;
-  c.dr = c.rb - c.r;
+  const auto piece = [](const Vec3& a, const Vec3& b, double ra, double rb) {
+    const Vec3 ab = b - a;
+    return SkeletonSegment{a, ab, ab.squaredNorm() > 0 ? 1 / ab.squaredNorm() : 0.0, ra, rb - ra};
+  };
+  if (c.kind == SkeletonKind::segment) c.segments.push_back(piece(c.a, c.b, c.r, c.rb));
+  if (c.kind == SkeletonKind::polyline)
+    for (std::size_t k = 0; k + 1 < c.points.size(); ++k)
+      c.segments.push_back(piece(c.points[k], c.points[k + 1], c.radii[k], c.radii[k + 1]));
+  const bool wyvill_pieces = c.kernel == Kernel::wyvill && !c.segments.empty();
+  c.wyvill_segment = wyvill_pieces && c.segments.size() == 1;
+  c.wyvill_polyline = wyvill_pieces && c.segments.size() > 1;
   const Mat3& L = c.to_local_linear;
   c.diagonal = L(0, 1) == 0 && L(0, 2) == 0 && L(1, 0) == 0 && L(1, 2) == 0 && L(2, 0) == 0 && L(2, 1) == 0;
   c.r2 = c.r * c.r;

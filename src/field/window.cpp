@@ -66,9 +66,11 @@ void add_wyvill_point(const CompiledPrimitive& c, int n, const double* x, const 
 }
 
 template <bool Grad>
-void add_wyvill_segment(const CompiledPrimitive& c, int n, const double* x, const double* y, const double* z, double* v,
-                        double* gx, double* gy, double* gz) {
-  add_kernel<Grad>(c, n, x, y, z, v, gx, gy, gz, detail::wyvill_segment_value, detail::wyvill_segment_sample);
+void add_wyvill_segments(const CompiledPrimitive& c, int n, const double* x, const double* y, const double* z, double* v,
+                         double* gx, double* gy, double* gz) {
+  if (c.wyvill_segment)
+    return add_kernel<Grad>(c, n, x, y, z, v, gx, gy, gz, detail::wyvill_segment_value, detail::wyvill_segment_sample);
+  add_kernel<Grad>(c, n, x, y, z, v, gx, gy, gz, detail::wyvill_polyline_value, detail::wyvill_polyline_sample);
 }
 
 // Sums of f (and ∇f) at a chunk's points.
@@ -88,7 +90,8 @@ void add_primitive(const CompiledPrimitive& c, const Chunk& ch, const Aabb& box,
   const int n = ch.n;
   if (!c.world_bounds.overlaps(box)) return;
   if (c.wyvill_point) return add_wyvill_point<Grad>(c, n, ch.x.data(), ch.y.data(), ch.z.data(), v, gx, gy, gz);
-  if (c.wyvill_segment) return add_wyvill_segment<Grad>(c, n, ch.x.data(), ch.y.data(), ch.z.data(), v, gx, gy, gz);
+  if (c.wyvill_segment || c.wyvill_polyline)
+    return add_wyvill_segments<Grad>(c, n, ch.x.data(), ch.y.data(), ch.z.data(), v, gx, gy, gz);
   for (int k = 0; k < n; ++k) {
     if (!detail::in_box(c.world_bounds, ch.x[k], ch.y[k], ch.z[k])) continue;
     const Vec3 p(ch.x[k], ch.y[k], ch.z[k]);
@@ -131,9 +134,12 @@ FieldSample wyvill_point_sample_at(const CompiledPrimitive& c, const Vec3& x) {
   const PointSample p = wyvill_point_sample(c, x.x(), x.y(), x.z());
   return {p.f, Vec3(p.gx, p.gy, p.gz)};
 }
-double wyvill_segment_value_at(const CompiledPrimitive& c, const Vec3& x) { return wyvill_segment_value(c, x.x(), x.y(), x.z()); }
-FieldSample wyvill_segment_sample_at(const CompiledPrimitive& c, const Vec3& x) {
-  const PointSample p = wyvill_segment_sample(c, x.x(), x.y(), x.z());
+double wyvill_segments_value_at(const CompiledPrimitive& c, const Vec3& x) {
+  return c.wyvill_segment ? wyvill_segment_value(c, x.x(), x.y(), x.z()) : wyvill_polyline_value(c, x.x(), x.y(), x.z());
+}
+FieldSample wyvill_segments_sample_at(const CompiledPrimitive& c, const Vec3& x) {
+  const PointSample p =
+      c.wyvill_segment ? wyvill_segment_sample(c, x.x(), x.y(), x.z()) : wyvill_polyline_sample(c, x.x(), x.y(), x.z());
   return {p.f, Vec3(p.gx, p.gy, p.gz)};
 }
 }  // namespace detail
@@ -492,6 +498,9 @@ void add_primitive_lattice(const CompiledPrimitive& c, const Lattice& l, double*
       } else if (c.wyvill_segment) {
         const double y = ys[j], z = zs[k];
         for (int i = lo; i < hi; ++i) o[i] += detail::wyvill_segment_value(c, xs[i], y, z);
+      } else if (c.wyvill_polyline) {
+        const double y = ys[j], z = zs[k];
+        for (int i = lo; i < hi; ++i) o[i] += detail::wyvill_polyline_value(c, xs[i], y, z);
       } else {
         for (int i = lo; i < hi; ++i) o[i] += c.value(Vec3(xs[i], ys[j], zs[k]));
       }
