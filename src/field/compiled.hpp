@@ -206,6 +206,17 @@ ValueRange primitive_range(const CompiledPrimitive& c, const Aabb& box);
 // The same for a wyvill point with L diagonal, inline (the polygonizer bounds many small boxes):
 // the local box is axis-aligned, so s ranges exactly over [near², far²]/r² of its distances
 // to the centre, and k is decreasing in s.
+// Local offsets from the centre along axis k (L diagonal) of the world slab [w_lo, w_hi]: the
+// nearest (gap, 0 inside) and the farthest (reach).
+struct AxisSpan {
+  double gap, reach;
+};
+[[gnu::always_inline]] inline AxisSpan local_axis_span(const CompiledPrimitive& c, int k, double w_lo, double w_hi) {
+  double lo = c.to_local_linear(k, k) * w_lo + c.to_local_offset[k] - c.a[k];
+  double hi = c.to_local_linear(k, k) * w_hi + c.to_local_offset[k] - c.a[k];
+  if (lo > hi) std::swap(lo, hi);
+  return {lo > 0 ? lo : (hi < 0 ? -hi : 0.0), std::max(-lo, hi)};
+}
 [[gnu::always_inline]] inline ValueRange wyvill_diagonal_range(const CompiledPrimitive& c, const Aabb& box) {
   double near2 = 0, far2 = 0;
   bool whole = true;
@@ -213,11 +224,8 @@ ValueRange primitive_range(const CompiledPrimitive& c, const Aabb& box);
     const double w_lo = std::max(box.min[k], c.world_bounds.min[k]), w_hi = std::min(box.max[k], c.world_bounds.max[k]);
     if (!(w_lo <= w_hi)) return {0, 0};  // outside its box f = 0
     whole = whole && box.min[k] >= c.world_bounds.min[k] && box.max[k] <= c.world_bounds.max[k];
-    double lo = c.to_local_linear(k, k) * w_lo + c.to_local_offset[k] - c.a[k];
-    double hi = c.to_local_linear(k, k) * w_hi + c.to_local_offset[k] - c.a[k];
-    if (lo > hi) std::swap(lo, hi);
-    const double gap = lo > 0 ? lo : (hi < 0 ? -hi : 0.0), reach = std::max(-lo, hi);
-    near2 += gap * gap, far2 += reach * reach;
+    const AxisSpan a = local_axis_span(c, k, w_lo, w_hi);
+    near2 += a.gap * a.gap, far2 += a.reach * a.reach;
   }
   const auto k_of = [](double s) { return s < 1 ? std::fma(s, std::fma(s, std::fma(s, -4.0 / 9, 17.0 / 9), -22.0 / 9), 1.0) : 0.0; };
   double lo = c.weight * k_of(far2 * c.inv_r2), hi = c.weight * k_of(near2 * c.inv_r2);

@@ -104,10 +104,7 @@ static double support_gap2(const CompiledPrimitive& c, int k, double lo, double 
   if (!(c.wyvill_point && c.diagonal)) return 0;
   const double w_lo = std::max(lo, c.world_bounds.min[k]), w_hi = std::min(hi, c.world_bounds.max[k]);
   if (!(w_lo <= w_hi)) return std::numeric_limits<double>::infinity();
-  double l0 = c.to_local_linear(k, k) * w_lo + c.to_local_offset[k] - c.a[k];
-  double l1 = c.to_local_linear(k, k) * w_hi + c.to_local_offset[k] - c.a[k];
-  if (l0 > l1) std::swap(l0, l1);
-  const double gap = l0 > 0 ? l0 : (l1 < 0 ? -l1 : 0.0);
+  const double gap = detail::local_axis_span(c, k, w_lo, w_hi).gap;
   return gap * gap;
 }
 
