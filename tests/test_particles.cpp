@@ -237,6 +237,40 @@ TEST(Tracer, FlatSpaceCostsNoFieldEvaluations) {
     }
 }
 
+// Stage 0 of a step sits where the particle is. Its sample is not taken again where the
+// particle already has it: at the start, after a rejected rk45 step, on every step of a crossing
+// bisection, and at the end of an accepted rk45 step, whose last stage was evaluated there
+// (Dormand–Prince's first-same-as-last). Inside the blob's reach (no flat strides) an rk45 step
+// then costs 6 evaluations, not 7, and an Euler bisection step none.
+TEST(Tracer, StepsReuseTheSampleWhereTheParticleAlreadyIs) {
+  const Vec3 c(0.2, -0.1, 0.3);
+  Node blob = point_blob(c, 1.0);
+  const Field field(blob, 0.5);
+  const double r0 = wyvill_iso_radius(0.5);
+  const SupportSurface support(SphereShape{c, 0.8});
+  for (MotionModel m : {MotionModel::kinematic, MotionModel::dynamic, MotionModel::electric}) {
+    const ParticleTracer rk45({&field, -1, {}}, support, settings_for(m, Integrator::rk45));
+    TraceSettings coarse = settings_for(m, Integrator::euler);
+    coarse.step = coarse.max_step = 0.07;  // a few steps, then a bisection of the last one
+    const ParticleTracer euler({&field, -1, {}}, support, coarse);
+    for (const Vec3& d : directions(8, 3)) {
+      const TraceResult a = rk45.trace(c + r0 * d);
+      ASSERT_EQ(a.outcome, Outcome::reached);
+      EXPECT_GT(a.steps, 2);
+      EXPECT_EQ(a.field_evaluations, 6 * a.steps) << int(m);
+      // Euler: one evaluation per integration step but the first (the start's sample), none
+      // per bisection step.
+      const TraceResult b = euler.trace(c + r0 * d);
+      ASSERT_EQ(b.outcome, Outcome::reached);
+      if (m != MotionModel::dynamic) {  // unit speed: 5 steps of 0.07 to cross r = 0.8 from r0 = 0.5
+        ASSERT_NEAR(r0, 0.5, 1e-12);
+        EXPECT_EQ(b.field_evaluations, 4) << int(m);
+      }
+      EXPECT_GT(b.steps, b.field_evaluations + 20) << int(m);  // ~26 bisection steps to 1e-9
+    }
+  }
+}
+
 TEST(Tracer, UnreachableSupportLosesParticlesAndGivesTheClosestPoint) {
   Node blob = point_blob(Vec3::Zero(), 1.0);
   const Field field(blob, 0.5);

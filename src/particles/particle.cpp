@@ -5,6 +5,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 
 namespace blobtex::detail {
 
@@ -57,6 +58,7 @@ void Particle::start_field(const FieldSample& f0) {
   last_direction_ = f0.gradient.norm() > 0 ? Vec3(s_ * f0.gradient.normalized()) : attraction(job_.start);
   y_ = State::Zero();
   y_.head<3>() = job_.start;
+  at_y_ = {job_.start, f0};  // the first step's stage 0
   h_ = settings_->step;
   window_start_ = job_.start;
   plan_step();
@@ -92,6 +94,10 @@ Vec3 Particle::attraction(const Vec3& x) const {
 // read component by component for the same reason (Field::samples writes it so).
 void Particle::derivative(const State& y, const FieldSample& f, State& dy) {
   ++evaluations_;
+  force(y, f, dy);
+}
+
+void Particle::force(const State& y, const FieldSample& f, State& dy) {
   const Vec3 gradient(f.gradient.x(), f.gradient.y(), f.gradient.z());
   switch (settings_->motion) {
     case MotionModel::kinematic: {  // unit_force(f), spelled out on the register copy
@@ -132,13 +138,31 @@ void Particle::derivative(const State& y, const FieldSample& f, State& dy) {
   dy.setZero();
 }
 
-[[gnu::flatten]] void Particle::stage_point(int i, Vec3& out) {
+// Bit for bit: a sample is a function of the point's bits, and ±0 are different points here.
+[[gnu::always_inline]] inline bool same_point(const Vec3& a, const Vec3& b) {
+  return std::memcmp(a.data(), b.data(), 3 * sizeof(double)) == 0;
+}
+
+const Particle::KnownSample* Particle::known_at(const Vec3& x) const {
+  if (same_point(at_last_stage_.point, x)) return &at_last_stage_;
+  if (same_point(at_y_.point, x)) return &at_y_;
+  return nullptr;
+}
+
+[[gnu::flatten]] bool Particle::stage_point(int i, Vec3& out) {
+  if (i == 0) {  // stage 0 of every integrator is y_ itself
+    stage_y_ = y_;
+    out = position(y_);
+    const KnownSample* known = known_at(out);
+    if (!known) return true;
+    if (known != &at_y_) at_y_ = *known;
+    force(stage_y_, at_y_.sample, k_[0]);
+    return false;
+  }
   const double h = h_step_;
   switch (settings_->integrator) {
     case Integrator::euler: stage_y_ = y_; break;
-    case Integrator::rk4:
-      stage_y_ = i == 0 ? y_ : i == 3 ? State(y_ + h * k_[2]) : State(y_ + 0.5 * h * k_[i - 1]);
-      break;
+    case Integrator::rk4: stage_y_ = i == 3 ? State(y_ + h * k_[2]) : State(y_ + 0.5 * h * k_[i - 1]); break;
     case Integrator::rk45:
       // Kinematic and electric particles keep a zero velocity: only the position is integrated
       // (the same arithmetic per component, so the same bits as the 6-component sums).
@@ -150,14 +174,19 @@ void Particle::derivative(const State& y, const FieldSample& f, State& dy) {
         for (int j = 0; j < i; ++j) x += h * kA[i][j] * k_[j].head<3>();
         stage_y_.head<3>() = x;
         out = x;
-        return;
+        return true;
       }
       break;
   }
   out = position(stage_y_);
+  return true;
 }
 
-[[gnu::flatten]] void Particle::stage_sample(int i, const FieldSample& f) { derivative(stage_y_, f, k_[i]); }
+[[gnu::flatten]] void Particle::stage_sample(int i, const FieldSample& f) {
+  derivative(stage_y_, f, k_[i]);
+  if (i == 0) at_y_ = {position(stage_y_), f};
+  else if (i == 6) at_last_stage_ = {position(stage_y_), f};  // rk45's last stage: the step's end
+}
 
 // The state at the end of the current step (and rk45's embedded error estimate).
 [[gnu::flatten]] State Particle::combine(bool want_error, double* error) const {

@@ -5,6 +5,8 @@
 
 #include "blobtex/particles.hpp"
 
+#include <limits>
+
 namespace blobtex::detail {
 
 // Position and velocity; kinematic and electric particles use only the position.
@@ -19,14 +21,11 @@ class Particle {
   void start_field(const FieldSample& f0);
 
   bool live() const { return mode_ != Mode::done; }
-  int stages() const;  // field evaluations per step (1, 4 or 7)
-  // The current step's stage i (in order 0 … stages()−1): where the field is needed, then its sample.
-  void stage_point(int i, Vec3& out);  // written in place: a returned copy stalled on store forwarding
-  Vec3 stage_point(int i) {
-    Vec3 p;
-    stage_point(i, p);
-    return p;
-  }
+  int stages() const;  // stages per step (1, 4 or 7)
+  // The current step's stage i (in order 0 … stages()−1): where the field is needed (`out`,
+  // written in place: a returned copy stalled on store forwarding), then its sample. False when
+  // the particle already has the sample there and has used it: then stage i needs no sample.
+  bool stage_point(int i, Vec3& out);
   void stage_sample(int i, const FieldSample& f);
   // After the last stage: the step's outcome (accept, reject, cross, bisect, finish) and the next step.
   void end_step();
@@ -38,8 +37,16 @@ class Particle {
  private:
   enum class Mode : unsigned char { integrate, bisect, done };
 
+  // The field at a point, kept for a later stage that falls on the very same point.
+  struct KnownSample {
+    Vec3 point = Vec3::Constant(std::numeric_limits<double>::quiet_NaN());  // matches no point
+    FieldSample sample;
+  };
+
   // The force (paper §3.2) at a stage's state, given the field there.
   void derivative(const State& y, const FieldSample& f, State& dy);
+  void force(const State& y, const FieldSample& f, State& dy);  // derivative() without the count
+  const KnownSample* known_at(const Vec3& x) const;
   Vec3 unit_force(const FieldSample& f);  // s∇F/|∇F|, or the last direction where ∇F vanishes
   Vec3 attraction(const Vec3& x) const;
   State combine(bool want_error, double* error) const;
@@ -75,6 +82,11 @@ class Particle {
   double h_step_ = 0;        // the step being taken (h_, or a bisection's trial length)
   State k_[7];
   State stage_y_ = State::Zero();  // the state at the stage being evaluated
+  // Stage 0 sits at y_. Its sample is known when y_ has not moved since (a rejected step, each
+  // step of a crossing bisection, the first step: the start's sample), or when y_ is the end of
+  // an accepted rk45 step, whose last stage is evaluated at that very point (Dormand–Prince's
+  // "first same as last"). The points are compared bit for bit, so the results keep their bits.
+  KnownSample at_y_, at_last_stage_;
 
   // Crossing bisection.
   double lo_ = 0, hi_ = 0, best_g_ = 0;

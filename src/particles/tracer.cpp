@@ -35,7 +35,10 @@ TraceResult ParticleTracer::trace(const Vec3& start) const {
     p.start_field(field_.sample(start));
     const int stages = p.stages();
     while (p.live()) {
-      for (int i = 0; i < stages; ++i) p.stage_sample(i, field_.sample(p.stage_point(i)));
+      for (int i = 0; i < stages; ++i) {
+        Vec3 x;
+        if (p.stage_point(i, x)) p.stage_sample(i, field_.sample(x));
+      }
       p.end_step();
     }
   }
