@@ -48,8 +48,12 @@ class Lockstep {
   // ∇F at the starts orients each particle's force.
   void start() {
     points_.resize(live_.size());
-    for (std::size_t m = 0; m < live_.size(); ++m) points_[m] = particles_[live_[m]].start();
-    sample(live_);
+    live_ptrs_.clear();
+    for (std::size_t m = 0; m < live_.size(); ++m) {
+      points_[m] = particles_[live_[m]].start();
+      live_ptrs_.push_back(&particles_[live_[m]]);
+    }
+    sample(live_ptrs_);
     for (std::size_t m = 0; m < live_.size(); ++m) particles_[live_[m]].start_field(samples_[m]);
     drop_finished();
   }
@@ -60,19 +64,23 @@ class Lockstep {
     const std::size_t n = live_.size();
     // Stage 0: only the particles that do not have the sample at y_ already.
     first_.clear();
+    live_ptrs_.clear();
     points_.resize(n);
-    for (std::size_t m = 0; m < n; ++m)
-      if (particles_[live_[m]].stage_point(0, points_[first_.size()])) first_.push_back(live_[m]);
+    for (std::size_t m = 0; m < n; ++m) {
+      Particle& p = particles_[live_[m]];
+      live_ptrs_.push_back(&p);
+      if (p.stage_point(0, points_[first_.size()])) first_.push_back(&p);
+    }
     points_.resize(first_.size());
     for (int i = 0; i < stages; ++i) {
-      const std::vector<int>& who = i == 0 ? first_ : live_;
+      const std::vector<Particle*>& who = i == 0 ? first_ : live_ptrs_;
       if (!who.empty()) sample(who);
       // Two passes: each is a chain of dependent latencies per particle (a square root and a
       // division; Runge–Kutta sums), and independent particles overlap within a pass.
-      for (std::size_t m = 0; m < who.size(); ++m) particles_[who[m]].stage_sample(i, samples_[m]);
+      Particle::stage_samples(who, i, samples_);
       if (i + 1 < stages) {
         points_.resize(n);
-        for (std::size_t m = 0; m < n; ++m) particles_[live_[m]].stage_point(i + 1, points_[m]);
+        Particle::stage_points(live_ptrs_, i + 1, points_);
       }
     }
     for (int k : live_) particles_[k].end_step();
@@ -80,14 +88,14 @@ class Lockstep {
   }
 
   // samples_[m] = the driving field of particle who[m] at points_[m].
-  void sample(const std::vector<int>& who) {
+  void sample(const std::vector<Particle*>& who) {
     const std::size_t n = who.size();
     samples_.resize(n);
     if (all_common_) return common_->samples(points_, samples_);  // the usual case: one field for all
     sub_points_.clear();
     sub_slots_.clear();
     for (std::size_t m = 0; m < n; ++m) {
-      const DrivingField& f = particles_[who[m]].field();
+      const DrivingField& f = who[m]->field();
       if (batchable(f) && f.field == common_) {
         sub_points_.push_back(points_[m]);
         sub_slots_.push_back(static_cast<int>(m));
@@ -112,7 +120,8 @@ class Lockstep {
 
   std::vector<Particle> particles_;
   std::vector<int> live_;
-  std::vector<int> first_;  // the live particles whose stage 0 needs a sample this round
+  std::vector<Particle*> live_ptrs_;  // &particles_[live_[m]]
+  std::vector<Particle*> first_;      // the live particles whose stage 0 needs a sample this round
   const Field* common_ = nullptr;  // the field of the batchable particles
   bool all_common_ = false;        // every particle samples common_ in batch
   std::vector<Vec3> points_, sub_points_;

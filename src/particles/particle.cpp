@@ -188,6 +188,14 @@ const Particle::KnownSample* Particle::known_at(const Vec3& x) const {
   else if (i == 6) at_last_stage_ = {position(stage_y_), f};  // rk45's last stage: the step's end
 }
 
+[[gnu::flatten]] void Particle::stage_points(std::span<Particle* const> ps, int i, std::span<Vec3> out) {
+  for (std::size_t m = 0; m < ps.size(); ++m) ps[m]->stage_point(i, out[m]);
+}
+
+[[gnu::flatten]] void Particle::stage_samples(std::span<Particle* const> ps, int i, std::span<const FieldSample> f) {
+  for (std::size_t m = 0; m < ps.size(); ++m) ps[m]->stage_sample(i, f[m]);
+}
+
 // The state at the end of the current step (and rk45's embedded error estimate).
 [[gnu::flatten]] State Particle::combine(bool want_error, double* error) const {
   const double h = h_step_;

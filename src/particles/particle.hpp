@@ -27,6 +27,10 @@ class Particle {
   // the particle already has the sample there and has used it: then stage i needs no sample.
   bool stage_point(int i, Vec3& out);
   void stage_sample(int i, const FieldSample& f);
+  // The same for a lockstep batch, in one loop each (the per-particle code inlined): stage i ≥ 1
+  // of every particle (each needs a sample), and the samples of stage i.
+  static void stage_points(std::span<Particle* const> ps, int i, std::span<Vec3> out);
+  static void stage_samples(std::span<Particle* const> ps, int i, std::span<const FieldSample> f);
   // After the last stage: the step's outcome (accept, reject, cross, bisect, finish) and the next step.
   void end_step();
 
