@@ -23,7 +23,8 @@ bool batchable(const DrivingField& f) { return f.primitive < 0 && f.choices.empt
 // The particles of one batch and the buffers of their stage samples.
 class Lockstep {
  public:
-  Lockstep(std::span<const TraceJob> jobs, const TraceSettings& settings) : particles_(jobs.size()) {
+  Lockstep(std::span<const TraceJob> jobs, const TraceSettings& settings)
+      : particles_(jobs.size()), points_(jobs.size()), samples_(jobs.size()) {
     for (std::size_t k = 0; k < jobs.size(); ++k) {
       if (!particles_[k].begin(jobs[k], settings)) continue;
       live_.push_back(static_cast<int>(k));
@@ -47,7 +48,6 @@ class Lockstep {
  private:
   // ∇F at the starts orients each particle's force.
   void start() {
-    points_.resize(live_.size());
     live_ptrs_.clear();
     for (std::size_t m = 0; m < live_.size(); ++m) {
       points_[m] = particles_[live_[m]].start();
@@ -65,33 +65,30 @@ class Lockstep {
     // Stage 0: only the particles that do not have the sample at y_ already.
     first_.clear();
     live_ptrs_.clear();
-    points_.resize(n);
     for (std::size_t m = 0; m < n; ++m) {
       Particle& p = particles_[live_[m]];
       live_ptrs_.push_back(&p);
       if (p.stage_point(0, points_[first_.size()])) first_.push_back(&p);
     }
-    points_.resize(first_.size());
     for (int i = 0; i < stages; ++i) {
       const std::vector<Particle*>& who = i == 0 ? first_ : live_ptrs_;
       if (!who.empty()) sample(who);
       // Two passes: each is a chain of dependent latencies per particle (a square root and a
       // division; Runge–Kutta sums), and independent particles overlap within a pass.
       Particle::stage_samples(who, i, samples_);
-      if (i + 1 < stages) {
-        points_.resize(n);
-        Particle::stage_points(live_ptrs_, i + 1, points_);
-      }
+      if (i + 1 < stages) Particle::stage_points(live_ptrs_, i + 1, points_);
     }
     for (int k : live_) particles_[k].end_step();
     drop_finished();
   }
 
-  // samples_[m] = the driving field of particle who[m] at points_[m].
+  // samples_[m] = the driving field of particle who[m] at points_[m], m < who.size(). The
+  // buffers keep the batch's size: resizing them each stage cost a memset of the samples.
   void sample(const std::vector<Particle*>& who) {
     const std::size_t n = who.size();
-    samples_.resize(n);
-    if (all_common_) return common_->samples(points_, samples_);  // the usual case: one field for all
+    const std::span<const Vec3> points(points_.data(), n);
+    const std::span<FieldSample> samples(samples_.data(), n);
+    if (all_common_) return common_->samples(points, samples);  // the usual case: one field for all
     sub_points_.clear();
     sub_slots_.clear();
     for (std::size_t m = 0; m < n; ++m) {
@@ -107,7 +104,7 @@ class Lockstep {
     // Field::samples on the points as they are, not a FieldWindow over their box: a batch
     // spreads out along its paths, and gathering for that box cost more than it saved
     // (3× slower on bench_blobs_64, no gain on the demo, measured).
-    if (sub_slots_.size() == n) return common_->samples(points_, samples_);
+    if (sub_slots_.size() == n) return common_->samples(points, samples);
     sub_samples_.resize(sub_slots_.size());
     common_->samples(sub_points_, sub_samples_);
     for (std::size_t j = 0; j < sub_slots_.size(); ++j) samples_[sub_slots_[j]] = sub_samples_[j];

@@ -276,10 +276,11 @@ void Particle::end_integration_step() {
     continue_bisection();
     return;
   }
-  result_.length += moved.norm();
-  if (moved.norm() > 0) last_direction_ = moved.normalized();
+  const double moved_length = moved.norm();  // once: std::sqrt with errno is not merged
+  result_.length += moved_length;
+  if (moved_length > 0) last_direction_ = moved.normalized();
   y_ = next;
-  window_length_ += moved.norm();
+  window_length_ += moved_length;
   if (++window_steps_ == kWindow) {
     if (window_length_ > 0 && (position(y_) - window_start_).norm() < 0.01 * window_length_) {
       result_.field_evaluations = evaluations_;
