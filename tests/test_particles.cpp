@@ -1,5 +1,6 @@
 // Particle tracer: motion models, integrators, crossing, coasting and lost particles (paper §3).
 #include "blobtex/particles.hpp"
+#include "particles/particle.hpp"
 
 #include <gtest/gtest.h>
 
@@ -238,37 +239,85 @@ TEST(Tracer, FlatSpaceCostsNoFieldEvaluations) {
 }
 
 // Stage 0 of a step sits where the particle is. Its sample is not taken again where the
-// particle already has it: at the start, after a rejected rk45 step, on every step of a crossing
-// bisection, and at the end of an accepted rk45 step, whose last stage was evaluated there
-// (Dormand–Prince's first-same-as-last). Inside the blob's reach (no flat strides) an rk45 step
-// then costs 6 evaluations, not 7, and an Euler bisection step none.
+// particle already has it: at the start, after a rejected rk45 step, on every step of a
+// fixed-step integrator's crossing bisection, and at the end of an accepted rk45 step, whose last
+// stage was evaluated there (Dormand–Prince's first-same-as-last). rk45 finds the crossing on its
+// continuous extension, with no evaluations at all. Inside the blob's reach (no flat strides),
+// with every rk45 step accepted, a step then costs exactly 6 evaluations (7 without the reuse)
+// and the crossing's bisection steps none.
 TEST(Tracer, StepsReuseTheSampleWhereTheParticleAlreadyIs) {
   const Vec3 c(0.2, -0.1, 0.3);
   Node blob = point_blob(c, 1.0);
   const Field field(blob, 0.5);
   const double r0 = wyvill_iso_radius(0.5);
+  ASSERT_NEAR(r0, 0.5, 1e-12);
   const SupportSurface support(SphereShape{c, 0.8});
   for (MotionModel m : {MotionModel::kinematic, MotionModel::dynamic, MotionModel::electric}) {
-    const ParticleTracer rk45({&field, -1, {}}, support, settings_for(m, Integrator::rk45));
+    TraceSettings loose = settings_for(m, Integrator::rk45);
+    loose.error_tolerance = 1;  // every step accepted
+    loose.record_path = true;
+    const ParticleTracer rk45({&field, -1, {}}, support, loose);
+    TraceSettings redo = loose;  // DESIGN §2's bisection: each halving re-integrates, at 6 evaluations
+    redo.crossing = Crossing::reintegrate;
+    const ParticleTracer rk45_redo({&field, -1, {}}, support, redo);
     TraceSettings coarse = settings_for(m, Integrator::euler);
     coarse.step = coarse.max_step = 0.07;  // a few steps, then a bisection of the last one
     const ParticleTracer euler({&field, -1, {}}, support, coarse);
     for (const Vec3& d : directions(8, 3)) {
       const TraceResult a = rk45.trace(c + r0 * d);
       ASSERT_EQ(a.outcome, Outcome::reached);
-      EXPECT_GT(a.steps, 2);
-      EXPECT_EQ(a.field_evaluations, 6 * a.steps) << int(m);
+      const int integration_steps = static_cast<int>(a.path.size()) - 1;  // the path: start, steps, hit
+      EXPECT_GT(integration_steps, 2);
+      EXPECT_EQ(a.field_evaluations, 6 * integration_steps) << int(m);
+      EXPECT_GT(a.steps, integration_steps + 15) << int(m);  // ~25 halvings of the last step to 1e-9
+      EXPECT_LT(std::abs((a.hit - c).norm() - 0.8), 1e-9);
+      const TraceResult r = rk45_redo.trace(c + r0 * d);
+      ASSERT_EQ(r.outcome, Outcome::reached);
+      EXPECT_EQ(r.path.size(), a.path.size());
+      EXPECT_GT(r.steps, integration_steps + 15) << int(m);
+      EXPECT_EQ(r.field_evaluations, 6 * r.steps) << int(m);
+      EXPECT_LT((r.hit - a.hit).norm(), 1e-6) << int(m);  // both within the tolerances of the true crossing
       // Euler: one evaluation per integration step but the first (the start's sample), none
       // per bisection step.
       const TraceResult b = euler.trace(c + r0 * d);
       ASSERT_EQ(b.outcome, Outcome::reached);
       if (m != MotionModel::dynamic) {  // unit speed: 5 steps of 0.07 to cross r = 0.8 from r0 = 0.5
-        ASSERT_NEAR(r0, 0.5, 1e-12);
         EXPECT_EQ(b.field_evaluations, 4) << int(m);
       }
       EXPECT_GT(b.steps, b.field_evaluations + 20) << int(m);  // ~26 bisection steps to 1e-9
     }
   }
+}
+
+// The continuous extension of an rk45 step on x' = ω × x (a rotation; exact solution known): exact
+// at the ends, slope h·k at both, and fourth order in between (halving h divides the midpoint
+// error by about 2⁵).
+TEST(Tracer, Rk45ContinuousExtensionIsFourthOrder) {
+  const Vec3 omega(0.3, -0.5, 0.8), x0(1.0, 0.4, -0.2);
+  const auto exact = [&](double t) { return Vec3(Eigen::AngleAxisd(t * omega.norm(), omega.normalized()) * x0); };
+  const auto midpoint_error = [&](double h) {
+    detail::State k[7];
+    for (int i = 0; i < 7; ++i) {
+      Vec3 x = x0;
+      for (int j = 0; j < i; ++j) x += h * detail::kA[i][j] * k[j].head<3>();
+      k[i].setZero();
+      k[i].head<3>() = omega.cross(x);
+    }
+    Vec3 x1 = x0;
+    for (int j = 0; j < 6; ++j) x1 += h * detail::kA[6][j] * k[j].head<3>();
+    const detail::DenseStep dense = detail::dense_step(x0, x1, h, k);
+    EXPECT_EQ((dense.at(0) - x0).norm(), 0.0);
+    EXPECT_LT((dense.at(1) - x1).norm(), 1e-15);
+    const double e = 1e-7;  // slopes by central differences at the ends
+    EXPECT_LT(((dense.at(e) - dense.at(0)) / e - h * k[0].head<3>()).norm(), 1e-6 * h);
+    EXPECT_LT(((dense.at(1) - dense.at(1 - e)) / e - h * k[6].head<3>()).norm(), 1e-6 * h);
+    return (dense.at(0.5) - exact(0.5 * h)).norm();
+  };
+  const double coarse = midpoint_error(0.4), fine = midpoint_error(0.2);
+  EXPECT_GT(coarse, 1e-9);  // not exact: a real interpolant
+  std::printf("continuous extension midpoint error: h = 0.4 %.3g, h = 0.2 %.3g, ratio %.1f\n", coarse, fine, coarse / fine);
+  EXPECT_GT(coarse / fine, 20.0);
+  EXPECT_LT(coarse / fine, 45.0);
 }
 
 TEST(Tracer, UnreachableSupportLosesParticlesAndGivesTheClosestPoint) {

@@ -98,7 +98,7 @@ TEST(Scene, FullSceneFillsEveryField) {
   "texturing": {"method": "color-blend", "blend": "rigid",
                 "support": {"cylinder": {"center": [0, 0, 0], "axis": [0, 2, 0], "radius": 4, "height": 6}},
                 "texture": "checker", "motion": "electric", "viscosity": 2.5, "direction": "inward",
-                "trace_field": "composite", "integrator": "rk4", "step": 0.02, "tolerance": 1e-6,
+                "trace_field": "composite", "integrator": "rk4", "crossing": "reintegrate", "step": 0.02, "tolerance": 1e-6,
                 "max_steps": 500, "max_length": 12, "epsilon": 0.01},
   "mesh": {"resolution": 96, "bounds": {"min": [-3, -2, -1], "max": [3, 2, 1]}},
   "camera": {"eye": [0, -6, 2], "target": [0, 0, 0.5], "up": [0, 0, 2], "fov": 35},
@@ -253,6 +253,7 @@ TEST(Scene, FullSceneFillsEveryField) {
   EXPECT_EQ(t.trace_field, TraceField::composite);
   EXPECT_EQ(t.effective_trace_field(), TraceField::composite);
   EXPECT_EQ(t.integrator, Integrator::rk4);
+  EXPECT_EQ(t.crossing, Crossing::reintegrate);
   EXPECT_DOUBLE_EQ(t.step, 0.02);
   EXPECT_DOUBLE_EQ(t.tolerance, 1e-6);
   EXPECT_EQ(t.max_steps, 500);
@@ -529,6 +530,8 @@ std::vector<BadCase> bad_cases() {
        "/texturing/motion", "\"kinematic\", \"dynamic\", \"electric\""},
       {"BadIntegrator", scene(kPoint, R"("texturing": {"method": "color-blend", "integrator": "rk5"})"),
        "/texturing/integrator", "\"euler\", \"rk4\", \"rk45\""},
+      {"BadCrossing", scene(kPoint, R"("texturing": {"method": "color-blend", "crossing": "bisect"})"),
+       "/texturing/crossing", "\"continuous\", \"reintegrate\""},
       {"StepZero", scene(kPoint, R"("texturing": {"method": "color-blend", "step": 0})"), "/texturing/step",
        "positive"},
       {"MaxStepsTooLarge", scene(kPoint, R"("texturing": {"method": "color-blend", "max_steps": 1e9})"),

@@ -21,6 +21,10 @@ enum class MotionModel { kinematic, dynamic, electric };
 enum class Direction { automatic, outward, inward };
 enum class TraceField { composite, own };
 enum class Integrator { euler, rk4, rk45 };
+// How rk45 finds where a step crossed T: bisection on the step's continuous extension (no field
+// evaluations), or DESIGN §2's bisection that re-integrates from the step's start. Euler and rk4
+// always re-integrate.
+enum class Crossing { continuous, reintegrate };
 
 // `texturing`: how texture coordinates are computed (DESIGN §2, paper §3–5).
 struct TexturingSettings {
@@ -33,6 +37,7 @@ struct TexturingSettings {
   Direction direction = Direction::automatic;
   std::optional<TraceField> trace_field;  // unset: own for color-blend, composite otherwise
   Integrator integrator = Integrator::rk45;
+  Crossing crossing = Crossing::continuous;
   double step = 0.01;                   // integration step (scene units); rk45's first step
   double tolerance = 1e-7;              // relative to scene size: rk45 error and |g_T| at the crossing
   int max_steps = 20000;

@@ -13,16 +13,14 @@ namespace {
 
 [[gnu::always_inline]] inline Vec3 position(const State& y) { return y.head<3>(); }
 
-// Butcher tableau of Dormand–Prince 5(4).
-constexpr double kA[7][6] = {{0, 0, 0, 0, 0, 0},
-                             {1.0 / 5, 0, 0, 0, 0, 0},
-                             {3.0 / 40, 9.0 / 40, 0, 0, 0, 0},
-                             {44.0 / 45, -56.0 / 15, 32.0 / 9, 0, 0, 0},
-                             {19372.0 / 6561, -25360.0 / 2187, 64448.0 / 6561, -212.0 / 729, 0, 0},
-                             {9017.0 / 3168, -355.0 / 33, 46732.0 / 5247, 49.0 / 176, -5103.0 / 18656, 0},
-                             {35.0 / 384, 0, 500.0 / 1113, 125.0 / 192, -2187.0 / 6784, 11.0 / 84}};
+// Dormand–Prince 5(4)'s weights (its stage matrix kA is in particle.hpp).
 constexpr double kB5[7] = {35.0 / 384, 0, 500.0 / 1113, 125.0 / 192, -2187.0 / 6784, 11.0 / 84, 0};
 constexpr double kB4[7] = {5179.0 / 57600, 0, 7571.0 / 16695, 393.0 / 640, -92097.0 / 339200, 187.0 / 2100, 1.0 / 40};
+
+// The continuous extension's weights (dopri5's d_i; d_2 = 0).
+constexpr double kD[7] = {-12715105075.0 / 11282082432.0, 0, 87487479700.0 / 32700410799.0,
+                          -10690763975.0 / 1880347072.0, 701980252875.0 / 199316789632.0,
+                          -1453857185.0 / 822651844.0,  69997945.0 / 29380423.0};
 
 // Stall detection: a particle caught where the force cancels (a skeleton, the axis of a ring)
 // goes back and forth without getting anywhere; it is lost, and waiting for max_steps would
@@ -30,6 +28,19 @@ constexpr double kB4[7] = {5179.0 / 57600, 0, 7571.0 / 16695, 393.0 / 640, -9209
 constexpr int kWindow = 64;
 
 }  // namespace
+
+DenseStep dense_step(const Vec3& x0, const Vec3& x1, double h, const State* k) {
+  DenseStep d;
+  const Vec3 moved = x1 - x0, start_slope = h * k[0].head<3>() - moved;
+  d.r[0] = x0;
+  d.r[1] = moved;
+  d.r[2] = start_slope;
+  d.r[3] = moved - h * k[6].head<3>() - start_slope;
+  Vec3 sum = Vec3::Zero();
+  for (int i = 0; i < 7; ++i) sum += kD[i] * k[i].head<3>();
+  d.r[4] = h * sum;
+  return d;
+}
 
 bool Particle::begin(const TraceJob& job, const TraceSettings& settings) {
   job_ = job;
@@ -268,7 +279,10 @@ void Particle::end_integration_step() {
   }
   const double g = job_.support->implicit(position(next));
   if (side_ * g <= 0) {
-    // Crossed T during this step: bisect its length, re-integrating from the step's start.
+    // Crossed T during this step. rk45 finds the crossing on its continuous extension, with no
+    // field evaluations; otherwise the step's length is bisected, re-integrating from its start
+    // (which took 60–77% of rk45's evaluations on the paper's figures).
+    if (adaptive && s.crossing == Crossing::continuous) return cross_dense(next, g);
     lo_ = 0, hi_ = h_used_;
     best_ = next;
     best_g_ = g;
@@ -330,16 +344,30 @@ void Particle::stride() {
   plan_step();
 }
 
-// The crossing of T on the line y + t·d, t in (0, h], bisected as end_bisection_step does.
+// The crossing of T on the line y + t·d, t in (0, h].
 void Particle::bisect_line(const Vec3& d, double h, double g_end) {
-  const TraceSettings& s = *settings_;
-  double lo = 0, hi = h;
   best_ = y_;
   best_.head<3>() += h * d;
+  bisect_crossing([&](double t) { return Vec3(position(y_) + t * d); }, h, g_end);
+}
+
+// The crossing of T within the accepted rk45 step y_ → next, on the step's continuous extension.
+void Particle::cross_dense(const State& next, double g_end) {
+  const DenseStep dense = dense_step(position(y_), position(next), h_step_, k_);
+  best_ = next;
+  bisect_crossing([&](double theta) { return dense.at(theta); }, 1.0, g_end);
+}
+
+// Bisects a path point_at(t), t in [0, hi], that starts on side_ of T and ends across it
+// (g_end there, best_ its state), until |g_T| is within the crossing tolerance.
+template <class PointAt>
+void Particle::bisect_crossing(PointAt&& point_at, double hi, double g_end) {
+  const TraceSettings& s = *settings_;
+  double lo = 0;
   best_g_ = g_end;
   for (int iteration = 0; iteration < 100 && std::abs(best_g_) > s.crossing_tolerance; ++iteration) {
     const double mid = 0.5 * (lo + hi);
-    const Vec3 trial = position(y_) + mid * d;
+    const Vec3 trial = point_at(mid);
     ++result_.steps;
     const double gt = job_.support->implicit(trial);
     if (side_ * gt > 0 && std::abs(gt) > s.crossing_tolerance) {

@@ -12,6 +12,29 @@ namespace blobtex::detail {
 // Position and velocity; kinematic and electric particles use only the position.
 using State = Eigen::Matrix<double, 6, 1>;
 
+// Dormand–Prince 5(4)'s stage matrix: stage i is evaluated at y + h Σ_j kA[i][j] k_j; its last
+// row is the 5th-order weights, so stage 6 lies at the step's end.
+inline constexpr double kA[7][6] = {{0, 0, 0, 0, 0, 0},
+                                    {1.0 / 5, 0, 0, 0, 0, 0},
+                                    {3.0 / 40, 9.0 / 40, 0, 0, 0, 0},
+                                    {44.0 / 45, -56.0 / 15, 32.0 / 9, 0, 0, 0},
+                                    {19372.0 / 6561, -25360.0 / 2187, 64448.0 / 6561, -212.0 / 729, 0, 0},
+                                    {9017.0 / 3168, -355.0 / 33, 46732.0 / 5247, 49.0 / 176, -5103.0 / 18656, 0},
+                                    {35.0 / 384, 0, 500.0 / 1113, 125.0 / 192, -2187.0 / 6784, 11.0 / 84}};
+
+// Dormand–Prince's continuous extension (Hairer, Nørsett & Wanner's dopri5): the position at
+// θ ∈ [0, 1] along an accepted rk45 step x0 → x1 of length h, from the step's seven stage
+// derivatives (k[6] at x1), with no further field evaluation. Exact at both ends, where its
+// slope is h·k[0] and h·k[6]; fourth order in between.
+struct DenseStep {
+  Vec3 r[5];
+  Vec3 at(double theta) const {
+    const double rest = 1 - theta;
+    return r[0] + theta * (r[1] + rest * (r[2] + theta * (r[3] + rest * r[4])));
+  }
+};
+DenseStep dense_step(const Vec3& x0, const Vec3& x1, double h, const State* k);
+
 class Particle {
  public:
   // Sets up the trace of `job`. False when there is nothing to integrate (the start lies on T,
@@ -63,6 +86,9 @@ class Particle {
   void plan_step();
   void stride();
   void bisect_line(const Vec3& d, double h, double g_end);
+  void cross_dense(const State& next, double g_end);
+  template <class PointAt>
+  void bisect_crossing(PointAt&& point_at, double hi, double g_end);
 
   TraceJob job_;
   const TraceSettings* settings_ = nullptr;

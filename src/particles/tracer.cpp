@@ -16,6 +16,7 @@ TraceSettings resolve_trace_settings(const TexturingSettings& t, double scene_si
   s.viscosity = t.viscosity;
   s.direction = t.direction;
   s.integrator = t.integrator;
+  s.crossing = t.crossing;
   s.step = t.step;
   s.max_step = std::max(t.step, 0.02 * size);
   s.error_tolerance = t.tolerance * size;

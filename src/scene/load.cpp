@@ -23,7 +23,7 @@ struct Texturing {
 
 Texturing read_texturing(const Value& value, const std::map<std::string, TextureSpec>& textures) {
   const Object o = value.object({"method", "blend", "support", "texture", "motion", "viscosity", "direction",
-                                 "trace_field", "integrator", "step", "tolerance", "max_steps", "max_length",
+                                 "trace_field", "integrator", "crossing", "step", "tolerance", "max_steps", "max_length",
                                  "epsilon", "follow"});
   Texturing t;
   TexturingSettings& s = t.settings;
@@ -51,6 +51,8 @@ Texturing read_texturing(const Value& value, const std::map<std::string, Texture
   if (auto v = o.find("integrator"))
     s.integrator =
         v->choice<Integrator>({{"euler", Integrator::euler}, {"rk4", Integrator::rk4}, {"rk45", Integrator::rk45}});
+  if (auto v = o.find("crossing"))
+    s.crossing = v->choice<Crossing>({{"continuous", Crossing::continuous}, {"reintegrate", Crossing::reintegrate}});
   if (auto v = o.find("step")) s.step = v->positive();
   if (auto v = o.find("tolerance")) s.tolerance = v->positive();
   if (auto v = o.find("max_steps")) s.max_steps = static_cast<int>(v->integer(1, 100'000'000));
