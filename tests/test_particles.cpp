@@ -244,7 +244,7 @@ TEST(Tracer, FlatSpaceCostsNoFieldEvaluations) {
 // stage was evaluated there (Dormand–Prince's first-same-as-last). rk45 finds the crossing on its
 // continuous extension, with no evaluations at all. Inside the blob's reach (no flat strides),
 // with every rk45 step accepted, a step then costs exactly 6 evaluations (7 without the reuse)
-// and the crossing's bisection steps none.
+// and the crossing's trials none.
 TEST(Tracer, StepsReuseTheSampleWhereTheParticleAlreadyIs) {
   const Vec3 c(0.2, -0.1, 0.3);
   Node blob = point_blob(c, 1.0);
@@ -269,12 +269,14 @@ TEST(Tracer, StepsReuseTheSampleWhereTheParticleAlreadyIs) {
       const int integration_steps = static_cast<int>(a.path.size()) - 1;  // the path: start, steps, hit
       EXPECT_GT(integration_steps, 2);
       EXPECT_EQ(a.field_evaluations, 6 * integration_steps) << int(m);
-      EXPECT_GT(a.steps, integration_steps + 15) << int(m);  // ~25 halvings of the last step to 1e-9
+      // The crossing on the continuous extension: a few Illinois trials, not ~25 halvings.
+      EXPECT_GE(a.steps - integration_steps, 1) << int(m);
+      EXPECT_LE(a.steps - integration_steps, 8) << int(m);
       EXPECT_LT(std::abs((a.hit - c).norm() - 0.8), 1e-9);
       const TraceResult r = rk45_redo.trace(c + r0 * d);
       ASSERT_EQ(r.outcome, Outcome::reached);
       EXPECT_EQ(r.path.size(), a.path.size());
-      EXPECT_GT(r.steps, integration_steps + 15) << int(m);
+      EXPECT_GT(r.steps, integration_steps + 15) << int(m);  // ~25 halvings of the last step to 1e-9
       EXPECT_EQ(r.field_evaluations, 6 * r.steps) << int(m);
       EXPECT_LT((r.hit - a.hit).norm(), 1e-6) << int(m);  // both within the tolerances of the true crossing
       // Euler: one evaluation per integration step but the first (the start's sample), none

@@ -31,7 +31,7 @@ struct TraceSettings {
   double viscosity = 1;                 // γ (dynamic)
   Direction direction = Direction::automatic;
   Integrator integrator = Integrator::rk45;
-  Crossing crossing = Crossing::continuous;  // rk45's crossing search (euler, rk4: re-integrate)
+  Crossing crossing = Crossing::continuous;  // the crossing search (see Crossing)
   double step = 0.01;                   // fixed step (euler, rk4) / first step (rk45)
   double max_step = 0.1;                // rk45's largest step; also the coasting step
   double error_tolerance = 1e-7;        // rk45 local error per step (scene units)

@@ -21,9 +21,10 @@ enum class MotionModel { kinematic, dynamic, electric };
 enum class Direction { automatic, outward, inward };
 enum class TraceField { composite, own };
 enum class Integrator { euler, rk4, rk45 };
-// How rk45 finds where a step crossed T: bisection on the step's continuous extension (no field
-// evaluations), or DESIGN §2's bisection that re-integrates from the step's start. Euler and rk4
-// always re-integrate.
+// How a particle finds where it crossed T. continuous: rk45 searches the step's continuous
+// extension (no field evaluations) and a flat stride its line, by Illinois. reintegrate: DESIGN
+// §2's halving of the step, re-integrating from its start (of the line, on a stride). Euler and
+// rk4 always re-integrate their integrated steps.
 enum class Crossing { continuous, reintegrate };
 
 // `texturing`: how texture coordinates are computed (DESIGN §2, paper §3–5).

@@ -55,6 +55,7 @@ bool Particle::begin(const TraceJob& job, const TraceSettings& settings) {
     return false;
   }
   const bool inside = g0 < 0;
+  g_y_ = g0;
   s_ = settings.direction == Direction::outward  ? -1.0
        : settings.direction == Direction::inward ? 1.0
        : (inside ? -1.0 : 1.0);
@@ -294,6 +295,7 @@ void Particle::end_integration_step() {
   result_.length += moved_length;
   if (moved_length > 0) last_direction_ = moved.normalized();
   y_ = next;
+  g_y_ = g;
   window_length_ += moved_length;
   if (++window_steps_ == kWindow) {
     if (window_length_ > 0 && (position(y_) - window_start_).norm() < 0.01 * window_length_) {
@@ -334,6 +336,7 @@ void Particle::stride() {
     if (side_ * g <= 0) return bisect_line(d, h, g);
     result_.length += h;
     y_.head<3>() = to;
+    g_y_ = g;
     if (job_.record_path) result_.path.push_back(to);
     if (t < 1) break;  // at a support's edge
     h_ = std::min(h_ * (adaptive ? 5.0 : 2.0), s.max_step);  // the integrators' growth where all is flat
@@ -358,23 +361,35 @@ void Particle::cross_dense(const State& next, double g_end) {
   bisect_crossing([&](double theta) { return dense.at(theta); }, 1.0, g_end);
 }
 
-// Bisects a path point_at(t), t in [0, hi], that starts on side_ of T and ends across it
-// (g_end there, best_ its state), until |g_T| is within the crossing tolerance.
+// Finds the crossing of T on a path point_at(t), t in [0, hi], that starts at y_ (g_y_, on
+// side_ of T) and ends across it (g_end there, best_ its state), until |g_T| is within the
+// crossing tolerance. Illinois (regula falsi that halves the value of an end kept twice): g_T
+// is smooth along the path, so it needs 1–5 trials where halving the bracket took ~25. With
+// crossing "reintegrate" the bracket is halved, as DESIGN §2 does (and as this did before).
 template <class PointAt>
 void Particle::bisect_crossing(PointAt&& point_at, double hi, double g_end) {
   const TraceSettings& s = *settings_;
-  double lo = 0;
+  double lo = 0, f_lo = side_ * g_y_, f_hi = side_ * g_end;  // f_lo > 0 ≥ f_hi
+  int kept = 0;  // +1: lo moved last time, −1: hi did
+  const bool illinois = s.crossing == Crossing::continuous;
   best_g_ = g_end;
   for (int iteration = 0; iteration < 100 && std::abs(best_g_) > s.crossing_tolerance; ++iteration) {
-    const double mid = 0.5 * (lo + hi);
-    const Vec3 trial = point_at(mid);
+    double t = 0.5 * (lo + hi);
+    if (illinois) {
+      const double secant = (lo * f_hi - hi * f_lo) / (f_hi - f_lo);
+      if (secant > lo && secant < hi) t = secant;  // (not so at a bracket worn down to rounding)
+    }
+    const Vec3 trial = point_at(t);
     ++result_.steps;
     const double gt = job_.support->implicit(trial);
     if (side_ * gt > 0 && std::abs(gt) > s.crossing_tolerance) {
-      lo = mid;
+      if (kept == 1) f_hi *= 0.5;
+      lo = t, f_lo = side_ * gt, kept = 1;
       continue;
     }
-    hi = mid;  // (or within tolerance on the near side: taken, and the loop ends)
+    // Across T, or within tolerance on the near side: taken (and then the loop ends).
+    if (kept == -1) f_lo *= 0.5;
+    hi = t, f_hi = side_ * gt, kept = -1;
     best_.head<3>() = trial;
     best_g_ = gt;
   }

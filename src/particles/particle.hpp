@@ -100,6 +100,7 @@ class Particle {
   double attract_sign_ = 1;  // orientation of a(x) on the start side of T
   double vanishing_ = 0;     // |∇F| below this counts as zero
   double side_ = 1;          // sign of g_T before the crossing
+  double g_y_ = 0;           // g_T at y_
   Vec3 last_direction_ = Vec3::UnitX();
   bool coasted_ = false;
   int evaluations_ = 0;
