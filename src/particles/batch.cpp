@@ -27,11 +27,11 @@ class Lockstep {
       : particles_(jobs.size()), points_(jobs.size()), samples_(jobs.size()) {
     for (std::size_t k = 0; k < jobs.size(); ++k) {
       if (!particles_[k].begin(jobs[k], settings)) continue;
-      live_.push_back(static_cast<int>(k));
+      live_.push_back(&particles_[k]);
       if (!common_ && batchable(jobs[k].field)) common_ = jobs[k].field.field;
     }
-    all_common_ = std::all_of(live_.begin(), live_.end(), [&](int k) {
-      const DrivingField& f = particles_[k].field();
+    all_common_ = std::all_of(live_.begin(), live_.end(), [&](const Particle* p) {
+      const DrivingField& f = p->field();
       return batchable(f) && f.field == common_;
     });
   }
@@ -48,37 +48,28 @@ class Lockstep {
  private:
   // ∇F at the starts orients each particle's force.
   void start() {
-    live_ptrs_.clear();
-    for (std::size_t m = 0; m < live_.size(); ++m) {
-      points_[m] = particles_[live_[m]].start();
-      live_ptrs_.push_back(&particles_[live_[m]]);
-    }
-    sample(live_ptrs_);
-    for (std::size_t m = 0; m < live_.size(); ++m) particles_[live_[m]].start_field(samples_[m]);
+    for (std::size_t m = 0; m < live_.size(); ++m) points_[m] = live_[m]->start();
+    sample(live_);
+    for (std::size_t m = 0; m < live_.size(); ++m) live_[m]->start_field(samples_[m]);
     drop_finished();
   }
 
   // One step of every live particle, stage by stage.
   void round() {
-    const int stages = particles_[live_.front()].stages();  // one integrator for the batch
-    const std::size_t n = live_.size();
+    const int stages = live_.front()->stages();  // one integrator for the batch
     // Stage 0: only the particles that do not have the sample at y_ already.
     first_.clear();
-    live_ptrs_.clear();
-    for (std::size_t m = 0; m < n; ++m) {
-      Particle& p = particles_[live_[m]];
-      live_ptrs_.push_back(&p);
-      if (p.stage_point(0, points_[first_.size()])) first_.push_back(&p);
-    }
+    for (Particle* p : live_)
+      if (p->stage_point(0, points_[first_.size()])) first_.push_back(p);
     for (int i = 0; i < stages; ++i) {
-      const std::vector<Particle*>& who = i == 0 ? first_ : live_ptrs_;
+      const std::vector<Particle*>& who = i == 0 ? first_ : live_;
       if (!who.empty()) sample(who);
       // Two passes: each is a chain of dependent latencies per particle (a square root and a
       // division; Runge–Kutta sums), and independent particles overlap within a pass.
       Particle::stage_samples(who, i, samples_);
-      if (i + 1 < stages) Particle::stage_points(live_ptrs_, i + 1, points_);
+      if (i + 1 < stages) Particle::stage_points(live_, i + 1, points_);
     }
-    for (int k : live_) particles_[k].end_step();
+    for (Particle* p : live_) p->end_step();
     drop_finished();
   }
 
@@ -112,12 +103,11 @@ class Lockstep {
 
   // Keeps the live particles in their order (consecutive starts stay together in the batch call).
   void drop_finished() {
-    std::erase_if(live_, [&](int k) { return !particles_[k].live(); });
+    std::erase_if(live_, [](const Particle* p) { return !p->live(); });
   }
 
   std::vector<Particle> particles_;
-  std::vector<int> live_;
-  std::vector<Particle*> live_ptrs_;  // &particles_[live_[m]]
+  std::vector<Particle*> live_;  // into particles_, in job order
   std::vector<Particle*> first_;      // the live particles whose stage 0 needs a sample this round
   const Field* common_ = nullptr;  // the field of the batchable particles
   bool all_common_ = false;        // every particle samples common_ in batch
