@@ -310,7 +310,7 @@ TEST(Tracer, Rk45ContinuousExtensionIsFourthOrder) {
     const detail::DenseStep dense = detail::dense_step(x0, x1, h, k);
     EXPECT_EQ((dense.at(0) - x0).norm(), 0.0);
     EXPECT_LT((dense.at(1) - x1).norm(), 1e-15);
-    const double e = 1e-7;  // slopes by central differences at the ends
+    const double e = 1e-7;  // slopes at the ends, by one-sided differences
     EXPECT_LT(((dense.at(e) - dense.at(0)) / e - h * k[0].head<3>()).norm(), 1e-6 * h);
     EXPECT_LT(((dense.at(1) - dense.at(1 - e)) / e - h * k[6].head<3>()).norm(), 1e-6 * h);
     return (dense.at(0.5) - exact(0.5 * h)).norm();
