@@ -1,5 +1,6 @@
 // The command line: exit codes, one-line errors, no partial outputs, and the demo render.
 #include "blobtex/texture.hpp"
+#include "scratch_dir.hpp"
 
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
@@ -20,14 +21,7 @@ struct CliRun {
   std::string err;
 };
 
-fs::path scratch() {
-  static const fs::path dir = [] {
-    fs::path d = fs::temp_directory_path() / ("blobtex-cli-" + std::to_string(::getpid()));
-    fs::create_directories(d);
-    return d;
-  }();
-  return dir;
-}
+const fs::path& scratch() { return blobtex::test::scratch_dir("blobtex-cli-"); }
 
 CliRun run(const std::string& args) {
   const fs::path err = scratch() / "stderr.txt";

@@ -2,6 +2,7 @@
 #include "model_builders.hpp"
 #include "blobtex/mesh.hpp"
 #include "mesh/cube_table.hpp"
+#include "scratch_dir.hpp"
 
 #include <gtest/gtest.h>
 #include <tbb/global_control.h>
@@ -64,11 +65,7 @@ void expect_closed(const MeshMeasures& m) {
   EXPECT_EQ(2 * m.edges, 3 * m.triangles);  // every edge in exactly two triangles
 }
 
-fs::path temp_dir() {
-  const fs::path dir = fs::temp_directory_path() / ("blobtex_test_mesh_" + std::to_string(::testing::UnitTest::GetInstance()->random_seed()));
-  fs::create_directories(dir);
-  return dir;
-}
+const fs::path& temp_dir() { return blobtex::test::scratch_dir("blobtex_test_mesh_"); }
 
 }  // namespace
 

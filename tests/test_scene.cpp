@@ -2,6 +2,8 @@
 // line naming the file and JSON pointer, and every bundled scene loads.
 #include "blobtex/scene.hpp"
 
+#include "scratch_dir.hpp"
+
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -19,8 +21,7 @@ const fs::path kSource = BLOBTEX_SOURCE_DIR;
 // A scratch folder holding the image files the malformed cases refer to.
 const fs::path& scratch() {
   static const fs::path dir = [] {
-    fs::path d = fs::temp_directory_path() / ("blobtex_test_scene_" + std::to_string(::getpid()));
-    fs::create_directories(d);
+    const fs::path& d = blobtex::test::scratch_dir("blobtex_test_scene_");
     std::ofstream(d / "garbage.png", std::ios::binary) << "this is not an image at all\x01\x02\x03";
     // A real PNG cut short: the header decodes, the pixels do not.
     std::ifstream label(kSource / "scenes/textures/label.png", std::ios::binary);
