@@ -1,8 +1,10 @@
 // Rasterizer throughput on its own (the mesh is built and textured once, outside the timing):
 // samples shaded and triangles drawn per second at 800×600, 4 samples per pixel, on 1 and 2
-// threads (tbb::global_control), to show both cores busy.
+// threads (tbb::global_control), to show both cores busy; and building a texture (pattern and
+// mip pyramid), which every render, export and animation frame does once per texture.
 //   build/bench/bench_render [--benchmark_filter=demo]
 #include "blobtex/pipeline.hpp"
+#include "blobtex/texture.hpp"
 
 #include <benchmark/benchmark.h>
 #include <tbb/global_control.h>
@@ -51,9 +53,26 @@ void rasterize_scene(benchmark::State& state, const std::string& file, int threa
 
 const std::string demo = BLOBTEX_SOURCE_DIR "/scenes/demo.json";
 
+// The demo's 16×8 checker: a 1024×512 level 0 and its 11-level pyramid.
+void texture_build(benchmark::State& state, int threads) {
+  tbb::global_control limit(tbb::global_control::max_allowed_parallelism, threads);
+  TextureSpec spec;
+  spec.pattern = CheckerPattern{16, 8};
+  double texels = 0;
+  for (auto _ : state) {
+    const Texture t(spec);
+    texels += double(t.width()) * t.height();
+    benchmark::DoNotOptimize(t.level(0).rgb.data());
+  }
+  state.counters["level0_texels/s"] = benchmark::Counter(texels, benchmark::Counter::kIsRate);
+  state.counters["threads"] = double(tbb::global_control::active_value(tbb::global_control::max_allowed_parallelism));
+}
+
 }  // namespace
 
 BENCHMARK_CAPTURE(rasterize_scene, demo_800x600_1thread, demo, 1)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK_CAPTURE(rasterize_scene, demo_800x600_2threads, demo, 2)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK_CAPTURE(texture_build, checker_16x8_1thread, 1)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK_CAPTURE(texture_build, checker_16x8_2threads, 2)->Unit(benchmark::kMillisecond)->UseRealTime();
 
 BENCHMARK_MAIN();

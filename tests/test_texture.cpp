@@ -3,6 +3,8 @@
 
 #include <gtest/gtest.h>
 
+#include <array>
+
 #include <cmath>
 #include <fstream>
 #include <numbers>
@@ -134,6 +136,23 @@ TEST(Checker, CellCentresAlternate) {
   expect_color(t.level(0).at(0, t.height() - 1), pattern.a);
   expect_color(t.level(0).at(0, 0), pattern.a);  // 3 rows: the top-left cell is (0,2), even
   expect_color(t.level(0).at(t.width() - 1, t.height() - 1), pattern.b);
+}
+
+// Every texel of level 0, against the checker's definition (rows are copied from two templates).
+TEST(Checker, EveryTexelFollowsItsCell) {
+  const CheckerPattern pattern{5, 3, Color(1, 1, 1), Color(0, 0, 0)};
+  TextureSpec spec;
+  spec.pattern = pattern;
+  const Texture texture(spec);
+  const Image& im = texture.level(0);
+  const int t = 64;
+  ASSERT_EQ(im.width, 5 * t);
+  ASSERT_EQ(im.height, 3 * t);
+  for (int y = 0; y < im.height; ++y)
+    for (int x = 0; x < im.width; ++x) {
+      const int j = (im.height - 1 - y) / t;  // cell row from the bottom
+      ASSERT_EQ(im.rgb[(size_t(y) * im.width + x) * 3], ((x / t + j) % 2 ? 0 : 255)) << x << ", " << y;
+    }
 }
 
 TEST(Checker, TexelDensityIsCapped) {
@@ -295,6 +314,18 @@ TEST(ImageIo, SetAndAt) {
   EXPECT_EQ(im.rgb[4], 255);
   EXPECT_EQ(im.rgb[5], 51);
   expect_color(im.at(1, 0), Color(0, 1, 0.2f), 1e-6f);
+}
+
+// filled() copies its first texel forward in doubling runs: every size must come out whole.
+TEST(ImageIo, FilledWritesEveryTexel) {
+  const Color c(0.2f, 0.6f, 1.0f);
+  for (const auto& [w, h] : {std::pair{0, 0}, {1, 1}, {2, 1}, {3, 1}, {5, 3}, {7, 9}, {64, 33}, {1000, 7}}) {
+    const Image im = Image::filled(w, h, c);
+    ASSERT_EQ(im.rgb.size(), size_t(w) * h * 3);
+    for (size_t i = 0; i < im.rgb.size(); i += 3)
+      ASSERT_EQ((std::array<int, 3>{im.rgb[i], im.rgb[i + 1], im.rgb[i + 2]}), (std::array<int, 3>{51, 153, 255}))
+          << w << "x" << h << " texel " << i / 3;
+  }
 }
 
 TEST(ImageIo, WriteFailureLeavesNoFile) {

@@ -50,7 +50,12 @@ Image Image::filled(int width, int height, const Color& c) {
   im.height = std::max(0, height);
   const unsigned char b[3] = {to_byte(c.x()), to_byte(c.y()), to_byte(c.z())};
   im.rgb.resize(static_cast<size_t>(im.width) * im.height * 3);
-  for (size_t i = 0; i < im.rgb.size(); ++i) im.rgb[i] = b[i % 3];
+  if (im.rgb.empty()) return im;
+  // One texel, then the filled part doubled into the rest (a byte loop with i % 3 was ~30% of
+  // building a texture).
+  std::memcpy(im.rgb.data(), b, 3);
+  for (size_t done = 3; done < im.rgb.size(); done *= 2)
+    std::memcpy(im.rgb.data() + done, im.rgb.data(), std::min(done, im.rgb.size() - done));
   return im;
 }
 

@@ -3,6 +3,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 #include <string>
 
 namespace blobtex::detail {
@@ -63,6 +64,14 @@ void draw_number(Image& im, int x0, int y0, int t, long long number, const Color
   }
 }
 
+// One checker row of width w, cells of t texels, starting with a cell of `first`.
+Image checker_row(int w, int t, const Color& first, const Color& second) {
+  Image row = Image::filled(w, 1, first);
+  for (int x = 0; x < w; ++x)
+    if ((x / t) % 2) row.set(x, 0, second);
+  return row;
+}
+
 }  // namespace
 
 int texels_per_cell(int cells_u, int cells_v, const char* what) {
@@ -78,11 +87,16 @@ int texels_per_cell(int cells_u, int cells_v, const char* what) {
 Image render_checker(const CheckerPattern& pattern) {
   const int t = texels_per_cell(pattern.cells_u, pattern.cells_v, "checker");
   const int w = pattern.cells_u * t, h = pattern.cells_v * t;
-  Image im = Image::filled(w, h, pattern.a);
+  // Two rows (starting with a cell of `a` or of `b`), copied into place: every row is one of them.
+  const Image row_a = checker_row(w, t, pattern.a, pattern.b), row_b = checker_row(w, t, pattern.b, pattern.a);
+  Image im;
+  im.width = w;
+  im.height = h;
+  im.rgb.resize(static_cast<size_t>(w) * h * 3);
+  const size_t row_bytes = static_cast<size_t>(w) * 3;
   for (int y = 0; y < h; ++y) {
     const int j = (h - 1 - y) / t;  // cell row counted from v = 0 (the bottom)
-    for (int x = 0; x < w; ++x)
-      if (((x / t) + j) % 2) im.set(x, y, pattern.b);
+    std::memcpy(im.rgb.data() + y * row_bytes, (j % 2 ? row_b : row_a).rgb.data(), row_bytes);
   }
   return im;
 }

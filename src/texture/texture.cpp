@@ -1,7 +1,10 @@
 // Texture: level-0 image, mip pyramid, (u,v) transform + wrap, bilinear/trilinear lookup.
 #include "patterns.hpp"
 
+#include <tbb/parallel_for.h>
+
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <numbers>
 
@@ -44,6 +47,14 @@ int wrap_index(int i, int n, Wrap mode) {
   return 0;
 }
 
+// f(y) for y in [0, rows), rows in parallel once the level is big enough to pay for it.
+template <class F>
+void for_rows(int rows, const F& f) {
+  tbb::parallel_for(tbb::blocked_range<int>(0, rows, 16), [&](const tbb::blocked_range<int>& r) {
+    for (int y = r.begin(); y != r.end(); ++y) f(y);
+  });
+}
+
 // One mip level in float during construction, with the number of level-0 columns / rows each
 // texel covers: weighting by them keeps every texel the exact mean of the level-0 texels it
 // covers, odd sizes included, so the 1×1 top is the image mean.
@@ -63,28 +74,43 @@ FloatLevel reduce(int w, int h, const std::vector<double>& wx, const std::vector
   for (int x = 0; x < w; ++x) out.wx[x / 2] += wx[x];
   for (int y = 0; y < h; ++y) out.wy[y / 2] += wy[y];
   out.rgb.resize(static_cast<size_t>(out.width) * out.height * 3);
-  for (int y = 0; y < out.height; ++y)
+  // Rows in parallel: each texel is its own sum, so the bits do not depend on the threads.
+  for_rows(out.height, [&](int y) {
     for (int x = 0; x < out.width; ++x) {
       double sum[3] = {0, 0, 0};
-      for (int sy = 2 * y; sy < std::min(h, 2 * y + 2); ++sy)
-        for (int sx = 2 * x; sx < std::min(w, 2 * x + 2); ++sx) {
-          const double weight = wx[sx] * wy[sy];
-          for (int c = 0; c < 3; ++c) sum[c] += weight * get(sx, sy, c);
+      const int x0 = 2 * x, y0 = 2 * y;
+      if (x0 + 1 < w && y0 + 1 < h) {  // all four texels, the general loop's sums in its order
+        const double w00 = wx[x0] * wy[y0], w10 = wx[x0 + 1] * wy[y0];
+        const double w01 = wx[x0] * wy[y0 + 1], w11 = wx[x0 + 1] * wy[y0 + 1];
+        for (int c = 0; c < 3; ++c) {
+          sum[c] += w00 * get(x0, y0, c);
+          sum[c] += w10 * get(x0 + 1, y0, c);
+          sum[c] += w01 * get(x0, y0 + 1, c);
+          sum[c] += w11 * get(x0 + 1, y0 + 1, c);
         }
+      } else {
+        for (int sy = y0; sy < std::min(h, y0 + 2); ++sy)
+          for (int sx = x0; sx < std::min(w, x0 + 2); ++sx) {
+            const double weight = wx[sx] * wy[sy];
+            for (int c = 0; c < 3; ++c) sum[c] += weight * get(sx, sy, c);
+          }
+      }
       const double norm = 1 / (out.wx[x] * out.wy[y]);
       float* p = &out.rgb[(static_cast<size_t>(y) * out.width + x) * 3];
       for (int c = 0; c < 3; ++c) p[c] = static_cast<float>(sum[c] * norm);
     }
+  });
   return out;
 }
 
 Image quantize(const FloatLevel& level) {
   Image im = Image::filled(level.width, level.height, Color::Zero());
-  for (int y = 0; y < level.height; ++y)
+  for_rows(level.height, [&](int y) {
     for (int x = 0; x < level.width; ++x) {
       const float* p = &level.rgb[(static_cast<size_t>(y) * level.width + x) * 3];
       im.set(x, y, Color(p[0], p[1], p[2]));
     }
+  });
   return im;
 }
 
@@ -93,8 +119,13 @@ std::vector<Image> build_pyramid(Image base) {
   levels.push_back(std::move(base));
   const Image& b = levels.front();
   if (b.width <= 1 && b.height <= 1) return levels;
+  static const std::array<double, 256> unit = [] {  // byte / 255.0, looked up
+    std::array<double, 256> t{};
+    for (int v = 0; v < 256; ++v) t[v] = v / 255.0;
+    return t;
+  }();
   FloatLevel cur = reduce(b.width, b.height, std::vector<double>(b.width, 1.0), std::vector<double>(b.height, 1.0),
-                          [&](int x, int y, int c) { return b.rgb[(static_cast<size_t>(y) * b.width + x) * 3 + c] / 255.0; });
+                          [&](int x, int y, int c) { return unit[b.rgb[(static_cast<size_t>(y) * b.width + x) * 3 + c]]; });
   for (;;) {
     levels.push_back(quantize(cur));
     if (cur.width <= 1 && cur.height <= 1) break;
