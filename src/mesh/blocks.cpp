@@ -1,6 +1,8 @@
 // Arenas, and the assembly of the blocks' outputs into the mesh.
 #include "mesh/blocks.hpp"
 
+#include "common/huge_pages.hpp"
+
 #include <tbb/blocked_range.h>
 #include <tbb/parallel_for.h>
 
@@ -39,6 +41,13 @@ ArenaPool& pool() {
 }
 
 template <class T>
+void reserve_huge(std::vector<T>& v, size_t n) {
+  if (v.capacity() >= n) return;  // already there (and touched, when reused)
+  v.reserve(n);
+  detail::advise_huge_pages(v.data(), v.capacity() * sizeof(T));
+}
+
+template <class T>
 void append(std::vector<T>& to, const std::vector<T>& from) {
   to.insert(to.end(), from.begin(), from.end());
 }
@@ -62,6 +71,11 @@ void resolve_foreign(const BlockResult& block, const Grid& grid, const std::vect
 }
 
 }  // namespace
+
+void Arena::reserve(size_t vertices, size_t triangle_count) {
+  reserve_huge(positions, vertices), reserve_huge(normals, vertices), reserve_huge(keys, vertices);
+  reserve_huge(foreign, vertices), reserve_huge(triangles, triangle_count);
+}
 
 Arena* take_arena() { return pool().take().release(); }
 void give_arena(Arena* arena) { pool().give(std::unique_ptr<Arena>(arena)); }
@@ -91,10 +105,14 @@ TriangleMesh assemble(const Grid& grid, const std::vector<long long>& ids, const
   }
   if (vertex_offset[n] > INT_MAX) throw RunError("polygonize: mesh too large (over 2^31 vertices)");
   TriangleMesh mesh;
-  // Eigen vectors stay uninitialized here: their pages are first touched by the parallel copy.
+  // Eigen vectors stay uninitialized here: their pages are first touched by the parallel copy,
+  // as huge pages where the kernel has them.
   mesh.positions.resize(vertex_offset[n]);
   mesh.normals.resize(vertex_offset[n]);
   mesh.triangles.resize(triangle_offset[n]);
+  detail::advise_huge_pages(mesh.positions.data(), mesh.positions.size() * sizeof(Vec3));
+  detail::advise_huge_pages(mesh.normals.data(), mesh.normals.size() * sizeof(Vec3));
+  detail::advise_huge_pages(mesh.triangles.data(), mesh.triangles.size() * sizeof(Eigen::Vector3i));
   tbb::parallel_for(tbb::blocked_range<size_t>(0, n, 16), [&](const tbb::blocked_range<size_t>& range) {
     std::vector<int> foreign;
     for (size_t b = range.begin(); b != range.end(); ++b) {

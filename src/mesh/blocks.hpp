@@ -66,10 +66,8 @@ struct Arena {
   std::vector<Eigen::Vector3i> triangles;
 
   void clear() { positions.clear(), normals.clear(), keys.clear(), foreign.clear(), triangles.clear(); }
-  void reserve(size_t vertices, size_t triangle_count) {
-    positions.reserve(vertices), normals.reserve(vertices), keys.reserve(vertices), foreign.reserve(vertices);
-    triangles.reserve(triangle_count);
-  }
+  // Room for a share of the mesh, backed by huge pages where it is new (advise_huge_pages).
+  void reserve(size_t vertices, size_t triangle_count);
 };
 Arena* take_arena();
 void give_arena(Arena* arena);  // cleared, kept for the next call
