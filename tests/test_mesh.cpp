@@ -457,6 +457,40 @@ TEST(MeshIo, PlyRoundTrip) {
   }
 }
 
+// The body is encoded in parallel, 1 MiB of records at a time: a mesh of several such chunks
+// reads back record for record, across the chunk boundaries.
+TEST(MeshIo, PlyRecordsAcrossChunks) {
+  TriangleMesh mesh;
+  const int n = 100000, faces = 150001;  // vertices span 3 chunks (24-byte records), faces 2
+  for (int v = 0; v < n; ++v) {
+    mesh.positions.emplace_back(v, 0.5 * v, -0.25 * v);
+    mesh.normals.emplace_back(1, 0, v % 7);
+  }
+  for (int t = 0; t < faces; ++t) mesh.triangles.emplace_back(t % n, (t + 1) % n, (3 * t) % n);
+  const fs::path file = temp_dir() / "chunks.ply";
+  write_ply(mesh, file);
+  const std::string data = read_all(file);
+  const size_t end = data.find("end_header\n");
+  ASSERT_NE(end, std::string::npos);
+  const char* body = data.data() + end + 11;
+  ASSERT_EQ(data.size() - (end + 11), size_t(n) * 24 + size_t(faces) * 13);
+  for (int v = 0; v < n; ++v) {
+    float x[6];
+    std::memcpy(x, body + size_t(v) * 24, 24);
+    ASSERT_EQ(x[0], float(v)) << v;
+    ASSERT_EQ(x[1], float(0.5 * v)) << v;
+    ASSERT_EQ(x[2], float(-0.25 * v)) << v;
+    ASSERT_EQ(x[5], float(v % 7)) << v;
+  }
+  for (int t = 0; t < faces; ++t) {
+    const char* f = body + size_t(n) * 24 + size_t(t) * 13;
+    ASSERT_EQ(f[0], 3) << t;
+    std::int32_t idx[3];
+    std::memcpy(idx, f + 1, 12);
+    ASSERT_EQ(Eigen::Vector3i(idx[0], idx[1], idx[2]), mesh.triangles[t]) << t;
+  }
+}
+
 TEST(MeshIo, MissingDirectoryThrowsAndLeavesNothing) {
   const TriangleMesh mesh = small_mesh(false);
   const fs::path dir = temp_dir() / "does" / "not" / "exist";
