@@ -1,5 +1,6 @@
-// OBJ and binary PLY export. Numbers go through std::to_chars into a buffer flushed in large
-// chunks; coordinates are written as the shortest text that reads back to the same float.
+// OBJ and binary PLY export. OBJ numbers go through std::to_chars into a buffer flushed in large
+// chunks, coordinates as the shortest text that reads back to the same float; PLY's fixed-size
+// binary records are encoded in parallel, a chunk at a time.
 #include "blobtex/mesh.hpp"
 #include "blobtex/output.hpp"
 
@@ -32,35 +33,6 @@ class Buffer {
   Buffer& text(std::string_view s) { append(s.data(), s.size()); return maybe_flush(); }
   Buffer& number(float x) { return chars(x); }
   Buffer& number(long long x) { return chars(x); }
-  // Little-endian bytes of x (PLY's binary_little_endian), appended in place.
-  template <class T>
-  Buffer& raw(T x) {
-    static_assert(sizeof(T) == 1 || sizeof(T) == 4);
-    char bytes[sizeof(T)];
-    std::memcpy(bytes, &x, sizeof(T));
-    if constexpr (std::endian::native == std::endian::big) std::reverse(bytes, bytes + sizeof(T));
-    append(bytes, sizeof(T));
-    return maybe_flush();
-  }
-  // A run of little-endian floats, copied in one go (the common case: vertex records).
-  Buffer& floats(const float* x, size_t n) {
-    if constexpr (std::endian::native == std::endian::big) {
-      for (size_t i = 0; i < n; ++i) raw(x[i]);
-      return *this;
-    }
-    append(reinterpret_cast<const char*>(x), n * sizeof(float));
-    return maybe_flush();
-  }
-  // A PLY face record: count 3, then three int32 indices.
-  Buffer& face(const Eigen::Vector3i& t) {
-    if constexpr (std::endian::native == std::endian::big) return raw(std::uint8_t(3)).raw(t[0]).raw(t[1]).raw(t[2]);
-    char bytes[13];
-    bytes[0] = 3;
-    const std::int32_t idx[3] = {t[0], t[1], t[2]};
-    std::memcpy(bytes + 1, idx, sizeof idx);
-    append(bytes, sizeof bytes);
-    return maybe_flush();
-  }
   void flush() {
     out_.write(data_.data(), static_cast<std::streamsize>(used_));
     used_ = 0;
