@@ -9,6 +9,7 @@
 #include <iostream>
 #include <numbers>
 #include <set>
+#include <span>
 #include <sstream>
 
 namespace blobtex::cli {
@@ -45,6 +46,15 @@ Image still(const Scene& scene, const MethodVariant& v, double t, int w, int h) 
   return render_frame(with_method(scene, v), t, Renderer::raster, w, h);
 }
 
+// Stills of one variant at several times, its textures built once.
+std::vector<Image> stills(const Scene& scene, const MethodVariant& v, std::span<const double> times, int w, int h) {
+  const Scene s = with_method(scene, v);
+  const TextureSet textures = load_textures(s);
+  std::vector<Image> out;
+  for (double t : times) out.push_back(render_frame(s, t, Renderer::raster, w, h, {}, nullptr, &textures));
+  return out;
+}
+
 // The methods an animated figure compares, in a fixed order: single (held, when the file keys
 // its support), color-blend, transform-blend linear and rigid.
 std::vector<MethodVariant> animated_variants(const Scene& scene) {
@@ -65,11 +75,10 @@ void animated_strip(const Figures& f, const Scene& scene, const std::vector<Meth
   const double times[] = {anim.start, 0.5 * (anim.start + anim.end), anim.end};
   std::vector<Image> tiles;
   std::vector<std::string> captions;
-  for (const MethodVariant& v : variants)
-    for (double t : times) {
-      tiles.push_back(still(scene, v, t, kTileW, kTileH));
-      captions.push_back(caption(v) + " " + time_text(t));
-    }
+  for (const MethodVariant& v : variants) {
+    for (Image& tile : stills(scene, v, times, kTileW, kTileH)) tiles.push_back(std::move(tile));
+    for (double t : times) captions.push_back(caption(v) + " " + time_text(t));
+  }
   f.save(montage(tiles, captions, {.columns = 3}), name + "-strip.png");
 }
 

@@ -34,9 +34,11 @@ std::filesystem::path frame_path(const std::filesystem::path& dir, int frame);
 Scene with_animation_camera(const Scene& scene, double aspect);
 
 // One frame at `time`: the rasterized textured mesh, or the ray tracer's image.
-// `counts` (optional) receives the particle outcomes.
+// `counts` (optional) receives the particle outcomes. `textures` (optional): the scene's
+// textures already built (load_textures), for the rasterizer; otherwise it builds them.
 Image render_frame(const Scene& scene, double time, Renderer renderer, int width, int height,
-                   const Progress& progress = {}, TraceCounts* counts = nullptr);
+                   const Progress& progress = {}, TraceCounts* counts = nullptr,
+                   const TextureSet* textures = nullptr);
 
 struct FrameSettings {
   int first = 0;                    // first frame index rendered

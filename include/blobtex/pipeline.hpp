@@ -46,6 +46,10 @@ TexturedMesh build_textured_mesh(const Scene& scene, const PipelineSettings& set
 // Renders the textured mesh with the rasterizer (trajectories drawn over it when recorded).
 Image render_textured_mesh(const Scene& scene, const TexturedMesh& mesh, int width, int height,
                            const Progress& progress = {}, RenderStats* stats = nullptr);
+// The same with the scene's textures already built (load_textures), so that many frames of one
+// scene build them once.
+Image render_textured_mesh(const Scene& scene, const TexturedMesh& mesh, const TextureSet& textures, int width,
+                           int height, const Progress& progress = {}, RenderStats* stats = nullptr);
 
 // Writes the mesh by extension: .obj (+ .mtl and the texture .png beside it when textured),
 // .ply (u v vertex properties when textured). Seam vertices are split first. A color-blend mesh

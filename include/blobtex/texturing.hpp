@@ -94,8 +94,11 @@ TexturingResult compute_texture_coordinates(const Scene& scene, const Field& fie
 // c_i the layers' texture colors at the vertices. 0 for a single mapping.
 double ghosting(const TriangleMesh& mesh, const TexturingResult& result, const std::map<std::string, Texture>& textures);
 
+// A scene's textures by name, ready for lookup.
+using TextureSet = std::map<std::string, Texture>;
+
 // The scene's textures, loaded and ready for lookup.
-std::map<std::string, Texture> load_textures(const Scene& scene);
+TextureSet load_textures(const Scene& scene);
 
 // A mesh whose per-vertex uvs are made safe for export: vertices of triangles that straddle the
 // u seam or touch a pole are duplicated with the triangle's unwrapped uvs (unwrap_triangle_uv).

@@ -42,7 +42,7 @@ Scene with_animation_camera(const Scene& scene, double aspect) {
 }
 
 Image render_frame(const Scene& scene, double time, Renderer renderer, int width, int height,
-                   const Progress& progress, TraceCounts* counts) {
+                   const Progress& progress, TraceCounts* counts, const TextureSet* textures) {
   if (renderer == Renderer::ray) {
     RayImage r = render_ray_traced(scene, time, width, height, progress);
     if (counts) *counts = r.stats.counts;
@@ -57,6 +57,7 @@ Image render_frame(const Scene& scene, double time, Renderer renderer, int width
   Progress second = progress;
   if (progress.report) second.report = [&progress](double f) { progress(0.5 + 0.5 * f); };
   if (counts) *counts = mesh.texturing.counts;
+  if (textures) return render_textured_mesh(scene, mesh, *textures, width, height, second);
   return render_textured_mesh(scene, mesh, width, height, second);
 }
 
@@ -85,6 +86,8 @@ FramesResult render_frames(const Scene& input, const FrameSettings& s) {
   if (width < 1 || height < 1) throw InputError("frame size must be positive");
   make_folder(s.output_dir);
   const Scene scene = with_animation_camera(input, double(width) / height);
+  // Built once for all frames (the rasterizer's; the ray tracer builds its own per frame).
+  const TextureSet textures = s.renderer == Renderer::raster ? load_textures(scene) : TextureSet{};
 
   const int n = last - first;
   FramesResult result;
@@ -109,7 +112,8 @@ FramesResult render_frames(const Scene& input, const FrameSettings& s) {
         Progress p = frame_progress;
         if (s.progress.report) p.report = [&report, k](double f) { report(k, f); };
         TraceCounts counts;
-        const Image image = render_frame(scene, anim.time_of_frame(first + k), s.renderer, width, height, p, &counts);
+        const Image image =
+            render_frame(scene, anim.time_of_frame(first + k), s.renderer, width, height, p, &counts, &textures);
         result.files[k] = frame_path(s.output_dir, first + k);
         write_png(image, result.files[k]);
         std::lock_guard lock(mutex);

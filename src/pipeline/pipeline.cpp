@@ -59,7 +59,11 @@ TexturedMesh build_textured_mesh(const Scene& scene, const PipelineSettings& set
 
 Image render_textured_mesh(const Scene& scene, const TexturedMesh& mesh, int width, int height,
                            const Progress& progress, RenderStats* stats) {
-  const auto textures = load_textures(scene);
+  return render_textured_mesh(scene, mesh, load_textures(scene), width, height, progress, stats);
+}
+
+Image render_textured_mesh(const Scene& scene, const TexturedMesh& mesh, const TextureSet& textures, int width,
+                           int height, const Progress& progress, RenderStats* stats) {
   RasterInput input;
   input.mesh = &mesh.mesh;
   for (const UvLayer& l : mesh.texturing.layers) {

@@ -25,8 +25,8 @@ SupportSurface global_support(const Scene& scene, double time) {
 
 bool periodic_u(const SupportShape& shape) { return !std::holds_alternative<PlaneShape>(shape); }
 
-std::map<std::string, Texture> load_textures(const Scene& scene) {
-  std::map<std::string, Texture> out;
+TextureSet load_textures(const Scene& scene) {
+  TextureSet out;
   for (const auto& [name, spec] : scene.textures) out.emplace(name, Texture(spec));
   return out;
 }
