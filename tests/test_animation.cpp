@@ -197,6 +197,22 @@ TEST(Methods, VariantsOfAKeyedSingleSupport) {
 }
 
 // `animate --frames 2:4` writes exactly frames 2 and 3, byte for byte those of a full run.
+// render_frames builds the scene's textures once and hands them to every frame: a frame so made
+// is the frame that builds its own, byte for byte, and the set holds the scene's one texture.
+TEST(Frames, SharedTexturesGiveTheSameFrame) {
+  const Scene scene = load_scene(tiny_scene());
+  const TextureSet textures = load_textures(scene);
+  ASSERT_EQ(textures.size(), 1u);
+  EXPECT_EQ(textures.begin()->second.width(), 8 * 64);
+  for (double t : {0.0, 0.5}) {
+    const Image own = render_frame(scene, t, Renderer::raster, 40, 30);
+    const Image shared = render_frame(scene, t, Renderer::raster, 40, 30, {}, nullptr, &textures);
+    ASSERT_EQ(own.width, 40);
+    EXPECT_EQ(own.rgb, shared.rgb) << "t = " << t;
+    EXPECT_GT(std::count_if(own.rgb.begin(), own.rgb.end(), [](unsigned char c) { return c > 200; }), 30);
+  }
+}
+
 TEST(AnimateCli, SliceMatchesTheFullRun) {
   const fs::path scene = tiny_scene(), full = scratch() / "full", part = scratch() / "part";
   ASSERT_EQ(run_cli("animate " + scene.string() + " -o " + full.string() + " -q"), 0);
