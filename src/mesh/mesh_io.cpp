@@ -3,9 +3,7 @@
 // binary records are encoded in parallel, a chunk at a time.
 #include "blobtex/mesh.hpp"
 #include "blobtex/output.hpp"
-
-#include <tbb/blocked_range.h>
-#include <tbb/parallel_for.h>
+#include "mesh/ply_records.hpp"
 
 #include <algorithm>
 #include <array>
@@ -99,35 +97,14 @@ void obj_faces(Buffer& b, const TriangleMesh& mesh, Attributes at) {
   }
 }
 
-// Little-endian bytes of a 4-byte value at p (PLY's binary_little_endian).
-void put_le(char* p, std::uint32_t x) {
-  if constexpr (std::endian::native == std::endian::big) x = __builtin_bswap32(x);
-  std::memcpy(p, &x, 4);
-}
-
-// count fixed-size records, record k encoded at p by encode(k, p), written in order through a
-// buffer of kFlushBytes whose records are encoded in parallel (at 537 k triangles the serial
-// encoding took ~11 ms of a 16 ms PLY write).
-template <class Encode>
-void write_records(std::ostream& out, char* buffer, size_t count, size_t bytes, const Encode& encode) {
-  const size_t per_chunk = kFlushBytes / bytes;
-  for (size_t first = 0; first < count; first += per_chunk) {
-    const size_t n = std::min(per_chunk, count - first);
-    tbb::parallel_for(tbb::blocked_range<size_t>(0, n, 8192), [&](const tbb::blocked_range<size_t>& r) {
-      for (size_t k = r.begin(); k != r.end(); ++k) encode(first + k, buffer + k * bytes);
-    });
-    out.write(buffer, static_cast<std::streamsize>(n * bytes));
-  }
-}
-
 // The vertex records (x y z [nx ny nz] [u v] as float32), then the faces (uchar 3, three int32).
 void write_ply_body(std::ostream& out, const TriangleMesh& mesh, Attributes at) {
-  const std::unique_ptr<char[]> chunk(new char[kFlushBytes]);  // uninitialized: every byte is encoded
-  char* const buffer = chunk.get();
+  using mesh_detail::put_le;
+  mesh_detail::PlyRecords records(out);
   const size_t floats = 3 + (at.normals ? 3 : 0) + (at.uvs ? 2 : 0);
-  write_records(out, buffer, mesh.positions.size(), 4 * floats, [&](size_t v, char* p) {
+  records.write(mesh.positions.size(), 4 * floats, [&](size_t v, char* p) {
     const auto put = [&p](double x) {
-      put_le(p, std::bit_cast<std::uint32_t>(float(x)));
+      put_le(p, float(x));
       p += 4;
     };
     for (int c = 0; c < 3; ++c) put(mesh.positions[v][c]);
@@ -135,7 +112,7 @@ void write_ply_body(std::ostream& out, const TriangleMesh& mesh, Attributes at) 
       for (int c = 0; c < 3; ++c) put(mesh.normals[v][c]);
     if (at.uvs) put(mesh.uvs[v].x()), put(mesh.uvs[v].y());
   });
-  write_records(out, buffer, mesh.triangles.size(), 13, [&](size_t t, char* p) {
+  records.write(mesh.triangles.size(), 13, [&](size_t t, char* p) {
     p[0] = 3;
     for (int c = 0; c < 3; ++c) put_le(p + 1 + 4 * c, static_cast<std::uint32_t>(mesh.triangles[t][c]));
   });

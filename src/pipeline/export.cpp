@@ -1,5 +1,6 @@
 // Mesh and trajectory files.
 #include "gltf.hpp"
+#include "mesh/ply_records.hpp"
 
 #include "blobtex/output.hpp"
 #include "blobtex/pipeline.hpp"
@@ -47,24 +48,25 @@ void write_layered_ply(const TexturedMesh& t, const fs::path& path) {
     for (std::size_t l = 0; l < layers.size(); ++l)
       out << "property float u" << l << "\nproperty float v" << l << "\nproperty float w" << l << "\n";
     out << "element face " << m.triangles.size() << "\nproperty list uchar int vertex_indices\nend_header\n";
-    std::vector<float> row;
-    for (std::size_t v = 0; v < m.positions.size(); ++v) {
-      row.clear();
-      for (int k = 0; k < 3; ++k) row.push_back(float(m.positions[v][k]));
-      for (int k = 0; k < 3; ++k) row.push_back(m.normals.empty() ? 0.0f : float(m.normals[v][k]));
+    using mesh_detail::put_le;
+    mesh_detail::PlyRecords records(out);
+    records.write(m.positions.size(), 4 * (6 + 3 * layers.size()), [&](std::size_t v, char* p) {
+      const auto put = [&p](float x) {
+        put_le(p, x);
+        p += 4;
+      };
+      for (int k = 0; k < 3; ++k) put(float(m.positions[v][k]));
+      for (int k = 0; k < 3; ++k) put(m.normals.empty() ? 0.0f : float(m.normals[v][k]));
       for (const auto& l : layers) {
-        row.push_back(float(l.uvs[v].x()));
-        row.push_back(float(l.uvs[v].y()));
-        row.push_back(l.weights.empty() ? 1.0f : l.weights[v]);
+        put(float(l.uvs[v].x()));
+        put(float(l.uvs[v].y()));
+        put(l.weights.empty() ? 1.0f : l.weights[v]);
       }
-      out.write(reinterpret_cast<const char*>(row.data()), static_cast<std::streamsize>(row.size() * sizeof(float)));
-    }
-    for (const auto& tri : m.triangles) {
-      const unsigned char n = 3;
-      out.write(reinterpret_cast<const char*>(&n), 1);
-      const int idx[3] = {tri[0], tri[1], tri[2]};
-      out.write(reinterpret_cast<const char*>(idx), sizeof idx);
-    }
+    });
+    records.write(m.triangles.size(), 13, [&](std::size_t t, char* p) {
+      p[0] = 3;
+      for (int c = 0; c < 3; ++c) put_le(p + 1 + 4 * c, static_cast<std::uint32_t>(m.triangles[t][c]));
+    });
   });
 }
 
