@@ -8,6 +8,7 @@
 #include <tbb/global_control.h>
 
 #include <atomic>
+#include <charconv>
 #include <cmath>
 #include <cstdint>
 #include <cstring>
@@ -489,6 +490,37 @@ TEST(MeshIo, PlyRecordsAcrossChunks) {
     std::memcpy(idx, f + 1, 12);
     ASSERT_EQ(Eigen::Vector3i(idx[0], idx[1], idx[2]), mesh.triangles[t]) << t;
   }
+}
+
+// OBJ lines are encoded in parallel, 8192 to a chunk and 16 chunks to a round: a mesh of many
+// chunks and two rounds of faces comes out as the same lines, in order, as one serial pass.
+TEST(MeshIo, ObjLinesAcrossChunks) {
+  TriangleMesh mesh;
+  const int n = 100000, faces = 150001;
+  for (int v = 0; v < n; ++v) {
+    mesh.positions.emplace_back(v * 1e-3, -0.5 * v, 1.0 / (v + 1));
+    mesh.normals.emplace_back(0, v % 3, 1);
+  }
+  for (int t = 0; t < faces; ++t) mesh.triangles.emplace_back(t % n, (t + 7) % n, (5 * t) % n);
+  const fs::path file = temp_dir() / "chunks.obj";
+  write_obj(mesh, file);
+  const auto num = [](auto x) {
+    char tmp[40];
+    return std::string(tmp, std::to_chars(tmp, tmp + sizeof tmp, x).ptr);
+  };
+  std::string expected = "# blobtex: " + num(100000LL) + " vertices, " + num(150001LL) + " triangles\n";
+  for (const std::vector<Vec3>* vs : {&mesh.positions, &mesh.normals})
+    for (const Vec3& p : *vs)
+      expected += (vs == &mesh.positions ? "v " : "vn ") + num(float(p.x())) + " " + num(float(p.y())) + " " +
+                  num(float(p.z())) + "\n";
+  for (const Eigen::Vector3i& t : mesh.triangles) {
+    expected += "f";
+    for (int c = 0; c < 3; ++c) expected += " " + num(t[c] + 1LL) + "//" + num(t[c] + 1LL);
+    expected += "\n";
+  }
+  const std::string data = read_all(file);
+  ASSERT_EQ(data.size(), expected.size());
+  EXPECT_TRUE(data == expected);
 }
 
 TEST(MeshIo, MissingDirectoryThrowsAndLeavesNothing) {

@@ -78,23 +78,66 @@ Attributes attributes(const TriangleMesh& mesh) {
   return {!mesh.normals.empty(), !mesh.uvs.empty()};
 }
 
-void obj_vectors(Buffer& b, std::string_view tag, const std::vector<Vec3>& v) {
-  for (const Vec3& p : v) {
-    b.text(tag).number(float(p.x())).text(" ").number(float(p.y())).text(" ").number(float(p.z())).text("\n");
-  }
+// Text appended to a line chunk: std::to_chars, as Buffer writes numbers.
+template <class T>
+void append_number(std::string& s, T x) {
+  char tmp[40];
+  const auto result = std::to_chars(tmp, tmp + sizeof(tmp), x);
+  s.append(tmp, static_cast<size_t>(result.ptr - tmp));
 }
 
-void obj_faces(Buffer& b, const TriangleMesh& mesh, Attributes at) {
-  for (const Eigen::Vector3i& t : mesh.triangles) {
-    b.text("f");
-    for (int c = 0; c < 3; ++c) {
-      const long long i = t[c] + 1LL;
-      b.text(" ").number(i);
-      if (at.uvs) b.text("/").number(i);
-      if (at.normals) b.text(at.uvs ? "/" : "//").number(i);
+// Lines of text encoded in parallel, chunk by chunk, and written in order: a round of chunks
+// is encoded at once, so memory stays at a few MiB whatever the mesh. (Serial, the OBJ text of
+// bench_blobs_64, 43 MB, took ~150 ms; the lines are independent.)
+class ObjLines {
+ public:
+  explicit ObjLines(std::ostream& out) : out_(out), chunks_(kChunks) {}
+
+  // encode(k, line) appends line k (with its newline) for k in [0, count).
+  template <class Encode>
+  void write(size_t count, const Encode& encode) {
+    for (size_t first = 0; first < count; first += kChunks * kLines) {
+      const size_t round = std::min(count - first, kChunks * kLines), n = (round + kLines - 1) / kLines;
+      tbb::parallel_for(size_t(0), n, [&](size_t c) {
+        std::string& text = chunks_[c];
+        text.clear();
+        const size_t begin = first + c * kLines, end = std::min(first + round, begin + kLines);
+        for (size_t k = begin; k < end; ++k) encode(k, text);
+      });
+      for (size_t c = 0; c < n; ++c) out_.write(chunks_[c].data(), static_cast<std::streamsize>(chunks_[c].size()));
     }
-    b.text("\n");
   }
+
+ private:
+  static constexpr size_t kLines = 8192, kChunks = 16;
+  std::ostream& out_;
+  std::vector<std::string> chunks_;
+};
+
+void obj_vectors(ObjLines& lines, std::string_view tag, const std::vector<Vec3>& v) {
+  lines.write(v.size(), [&](size_t k, std::string& s) {
+    s.append(tag);
+    append_number(s, float(v[k].x()));
+    s += ' ';
+    append_number(s, float(v[k].y()));
+    s += ' ';
+    append_number(s, float(v[k].z()));
+    s += '\n';
+  });
+}
+
+void obj_faces(ObjLines& lines, const TriangleMesh& mesh, Attributes at) {
+  lines.write(mesh.triangles.size(), [&](size_t k, std::string& s) {
+    s += 'f';
+    for (int c = 0; c < 3; ++c) {
+      const long long i = mesh.triangles[k][c] + 1LL;
+      s += ' ';
+      append_number(s, i);
+      if (at.uvs) s += '/', append_number(s, i);
+      if (at.normals) s.append(at.uvs ? "/" : "//"), append_number(s, i);
+    }
+    s += '\n';
+  });
 }
 
 // The vertex records (x y z [nx ny nz] [u v] as float32), then the faces (uchar 3, three int32).
@@ -128,12 +171,19 @@ void write_obj(const TriangleMesh& mesh, const std::filesystem::path& path,
     b.text("# blobtex: ").number(static_cast<long long>(mesh.positions.size())).text(" vertices, ");
     b.number(static_cast<long long>(mesh.triangles.size())).text(" triangles\n");
     if (material) b.text("mtllib ").text(material->filename().string()).text("\n");
-    obj_vectors(b, "v ", mesh.positions);
-    if (at.normals) obj_vectors(b, "vn ", mesh.normals);
-    for (const Vec2& uv : mesh.uvs) b.text("vt ").number(float(uv.x())).text(" ").number(float(uv.y())).text("\n");
-    if (material) b.text("usemtl blobtex\n");
-    obj_faces(b, mesh, at);
     b.flush();
+    ObjLines lines(out);
+    obj_vectors(lines, "v ", mesh.positions);
+    if (at.normals) obj_vectors(lines, "vn ", mesh.normals);
+    lines.write(mesh.uvs.size(), [&](size_t k, std::string& s) {
+      s.append("vt ");
+      append_number(s, float(mesh.uvs[k].x()));
+      s += ' ';
+      append_number(s, float(mesh.uvs[k].y()));
+      s += '\n';
+    });
+    if (material) out << "usemtl blobtex\n";
+    obj_faces(lines, mesh, at);
   });
 }
 
