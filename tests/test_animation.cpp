@@ -2,6 +2,7 @@
 // Figure 10, frame slices of `animate`, video assembly and image strips.
 #include "blobtex/animation.hpp"
 #include "blobtex/pipeline.hpp"
+#include "scratch_dir.hpp"
 
 #include <gtest/gtest.h>
 
@@ -29,15 +30,7 @@ MethodVariant variant(Method m, BlendMode b = BlendMode::linear) {
   return v;
 }
 
-fs::path scratch() {
-  static const fs::path dir = [] {
-    fs::path d = fs::temp_directory_path() / ("blobtex-anim-" + std::to_string(::getpid()));
-    fs::remove_all(d);
-    fs::create_directories(d);
-    return d;
-  }();
-  return dir;
-}
+const fs::path& scratch() { return blobtex::test::scratch_dir("blobtex-anim-"); }
 
 int run_cli(const std::string& args, std::string* err = nullptr, const std::string& env = "") {
   const fs::path log = scratch() / "stderr.txt";
@@ -64,12 +57,6 @@ std::set<std::string> names(const fs::path& dir) {
   for (const auto& e : fs::directory_iterator(dir)) out.insert(e.path().filename().string());
   return out;
 }
-
-// Removes the scratch folder after the last test.
-struct ScratchCleanup : ::testing::Environment {
-  void TearDown() override { fs::remove_all(scratch()); }
-};
-const auto* const kCleanup = ::testing::AddGlobalTestEnvironment(new ScratchCleanup);
 
 // A small animated scene: a point moving past another, 5 frames of 40×30 pixels. No camera: the
 // one framing the whole animation must come out the same for a slice.

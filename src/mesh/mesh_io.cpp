@@ -23,6 +23,12 @@ namespace {
 
 constexpr size_t kFlushBytes = 1 << 20;
 
+// A number as std::to_chars writes it (floats: the shortest text that reads back the same).
+template <class T>
+std::string_view format_number(char (&tmp)[40], T x) {
+  return {tmp, static_cast<size_t>(std::to_chars(tmp, tmp + sizeof(tmp), x).ptr - tmp)};
+}
+
 class Buffer {
  public:
   explicit Buffer(std::ostream& out) : out_(out), data_(kFlushBytes + 4096) {}
@@ -40,8 +46,8 @@ class Buffer {
   template <class T>
   Buffer& chars(T x) {
     char tmp[40];
-    const auto result = std::to_chars(tmp, tmp + sizeof(tmp), x);
-    append(tmp, static_cast<size_t>(result.ptr - tmp));
+    const std::string_view text = format_number(tmp, x);
+    append(text.data(), text.size());
     return maybe_flush();
   }
   Buffer& maybe_flush() {
@@ -78,12 +84,11 @@ Attributes attributes(const TriangleMesh& mesh) {
   return {!mesh.normals.empty(), !mesh.uvs.empty()};
 }
 
-// Text appended to a line chunk: std::to_chars, as Buffer writes numbers.
+// A number appended to a line chunk, formatted as Buffer formats it.
 template <class T>
 void append_number(std::string& s, T x) {
   char tmp[40];
-  const auto result = std::to_chars(tmp, tmp + sizeof(tmp), x);
-  s.append(tmp, static_cast<size_t>(result.ptr - tmp));
+  s.append(format_number(tmp, x));
 }
 
 // Lines of text encoded in parallel, chunk by chunk, and written in order: a round of chunks

@@ -1,6 +1,7 @@
 // Texture: level-0 image, mip pyramid, (u,v) transform + wrap, bilinear/trilinear lookup.
 #include "patterns.hpp"
 
+#include <tbb/blocked_range.h>
 #include <tbb/parallel_for.h>
 
 #include <algorithm>
@@ -47,7 +48,7 @@ int wrap_index(int i, int n, Wrap mode) {
   return 0;
 }
 
-// f(y) for y in [0, rows), rows in parallel once the level is big enough to pay for it.
+// f(y) for y in [0, rows), in parallel, 16 rows to a task (a small level stays on one thread).
 template <class F>
 void for_rows(int rows, const F& f) {
   tbb::parallel_for(tbb::blocked_range<int>(0, rows, 16), [&](const tbb::blocked_range<int>& r) {
