@@ -3,6 +3,7 @@
 #include "model_builders.hpp"
 #include "blobtex/field.hpp"
 #include "blobtex/mesh.hpp"
+#include "field/compiled.hpp"
 
 #include <gtest/gtest.h>
 #include <tbb/global_control.h>
@@ -200,44 +201,50 @@ void check_ranges(const Field& field, Rng& r, const std::string& what) {
   }
 }
 
-// DESIGN §2's wyvill point evaluated from its formula in q (square root and all), as an
-// independent check of the q²-polynomial fast kernel.
+// k(q) and dk/dq of a primitive's kernel: wyvill from DESIGN §2's polynomial in q (an
+// independent check of the fast kernels' form in q²), the others through the plain
+// kernel_value / kernel_derivative.
+std::pair<double, double> formula_kernel(const Primitive& prim, double q) {
+  if (prim.kernel != Kernel::wyvill)
+    return {kernel_value(prim.kernel, q, prim.blobbiness), kernel_derivative(prim.kernel, q, prim.blobbiness)};
+  if (q >= 1) return {0, 0};
+  return {1 - 4.0 / 9 * std::pow(q, 6) + 17.0 / 9 * std::pow(q, 4) - 22.0 / 9 * q * q,
+          -24.0 / 9 * std::pow(q, 5) + 68.0 / 9 * std::pow(q, 3) - 44.0 / 9 * q};
+}
+
+// A point evaluated from its formula in q (square root and all).
 FieldSample formula_point(const Field& field, int i, const Vec3& x) {
   const Node& node = field.primitive_node(i);
   const auto& skel = std::get<PointSkeleton>(node.primitive.skeleton);
   const Affine to_local = field.primitive_to_world(i).inverse();
   const Vec3 w = to_local * x - skel.center;
   const double q = w.norm() / skel.radius;
-  if (q >= 1) return {};
-  const double k = 1 - 4.0 / 9 * std::pow(q, 6) + 17.0 / 9 * std::pow(q, 4) - 22.0 / 9 * q * q;
-  const double dk = -24.0 / 9 * std::pow(q, 5) + 68.0 / 9 * std::pow(q, 3) - 44.0 / 9 * q;
+  const auto [k, dk] = formula_kernel(node.primitive, q);
   const Vec3 grad_q = q > 0 ? Vec3(w / (w.norm() * skel.radius)) : Vec3::Zero();
   return {node.primitive.weight * k, to_local.linear().transpose() * (node.primitive.weight * dk * grad_q)};
 }
 
-// DESIGN §2's tapered wyvill segment from its formula in q = d/R(t) (square root and all):
+// DESIGN §2's tapered segment from its formula in q = d/R(t) (square root and all):
 // ∇q = ∇d/R − (d/R²)∇R, with ∇R = (rb − ra) ab/|ab|² where the nearest point is interior.
 // One piece a → b with radii ra → rb at local point p: its distance d and f, ∇f (local).
 struct PieceFormula {
   double d = 0;
   FieldSample local;
 };
-PieceFormula formula_piece(const Vec3& p, const Vec3& a, const Vec3& b, double ra, double rb, double weight) {
+PieceFormula formula_piece(const Vec3& p, const Vec3& a, const Vec3& b, double ra, double rb, const Primitive& prim) {
   const Vec3 ab = b - a;
   const double len2 = ab.squaredNorm();
   const double t_raw = len2 > 0 ? (p - a).dot(ab) / len2 : 0.0, t = std::clamp(t_raw, 0.0, 1.0);
   const Vec3 w = p - (a + t * ab);
   const double d = w.norm(), R = ra + t * (rb - ra), q = d / R;
-  if (q >= 1) return {d, {}};
-  const double k = 1 - 4.0 / 9 * std::pow(q, 6) + 17.0 / 9 * std::pow(q, 4) - 22.0 / 9 * q * q;
-  const double dk = -24.0 / 9 * std::pow(q, 5) + 68.0 / 9 * std::pow(q, 3) - 44.0 / 9 * q;
+  const auto [k, dk] = formula_kernel(prim, q);
   const Vec3 grad_d = d > 0 ? Vec3(w / d) : Vec3::Zero();
   const Vec3 grad_R = t_raw > 0 && t_raw < 1 ? Vec3((rb - ra) * ab / len2) : Vec3::Zero();
   const Vec3 grad_q = grad_d / R - (d / (R * R)) * grad_R;
-  return {d, {weight * k, weight * dk * grad_q}};
+  return {d, {prim.weight * k, prim.weight * dk * grad_q}};
 }
 
-// DESIGN §2's tapered wyvill segment, or a polyline's nearest piece (the first of equally near
+// DESIGN §2's tapered segment, or a polyline's nearest piece (the first of equally near
 // ones), from the formula in q = d/R(t) (square root and all): ∇q = ∇d/R − (d/R²)∇R, with
 // ∇R = (rb − ra) ab/|ab|² where the nearest point is interior.
 FieldSample formula_segments(const Field& field, int i, const Vec3& x) {
@@ -255,7 +262,7 @@ FieldSample formula_segments(const Field& field, int i, const Vec3& x) {
   PieceFormula best;
   best.d = std::numeric_limits<double>::infinity();
   for (std::size_t k = 0; k + 1 < points.size(); ++k) {
-    const PieceFormula f = formula_piece(p, points[k], points[k + 1], radii[k], radii[k + 1], node.primitive.weight);
+    const PieceFormula f = formula_piece(p, points[k], points[k + 1], radii[k], radii[k + 1], node.primitive);
     if (f.d < best.d) best = f;
   }
   return {best.local.value, to_local.linear().transpose() * best.local.gradient};
@@ -276,7 +283,18 @@ void expect_kernel_matches(const Field& field, Rng& r, Formula&& formula) {
 
 }  // namespace
 
-TEST(FastPaths, WyvillSegmentAndPolylineKernelsMatchTheFormula) {
+// Every kernel on `model`'s primitives (blinn with a random blobbiness), one model each.
+std::vector<Node> with_each_kernel(const Node& model, Rng& r) {
+  std::vector<Node> out;
+  for (const Kernel kernel : {Kernel::wyvill, Kernel::metaball, Kernel::blinn}) {
+    Node m = model;
+    for (Node& p : m.children) p.primitive.kernel = kernel, p.primitive.blobbiness = r(1.5, 8);
+    out.push_back(std::move(m));
+  }
+  return out;
+}
+
+TEST(FastPaths, SegmentAndPolylineKernelsMatchTheFormula) {
   Rng r(12);
   for (int scene = 0; scene < 6; ++scene) {
     Node model = op(NodeKind::blend, {});
@@ -296,16 +314,67 @@ TEST(FastPaths, WyvillSegmentAndPolylineKernelsMatchTheFormula) {
       if (r.pick(2)) p.transform.fixed = random_transform(r);
       model.children.push_back(std::move(p));
     }
-    expect_kernel_matches(Field(model, 0.5), r, formula_segments);
+    for (const Node& m : with_each_kernel(model, r)) expect_kernel_matches(Field(m, 0.5), r, formula_segments);
   }
 }
 
-TEST(FastPaths, WyvillPointKernelMatchesTheFormula) {
+TEST(FastPaths, PointKernelsMatchTheFormula) {
   Rng r(11);
+  for (int scene = 0; scene < 5; ++scene)
+    for (const Node& m : with_each_kernel(random_blend(r, 20, false), r)) expect_kernel_matches(Field(m, 0.5), r, formula_point);
+}
+
+// A ring from its formula: q = |p − m|/r with m the circle point nearest to p (on the axis, the
+// one along n.unitOrthogonal()), ∇q = (p − m)/(|p − m| r).
+FieldSample formula_ring(const Field& field, int i, const Vec3& x) {
+  const Node& node = field.primitive_node(i);
+  const auto& ring = std::get<RingSkeleton>(node.primitive.skeleton);
+  const Affine to_local = field.primitive_to_world(i).inverse();
+  const Vec3 n = ring.normal.normalized(), w = to_local * x - ring.center;
+  const Vec3 radial = w - w.dot(n) * n;
+  const Vec3 dir = radial.norm() > 0 ? Vec3(radial.normalized()) : n.unitOrthogonal();
+  const Vec3 v = w - ring.major * dir;
+  const double q = v.norm() / ring.radius;
+  const auto [k, dk] = formula_kernel(node.primitive, q);
+  const Vec3 grad_q = q > 0 ? Vec3(v / (v.norm() * ring.radius)) : Vec3::Zero();
+  return {node.primitive.weight * k, to_local.linear().transpose() * (node.primitive.weight * dk * grad_q)};
+}
+
+TEST(FastPaths, RingKernelsMatchTheFormula) {
+  Rng r(14);
   for (int scene = 0; scene < 5; ++scene) {
-    const Node model = random_blend(r, 20, false);
-    expect_kernel_matches(Field(model, 0.5), r, formula_point);
+    Node model = op(NodeKind::blend, {});
+    for (int i = 0; i < 10; ++i) {
+      Node p = primitive(RingSkeleton{r.vec(), r.vec().normalized() * r(0.5, 2), r(0.1, 0.5), r(0.1, 0.4)});
+      p.primitive.weight = r(0.7, 1.5);
+      if (r.pick(2)) p.transform.fixed = random_transform(r);
+      model.children.push_back(std::move(p));
+    }
+    for (const Node& m : with_each_kernel(model, r)) expect_kernel_matches(Field(m, 0.5), r, formula_ring);
   }
+  // On the axis (every circle point is nearest), the value and the gradient the plain path takes.
+  Node axis = op(NodeKind::blend, {primitive(RingSkeleton{Vec3(0, 0, 0), Vec3(0, 0, 1), 0.2, 0.4})});
+  const Field field(axis, 0.5);
+  const Vec3 x(0, 0, 0.1);
+  const FieldSample fast = field.primitive_sample(0, x), ref = formula_ring(field, 0, x);
+  EXPECT_NEAR(fast.value, ref.value, 1e-15);
+  EXPECT_LT((fast.gradient - ref.gradient).norm(), 1e-14);
+  EXPECT_GT(fast.gradient.norm(), 0.1);
+}
+
+// The blinn kernel's vectorizable exp against std::exp: within 2 ulp over the range it serves
+// (and well beyond), exact at 0, and held at e^−700 below −700.
+TEST(FastPaths, ExpNonPositiveIsWithinTwoUlps) {
+  Rng r(13);
+  double worst = 0;
+  for (int k = 0; k < 200000; ++k) {
+    const double x = k < 2000 ? -k * 1e-3 : r(-60, 0);
+    const double fast = detail::exp_nonpositive(x), ref = std::exp(x);
+    worst = std::max(worst, std::abs(fast - ref) / (std::nextafter(ref, 2.0) - ref));
+  }
+  EXPECT_LE(worst, 2.0);
+  EXPECT_EQ(detail::exp_nonpositive(0), 1.0);
+  EXPECT_NEAR(detail::exp_nonpositive(-1e9), std::exp(-700.0), 1e-310);
 }
 
 TEST(FastPaths, FlatBlendsGiveThePlainBits) {

@@ -3,7 +3,9 @@
 
 #include "blobtex/field.hpp"
 
+#include <bit>
 #include <cmath>
+#include <type_traits>
 #include <vector>
 
 namespace blobtex::detail {
@@ -25,6 +27,7 @@ struct CompiledPrimitive {
   Mat3 to_local_linear;          // p = L x + l
   Vec3 to_local_offset;
   Mat3 to_local_linear_t;        // Lᵀ, for gradients
+  double local_stretch = 1;      // ‖L‖₂ (padded up): how far a world step can move the local point
   Affine to_world;               // M_i
   Aabb world_bounds;
   // Skeleton (local frame). point: a; segment: a, b, r, rb; ring: a = centre, b = normal, major.
@@ -33,11 +36,18 @@ struct CompiledPrimitive {
   std::vector<Vec3> points;      // polyline
   std::vector<double> radii;
   const Node* node = nullptr;
+  // Every skeleton and kernel has an inline kernel in s = d²/R² (below); `general`, the plain
+  // path through q, is kept for a skeleton without one.
+  enum class Form : unsigned char { general, point, segment, polyline, ring };
+  Form form = Form::general;
   // A point with the wyvill kernel, the blobby hot path: k is a polynomial in s = |p − a|²/r².
   bool wyvill_point = false;
   // A segment, or a polyline of several, with the wyvill kernel: k is a polynomial in
   // s = d²/R(t)² of the nearest piece, no square root.
   bool wyvill_segment = false, wyvill_polyline = false;
+  Vec3 ring_u = Vec3::Zero();    // ring: the unit vector ⊥ b towards the circle point taken on the axis
+  double s_reach = 1;            // k(s) = 0 for s ≥ s_reach (the kernel's reach, squared)
+  double minus_b = -3;           // −blobbiness, blinn's exponent factor
   std::vector<SkeletonSegment> segments;  // segment and polyline skeletons, piece by piece
   bool diagonal = false;         // L is diagonal: the local coordinates separate per axis
   double r2 = 1, inv_r2 = 1, two_inv_r2 = 2;
@@ -55,6 +65,76 @@ struct CompiledPrimitive {
   return std::fma(s, std::fma(s, 17.0 / 9 - s * 4.0 / 9, -22.0 / 9), 1.0);
 }
 [[gnu::always_inline]] inline double wyvill_ds(double s) { return std::fma(s, std::fma(s, -12.0 / 9, 34.0 / 9), -22.0 / 9); }  // dk/ds
+
+// exp(−b q²) is cut to 0 where it falls below this (DESIGN §2).
+constexpr double kBlinnCutoff = 1e-6;
+
+// e^x for x ≤ 0 (x < −700 is taken as −700), within 2 ulp of std::exp (tested), branch-free
+// so that the blinn kernel's point loops vectorize, which libm's exp does not. x = k ln 2 + r
+// with |r| ≤ ln 2 / 2; e^r by its Taylor polynomial to degree 13 (truncation < 1e-17); 2^k
+// built in the exponent bits.
+[[gnu::always_inline]] inline double exp_nonpositive(double x) {
+  constexpr double kLn2 = 0x1.62e42fefa39efp-1, kLn2Low = 0x1.abc9e3b39803fp-56, kInvLn2 = 0x1.71547652b82fep0;
+  constexpr double kShift = 0x1.8p52;  // adding it rounds to an integer, kept in the low mantissa bits
+  x = x > -700 ? x : -700.0;
+  const double shifted = std::fma(x, kInvLn2, kShift), k = shifted - kShift;
+  const double r = std::fma(-k, kLn2Low, std::fma(-k, kLn2, x));
+  // Estrin's scheme: pairs, then powers r², r⁴, r⁸ (a short dependency chain, so that the
+  // vectorized loops around it keep both FMA pipes busy).
+  const double r2 = r * r, r4 = r2 * r2, r8 = r4 * r4;
+  const double a0 = std::fma(r, 1.0, 1.0), a1 = std::fma(r, 1.0 / 6, 0.5), a2 = std::fma(r, 1.0 / 120, 1.0 / 24);
+  const double a3 = std::fma(r, 1.0 / 5040, 1.0 / 720), a4 = std::fma(r, 1.0 / 362880, 1.0 / 40320);
+  const double a5 = std::fma(r, 1.0 / 39916800, 1.0 / 3628800), a6 = std::fma(r, 1.0 / 6227020800, 1.0 / 479001600);
+  const double b0 = std::fma(a1, r2, a0), b1 = std::fma(a3, r2, a2), b2 = std::fma(a5, r2, a4);
+  const double p = std::fma(std::fma(a6, r4, b2), r8, std::fma(b1, r4, b0));
+  const auto bits = std::bit_cast<unsigned long long>(shifted) << 52;  // k in the exponent field
+  return p * std::bit_cast<double>(bits + 0x3ff0000000000000ULL);
+}
+
+// Every kernel as a function of s = q² (no root for wyvill and blinn), weight not applied:
+// k(s), and k with dk/ds, both exactly 0 where k is (beyond the reach, below blinn's cut-off).
+// Selects rather than branches, so that point loops vectorize (the metaball's root does,
+// blinn's exp does not). For wyvill these are the value path's arithmetic.
+struct KernelSample {
+  double k, dk;
+};
+template <Kernel K>
+[[gnu::always_inline]] inline double kernel_of_s(const CompiledPrimitive& c, double s) {
+  if constexpr (K == Kernel::metaball) {
+    const double t = 1 - std::sqrt(s);
+    return s <= 1.0 / 9 ? 1 - 3 * s : (s < 1 ? 1.5 * t * t : 0.0);
+  } else if constexpr (K == Kernel::blinn) {
+    const double v = exp_nonpositive(c.minus_b * s);
+    return v < kBlinnCutoff ? 0.0 : v;
+  } else {
+    return s < 1 ? wyvill_of_s(s) : 0.0;
+  }
+}
+template <Kernel K>
+[[gnu::always_inline]] inline KernelSample kernel_sample_of_s(const CompiledPrimitive& c, double s) {
+  if constexpr (K == Kernel::metaball) {  // dk/ds = (dk/dq) / 2q; the outer piece has q ≥ 1/3
+    const double q = std::sqrt(s), t = 1 - q;
+    const bool inner = s <= 1.0 / 9, in = s < 1;
+    return {inner ? 1 - 3 * s : (in ? 1.5 * t * t : 0.0), inner ? -3.0 : (in ? -1.5 * t / q : 0.0)};
+  } else if constexpr (K == Kernel::blinn) {
+    const double v = exp_nonpositive(c.minus_b * s);
+    const bool cut = v < kBlinnCutoff;
+    return {cut ? 0.0 : v, cut ? 0.0 : c.minus_b * v};
+  } else {
+    const bool in = s < 1;
+    return {in ? wyvill_of_s(s) : 0.0, in ? wyvill_ds(s) : 0.0};
+  }
+}
+// weight · k(s), in the arithmetic of each form's value path.
+template <Kernel K>
+[[gnu::always_inline]] inline double weighted_kernel(const CompiledPrimitive& c, double s) {
+  if constexpr (K == Kernel::wyvill) {
+    const double f = wyvill_of_s(s) * c.weight;  // computed either way: the select vectorizes
+    return s < 1 ? f : 0.0;
+  } else {
+    return kernel_of_s<K>(c, s) * c.weight;
+  }
+}
 
 // One local coordinate: row `row` of L times x, plus the offset (rows 0 and 1 went as a packet,
 // row 2 alone in the old product). With L diagonal the off-diagonal terms add exact zeros, so
@@ -75,14 +155,16 @@ struct CompiledPrimitive {
   return std::fma(wz, wz, wx2_plus_wy2) / c.r2;
 }
 
-// f of a wyvill point at a world point in its box (branch-free: vectorizes).
-[[gnu::always_inline]] inline double wyvill_point_value(const CompiledPrimitive& c, double x, double y, double z) {
+// f of a point (any kernel) at a world point in its box (branch-free: vectorizes).
+template <Kernel K>
+[[gnu::always_inline]] inline double point_value(const CompiledPrimitive& c, double x, double y, double z) {
   const double wx = local_coordinate(c, 0, x, y, z) - c.a.x();
   const double wy = local_coordinate(c, 1, x, y, z) - c.a.y();
   const double wz = local_coordinate(c, 2, x, y, z) - c.a.z();
-  const double s = wyvill_s(c, wx * wx + wy * wy, wz);
-  const double f = wyvill_of_s(s) * c.weight;  // computed either way: the select vectorizes
-  return s < 1 ? f : 0.0;
+  return weighted_kernel<K>(c, wyvill_s(c, wx * wx + wy * wy, wz));
+}
+[[gnu::always_inline]] inline double wyvill_point_value(const CompiledPrimitive& c, double x, double y, double z) {
+  return point_value<Kernel::wyvill>(c, x, y, z);
 }
 
 // f and ∇f (world) of a wyvill point at a world point in its box: ∇_p f = w k'(s) 2(p − a)/r²,
@@ -109,9 +191,20 @@ struct PointSample {
   const double d = inside ? dk : 0.0;
   return world_sample(c, inside ? k : 0.0, d * wx, d * wy, d * wz);
 }
-// The same as out-of-line functions compiled with fp-contract=off (window.cpp), for the scalar path.
-double wyvill_point_value_at(const CompiledPrimitive& c, const Vec3& x);
-FieldSample wyvill_point_sample_at(const CompiledPrimitive& c, const Vec3& x);
+// The other kernels the same way: ∇_p f = w k'(s) 2(p − a)/r².
+template <Kernel K>
+[[gnu::always_inline]] inline PointSample point_sample(const CompiledPrimitive& c, double x, double y, double z) {
+  if constexpr (K == Kernel::wyvill) {
+    return wyvill_point_sample(c, x, y, z);
+  } else {
+    const double wx = local_coordinate(c, 0, x, y, z) - c.a.x();
+    const double wy = local_coordinate(c, 1, x, y, z) - c.a.y();
+    const double wz = local_coordinate(c, 2, x, y, z) - c.a.z();
+    const KernelSample k = kernel_sample_of_s<K>(c, std::fma(wz, wz, std::fma(wy, wy, wx * wx)) * c.inv_r2);
+    const double d = c.weight * k.dk * c.two_inv_r2;
+    return world_sample(c, k.k * c.weight, d * wx, d * wy, d * wz);
+  }
+}
 
 // A wyvill segment at a world point in its box (branch-free: vectorizes). With p the local
 // point, t = clamp((p − a)·ab/|ab|², 0, 1) its nearest skeleton parameter, w = p − (a + t ab),
@@ -144,46 +237,125 @@ struct SegmentPoint {
   }
   return best;
 }
-[[gnu::always_inline]] inline double wyvill_piece_value(const CompiledPrimitive& c, const SegmentPoint& p) {
-  const double s = p.d2 / (p.R * p.R);
-  const double f = wyvill_of_s(s) * c.weight;
-  return s < 1 ? f : 0.0;
+template <Kernel K>
+[[gnu::always_inline]] inline double piece_value(const CompiledPrimitive& c, const SegmentPoint& p) {
+  return weighted_kernel<K>(c, p.d2 / (p.R * p.R));
 }
-[[gnu::always_inline]] inline PointSample wyvill_piece_sample(const CompiledPrimitive& c, const SegmentPoint& p,
-                                                              const SkeletonSegment& g) {
+template <Kernel K>
+[[gnu::always_inline]] inline PointSample piece_sample(const CompiledPrimitive& c, const SegmentPoint& p,
+                                                       const SkeletonSegment& g) {
   const double inv_R2 = 1 / (p.R * p.R);
   const double s = p.d2 * inv_R2;
-  const bool inside = s < 1;
-  const double k = wyvill_of_s(s) * c.weight;
-  const double d = inside ? c.weight * wyvill_ds(s) * (2 * inv_R2) : 0.0;
+  double k, d;
+  if constexpr (K == Kernel::wyvill) {
+    const bool inside = s < 1;
+    k = inside ? wyvill_of_s(s) * c.weight : 0.0;
+    d = inside ? c.weight * wyvill_ds(s) * (2 * inv_R2) : 0.0;
+  } else {
+    const KernelSample ks = kernel_sample_of_s<K>(c, s);
+    k = ks.k * c.weight, d = c.weight * ks.dk * (2 * inv_R2);
+  }
   const bool interior = (p.t_raw > 0) & (p.t_raw < 1);
   const double taper = interior ? p.d2 / p.R * g.dr * g.inv_len2 : 0.0;  // (d²/R) ∇R = taper ab
-  return world_sample(c, inside ? k : 0.0, d * std::fma(-taper, g.ab.x(), p.wx), d * std::fma(-taper, g.ab.y(), p.wy),
+  return world_sample(c, k, d * std::fma(-taper, g.ab.x(), p.wx), d * std::fma(-taper, g.ab.y(), p.wy),
                       d * std::fma(-taper, g.ab.z(), p.wz));
 }
+
+// The inline kernels of each form and kernel, as static value(c, x, y, z) and sample(c, x, y, z)
+// (the batch loops take them as a type, so that every call is direct).
+template <Kernel K>
+struct PointKernel {
+  [[gnu::always_inline]] static double value(const CompiledPrimitive& c, double x, double y, double z) {
+    return point_value<K>(c, x, y, z);
+  }
+  [[gnu::always_inline]] static PointSample sample(const CompiledPrimitive& c, double x, double y, double z) {
+    return point_sample<K>(c, x, y, z);
+  }
+};
 // One segment: the loop over pieces is gone, so that the batches' point loop vectorizes.
-[[gnu::always_inline]] inline double wyvill_segment_value(const CompiledPrimitive& c, double x, double y, double z) {
-  const SkeletonSegment& g = c.segments.front();
-  return wyvill_piece_value(c, nearest_on(g, local_coordinate(c, 0, x, y, z), local_coordinate(c, 1, x, y, z),
-                                          local_coordinate(c, 2, x, y, z)));
+template <Kernel K>
+struct SegmentKernel {
+  [[gnu::always_inline]] static SegmentPoint nearest(const CompiledPrimitive& c, double x, double y, double z) {
+    return nearest_on(c.segments.front(), local_coordinate(c, 0, x, y, z), local_coordinate(c, 1, x, y, z),
+                      local_coordinate(c, 2, x, y, z));
+  }
+  [[gnu::always_inline]] static double value(const CompiledPrimitive& c, double x, double y, double z) {
+    return piece_value<K>(c, nearest(c, x, y, z));
+  }
+  [[gnu::always_inline]] static PointSample sample(const CompiledPrimitive& c, double x, double y, double z) {
+    return piece_sample<K>(c, nearest(c, x, y, z), c.segments.front());
+  }
+};
+template <Kernel K>
+struct PolylineKernel {
+  [[gnu::always_inline]] static double value(const CompiledPrimitive& c, double x, double y, double z) {
+    const SkeletonSegment* piece;
+    return piece_value<K>(c, nearest_piece(c, x, y, z, piece));
+  }
+  [[gnu::always_inline]] static PointSample sample(const CompiledPrimitive& c, double x, double y, double z) {
+    const SkeletonSegment* piece;
+    const SegmentPoint p = nearest_piece(c, x, y, z, piece);
+    return piece_sample<K>(c, p, *piece);
+  }
+};
+
+// A ring (centre a, unit normal b, circle radius major) at world point (x, y, z): v = p − its
+// nearest circle point, from h = (p − a)·b and the radial part ρ of p − a, so that
+// |v|² = (ρ − major)² + h² and ∇|v|² = 2v. On the axis every circle point is nearest; the one
+// along ring_u is taken, as the plain path does.
+template <Kernel K>
+struct RingKernel {
+  struct Offset {
+    double vx, vy, vz, s;
+  };
+  [[gnu::always_inline]] static Offset offset(const CompiledPrimitive& c, double x, double y, double z) {
+    const double wx = local_coordinate(c, 0, x, y, z) - c.a.x(), wy = local_coordinate(c, 1, x, y, z) - c.a.y();
+    const double wz = local_coordinate(c, 2, x, y, z) - c.a.z();
+    const double h = std::fma(wz, c.b.z(), std::fma(wy, c.b.y(), wx * c.b.x()));
+    const double rx = std::fma(-h, c.b.x(), wx), ry = std::fma(-h, c.b.y(), wy), rz = std::fma(-h, c.b.z(), wz);
+    const double rho = std::sqrt(std::fma(rz, rz, std::fma(ry, ry, rx * rx)));
+    const bool off_axis = rho > 0;
+    const double scale = 1 - c.major / rho;  // not used on the axis
+    const double vx = std::fma(h, c.b.x(), off_axis ? rx * scale : -c.major * c.ring_u.x());
+    const double vy = std::fma(h, c.b.y(), off_axis ? ry * scale : -c.major * c.ring_u.y());
+    const double vz = std::fma(h, c.b.z(), off_axis ? rz * scale : -c.major * c.ring_u.z());
+    return {vx, vy, vz, std::fma(vz, vz, std::fma(vy, vy, vx * vx)) * c.inv_r2};
+  }
+  [[gnu::always_inline]] static double value(const CompiledPrimitive& c, double x, double y, double z) {
+    return weighted_kernel<K>(c, offset(c, x, y, z).s);
+  }
+  [[gnu::always_inline]] static PointSample sample(const CompiledPrimitive& c, double x, double y, double z) {
+    const Offset o = offset(c, x, y, z);
+    const KernelSample k = kernel_sample_of_s<K>(c, o.s);
+    const double d = c.weight * k.dk * c.two_inv_r2;
+    return world_sample(c, k.k * c.weight, d * o.vx, d * o.vy, d * o.vz);
+  }
+};
+
+// f(std::integral_constant<Kernel, K>) for c's kernel K.
+template <class F>
+[[gnu::always_inline]] inline decltype(auto) with_kernel(const CompiledPrimitive& c, F&& f) {
+  switch (c.kernel) {
+    case Kernel::metaball: return f(std::integral_constant<Kernel, Kernel::metaball>{});
+    case Kernel::blinn: return f(std::integral_constant<Kernel, Kernel::blinn>{});
+    default: return f(std::integral_constant<Kernel, Kernel::wyvill>{});
+  }
 }
-[[gnu::always_inline]] inline PointSample wyvill_segment_sample(const CompiledPrimitive& c, double x, double y, double z) {
-  const SkeletonSegment& g = c.segments.front();
-  return wyvill_piece_sample(
-      c, nearest_on(g, local_coordinate(c, 0, x, y, z), local_coordinate(c, 1, x, y, z), local_coordinate(c, 2, x, y, z)), g);
+// f(kernels) with c's inline kernels (c.form ≠ general): PointKernel<K>, SegmentKernel<K>,
+// PolylineKernel<K> or RingKernel<K> for c's kernel K.
+template <class F>
+[[gnu::always_inline]] inline decltype(auto) with_inline_kernels(const CompiledPrimitive& c, F&& f) {
+  return with_kernel(c, [&](auto kernel) -> decltype(auto) {
+    constexpr Kernel K = decltype(kernel)::value;
+    if (c.form == CompiledPrimitive::Form::point) return f(PointKernel<K>{});
+    if (c.form == CompiledPrimitive::Form::segment) return f(SegmentKernel<K>{});
+    if (c.form == CompiledPrimitive::Form::ring) return f(RingKernel<K>{});
+    return f(PolylineKernel<K>{});
+  });
 }
-[[gnu::always_inline]] inline double wyvill_polyline_value(const CompiledPrimitive& c, double x, double y, double z) {
-  const SkeletonSegment* piece;
-  return wyvill_piece_value(c, nearest_piece(c, x, y, z, piece));
-}
-[[gnu::always_inline]] inline PointSample wyvill_polyline_sample(const CompiledPrimitive& c, double x, double y, double z) {
-  const SkeletonSegment* piece;
-  const SegmentPoint p = nearest_piece(c, x, y, z, piece);
-  return wyvill_piece_sample(c, p, *piece);
-}
-// Either form, out of line (window.cpp), for the scalar path.
-double wyvill_segments_value_at(const CompiledPrimitive& c, const Vec3& x);
-FieldSample wyvill_segments_sample_at(const CompiledPrimitive& c, const Vec3& x);
+// The same as out-of-line functions compiled with fp-contract=off (window.cpp), for the scalar path.
+double inline_value_at(const CompiledPrimitive& c, const Vec3& x);
+FieldSample inline_sample_at(const CompiledPrimitive& c, const Vec3& x);
 
 // One step x ← x − (F−c)∇F/|∇F|² of project_to_surface; false where it stops (flat, on S, or
 // with tolerance > 0 a step shorter than that, not taken). Explicit fma, so that the batch
@@ -203,9 +375,6 @@ inline bool newton_step(const FieldSample& s, double iso, Vec3& p, double tolera
 // Bounds of one primitive's f over a world box (padded for rounding).
 ValueRange primitive_range(const CompiledPrimitive& c, const Aabb& box);
 
-// The same for a wyvill point with L diagonal, inline (the polygonizer bounds many small boxes):
-// the local box is axis-aligned, so s ranges exactly over [near², far²]/r² of its distances
-// to the centre, and k is decreasing in s.
 // Local offsets from the centre along axis k (L diagonal) of the world slab [w_lo, w_hi]: the
 // nearest (gap, 0 inside) and the farthest (reach).
 struct AxisSpan {
@@ -217,7 +386,28 @@ struct AxisSpan {
   if (lo > hi) std::swap(lo, hi);
   return {lo > 0 ? lo : (hi < 0 ? -hi : 0.0), std::max(-lo, hi)};
 }
-[[gnu::always_inline]] inline ValueRange wyvill_diagonal_range(const CompiledPrimitive& c, const Aabb& box) {
+// Bounds of a point's f where s = |p − a|²/r² lies in [s_near, s_far]: every kernel is
+// non-increasing in s. With `whole` false the box reaches outside c's, where f = 0. Padded for
+// rounding, and for blinn by its cut-off too (rounding may put a point on either side of it).
+[[gnu::always_inline]] inline ValueRange point_range(const CompiledPrimitive& c, double s_near, double s_far, bool whole) {
+  double lo, hi;
+  if (c.kernel == Kernel::wyvill) {  // the sample path's Horner form
+    const auto k_of = [](double s) { return s < 1 ? std::fma(s, std::fma(s, std::fma(s, -4.0 / 9, 17.0 / 9), -22.0 / 9), 1.0) : 0.0; };
+    lo = c.weight * k_of(s_far), hi = c.weight * k_of(s_near);
+  } else {
+    with_kernel(c, [&](auto kernel) {
+      lo = c.weight * kernel_of_s<decltype(kernel)::value>(c, s_far), hi = c.weight * kernel_of_s<decltype(kernel)::value>(c, s_near);
+    });
+    if (c.kernel == Kernel::blinn) lo -= kBlinnCutoff * std::abs(c.weight), hi += kBlinnCutoff * std::abs(c.weight);
+  }
+  if (lo > hi) std::swap(lo, hi);
+  if (!whole) lo = std::min(lo, 0.0), hi = std::max(hi, 0.0);
+  return {lo - 1e-9 * (1 + std::abs(lo)), hi + 1e-9 * (1 + std::abs(hi))};
+}
+// The same for a point with L diagonal over a world box, inline (the polygonizer bounds many
+// small boxes): its local box is axis-aligned, so s ranges exactly over [near², far²]/r² of its
+// distances to the centre.
+[[gnu::always_inline]] inline ValueRange diagonal_point_range(const CompiledPrimitive& c, const Aabb& box) {
   double near2 = 0, far2 = 0;
   bool whole = true;
   for (int k = 0; k < 3; ++k) {
@@ -227,14 +417,15 @@ struct AxisSpan {
     const AxisSpan a = local_axis_span(c, k, w_lo, w_hi);
     near2 += a.gap * a.gap, far2 += a.reach * a.reach;
   }
-  const auto k_of = [](double s) { return s < 1 ? std::fma(s, std::fma(s, std::fma(s, -4.0 / 9, 17.0 / 9), -22.0 / 9), 1.0) : 0.0; };
-  double lo = c.weight * k_of(far2 * c.inv_r2), hi = c.weight * k_of(near2 * c.inv_r2);
-  if (lo > hi) std::swap(lo, hi);
-  if (!whole) lo = std::min(lo, 0.0), hi = std::max(hi, 0.0);
-  return {lo - 1e-9 * (1 + std::abs(lo)), hi + 1e-9 * (1 + std::abs(hi))};
+  return point_range(c, near2 * c.inv_r2, far2 * c.inv_r2, whole);
+}
+// A point with L diagonal: its f is 0 outside an axis-aligned ellipsoid, which the fast bounds
+// and the grid use.
+[[gnu::always_inline]] inline bool diagonal_point(const CompiledPrimitive& c) {
+  return c.form == CompiledPrimitive::Form::point && c.diagonal;
 }
 inline ValueRange fast_range(const CompiledPrimitive& c, const Aabb& box) {
-  return c.wyvill_point && c.diagonal ? wyvill_diagonal_range(c, box) : primitive_range(c, box);
+  return diagonal_point(c) ? diagonal_point_range(c, box) : primitive_range(c, box);
 }
 
 // An operator node of the flattened tree; children are indices into the node array.

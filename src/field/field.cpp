@@ -96,12 +96,12 @@ static PrimitiveGrid index_boxes(const std::vector<Aabb>& boxes, const Aabb& bou
   return grid;
 }
 
-// A wyvill point with L diagonal is exactly zero (value and gradient) outside its ball, an
+// A point with L diagonal is exactly zero (value and gradient) outside its ball, an
 // axis-aligned ellipsoid: the squared local distance from its centre to the world slab
 // [lo, hi] along axis k (infinite where the slab misses its box). Skipping an exact zero leaves
 // every sum's bits as they were. Other primitives: gap 0, their boxes decide.
 static double support_gap2(const CompiledPrimitive& c, int k, double lo, double hi) {
-  if (!(c.wyvill_point && c.diagonal)) return 0;
+  if (!detail::diagonal_point(c)) return 0;
   const double w_lo = std::max(lo, c.world_bounds.min[k]), w_hi = std::min(hi, c.world_bounds.max[k]);
   if (!(w_lo <= w_hi)) return std::numeric_limits<double>::infinity();
   const double gap = detail::local_axis_span(c, k, w_lo, w_hi).gap;
@@ -109,7 +109,7 @@ static double support_gap2(const CompiledPrimitive& c, int k, double lo, double 
 }
 
 static double support_reach2(const CompiledPrimitive& c) {
-  return c.wyvill_point && c.diagonal ? (1 + 1e-6) * c.r2 : std::numeric_limits<double>::infinity();  // margin over s's rounding
+  return detail::diagonal_point(c) ? (1 + 1e-6) * c.r2 * c.s_reach : std::numeric_limits<double>::infinity();  // margin over s's rounding
 }
 
 void Field::Impl::build_grid() {
@@ -309,7 +309,7 @@ double Field::value(const Vec3& x) const {
       const CompiledPrimitive& c = impl_->prims[i];
       if (!c.world_bounds.contains(x)) return;
       sum += c.wyvill_point     ? detail::wyvill_point_value(c, x.x(), x.y(), x.z())
-             : c.wyvill_segment ? detail::wyvill_segment_value(c, x.x(), x.y(), x.z())
+             : c.wyvill_segment ? detail::SegmentKernel<Kernel::wyvill>::value(c, x.x(), x.y(), x.z())
                                 : c.value(x);  // polylines too, out of line
     });
     return sum;
@@ -325,7 +325,7 @@ FieldSample Field::sample(const Vec3& x) const {
       if (!c.world_bounds.contains(x)) return;
       if (c.wyvill_point || c.wyvill_segment) {
         const detail::PointSample p = c.wyvill_point ? detail::wyvill_point_sample(c, x.x(), x.y(), x.z())
-                                                     : detail::wyvill_segment_sample(c, x.x(), x.y(), x.z());
+                                                     : detail::SegmentKernel<Kernel::wyvill>::sample(c, x.x(), x.y(), x.z());
         v += p.f, gx += p.gx, gy += p.gy, gz += p.gz;
       } else {
         const FieldSample p = c.sample(x);

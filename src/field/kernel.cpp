@@ -1,13 +1,10 @@
-#include "blobtex/field.hpp"
+#include "compiled.hpp"
 
 #include <cmath>
 
 namespace blobtex {
 
-namespace {
-// exp(−b q²) is cut to 0 where it falls below this.
-constexpr double kBlinnCutoff = 1e-6;
-}
+using detail::kBlinnCutoff;
 
 double kernel_reach(Kernel kernel, double blobbiness) {
   if (kernel == Kernel::blinn) return std::sqrt(-std::log(kBlinnCutoff) / blobbiness);

@@ -1,6 +1,8 @@
 // Skeletal primitives: distance to the skeleton, q = d/R, and its gradient in the local frame.
 #include "compiled.hpp"
 
+#include <Eigen/SVD>
+
 #include <algorithm>
 #include <cmath>
 
@@ -75,16 +77,14 @@ static double skeleton_q(const CompiledPrimitive& c, const Vec3& p, Vec3* grad) 
 
 double CompiledPrimitive::value(const Vec3& x) const {
   if (!world_bounds.contains(x)) return 0;
-  if (wyvill_point) return wyvill_point_value_at(*this, x);
-  if (wyvill_segment || wyvill_polyline) return wyvill_segments_value_at(*this, x);
+  if (form != Form::general) return inline_value_at(*this, x);
   const Vec3 p = to_local_linear * x + to_local_offset;
   return weight * kernel_value(kernel, skeleton_q(*this, p, nullptr), blobbiness);
 }
 
 FieldSample CompiledPrimitive::sample(const Vec3& x) const {
   if (!world_bounds.contains(x)) return {};
-  if (wyvill_point) return wyvill_point_sample_at(*this, x);
-  if (wyvill_segment || wyvill_polyline) return wyvill_segments_sample_at(*this, x);
+  if (form != Form::general) return inline_sample_at(*this, x);
   FieldSample s;
   const Vec3 p = to_local_linear * x + to_local_offset;
   Vec3 grad_q;
@@ -121,7 +121,7 @@ static double skeleton_distance(const CompiledPrimitive& c, const Vec3& p, doubl
 }
 
 // The distance to the skeleton is 1-Lipschitz in the local frame, and a world box maps into a
-// local ball of radius ‖L‖·(half diagonal); every kernel is non-increasing in q. So over the
+// local ball of radius ‖L‖₂·(half diagonal); every kernel is non-increasing in q. So over the
 // box q lies in [(d_c − ρ)/R_max, (d_c + ρ)/R_min]. A point with L diagonal gets the exact
 // distance range to its (axis-aligned) local box instead.
 ValueRange primitive_range(const CompiledPrimitive& c, const Aabb& box) {
@@ -145,7 +145,7 @@ ValueRange primitive_range(const CompiledPrimitive& c, const Aabb& box) {
     r_min = r_max = c.r;
   } else {
     const Vec3 centre = c.to_local_linear * part.center() + c.to_local_offset;
-    const double rho = c.to_local_linear.norm() * 0.5 * part.size().norm();  // Frobenius ≥ spectral norm
+    const double rho = c.local_stretch * 0.5 * part.size().norm();
     const double d = skeleton_distance(c, centre, r_min, r_max);
     d_lo = std::max(0.0, d - rho), d_hi = d + rho;
   }
@@ -159,6 +159,7 @@ ValueRange primitive_range(const CompiledPrimitive& c, const Aabb& box) {
     k_lo = kernel_value(c.kernel, d_hi / r_min, c.blobbiness);
   }
   double lo = c.weight * k_lo, hi = c.weight * k_hi;
+  if (c.kernel == Kernel::blinn) lo -= kBlinnCutoff * std::abs(c.weight), hi += kBlinnCutoff * std::abs(c.weight);  // see point_range
   if (lo > hi) std::swap(lo, hi);
   if (!whole) lo = std::min(lo, 0.0), hi = std::max(hi, 0.0);
   return {lo - 1e-9 * (1 + std::abs(lo)), hi + 1e-9 * (1 + std::abs(hi))};
@@ -228,6 +229,8 @@ CompiledPrimitive compile_primitive(const Node& node, const Affine& to_world) {
   c.to_local_linear = inv.linear();
   c.to_local_offset = inv.translation();
   c.to_local_linear_t = c.to_local_linear.transpose();
+  // ‖L‖₂, its largest singular value, padded for the decomposition's rounding.
+  c.local_stretch = Eigen::JacobiSVD<Mat3>(c.to_local_linear).singularValues()(0) * (1 + 1e-9);
   c.world_bounds = transformed(local_bounds(c), to_world);
   c.wyvill_point = c.kind == SkeletonKind::point && c.kernel == Kernel::wyvill;
   const auto piece = [](const Vec3& a, const Vec3& b, double ra, double rb) {
@@ -241,6 +244,15 @@ CompiledPrimitive compile_primitive(const Node& node, const Affine& to_world) {
   const bool wyvill_pieces = c.kernel == Kernel::wyvill && !c.segments.empty();
   c.wyvill_segment = wyvill_pieces && c.segments.size() == 1;
   c.wyvill_polyline = wyvill_pieces && c.segments.size() > 1;
+  using Form = CompiledPrimitive::Form;
+  c.form = c.kind == SkeletonKind::point ? Form::point
+           : c.kind == SkeletonKind::ring ? Form::ring
+           : c.segments.empty()           ? Form::general
+           : c.segments.size() == 1       ? Form::segment
+                                          : Form::polyline;
+  if (c.kind == SkeletonKind::ring) c.ring_u = c.b.unitOrthogonal();
+  c.s_reach = std::pow(kernel_reach(c.kernel, c.blobbiness), 2);
+  c.minus_b = -c.blobbiness;
   const Mat3& L = c.to_local_linear;
   c.diagonal = L(0, 1) == 0 && L(0, 2) == 0 && L(1, 0) == 0 && L(1, 2) == 0 && L(2, 0) == 0 && L(2, 1) == 0;
   c.r2 = c.r * c.r;

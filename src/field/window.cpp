@@ -37,40 +37,33 @@ struct Chunk {
   }
 };
 
-// One inline kernel (Value, Sample: a wyvill point or segment) added at n points, exactly 0
-// outside c's box (restrict parameters: GCC then needs no alias checks).
-template <bool Grad, class Value, class Sample>
+// One form's inline kernels (Kernels: PointKernel<K>, …) added at n points, exactly 0 outside
+// c's box (restrict parameters: GCC then needs no alias checks).
+template <bool Grad, class Kernels>
 [[gnu::always_inline]] inline void add_kernel(const CompiledPrimitive& c, int n, const double* __restrict x,
                                               const double* __restrict y, const double* __restrict z,
                                               double* __restrict v, double* __restrict gx, double* __restrict gy,
-                                              double* __restrict gz, Value&& value, Sample&& sample) {
+                                              double* __restrict gz) {
   for (int k = 0; k < n; ++k) {
     const bool in = detail::in_box(c.world_bounds, x[k], y[k], z[k]);
     if constexpr (Grad) {
-      const detail::PointSample p = sample(c, x[k], y[k], z[k]);
+      const detail::PointSample p = Kernels::sample(c, x[k], y[k], z[k]);
       v[k] += in ? p.f : 0.0;
       gx[k] += in ? p.gx : 0.0;
       gy[k] += in ? p.gy : 0.0;
       gz[k] += in ? p.gz : 0.0;
     } else {
-      const double f = value(c, x[k], y[k], z[k]);
+      const double f = Kernels::value(c, x[k], y[k], z[k]);
       v[k] += in ? f : 0.0;
     }
   }
 }
 
+// The same for any form and kernel, one instance of the loop each.
 template <bool Grad>
-void add_wyvill_point(const CompiledPrimitive& c, int n, const double* x, const double* y, const double* z, double* v,
-                      double* gx, double* gy, double* gz) {
-  add_kernel<Grad>(c, n, x, y, z, v, gx, gy, gz, detail::wyvill_point_value, detail::wyvill_point_sample);
-}
-
-template <bool Grad>
-void add_wyvill_segments(const CompiledPrimitive& c, int n, const double* x, const double* y, const double* z, double* v,
-                         double* gx, double* gy, double* gz) {
-  if (c.wyvill_segment)
-    return add_kernel<Grad>(c, n, x, y, z, v, gx, gy, gz, detail::wyvill_segment_value, detail::wyvill_segment_sample);
-  add_kernel<Grad>(c, n, x, y, z, v, gx, gy, gz, detail::wyvill_polyline_value, detail::wyvill_polyline_sample);
+void add_inline_kernel(const CompiledPrimitive& c, int n, const double* x, const double* y, const double* z, double* v,
+                       double* gx, double* gy, double* gz) {
+  detail::with_inline_kernels(c, [&](auto kernels) { add_kernel<Grad, decltype(kernels)>(c, n, x, y, z, v, gx, gy, gz); });
 }
 
 // Sums of f (and ∇f) at a chunk's points.
@@ -89,9 +82,8 @@ void add_primitive(const CompiledPrimitive& c, const Chunk& ch, const Aabb& box,
                    double* gz) {
   const int n = ch.n;
   if (!c.world_bounds.overlaps(box)) return;
-  if (c.wyvill_point) return add_wyvill_point<Grad>(c, n, ch.x.data(), ch.y.data(), ch.z.data(), v, gx, gy, gz);
-  if (c.wyvill_segment || c.wyvill_polyline)
-    return add_wyvill_segments<Grad>(c, n, ch.x.data(), ch.y.data(), ch.z.data(), v, gx, gy, gz);
+  if (c.form != CompiledPrimitive::Form::general)
+    return add_inline_kernel<Grad>(c, n, ch.x.data(), ch.y.data(), ch.z.data(), v, gx, gy, gz);
   for (int k = 0; k < n; ++k) {
     if (!detail::in_box(c.world_bounds, ch.x[k], ch.y[k], ch.z[k])) continue;
     const Vec3 p(ch.x[k], ch.y[k], ch.z[k]);
@@ -129,17 +121,12 @@ std::pair<int, int> index_range(std::span<const double> xs, double lo, double hi
 }  // namespace
 
 namespace detail {
-double wyvill_point_value_at(const CompiledPrimitive& c, const Vec3& x) { return wyvill_point_value(c, x.x(), x.y(), x.z()); }
-FieldSample wyvill_point_sample_at(const CompiledPrimitive& c, const Vec3& x) {
-  const PointSample p = wyvill_point_sample(c, x.x(), x.y(), x.z());
-  return {p.f, Vec3(p.gx, p.gy, p.gz)};
+double inline_value_at(const CompiledPrimitive& c, const Vec3& x) {
+  return with_inline_kernels(c, [&](auto kernels) { return decltype(kernels)::value(c, x.x(), x.y(), x.z()); });
 }
-double wyvill_segments_value_at(const CompiledPrimitive& c, const Vec3& x) {
-  return c.wyvill_segment ? wyvill_segment_value(c, x.x(), x.y(), x.z()) : wyvill_polyline_value(c, x.x(), x.y(), x.z());
-}
-FieldSample wyvill_segments_sample_at(const CompiledPrimitive& c, const Vec3& x) {
+FieldSample inline_sample_at(const CompiledPrimitive& c, const Vec3& x) {
   const PointSample p =
-      c.wyvill_segment ? wyvill_segment_sample(c, x.x(), x.y(), x.z()) : wyvill_polyline_sample(c, x.x(), x.y(), x.z());
+      with_inline_kernels(c, [&](auto kernels) { return decltype(kernels)::sample(c, x.x(), x.y(), x.z()); });
   return {p.f, Vec3(p.gx, p.gy, p.gz)};
 }
 }  // namespace detail
@@ -294,7 +281,7 @@ void FieldWindow::value_ranges(std::span<const double> xs, std::span<const doubl
   const std::array<std::span<const double>, 3> edges{xs, ys, zs};
   for (int p : prims_) {
     const CompiledPrimitive& c = f.prims[p];
-    if (!(c.wyvill_point && c.diagonal)) {
+    if (!detail::diagonal_point(c)) {
       for (int k = 0; k < nc; ++k)
         for (int j = 0; j < nb; ++j)
           for (int i = 0; i < na; ++i) {
@@ -319,7 +306,6 @@ void FieldWindow::value_ranges(std::span<const double> xs, std::span<const doubl
         ax.near2[q] = gap * gap, ax.far2[q] = reach * reach;
       }
     }
-    const auto k_of = [](double s) { return s < 1 ? std::fma(s, std::fma(s, std::fma(s, -4.0 / 9, 17.0 / 9), -22.0 / 9), 1.0) : 0.0; };
     for (int k = 0; k < nc; ++k) {
       if (!axes[2].meets[k]) continue;
       for (int j = 0; j < nb; ++j) {
@@ -328,11 +314,10 @@ void FieldWindow::value_ranges(std::span<const double> xs, std::span<const doubl
           if (!axes[0].meets[i]) continue;
           const double near2 = axes[0].near2[i] + axes[1].near2[j] + axes[2].near2[k];
           const double far2 = axes[0].far2[i] + axes[1].far2[j] + axes[2].far2[k];
-          double lo = c.weight * k_of(far2 * c.inv_r2), hi = c.weight * k_of(near2 * c.inv_r2);
-          if (lo > hi) std::swap(lo, hi);
-          if (!(axes[0].holds[i] && axes[1].holds[j] && axes[2].holds[k])) lo = std::min(lo, 0.0), hi = std::max(hi, 0.0);
+          const bool whole = axes[0].holds[i] && axes[1].holds[j] && axes[2].holds[k];
+          const ValueRange p = detail::point_range(c, near2 * c.inv_r2, far2 * c.inv_r2, whole);
           ValueRange& r = out[i + na * (j + nb * k)];
-          r.lo += lo - 1e-9 * (1 + std::abs(lo)), r.hi += hi + 1e-9 * (1 + std::abs(hi));
+          r.lo += p.lo, r.hi += p.hi;
         }
       }
     }
@@ -456,7 +441,7 @@ void add_primitive_lattice(const CompiledPrimitive& c, const Lattice& l, double*
   const auto [j0, j1] = index_range(ys, c.world_bounds.min.y(), c.world_bounds.max.y());
   const auto [k0, k1] = index_range(zs, c.world_bounds.min.z(), c.world_bounds.max.z());
   if (i0 >= i1 || j0 >= j1 || k0 >= k1) return;
-  const bool separable = c.wyvill_point && c.diagonal;
+  const bool separable = detail::diagonal_point(c);
   if (separable) {  // the local coordinates per axis; off-diagonal terms are exact zeros
     wx2v.resize(xs.size()), wy2v.resize(ys.size()), wzv.resize(zs.size());
     for (int i = i0; i < i1; ++i) {
@@ -469,7 +454,9 @@ void add_primitive_lattice(const CompiledPrimitive& c, const Lattice& l, double*
     }
     for (int k = k0; k < k1; ++k) wzv[k] = detail::local_coordinate(c, 2, 0, 0, zs[k]) - c.a.z();
   }
-  const double r2 = c.r2, weight = c.weight;
+  const double r2 = c.r2, reach2 = c.r2 * c.s_reach;
+  detail::with_kernel(c, [&](auto kernel) {
+  constexpr Kernel K = decltype(kernel)::value;
   for (int k = k0; k < k1; ++k)
     for (int j = j0; j < j1; ++j) {
       const LatticeRow r = l.rows[j + l.ny() * k];
@@ -479,32 +466,25 @@ void add_primitive_lattice(const CompiledPrimitive& c, const Lattice& l, double*
       if (separable) {
         const double wy2 = wy2v[j], wz = wzv[k];
         const double* __restrict wx2 = wx2v.data();
-        // Only where the row passes through the ball s < 1 is f non-zero: skip the ends of
-        // the box's span where wx² exceeds what is left of r² by more than rounding could
-        // explain (a conservative cut; the test s < 1 below still decides).
-        const double room = (r2 - (wy2 + wz * wz)) + 1e-12 * r2;
+        // Only where the row passes through the ball s < s_reach is f non-zero: skip the ends
+        // of the box's span where wx² exceeds what is left of r² s_reach by more than rounding
+        // could explain (a conservative cut; the kernel below still decides).
+        const double room = (reach2 - (wy2 + wz * wz)) + 1e-12 * reach2;
         if (room <= 0) continue;
         int from = lo, to = hi;
         while (from < to && wx2[from] > room) ++from;
         while (to > from && wx2[to - 1] > room) --to;
-        for (int i = from; i < to; ++i) {
-          const double q = std::fma(wz, wz, wx2[i] + wy2) / r2;  // = wyvill_s
-          const double f = detail::wyvill_of_s(q) * weight;
-          o[i] += q < 1 ? f : 0.0;
-        }
-      } else if (c.wyvill_point) {
+        for (int i = from; i < to; ++i) o[i] += detail::weighted_kernel<K>(c, std::fma(wz, wz, wx2[i] + wy2) / r2);  // s as wyvill_s
+      } else if (c.form != CompiledPrimitive::Form::general) {
         const double y = ys[j], z = zs[k];
-        for (int i = lo; i < hi; ++i) o[i] += detail::wyvill_point_value(c, xs[i], y, z);
-      } else if (c.wyvill_segment) {
-        const double y = ys[j], z = zs[k];
-        for (int i = lo; i < hi; ++i) o[i] += detail::wyvill_segment_value(c, xs[i], y, z);
-      } else if (c.wyvill_polyline) {
-        const double y = ys[j], z = zs[k];
-        for (int i = lo; i < hi; ++i) o[i] += detail::wyvill_polyline_value(c, xs[i], y, z);
+        detail::with_inline_kernels(c, [&](auto kernels) {
+          for (int i = lo; i < hi; ++i) o[i] += decltype(kernels)::value(c, xs[i], y, z);
+        });
       } else {
         for (int i = lo; i < hi; ++i) o[i] += c.value(Vec3(xs[i], ys[j], zs[k]));
       }
     }
+  });
 }
 
 }  // namespace
