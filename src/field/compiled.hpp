@@ -341,17 +341,19 @@ template <class F>
     default: return f(std::integral_constant<Kernel, Kernel::wyvill>{});
   }
 }
-// f(kernels) with c's inline kernels (c.form ≠ general): PointKernel<K>, SegmentKernel<K>,
-// PolylineKernel<K> or RingKernel<K> for c's kernel K.
+// f(kernels) with the inline kernels of c's form for kernel K (c.form ≠ general):
+// PointKernel<K>, SegmentKernel<K>, PolylineKernel<K> or RingKernel<K>.
+template <Kernel K, class F>
+[[gnu::always_inline]] inline decltype(auto) with_form_kernels(const CompiledPrimitive& c, F&& f) {
+  if (c.form == CompiledPrimitive::Form::point) return f(PointKernel<K>{});
+  if (c.form == CompiledPrimitive::Form::segment) return f(SegmentKernel<K>{});
+  if (c.form == CompiledPrimitive::Form::ring) return f(RingKernel<K>{});
+  return f(PolylineKernel<K>{});
+}
+// The same for c's own kernel.
 template <class F>
 [[gnu::always_inline]] inline decltype(auto) with_inline_kernels(const CompiledPrimitive& c, F&& f) {
-  return with_kernel(c, [&](auto kernel) -> decltype(auto) {
-    constexpr Kernel K = decltype(kernel)::value;
-    if (c.form == CompiledPrimitive::Form::point) return f(PointKernel<K>{});
-    if (c.form == CompiledPrimitive::Form::segment) return f(SegmentKernel<K>{});
-    if (c.form == CompiledPrimitive::Form::ring) return f(RingKernel<K>{});
-    return f(PolylineKernel<K>{});
-  });
+  return with_kernel(c, [&](auto kernel) -> decltype(auto) { return with_form_kernels<decltype(kernel)::value>(c, f); });
 }
 // The same as out-of-line functions compiled with fp-contract=off (window.cpp), for the scalar path.
 double inline_value_at(const CompiledPrimitive& c, const Vec3& x);
@@ -389,16 +391,15 @@ struct AxisSpan {
 // Bounds of a point's f where s = |p − a|²/r² lies in [s_near, s_far]: every kernel is
 // non-increasing in s. With `whole` false the box reaches outside c's, where f = 0. Padded for
 // rounding, and for blinn by its cut-off too (rounding may put a point on either side of it).
+template <Kernel K>
 [[gnu::always_inline]] inline ValueRange point_range(const CompiledPrimitive& c, double s_near, double s_far, bool whole) {
   double lo, hi;
-  if (c.kernel == Kernel::wyvill) {  // the sample path's Horner form
+  if constexpr (K == Kernel::wyvill) {  // the sample path's Horner form
     const auto k_of = [](double s) { return s < 1 ? std::fma(s, std::fma(s, std::fma(s, -4.0 / 9, 17.0 / 9), -22.0 / 9), 1.0) : 0.0; };
     lo = c.weight * k_of(s_far), hi = c.weight * k_of(s_near);
   } else {
-    with_kernel(c, [&](auto kernel) {
-      lo = c.weight * kernel_of_s<decltype(kernel)::value>(c, s_far), hi = c.weight * kernel_of_s<decltype(kernel)::value>(c, s_near);
-    });
-    if (c.kernel == Kernel::blinn) lo -= kBlinnCutoff * std::abs(c.weight), hi += kBlinnCutoff * std::abs(c.weight);
+    lo = c.weight * kernel_of_s<K>(c, s_far), hi = c.weight * kernel_of_s<K>(c, s_near);
+    if constexpr (K == Kernel::blinn) lo -= kBlinnCutoff * std::abs(c.weight), hi += kBlinnCutoff * std::abs(c.weight);
   }
   if (lo > hi) std::swap(lo, hi);
   if (!whole) lo = std::min(lo, 0.0), hi = std::max(hi, 0.0);
@@ -417,7 +418,7 @@ struct AxisSpan {
     const AxisSpan a = local_axis_span(c, k, w_lo, w_hi);
     near2 += a.gap * a.gap, far2 += a.reach * a.reach;
   }
-  return point_range(c, near2 * c.inv_r2, far2 * c.inv_r2, whole);
+  return with_kernel(c, [&](auto kernel) { return point_range<decltype(kernel)::value>(c, near2 * c.inv_r2, far2 * c.inv_r2, whole); });
 }
 // A point with L diagonal: its f is 0 outside an axis-aligned ellipsoid, which the fast bounds
 // and the grid use.

@@ -306,21 +306,23 @@ void FieldWindow::value_ranges(std::span<const double> xs, std::span<const doubl
         ax.near2[q] = gap * gap, ax.far2[q] = reach * reach;
       }
     }
-    for (int k = 0; k < nc; ++k) {
-      if (!axes[2].meets[k]) continue;
-      for (int j = 0; j < nb; ++j) {
-        if (!axes[1].meets[j]) continue;
-        for (int i = 0; i < na; ++i) {
-          if (!axes[0].meets[i]) continue;
-          const double near2 = axes[0].near2[i] + axes[1].near2[j] + axes[2].near2[k];
-          const double far2 = axes[0].far2[i] + axes[1].far2[j] + axes[2].far2[k];
-          const bool whole = axes[0].holds[i] && axes[1].holds[j] && axes[2].holds[k];
-          const ValueRange p = detail::point_range(c, near2 * c.inv_r2, far2 * c.inv_r2, whole);
-          ValueRange& r = out[i + na * (j + nb * k)];
-          r.lo += p.lo, r.hi += p.hi;
+    detail::with_kernel(c, [&](auto kernel) {
+      for (int k = 0; k < nc; ++k) {
+        if (!axes[2].meets[k]) continue;
+        for (int j = 0; j < nb; ++j) {
+          if (!axes[1].meets[j]) continue;
+          for (int i = 0; i < na; ++i) {
+            if (!axes[0].meets[i]) continue;
+            const double near2 = axes[0].near2[i] + axes[1].near2[j] + axes[2].near2[k];
+            const double far2 = axes[0].far2[i] + axes[1].far2[j] + axes[2].far2[k];
+            const bool whole = axes[0].holds[i] && axes[1].holds[j] && axes[2].holds[k];
+            const ValueRange p = detail::point_range<decltype(kernel)::value>(c, near2 * c.inv_r2, far2 * c.inv_r2, whole);
+            ValueRange& r = out[i + na * (j + nb * k)];
+            r.lo += p.lo, r.hi += p.hi;
+          }
         }
       }
-    }
+    });
   }
   for (ValueRange& r : out) r = detail::padded(r.lo, r.hi);
 }
@@ -434,6 +436,7 @@ struct Lattice {
 
 // Adds primitive c's f at the lattice's wanted samples inside its box to `out` (the others
 // get nothing: f is 0 there). wx2, wy2, wz: scratch for the separable per-axis offsets.
+template <Kernel K>
 void add_primitive_lattice(const CompiledPrimitive& c, const Lattice& l, double* out, std::vector<double>& wx2v,
                            std::vector<double>& wy2v, std::vector<double>& wzv) {
   const std::span<const double> xs = l.xs, ys = l.ys, zs = l.zs;
@@ -455,8 +458,6 @@ void add_primitive_lattice(const CompiledPrimitive& c, const Lattice& l, double*
     for (int k = k0; k < k1; ++k) wzv[k] = detail::local_coordinate(c, 2, 0, 0, zs[k]) - c.a.z();
   }
   const double r2 = c.r2, reach2 = c.r2 * c.s_reach;
-  detail::with_kernel(c, [&](auto kernel) {
-  constexpr Kernel K = decltype(kernel)::value;
   for (int k = k0; k < k1; ++k)
     for (int j = j0; j < j1; ++j) {
       const LatticeRow r = l.rows[j + l.ny() * k];
@@ -477,14 +478,17 @@ void add_primitive_lattice(const CompiledPrimitive& c, const Lattice& l, double*
         for (int i = from; i < to; ++i) o[i] += detail::weighted_kernel<K>(c, std::fma(wz, wz, wx2[i] + wy2) / r2);  // s as wyvill_s
       } else if (c.form != CompiledPrimitive::Form::general) {
         const double y = ys[j], z = zs[k];
-        detail::with_inline_kernels(c, [&](auto kernels) {
+        detail::with_form_kernels<K>(c, [&](auto kernels) {
           for (int i = lo; i < hi; ++i) o[i] += decltype(kernels)::value(c, xs[i], y, z);
         });
       } else {
         for (int i = lo; i < hi; ++i) o[i] += c.value(Vec3(xs[i], ys[j], zs[k]));
       }
     }
-  });
+}
+void add_primitive_lattice(const CompiledPrimitive& c, const Lattice& l, double* out, std::vector<double>& wx2v,
+                           std::vector<double>& wy2v, std::vector<double>& wzv) {
+  detail::with_kernel(c, [&](auto kernel) { add_primitive_lattice<decltype(kernel)::value>(c, l, out, wx2v, wy2v, wzv); });
 }
 
 }  // namespace
