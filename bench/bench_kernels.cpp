@@ -1,6 +1,7 @@
-// Every kernel on every skeleton: scene to mesh and particles per second on the layout of
-// bench_blobs_64 (its 64 centres, 256³ over [-1.4, 1.4]³), so that the non-wyvill kernels and
-// the rings can be held against the wyvill points the rest of bench/ measures.
+// Every kernel on every skeleton, so that the non-wyvill kernels and the rings can be held
+// against the wyvill points the rest of bench/ measures: scene to mesh (256³ over [-1.4, 1.4]³)
+// and batched samples on the layout of bench_blobs_64 (its 64 centres), and particles on the
+// bundled kernel and ring scenes.
 //   build/bench/bench_kernels [--benchmark_filter=mesh/]
 #include "blobtex/mesh.hpp"
 #include "blobtex/pipeline.hpp"
@@ -10,6 +11,7 @@
 #include <tbb/task_arena.h>
 
 #include <cmath>
+#include <cstddef>
 #include <map>
 #include <memory>
 #include <string>
@@ -38,18 +40,14 @@ Scene kernel_scene(Kernel kernel, const std::string& skeleton) {
     if (skeleton == "segment") p.skeleton = SegmentSkeleton{c - 0.15 * d, c + 0.15 * d, 0.3, 0.3};
     if (skeleton == "ring") p.skeleton = RingSkeleton{c, d, 0.25, 0.3};
   }
-  const Aabb box{Vec3::Constant(-1.4), Vec3::Constant(1.4)};
-  scene.texturing.support = SupportSpec{SphereShape{Vec3::Zero(), 1.4}, {}};
-  scene.textures["bench"] = TextureSpec{CheckerPattern{16, 8}};
-  scene.texturing.texture = "bench";
-  scene.mesh.bounds = box;
+  scene.mesh.bounds = Aabb{Vec3::Constant(-1.4), Vec3::Constant(1.4)};
   return scene;
 }
 
 struct Prepared {
   Scene scene;
   std::unique_ptr<Field> field;
-  std::vector<Vec3> start_points;  // mesh vertices at resolution 96
+  std::vector<Vec3> points;  // mesh vertices at resolution 96: consecutive ones lie close together
 };
 
 Prepared& prepared(Kernel kernel, const std::string& skeleton) {
@@ -62,7 +60,7 @@ Prepared& prepared(Kernel kernel, const std::string& skeleton) {
     PolygonizeSettings ps;
     ps.resolution = 96;
     ps.bounds = slot->scene.mesh.bounds;
-    slot->start_points = polygonize(*slot->field, ps).positions;
+    slot->points = polygonize(*slot->field, ps).positions;
   }
   return *slot;
 }
@@ -82,22 +80,38 @@ void mesh(benchmark::State& state, Kernel kernel, const std::string& skeleton) {
   state.counters["threads"] = tbb::this_task_arena::max_concurrency();
 }
 
-void trace(benchmark::State& state, Kernel kernel, const std::string& skeleton) {
+// Batched values and gradients at points near the surface (what the tracer and the ray tracer
+// ask for), one thread.
+void samples(benchmark::State& state, Kernel kernel, const std::string& skeleton) {
   const Prepared& p = prepared(kernel, skeleton);
-  Scene scene = p.scene;
-  scene.texturing.method = Method::single;
+  std::vector<FieldSample> out(p.points.size());
+  for (auto _ : state) {
+    p.field->samples(p.points, out);
+    benchmark::DoNotOptimize(out.data());
+  }
+  state.counters["samples/s"] = benchmark::Counter(static_cast<double>(p.points.size()), benchmark::Counter::kIsIterationInvariantRate);
+}
+
+// Kinematic rk45 particles from the mesh vertices (resolution 128) of a bundled scene, to its
+// own support: the kernel scenes (two blended points) and the ring.
+void trace(benchmark::State& state, const std::string& file) {
+  Scene scene = load_scene(BLOBTEX_SOURCE_DIR "/scenes/primitives/" + file);
   scene.texturing.motion = MotionModel::kinematic;
   scene.texturing.integrator = Integrator::rk45;
+  const Field field(scene.model, scene.iso, 0);
+  PolygonizeSettings ps;
+  ps.resolution = 128;
+  ps.bounds = scene.mesh.bounds;
+  const std::vector<Vec3> points = polygonize(field, ps).positions;
   TraceCounts counts;
   for (auto _ : state) {
-    const TexturingResult r = compute_texture_coordinates(scene, *p.field, 0, p.start_points);
+    const TexturingResult r = compute_texture_coordinates(scene, field, 0, points);
     counts = r.counts;
     benchmark::DoNotOptimize(r.layers.data());
   }
-  const double n = static_cast<double>(p.start_points.size());
+  const double n = static_cast<double>(points.size());
   state.counters["particles/s"] = benchmark::Counter(n, benchmark::Counter::kIsIterationInvariantRate);
   state.counters["evals/particle"] = counts.field_evaluations / n;
-  state.counters["lost"] = static_cast<double>(counts.lost);
   state.counters["threads"] = tbb::this_task_arena::max_concurrency();
 }
 
@@ -111,11 +125,16 @@ void register_all() {
           ->Unit(benchmark::kMillisecond)
           ->MinTime(1)
           ->UseRealTime();
-      benchmark::RegisterBenchmark(("trace/" + tail).c_str(), [k = kernel, skeleton](benchmark::State& s) { trace(s, k, skeleton); })
+      benchmark::RegisterBenchmark(("samples/" + tail).c_str(),
+                                   [k = kernel, skeleton](benchmark::State& s) { samples(s, k, skeleton); })
           ->Unit(benchmark::kMillisecond)
-          ->Iterations(2)
-          ->UseRealTime();
+          ->MinTime(0.5);
     }
+  for (const char* file : {"kernel_wyvill.json", "kernel_metaball.json", "kernel_blinn.json", "ring.json"})
+    benchmark::RegisterBenchmark((std::string("trace/") + file).c_str(), [file](benchmark::State& s) { trace(s, file); })
+        ->Unit(benchmark::kMillisecond)
+        ->MinTime(1)
+        ->UseRealTime();
 }
 
 }  // namespace

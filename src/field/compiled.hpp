@@ -19,23 +19,11 @@ struct SkeletonSegment {
   double r = 1, dr = 0;
 };
 
-// One primitive with its skeleton expressed in its local frame and world→local resolved.
+// One primitive with its skeleton expressed in its local frame and world→local resolved. The
+// members the inline kernels read come first, so that they share few cache lines.
 struct CompiledPrimitive {
   SkeletonKind kind = SkeletonKind::point;
   Kernel kernel = Kernel::wyvill;
-  double blobbiness = 3, weight = 1;
-  Mat3 to_local_linear;          // p = L x + l
-  Vec3 to_local_offset;
-  Mat3 to_local_linear_t;        // Lᵀ, for gradients
-  double local_stretch = 1;      // ‖L‖₂ (padded up): how far a world step can move the local point
-  Affine to_world;               // M_i
-  Aabb world_bounds;
-  // Skeleton (local frame). point: a; segment: a, b, r, rb; ring: a = centre, b = normal, major.
-  Vec3 a = Vec3::Zero(), b = Vec3::Zero();
-  double r = 1, rb = 1, major = 0;
-  std::vector<Vec3> points;      // polyline
-  std::vector<double> radii;
-  const Node* node = nullptr;
   // Every skeleton and kernel has an inline kernel in s = d²/R² (below); `general`, the plain
   // path through q, is kept for a skeleton without one.
   enum class Form : unsigned char { general, point, segment, polyline, ring };
@@ -45,12 +33,26 @@ struct CompiledPrimitive {
   // A segment, or a polyline of several, with the wyvill kernel: k is a polynomial in
   // s = d²/R(t)² of the nearest piece, no square root.
   bool wyvill_segment = false, wyvill_polyline = false;
-  Vec3 ring_u = Vec3::Zero();    // ring: the unit vector ⊥ b towards the circle point taken on the axis
-  double s_reach = 1;            // k(s) = 0 for s ≥ s_reach (the kernel's reach, squared)
-  double minus_b = -3;           // −blobbiness, blinn's exponent factor
-  std::vector<SkeletonSegment> segments;  // segment and polyline skeletons, piece by piece
   bool diagonal = false;         // L is diagonal: the local coordinates separate per axis
+  double weight = 1;
   double r2 = 1, inv_r2 = 1, two_inv_r2 = 2;
+  double minus_b = -3;           // −blobbiness, blinn's exponent factor
+  Aabb world_bounds;
+  Mat3 to_local_linear;          // p = L x + l
+  Vec3 to_local_offset;
+  // Skeleton (local frame). point: a; segment: a, b, r, rb; ring: a = centre, b = normal, major.
+  Vec3 a = Vec3::Zero(), b = Vec3::Zero();
+  double r = 1, rb = 1, major = 0;
+  Vec3 ring_u = Vec3::Zero();    // ring: the unit vector ⊥ b towards the circle point taken on the axis
+  std::vector<SkeletonSegment> segments;  // segment and polyline skeletons, piece by piece
+  double s_reach = 1;            // k(s) = 0 for s ≥ s_reach (the kernel's reach, squared)
+  double blobbiness = 3;
+  double local_stretch = 1;      // ‖L‖₂ (padded up): how far a world step can move the local point
+  Mat3 to_local_linear_t;        // Lᵀ, for gradients
+  Affine to_world;               // M_i
+  std::vector<Vec3> points;      // polyline
+  std::vector<double> radii;
+  const Node* node = nullptr;
 
   double value(const Vec3& x) const;
   FieldSample sample(const Vec3& x) const;

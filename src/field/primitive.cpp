@@ -229,8 +229,7 @@ CompiledPrimitive compile_primitive(const Node& node, const Affine& to_world) {
   c.to_local_linear = inv.linear();
   c.to_local_offset = inv.translation();
   c.to_local_linear_t = c.to_local_linear.transpose();
-  // ‖L‖₂, its largest singular value, padded for the decomposition's rounding.
-  c.local_stretch = Eigen::JacobiSVD<Mat3>(c.to_local_linear).singularValues()(0) * (1 + 1e-9);
+
   c.world_bounds = transformed(local_bounds(c), to_world);
   c.wyvill_point = c.kind == SkeletonKind::point && c.kernel == Kernel::wyvill;
   const auto piece = [](const Vec3& a, const Vec3& b, double ra, double rb) {
@@ -255,6 +254,8 @@ CompiledPrimitive compile_primitive(const Node& node, const Affine& to_world) {
   c.minus_b = -c.blobbiness;
   const Mat3& L = c.to_local_linear;
   c.diagonal = L(0, 1) == 0 && L(0, 2) == 0 && L(1, 0) == 0 && L(1, 2) == 0 && L(2, 0) == 0 && L(2, 1) == 0;
+  // ‖L‖₂, its largest singular value (of a diagonal L, its largest |entry|), padded for rounding.
+  c.local_stretch = (c.diagonal ? L.diagonal().cwiseAbs().maxCoeff() : Eigen::JacobiSVD<Mat3>(L).singularValues()(0)) * (1 + 1e-9);
   c.r2 = c.r * c.r;
   c.inv_r2 = 1 / c.r2;
   c.two_inv_r2 = 2 * c.inv_r2;
