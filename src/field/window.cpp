@@ -434,6 +434,36 @@ struct Lattice {
   }
 };
 
+// A ring with L diagonal over the lattice's samples in [i0, i1) × [j0, j1) × [k0, k1). Its f is
+// exactly 0 outside the ball |p − a| ≤ major + R and the slab |(p − a)·b| ≤ R (R = r √s_reach),
+// since the distance to the circle is at least |p − a| − major and at least |(p − a)·b|. Along
+// a row the two meet in one interval, so the row's ends outside either are skipped (with a
+// margin over rounding); the kernel decides inside. ox, oy, oz: scratch for the per-axis
+// local offsets from the centre.
+template <Kernel K>
+void add_ring_lattice(const CompiledPrimitive& c, const Lattice& l, double* out, std::array<int, 6> range,
+                      std::vector<double>& ox, std::vector<double>& oy, std::vector<double>& oz) {
+  const auto [i0, i1, j0, j1, k0, k1] = range;
+  ox.resize(l.xs.size()), oy.resize(l.ys.size()), oz.resize(l.zs.size());
+  for (int i = i0; i < i1; ++i) ox[i] = detail::local_coordinate(c, 0, l.xs[i], 0, 0) - c.a.x();
+  for (int j = j0; j < j1; ++j) oy[j] = detail::local_coordinate(c, 1, 0, l.ys[j], 0) - c.a.y();
+  for (int k = k0; k < k1; ++k) oz[k] = detail::local_coordinate(c, 2, 0, 0, l.zs[k]) - c.a.z();
+  const double R = c.r * std::sqrt(c.s_reach);
+  const double ball2 = (c.major + R) * (c.major + R) * (1 + 1e-9), slab = R * (1 + 1e-9);
+  for (int k = k0; k < k1; ++k)
+    for (int j = j0; j < j1; ++j) {
+      const LatticeRow r = l.rows[j + l.ny() * k];
+      int from = std::max(r.begin, i0), to = std::min(r.end, i1);
+      const double yz2 = oy[j] * oy[j] + oz[k] * oz[k], h_yz = oy[j] * c.b.y() + oz[k] * c.b.z();
+      const auto outside = [&](int i) { return ox[i] * ox[i] + yz2 > ball2 || std::abs(ox[i] * c.b.x() + h_yz) > slab; };
+      while (from < to && outside(from)) ++from;
+      while (to > from && outside(to - 1)) --to;
+      double* __restrict o = l.row_of(out, j, k);
+      const double y = l.ys[j], z = l.zs[k];
+      for (int i = from; i < to; ++i) o[i] += detail::RingKernel<K>::value(c, l.xs[i], y, z);
+    }
+}
+
 // Adds primitive c's f at the lattice's wanted samples inside its box to `out` (the others
 // get nothing: f is 0 there). wx2, wy2, wz: scratch for the separable per-axis offsets.
 template <Kernel K>
@@ -444,6 +474,8 @@ void add_primitive_lattice(const CompiledPrimitive& c, const Lattice& l, double*
   const auto [j0, j1] = index_range(ys, c.world_bounds.min.y(), c.world_bounds.max.y());
   const auto [k0, k1] = index_range(zs, c.world_bounds.min.z(), c.world_bounds.max.z());
   if (i0 >= i1 || j0 >= j1 || k0 >= k1) return;
+  if (c.form == CompiledPrimitive::Form::ring && c.diagonal)
+    return add_ring_lattice<K>(c, l, out, {i0, i1, j0, j1, k0, k1}, wx2v, wy2v, wzv);
   const bool separable = detail::diagonal_point(c);
   if (separable) {  // the local coordinates per axis; off-diagonal terms are exact zeros
     wx2v.resize(xs.size()), wy2v.resize(ys.size()), wzv.resize(zs.size());
