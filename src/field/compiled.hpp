@@ -95,8 +95,8 @@ constexpr double kBlinnCutoff = 1e-6;
 
 // Every kernel as a function of s = q² (no root for wyvill and blinn), weight not applied:
 // k(s), and k with dk/ds, both exactly 0 where k is (beyond the reach, below blinn's cut-off).
-// Selects rather than branches, so that point loops vectorize (the metaball's root does,
-// blinn's exp does not). For wyvill these are the value path's arithmetic.
+// Selects rather than branches, so that point loops vectorize (the metaball's root and
+// exp_nonpositive do too). For wyvill these are the value path's arithmetic.
 struct KernelSample {
   double k, dk;
 };
