@@ -24,10 +24,9 @@ struct SkeletonSegment {
 struct CompiledPrimitive {
   SkeletonKind kind = SkeletonKind::point;
   Kernel kernel = Kernel::wyvill;
-  // Every skeleton and kernel has an inline kernel in s = d²/R² (below); `general`, the plain
-  // path through q, is kept for a skeleton without one.
-  enum class Form : unsigned char { general, point, segment, polyline, ring };
-  Form form = Form::general;
+  // Every skeleton and kernel has an inline kernel in s = d²/R² (below), by skeleton form.
+  enum class Form : unsigned char { point, segment, polyline, ring };
+  Form form = Form::point;
   // A point with the wyvill kernel, the blobby hot path: k is a polynomial in s = |p − a|²/r².
   bool wyvill_point = false;
   // A segment, or a polyline of several, with the wyvill kernel: k is a polynomial in
@@ -48,7 +47,6 @@ struct CompiledPrimitive {
   double s_reach = 1;            // k(s) = 0 for s ≥ s_reach (the kernel's reach, squared)
   double blobbiness = 3;
   double local_stretch = 1;      // ‖L‖₂ (padded up): how far a world step can move the local point
-  Mat3 to_local_linear_t;        // Lᵀ, for gradients
   Affine to_world;               // M_i
   std::vector<Vec3> points;      // polyline
   std::vector<double> radii;
@@ -343,7 +341,7 @@ template <class F>
     default: return f(std::integral_constant<Kernel, Kernel::wyvill>{});
   }
 }
-// f(kernels) with the inline kernels of c's form for kernel K (c.form ≠ general):
+// f(kernels) with the inline kernels of c's form for kernel K:
 // PointKernel<K>, SegmentKernel<K>, PolylineKernel<K> or RingKernel<K>.
 template <Kernel K, class F>
 [[gnu::always_inline]] inline decltype(auto) with_form_kernels(const CompiledPrimitive& c, F&& f) {

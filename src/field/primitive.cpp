@@ -1,4 +1,4 @@
-// Skeletal primitives: distance to the skeleton, q = d/R, and its gradient in the local frame.
+// Skeletal primitives: compiling them, their bounds over a box (distances to the skeleton).
 #include "compiled.hpp"
 
 #include <Eigen/SVD>
@@ -10,88 +10,31 @@ namespace blobtex::detail {
 
 namespace {
 
-// q and ∇q of a point skeleton.
-double point_q(const Vec3& p, const Vec3& c, double r, Vec3* grad) {
-  const Vec3 w = p - c;
-  const double d = w.norm();
-  if (grad) *grad = d > 0 ? Vec3(w / (d * r)) : Vec3::Zero();
-  return d / r;
-}
-
-// q and ∇q of a tapered segment: R(t) = ra + t (rb − ra), t of the nearest skeleton point.
-double segment_q(const Vec3& p, const Vec3& a, const Vec3& b, double ra, double rb, Vec3* grad,
-                 double* distance = nullptr) {
+// Distance from p to the segment a → b.
+double segment_distance(const Vec3& p, const Vec3& a, const Vec3& b) {
   const Vec3 ab = b - a;
   const double len2 = ab.squaredNorm();
-  double t = len2 > 0 ? (p - a).dot(ab) / len2 : 0.0;
-  const bool interior = t > 0 && t < 1;
-  t = std::clamp(t, 0.0, 1.0);
-  const Vec3 w = p - (a + t * ab);
-  const double d = w.norm();
-  const double R = ra + t * (rb - ra);
-  if (distance) *distance = d;
-  if (grad) {
-    const Vec3 grad_d = d > 0 ? Vec3(w / d) : Vec3::Zero();
-    const Vec3 grad_R = interior ? Vec3((rb - ra) * ab / len2) : Vec3::Zero();
-    *grad = grad_d / R - (d / (R * R)) * grad_R;
-  }
-  return d / R;
+  const double t = len2 > 0 ? std::clamp((p - a).dot(ab) / len2, 0.0, 1.0) : 0.0;
+  return (p - (a + t * ab)).norm();
 }
 
-double ring_q(const Vec3& p, const Vec3& c, const Vec3& n, double major, double r, Vec3* grad) {
+// Distance from p to the circle of radius `major` about c in the plane of unit normal n:
+// √((ρ − major)² + h²), h the height over the plane and ρ the distance from the axis.
+double ring_distance(const Vec3& p, const Vec3& c, const Vec3& n, double major) {
   const Vec3 w = p - c;
   const double h = w.dot(n);
-  const Vec3 radial = w - h * n;
-  const double rho = radial.norm();
-  // On the axis every circle point is nearest; pick one consistently.
-  const Vec3 dir = rho > 0 ? Vec3(radial / rho) : n.unitOrthogonal();
-  const Vec3 nearest = c + major * dir;
-  const Vec3 v = p - nearest;
-  const double d = v.norm();
-  if (grad) *grad = d > 0 ? Vec3(v / (d * r)) : Vec3::Zero();
-  return d / r;
+  return std::hypot((w - h * n).norm() - major, h);
 }
 
 }  // namespace
 
-// q(p) and optionally ∇q for any skeleton (local frame).
-static double skeleton_q(const CompiledPrimitive& c, const Vec3& p, Vec3* grad) {
-  switch (c.kind) {
-    case SkeletonKind::point: return point_q(p, c.a, c.r, grad);
-    case SkeletonKind::segment: return segment_q(p, c.a, c.b, c.r, c.rb, grad);
-    case SkeletonKind::ring: return ring_q(p, c.a, c.b, c.major, c.r, grad);
-    case SkeletonKind::polyline: {
-      // Nearest segment by distance; the lower index wins ties.
-      std::size_t best = 0;
-      double best_d = std::numeric_limits<double>::infinity();
-      for (std::size_t k = 0; k + 1 < c.points.size(); ++k) {
-        double d;
-        segment_q(p, c.points[k], c.points[k + 1], c.radii[k], c.radii[k + 1], nullptr, &d);
-        if (d < best_d) { best_d = d; best = k; }
-      }
-      return segment_q(p, c.points[best], c.points[best + 1], c.radii[best], c.radii[best + 1], grad);
-    }
-  }
-  return 0;
-}
-
+// Every form has its inline kernels (compiled.hpp).
 double CompiledPrimitive::value(const Vec3& x) const {
-  if (!world_bounds.contains(x)) return 0;
-  if (form != Form::general) return inline_value_at(*this, x);
-  const Vec3 p = to_local_linear * x + to_local_offset;
-  return weight * kernel_value(kernel, skeleton_q(*this, p, nullptr), blobbiness);
+  return world_bounds.contains(x) ? inline_value_at(*this, x) : 0.0;
 }
 
 FieldSample CompiledPrimitive::sample(const Vec3& x) const {
-  if (!world_bounds.contains(x)) return {};
-  if (form != Form::general) return inline_sample_at(*this, x);
-  FieldSample s;
-  const Vec3 p = to_local_linear * x + to_local_offset;
-  Vec3 grad_q;
-  const double q = skeleton_q(*this, p, &grad_q);
-  s.value = weight * kernel_value(kernel, q, blobbiness);
-  s.gradient = to_local_linear_t * (weight * kernel_derivative(kernel, q, blobbiness) * grad_q);
-  return s;
+  return world_bounds.contains(x) ? inline_sample_at(*this, x) : FieldSample{};
 }
 
 // Distance from a local point to the skeleton, and the range of the radius along it.
@@ -100,19 +43,15 @@ static double skeleton_distance(const CompiledPrimitive& c, const Vec3& p, doubl
     case SkeletonKind::point: r_min = r_max = c.r; return (p - c.a).norm();
     case SkeletonKind::segment: {
       r_min = std::min(c.r, c.rb), r_max = std::max(c.r, c.rb);
-      double d;
-      segment_q(p, c.a, c.b, c.r, c.rb, nullptr, &d);
-      return d;
+      return segment_distance(p, c.a, c.b);
     }
-    case SkeletonKind::ring: r_min = r_max = c.r; return ring_q(p, c.a, c.b, c.major, 1.0, nullptr);
+    case SkeletonKind::ring: r_min = r_max = c.r; return ring_distance(p, c.a, c.b, c.major);
     case SkeletonKind::polyline: {
       r_min = *std::min_element(c.radii.begin(), c.radii.end());
       r_max = *std::max_element(c.radii.begin(), c.radii.end());
       double best = std::numeric_limits<double>::infinity();
       for (std::size_t k = 0; k + 1 < c.points.size(); ++k) {
-        double d;
-        segment_q(p, c.points[k], c.points[k + 1], c.radii[k], c.radii[k + 1], nullptr, &d);
-        best = std::min(best, d);
+        best = std::min(best, segment_distance(p, c.points[k], c.points[k + 1]));
       }
       return best;
     }
@@ -228,7 +167,6 @@ CompiledPrimitive compile_primitive(const Node& node, const Affine& to_world) {
   const Affine inv = to_world.inverse();
   c.to_local_linear = inv.linear();
   c.to_local_offset = inv.translation();
-  c.to_local_linear_t = c.to_local_linear.transpose();
 
   c.world_bounds = transformed(local_bounds(c), to_world);
   c.wyvill_point = c.kind == SkeletonKind::point && c.kernel == Kernel::wyvill;
@@ -246,9 +184,8 @@ CompiledPrimitive compile_primitive(const Node& node, const Affine& to_world) {
   using Form = CompiledPrimitive::Form;
   c.form = c.kind == SkeletonKind::point ? Form::point
            : c.kind == SkeletonKind::ring ? Form::ring
-           : c.segments.empty()           ? Form::general
            : c.segments.size() == 1       ? Form::segment
-                                          : Form::polyline;
+                                          : Form::polyline;  // a polyline of two or more points has pieces
   if (c.kind == SkeletonKind::ring) c.ring_u = c.b.unitOrthogonal();
   c.s_reach = std::pow(kernel_reach(c.kernel, c.blobbiness), 2);
   c.minus_b = -c.blobbiness;

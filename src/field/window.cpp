@@ -82,18 +82,7 @@ void add_primitive(const CompiledPrimitive& c, const Chunk& ch, const Aabb& box,
                    double* gz) {
   const int n = ch.n;
   if (!c.world_bounds.overlaps(box)) return;
-  if (c.form != CompiledPrimitive::Form::general)
-    return add_inline_kernel<Grad>(c, n, ch.x.data(), ch.y.data(), ch.z.data(), v, gx, gy, gz);
-  for (int k = 0; k < n; ++k) {
-    if (!detail::in_box(c.world_bounds, ch.x[k], ch.y[k], ch.z[k])) continue;
-    const Vec3 p(ch.x[k], ch.y[k], ch.z[k]);
-    if constexpr (Grad) {
-      const FieldSample s = c.sample(p);
-      v[k] += s.value, gx[k] += s.gradient.x(), gy[k] += s.gradient.y(), gz[k] += s.gradient.z();
-    } else {
-      v[k] += c.value(p);
-    }
-  }
+  add_inline_kernel<Grad>(c, n, ch.x.data(), ch.y.data(), ch.z.data(), v, gx, gy, gz);
 }
 
 Aabb chunk_box(const Chunk& ch) {
@@ -508,13 +497,11 @@ void add_primitive_lattice(const CompiledPrimitive& c, const Lattice& l, double*
         while (from < to && wx2[from] > room) ++from;
         while (to > from && wx2[to - 1] > room) --to;
         for (int i = from; i < to; ++i) o[i] += detail::weighted_kernel<K>(c, std::fma(wz, wz, wx2[i] + wy2) / r2);  // s as wyvill_s
-      } else if (c.form != CompiledPrimitive::Form::general) {
+      } else {
         const double y = ys[j], z = zs[k];
         detail::with_form_kernels<K>(c, [&](auto kernels) {
           for (int i = lo; i < hi; ++i) o[i] += decltype(kernels)::value(c, xs[i], y, z);
         });
-      } else {
-        for (int i = lo; i < hi; ++i) o[i] += c.value(Vec3(xs[i], ys[j], zs[k]));
       }
     }
 }
