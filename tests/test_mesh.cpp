@@ -2,11 +2,13 @@
 #include "model_builders.hpp"
 #include "blobtex/mesh.hpp"
 #include "mesh/cube_table.hpp"
+#include "mesh/fans.hpp"
 #include "scratch_dir.hpp"
 
 #include <gtest/gtest.h>
 #include <tbb/global_control.h>
 
+#include <algorithm>
 #include <atomic>
 #include <charconv>
 #include <cmath>
@@ -18,6 +20,7 @@
 #include <random>
 #include <sstream>
 #include <string>
+#include <vector>
 
 using namespace blobtex;
 using namespace blobtex::test_models;
@@ -106,6 +109,114 @@ TEST(CubeTable, LoopsUseEveryCrossedEdgeOnceAndCloseOverFaces) {
   EXPECT_GT(centre_loops, 0);  // tunnels through joined faces need a centre vertex
   EXPECT_EQ(cube_case(1, 0).loop_count, 1);
   EXPECT_EQ(cube_case(0b10000001, 0).loop_count, 2);  // opposite corners: two triangles
+}
+
+// The qualities of fan a's triangles over the loop g[0 … m−1], ascending, by the unsquared
+// formula 2√3 |(b − a)×(c − a)| / (|ab|² + |bc|² + |ca|²).
+std::vector<double> fan_qualities(const std::vector<Vec3>& g, int a) {
+  const int m = static_cast<int>(g.size());
+  std::vector<double> q;
+  for (int t = 1; t + 1 < m; ++t) {
+    const Vec3 &p = g[a], &u = g[(a + t) % m], &w = g[(a + t + 1) % m];
+    const double l2 = (u - p).squaredNorm() + (w - u).squaredNorm() + (p - w).squaredNorm();
+    q.push_back(2 * std::sqrt(3.0) * (u - p).cross(w - p).norm() / l2);
+  }
+  std::sort(q.begin(), q.end());
+  return q;
+}
+
+TEST(Fans, TheChosenFanHasTheBestWorstTriangle) {
+  std::mt19937 rng(7);
+  std::uniform_real_distribution<double> u(-1, 1);
+  for (int trial = 0; trial < 4000; ++trial) {
+    const int m = 4 + trial % 9;  // 4 … 12
+    std::vector<Vec3> g;
+    for (int v = 0; v < m; ++v) {  // a wobbly loop, as a cell's vertex loop is
+      const double angle = 2 * kPi * v / m + 0.4 * u(rng);
+      g.emplace_back(std::cos(angle), std::sin(angle), 0.5 * u(rng));
+    }
+    unsigned mask = std::uniform_int_distribution<unsigned>(1, (1u << m) - 1)(rng);
+    if (m == 4) {  // a quad's diagonal allows both its fans
+      const unsigned diagonals = (mask | mask >> 2) & 0b11;
+      mask = diagonals | diagonals << 2;
+    }
+    const int chosen = mesh_detail::best_fan(g.data(), m, mask);
+    ASSERT_TRUE(mask >> chosen & 1) << "trial " << trial;
+    double best_worst = 0;
+    for (int a = 0; a < m; ++a)
+      if (mask >> a & 1) best_worst = std::max(best_worst, fan_qualities(g, a).front());
+    ASSERT_GE(fan_qualities(g, chosen).front(), best_worst * (1 - 1e-12)) << "trial " << trial << ", m " << m;
+  }
+}
+
+// Fans 2 and 4 of a pentagon share the ear at vertex 3. Made thin, it is both fans' worst
+// triangle, and their second worst must decide (not the rounding of the shared ear).
+TEST(Fans, ASharedWorstEarLeavesTheChoiceToTheSecondWorst) {
+  std::mt19937 rng(11);
+  std::uniform_real_distribution<double> u(-1, 1);
+  int decided_by_the_second = 0;
+  for (int trial = 0; trial < 2000; ++trial) {
+    std::vector<Vec3> g;
+    for (int v = 0; v < 5; ++v) {
+      const double angle = 2 * kPi * v / 5 + 0.3 * u(rng);
+      g.emplace_back(std::cos(angle), std::sin(angle), 0.3 * u(rng));
+    }
+    g[3] = 0.5 * (g[2] + g[4]) + 0.02 * Vec3(u(rng), u(rng), u(rng));  // a thin ear at 3
+    const std::vector<double> q2 = fan_qualities(g, 2), q4 = fan_qualities(g, 4);
+    const int chosen = mesh_detail::best_fan(g.data(), 5, 1u << 2 | 1u << 4);
+    ASSERT_TRUE(chosen == 2 || chosen == 4);
+    ASSERT_NEAR(q2.front(), q4.front(), 1e-12);  // the same ear
+    if (std::abs(q2[1] - q4[1]) < 1e-9) continue;
+    ++decided_by_the_second;
+    EXPECT_EQ(chosen, q2[1] > q4[1] ? 2 : 4) << "trial " << trial << ": second worst " << q2[1] << " against " << q4[1];
+  }
+  EXPECT_GT(decided_by_the_second, 1900);
+}
+
+// On integer corners every triangle's measure n²/l2² is an exact fraction, so ties are exact:
+// the chosen fan must be the lexicographic best by (worst, second worst) measure, the lowest
+// apex on a full tie, for quads (the two diagonals) and longer loops alike.
+TEST(Fans, OnIntegerLoopsTheWorstThenTheSecondWorstDecide) {
+  struct Ratio {
+    long long num, den;  // den > 0
+    bool operator<(const Ratio& o) const { return num * o.den < o.num * den; }
+    bool operator==(const Ratio& o) const { return num * o.den == o.num * den; }
+  };
+  const auto measure = [](const Eigen::Vector3i& a, const Eigen::Vector3i& b, const Eigen::Vector3i& c) {
+    const Eigen::Vector3i u = b - a, v = c - a, w = c - b;
+    const long long l2 = u.squaredNorm() + v.squaredNorm() + w.squaredNorm();
+    return l2 > 0 ? Ratio{u.cross(v).squaredNorm(), l2 * l2} : Ratio{0, 1};
+  };
+  std::mt19937 rng(3);
+  std::uniform_int_distribution<int> coord(0, 3);
+  int ties_of_the_worst = 0;
+  for (int trial = 0; trial < 20000; ++trial) {
+    const int m = 4 + trial % 4;
+    std::vector<Eigen::Vector3i> corners;
+    std::vector<Vec3> g;
+    for (int v = 0; v < m; ++v) {
+      corners.emplace_back(coord(rng), coord(rng), coord(rng));
+      g.push_back(corners.back().cast<double>());
+    }
+    unsigned mask = std::uniform_int_distribution<unsigned>(1, (1u << m) - 1)(rng);
+    if (m == 4) {
+      const unsigned diagonals = (mask | mask >> 2) & 0b11;
+      mask = diagonals | diagonals << 2;
+    }
+    int expected = -1;
+    std::array<Ratio, 2> best{};
+    for (int a = 0; a < m; ++a) {
+      if (!(mask >> a & 1)) continue;
+      std::vector<Ratio> q;
+      for (int t = 1; t + 1 < m; ++t) q.push_back(measure(corners[a], corners[(a + t) % m], corners[(a + t + 1) % m]));
+      std::sort(q.begin(), q.end());
+      const std::array<Ratio, 2> key{q[0], q[1 % q.size()]};
+      if (expected >= 0 && key[0] == best[0]) ++ties_of_the_worst;
+      if (expected < 0 || best[0] < key[0] || (key[0] == best[0] && best[1] < key[1])) expected = a, best = key;
+    }
+    ASSERT_EQ(mesh_detail::best_fan(g.data(), m, mask), expected) << "trial " << trial << ", m " << m << ", mask " << mask;
+  }
+  EXPECT_GT(ties_of_the_worst, 1000);
 }
 
 TEST(Measure, Tetrahedron) {

@@ -44,7 +44,8 @@ struct Grid {
 // block owns.
 struct BlockOutput {
   std::vector<Vec3> positions, normals;
-  std::vector<std::pair<long long, int>> keys;  // owned edge key → local vertex, sorted
+  std::vector<std::pair<long long, int>> keys;  // owned edge key → local vertex, sorted; only
+                                                // the edges other blocks can meet (low faces)
   std::vector<long long> foreign;
   std::vector<Eigen::Vector3i> triangles;
   long long cells = 0, evaluations = 0;

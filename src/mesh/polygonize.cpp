@@ -7,6 +7,7 @@
 #include "blobtex/mesh.hpp"
 #include "mesh/blocks.hpp"
 #include "mesh/cube_table.hpp"
+#include "mesh/fans.hpp"
 
 #include <tbb/blocked_range.h>
 #include <tbb/enumerable_thread_specific.h>
@@ -141,44 +142,6 @@ Scratch& thread_scratch() {
   thread_local Scratch scratch;
   return scratch;
 }
-
-// 2√3 |(b − a)×(c − a)| / (|ab|² + |bc|² + |ca|²): 1 for an equilateral triangle.
-double triangle_quality(const Vec3& a, const Vec3& b, const Vec3& c) {
-  const double l2 = (b - a).squaredNorm() + (c - b).squaredNorm() + (a - c).squaredNorm();
-  return l2 > 0 ? 2 * std::sqrt(3.0) * (b - a).cross(c - a).norm() / l2 : 0;
-}
-
-// The fans of a quad: q[a] = the worse quality of the two triangles of the fan from corner a. Bit for bit triangle_quality's arithmetic as GCC
-// compiles it (the x, y pairs of Eigen's packets, the fused multiply-adds it chose), written
-// out with no contraction left to chance, so that the eight triangles go through together.
-#pragma GCC push_options
-#pragma GCC optimize("fp-contract=off", "no-math-errno")
-[[gnu::noinline]] void quad_qualities(const Vec3* g, std::array<double, 12>& q) {
-  static constexpr int tri[8][3] = {{0, 1, 2}, {0, 2, 3}, {1, 2, 3}, {1, 3, 0}, {2, 3, 0}, {2, 0, 1}, {3, 0, 1}, {3, 1, 2}};
-  std::array<double, 8> l2, n2;
-  for (int t = 0; t < 8; ++t) {
-    const Vec3 &a = g[tri[t][0]], &b = g[tri[t][1]], &c = g[tri[t][2]];
-    const double ux = b.x() - a.x(), uy = b.y() - a.y(), uz = b.z() - a.z();
-    const double vx = c.x() - a.x(), vy = c.y() - a.y(), vz = c.z() - a.z();
-    const double wx = c.x() - b.x(), wy = c.y() - b.y(), wz = c.z() - b.z();
-    const double sx = a.x() - c.x(), sy = a.y() - c.y(), sz = a.z() - c.z();
-    const double ab = std::fma(uz, uz, ux * ux + uy * uy), bc = std::fma(wz, wz, wx * wx + wy * wy);
-    const double ca = std::fma(sz, sz, sx * sx + sy * sy);
-    l2[t] = (ab + bc) + ca;
-    const double cx = std::fma(-vy, uz, uy * vz), cy = std::fma(-ux, vz, uz * vx), cz = std::fma(ux, vy, -(uy * vx));
-    n2[t] = std::fma(cz, cz, cx * cx + cy * cy);
-  }
-  std::array<double, 8> r;
-  for (int t = 0; t < 8; ++t) {
-    const double v = 2 * std::sqrt(3.0) * std::sqrt(n2[t]) / l2[t];
-    r[t] = l2[t] > 0 ? v : 0.0;
-  }
-  for (int a = 0; a < 4; ++a) {
-    const double first = r[2 * a] < 1.0 ? r[2 * a] : 1.0;  // std::min(1, r), then std::min(·, r')
-    q[a] = r[2 * a + 1] < first ? r[2 * a + 1] : first;
-  }
-}
-#pragma GCC pop_options
 
 class BlockMesher {
  public:
@@ -363,7 +326,10 @@ class BlockMesher {
     }
     const int index = new_vertex(sub_key(lc[0], lc[1], lc[2]), -1);
     s_.edges.push_back({index, p0, p1, f0, f1});
-    out_.keys.emplace_back(key, index);
+    // Only an edge on the block's low face across its axis can be met by another block's
+    // cells (those cells' far corners), so only those are looked up at assembly.
+    const int u = edge.axis == 0 ? 1 : 0, w = edge.axis == 2 ? 1 : 2;
+    if (lc[u] == 0 || lc[w] == 0) out_.keys.emplace_back(key, index);
     s_.entries.push_back({index, guess});
     return index;
   }
@@ -483,26 +449,7 @@ class BlockMesher {
     if (m == 3) return emit(refs[0], refs[1], refs[2]);
     if (apex_mask) {
       const auto wrap = [m](int v) { return v < m ? v : v - m; };  // (v mod m) for v < 2m, no division
-      int best = __builtin_ctz(apex_mask);
-      if (apex_mask & (apex_mask - 1)) {  // a choice only among several
-        std::array<double, 12> q;
-        if (m == 4) {  // all four fans, whichever are allowed: the picker skips the others
-          quad_qualities(guess, q);
-        } else {
-          for (int a = best; a < m; ++a) {
-            q[a] = 1;
-            if (apex_mask >> a & 1)
-              for (int t = 1; t + 1 < m; ++t)
-                q[a] = std::min(q[a], triangle_quality(guess[a], guess[wrap(a + t)], guess[wrap(a + t + 1)]));
-          }
-        }
-        double best_q = -1;
-        for (int a = best; a < m; ++a) {
-          const bool better = (apex_mask >> a & 1) && q[a] > best_q;
-          best = better ? a : best;
-          best_q = better ? q[a] : best_q;
-        }
-      }
+      const int best = best_fan(guess, m, apex_mask);
       for (int t = 1; t + 1 < m; ++t) emit(refs[best], refs[wrap(best + t)], refs[wrap(best + t + 1)]);
       return;
     }
