@@ -39,24 +39,26 @@ inline int best_fan(const Vec3* g, int m, unsigned mask) {
     if (w13 == w02 && n13 == n02) return best;
     return __builtin_ctz(w13 > w02 || (w13 == w02 && n13 > n02) ? odd : even);
   }
-  const auto wrap = [m](int v) { return v < 0 ? v + m : (v < m ? v : v - m); };  // v mod m, v ∈ (−m, 2m)
-  std::array<double, 12> ear;
-  unsigned measured = 0;
-  const auto ear_at = [&](int c) {
-    if (!(measured >> c & 1)) ear[c] = quality_measure(g[wrap(c - 1)], g[c], g[wrap(c + 1)]), measured |= 1u << c;
-    return ear[c];
-  };
-  double best_worst = -1, best_next = -1;
+  const auto wrap = [m](int v) { return v < m ? v : v - m; };  // v mod m, v ∈ [0, 2m)
+  std::array<double, 12> ear;  // ear[c] = (c−1, c, c+1)
+  for (int c = 0; c < m; ++c) ear[c] = quality_measure(g[wrap(c + m - 1)], g[c], g[wrap(c + 1)]);
+  // Every fan's worst and second worst first, then the choice: its branches mispredict, and a
+  // flush would throw away the divisions still in flight.
+  std::array<double, 12> worst, next;
   for (unsigned rest = mask; rest; rest &= rest - 1) {
     const int a = __builtin_ctz(rest);
-    double worst = ear_at(wrap(a + 1)), next = ear_at(wrap(a - 1));
-    if (next < worst) std::swap(worst, next);
+    const double e1 = ear[wrap(a + 1)], e2 = ear[wrap(a + m - 1)];
+    double w = std::min(e1, e2), n = std::max(e1, e2);
     for (int t = 2; t + 2 < m; ++t) {
       const double q = quality_measure(g[a], g[wrap(a + t)], g[wrap(a + t + 1)]);
-      next = q < worst ? worst : std::min(next, q);
-      worst = std::min(worst, q);
+      n = std::min(n, std::max(w, q));
+      w = std::min(w, q);
     }
-    if (worst > best_worst || (worst == best_worst && next > best_next)) best = a, best_worst = worst, best_next = next;
+    worst[a] = w, next[a] = n;
+  }
+  for (unsigned rest = mask & (mask - 1); rest; rest &= rest - 1) {
+    const int a = __builtin_ctz(rest);
+    if (worst[a] > worst[best] || (worst[a] == worst[best] && next[a] > next[best])) best = a;
   }
   return best;
 }
