@@ -53,16 +53,20 @@ void append(std::vector<T>& to, const std::vector<T>& from) {
 }
 
 // Global index of every foreign vertex a block references, through its owner's sorted keys.
-void resolve_foreign(const BlockResult& block, const Grid& grid, const std::vector<long long>& ids,
+void resolve_foreign(const BlockResult& block, const std::vector<long long>& ids,
                      const std::vector<BlockResult>& results, const std::vector<long long>& offsets,
                      std::vector<int>& out) {
-  const std::span<const long long> foreign = block.foreign();
+  const std::span<const ForeignEdge> foreign = block.foreign();
   out.resize(foreign.size());
+  long long last_owner = -1;  // consecutive edges mostly share their owner: look it up once
+  size_t o = 0;
   for (size_t f = 0; f < foreign.size(); ++f) {
-    const long long key = foreign[f];
-    const auto owner = std::lower_bound(ids.begin(), ids.end(), grid.owner_of_key(key));
-    if (owner == ids.end() || *owner != grid.owner_of_key(key)) throw std::logic_error("polygonize: owner block not processed");
-    const size_t o = owner - ids.begin();
+    const long long key = foreign[f].key, id = foreign[f].owner;
+    if (id != last_owner) {
+      const auto owner = std::lower_bound(ids.begin(), ids.end(), id);
+      if (owner == ids.end() || *owner != id) throw std::logic_error("polygonize: owner block not processed");
+      o = owner - ids.begin(), last_owner = id;
+    }
     const std::span<const std::pair<long long, int>> keys = results[o].keys();
     const auto hit = std::lower_bound(keys.begin(), keys.end(), std::pair<long long, int>{key, INT_MIN});
     if (hit == keys.end() || hit->first != key) throw std::logic_error("polygonize: shared edge vertex missing");
@@ -96,7 +100,7 @@ BlockResult commit(const BlockOutput& out, Arena& arena) {
   return r;
 }
 
-TriangleMesh assemble(const Grid& grid, const std::vector<long long>& ids, const std::vector<BlockResult>& results) {
+TriangleMesh assemble(const std::vector<long long>& ids, const std::vector<BlockResult>& results) {
   const size_t n = results.size();
   std::vector<long long> vertex_offset(n + 1, 0), triangle_offset(n + 1, 0);
   for (size_t b = 0; b < n; ++b) {
@@ -119,7 +123,7 @@ TriangleMesh assemble(const Grid& grid, const std::vector<long long>& ids, const
       const BlockResult& r = results[b];
       std::copy(r.positions().begin(), r.positions().end(), mesh.positions.begin() + vertex_offset[b]);
       std::copy(r.normals().begin(), r.normals().end(), mesh.normals.begin() + vertex_offset[b]);
-      resolve_foreign(r, grid, ids, results, vertex_offset, foreign);
+      resolve_foreign(r, ids, results, vertex_offset, foreign);
       const auto global = [&](int ref) { return ref >= 0 ? static_cast<int>(vertex_offset[b] + ref) : foreign[-1 - ref]; };
       const std::span<const Eigen::Vector3i> tris = r.triangles();
       for (size_t t = 0; t < tris.size(); ++t)

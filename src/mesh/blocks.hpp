@@ -29,24 +29,21 @@ struct Grid {
   // The block owning a corner index on an axis (the last block also owns the grid's far face).
   long long owner(int axis, long long index) const { return std::min(index / kBlock, blocks[axis] - 1); }
   long long block_id(long long bx, long long by, long long bz) const { return (bz * blocks[1] + by) * blocks[0] + bx; }
-  long long owner_of_key(long long key) const {
-    long long corner = key / 3;
-    const long long i = corner % (cells[0] + 1);
-    corner /= cells[0] + 1;
-    const long long j = corner % (cells[1] + 1), k = corner / (cells[1] + 1);
-    return block_id(owner(0, i), owner(1, j), owner(2, k));
-  }
   long long cells_total() const { return cells[0] * cells[1] * cells[2]; }
 };
 
+// An edge whose vertex another block owns: its key, and the id of the block that owns it.
+struct ForeignEdge {
+  long long key, owner;
+};
+
 // What one block produces, as it is produced (per thread, reused). Vertex references r ≥ 0 are
-// this block's vertices; r < 0 names foreign[−1 − r], the key of an edge whose vertex another
-// block owns.
+// this block's vertices; r < 0 names foreign[−1 − r], an edge whose vertex another block owns.
 struct BlockOutput {
   std::vector<Vec3> positions, normals;
   std::vector<std::pair<long long, int>> keys;  // owned edge key → local vertex, sorted; only
                                                 // the edges other blocks can meet (low faces)
-  std::vector<long long> foreign;
+  std::vector<ForeignEdge> foreign;
   std::vector<Eigen::Vector3i> triangles;
   long long cells = 0, evaluations = 0;
   bool flat_normals = false;  // some normal could not come from ∇F
@@ -63,7 +60,7 @@ struct BlockOutput {
 struct Arena {
   std::vector<Vec3> positions, normals;
   std::vector<std::pair<long long, int>> keys;
-  std::vector<long long> foreign;
+  std::vector<ForeignEdge> foreign;
   std::vector<Eigen::Vector3i> triangles;
 
   void clear() { positions.clear(), normals.clear(), keys.clear(), foreign.clear(), triangles.clear(); }
@@ -84,7 +81,7 @@ struct BlockResult {
   std::span<const Vec3> positions() const { return {arena->positions.data() + vertex0, vertex_count}; }
   std::span<const Vec3> normals() const { return {arena->normals.data() + vertex0, vertex_count}; }
   std::span<const std::pair<long long, int>> keys() const { return {arena->keys.data() + key0, key_count}; }
-  std::span<const long long> foreign() const { return {arena->foreign.data() + foreign0, foreign_count}; }
+  std::span<const ForeignEdge> foreign() const { return {arena->foreign.data() + foreign0, foreign_count}; }
   std::span<const Eigen::Vector3i> triangles() const { return {arena->triangles.data() + triangle0, triangle_count}; }
 };
 
@@ -93,7 +90,7 @@ BlockResult commit(const BlockOutput& out, Arena& arena);
 
 // The blocks' outputs (results[b] of block ids[b], ids ascending) as one mesh, vertices in
 // block order; shared edge vertices are resolved through their owners' keys.
-TriangleMesh assemble(const Grid& grid, const std::vector<long long>& ids, const std::vector<BlockResult>& results);
+TriangleMesh assemble(const std::vector<long long>& ids, const std::vector<BlockResult>& results);
 
 // Where ∇F vanished, the area-weighted normal of the surrounding triangles.
 void fix_flat_normals(TriangleMesh& mesh);

@@ -317,10 +317,10 @@ class BlockMesher {
     s_.touched.push_back(slot);
     s_.slots[slot] = static_cast<int>(s_.entries.size());
     const long long key = grid_.edge_key(gc[0], gc[1], gc[2], edge.axis);
-    bool owned = true;
-    for (int a = 0; a < 3; ++a) owned = owned && grid_.owner(a, gc[a]) == block_[a];
-    if (!owned) {
-      out_.foreign.push_back(key);
+    std::array<long long, 3> owner{};
+    for (int a = 0; a < 3; ++a) owner[a] = grid_.owner(a, gc[a]);
+    if (owner != block_) {
+      out_.foreign.push_back({key, grid_.block_id(owner[0], owner[1], owner[2])});
       s_.entries.push_back({-static_cast<int>(out_.foreign.size()), guess});
       return s_.entries.back().ref;
     }
@@ -521,7 +521,7 @@ TriangleMesh polygonize(const Field& field, const PolygonizeSettings& settings, 
       st.field_evaluations += r.evaluations;
       flat = flat || r.flat_normals;
     }
-    mesh = assemble(*grid, ids, results);
+    mesh = assemble(ids, results);
     if (flat) fix_flat_normals(mesh);
   }
   st.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
