@@ -9,6 +9,8 @@
 #include <fstream>
 #include <numbers>
 #include <random>
+#include <string>
+#include <vector>
 #include <unistd.h>
 
 using namespace blobtex;
@@ -304,6 +306,32 @@ TEST(ImageIo, PngRoundTrip) {
   int entries = 0;
   for ([[maybe_unused]] const auto& e : fs::directory_iterator(dir.path)) ++entries;
   EXPECT_EQ(entries, 1);
+}
+
+// encode_png (which write_png and the glTF textures use) must decode to its pixels exactly,
+// whatever the size, for noise and for the smooth gradients renders are made of.
+TEST(ImageIo, EncodedPngDecodesToTheSamePixels) {
+  TempDir dir;
+  int n = 0;
+  for (const auto& [w, h] : {std::pair{1, 1}, {2, 1}, {1, 5}, {17, 9}, {255, 3}, {640, 2}}) {
+    for (const bool smooth : {false, true}) {
+      Image im = random_image(w, h, 7 + n);
+      if (smooth)
+        for (int y = 0; y < h; ++y)
+          for (int x = 0; x < w; ++x) im.set(x, y, Color(float(x) / w, float(y) / h, 0.5f * float(x + y) / (w + h)));
+      const std::vector<unsigned char> png = encode_png(im);
+      ASSERT_GT(png.size(), 8u);
+      EXPECT_EQ(std::vector<unsigned char>(png.begin(), png.begin() + 8),
+                (std::vector<unsigned char>{137, 80, 78, 71, 13, 10, 26, 10}));  // the PNG signature
+      const fs::path file = dir.path / ("e" + std::to_string(n++) + ".png");
+      std::ofstream(file, std::ios::binary).write(reinterpret_cast<const char*>(png.data()), std::streamsize(png.size()));
+      const Image back = read_image(file);
+      ASSERT_EQ(back.width, w);
+      ASSERT_EQ(back.height, h);
+      EXPECT_EQ(back.rgb, im.rgb) << w << "x" << h << (smooth ? " smooth" : " noise");
+    }
+  }
+  EXPECT_THROW(encode_png(Image{}), RunError);
 }
 
 TEST(ImageIo, SetAndAt) {

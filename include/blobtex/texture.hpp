@@ -53,6 +53,8 @@ struct Image {
 
 // Loads a PNG/JPEG/… through stb; throws InputError naming the file when it cannot.
 Image read_image(const std::filesystem::path& path);
+// The PNG file of an image, in memory (what write_png writes); throws RunError on failure.
+std::vector<unsigned char> encode_png(const Image& image);
 // Writes a PNG to a temporary name beside `path`, then renames it; throws RunError on failure.
 void write_png(const Image& image, const std::filesystem::path& path);
 

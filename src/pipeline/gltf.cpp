@@ -42,15 +42,8 @@ int add_accessor(tinygltf::Model& model, int view, int component, std::size_t co
   return static_cast<int>(model.accessors.size()) - 1;
 }
 
-void png_to_vector(void* context, void* data, int size) {
-  auto* out = static_cast<std::vector<unsigned char>*>(context);
-  const auto* bytes = static_cast<const unsigned char*>(data);
-  out->insert(out->end(), bytes, bytes + size);
-}
-
 void add_texture(tinygltf::Model& model, const Image& image, tinygltf::Material& material) {
-  std::vector<unsigned char> png;
-  stbi_write_png_to_func(png_to_vector, &png, image.width, image.height, 3, image.rgb.data(), image.width * 3);
+  const std::vector<unsigned char> png = encode_png(image);
   tinygltf::Image img;
   img.bufferView = add_view(model, png.data(), png.size(), 0);
   img.mimeType = "image/png";
