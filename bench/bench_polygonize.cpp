@@ -8,6 +8,7 @@
 // their buffers, as the numpy/VTK reference of bench/compare_vtk.py reuses its arrays.
 #include "blobtex/mesh.hpp"
 #include "blobtex/scene.hpp"
+#include "mesh/fans.hpp"
 
 #include <benchmark/benchmark.h>
 #include <malloc.h>
@@ -20,6 +21,7 @@
 #include <map>
 #include <memory>
 #include <optional>
+#include <random>
 #include <string>
 #include <vector>
 
@@ -117,6 +119,26 @@ const std::string kShared = BLOBTEX_SOURCE_DIR "/../shared/bench/";
 const std::string kDemo = BLOBTEX_SOURCE_DIR "/scenes/demo.json";
 
 // Scene files say resolution 255 (256³ samples) over [-1.4, 1.4]³.
+// The fan choice alone (mesh_detail::best_fan) on random m-gons, every apex allowed: the loops
+// of a cell pass that have a choice (bench_blobs_64 at 256³: 130 k quads, 50 k pentagons,
+// 12.7 k hexagons). Random loops make the choice's branches as unpredictable as real ones.
+void best_fan(benchmark::State& state) {
+  const int m = static_cast<int>(state.range(0)), loops = 2000;
+  std::mt19937 rng(1);
+  std::uniform_real_distribution<double> u(0, 1);
+  std::vector<blobtex::Vec3> g(static_cast<size_t>(loops) * m);
+  for (blobtex::Vec3& p : g) p = blobtex::Vec3(u(rng), u(rng), u(rng));
+  long long sum = 0;
+  for (auto _ : state) {
+    for (int n = 0; n < loops; ++n) sum += blobtex::mesh_detail::best_fan(&g[size_t(n) * m], m, (1u << m) - 1);
+    benchmark::DoNotOptimize(sum);
+  }
+  state.SetItemsProcessed(state.iterations() * loops);
+  state.counters["ns/loop"] = benchmark::Counter(double(state.iterations()) * loops, benchmark::Counter::kIsRate | benchmark::Counter::kInvert);
+  state.counters["threads"] = 1;
+}
+BENCHMARK(best_fan)->Arg(4)->Arg(5)->Arg(6);
+
 BENCHMARK_CAPTURE(polygonize_scene, blobs_16, kShared + "bench_blobs_16.json", 0, 0)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK_CAPTURE(polygonize_scene, blobs_64, kShared + "bench_blobs_64.json", 0, 0)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK_CAPTURE(polygonize_scene, blobs_256, kShared + "bench_blobs_256.json", 0, 0)->Unit(benchmark::kMillisecond)->UseRealTime();
