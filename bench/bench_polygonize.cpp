@@ -134,7 +134,8 @@ void best_fan(benchmark::State& state) {
     benchmark::DoNotOptimize(sum);
   }
   state.SetItemsProcessed(state.iterations() * loops);
-  state.counters["ns/loop"] = benchmark::Counter(double(state.iterations()) * loops, benchmark::Counter::kIsRate | benchmark::Counter::kInvert);
+  state.counters["ns/loop"] =
+      benchmark::Counter(double(state.iterations()) * loops, benchmark::Counter::kIsRate | benchmark::Counter::kInvert);
   state.counters["threads"] = 1;
 }
 BENCHMARK(best_fan)->Arg(4)->Arg(5)->Arg(6);

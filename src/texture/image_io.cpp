@@ -99,7 +99,8 @@ std::vector<unsigned char> encode_png(const Image& image) {
     auto* out = static_cast<std::vector<unsigned char>*>(context);
     out->insert(out->end(), static_cast<const unsigned char*>(data), static_cast<const unsigned char*>(data) + size);
   };
-  if (!stbi_write_png_to_func(append, &png, image.width, image.height, 3, image.rgb.data(), image.width * 3) || png.empty()) {
+  const int ok = stbi_write_png_to_func(append, &png, image.width, image.height, 3, image.rgb.data(), image.width * 3);
+  if (!ok || png.empty()) {
     throw RunError("cannot encode PNG (" + std::to_string(image.width) + "x" + std::to_string(image.height) + ")");
   }
   return png;
@@ -112,7 +113,9 @@ void write_png(const Image& image, const fs::path& path) {
     throw RunError(name + ": image buffer does not match its size");
   }
   const std::vector<unsigned char> png = encode_png(image);
-  write_atomically(path, [&](std::ostream& out) { out.write(reinterpret_cast<const char*>(png.data()), static_cast<std::streamsize>(png.size())); });
+  write_atomically(path, [&](std::ostream& out) {
+    out.write(reinterpret_cast<const char*>(png.data()), static_cast<std::streamsize>(png.size()));
+  });
 }
 
 }  // namespace blobtex
