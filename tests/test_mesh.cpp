@@ -435,6 +435,26 @@ TEST(Polygonize, ExplicitBoundsGiveCubicCells) {
   EXPECT_EQ(stats.cells_total, 40LL * 20 * 10);
 }
 
+// Blocks are 16³ cells and look up the vertices of shared edges from the blocks that own them,
+// which keep only the edges on their low faces. A sphere on the corner where eight blocks meet,
+// then on a seam line and on a seam plane, puts edges of every axis on every kind of seam: each
+// mesh must be one closed sphere (a missing shared vertex throws, a duplicated one opens it).
+TEST(Polygonize, SurfacesAcrossBlockSeamsAreClosed) {
+  for (const Vec3& centre : {Vec3(0, 0, 0), Vec3(0.013, 0, 0), Vec3(0.013, -0.021, 0), Vec3(0.4, 0.3, 0.2)}) {
+    const Node node = point(centre, 1.0);
+    const Field field(node, 0.5);
+    PolygonizeSettings s;
+    s.resolution = 32;  // cells of 1/16: the block boundaries at cell 16 are the planes x, y, z = 0
+    s.bounds = Aabb{Vec3::Constant(-1), Vec3::Constant(1)};
+    const TriangleMesh mesh = polygonize(field, s);
+    const MeshMeasures m = measure(mesh);
+    expect_closed(m);
+    EXPECT_EQ(m.euler_characteristic, 2) << centre.transpose();
+    EXPECT_EQ(m.components, 1) << centre.transpose();
+    expect_clean(mesh);
+  }
+}
+
 TEST(Polygonize, ProgressCancellationAndBadInput) {
   const Node node = point(Vec3::Zero(), 1);
   const Field field(node, 0.5);
