@@ -118,7 +118,6 @@ void scene_to_mesh(benchmark::State& state, const std::string& file, int threads
 const std::string kShared = BLOBTEX_SOURCE_DIR "/../shared/bench/";
 const std::string kDemo = BLOBTEX_SOURCE_DIR "/scenes/demo.json";
 
-// Scene files say resolution 255 (256³ samples) over [-1.4, 1.4]³.
 // The fan choice alone (mesh_detail::best_fan) on random m-gons, every apex allowed: the loops
 // of a cell pass that have a choice (bench_blobs_64 at 256³: 130 k quads, 50 k pentagons,
 // 12.7 k hexagons). Random loops make the choice's branches as unpredictable as real ones.
@@ -140,6 +139,7 @@ void best_fan(benchmark::State& state) {
 }
 BENCHMARK(best_fan)->Arg(4)->Arg(5)->Arg(6);
 
+// Scene files say resolution 255 (256³ samples) over [-1.4, 1.4]³.
 BENCHMARK_CAPTURE(polygonize_scene, blobs_16, kShared + "bench_blobs_16.json", 0, 0)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK_CAPTURE(polygonize_scene, blobs_64, kShared + "bench_blobs_64.json", 0, 0)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK_CAPTURE(polygonize_scene, blobs_256, kShared + "bench_blobs_256.json", 0, 0)->Unit(benchmark::kMillisecond)->UseRealTime();

@@ -111,6 +111,8 @@ TEST(CubeTable, LoopsUseEveryCrossedEdgeOnceAndCloseOverFaces) {
   EXPECT_EQ(cube_case(0b10000001, 0).loop_count, 2);  // opposite corners: two triangles
 }
 
+namespace {
+
 // The qualities of fan a's triangles over the loop g[0 … m−1], ascending, by the unsquared
 // formula 2√3 |(b − a)×(c − a)| / (|ab|² + |bc|² + |ca|²).
 std::vector<double> fan_qualities(const std::vector<Vec3>& g, int a) {
@@ -125,6 +127,19 @@ std::vector<double> fan_qualities(const std::vector<Vec3>& g, int a) {
   return q;
 }
 
+// A random non-empty set of allowed apexes for an m-gon, as the cube table makes them: in a
+// quad, a diagonal allows both of its fans.
+unsigned random_apex_mask(std::mt19937& rng, int m) {
+  unsigned mask = std::uniform_int_distribution<unsigned>(1, (1u << m) - 1)(rng);
+  if (m == 4) {
+    const unsigned diagonals = (mask | mask >> 2) & 0b11;
+    mask = diagonals | diagonals << 2;
+  }
+  return mask;
+}
+
+}  // namespace
+
 TEST(Fans, TheChosenFanHasTheBestWorstTriangle) {
   std::mt19937 rng(7);
   std::uniform_real_distribution<double> u(-1, 1);
@@ -135,11 +150,7 @@ TEST(Fans, TheChosenFanHasTheBestWorstTriangle) {
       const double angle = 2 * kPi * v / m + 0.4 * u(rng);
       g.emplace_back(std::cos(angle), std::sin(angle), 0.5 * u(rng));
     }
-    unsigned mask = std::uniform_int_distribution<unsigned>(1, (1u << m) - 1)(rng);
-    if (m == 4) {  // a quad's diagonal allows both its fans
-      const unsigned diagonals = (mask | mask >> 2) & 0b11;
-      mask = diagonals | diagonals << 2;
-    }
+    const unsigned mask = random_apex_mask(rng, m);
     const int chosen = mesh_detail::best_fan(g.data(), m, mask);
     ASSERT_TRUE(mask >> chosen & 1) << "trial " << trial;
     double best_worst = 0;
@@ -198,11 +209,7 @@ TEST(Fans, OnIntegerLoopsTheWorstThenTheSecondWorstDecide) {
       corners.emplace_back(coord(rng), coord(rng), coord(rng));
       g.push_back(corners.back().cast<double>());
     }
-    unsigned mask = std::uniform_int_distribution<unsigned>(1, (1u << m) - 1)(rng);
-    if (m == 4) {
-      const unsigned diagonals = (mask | mask >> 2) & 0b11;
-      mask = diagonals | diagonals << 2;
-    }
+    const unsigned mask = random_apex_mask(rng, m);
     int expected = -1;
     std::array<Ratio, 2> best{};
     for (int a = 0; a < m; ++a) {
