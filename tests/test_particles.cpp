@@ -4,7 +4,9 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
+#include <cstring>
 #include <random>
 
 using namespace blobtex;
@@ -369,4 +371,95 @@ TEST(Tracer, ForcedDirectionOverridesTheSideRule) {
   EXPECT_EQ(ParticleTracer({&field, -1, {}}, support, s).trace(x0).outcome, Outcome::reached);
   s.direction = Direction::outward;  // away from T: never gets there
   EXPECT_EQ(ParticleTracer({&field, -1, {}}, support, s).trace(x0).outcome, Outcome::lost);
+}
+
+// KinematicLanes (the batch tracer's kinematic rk45 arithmetic) against Dormand–Prince 5(4)
+// written out here from its tableau. Each lane has a linear gradient field ∇F = M x + c of its
+// own; its step's end and error agree within 1e-13, its step factor is 0.9 (tol/error)^0.2
+// clamped to [0.2, 5]; a particle gets the same bits in any slot; a lane whose ∇F vanishes
+// coasts on its last direction, all six stages flat.
+TEST(Tracer, KinematicLanesTakeDormandPrinceSteps) {
+  const double a[7][6] = {{},
+                          {0.2},
+                          {3 / 40.0, 9 / 40.0},
+                          {44 / 45.0, -56 / 15.0, 32 / 9.0},
+                          {19372 / 6561.0, -25360 / 2187.0, 64448 / 6561.0, -212 / 729.0},
+                          {9017 / 3168.0, -355 / 33.0, 46732 / 5247.0, 49 / 176.0, -5103 / 18656.0},
+                          {35 / 384.0, 0, 500 / 1113.0, 125 / 192.0, -2187 / 6784.0, 11 / 84.0}};
+  const double b4[7] = {5179 / 57600.0, 0, 7571 / 16695.0, 393 / 640.0, -92097 / 339200.0, 187 / 2100.0, 1 / 40.0};
+  std::mt19937 rng(17);
+  std::uniform_real_distribution<double> u(-1, 1);
+  const auto vec = [&] { return Vec3(u(rng), u(rng), u(rng)); };
+  struct Lane {
+    detail::LaneStart start;
+    Mat3 m;
+    Vec3 c;
+    Vec3 gradient(const Vec3& x) const { return m * x + c; }
+  };
+  std::vector<Lane> lanes(7);
+  for (Lane& l : lanes) {
+    l.m = Mat3::Identity() + 0.6 * Mat3::Random();
+    l.c = vec();
+    l.start.x = vec();
+    l.start.h = 0.05 + 0.2 * std::abs(u(rng));
+    l.start.s = u(rng) < 0 ? -1 : 1;
+    l.start.vanishing = 1e-9;
+    l.start.last_direction = vec().normalized();
+    l.start.k0 = l.start.s * l.gradient(l.start.x).normalized();
+  }
+  lanes[3].m.setZero(), lanes[3].c.setZero(), lanes[3].start.k0 = lanes[3].start.last_direction;  // flat
+  lanes[5] = lanes[0];  // the same particle in another block
+  constexpr double tol = 1e-6;
+
+  detail::KinematicLanes kl;
+  kl.reset(lanes.size());
+  for (std::size_t m = 0; m < lanes.size(); ++m) kl.load(m, lanes[m].start);
+  std::vector<Vec3> points(lanes.size());
+  std::vector<FieldSample> samples(lanes.size());
+  for (int i = 1; i < 7; ++i) {
+    kl.stage_points(i, points);
+    for (std::size_t m = 0; m < lanes.size(); ++m) samples[m].gradient = lanes[m].gradient(points[m]);
+    kl.stage_forces(i, samples);
+  }
+  kl.finish(tol);
+
+  for (std::size_t m = 0; m < lanes.size(); ++m) {
+    const Lane& l = lanes[m];
+    const double h = l.start.h;
+    Vec3 k[7] = {l.start.k0};
+    int flat = 0;
+    for (int i = 1; i < 7; ++i) {
+      Vec3 x = l.start.x;
+      for (int j = 0; j < i; ++j) x += h * a[i][j] * k[j];
+      const Vec3 g = l.gradient(x);
+      if (g.norm() > l.start.vanishing) k[i] = l.start.s * g.normalized();
+      else k[i] = l.start.last_direction, ++flat;
+    }
+    // The error as the weighted sum of the stages (x5 − x4 would lose ~8 digits to cancellation).
+    Vec3 x5 = l.start.x, difference = Vec3::Zero();
+    for (int i = 0; i < 7; ++i) {
+      const double b5 = i < 6 ? a[6][i] : 0;
+      x5 += h * b5 * k[i];
+      difference += h * (b5 - b4[i]) * k[i];
+    }
+    const double error = difference.norm();
+    const detail::LaneStep step = kl.step(m);
+    EXPECT_LT((step.end - x5).norm(), 1e-13) << "lane " << m;
+    // The error's weights sum to 0 and its terms cancel to ~1e-5 of their size: 1e-10 relative.
+    EXPECT_NEAR(step.error, error, 1e-9 * error + 1e-17) << "lane " << m;
+    const double factor = step.error > 0 ? std::clamp(0.9 * std::pow(tol / step.error, 0.2), 0.2, 5.0) : 5.0;
+    EXPECT_NEAR(step.factor, factor, 1e-14) << "lane " << m << ", error " << step.error;
+    EXPECT_EQ(step.flat_stages, flat) << "lane " << m;
+    for (int i = 0; i < 7; ++i) EXPECT_LT((kl.force(m, i) - k[i]).norm(), 1e-13) << "lane " << m << " stage " << i;
+  }
+  EXPECT_EQ(kl.step(3).flat_stages, 6);
+  const detail::LaneStep first = kl.step(0), again = kl.step(5);
+  EXPECT_EQ(std::memcmp(first.end.data(), again.end.data(), sizeof(Vec3)), 0);
+  EXPECT_EQ(first.error, again.error);
+  EXPECT_EQ(first.factor, again.factor);
+  // The factor spans its clamp: some steps shrink, some grow.
+  int shrink = 0, grow = 0;
+  for (std::size_t m = 0; m < lanes.size(); ++m) shrink += kl.step(m).factor < 1, grow += kl.step(m).factor > 1;
+  EXPECT_GT(shrink, 0);
+  EXPECT_GT(grow, 0);
 }

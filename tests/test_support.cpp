@@ -4,6 +4,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <limits>
 #include <numbers>
 #include <random>
 
@@ -288,4 +289,49 @@ TEST(Plane, Placed) {
     expect_near((m * p - placed.center_point(m * p)).normalized(), world_normal, 1e-12);
   }
   EXPECT_NEAR(placed.size(), 6.0, 1e-12);
+}
+
+// SupportSurface::line_crossing (the tracer's stride lookahead): analytic cases of each kind,
+// then random lines through placed shapes, sheared too: g_T is 0 at the crossing, keeps its
+// sign before it, and a line that never crosses keeps its sign along its first 20 units.
+TEST(Support, LineCrossingIsTheFirstSignChange) {
+  const SupportSurface ball(SphereShape{Vec3::Zero(), 1}), tube(CylinderShape{}), floor(PlaneShape{});
+  constexpr double none = std::numeric_limits<double>::infinity();
+  EXPECT_NEAR(ball.line_crossing(Vec3(3, 0, 0), Vec3(-1, 0, 0)), 2.0, 1e-15);
+  EXPECT_NEAR(ball.line_crossing(Vec3(3, 0, 0), Vec3(-2, 0, 0)), 1.0, 1e-15);  // t, not distance
+  EXPECT_NEAR(ball.line_crossing(Vec3::Zero(), Vec3(0, 1, 0)), 1.0, 1e-15);    // from inside: out
+  EXPECT_EQ(ball.line_crossing(Vec3(3, 2, 0), Vec3(-1, 0, 0)), none);          // passes by
+  EXPECT_EQ(ball.line_crossing(Vec3(3, 0, 0), Vec3(1, 0, 0)), none);           // moves away
+  EXPECT_EQ(tube.line_crossing(Vec3(0.5, 0, 0), Vec3(0, 0, 1)), none);         // along the axis
+  EXPECT_NEAR(tube.line_crossing(Vec3(2, 0, 5), Vec3(-1, 0, 0.3)), 1.0, 1e-15);
+  EXPECT_NEAR(floor.line_crossing(Vec3(0, 0, 2), Vec3(1, 0, -0.5)), 4.0, 1e-15);
+  EXPECT_EQ(floor.line_crossing(Vec3(0, 0, 2), Vec3(1, 0, 0)), none);
+
+  std::mt19937 rng(31);
+  std::uniform_real_distribution<double> uni(-1, 1);
+  Affine shear = similarity(0.7);
+  shear.linear() *= Mat3{{1, 0.3, 0}, {0, 1.2, 0}, {0.1, 0, 0.9}};
+  int crossed = 0, missed = 0;
+  for (const Affine& m : {Affine(Affine::Identity()), similarity(2.0), shear})
+    for (const SupportShape& shape :
+         {SupportShape(SphereShape{Vec3(0.2, 0, -0.1), 1.3}), SupportShape(CylinderShape{Vec3::Zero(), Vec3(1, 1, 0).normalized(), 0.8, 2}),
+          SupportShape(PlaneShape{Vec3(0, 0.5, 0), Vec3(0, 0, 1), std::nullopt, Vec2(1, 1)})})
+      for (int k = 0; k < 200; ++k) {
+        const SupportSurface t(shape, m);
+        const Vec3 x = m * Vec3(3 * uni(rng), 3 * uni(rng), 3 * uni(rng)), d = random_unit(rng) * (0.5 + uni(rng) + 1);
+        const double at = t.line_crossing(x, d), g0 = t.implicit(x);
+        const double end = at == none ? 20 / d.norm() : at;
+        for (int j = 1; j < 200; ++j)  // no crossing before
+          ASSERT_GT(g0 * t.implicit(x + (end * j / 200) * d), 0) << "line " << k << " at " << end * j / 200;
+        if (at == none) {
+          ++missed;
+          continue;
+        }
+        ++crossed;
+        ASSERT_GT(at, 0);
+        EXPECT_NEAR(t.implicit(x + at * d), 0, 1e-9) << "line " << k;
+        EXPECT_LT(g0 * t.implicit(x + (at * (1 + 1e-6) + 1e-6) * d), 0) << "line " << k << ": no sign change";
+      }
+  EXPECT_GT(crossed, 300);
+  EXPECT_GT(missed, 100);
 }

@@ -64,6 +64,8 @@ class SupportSurface {
 
   double implicit(const Vec3& x) const;                  // g_T(x): < 0 inside, 0 on T, > 0 outside
   bool inside(const Vec3& x) const { return implicit(x) < 0; }
+  // The least t > 0 at which the line x + t·d crosses T (implicit() changes sign), or +∞.
+  double line_crossing(const Vec3& x, const Vec3& d) const;
   // Nearest point of T (exact without shear/non-uniform scale). Degenerate cases: the sphere's
   // centre gives the +z pole, a point on the cylinder's axis gives the +x side.
   Vec3 closest_point(const Vec3& x) const;

@@ -441,11 +441,24 @@ double Field::flat_until(const Vec3& a, const Vec3& b, int primitive) const {
   } else if (!f.flat_blend || !f.grid.built()) {
     best = entry_below(f, f.root, a, b, kNone);
   } else {
-    Aabb box;
-    box.extend(a), box.extend(b);
+    // Through the grid, a long segment goes in pieces about a cell long, in order, until one
+    // holds an entry: one gather over its whole box would list the primitives of every cell
+    // in that box. An entry lies in the piece it happens in, so the first found is the least.
+    double lo = 0, hi = 1;
+    if (!f.grid.box.clip(a, b - a, lo, hi)) return 1.0;  // no primitive outside the grid's box
+    const Vec3 d = b - a;
+    const double cells = (d.cwiseAbs().cwiseProduct(f.grid.inv_cell)).maxCoeff() * (hi - lo);
+    const int pieces = std::clamp(static_cast<int>(std::ceil(cells)), 1, 1 << 16);
+    const auto at = [&](double t) { return t == 0 ? a : t == 1 ? b : Vec3(a + t * d); };
     thread_local std::vector<int> near;
-    f.gather(box, near);
-    for (int i : near) best = std::min(best, support_entry(f.prims[i], a, b));
+    for (int j = 0; j < pieces; ++j) {
+      const double t0 = lo + (hi - lo) * j / pieces, t1 = j + 1 == pieces ? hi : lo + (hi - lo) * (j + 1) / pieces;
+      Aabb box;
+      box.extend(at(t0)), box.extend(at(t1));
+      f.gather(box, near);
+      for (int i : near) best = std::min(best, support_entry(f.prims[i], a, b));
+      if (best <= t1) break;
+    }
   }
   return std::min(best, 1.0);
 }

@@ -24,7 +24,8 @@ bool batchable(const DrivingField& f) { return f.primitive < 0 && f.choices.empt
 class Lockstep {
  public:
   Lockstep(std::span<const TraceJob> jobs, const TraceSettings& settings)
-      : particles_(jobs.size()), points_(jobs.size()), samples_(jobs.size()) {
+      : settings_(settings), particles_(jobs.size()), points_(jobs.size()), samples_(jobs.size()),
+        lanes_(settings.integrator == Integrator::rk45 && settings.motion == MotionModel::kinematic) {
     for (std::size_t k = 0; k < jobs.size(); ++k) {
       if (!particles_[k].begin(jobs[k], settings)) continue;
       live_.push_back(&particles_[k]);
@@ -38,7 +39,7 @@ class Lockstep {
 
   void run() {
     start();
-    while (!live_.empty()) round();
+    while (!live_.empty()) lanes_ ? lane_round() : round();
   }
 
   void results(std::span<TraceResult> out) {
@@ -54,23 +55,44 @@ class Lockstep {
     drop_finished();
   }
 
-  // One step of every live particle, stage by stage.
+  // One step of every live particle, stage by stage. Two passes a stage: each is a chain of
+  // dependent latencies per particle (a square root and a division; Runge–Kutta sums), and
+  // independent particles overlap within a pass.
   void round() {
     const int stages = live_.front()->stages();  // one integrator for the batch
-    // Stage 0: only the particles that do not have the sample at y_ already.
-    first_.clear();
-    for (Particle* p : live_)
-      if (p->stage_point(0, points_[first_.size()])) first_.push_back(p);
-    for (int i = 0; i < stages; ++i) {
-      const std::vector<Particle*>& who = i == 0 ? first_ : live_;
-      if (!who.empty()) sample(who);
-      // Two passes: each is a chain of dependent latencies per particle (a square root and a
-      // division; Runge–Kutta sums), and independent particles overlap within a pass.
-      Particle::stage_samples(who, i, samples_);
-      if (i + 1 < stages) Particle::stage_points(live_, i + 1, points_);
+    sample_stage_zero();
+    for (int i = 1; i < stages; ++i) {
+      Particle::stage_points(live_, i, points_);
+      sample(live_);
+      Particle::stage_samples(live_, i, samples_);
     }
     for (Particle* p : live_) p->end_step();
     drop_finished();
+  }
+
+  // round() for kinematic rk45 particles: stages 1–6 of all of them in KinematicLanes.
+  void lane_round() {
+    sample_stage_zero();
+    lane_.reset(live_.size());
+    for (std::size_t m = 0; m < live_.size(); ++m) lane_.load(m, live_[m]->lane_start());
+    for (int i = 1; i < 7; ++i) {
+      lane_.stage_points(i, points_);
+      sample(live_);
+      lane_.stage_forces(i, samples_);
+    }
+    lane_.finish(settings_.error_tolerance);
+    for (std::size_t m = 0; m < live_.size(); ++m) live_[m]->end_lane_step(lane_.step(m), samples_[m], lane_, m);
+    drop_finished();
+  }
+
+  // Stage 0: only the particles that do not have the sample at y_ already.
+  void sample_stage_zero() {
+    first_.clear();
+    for (Particle* p : live_)
+      if (p->stage_point(0, points_[first_.size()])) first_.push_back(p);
+    if (first_.empty()) return;
+    sample(first_);
+    Particle::stage_samples(first_, 0, samples_);
   }
 
   // samples_[m] = the driving field of particle who[m] at points_[m], m < who.size(). The
@@ -106,6 +128,7 @@ class Lockstep {
     std::erase_if(live_, [](const Particle* p) { return !p->live(); });
   }
 
+  const TraceSettings& settings_;
   std::vector<Particle> particles_;
   std::vector<Particle*> live_;  // into particles_, in job order
   std::vector<Particle*> first_;      // the live particles whose stage 0 needs a sample this round
@@ -114,6 +137,8 @@ class Lockstep {
   std::vector<Vec3> points_, sub_points_;
   std::vector<FieldSample> samples_, sub_samples_;
   std::vector<int> sub_slots_;
+  bool lanes_;  // kinematic rk45: lane_round()
+  detail::KinematicLanes lane_;
 };
 
 }  // namespace

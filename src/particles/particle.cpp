@@ -13,10 +13,6 @@ namespace {
 
 [[gnu::always_inline]] inline Vec3 position(const State& y) { return y.head<3>(); }
 
-// Dormand–Prince 5(4)'s weights (its stage matrix kA is in particle.hpp).
-constexpr double kB5[7] = {35.0 / 384, 0, 500.0 / 1113, 125.0 / 192, -2187.0 / 6784, 11.0 / 84, 0};
-constexpr double kB4[7] = {5179.0 / 57600, 0, 7571.0 / 16695, 393.0 / 640, -92097.0 / 339200, 187.0 / 2100, 1.0 / 40};
-
 // The continuous extension's weights (dopri5's d_i; d_2 = 0).
 constexpr double kD[7] = {-12715105075.0 / 11282082432.0, 0, 87487479700.0 / 32700410799.0,
                           -10690763975.0 / 1880347072.0, 701980252875.0 / 199316789632.0,
@@ -26,6 +22,9 @@ constexpr double kD[7] = {-12715105075.0 / 11282082432.0, 0, 87487479700.0 / 327
 // goes back and forth without getting anywhere; it is lost, and waiting for max_steps would
 // only burn time. Checked over windows of accepted steps: net displacement against path.
 constexpr int kWindow = 64;
+
+// A stride's flat-space query reaches at most this many largest steps ahead (see stride()).
+constexpr double kLookahead = 32;
 
 }  // namespace
 
@@ -246,24 +245,50 @@ State Particle::combine_position(bool want_error, double* error) const {
   return out;
 }
 
-void Particle::end_step() {
-  if (mode_ == Mode::integrate) end_integration_step();
-  else if (mode_ == Mode::bisect) end_bisection_step();
+// rk45's next step over this one: 0.9 (tol/error)^0.2 clamped to [0.2, 5]. The clamp decides
+// far from its bounds, where the power need not be taken ((5/0.9)^5 ≈ 5293, (0.2/0.9)^5 ≈
+// 5.4e-4): same factor, no pow.
+namespace {
+double step_factor(double error, double tol) {
+  const double ratio = error > 0 ? tol / error : 1e300;
+  return ratio > 6000 ? 5.0 : ratio < 5e-4 ? 0.2 : std::clamp(0.9 * std::pow(ratio, 0.2), 0.2, 5.0);
 }
+}  // namespace
 
-void Particle::end_integration_step() {
-  const TraceSettings& s = *settings_;
-  const bool adaptive = s.integrator == Integrator::rk45;
+void Particle::end_step() {
+  if (mode_ == Mode::done) return;
+  const bool adaptive = mode_ == Mode::integrate && settings_->integrator == Integrator::rk45;
   double error = 0;
   const State next = combine(adaptive, &error);
+  if (mode_ == Mode::integrate) end_integration_step(next, error, adaptive ? step_factor(error, settings_->error_tolerance) : 1);
+  else if (mode_ == Mode::bisect) end_bisection_step(next);
+}
+
+LaneStart Particle::lane_start() const {
+  return {position(y_), h_step_, k_[0].head<3>(), s_, vanishing_, last_direction_};
+}
+
+void Particle::end_lane_step(const LaneStep& step, const FieldSample& end_sample, const KinematicLanes& lanes,
+                             std::size_t lane) {
+  lane_ = {&lanes, lane};
+  evaluations_ += 6;
+  if (step.flat_stages > 0) coasted_ = true;
+  flat_stages_ += step.flat_stages;
+  at_last_stage_ = {step.end, end_sample};
+  State next = State::Zero();
+  next.head<3>() = step.end;
+  // A NaN error (a NaN force) lets the step be taken, and the particle is lost, as in step_factor.
+  if (mode_ == Mode::integrate) end_integration_step(next, step.error, std::isnan(step.factor) ? 5.0 : step.factor);
+  else if (mode_ == Mode::bisect) end_bisection_step(next);
+  lane_ = {};
+}
+
+void Particle::end_integration_step(const State& next, double error, double factor) {
+  const TraceSettings& s = *settings_;
+  const bool adaptive = s.integrator == Integrator::rk45;
   ++result_.steps;
   if (adaptive) {
-    const double tol = s.error_tolerance;
-    // 0.9 (tol/error)^0.2 clamped to [0.2, 5]; the clamp decides far from its bounds, where the
-    // power need not be taken ((5/0.9)^5 ≈ 5293, (0.2/0.9)^5 ≈ 5.4e-4): same factor, no pow.
-    const double ratio = error > 0 ? tol / error : 1e300;
-    const double factor = ratio > 6000 ? 5.0 : ratio < 5e-4 ? 0.2 : std::clamp(0.9 * std::pow(ratio, 0.2), 0.2, 5.0);
-    if (error > tol && h_ > 1e-12) {  // reject and retry smaller
+    if (error > s.error_tolerance && h_ > 1e-12) {  // reject and retry smaller
       h_ *= factor;
       plan_step();
       return;
@@ -325,11 +350,20 @@ void Particle::stride() {
   const Vec3 d = last_direction_;
   const bool adaptive = s.integrator == Integrator::rk45;
   const DrivingField& f = job_.field;
+  // How far the line is flat is asked once, up to a step past T (where the stride will end) or
+  // kLookahead largest steps, rather than step by step: each query walks the field's index.
+  double flat_ahead = 0;  // known flat along d from y_
   while (result_.steps < s.max_steps && result_.length <= s.max_length) {  // else plan_step ends it
     const Vec3 from = position(y_);
-    const double t = f.field->flat_until(from, from + h_ * d, f.primitive);
+    if (flat_ahead < h_) {
+      const double reach =
+          std::max(h_, std::min(job_.support->line_crossing(from, d), kLookahead * s.max_step) + s.max_step);
+      flat_ahead = reach * f.field->flat_until(from, from + reach * d, f.primitive);
+    }
+    const double t = std::min(1.0, flat_ahead / h_);
     if (!(t > 0)) break;
     const double h = t * h_;
+    flat_ahead -= h;
     const Vec3 to = from + h * d;
     ++result_.steps;
     const double g = job_.support->implicit(to);
@@ -356,6 +390,8 @@ void Particle::bisect_line(const Vec3& d, double h, double g_end) {
 
 // The crossing of T within the accepted rk45 step y_ → next, on the step's continuous extension.
 void Particle::cross_dense(const State& next, double g_end) {
+  if (lane_.lanes)  // stages 1–6 were taken in the lanes
+    for (int i = 1; i < 7; ++i) k_[i].head<3>() = lane_.lanes->force(lane_.index, i);
   const DenseStep dense = dense_step(position(y_), position(next), h_step_, k_);
   best_ = next;
   bisect_crossing([&](double theta) { return dense.at(theta); }, 1.0, g_end);
@@ -418,8 +454,7 @@ void Particle::continue_bisection() {
   finish_crossing();
 }
 
-void Particle::end_bisection_step() {
-  const State trial = combine(false, nullptr);
+void Particle::end_bisection_step(const State& trial) {
   ++result_.steps;
   const double gt = job_.support->implicit(position(trial));
   const double mid = h_step_;

@@ -4,6 +4,7 @@
 #pragma once
 
 #include "blobtex/particles.hpp"
+#include "lanes.hpp"
 
 #include <limits>
 
@@ -21,6 +22,9 @@ inline constexpr double kA[7][6] = {{0, 0, 0, 0, 0, 0},
                                     {19372.0 / 6561, -25360.0 / 2187, 64448.0 / 6561, -212.0 / 729, 0, 0},
                                     {9017.0 / 3168, -355.0 / 33, 46732.0 / 5247, 49.0 / 176, -5103.0 / 18656, 0},
                                     {35.0 / 384, 0, 500.0 / 1113, 125.0 / 192, -2187.0 / 6784, 11.0 / 84}};
+// Its 5th- and 4th-order weights (kB5 is kA's last row).
+inline constexpr double kB5[7] = {35.0 / 384, 0, 500.0 / 1113, 125.0 / 192, -2187.0 / 6784, 11.0 / 84, 0};
+inline constexpr double kB4[7] = {5179.0 / 57600, 0, 7571.0 / 16695, 393.0 / 640, -92097.0 / 339200, 187.0 / 2100, 1.0 / 40};
 
 // Dormand–Prince's continuous extension (Hairer, Nørsett & Wanner's dopri5): the position at
 // θ ∈ [0, 1] along an accepted rk45 step x0 → x1 of length h, from the step's seven stage
@@ -56,6 +60,10 @@ class Particle {
   static void stage_samples(std::span<Particle* const> ps, int i, std::span<const FieldSample> f);
   // After the last stage: the step's outcome (accept, reject, cross, bisect, finish) and the next step.
   void end_step();
+  // The same step through KinematicLanes (rk45, kinematic): stage 0 is taken here as above, the
+  // lanes take stages 1–6 from lane_start() and hand back the step, with the field at its end.
+  LaneStart lane_start() const;
+  void end_lane_step(const LaneStep& step, const FieldSample& end_sample, const KinematicLanes& lanes, std::size_t lane);
 
   const DrivingField& field() const { return job_.field; }
   const Vec3& start() const { return job_.start; }
@@ -78,8 +86,8 @@ class Particle {
   Vec3 attraction(const Vec3& x) const;
   State combine(bool want_error, double* error) const;
   State combine_position(bool want_error, double* error) const;
-  void end_integration_step();
-  void end_bisection_step();
+  void end_integration_step(const State& next, double error, double factor);
+  void end_bisection_step(const State& trial);
   void continue_bisection();
   void finish_crossing();
   void finish_lost();
@@ -94,6 +102,11 @@ class Particle {
   const TraceSettings* settings_ = nullptr;
   TraceResult result_;
   Mode mode_ = Mode::done;
+  // During end_lane_step: the lanes that hold this step's stage forces.
+  struct LaneRef {
+    const KinematicLanes* lanes = nullptr;
+    std::size_t index = 0;
+  } lane_;
 
   // Motion: sign and orientation fixed at the start.
   double s_ = 1;             // +1: inward (+∇F), −1: outward (−∇F)

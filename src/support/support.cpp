@@ -5,6 +5,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <numbers>
 
 namespace blobtex {
@@ -90,7 +91,11 @@ SupportSurface::SupportSurface(const SupportShape& shape, const Affine& placemen
 }
 
 double SupportSurface::implicit(const Vec3& x) const {
-  const Vec3 p = to_local_ * x;
+  // Spelled out: Affine * Vec3 is an out-of-line Eigen loop, and this is a tracer's hot call.
+  const auto& m = to_local_.matrix();
+  const Vec3 p(m(0, 0) * x.x() + m(0, 1) * x.y() + m(0, 2) * x.z() + m(0, 3),
+               m(1, 0) * x.x() + m(1, 1) * x.y() + m(1, 2) * x.z() + m(1, 3),
+               m(2, 0) * x.x() + m(2, 1) * x.y() + m(2, 2) * x.z() + m(2, 3));
   switch (kind_) {
     case Kind::sphere: return p.norm() - radius_;
     case Kind::cylinder: return std::sqrt(p.x() * p.x() + p.y() * p.y()) - radius_;
@@ -121,6 +126,25 @@ Vec3 SupportSurface::closest_point(const Vec3& x) const {
     case Kind::plane: p.z() = 0; break;
   }
   return to_world_ * p;
+}
+
+// An affine map keeps a line's parameter, so the crossing is solved in the canonical frame:
+// a quadratic for the sphere and the (infinite) cylinder, a linear equation for the plane.
+double SupportSurface::line_crossing(const Vec3& x, const Vec3& d) const {
+  constexpr double none = std::numeric_limits<double>::infinity();
+  Vec3 p = to_local_ * x, q = to_local_.linear() * d;
+  if (kind_ == Kind::plane) {
+    const double t = -p.z() / q.z();
+    return t > 0 ? t : none;
+  }
+  if (kind_ == Kind::cylinder) p.z() = 0, q.z() = 0;
+  const double a = q.squaredNorm(), b = p.dot(q), c = p.squaredNorm() - radius_ * radius_;
+  const double disc = b * b - a * c;
+  if (!(a > 0) || disc < 0) return none;
+  const double root = std::sqrt(disc);
+  if (c < 0) return (-b + root) / a;  // inside: the far root, where the line leaves
+  const double t = (-b - root) / a;   // outside (or on T): the near root, when ahead
+  return t > 0 ? t : none;
 }
 
 Vec3 SupportSurface::center_point(const Vec3& x) const {

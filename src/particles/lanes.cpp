@@ -1,0 +1,134 @@
+// Dormand–Prince 5(4) stages of kinematic particles, four to a vector: the scalar form spent
+// about a quarter of a batch's time on these sums and unit forces (perf, demo), one particle at
+// a time, each a chain of dependent latencies.
+#include "lanes.hpp"
+
+#include "particle.hpp"
+
+#include <algorithm>
+#include <utility>
+
+namespace blobtex::detail {
+
+namespace {
+
+// The embedded error's weights, 5th minus 4th order.
+constexpr double error_weight(int i) { return kB5[i] - kB4[i]; }
+
+}  // namespace
+
+void KinematicLanes::reset(std::size_t n) {
+  n_ = n;
+  blocks_.resize((n + 3) / 4);
+  if (n % 4 == 0) return;
+  // Unused lanes of the last block: zeros (a step of length 0 from the origin), never garbage.
+  Block& b = blocks_.back();
+  for (A4* a : {&b.h, &b.s, &b.vanishing, &b.flat, &b.error}) a->setZero();
+  for (int c = 0; c < 3; ++c) {
+    b.x[c].setZero(), b.last[c].setZero(), b.point[c].setZero();
+    for (int i = 0; i < 7; ++i) b.k[i][c].setZero();
+  }
+}
+
+void KinematicLanes::load(std::size_t m, const LaneStart& p) {
+  Block& b = blocks_[m / 4];
+  const int l = static_cast<int>(m % 4);
+  for (int c = 0; c < 3; ++c) {
+    b.x[c][l] = p.x[c];
+    b.k[0][c][l] = p.k0[c];
+    b.last[c][l] = p.last_direction[c];
+  }
+  b.h[l] = p.h;
+  b.s[l] = p.s;
+  b.vanishing[l] = p.vanishing;
+  b.flat[l] = 0;
+}
+
+// Stage I's points, its sums unrolled: the stage matrix's entries fold into the code, and the
+// three components' chains of multiply-adds run side by side.
+template <int I>
+void KinematicLanes::stage_points_at(std::span<Vec3> out) {
+  for (std::size_t first = 0; first < n_; first += 4) {
+    Block& b = blocks_[first / 4];
+    A4 x[3] = {b.x[0], b.x[1], b.x[2]};
+    [&]<int... J>(std::integer_sequence<int, J...>) {
+      const auto add = [&](auto j) {
+        constexpr double a = kA[I][decltype(j)::value];
+        if constexpr (a != 0) {
+          const A4 ha = b.h * a;
+          for (int c = 0; c < 3; ++c) x[c] += ha * b.k[decltype(j)::value][c];
+        }
+      };
+      (add(std::integral_constant<int, J>{}), ...);
+    }(std::make_integer_sequence<int, I>{});
+    for (int c = 0; c < 3; ++c) b.point[c] = x[c];
+    const std::size_t lanes = std::min<std::size_t>(4, n_ - first);
+    for (std::size_t l = 0; l < lanes; ++l) out[first + l] = Vec3(x[0][l], x[1][l], x[2][l]);
+  }
+}
+
+void KinematicLanes::stage_points(int i, std::span<Vec3> out) {
+  switch (i) {
+    case 1: return stage_points_at<1>(out);
+    case 2: return stage_points_at<2>(out);
+    case 3: return stage_points_at<3>(out);
+    case 4: return stage_points_at<4>(out);
+    case 5: return stage_points_at<5>(out);
+    case 6: return stage_points_at<6>(out);
+  }
+}
+
+// The unit force s∇F/|∇F|, or the last direction of travel where ∇F vanishes (rare: fixed up
+// lane by lane). The gradients are gathered in registers: lanes stored one by one and read
+// back as a vector stalled on store forwarding.
+void KinematicLanes::stage_forces(int i, std::span<const FieldSample> samples) {
+  FieldSample pad[4];
+  for (std::size_t first = 0; first < n_; first += 4) {
+    Block& b = blocks_[first / 4];
+    const FieldSample* f = samples.data() + first;
+    if (n_ - first < 4) f = std::copy(f, f + (n_ - first), pad) - (n_ - first);
+    A4 g[3];
+    for (int c = 0; c < 3; ++c) g[c] = A4(f[0].gradient[c], f[1].gradient[c], f[2].gradient[c], f[3].gradient[c]);
+    const A4 norm = (g[0] * g[0] + g[1] * g[1] + g[2] * g[2]).sqrt();
+    const A4 scale = b.s / norm;
+    for (int c = 0; c < 3; ++c) b.k[i][c] = scale * g[c];
+    for (int l = 0; l < 4; ++l) {
+      if (norm[l] > b.vanishing[l]) continue;
+      for (int c = 0; c < 3; ++c) b.k[i][c][l] = b.last[c][l];
+      b.flat[l] += 1;
+    }
+  }
+}
+
+// The factor is the scalar tracer's 0.9 (tol/error)^0.2 clamped to [0.2, 5], the power taken
+// as exp(0.2 log), four at once (a scalar pow was 3% of a batch). error = 0 gives +inf: 5.
+void KinematicLanes::finish(double tolerance) {
+  for (Block& b : blocks_) {
+    A4 e[3];
+    for (int c = 0; c < 3; ++c) {
+      e[c] = (b.h * error_weight(0)) * b.k[0][c];
+      for (int i = 2; i < 7; ++i) e[c] += (b.h * error_weight(i)) * b.k[i][c];  // weight 1 is 0
+    }
+    b.error = (e[0] * e[0] + e[1] * e[1] + e[2] * e[2]).sqrt();
+    b.factor = (0.9 * (0.2 * (tolerance / b.error).log()).exp()).min(5.0).max(0.2);
+  }
+}
+
+LaneStep KinematicLanes::step(std::size_t m) const {
+  const Block& b = blocks_[m / 4];
+  const int l = static_cast<int>(m % 4);
+  LaneStep s;
+  s.end = Vec3(b.point[0][l], b.point[1][l], b.point[2][l]);
+  s.error = b.error[l];
+  s.factor = b.factor[l];
+  s.flat_stages = static_cast<int>(b.flat[l]);
+  return s;
+}
+
+Vec3 KinematicLanes::force(std::size_t m, int i) const {
+  const Block& b = blocks_[m / 4];
+  const int l = static_cast<int>(m % 4);
+  return Vec3(b.k[i][0][l], b.k[i][1][l], b.k[i][2][l]);
+}
+
+}  // namespace blobtex::detail

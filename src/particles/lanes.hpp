@@ -1,0 +1,65 @@
+// Private: the Runge–Kutta arithmetic of a lockstep batch of kinematic rk45 particles, four
+// particles to a vector. Each particle's decisions (accept, reject, cross, stride) stay in
+// Particle; the lanes only take its step's stages 1–6 and its end. A lane's result depends on
+// nothing but its own inputs, so one particle has the same bits in any batch and any slot.
+#pragma once
+
+#include "blobtex/field.hpp"
+
+#include <Eigen/Core>
+
+#include <span>
+#include <vector>
+
+namespace blobtex::detail {
+
+// What the lanes need of a particle's step: where it starts, its length, stage 0's force, and
+// what the unit force needs where ∇F vanishes.
+struct LaneStart {
+  Vec3 x;
+  double h;
+  Vec3 k0;
+  double s;          // +1 inward, −1 outward
+  double vanishing;  // |∇F| at or below this counts as zero
+  Vec3 last_direction;
+};
+
+// A step's results for one particle (its stages' forces stay in the lanes: see force()).
+struct LaneStep {
+  Vec3 end;            // the 5th-order end, which is also stage 6's point
+  double error = 0;    // |5th − 4th order| (the embedded error estimate)
+  double factor = 1;   // the next step's length over this one's, from the error
+  int flat_stages = 0; // of stages 1–6, those where ∇F vanished
+};
+
+class KinematicLanes {
+ public:
+  // Starts a step for `n` particles; load() each of them before the first stage.
+  void reset(std::size_t n);
+  void load(std::size_t m, const LaneStart& start);
+  // Stage i ≥ 1's points of every particle, into out[0 … n).
+  void stage_points(int i, std::span<Vec3> out);
+  // Stage i's forces from the field samples at those points.
+  void stage_forces(int i, std::span<const FieldSample> samples);
+  // After stage 6: the end, error estimate and step factor of each step, for a local error
+  // tolerance `tolerance`.
+  void finish(double tolerance);
+  LaneStep step(std::size_t m) const;
+  Vec3 force(std::size_t m, int i) const;  // particle m's stage i force (only a crossing needs it)
+
+ private:
+  template <int I>
+  void stage_points_at(std::span<Vec3> out);
+
+  using A4 = Eigen::Array4d;
+  struct Block {  // particles 4b … 4b + 3
+    A4 x[3], h, s, vanishing, last[3];
+    A4 k[7][3];
+    A4 point[3];  // the last stage's point (after stage 6: the step's end)
+    A4 flat, error, factor;
+  };
+  std::vector<Block> blocks_;
+  std::size_t n_ = 0;
+};
+
+}  // namespace blobtex::detail
