@@ -44,26 +44,35 @@ void KinematicLanes::load(std::size_t m, const LaneStart& p) {
   b.flat[l] = 0;
 }
 
-// Stage I's points, its sums unrolled: the stage matrix's entries fold into the code, and the
-// three components' chains of multiply-adds run side by side.
+namespace {
+
+// x_c += h a_IJ k_J,c over J, unrolled: the stage matrix's entries fold into the code (its
+// zeros drop out), and the three components' chains of multiply-adds run side by side in
+// registers.
+template <int I, class Block, int... J>
+[[gnu::always_inline]] inline void add_stages(const Block& b, Eigen::Array4d& x, Eigen::Array4d& y, Eigen::Array4d& z,
+                                              std::integer_sequence<int, J...>) {
+  const auto add = [&]<int K>(std::integral_constant<int, K>) {
+    if constexpr (kA[I][K] != 0) {
+      const Eigen::Array4d ha = b.h * kA[I][K];
+      x += ha * b.k[K][0], y += ha * b.k[K][1], z += ha * b.k[K][2];
+    }
+  };
+  (add(std::integral_constant<int, J>{}), ...);
+}
+
+}  // namespace
+
 template <int I>
 void KinematicLanes::stage_points_at(std::span<Vec3> out) {
   for (std::size_t first = 0; first < n_; first += 4) {
     Block& b = blocks_[first / 4];
-    A4 x[3] = {b.x[0], b.x[1], b.x[2]};
-    [&]<int... J>(std::integer_sequence<int, J...>) {
-      const auto add = [&](auto j) {
-        constexpr double a = kA[I][decltype(j)::value];
-        if constexpr (a != 0) {
-          const A4 ha = b.h * a;
-          for (int c = 0; c < 3; ++c) x[c] += ha * b.k[decltype(j)::value][c];
-        }
-      };
-      (add(std::integral_constant<int, J>{}), ...);
-    }(std::make_integer_sequence<int, I>{});
-    for (int c = 0; c < 3; ++c) b.point[c] = x[c];
+    A4 x, y, z;  // assigned, not copy-constructed: a plain copy went by 16-byte moves, then
+    x = b.x[0], y = b.x[1], z = b.x[2];  // stalled 32-byte reads on store forwarding
+    add_stages<I>(b, x, y, z, std::make_integer_sequence<int, I>{});
+    b.point[0] = x, b.point[1] = y, b.point[2] = z;
     const std::size_t lanes = std::min<std::size_t>(4, n_ - first);
-    for (std::size_t l = 0; l < lanes; ++l) out[first + l] = Vec3(x[0][l], x[1][l], x[2][l]);
+    for (std::size_t l = 0; l < lanes; ++l) out[first + l] = Vec3(x[l], y[l], z[l]);
   }
 }
 
