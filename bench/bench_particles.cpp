@@ -86,15 +86,16 @@ void register_traces() {
             ->UseRealTime();
 }
 
-// The tracer against the field that drives it (issue 7): particles in lockstep batches of 64
-// consecutive mesh vertices as texturing runs them (`batch`), or one at a time (`scalar`), on 1
+// The tracer against the field that drives it (issue 7): particles in lockstep batches of 256
+// consecutive mesh vertices, 64 in flight, as texturing runs them (`batch`), or one at a time
+// (`scalar`), on 1
 // or 2 threads. The reference is one *batched* gradient evaluation at the points the particles
 // visit: paths are recorded once, then Field::samples is timed over each particle batch's path
 // points, concatenated particle by particle (so each chunk of 64 holds consecutive points of
 // one or two paths: at least as clustered as the tracer's stage points), with the same threads.
 // ratio = tracer ns per evaluation / reference ns per evaluation (target ≤ 1.3). Path points
 // reached through flat space (strides) are not in the reference: the tracer evaluates nothing there.
-constexpr std::size_t kBatch = 64;
+constexpr std::size_t kBatch = 256;
 
 template <class F>
 void for_batches(std::size_t count, F&& f) {

@@ -111,7 +111,9 @@ TEST(TracerBatch, CompositeFieldMatchesScalarForEveryModelAndIntegrator) {
         std::vector<TraceJob> jobs;
         for (std::size_t k = 0; k < points.size(); ++k)
           jobs.push_back({points[k], {&field, -1, {}}, k % 3 == 0 ? &plane : &sphere, k % 5 == 0});
-        total.add(expect_batch_matches_scalar(jobs, s, 64));
+        // More jobs than are in flight at once: finished particles make way for the next.
+        ASSERT_GT(points.size(), 100u);
+        total.add(expect_batch_matches_scalar(jobs, s, scene == 1 ? 64 : 1000));
       }
   }
   EXPECT_GT(total.reached, 0);

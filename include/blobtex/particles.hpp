@@ -67,7 +67,8 @@ struct TraceJob {
 };
 
 // Traces the jobs in lockstep, each Runge–Kutta stage of all live particles in one batched field
-// call; out[k] has the same bits as the scalar trace of jobs[k]. Best with ~64 nearby starts.
+// call; out[k] has the same bits as the scalar trace of jobs[k]. At most 64 particles are in
+// flight, the next job starting as one finishes: best with a few hundred starts, neighbours in order.
 void trace_batch(std::span<const TraceJob> jobs, const TraceSettings& settings, std::span<TraceResult> out);
 
 // Traces particles from points of S to one support surface.
