@@ -29,6 +29,11 @@ file(GLOB_RECURSE BLOBTEX_SOURCES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/src/*.
 add_library(blobtex STATIC ${BLOBTEX_SOURCES})
 target_include_directories(blobtex PUBLIC ${PROJECT_SOURCE_DIR}/include PRIVATE ${PROJECT_SOURCE_DIR}/src)
 target_link_libraries(blobtex PUBLIC Eigen3::Eigen TBB::tbb PRIVATE nlohmann_json::nlohmann_json PkgConfig::STB TinyGLTF::TinyGLTF)
+# The tracer's scalar steps (particle.cpp) and its four-lane batch steps (lanes.cpp) must round
+# alike. With contraction GCC fuses a*b + c*d into an FMA on either product, and it took a
+# different one in each (argument order in Eigen's packet code), so neither fuses.
+set_source_files_properties(${PROJECT_SOURCE_DIR}/src/particles/particle.cpp ${PROJECT_SOURCE_DIR}/src/particles/lanes.cpp
+                            PROPERTIES COMPILE_OPTIONS -ffp-contract=off)
 
 add_executable(blobtex_cli ${PROJECT_SOURCE_DIR}/apps/blobtex/main.cpp)
 file(GLOB BLOBTEX_APP_SOURCES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/apps/blobtex/*.cpp)

@@ -26,6 +26,9 @@ bool batchable(const DrivingField& f) { return f.primitive < 0 && f.choices.empt
 // fell on them.
 constexpr std::size_t kInFlight = 64;
 
+// Fewer points than this are sampled one by one (Field::sample, the same bits as a batch).
+constexpr std::size_t kFewest = 2;
+
 // The particles of one batch and the buffers of their stage samples.
 class Lockstep {
  public:
@@ -109,6 +112,10 @@ class Lockstep {
   // buffers keep the batch's size: resizing them each stage cost a memset of the samples.
   void sample(const std::vector<Particle*>& who) {
     const std::size_t n = who.size();
+    if (n < kFewest) {  // a batched call's set-up (its chunk's box, the gather) costs more here
+      for (std::size_t m = 0; m < n; ++m) samples_[m] = who[m]->field().sample(points_[m]);
+      return;
+    }
     const std::span<const Vec3> points(points_.data(), n);
     const std::span<FieldSample> samples(samples_.data(), n);
     if (all_common_) return common_->samples(points, samples);  // the usual case: one field for all

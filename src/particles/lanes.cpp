@@ -10,13 +10,6 @@
 
 namespace blobtex::detail {
 
-namespace {
-
-// The embedded error's weights, 5th minus 4th order.
-constexpr double error_weight(int i) { return kB5[i] - kB4[i]; }
-
-}  // namespace
-
 void KinematicLanes::reset(std::size_t n) {
   n_ = n;
   blocks_.resize((n + 3) / 4);
@@ -109,8 +102,8 @@ void KinematicLanes::stage_forces(int i, std::span<const FieldSample> samples) {
   }
 }
 
-// The factor is the scalar tracer's 0.9 (tol/error)^0.2 clamped to [0.2, 5], the power taken
-// as exp(0.2 log), four at once (a scalar pow was 3% of a batch). error = 0 gives +inf: 5.
+// Each term as Particle::combine_position takes it, and the scalar tracer's step factor: a
+// particle's bits are the same in a batch as alone.
 void KinematicLanes::finish(double tolerance) {
   for (Block& b : blocks_) {
     A4 e[3];
@@ -119,7 +112,7 @@ void KinematicLanes::finish(double tolerance) {
       for (int i = 2; i < 7; ++i) e[c] += (b.h * error_weight(i)) * b.k[i][c];  // weight 1 is 0
     }
     b.error = (e[0] * e[0] + e[1] * e[1] + e[2] * e[2]).sqrt();
-    b.factor = (0.9 * (0.2 * (tolerance / b.error).log()).exp()).min(5.0).max(0.2);
+    b.factor = step_factors(b.error, tolerance);
   }
 }
 

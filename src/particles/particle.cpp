@@ -111,8 +111,8 @@ void Particle::derivative(const State& y, const FieldSample& f, State& dy) {
 void Particle::force(const State& y, const FieldSample& f, State& dy) {
   const Vec3 gradient(f.gradient.x(), f.gradient.y(), f.gradient.z());
   switch (settings_->motion) {
-    case MotionModel::kinematic: {  // unit_force(f), spelled out on the register copy
-      const double g = gradient.norm();
+    case MotionModel::kinematic: {  // unit_force(f), spelled out as KinematicLanes has it
+      const double g = std::sqrt(gradient.x() * gradient.x() + gradient.y() * gradient.y() + gradient.z() * gradient.z());
       if (!(g > vanishing_)) {
         coasted_ = true;
         ++flat_stages_;
@@ -182,7 +182,8 @@ const Particle::KnownSample* Particle::known_at(const Vec3& x) const {
         for (int j = 0; j < i; ++j) stage_y_ += h * kA[i][j] * k_[j];
       } else {
         Vec3 x = position(y_);
-        for (int j = 0; j < i; ++j) x += h * kA[i][j] * k_[j].head<3>();
+        for (int j = 0; j < i; ++j)
+          if (kA[i][j] != 0) x += h * kA[i][j] * k_[j].head<3>();  // as KinematicLanes sums them
         stage_y_.head<3>() = x;
         out = x;
         return true;
@@ -227,40 +228,35 @@ const Particle::KnownSample* Particle::known_at(const Vec3& x) const {
   return y_;
 }
 
-// combine() for rk45 when the velocity stays zero: the position's sums alone; the error is
-// the norm of the 6-component difference, whose velocity half is zero, as it always was.
+// combine() for rk45 when the velocity stays zero: the position's sums alone, each term as
+// KinematicLanes takes it (so the batch's lanes give these bits). x5 is the stage-6 point (its
+// weights are the stage matrix's last row); the error is the weighted sum of the stages, whose
+// weights sum to 0, rather than x5 − x4, which loses digits to cancellation.
 State Particle::combine_position(bool want_error, double* error) const {
   const double h = h_step_;
-  Vec3 x5 = position(y_), x4 = position(y_);
-  for (int i = 0; i < 7; ++i) {
-    x5 += h * kB5[i] * k_[i].head<3>();
-    x4 += h * kB4[i] * k_[i].head<3>();
+  Vec3 x5 = position(y_);
+  for (int i = 0; i < 7; ++i)
+    if (kB5[i] != 0) x5 += h * kB5[i] * k_[i].head<3>();
+  if (want_error) {
+    Vec3 e = h * error_weight(0) * k_[0].head<3>();
+    for (int i = 2; i < 7; ++i) e += h * error_weight(i) * k_[i].head<3>();
+    *error = std::sqrt(e.x() * e.x() + e.y() * e.y() + e.z() * e.z());
   }
   State out = State::Zero();
-  if (want_error) {
-    out.head<3>() = x5 - x4;
-    *error = out.norm();
-  }
   out.head<3>() = x5;
   return out;
 }
-
-// rk45's next step over this one: 0.9 (tol/error)^0.2 clamped to [0.2, 5]. The clamp decides
-// far from its bounds, where the power need not be taken ((5/0.9)^5 ≈ 5293, (0.2/0.9)^5 ≈
-// 5.4e-4): same factor, no pow.
-namespace {
-double step_factor(double error, double tol) {
-  const double ratio = error > 0 ? tol / error : 1e300;
-  return ratio > 6000 ? 5.0 : ratio < 5e-4 ? 0.2 : std::clamp(0.9 * std::pow(ratio, 0.2), 0.2, 5.0);
-}
-}  // namespace
 
 void Particle::end_step() {
   if (mode_ == Mode::done) return;
   const bool adaptive = mode_ == Mode::integrate && settings_->integrator == Integrator::rk45;
   double error = 0;
   const State next = combine(adaptive, &error);
-  if (mode_ == Mode::integrate) end_integration_step(next, error, adaptive ? step_factor(error, settings_->error_tolerance) : 1);
+  // Far from the clamp's bounds the clamp decides, exactly as in step_factors ((5/0.9)^5 ≈ 5293,
+  // (0.2/0.9)^5 ≈ 5.4e-4), and the power need not be taken.
+  const double tol = settings_->error_tolerance, ratio = tol / error;
+  const double factor = !adaptive ? 1 : ratio > 6000 ? 5.0 : ratio < 5e-4 ? 0.2 : step_factors(Eigen::Array4d::Constant(error), tol)[0];
+  if (mode_ == Mode::integrate) end_integration_step(next, error, factor);
   else if (mode_ == Mode::bisect) end_bisection_step(next);
 }
 
@@ -277,8 +273,7 @@ void Particle::end_lane_step(const LaneStep& step, const FieldSample& end_sample
   at_last_stage_ = {step.end, end_sample};
   State next = State::Zero();
   next.head<3>() = step.end;
-  // A NaN error (a NaN force) lets the step be taken, and the particle is lost, as in step_factor.
-  if (mode_ == Mode::integrate) end_integration_step(next, step.error, std::isnan(step.factor) ? 5.0 : step.factor);
+  if (mode_ == Mode::integrate) end_integration_step(next, step.error, step.factor);
   else if (mode_ == Mode::bisect) end_bisection_step(next);
   lane_ = {};
 }

@@ -1,11 +1,14 @@
 // Private: one particle's trace as a state machine, driven stage by stage, so that the scalar
-// tracer (one particle) and the batch tracer (many in lockstep) run the very same arithmetic
-// and decisions; only where the field samples come from differs.
+// tracer (one particle) and the batch tracer (many in lockstep) run the very same decisions and
+// arithmetic: kinematic rk45 batches take their stages in KinematicLanes, whose terms are this
+// class's, term by term. Only where the field samples come from differs.
 #pragma once
 
 #include "blobtex/particles.hpp"
 #include "lanes.hpp"
 
+#include <algorithm>
+#include <cmath>
 #include <limits>
 
 namespace blobtex::detail {
@@ -25,6 +28,9 @@ inline constexpr double kA[7][6] = {{0, 0, 0, 0, 0, 0},
 // Its 5th- and 4th-order weights (kB5 is kA's last row).
 inline constexpr double kB5[7] = {35.0 / 384, 0, 500.0 / 1113, 125.0 / 192, -2187.0 / 6784, 11.0 / 84, 0};
 inline constexpr double kB4[7] = {5179.0 / 57600, 0, 7571.0 / 16695, 393.0 / 640, -92097.0 / 339200, 187.0 / 2100, 1.0 / 40};
+
+// The embedded error's weights, 5th minus 4th order (stage 1's is 0).
+constexpr double error_weight(int i) { return kB5[i] - kB4[i]; }
 
 // Dormand–Prince's continuous extension (Hairer, Nørsett & Wanner's dopri5): the position at
 // θ ∈ [0, 1] along an accepted rk45 step x0 → x1 of length h, from the step's seven stage

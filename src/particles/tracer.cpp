@@ -29,12 +29,22 @@ TraceSettings resolve_trace_settings(const TexturingSettings& t, double scene_si
 ParticleTracer::ParticleTracer(DrivingField field, const SupportSurface& support, const TraceSettings& settings)
     : field_(field), support_(&support), settings_(settings) {}
 
-// One particle is a batch of one: the same code, so the same bits as in any batch.
+// One particle driven through the same state machine as a batch, with scalar samples. (A batch
+// of one was 1.5–2.2× slower: its lanes and batched field calls are set up for many.)
 TraceResult ParticleTracer::trace(const Vec3& start) const {
-  const TraceJob job{start, field_, support_, settings_.record_path};
-  TraceResult out;
-  trace_batch({&job, 1}, settings_, {&out, 1});
-  return out;
+  detail::Particle p;
+  if (p.begin({start, field_, support_, settings_.record_path}, settings_)) {
+    p.start_field(field_.sample(start));
+    const int stages = p.stages();
+    while (p.live()) {
+      for (int i = 0; i < stages; ++i) {
+        Vec3 x;
+        if (p.stage_point(i, x)) p.stage_sample(i, field_.sample(x));
+      }
+      p.end_step();
+    }
+  }
+  return std::move(p.result());
 }
 
 void ParticleTracer::trace(std::span<const Vec3> starts, std::span<TraceResult> out) const {
