@@ -95,7 +95,7 @@ void register_traces() {
 // one or two paths: at least as clustered as the tracer's stage points), with the same threads.
 // ratio = tracer ns per evaluation / reference ns per evaluation (target ≤ 1.3). Path points
 // reached through flat space (strides) are not in the reference: the tracer evaluates nothing there.
-constexpr std::size_t kBatch = 256;
+constexpr std::size_t kBatch = 64;
 
 template <class F>
 void for_batches(std::size_t count, F&& f) {

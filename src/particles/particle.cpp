@@ -248,16 +248,19 @@ State Particle::combine_position(bool want_error, double* error) const {
 }
 
 void Particle::end_step() {
-  if (mode_ == Mode::done) return;
-  const bool adaptive = mode_ == Mode::integrate && settings_->integrator == Integrator::rk45;
+  if (mode_ == Mode::bisect) return end_bisection_step(combine(false, nullptr));
+  if (mode_ != Mode::integrate) return;
+  if (settings_->integrator != Integrator::rk45) return end_integration_step(combine(false, nullptr), 0, 1);
   double error = 0;
-  const State next = combine(adaptive, &error);
-  // Far from the clamp's bounds the clamp decides, exactly as in step_factors ((5/0.9)^5 ≈ 5293,
-  // (0.2/0.9)^5 ≈ 5.4e-4), and the power need not be taken.
+  const State next = combine(true, &error);
+  end_integration_step(next, error, step_factor(error));
+}
+
+// Far from the clamp's bounds the clamp decides, exactly as in step_factors ((5/0.9)^5 ≈ 5293,
+// (0.2/0.9)^5 ≈ 5.4e-4), and the power need not be taken.
+double Particle::step_factor(double error) const {
   const double tol = settings_->error_tolerance, ratio = tol / error;
-  const double factor = !adaptive ? 1 : ratio > 6000 ? 5.0 : ratio < 5e-4 ? 0.2 : step_factors(Eigen::Array4d::Constant(error), tol)[0];
-  if (mode_ == Mode::integrate) end_integration_step(next, error, factor);
-  else if (mode_ == Mode::bisect) end_bisection_step(next);
+  return ratio > 6000 ? 5.0 : ratio < 5e-4 ? 0.2 : step_factors(Eigen::Array4d::Constant(error), tol)[0];
 }
 
 LaneStart Particle::lane_start() const {

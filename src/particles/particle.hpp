@@ -91,6 +91,7 @@ class Particle {
   Vec3 unit_force(const FieldSample& f);  // s∇F/|∇F|, or the last direction where ∇F vanishes
   Vec3 attraction(const Vec3& x) const;
   State combine(bool want_error, double* error) const;
+  double step_factor(double error) const;  // rk45's next step over this one (step_factors)
   State combine_position(bool want_error, double* error) const;
   void end_integration_step(const State& next, double error, double factor);
   void end_bisection_step(const State& trial);

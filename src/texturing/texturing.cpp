@@ -77,7 +77,7 @@ struct TraceSlot {
   TraceJob job;
 };
 
-constexpr std::size_t kTraceBatch = 256;  // consecutive starts lie close; trace_batch keeps 64 in flight
+constexpr std::size_t kTraceBatch = 64;  // consecutive starts lie close: one batch stays clustered
 
 // Traces [0, count) in lockstep batches of kTraceBatch, in parallel: `make(index, slot)` fills a
 // particle's slot, `store(index, result)` takes its result. Each result depends on its particle
