@@ -86,9 +86,8 @@ void register_traces() {
             ->UseRealTime();
 }
 
-// The tracer against the field that drives it (issue 7): particles in lockstep batches of 256
-// consecutive mesh vertices, 64 in flight, as texturing runs them (`batch`), or one at a time
-// (`scalar`), on 1
+// The tracer against the field that drives it (issue 7): particles in lockstep batches of 64
+// consecutive mesh vertices as texturing runs them (`batch`), or one at a time (`scalar`), on 1
 // or 2 threads. The reference is one *batched* gradient evaluation at the points the particles
 // visit: paths are recorded once, then Field::samples is timed over each particle batch's path
 // points, concatenated particle by particle (so each chunk of 64 holds consecutive points of
