@@ -150,8 +150,8 @@ class Lockstep {
   std::size_t next_ = 0;  // the next job to start
   std::vector<Particle> particles_;
   std::vector<Particle*> live_;  // into particles_, in job order
-  std::vector<Particle*> first_;
-  std::vector<Particle*> fresh_;      // the particles being started      // the live particles whose stage 0 needs a sample this round
+  std::vector<Particle*> first_;  // the live particles whose stage 0 needs a sample this round
+  std::vector<Particle*> fresh_;  // the particles being started
   const Field* common_ = nullptr;  // the field of the batchable particles
   bool all_common_ = false;        // every particle samples common_ in batch
   std::vector<Vec3> points_, sub_points_;
