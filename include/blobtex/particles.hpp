@@ -68,7 +68,8 @@ struct TraceJob {
 
 // Traces the jobs in lockstep, each Runge–Kutta stage of all live particles in one batched field
 // call; out[k] has the same bits as the scalar trace of jobs[k]. At most 64 particles are in
-// flight, the next job starting as one finishes: best with a few hundred starts, neighbours in order.
+// flight, the next job starting as one finishes. Neighbouring starts in order keep the batch
+// clustered; texturing passes 64 at a time, which measured faster than 256 on the demo.
 void trace_batch(std::span<const TraceJob> jobs, const TraceSettings& settings, std::span<TraceResult> out);
 
 // Traces particles from points of S to one support surface.
