@@ -305,7 +305,7 @@ int Field::primitive_count() const { return static_cast<int>(impl_->prims.size()
 double Field::value(const Vec3& x) const {
   if (impl_->flat_blend) {
     double sum = 0;
-    impl_->for_candidates(x, [&](int i) {
+    impl_->for_candidates(x, [&](int i) __attribute__((always_inline)) {
       const CompiledPrimitive& c = impl_->prims[i];
       if (!c.world_bounds.contains(x)) return;
       sum += c.wyvill_point     ? detail::wyvill_point_value(c, x.x(), x.y(), x.z())
@@ -320,7 +320,7 @@ double Field::value(const Vec3& x) const {
 FieldSample Field::sample(const Vec3& x) const {
   if (impl_->flat_blend) {
     double v = 0, gx = 0, gy = 0, gz = 0;
-    impl_->for_candidates(x, [&](int i) {
+    impl_->for_candidates(x, [&](int i) __attribute__((always_inline)) {
       const CompiledPrimitive& c = impl_->prims[i];
       if (!c.world_bounds.contains(x)) return;
       if (c.wyvill_point || c.wyvill_segment) {

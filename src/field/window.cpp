@@ -35,6 +35,15 @@ struct Chunk {
       x[k] = p.x(), y[k] = p.y(), z[k] = p.z();
     }
   }
+
+  // The box of the n points: reductions over the arrays, vectorized (point by point through
+  // Aabb::extend, a chain of dependent min/max, this was ~5% of a particle batch on the demo).
+  Aabb bounds() const {
+    if (n == 0) return {};
+    using Row = Eigen::Map<const Eigen::ArrayXd>;
+    const Row rx(x.data(), n), ry(y.data(), n), rz(z.data(), n);
+    return {Vec3(rx.minCoeff(), ry.minCoeff(), rz.minCoeff()), Vec3(rx.maxCoeff(), ry.maxCoeff(), rz.maxCoeff())};
+  }
 };
 
 // One form's inline kernels (Kernels: PointKernel<K>, …) added at n points, exactly 0 outside
@@ -85,18 +94,12 @@ void add_primitive(const CompiledPrimitive& c, const Chunk& ch, const Aabb& box,
   add_inline_kernel<Grad>(c, n, ch.x.data(), ch.y.data(), ch.z.data(), v, gx, gy, gz);
 }
 
-Aabb chunk_box(const Chunk& ch) {
-  Aabb box;
-  for (int k = 0; k < ch.n; ++k) box.extend(Vec3(ch.x[k], ch.y[k], ch.z[k]));
-  return box;
-}
-
-// Σ f_i (and ∇f_i with Grad) over `prims` at the chunk's points, in index order.
+// Σ f_i (and ∇f_i with Grad) over `prims` at the chunk's points, in index order. `box` bounds
+// the points (ch.bounds()): primitives missing it add nothing.
 template <bool Grad>
-void sum_primitives(const std::vector<CompiledPrimitive>& all, std::span<const int> prims, Chunk& ch) {
+void sum_primitives(const std::vector<CompiledPrimitive>& all, std::span<const int> prims, Chunk& ch, const Aabb& box) {
   std::fill_n(ch.v.begin(), ch.n, 0.0);
   if constexpr (Grad) std::fill_n(ch.gx.begin(), ch.n, 0.0), std::fill_n(ch.gy.begin(), ch.n, 0.0), std::fill_n(ch.gz.begin(), ch.n, 0.0);
-  const Aabb box = chunk_box(ch);  // primitives missing it add nothing
   for (int i : prims) add_primitive<Grad>(all[i], ch, box, ch.v.data(), ch.gx.data(), ch.gy.data(), ch.gz.data());
 }
 
@@ -216,12 +219,12 @@ namespace {
 // into ch.v (ch.gx, …); right for the points inside the window's box.
 template <bool Grad>
 void evaluate_chunk(const Field::Impl& f, FieldWindow::Scratch& s, std::span<const int> prims, Chunk& ch) {
-  if (f.flat_blend) return sum_primitives<Grad>(f.prims, prims, ch);
+  if (f.flat_blend) return sum_primitives<Grad>(f.prims, prims, ch, ch.bounds());
   if (s.sums.empty()) s.sums.emplace_back();
   s.sums_used = 1;
   ChunkSums& out = s.sums[0];
   if (!s.live[f.root]) out.zero(ch.n, Grad);
-  else tree_chunk<Grad>(f, s, f.root, ch, chunk_box(ch), out);
+  else tree_chunk<Grad>(f, s, f.root, ch, ch.bounds(), out);
   std::copy_n(out.v.begin(), ch.n, ch.v.begin());
   if constexpr (Grad) {
     std::copy_n(out.gx.begin(), ch.n, ch.gx.begin());
@@ -585,13 +588,12 @@ void batch_flat(const Field::Impl& f, std::span<const Vec3> points, Scalar&& sca
   const std::size_t limit = f.batch_limit();
   for (std::size_t first = 0; first < points.size(); first += kChunk) {
     ch.load(points, first);
-    Aabb box;
-    for (int m = 0; m < ch.n; ++m) box.extend(points[first + m]);
+    const Aabb box = ch.bounds();
     if (!f.near_enough(box) || (f.gather(box, near), near.size() > limit)) {  // scattered points
       for (int m = 0; m < ch.n; ++m) scalar(first + m);
       continue;
     }
-    sum_primitives<Grad>(f.prims, near, ch);
+    sum_primitives<Grad>(f.prims, near, ch, box);
     for (int m = 0; m < ch.n; ++m) store(first + m, ch, m);
   }
 }
