@@ -49,6 +49,7 @@ Prepared& prepared(const std::string& path, int resolution) {
 
 const std::string kDemo = BLOBTEX_SOURCE_DIR "/scenes/demo.json";
 const std::string kBlobs64 = BLOBTEX_SOURCE_DIR "/../shared/bench/bench_blobs_64.json";
+const std::string kBlobs256 = BLOBTEX_SOURCE_DIR "/../shared/bench/bench_blobs_256.json";
 
 void trace(benchmark::State& state, const std::string& path, int resolution, MotionModel motion, Integrator integrator) {
   Prepared& p = prepared(path, resolution);
@@ -178,7 +179,7 @@ void tracer(benchmark::State& state, const std::string& path, bool batched, int 
 }
 
 void register_tracers() {
-  for (const auto& [scene_name, path] : {std::pair{"demo", kDemo}, std::pair{"blobs64", kBlobs64}})
+  for (const auto& [scene_name, path] : {std::pair{"demo", kDemo}, std::pair{"blobs64", kBlobs64}, std::pair{"blobs256", kBlobs256}})
     for (bool batched : {true, false})
       for (int threads : {1, 2})
         benchmark::RegisterBenchmark((std::string("tracer/") + scene_name + (batched ? "/batch" : "/scalar") +

@@ -444,19 +444,29 @@ double Field::flat_until(const Vec3& a, const Vec3& b, int primitive) const {
     // Through the grid, a long segment goes in pieces about a cell long, in order, until one
     // holds an entry: one gather over its whole box would list the primitives of every cell
     // in that box. An entry lies in the piece it happens in, so the first found is the least.
+    // support_entry is the whole segment's, so each primitive is tested once, in the first
+    // piece whose cells list it (a blob spans several cells: pieces share most primitives).
+    // Those tested early but entered only later have entries past the piece where the walk
+    // stops, so the least entry and the stopping piece are the same as with one test per
+    // piece and primitive.
     double lo = 0, hi = 1;
     if (!f.grid.box.clip(a, b - a, lo, hi)) return 1.0;  // no primitive outside the grid's box
     const Vec3 d = b - a;
     const double cells = (d.cwiseAbs().cwiseProduct(f.grid.inv_cell)).maxCoeff() * (hi - lo);
     const int pieces = std::clamp(static_cast<int>(std::ceil(cells)), 1, 1 << 16);
     const auto at = [&](double t) { return t == 0 ? a : t == 1 ? b : Vec3(a + t * d); };
-    thread_local std::vector<int> near;
+    thread_local std::vector<unsigned> tested;  // per primitive: the call that tested it
+    thread_local unsigned call = 0;
+    if (tested.size() != f.prims.size() || ++call == 0) tested.assign(f.prims.size(), 0), call = 1;
     for (int j = 0; j < pieces; ++j) {
       const double t0 = lo + (hi - lo) * j / pieces, t1 = j + 1 == pieces ? hi : lo + (hi - lo) * (j + 1) / pieces;
       Aabb box;
       box.extend(at(t0)), box.extend(at(t1));
-      f.gather(box, near);
-      for (int i : near) best = std::min(best, support_entry(f.prims[i], a, b));
+      f.for_cell_items(box, [&](int i) {
+        if (tested[i] == call) return;
+        tested[i] = call;
+        best = std::min(best, support_entry(f.prims[i], a, b));
+      });
       if (best <= t1) break;
     }
   }

@@ -57,6 +57,20 @@ struct Field::Impl {
 
   // The primitives whose support box meets `box`, ascending (through the grid when built).
   void gather(const Aabb& box, std::vector<int>& out) const;
+  // f(i) for each item of each grid cell the box meets (grid built): a primitive listed by
+  // several of those cells comes once for each, in no particular order.
+  template <class F>
+  void for_cell_items(const Aabb& box, F&& f) const {
+    if (box.empty() || !box.overlaps(grid.box)) return;
+    Eigen::Vector3i lo, hi;
+    for (int k = 0; k < 3; ++k) lo[k] = grid.axis_cell(box.min[k], k), hi[k] = grid.axis_cell(box.max[k], k);
+    for (int z = lo.z(); z <= hi.z(); ++z)
+      for (int y = lo.y(); y <= hi.y(); ++y)
+        for (int x = lo.x(); x <= hi.x(); ++x) {
+          const int c = (z * grid.cells.y() + y) * grid.cells.x() + x;
+          for (int k = grid.offsets[c]; k < grid.offsets[c + 1]; ++k) f(grid.items[k]);
+        }
+  }
   // Whether a batch's box is small enough (a few grid cells) to gather for it at all.
   bool near_enough(const Aabb& box) const {
     if (!grid.built() || !box.overlaps(grid.box)) return true;

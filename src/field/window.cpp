@@ -36,13 +36,24 @@ struct Chunk {
     }
   }
 
-  // The box of the n points: reductions over the arrays, vectorized (point by point through
-  // Aabb::extend, a chain of dependent min/max, this was ~5% of a particle batch on the demo).
+  // The box of the n points: min and max over the arrays four at a time (point by point
+  // through Aabb::extend, a chain of dependent min/max, this was ~5% of a particle batch on
+  // the demo; Eigen's dynamic-size reductions stayed out-of-line calls).
   Aabb bounds() const {
-    if (n == 0) return {};
-    using Row = Eigen::Map<const Eigen::ArrayXd>;
-    const Row rx(x.data(), n), ry(y.data(), n), rz(z.data(), n);
-    return {Vec3(rx.minCoeff(), ry.minCoeff(), rz.minCoeff()), Vec3(rx.maxCoeff(), ry.maxCoeff(), rz.maxCoeff())};
+    Aabb box;
+    const std::array<const double*, 3> axes{x.data(), y.data(), z.data()};
+    for (int c = 0; c < 3; ++c) {
+      const double* a = axes[c];
+      Eigen::Array4d lo = Eigen::Array4d::Constant(box.min[c]), hi = Eigen::Array4d::Constant(box.max[c]);
+      int k = 0;
+      for (; k + 4 <= n; k += 4) {
+        const Eigen::Map<const Eigen::Array4d> v(a + k);
+        lo = lo.min(v), hi = hi.max(v);
+      }
+      box.min[c] = lo.minCoeff(), box.max[c] = hi.maxCoeff();
+      for (; k < n; ++k) box.min[c] = std::min(box.min[c], a[k]), box.max[c] = std::max(box.max[c], a[k]);
+    }
+    return box;
   }
 };
 
