@@ -24,11 +24,14 @@ struct PrimitiveGrid {
   int axis_cell(double x, int k) const {
     return std::clamp(static_cast<int>(std::floor((x - box.min[k]) * inv_cell[k])), 0, cells[k] - 1);
   }
+  // Spelled out per axis: a loop filling an Eigen::Vector3i went through the stack, stored
+  // lane by lane and read back (perf: the scalar field's hottest lines on scattered points).
   int cell_of(const Vec3& x) const {
-    Eigen::Vector3i c;
-    for (int k = 0; k < 3; ++k)
-      c[k] = std::clamp(static_cast<int>((x[k] - box.min[k]) * inv_cell[k]), 0, cells[k] - 1);
-    return (c.z() * cells.y() + c.y()) * cells.x() + c.x();
+    const auto axis = [&](int k) {
+      return std::clamp(static_cast<int>((x[k] - box.min[k]) * inv_cell[k]), 0, cells[k] - 1);
+    };
+    const int cx = axis(0), cy = axis(1), cz = axis(2);
+    return (cz * cells.y() + cy) * cells.x() + cx;
   }
 };
 
