@@ -94,6 +94,7 @@ void KinematicLanes::stage_forces(int i, std::span<const FieldSample> samples) {
     const A4 norm = (g[0] * g[0] + g[1] * g[1] + g[2] * g[2]).sqrt();
     const A4 scale = b.s / norm;
     for (int c = 0; c < 3; ++c) b.k[i][c] = scale * g[c];
+    if ((norm > b.vanishing).all()) continue;  // the usual case: no lane is flat
     for (int l = 0; l < 4; ++l) {
       if (norm[l] > b.vanishing[l]) continue;
       for (int c = 0; c < 3; ++c) b.k[i][c][l] = b.last[c][l];
