@@ -301,7 +301,8 @@ int Field::primitive_count() const { return static_cast<int>(impl_->prims.size()
 
 // Flat blends inline the wyvill point kernel (the same arithmetic as CompiledPrimitive's, with
 // fp-contract off here too, so the same bits): scattered points — rays, particles that have
-// spread apart — come this way one at a time.
+// spread apart — come this way one at a time. The candidate lambdas are always_inline: as
+// out-of-line calls their sums went through memory.
 double Field::value(const Vec3& x) const {
   if (impl_->flat_blend) {
     double sum = 0;
