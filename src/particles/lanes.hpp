@@ -34,7 +34,7 @@ struct LaneStep {
 
 // rk45's next step over this one, 0.9 (tol/error)^0.2 clamped to [0.2, 5], for four errors at
 // once (the power as exp(0.2 log), vectorized: a scalar pow was 3% of a batch). An error of 0
-// gives 5. The scalar tracer takes its factor from lane 0, for the same bits.
+// gives 5. A kinematic particle traced alone takes its factor from lane 0, for the same bits.
 inline Eigen::Array4d step_factors(const Eigen::Array4d& error, double tolerance) {
   return (0.9 * (0.2 * (tolerance / error).log()).exp()).min(5.0).max(0.2);
 }
