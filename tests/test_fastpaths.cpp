@@ -107,9 +107,14 @@ void check_paths(const Field& field, Rng& r, const std::string& what) {
   std::vector<FieldSample> samples(pts.size());
   field.values(pts, values);
   field.samples(pts, samples);
+  // The structure-of-arrays form, on the same points.
+  std::vector<double> xs, ys, zs, v(pts.size()), gx(pts.size()), gy(pts.size()), gz(pts.size());
+  for (const Vec3& p : pts) xs.push_back(p.x()), ys.push_back(p.y()), zs.push_back(p.z());
+  field.samples(PointArrays{xs.data(), ys.data(), zs.data(), pts.size()}, SampleArrays{v.data(), gx.data(), gy.data(), gz.data()});
   for (std::size_t k = 0; k < pts.size(); ++k) {
     ASSERT_EQ(values[k], field.value(pts[k])) << what << " batch value " << k;
     expect_same_sample(samples[k], field.sample(pts[k]), what + " batch sample");
+    expect_same_sample(FieldSample{v[k], Vec3(gx[k], gy[k], gz[k])}, field.sample(pts[k]), what + " array sample");
   }
   FieldWindow window;
   for (int w = 0; w < 6; ++w) {

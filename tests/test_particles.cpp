@@ -414,12 +414,15 @@ TEST(Tracer, KinematicLanesTakeDormandPrinceSteps) {
   detail::KinematicLanes kl;
   kl.reset(lanes.size());
   for (std::size_t m = 0; m < lanes.size(); ++m) kl.load(m, lanes[m].start);
-  std::vector<Vec3> points(lanes.size());
-  std::vector<FieldSample> samples(lanes.size());
+  // Arrays with room for 8 (the lanes store whole vectors of 4).
+  std::vector<double> x(8), y(8), z(8), v(8), gx(8), gy(8), gz(8);
   for (int i = 1; i < 7; ++i) {
-    kl.stage_points(i, points);
-    for (std::size_t m = 0; m < lanes.size(); ++m) samples[m].gradient = lanes[m].gradient(points[m]);
-    kl.stage_forces(i, samples);
+    kl.stage_points(i, {x.data(), y.data(), z.data()});
+    for (std::size_t m = 0; m < lanes.size(); ++m) {
+      const Vec3 g = lanes[m].gradient(Vec3(x[m], y[m], z[m]));
+      gx[m] = g.x(), gy[m] = g.y(), gz[m] = g.z();
+    }
+    kl.stage_forces(i, {v.data(), gx.data(), gy.data(), gz.data()});
   }
   kl.finish(tol);
 

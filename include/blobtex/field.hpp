@@ -28,6 +28,22 @@ struct LatticeRow {
 
 class FieldWindow;
 
+// Points as structure of arrays: point k is (x[k], y[k], z[k]), k < n.
+struct PointArrays {
+  const double* x = nullptr;
+  const double* y = nullptr;
+  const double* z = nullptr;
+  std::size_t n = 0;
+};
+
+// Field samples as structure of arrays: F at value[k], ∇F at (gx[k], gy[k], gz[k]).
+struct SampleArrays {
+  double* value = nullptr;
+  double* gx = nullptr;
+  double* gy = nullptr;
+  double* gz = nullptr;
+};
+
 // The kernel k(q) and dk/dq (DESIGN §2).
 double kernel_value(Kernel kernel, double q, double blobbiness = 3);
 double kernel_derivative(Kernel kernel, double q, double blobbiness = 3);
@@ -78,6 +94,9 @@ class Field {
   void values(std::span<const Vec3> points, std::span<double> out) const;
   // Batch gradients: out[k] = sample(points[k]), same bits.
   void samples(std::span<const Vec3> points, std::span<FieldSample> out) const;
+  // The same in structure-of-arrays form, for callers that hold their points so (the tracer's
+  // lanes): the same bits, without the transposes in and out.
+  void samples(PointArrays points, SampleArrays out) const;
 
   // Bounds of F_c over the box, composed through the operator tree from per-primitive
   // bounds of the kernel over the box. Conservative (padded for rounding): a box whose range

@@ -35,6 +35,12 @@ struct Chunk {
       x[k] = p.x(), y[k] = p.y(), z[k] = p.z();
     }
   }
+  void load(const PointArrays& points, std::size_t first) {
+    n = static_cast<int>(std::min<std::size_t>(kChunk, points.n - first));
+    std::copy_n(points.x + first, n, x.data());
+    std::copy_n(points.y + first, n, y.data());
+    std::copy_n(points.z + first, n, z.data());
+  }
 
   // The box of the n points: min and max over the arrays four at a time (point by point
   // through Aabb::extend, a chain of dependent min/max, this was ~5% of a particle batch on
@@ -590,14 +596,14 @@ void FieldWindow::values_lattice(std::span<const double> xs, std::span<const dou
 // grid; scattered points (a gather much longer than a grid cell's list) go one by one.
 namespace {
 
-// A flat blend at `points`, chunk by chunk: `scalar(k)` evaluates point k the plain way,
-// `store(k, ch, m)` takes it from slot m of the evaluated chunk.
-template <bool Grad, class Scalar, class Store>
-void batch_flat(const Field::Impl& f, std::span<const Vec3> points, Scalar&& scalar, Store&& store) {
+// A flat blend at `points` (a span of Vec3 or PointArrays), chunk by chunk: `scalar(k)`
+// evaluates point k the plain way, `store(k, ch, m)` takes it from slot m of the evaluated chunk.
+template <bool Grad, class Points, class Scalar, class Store>
+void batch_flat(const Field::Impl& f, const Points& points, std::size_t count, Scalar&& scalar, Store&& store) {
   thread_local Chunk ch;
   thread_local std::vector<int> near;
   const std::size_t limit = f.batch_limit();
-  for (std::size_t first = 0; first < points.size(); first += kChunk) {
+  for (std::size_t first = 0; first < count; first += kChunk) {
     ch.load(points, first);
     const Aabb box = ch.bounds();
     if (!f.near_enough(box) || (f.gather(box, near), near.size() > limit)) {  // scattered points
@@ -637,7 +643,7 @@ void Field::values(std::span<const Vec3> points, std::span<double> out) const {
       w.values(points.subspan(first, n), out.subspan(first, n));
     });
   }
-  batch_flat<false>(*impl_, points, scalar, [&](std::size_t k, const Chunk& ch, int m) { out[k] = ch.v[m]; });
+  batch_flat<false>(*impl_, points, points.size(), scalar, [&](std::size_t k, const Chunk& ch, int m) { out[k] = ch.v[m]; });
 }
 
 // Results are written in place, component by component: a FieldSample temporary copied in
@@ -649,10 +655,30 @@ void Field::samples(std::span<const Vec3> points, std::span<FieldSample> out) co
       w.samples(points.subspan(first, n), out.subspan(first, n));
     });
   }
-  batch_flat<true>(*impl_, points, scalar, [&](std::size_t k, const Chunk& ch, int m) {
+  batch_flat<true>(*impl_, points, points.size(), scalar, [&](std::size_t k, const Chunk& ch, int m) {
     FieldSample& o = out[k];
     o.value = ch.v[m], o.gradient.x() = ch.gx[m], o.gradient.y() = ch.gy[m], o.gradient.z() = ch.gz[m];
   });
+}
+
+void Field::samples(PointArrays points, SampleArrays out) const {
+  const auto put = [&](std::size_t k, const FieldSample& s) {
+    out.value[k] = s.value, out.gx[k] = s.gradient.x(), out.gy[k] = s.gradient.y(), out.gz[k] = s.gradient.z();
+  };
+  const auto point = [&](std::size_t k) { return Vec3(points.x[k], points.y[k], points.z[k]); };
+  if (!impl_->flat_blend) {  // trees: through the Vec3 form (its windows take Vec3 chunks)
+    thread_local std::vector<Vec3> at;
+    thread_local std::vector<FieldSample> got;
+    at.resize(points.n), got.resize(points.n);
+    for (std::size_t k = 0; k < points.n; ++k) at[k] = point(k);
+    samples(at, got);
+    for (std::size_t k = 0; k < points.n; ++k) put(k, got[k]);
+    return;
+  }
+  batch_flat<true>(*impl_, points, points.n, [&](std::size_t k) { put(k, sample(point(k))); },
+                   [&](std::size_t k, const Chunk& ch, int m) {
+                     out.value[k] = ch.v[m], out.gx[k] = ch.gx[m], out.gy[k] = ch.gy[m], out.gz[k] = ch.gz[m];
+                   });
 }
 
 }  // namespace blobtex

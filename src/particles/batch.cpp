@@ -25,6 +25,7 @@ bool batchable(const DrivingField& f) { return f.primitive < 0 && f.choices.empt
 // points a field call on average on bench_blobs_64, against 64), and each round's fixed costs
 // fell on them.
 constexpr std::size_t kInFlight = 64;
+static_assert(kInFlight % 4 == 0, "the lanes store whole vectors of 4");
 
 // Fewer points than this are sampled one by one (Field::sample, the same bits as a batch).
 constexpr std::size_t kFewest = 2;
@@ -88,14 +89,32 @@ class Lockstep {
     sample_stage_zero();
     lane_.reset(live_.size());
     for (std::size_t m = 0; m < live_.size(); ++m) lane_.load(m, live_[m]->lane_start());
+    const detail::StagePoints at{lane_x_.data(), lane_y_.data(), lane_z_.data()};
+    const SampleArrays got{lane_v_.data(), lane_gx_.data(), lane_gy_.data(), lane_gz_.data()};
     for (int i = 1; i < 7; ++i) {
-      lane_.stage_points(i, points_);
-      sample(live_);
-      lane_.stage_forces(i, samples_);
+      lane_.stage_points(i, at);
+      sample_arrays(at, got);
+      lane_.stage_forces(i, got);
     }
     lane_.finish(settings_.error_tolerance);
-    for (std::size_t m = 0; m < live_.size(); ++m) live_[m]->end_lane_step(lane_.step(m), samples_[m], lane_, m);
+    for (std::size_t m = 0; m < live_.size(); ++m) {
+      const FieldSample end{got.value[m], Vec3(got.gx[m], got.gy[m], got.gz[m])};
+      live_[m]->end_lane_step(lane_.step(m), end, lane_, m);
+    }
     drop_finished();
+  }
+
+  // sample() for the lanes' stage points, which are arrays: the common field takes them as
+  // they are (no transposes); the other cases go through sample().
+  void sample_arrays(const detail::StagePoints& at, const SampleArrays& got) {
+    const std::size_t n = live_.size();
+    if (all_common_ && n >= kFewest) return common_->samples(PointArrays{at.x, at.y, at.z, n}, got);
+    for (std::size_t m = 0; m < n; ++m) points_[m] = Vec3(at.x[m], at.y[m], at.z[m]);
+    sample(live_);
+    for (std::size_t m = 0; m < n; ++m) {
+      const FieldSample& f = samples_[m];
+      got.value[m] = f.value, got.gx[m] = f.gradient.x(), got.gy[m] = f.gradient.y(), got.gz[m] = f.gradient.z();
+    }
   }
 
   // Stage 0: only the particles that do not have the sample at y_ already.
@@ -159,6 +178,9 @@ class Lockstep {
   std::vector<int> sub_slots_;
   bool lanes_;  // kinematic rk45: lane_round()
   detail::KinematicLanes lane_;
+  // The lanes' stage points and their samples, as arrays (kInFlight is a multiple of 4).
+  std::vector<double> lane_x_ = std::vector<double>(kInFlight), lane_y_ = lane_x_, lane_z_ = lane_x_;
+  std::vector<double> lane_v_ = lane_x_, lane_gx_ = lane_x_, lane_gy_ = lane_x_, lane_gz_ = lane_x_;
 };
 
 }  // namespace

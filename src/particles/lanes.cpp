@@ -57,19 +57,18 @@ template <int I, class Block, int... J>
 }  // namespace
 
 template <int I>
-void KinematicLanes::stage_points_at(std::span<Vec3> out) {
+void KinematicLanes::stage_points_at(const StagePoints& out) {
   for (std::size_t first = 0; first < n_; first += 4) {
     Block& b = blocks_[first / 4];
     A4 x, y, z;  // assigned, not copy-constructed: a plain copy went by 16-byte moves, then
     x = b.x[0], y = b.x[1], z = b.x[2];  // stalled 32-byte reads on store forwarding
     add_stages<I>(b, x, y, z, std::make_integer_sequence<int, I>{});
     b.point[0] = x, b.point[1] = y, b.point[2] = z;
-    const std::size_t lanes = std::min<std::size_t>(4, n_ - first);
-    for (std::size_t l = 0; l < lanes; ++l) out[first + l] = Vec3(x[l], y[l], z[l]);
+    Eigen::Map<A4>(out.x + first) = x, Eigen::Map<A4>(out.y + first) = y, Eigen::Map<A4>(out.z + first) = z;
   }
 }
 
-void KinematicLanes::stage_points(int i, std::span<Vec3> out) {
+void KinematicLanes::stage_points(int i, const StagePoints& out) {
   switch (i) {
     case 1: return stage_points_at<1>(out);
     case 2: return stage_points_at<2>(out);
@@ -81,16 +80,12 @@ void KinematicLanes::stage_points(int i, std::span<Vec3> out) {
 }
 
 // The unit force s∇F/|∇F|, or the last direction of travel where ∇F vanishes (rare: fixed up
-// lane by lane). The gradients are gathered in registers: lanes stored one by one and read
-// back as a vector stalled on store forwarding.
-void KinematicLanes::stage_forces(int i, std::span<const FieldSample> samples) {
-  FieldSample pad[4];
+// lane by lane). Lanes past n hold whatever the arrays hold there; they are never read back.
+void KinematicLanes::stage_forces(int i, const SampleArrays& samples) {
   for (std::size_t first = 0; first < n_; first += 4) {
     Block& b = blocks_[first / 4];
-    const FieldSample* f = samples.data() + first;
-    if (n_ - first < 4) f = std::copy(f, f + (n_ - first), pad) - (n_ - first);
-    A4 g[3];
-    for (int c = 0; c < 3; ++c) g[c] = A4(f[0].gradient[c], f[1].gradient[c], f[2].gradient[c], f[3].gradient[c]);
+    const A4 g[3] = {Eigen::Map<const A4>(samples.gx + first), Eigen::Map<const A4>(samples.gy + first),
+                     Eigen::Map<const A4>(samples.gz + first)};
     const A4 norm = (g[0] * g[0] + g[1] * g[1] + g[2] * g[2]).sqrt();
     const A4 scale = b.s / norm;
     for (int c = 0; c < 3; ++c) b.k[i][c] = scale * g[c];

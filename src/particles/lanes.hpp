@@ -32,6 +32,13 @@ struct LaneStep {
   int flat_stages = 0; // of stages 1–6, those where ∇F vanished
 };
 
+// Where the stages' points go: point m at (x[m], y[m], z[m]), as PointArrays reads them.
+struct StagePoints {
+  double* x = nullptr;
+  double* y = nullptr;
+  double* z = nullptr;
+};
+
 // rk45's next step over this one, 0.9 (tol/error)^0.2 clamped to [0.2, 5], for four errors at
 // once (the power as exp(0.2 log), vectorized: a scalar pow was 3% of a batch). An error of 0
 // gives 5. A kinematic particle traced alone takes its factor from lane 0, for the same bits.
@@ -44,10 +51,11 @@ class KinematicLanes {
   // Starts a step for `n` particles; load() each of them before the first stage.
   void reset(std::size_t n);
   void load(std::size_t m, const LaneStart& start);
-  // Stage i ≥ 1's points of every particle, into out[0 … n).
-  void stage_points(int i, std::span<Vec3> out);
-  // Stage i's forces from the field samples at those points.
-  void stage_forces(int i, std::span<const FieldSample> samples);
+  // Stage i ≥ 1's points of every particle, into out's arrays at [0 … n). Each array has
+  // room for n rounded up to a multiple of 4: the lanes store whole vectors.
+  void stage_points(int i, const StagePoints& out);
+  // Stage i's forces from the field's gradients at those points (arrays as above).
+  void stage_forces(int i, const SampleArrays& samples);
   // After stage 6: the end, error estimate and step factor of each step, for a local error
   // tolerance `tolerance`.
   void finish(double tolerance);
@@ -56,7 +64,7 @@ class KinematicLanes {
 
  private:
   template <int I>
-  void stage_points_at(std::span<Vec3> out);
+  void stage_points_at(const StagePoints& out);
 
   using A4 = Eigen::Array4d;
   struct Block {  // particles 4b … 4b + 3
