@@ -10,6 +10,7 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <optional>
 
 namespace blobtex::detail {
 
@@ -93,7 +94,8 @@ class Particle {
   State combine(bool want_error, double* error) const;
   double step_factor(double error) const;  // rk45's next step over this one (step_factors)
   State combine_position(bool want_error, double* error) const;
-  void end_integration_step(const State& next, double error, double factor);
+  // `g_next`: g_T at next, when the caller has it (the lanes take it four at a time).
+  void end_integration_step(const State& next, double error, double factor, std::optional<double> g_next = {});
   void end_bisection_step(const State& trial);
   void continue_bisection();
   void finish_crossing();
