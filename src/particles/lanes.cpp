@@ -16,7 +16,7 @@ void KinematicLanes::reset(std::size_t n) {
   if (n % 4 == 0) return;
   // Unused lanes of the last block: zeros (a step of length 0 from the origin), never garbage.
   Block& b = blocks_.back();
-  for (A4* a : {&b.h, &b.s, &b.vanishing, &b.flat, &b.end_flat, &b.error}) a->setZero();
+  for (A4* a : {&b.h, &b.s, &b.vanishing, &b.flat, &b.error}) a->setZero();
   for (int c = 0; c < 3; ++c) {
     b.x[c].setZero(), b.last[c].setZero(), b.point[c].setZero();
     for (int i = 0; i < 7; ++i) b.k[i][c].setZero();
@@ -35,7 +35,6 @@ void KinematicLanes::load(std::size_t m, const LaneStart& p) {
   b.s[l] = p.s;
   b.vanishing[l] = p.vanishing;
   b.flat[l] = 0;
-  b.end_flat[l] = 0;
 }
 
 namespace {
@@ -95,7 +94,6 @@ void KinematicLanes::stage_forces(int i, const SampleArrays& samples) {
       if (norm[l] > b.vanishing[l]) continue;
       for (int c = 0; c < 3; ++c) b.k[i][c][l] = b.last[c][l];
       b.flat[l] += 1;
-      if (i == 6) b.end_flat[l] = 1;
     }
   }
 }
@@ -124,7 +122,6 @@ LaneStep KinematicLanes::step(std::size_t m) const {
   s.error = b.error[l];
   s.factor = b.factor[l];
   s.flat_stages = static_cast<int>(b.flat[l]);
-  s.end_flat = b.end_flat[l] != 0;
   if (has_support_) s.support = b.support[l];
   return s;
 }

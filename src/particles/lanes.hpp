@@ -32,7 +32,6 @@ struct LaneStep {
   double error = 0;    // |5th − 4th order| (the embedded error estimate)
   double factor = 1;   // the next step's length over this one's, from the error
   int flat_stages = 0; // of stages 1–6, those where ∇F vanished
-  bool end_flat = false;  // stage 6 among them (its force is then the last direction)
   double support = std::numeric_limits<double>::quiet_NaN();  // g_T at `end`, when finish() had T
 };
 
@@ -75,7 +74,7 @@ class KinematicLanes {
     A4 x[3], h, s, vanishing, last[3];
     A4 k[7][3];
     A4 point[3];  // the last stage's point (after stage 6: the step's end)
-    A4 flat, end_flat, error, factor, support;
+    A4 flat, error, factor, support;
   };
   std::vector<Block> blocks_;
   std::size_t n_ = 0;

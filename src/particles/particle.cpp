@@ -167,12 +167,7 @@ const Particle::KnownSample* Particle::known_at(const Vec3& x) const {
     const KnownSample* known = known_at(out);
     if (!known) return true;
     if (known != &at_y_) at_y_ = *known;
-    if (at_y_.has_force) {
-      k_[0].head<3>() = at_y_.force;
-      k_[0].tail<3>().setZero();
-    } else {
-      force(stage_y_, at_y_.sample, k_[0]);
-    }
+    force(stage_y_, at_y_.sample, k_[0]);
     return false;
   }
   const double h = h_step_;
@@ -285,7 +280,6 @@ void Particle::end_lane_step(const LaneStep& step, const FieldSample& end_sample
   if (step.flat_stages > 0) coasted_ = true;
   flat_stages_ += step.flat_stages;
   at_last_stage_ = {step.end, end_sample};
-  if (!step.end_flat) at_last_stage_.force = lanes.force(lane, 6), at_last_stage_.has_force = true;
   State next = State::Zero();
   next.head<3>() = step.end;
   if (mode_ == Mode::integrate)

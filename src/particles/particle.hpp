@@ -79,14 +79,10 @@ class Particle {
  private:
   enum class Mode : unsigned char { integrate, bisect, done };
 
-  // The field at a point, kept for a later stage that falls on the very same point. With
-  // `has_force`, also a kinematic particle's unit force there (the lanes' last stage, not flat):
-  // s∇F/|∇F| depends on the sample alone, so stage 0 takes it as it is.
+  // The field at a point, kept for a later stage that falls on the very same point.
   struct KnownSample {
     Vec3 point = Vec3::Constant(std::numeric_limits<double>::quiet_NaN());  // matches no point
     FieldSample sample;
-    Vec3 force = Vec3::Zero();
-    bool has_force = false;
   };
 
   // The force (paper §3.2) at a stage's state, given the field there.
