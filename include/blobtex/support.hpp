@@ -63,8 +63,6 @@ class SupportSurface {
   SupportSurface(const SupportShape& shape, const Affine& placement = Affine::Identity());
 
   double implicit(const Vec3& x) const;                  // g_T(x): < 0 inside, 0 on T, > 0 outside
-  // g_T at four points at once, (x[l], y[l], z[l]), each lane with implicit()'s bits.
-  Eigen::Array4d implicit(const Eigen::Array4d& x, const Eigen::Array4d& y, const Eigen::Array4d& z) const;
   bool inside(const Vec3& x) const { return implicit(x) < 0; }
   // The least t > 0 at which the line x + t·d crosses T (implicit() changes sign), or +∞.
   double line_crossing(const Vec3& x, const Vec3& d) const;
@@ -89,8 +87,6 @@ class SupportSurface {
 
  private:
   enum class Kind : unsigned char { sphere, cylinder, plane };
-  template <class T>
-  T implicit_at(const T& x, const T& y, const T& z) const;  // both implicit()s: one arithmetic
   SupportShape shape_;
   Affine to_world_;   // canonical frame → world
   Affine to_local_;   // world → canonical frame

@@ -42,8 +42,6 @@ class Lockstep {
     all_common_ = std::all_of(jobs.begin(), jobs.end(), [&](const TraceJob& job) {
       return batchable(job.field) && job.field.field == common_;
     });
-    if (!jobs.empty() && std::all_of(jobs.begin(), jobs.end(), [&](const TraceJob& j) { return j.support == jobs[0].support; }))
-      common_support_ = jobs[0].support;
   }
 
   void run() {
@@ -98,7 +96,7 @@ class Lockstep {
       sample_arrays(at, got);
       lane_.stage_forces(i, got);
     }
-    lane_.finish(settings_.error_tolerance, common_support_);
+    lane_.finish(settings_.error_tolerance);
     for (std::size_t m = 0; m < live_.size(); ++m) {
       const FieldSample end{got.value[m], Vec3(got.gx[m], got.gy[m], got.gz[m])};
       live_[m]->end_lane_step(lane_.step(m), end, lane_, m);
@@ -175,7 +173,6 @@ class Lockstep {
   std::vector<Particle*> fresh_;  // the particles being started
   const Field* common_ = nullptr;  // the field of the batchable particles
   bool all_common_ = false;        // every particle samples common_ in batch
-  const SupportSurface* common_support_ = nullptr;  // every particle's T, when they share one
   std::vector<Vec3> points_, sub_points_;
   std::vector<FieldSample> samples_, sub_samples_;
   std::vector<int> sub_slots_;

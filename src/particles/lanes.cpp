@@ -100,10 +100,8 @@ void KinematicLanes::stage_forces(int i, const SampleArrays& samples) {
 
 // Each term as Particle::combine_position takes it, and the scalar tracer's step factor: a
 // particle's bits are the same in a batch as alone.
-void KinematicLanes::finish(double tolerance, const SupportSurface* support) {
-  has_support_ = support != nullptr;
+void KinematicLanes::finish(double tolerance) {
   for (Block& b : blocks_) {
-    if (support) b.support = support->implicit(b.point[0], b.point[1], b.point[2]);
     A4 e[3];
     for (int c = 0; c < 3; ++c) {
       e[c] = (b.h * error_weight(0)) * b.k[0][c];
@@ -122,7 +120,6 @@ LaneStep KinematicLanes::step(std::size_t m) const {
   s.error = b.error[l];
   s.factor = b.factor[l];
   s.flat_stages = static_cast<int>(b.flat[l]);
-  if (has_support_) s.support = b.support[l];
   return s;
 }
 

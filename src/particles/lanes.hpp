@@ -5,11 +5,9 @@
 #pragma once
 
 #include "blobtex/field.hpp"
-#include "blobtex/support.hpp"
 
 #include <Eigen/Core>
 
-#include <limits>
 #include <span>
 #include <vector>
 
@@ -32,7 +30,6 @@ struct LaneStep {
   double error = 0;    // |5th − 4th order| (the embedded error estimate)
   double factor = 1;   // the next step's length over this one's, from the error
   int flat_stages = 0; // of stages 1–6, those where ∇F vanished
-  double support = std::numeric_limits<double>::quiet_NaN();  // g_T at `end`, when finish() had T
 };
 
 // Where the stages' points go: point m at (x[m], y[m], z[m]), as PointArrays reads them.
@@ -60,8 +57,8 @@ class KinematicLanes {
   // Stage i's forces from the field's gradients at those points (arrays as above).
   void stage_forces(int i, const SampleArrays& samples);
   // After stage 6: the end, error estimate and step factor of each step, for a local error
-  // tolerance `tolerance`; with `support` (every particle's T), also g_T at each end.
-  void finish(double tolerance, const SupportSurface* support = nullptr);
+  // tolerance `tolerance`.
+  void finish(double tolerance);
   LaneStep step(std::size_t m) const;
   Vec3 force(std::size_t m, int i) const;  // particle m's stage i force (only a crossing needs it)
 
@@ -74,11 +71,10 @@ class KinematicLanes {
     A4 x[3], h, s, vanishing, last[3];
     A4 k[7][3];
     A4 point[3];  // the last stage's point (after stage 6: the step's end)
-    A4 flat, error, factor, support;
+    A4 flat, error, factor;
   };
   std::vector<Block> blocks_;
   std::size_t n_ = 0;
-  bool has_support_ = false;  // finish() took g_T at the ends
 };
 
 }  // namespace blobtex::detail

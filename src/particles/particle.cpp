@@ -282,13 +282,12 @@ void Particle::end_lane_step(const LaneStep& step, const FieldSample& end_sample
   at_last_stage_ = {step.end, end_sample};
   State next = State::Zero();
   next.head<3>() = step.end;
-  if (mode_ == Mode::integrate)
-    end_integration_step(next, step.error, step.factor, std::isnan(step.support) ? std::nullopt : std::optional(step.support));
+  if (mode_ == Mode::integrate) end_integration_step(next, step.error, step.factor);
   else if (mode_ == Mode::bisect) end_bisection_step(next);
   lane_ = {};
 }
 
-void Particle::end_integration_step(const State& next, double error, double factor, std::optional<double> g_next) {
+void Particle::end_integration_step(const State& next, double error, double factor) {
   const TraceSettings& s = *settings_;
   const bool adaptive = s.integrator == Integrator::rk45;
   ++result_.steps;
@@ -308,7 +307,7 @@ void Particle::end_integration_step(const State& next, double error, double fact
     finish_lost();
     return;
   }
-  const double g = g_next ? *g_next : job_.support->implicit(position(next));
+  const double g = job_.support->implicit(position(next));
   if (side_ * g <= 0) {
     // Crossed T during this step. rk45 finds the crossing on its continuous extension, with no
     // field evaluations; otherwise the step's length is bisected, re-integrating from its start

@@ -10,7 +10,6 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
-#include <optional>
 
 namespace blobtex::detail {
 
@@ -94,8 +93,7 @@ class Particle {
   State combine(bool want_error, double* error) const;
   double step_factor(double error) const;  // rk45's next step over this one (step_factors)
   State combine_position(bool want_error, double* error) const;
-  // `g_next`: g_T at next, when the caller has it (the lanes take it four at a time).
-  void end_integration_step(const State& next, double error, double factor, std::optional<double> g_next = {});
+  void end_integration_step(const State& next, double error, double factor);
   void end_bisection_step(const State& trial);
   void continue_bisection();
   void finish_crossing();

@@ -90,32 +90,18 @@ SupportSurface::SupportSurface(const SupportShape& shape, const Affine& placemen
   size_ = extent * scale_;
 }
 
-// Spelled out: Affine * Vec3 is an out-of-line Eigen loop, and this is a tracer's hot call. T is
-// double or Eigen::Array4d: the same operations in the same order, so every lane has the bits
-// of the scalar call.
-template <class T>
-T SupportSurface::implicit_at(const T& x, const T& y, const T& z) const {
-  using std::sqrt;
+double SupportSurface::implicit(const Vec3& x) const {
+  // Spelled out: Affine * Vec3 is an out-of-line Eigen loop, and this is a tracer's hot call.
   const auto& m = to_local_.matrix();
-  const auto row = [&](int r) -> T { return m(r, 0) * x + m(r, 1) * y + m(r, 2) * z + m(r, 3); };
+  const Vec3 p(m(0, 0) * x.x() + m(0, 1) * x.y() + m(0, 2) * x.z() + m(0, 3),
+               m(1, 0) * x.x() + m(1, 1) * x.y() + m(1, 2) * x.z() + m(1, 3),
+               m(2, 0) * x.x() + m(2, 1) * x.y() + m(2, 2) * x.z() + m(2, 3));
   switch (kind_) {
-    case Kind::sphere: {
-      const T px = row(0), py = row(1), pz = row(2);
-      return sqrt(px * px + py * py + pz * pz) - radius_;
-    }
-    case Kind::cylinder: {
-      const T px = row(0), py = row(1);
-      return sqrt(px * px + py * py) - radius_;
-    }
+    case Kind::sphere: return p.norm() - radius_;
+    case Kind::cylinder: return std::sqrt(p.x() * p.x() + p.y() * p.y()) - radius_;
     case Kind::plane: break;
   }
-  return row(2);
-}
-
-double SupportSurface::implicit(const Vec3& x) const { return implicit_at(x.x(), x.y(), x.z()); }
-
-Eigen::Array4d SupportSurface::implicit(const Eigen::Array4d& x, const Eigen::Array4d& y, const Eigen::Array4d& z) const {
-  return implicit_at(x, y, z);
+  return p.z();
 }
 
 Vec3 SupportSurface::closest_point(const Vec3& x) const {
