@@ -675,7 +675,20 @@ void Field::samples(PointArrays points, SampleArrays out) const {
     for (std::size_t k = 0; k < points.n; ++k) put(k, got[k]);
     return;
   }
-  batch_flat<true>(*impl_, points, points.n, [&](std::size_t k) { put(k, sample(point(k))); },
+  // Scattered points go one by one from a Vec3 copy of the chunk made beforehand. A Vec3 built
+  // just before each call made the tracer on bench_blobs_64 2.6% slower (66.0 against 64.3 ns
+  // an evaluation, pinned runs), all of it in Field::sample: its loads of the fresh stores.
+  thread_local std::array<Vec3, kChunk> at;
+  std::size_t at_first = points.n;  // the chunk `at` holds
+  const auto scalar = [&](std::size_t k) {
+    if (k < at_first || k >= at_first + kChunk) {
+      at_first = k;
+      const std::size_t n = std::min<std::size_t>(kChunk, points.n - k);
+      for (std::size_t m = 0; m < n; ++m) at[m] = point(k + m);
+    }
+    put(k, sample(at[k - at_first]));
+  };
+  batch_flat<true>(*impl_, points, points.n, scalar,
                    [&](std::size_t k, const Chunk& ch, int m) {
                      out.value[k] = ch.v[m], out.gx[k] = ch.gx[m], out.gy[k] = ch.gy[m], out.gz[k] = ch.gz[m];
                    });
