@@ -248,9 +248,13 @@ template <Kernel K>
   const double s = p.d2 * inv_R2;
   double k, d;
   if constexpr (K == Kernel::wyvill) {
+    // Both computed either way, then selected: with c.weight read under the select, GCC 12 made
+    // it a masked load it cannot vectorize, and the chunk loop of every wyvill segment and
+    // polyline stayed scalar.
     const bool inside = s < 1;
-    k = inside ? wyvill_of_s(s) * c.weight : 0.0;
-    d = inside ? c.weight * wyvill_ds(s) * (2 * inv_R2) : 0.0;
+    const double kv = wyvill_of_s(s) * c.weight, dv = c.weight * wyvill_ds(s) * (2 * inv_R2);
+    k = inside ? kv : 0.0;
+    d = inside ? dv : 0.0;
   } else {
     const KernelSample ks = kernel_sample_of_s<K>(c, s);
     k = ks.k * c.weight, d = c.weight * ks.dk * (2 * inv_R2);
