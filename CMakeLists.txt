@@ -29,6 +29,10 @@ file(GLOB_RECURSE BLOBTEX_SOURCES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/src/*.
 add_library(blobtex STATIC ${BLOBTEX_SOURCES})
 target_include_directories(blobtex PUBLIC ${PROJECT_SOURCE_DIR}/include PRIVATE ${PROJECT_SOURCE_DIR}/src)
 target_link_libraries(blobtex PUBLIC Eigen3::Eigen TBB::tbb PRIVATE nlohmann_json::nlohmann_json PkgConfig::STB TinyGLTF::TinyGLTF)
+# Nothing reads errno after a math call. With errno, GCC guards every square root with a branch
+# to a libm call, and loops that take one (metaball and ring kernels) cannot vectorize. Results
+# are the same bits: the square root itself is the same instruction.
+target_compile_options(blobtex PRIVATE -fno-math-errno)
 # The tracer's scalar steps (particle.cpp) and its four-lane batch steps (lanes.cpp) must round
 # alike. With contraction GCC fuses a*b + c*d into an FMA on either product, and it took a
 # different one in each (argument order in Eigen's packet code), so neither fuses.

@@ -320,9 +320,12 @@ struct RingKernel {
     const double rho = std::sqrt(std::fma(rz, rz, std::fma(ry, ry, rx * rx)));
     const bool off_axis = rho > 0;
     const double scale = 1 - c.major / rho;  // not used on the axis
-    const double vx = std::fma(h, c.b.x(), off_axis ? rx * scale : -c.major * c.ring_u.x());
-    const double vy = std::fma(h, c.b.y(), off_axis ? ry * scale : -c.major * c.ring_u.y());
-    const double vz = std::fma(h, c.b.z(), off_axis ? rz * scale : -c.major * c.ring_u.z());
+    // The axis case computed either way, then selected: read under the select, its parameters
+    // became masked loads that GCC 12 cannot vectorize, and the ring's chunk loop stayed scalar.
+    const double ax = -c.major * c.ring_u.x(), ay = -c.major * c.ring_u.y(), az = -c.major * c.ring_u.z();
+    const double vx = std::fma(h, c.b.x(), off_axis ? rx * scale : ax);
+    const double vy = std::fma(h, c.b.y(), off_axis ? ry * scale : ay);
+    const double vz = std::fma(h, c.b.z(), off_axis ? rz * scale : az);
     return {vx, vy, vz, std::fma(vz, vz, std::fma(vy, vy, vx * vx)) * c.inv_r2};
   }
   [[gnu::always_inline]] static double value(const CompiledPrimitive& c, double x, double y, double z) {
