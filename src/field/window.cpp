@@ -64,7 +64,11 @@ struct Chunk {
 };
 
 // One form's inline kernels (Kernels: PointKernel<K>, …) added at n points, exactly 0 outside
-// c's box (restrict parameters: GCC then needs no alias checks).
+// c's box (restrict parameters: GCC then needs no alias checks). Every instance but the
+// polylines' (an inner loop over pieces) must vectorize, and nothing warns when one stops:
+// `-fopt-info-vec-all` on this file should report "loop vectorized" for this loop 17–18 times.
+// A kernel parameter read only under a select (a masked load) or a square root with errno
+// kept ten of them scalar until the tenth session.
 template <bool Grad, class Kernels>
 [[gnu::always_inline]] inline void add_kernel(const CompiledPrimitive& c, int n, const double* __restrict x,
                                               const double* __restrict y, const double* __restrict z,
