@@ -46,7 +46,12 @@ struct TextureSpec {
 struct Image {
   int width = 0, height = 0;
   std::vector<unsigned char> rgb;  // width*height*3
-  Color at(int x, int y) const;            // bytes / 255
+  // Bytes / 255. Inline: a texture lookup reads four of these, and the call was 5% of a render.
+  Color at(int x, int y) const {
+    const unsigned char* p = &rgb[(static_cast<std::size_t>(y) * width + x) * 3];
+    constexpr float k = 1.0f / 255.0f;
+    return {p[0] * k, p[1] * k, p[2] * k};
+  }
   void set(int x, int y, const Color& c);  // clamped to [0,1], rounded to the nearest byte
   static Image filled(int width, int height, const Color& c);  // a width × height image of one color
 };

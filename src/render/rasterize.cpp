@@ -117,6 +117,10 @@ void bin_triangles(const Frame& f, Bins& bins, RenderStats& stats) {
   }
 }
 
+// std::lround of v in [0, 255] (NaN → 0, as lround's error value casts), without its call (2%
+// of a render): v + 0.5 is exact in double for a float v ≥ 0, so its floor is lround's answer.
+unsigned char to_byte(float v) { return v > 0 ? static_cast<unsigned char>(std::floor(double(v) + 0.5)) : 0; }
+
 // Box filter of the tile's samples into the image's pixels.
 void resolve(const Tile& tile, Image& image) {
   const int g = tile.grid;
@@ -128,7 +132,7 @@ void resolve(const Tile& tile, Image& image) {
       for (int j = 0; j < g; ++j)
         for (int i = 0; i < g; ++i) sum += tile.color[size_t(sy0 + j) * tile.sw + sx0 + i];
       unsigned char* px = &image.rgb[(size_t(y) * image.width + x) * 3];
-      for (int c = 0; c < 3; ++c) px[c] = (unsigned char)std::lround(std::clamp(sum[c] * scale, 0.0f, 1.0f) * 255.0f);
+      for (int c = 0; c < 3; ++c) px[c] = to_byte(std::clamp(sum[c] * scale, 0.0f, 1.0f) * 255.0f);
     }
   }
 }

@@ -12,13 +12,6 @@ double orient(double ax, double ay, double bx, double by, double px, double py) 
   return (bx - ax) * (py - ay) - (by - ay) * (px - ax);
 }
 
-// Edge function of the edge i→j at p, computed from its lexicographically ordered endpoints so
-// that two triangles sharing the edge get exactly opposite values (no cracks, no double hits).
-double canonical_edge(const ScreenTriangle& t, int i, int j, double px, double py) {
-  const bool ordered = t.x[i] < t.x[j] || (t.x[i] == t.x[j] && t.y[i] < t.y[j]);
-  return ordered ? orient(t.x[i], t.y[i], t.x[j], t.y[j], px, py) : -orient(t.x[j], t.y[j], t.x[i], t.y[i], px, py);
-}
-
 // Per-vertex attributes of mesh triangle t (normal, then u, v, w per layer), uv's unwrapped.
 void gather_attributes(const Frame& f, int t, double* out) {
   const Eigen::Vector3i& tri = f.mesh->triangles[t];
@@ -75,16 +68,31 @@ bool setup(ScreenTriangle& s) {
   return true;
 }
 
-// Z-buffers the samples the triangle covers (top-left fill rule on shared edges).
+// An edge function, `scale` · orient(a, b, p), computed from the edge's lexicographically ordered
+// endpoints (a first) so that two triangles sharing the edge get exactly opposite values (no
+// cracks, no double hits); scale = ±1 folds that order and the triangle's winding in (exact).
+struct Edge {
+  double ax, ay, dx, dy, scale;
+  bool top_left;
+  double at(double px, double py) const { return scale * (dx * (py - ay) - dy * (px - ax)); }
+  bool inside(double e) const { return e > 0 || (e == 0 && top_left); }
+};
+
+Edge make_edge(const ScreenTriangle& t, int i, int j, double sign) {
+  const bool ordered = t.x[i] < t.x[j] || (t.x[i] == t.x[j] && t.y[i] < t.y[j]);
+  const int a = ordered ? i : j, b = ordered ? j : i;
+  Edge e{t.x[a], t.y[a], t.x[b] - t.x[a], t.y[b] - t.y[a], ordered ? sign : -sign, false};
+  const double gx = -sign * (t.y[j] - t.y[i]), gy = sign * (t.x[j] - t.x[i]);
+  e.top_left = gx > 0 || (gx == 0 && gy > 0);
+  return e;
+}
+
+// Z-buffers the samples the triangle covers (top-left fill rule on shared edges). The edges'
+// orders are fixed before the loop: deciding them per sample was most of a render's coverage.
 void cover(const ScreenTriangle& s, int index, Tile& tile) {
   const double area2 = orient(s.x[0], s.y[0], s.x[1], s.y[1], s.x[2], s.y[2]);
   const double sign = area2 > 0 ? 1.0 : -1.0;
-  bool top_left[3];
-  for (int k = 0; k < 3; ++k) {
-    const int i = (k + 1) % 3, j = (k + 2) % 3;
-    const double gx = -sign * (s.y[j] - s.y[i]), gy = sign * (s.x[j] - s.x[i]);
-    top_left[k] = gx > 0 || (gx == 0 && gy > 0);
-  }
+  const Edge edge[3] = {make_edge(s, 1, 2, sign), make_edge(s, 2, 0, sign), make_edge(s, 0, 1, sign)};
   const double g = tile.grid;
   // Sample index ranges, clamped in floating point first (vertices may be far off the tile).
   auto grid_index = [&](double at, int origin, int n) { return std::clamp((at - origin) * g - 0.5, -1.0, double(n)); };
@@ -99,14 +107,9 @@ void cover(const ScreenTriangle& s, int index, Tile& tile) {
     const double py = tile.sample_y(sy);
     for (int sx = sx0; sx <= sx1; ++sx) {
       const double px = tile.sample_x(sx);
-      double e[3];
-      bool inside = true;
-      for (int k = 0; k < 3 && inside; ++k) {
-        e[k] = sign * canonical_edge(s, (k + 1) % 3, (k + 2) % 3, px, py);
-        inside = e[k] > 0 || (e[k] == 0 && top_left[k]);
-      }
-      if (!inside) continue;
-      const double q = (e[0] * s.q[0] + e[1] * s.q[1] + e[2] * s.q[2]) * inv_area;
+      const double e0 = edge[0].at(px, py), e1 = edge[1].at(px, py), e2 = edge[2].at(px, py);
+      if (!(edge[0].inside(e0) & edge[1].inside(e1) & edge[2].inside(e2))) continue;
+      const double q = (e0 * s.q[0] + e1 * s.q[1] + e2 * s.q[2]) * inv_area;
       const float z = float(1.0 / q);
       const int at = sy * tile.sw + sx;
       if (z < tile.depth[at]) {

@@ -31,13 +31,6 @@ std::string stb_reason() {
 }
 }  // namespace
 
-Color Image::at(int x, int y) const {
-  assert(x >= 0 && x < width && y >= 0 && y < height);
-  const unsigned char* p = &rgb[(static_cast<size_t>(y) * width + x) * 3];
-  constexpr float k = 1.0f / 255.0f;
-  return {p[0] * k, p[1] * k, p[2] * k};
-}
-
 void Image::set(int x, int y, const Color& c) {
   assert(x >= 0 && x < width && y >= 0 && y < height);
   unsigned char* p = &rgb[(static_cast<size_t>(y) * width + x) * 3];
