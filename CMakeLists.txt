@@ -39,6 +39,13 @@ target_compile_options(blobtex PRIVATE -fno-math-errno)
 set_source_files_properties(${PROJECT_SOURCE_DIR}/src/particles/particle.cpp ${PROJECT_SOURCE_DIR}/src/particles/lanes.cpp
                             PROPERTIES COMPILE_OPTIONS -ffp-contract=off)
 
+# The rasterizer's coverage rows (triangles.cpp) vectorize only with both: without trapping math
+# a comparison or division may be computed where its result is not taken (if-conversion), and
+# -O2's very cheap cost model takes no loop whose trip count is unknown. Same bits: neither
+# changes what an operation rounds to, only whether FP exception flags may be raised.
+set_source_files_properties(${PROJECT_SOURCE_DIR}/src/render/triangles.cpp
+                            PROPERTIES COMPILE_OPTIONS "-fno-trapping-math;-fvect-cost-model=dynamic")
+
 add_executable(blobtex_cli ${PROJECT_SOURCE_DIR}/apps/blobtex/main.cpp)
 file(GLOB BLOBTEX_APP_SOURCES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/apps/blobtex/*.cpp)
 target_sources(blobtex_cli PRIVATE ${BLOBTEX_APP_SOURCES})

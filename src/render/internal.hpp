@@ -59,10 +59,12 @@ struct Tile {
   std::vector<ScreenTriangle> triangles;
   std::vector<double> pool;      // triangle attributes
   std::vector<double> scratch;   // clipping work space
+  std::vector<double> xs, ys;    // the samples' pixel coordinates (a division each, made once)
+  std::vector<float> row_z;      // cover()'s depths along one sample row
 
   void reset(const Rect& r, int grid_side);
-  double sample_x(int sx) const { return rect.x0 + (sx + 0.5) / grid; }
-  double sample_y(int sy) const { return rect.y0 + (sy + 0.5) / grid; }
+  double sample_x(int sx) const { return xs[size_t(sx)]; }  // rect.x0 + (sx + 0.5) / grid
+  double sample_y(int sy) const { return ys[size_t(sy)]; }
 };
 
 // The pixels the near-clipped triangle may cover (clamped to the image); empty when it is

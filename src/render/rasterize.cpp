@@ -27,6 +27,11 @@ void Tile::reset(const Rect& r, int grid_side) {
   color.resize(n);
   triangles.clear();
   pool.clear();
+  xs.resize(size_t(sw));
+  row_z.resize(size_t(sw));
+  ys.resize(size_t(sh));
+  for (int i = 0; i < sw; ++i) xs[size_t(i)] = rect.x0 + (i + 0.5) / grid;
+  for (int j = 0; j < sh; ++j) ys[size_t(j)] = rect.y0 + (j + 0.5) / grid;
 }
 
 }  // namespace render_detail

@@ -3,6 +3,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 
 namespace blobtex::render_detail {
 
@@ -75,7 +76,7 @@ struct Edge {
   double ax, ay, dx, dy, scale;
   bool top_left;
   double at(double px, double py) const { return scale * (dx * (py - ay) - dy * (px - ax)); }
-  bool inside(double e) const { return e > 0 || (e == 0 && top_left); }
+  bool inside(double e) const { return (e > 0) | ((e == 0) & top_left); }  // no branches: see cover()
 };
 
 Edge make_edge(const ScreenTriangle& t, int i, int j, double sign) {
@@ -85,6 +86,30 @@ Edge make_edge(const ScreenTriangle& t, int i, int j, double sign) {
   const double gx = -sign * (t.y[j] - t.y[i]), gy = sign * (t.x[j] - t.x[i]);
   e.top_left = gx > 0 || (gx == 0 && gy > 0);
   return e;
+}
+
+// The two passes of a sample row, branch-free so that they vectorize (see CMakeLists.txt for
+// the flags this file needs; the pointers restrict, so no run-time alias checks). The row's
+// depths first, +inf outside the triangle (which never wins the test)...
+void row_depths(const ScreenTriangle& s, const Edge (&edge)[3], double inv_area, const double* xs, double py, int sx0,
+                int sx1, float* __restrict zs) {
+  for (int sx = sx0; sx <= sx1; ++sx) {
+    const double px = xs[sx];
+    const double e0 = edge[0].at(px, py), e1 = edge[1].at(px, py), e2 = edge[2].at(px, py);
+    const double q = (e0 * s.q[0] + e1 * s.q[1] + e2 * s.q[2]) * inv_area;
+    const float z = float(1.0 / q);  // also outside: a division under a condition is a branch
+    const bool inside = edge[0].inside(e0) & edge[1].inside(e1) & edge[2].inside(e2);
+    zs[sx] = inside ? z : std::numeric_limits<float>::infinity();
+  }
+}
+
+// ... then the z-test against the tile's depths.
+void depth_test(const float* __restrict zs, int index, int sx0, int sx1, float* __restrict depth, int* __restrict id) {
+  for (int sx = sx0; sx <= sx1; ++sx) {
+    const bool hit = zs[sx] < depth[sx];
+    depth[sx] = hit ? zs[sx] : depth[sx];
+    id[sx] = hit ? index : id[sx];
+  }
 }
 
 // Z-buffers the samples the triangle covers (top-left fill rule on shared edges). The edges'
@@ -104,19 +129,9 @@ void cover(const ScreenTriangle& s, int index, Tile& tile) {
   const int sy1 = std::min(tile.sh - 1, last(std::max({s.y[0], s.y[1], s.y[2]}), tile.rect.y0, tile.sh));
   const double inv_area = 1.0 / std::abs(area2);
   for (int sy = sy0; sy <= sy1; ++sy) {
-    const double py = tile.sample_y(sy);
-    for (int sx = sx0; sx <= sx1; ++sx) {
-      const double px = tile.sample_x(sx);
-      const double e0 = edge[0].at(px, py), e1 = edge[1].at(px, py), e2 = edge[2].at(px, py);
-      if (!(edge[0].inside(e0) & edge[1].inside(e1) & edge[2].inside(e2))) continue;
-      const double q = (e0 * s.q[0] + e1 * s.q[1] + e2 * s.q[2]) * inv_area;
-      const float z = float(1.0 / q);
-      const int at = sy * tile.sw + sx;
-      if (z < tile.depth[at]) {
-        tile.depth[at] = z;
-        tile.id[at] = index;
-      }
-    }
+    const size_t row = size_t(sy) * tile.sw;
+    row_depths(s, edge, inv_area, tile.xs.data(), tile.sample_y(sy), sx0, sx1, tile.row_z.data());
+    depth_test(tile.row_z.data(), index, sx0, sx1, tile.depth.data() + row, tile.id.data() + row);
   }
 }
 
