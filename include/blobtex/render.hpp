@@ -38,6 +38,11 @@ struct View {
   Vec3 project(const Vec3& world) const { return camera_to_pixel(to_camera(world)); }
   // The ray from the eye through pixel position (x, y) (pixel centres are at i + 0.5).
   Ray primary_ray(double x, double y) const;
+  // Its unit direction from the view-plane offsets a = (x − width/2)/focal, b = (y − height/2)/focal
+  // (the same bits): a renderer that tables a per column and b per row saves two divisions a sample.
+  Vec3 ray_direction(double a, double b) const;
+  double plane_x(double x) const { return (x - 0.5 * width) / focal; }   // a of pixel position x
+  double plane_y(double y) const { return (y - 0.5 * height) / focal; }  // b of pixel position y
 };
 
 // `up` is orthogonalized against the viewing direction (a parallel `up` is replaced by another
@@ -56,6 +61,18 @@ Light default_light(const Camera& camera);
 // normal: unit, already facing the viewer; to_eye: unit; visibility[l] ∈ [0,1] scales light l
 // (shadows, for the ray tracer); empty = all lit.
 Color shade(const Color& albedo, const Vec3& normal, const Vec3& to_eye, std::span<const Light> lights,
+            const ImageSettings& image, std::span<const float> visibility = {});
+
+// A light as shade() uses it, its constants taken once per frame rather than once a sample.
+struct ShadingLight {
+  bool lit = false;                 // false for a zero direction: such a light adds nothing
+  Vec3 to_light = Vec3::Zero();     // unit, towards the light (the lit side faces −direction)
+  double intensity = 0;
+  Vec3 color = Vec3::Zero();
+};
+std::vector<ShadingLight> shading_lights(std::span<const Light> lights);
+// shade() on prepared lights: the same bits.
+Color shade(const Color& albedo, const Vec3& normal, const Vec3& to_eye, std::span<const ShadingLight> lights,
             const ImageSettings& image, std::span<const float> visibility = {});
 
 // Per-triangle (u,v) fix-up for periodic u (sphere, cylinder supports):

@@ -60,6 +60,7 @@ struct Context {
   SurfaceIntersector isect;
   View view;
   std::vector<Light> lights;
+  std::vector<ShadingLight> shading;  // the lights as shade() takes them
   Pattern pattern;
   double shadow_offset = 0;
   double epsilon = 0;  // layers weighted at most this were not traced
@@ -70,6 +71,7 @@ struct Context {
     view = make_view(rs.render.camera, im.width, im.height, rs.render.z_near);
     lights = rs.render.lights;
     if (lights.empty()) lights.push_back(default_light(rs.render.camera));
+    shading = shading_lights(lights);
     shadow_offset = 1e-4 * isect.scene_size();
     epsilon = s.texturing.contribution_epsilon;
   }
@@ -300,7 +302,7 @@ Color shade_pixel(const Context& c, const Band& band, const TileShadows& shadows
     for (size_t l = 0; l < c.lights.size(); ++l)
       if (const int q = shadows.query[at + l]; q >= 0 && shadows.rays.hits[size_t(q)]) vis[l] = 0.0f;
     const Color a = albedo(c, band, x, y, k, s.point_index);
-    sum += shade(a, facing_normal(s), -s.direction, c.lights, im, vis).cast<double>();
+    sum += shade(a, facing_normal(s), -s.direction, c.shading, im, vis).cast<double>();
   }
   return Color((sum / band.n).cast<float>());
 }

@@ -38,9 +38,11 @@ Vec3 View::camera_to_pixel(const Vec3& c) const {
   return {0.5 * width + focal * c.x() / c.z(), 0.5 * height - focal * c.y() / c.z(), c.z()};
 }
 
-Ray View::primary_ray(double x, double y) const {
-  const Vec3 d = forward + right * ((x - 0.5 * width) / focal) - up * ((y - 0.5 * height) / focal);
-  return {eye, d.normalized()};
+Ray View::primary_ray(double x, double y) const { return {eye, ray_direction(plane_x(x), plane_y(y))}; }
+
+Vec3 View::ray_direction(double a, double b) const {
+  const Vec3 d = forward + right * a - up * b;
+  return d.normalized();
 }
 
 View make_view(const Camera& camera, int width, int height, double z_near) {

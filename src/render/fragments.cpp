@@ -34,10 +34,13 @@ Color albedo(const Frame& f, const ScreenTriangle& s, const double* A, const dou
     sum += w * layers[l].texture->sample(Vec2(u, v), footprint).cast<double>();
     total += w;
   }
-  return total > 0 ? Color((sum / total).cast<float>()) : f.input->base_color;
+  if (!(total > 0)) return f.input->base_color;
+  return total == 1 ? Color(sum.cast<float>()) : Color((sum / total).cast<float>());  // x / 1 = x
 }
 
-Color fragment(const Frame& f, const Tile& tile, const ScreenTriangle& s, double px, double py, double* attr) {
+// Sample (sx, sy) of the tile, which lies in triangle s.
+Color fragment(const Frame& f, const Tile& tile, const ScreenTriangle& s, int sx, int sy, double* attr) {
+  const double px = tile.sample_x(sx), py = tile.sample_y(sy);
   double l[3];
   for (int k = 0; k < 3; ++k) l[k] = s.a[k] * px + s.b[k] * py + s.c[k];
   const double q = l[0] * s.q[0] + l[1] * s.q[1] + l[2] * s.q[2];
@@ -51,8 +54,8 @@ Color fragment(const Frame& f, const Tile& tile, const ScreenTriangle& s, double
     const double len = n.norm();
     if (len > 0 && std::isfinite(len)) normal = n / len;
   }
-  const Vec3 to_eye = -f.view.primary_ray(px, py).direction;
-  return shade(albedo(f, s, A, attr, inv_q), normal, to_eye, f.lights, f.image);
+  const Vec3 to_eye = -f.view.ray_direction(tile.plane_xs[size_t(sx)], tile.plane_ys[size_t(sy)]);
+  return shade(albedo(f, s, A, attr, inv_q), normal, to_eye, f.shading, f.image);
 }
 
 }  // namespace
@@ -60,8 +63,11 @@ Color fragment(const Frame& f, const Tile& tile, const ScreenTriangle& s, double
 long long shade_tile(const Frame& f, Tile& tile) {
   std::vector<double> attr(size_t(f.attr_count));
   long long shaded = 0;
+  tile.plane_xs.resize(size_t(tile.sw));
+  tile.plane_ys.resize(size_t(tile.sh));
+  for (int sx = 0; sx < tile.sw; ++sx) tile.plane_xs[size_t(sx)] = f.view.plane_x(tile.sample_x(sx));
+  for (int sy = 0; sy < tile.sh; ++sy) tile.plane_ys[size_t(sy)] = f.view.plane_y(tile.sample_y(sy));
   for (int sy = 0; sy < tile.sh; ++sy) {
-    const double py = tile.sample_y(sy);
     for (int sx = 0; sx < tile.sw; ++sx) {
       const int at = sy * tile.sw + sx;
       const int id = tile.id[at];
@@ -69,7 +75,7 @@ long long shade_tile(const Frame& f, Tile& tile) {
         tile.color[at] = f.image.background;
         continue;
       }
-      tile.color[at] = fragment(f, tile, tile.triangles[size_t(id)], tile.sample_x(sx), py, attr.data());
+      tile.color[at] = fragment(f, tile, tile.triangles[size_t(id)], sx, sy, attr.data());
       ++shaded;
     }
   }

@@ -22,6 +22,7 @@ struct Frame {
   View view;
   ImageSettings image;
   std::vector<Light> lights;
+  std::vector<ShadingLight> shading;  // the lights as shade() takes them
   int grid = 1;                // sub-samples per pixel side
   int attr_count = 3;          // per vertex: normal (3), then (u, v, weight) per layer
   bool has_normals = false;
@@ -61,6 +62,7 @@ struct Tile {
   std::vector<double> scratch;   // clipping work space
   std::vector<double> xs, ys;    // the samples' pixel coordinates (a division each, made once)
   std::vector<float> row_z;      // cover()'s depths along one sample row
+  std::vector<double> plane_xs, plane_ys;  // View::plane_x / plane_y of the samples (shading)
 
   void reset(const Rect& r, int grid_side);
   double sample_x(int sx) const { return xs[size_t(sx)]; }  // rect.x0 + (sx + 0.5) / grid

@@ -71,6 +71,7 @@ Frame make_frame(const RasterInput& in, const RenderSettings& s) {
   f.view = make_view(s.camera, s.image.width, s.image.height, s.z_near);
   f.image = s.image;
   f.lights = s.lights.empty() ? std::vector<Light>{default_light(s.camera)} : s.lights;
+  f.shading = shading_lights(f.lights);
   // ceil(√samples)² samples on a regular grid, at most 16² (a tile's buffers stay small).
   f.grid = std::clamp(int(std::ceil(std::sqrt(double(std::max(1, s.image.samples))) - 1e-9)), 1, max_grid);
   f.attr_count = 3 + 3 * int(in.layers.size());

@@ -6,28 +6,42 @@
 
 namespace blobtex {
 
-Color shade(const Color& albedo, const Vec3& normal, const Vec3& to_eye, std::span<const Light> lights,
-            const ImageSettings& image, std::span<const float> visibility) {
-  Vec3 diffuse = Vec3::Constant(image.ambient);
-  Vec3 highlight = Vec3::Zero();
+std::vector<ShadingLight> shading_lights(std::span<const Light> lights) {
+  std::vector<ShadingLight> out(lights.size());
   for (size_t l = 0; l < lights.size(); ++l) {
     const Light& light = lights[l];
     const double len = light.direction.norm();
     if (!(len > 0)) continue;
-    const Vec3 to_light = -light.direction / len;  // the lit side faces −direction
-    const double cos_in = normal.dot(to_light);
+    out[l] = {true, -light.direction / len, light.intensity, light.color.cast<double>()};
+  }
+  return out;
+}
+
+Color shade(const Color& albedo, const Vec3& normal, const Vec3& to_eye, std::span<const ShadingLight> lights,
+            const ImageSettings& image, std::span<const float> visibility) {
+  Vec3 diffuse = Vec3::Constant(image.ambient);
+  Vec3 highlight = Vec3::Zero();
+  for (size_t l = 0; l < lights.size(); ++l) {
+    const ShadingLight& light = lights[l];
+    if (!light.lit) continue;
+    const double cos_in = normal.dot(light.to_light);
     if (cos_in <= 0) continue;
     const double vis = l < visibility.size() ? visibility[l] : 1.0;
-    const Vec3 radiance = light.intensity * vis * light.color.cast<double>();
+    const Vec3 radiance = light.intensity * vis * light.color;
     diffuse += cos_in * radiance;
     if (image.specular > 0) {
-      const Vec3 half = (to_light + to_eye).normalized();
+      const Vec3 half = (light.to_light + to_eye).normalized();
       const double cos_h = std::max(0.0, normal.dot(half));
       highlight += image.specular * std::pow(cos_h, image.shininess) * radiance;
     }
   }
   const Vec3 c = albedo.cast<double>().cwiseProduct(diffuse) + highlight;
   return c.cwiseMax(0.0).cwiseMin(1.0).cast<float>();
+}
+
+Color shade(const Color& albedo, const Vec3& normal, const Vec3& to_eye, std::span<const Light> lights,
+            const ImageSettings& image, std::span<const float> visibility) {
+  return shade(albedo, normal, to_eye, shading_lights(lights), image, visibility);
 }
 
 void unwrap_triangle_uv(std::array<Vec2, 3>& uv, bool poles) {
