@@ -63,6 +63,7 @@ struct Tile {
   std::vector<double> xs, ys;    // the samples' pixel coordinates (a division each, made once)
   std::vector<float> row_z;      // cover()'s depths along one sample row
   std::vector<double> plane_xs, plane_ys;  // View::plane_x / plane_y of the samples (shading)
+  bool cleared = false;          // depth and id are +inf and −1 throughout (resolve() did it)
 
   void reset(const Rect& r, int grid_side);
   double sample_x(int sx) const { return xs[size_t(sx)]; }  // rect.x0 + (sx + 0.5) / grid
