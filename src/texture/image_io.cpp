@@ -84,9 +84,11 @@ std::vector<unsigned char> encode_png(const Image& image) {
     throw RunError("PNG: image buffer does not match its size");
   }
   // Every row with PNG's Sub filter instead of stb's per-row trial of all five: on our renders
-  // 1.2-1.5x faster to write (the 800x600 demo: 46 -> 30 ms, serial) and 2-5% smaller.
-  static const bool sub_filter = [] { return stbi_write_force_png_filter = 1, true; }();
-  (void)sub_filter;
+  // 1.2-1.5x faster to write (the 800x600 demo: 46 -> 30 ms, serial) and 2-5% smaller. And
+  // stb's least match search (level 5; its default is 8): on the 25 scene renders and 22 figures
+  // 1.28x faster again (394 -> 308 ms in all, one core) for 1.6% more bytes (2.40 -> 2.44 MB).
+  static const bool settings = [] { return stbi_write_force_png_filter = 1, stbi_write_png_compression_level = 5, true; }();
+  (void)settings;
   std::vector<unsigned char> png;
   const auto append = [](void* context, void* data, int size) {
     auto* out = static_cast<std::vector<unsigned char>*>(context);
