@@ -54,14 +54,15 @@ struct ScreenSegment {
 struct Tile {
   Rect rect;
   int grid = 1, sw = 0, sh = 0;  // sample grid size
-  std::vector<float> depth;      // camera z, +inf where empty
-  std::vector<int> id;           // index in `triangles`, −1 where empty
+  // Samples past the last one in depth, id and xs: a row's last block of 8 (cover) may reach them.
+  static constexpr int row_pad = 7;
+  std::vector<float> depth;      // camera z, +inf where empty (+ row_pad)
+  std::vector<int> id;           // index in `triangles`, −1 where empty (+ row_pad)
   std::vector<Color> color;
   std::vector<ScreenTriangle> triangles;
   std::vector<double> pool;      // triangle attributes
   std::vector<double> scratch;   // clipping work space
   std::vector<double> xs, ys;    // the samples' pixel coordinates (a division each, made once)
-  std::vector<float> row_z;      // cover()'s depths along one sample row
   std::vector<double> plane_xs, plane_ys;  // View::plane_x / plane_y of the samples (shading)
   bool cleared = false;          // depth and id are +inf and −1 throughout (resolve() did it)
 

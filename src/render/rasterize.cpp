@@ -21,18 +21,17 @@ void Tile::reset(const Rect& r, int grid_side) {
   sw = (r.x1 - r.x0) * grid;
   sh = (r.y1 - r.y0) * grid;
   const size_t n = size_t(sw) * size_t(sh);
-  if (!cleared || depth.size() != n) {  // else resolve() left them as they start
-    depth.assign(n, std::numeric_limits<float>::infinity());
-    id.assign(n, -1);
+  if (!cleared || depth.size() != n + row_pad) {  // else resolve() left them as they start
+    depth.assign(n + row_pad, std::numeric_limits<float>::infinity());
+    id.assign(n + row_pad, -1);
   }
   cleared = false;
   color.resize(n);
   triangles.clear();
   pool.clear();
-  xs.resize(size_t(sw));
-  row_z.resize(size_t(sw));
+  xs.resize(size_t(sw) + row_pad);
   ys.resize(size_t(sh));
-  for (int i = 0; i < sw; ++i) xs[size_t(i)] = rect.x0 + (i + 0.5) / grid;
+  for (int i = 0; i < sw + row_pad; ++i) xs[size_t(i)] = rect.x0 + (i + 0.5) / grid;
   for (int j = 0; j < sh; ++j) ys[size_t(j)] = rect.y0 + (j + 0.5) / grid;
 }
 
