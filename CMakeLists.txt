@@ -43,6 +43,7 @@ set_source_files_properties(${PROJECT_SOURCE_DIR}/src/particles/particle.cpp ${P
 # a comparison or division may be computed where its result is not taken (if-conversion), and
 # -O2's very cheap cost model takes no loop whose trip count is unknown. Same bits: neither
 # changes what an operation rounds to, only whether FP exception flags may be raised.
+# (src/field/window.cpp asks for the same with a pragma.)
 set_source_files_properties(${PROJECT_SOURCE_DIR}/src/render/triangles.cpp
                             PROPERTIES COMPILE_OPTIONS "-fno-trapping-math;-fvect-cost-model=dynamic")
 

@@ -493,6 +493,33 @@ TEST(RenderDeterminism, SameBytesAnyRunAnyThreadCount) {
   if (const char* out = std::getenv("BLOBTEX_RENDER_PNG")) write_png(a, out);
 }
 
+// Each thread keeps its tile buffers from render to render (their depths and ids cleared as
+// they are filtered, and given back after a render with far more samples); nothing of one
+// render may show in the next.
+TEST(RenderDeterminism, KeptTilesLeaveNoTrace) {
+  const Texture tex(checker(16, 8));
+  const TriangleMesh sphere = uv_sphere(96, 48, 1);
+  RasterInput in;
+  in.mesh = &sphere;
+  in.layers.push_back({nullptr, nullptr, &tex});
+  const RenderSettings s = settings_for(front_camera(3), 300, 220, 4);
+  const Image first = rasterize(in, s);
+  // Nearer (the sphere fills every tile, so every sample of every kept tile is written), other
+  // sizes, other sample grids; then 16² samples a pixel, whose tiles the next render gives back.
+  const TriangleMesh big = uv_sphere(24, 12, 3);
+  RasterInput near_in;
+  near_in.mesh = &big;
+  for (auto [w, h, n] : {std::array{300, 220, 9}, std::array{131, 77, 1}, std::array{40, 30, 256}}) {
+    const Image other = rasterize(near_in, settings_for(front_camera(3.5), w, h, n));
+    ASSERT_EQ(other.rgb.size(), size_t(w) * h * 3);
+  }
+  EXPECT_EQ(rasterize(in, s).rgb, first.rgb);
+  {
+    tbb::global_control c(tbb::global_control::max_allowed_parallelism, 1);
+    EXPECT_EQ(rasterize(in, s).rgb, first.rgb);
+  }
+}
+
 TEST(RenderRaster, SphereSeamTrianglesAreNotSmeared) {
   // The triangles next to the seam (u 63/64 → 0) must show one checker cell, not the whole
   // texture squeezed (and mip-blurred) into them.

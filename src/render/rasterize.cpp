@@ -16,6 +16,10 @@ namespace blobtex {
 namespace render_detail {
 
 void Tile::reset(const Rect& r, int grid_side) {
+  // A thread keeps its tile from render to render; after one with many samples a pixel (up to
+  // 16², some 20 MB a tile), a render with far fewer gives the memory back.
+  const size_t full = size_t(tile_size * grid_side) * size_t(tile_size * grid_side);
+  if (color.capacity() > 4 * full) *this = Tile{};
   rect = r;
   grid = grid_side;
   sw = (r.x1 - r.x0) * grid;
