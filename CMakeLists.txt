@@ -23,12 +23,13 @@ find_package(TBB REQUIRED)
 find_package(TinyGLTF REQUIRED)
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(STB REQUIRED IMPORTED_TARGET stb)
+find_package(ZLIB REQUIRED)  # stb's PNG writer deflates with it (src/texture/png_encode.cpp)
 
 # The library: every source under src/, one folder per concept.
 file(GLOB_RECURSE BLOBTEX_SOURCES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/src/*.cpp)
 add_library(blobtex STATIC ${BLOBTEX_SOURCES})
 target_include_directories(blobtex PUBLIC ${PROJECT_SOURCE_DIR}/include PRIVATE ${PROJECT_SOURCE_DIR}/src)
-target_link_libraries(blobtex PUBLIC Eigen3::Eigen TBB::tbb PRIVATE nlohmann_json::nlohmann_json PkgConfig::STB TinyGLTF::TinyGLTF)
+target_link_libraries(blobtex PUBLIC Eigen3::Eigen TBB::tbb PRIVATE nlohmann_json::nlohmann_json PkgConfig::STB ZLIB::ZLIB TinyGLTF::TinyGLTF)
 # Nothing reads errno after a math call. With errno, GCC guards every square root with a branch
 # to a libm call, and loops that take one (metaball and ring kernels) cannot vectorize. Results
 # are the same bits: the square root itself is the same instruction.

@@ -1,10 +1,10 @@
-// RGB8 images and their PNG/JPEG input and PNG output (through the system's stb).
+// RGB8 images and their PNG/JPEG input and PNG output (through the system's stb; the encoder
+// itself is in png_encode.cpp).
 #include "blobtex/output.hpp"
 #include "blobtex/scene.hpp"
 #include "blobtex/texture.hpp"
 
 #include <stb_image.h>
-#include <stb_image_write.h>
 
 #include <algorithm>
 #include <cassert>
@@ -76,29 +76,6 @@ Image read_image(const fs::path& path) {
   im.height = h;
   im.rgb.assign(data.get(), data.get() + static_cast<size_t>(w) * h * 3);
   return im;
-}
-
-std::vector<unsigned char> encode_png(const Image& image) {
-  if (image.width <= 0 || image.height <= 0) throw RunError("cannot encode an empty image as PNG");
-  if (image.rgb.size() != static_cast<size_t>(image.width) * image.height * 3) {
-    throw RunError("PNG: image buffer does not match its size");
-  }
-  // Every row with PNG's Sub filter instead of stb's per-row trial of all five: on our renders
-  // 1.2-1.5x faster to write (the 800x600 demo: 46 -> 30 ms, serial) and 2-5% smaller. And
-  // stb's least match search (level 5; its default is 8): on the 25 scene renders and 22 figures
-  // 1.28x faster again (394 -> 308 ms in all, one core) for 1.6% more bytes (2.40 -> 2.44 MB).
-  static const bool settings = [] { return stbi_write_force_png_filter = 1, stbi_write_png_compression_level = 5, true; }();
-  (void)settings;
-  std::vector<unsigned char> png;
-  const auto append = [](void* context, void* data, int size) {
-    auto* out = static_cast<std::vector<unsigned char>*>(context);
-    out->insert(out->end(), static_cast<const unsigned char*>(data), static_cast<const unsigned char*>(data) + size);
-  };
-  const int ok = stbi_write_png_to_func(append, &png, image.width, image.height, 3, image.rgb.data(), image.width * 3);
-  if (!ok || png.empty()) {
-    throw RunError("cannot encode PNG (" + std::to_string(image.width) + "x" + std::to_string(image.height) + ")");
-  }
-  return png;
 }
 
 void write_png(const Image& image, const fs::path& path) {
