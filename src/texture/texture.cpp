@@ -7,6 +7,7 @@
 #include <algorithm>
 #include <array>
 #include <cmath>
+#include <memory>
 #include <numbers>
 
 namespace blobtex {
@@ -61,7 +62,9 @@ void for_rows(int rows, const F& f) {
 // covers, odd sizes included, so the 1×1 top is the image mean.
 struct FloatLevel {
   int width = 0, height = 0;
-  std::vector<float> rgb;
+  // Not zeroed: reduce() writes every value, and its rows, in parallel, are then the buffer's
+  // first touch (a zeroing resize had been one serial pass and half the build's page faults).
+  std::unique_ptr<float[]> rgb;
   std::vector<double> wx, wy;
 };
 
@@ -74,7 +77,7 @@ FloatLevel reduce(int w, int h, const std::vector<double>& wx, const std::vector
   out.wy.assign(out.height, 0);
   for (int x = 0; x < w; ++x) out.wx[x / 2] += wx[x];
   for (int y = 0; y < h; ++y) out.wy[y / 2] += wy[y];
-  out.rgb.resize(static_cast<size_t>(out.width) * out.height * 3);
+  out.rgb.reset(new float[static_cast<size_t>(out.width) * out.height * 3]);
   // Rows in parallel: each texel is its own sum, so the bits do not depend on the threads.
   for_rows(out.height, [&](int y) {
     for (int x = 0; x < out.width; ++x) {
