@@ -1,7 +1,8 @@
 // Rasterizer throughput on its own (the mesh is built and textured once, outside the timing):
 // samples shaded and triangles drawn per second at 800×600, 4 samples per pixel, on 1 and 2
-// threads (tbb::global_control), to show both cores busy; and building a texture (pattern and
-// mip pyramid), which every render, export and animation frame does once per texture.
+// threads (tbb::global_control), to show both cores busy. rasterize_scene builds the scene's
+// textures in each render, as `blobtex render` and `export` do; rasterize_frame takes them
+// built, as each frame of an animation does. And building a texture (pattern and mip pyramid).
 //   build/bench/bench_render [--benchmark_filter=demo]
 #include "blobtex/pipeline.hpp"
 #include "blobtex/texture.hpp"
@@ -51,6 +52,22 @@ void rasterize_scene(benchmark::State& state, const std::string& file, int threa
   state.counters["threads"] = double(tbb::global_control::active_value(tbb::global_control::max_allowed_parallelism));
 }
 
+// As above with the textures built once, outside the timing (an animation's frames).
+void rasterize_frame(benchmark::State& state, const std::string& file, int threads) {
+  const Prepared& p = prepare(file);
+  const TextureSet textures = load_textures(p.scene);
+  tbb::global_control limit(tbb::global_control::max_allowed_parallelism, threads);
+  double fragments = 0;
+  for (auto _ : state) {
+    RenderStats stats;
+    const Image image = render_textured_mesh(p.scene, p.mesh, textures, 800, 600, {}, &stats);
+    benchmark::DoNotOptimize(image.rgb.data());
+    fragments += double(stats.fragments_shaded);
+  }
+  state.counters["samples/s"] = benchmark::Counter(fragments, benchmark::Counter::kIsRate);
+  state.counters["threads"] = double(tbb::global_control::active_value(tbb::global_control::max_allowed_parallelism));
+}
+
 const std::string demo = BLOBTEX_SOURCE_DIR "/scenes/demo.json";
 
 // The demo's 16×8 checker: a 1024×512 level 0 and its 11-level pyramid.
@@ -72,6 +89,8 @@ void texture_build(benchmark::State& state, int threads) {
 
 BENCHMARK_CAPTURE(rasterize_scene, demo_800x600_1thread, demo, 1)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK_CAPTURE(rasterize_scene, demo_800x600_2threads, demo, 2)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK_CAPTURE(rasterize_frame, demo_800x600_1thread, demo, 1)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK_CAPTURE(rasterize_frame, demo_800x600_2threads, demo, 2)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK_CAPTURE(texture_build, checker_16x8_1thread, 1)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK_CAPTURE(texture_build, checker_16x8_2threads, 2)->Unit(benchmark::kMillisecond)->UseRealTime();
 
