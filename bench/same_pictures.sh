@@ -6,8 +6,9 @@
 #   e.g. bench/same_pictures.sh /tmp/build-old/blobtex build/blobtex
 #
 # The set: raster renders of scenes/demo.json and of every scene under scenes/primitives,
-# scenes/operators and scenes/paper; the PNGs of `blobtex figures`; the demo's 48 animation
-# frames; ray-traced 320x240 renders of six scenes. Files are compared byte for byte, and the
+# scenes/operators and scenes/paper; the demo with trajectories, and with 1, 9 and 16 samples a
+# pixel; the PNGs of `blobtex figures`; the demo's 48 animation frames; ray-traced 320x240
+# renders of six scenes. Files are compared byte for byte, and the
 # ones that differ are decoded and compared pixel by pixel (a change of PNG encoder keeps the
 # pixels, not the bytes). Exit 0 when every picture has the same pixels. OUT (default: a
 # temporary folder, removed) keeps the renders in OUT/old and OUT/new.
@@ -28,6 +29,14 @@ render_all() {
   for f in scenes/demo.json scenes/primitives/*.json scenes/operators/*.json scenes/paper/*.json; do
     name=$(echo "$f" | tr / _)
     "$bin" render "$f" -o "$dir/$name.png" -q >/dev/null || echo "render failed: $bin $f" >&2
+  done
+  # The demo with trajectories drawn over it, and with 1, 9 and 16 samples a pixel at an odd size.
+  "$bin" render scenes/demo.json --trajectories --every 50 -o "$dir/demo_trajectories.png" -q >/dev/null ||
+    echo "trajectories failed: $bin" >&2
+  for n in 1 9 16; do
+    sed "s/\"samples\": 4/\"samples\": $n/" scenes/demo.json > "$dir/demo_samples$n.json"
+    "$bin" render "$dir/demo_samples$n.json" --width 333 --height 211 -o "$dir/demo_samples$n.png" -q >/dev/null ||
+      echo "render failed: $bin samples $n" >&2
   done
   "$bin" figures -o "$dir/figures" -q >/dev/null || echo "figures failed: $bin" >&2
   "$bin" animate scenes/demo.json -o "$dir/frames" -q >/dev/null || echo "animate failed: $bin" >&2
