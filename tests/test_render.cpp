@@ -110,6 +110,14 @@ TriangleMesh uv_sphere(int nu, int nv, double r) {
   return m;
 }
 
+// A mesh with one texture layer on its own uvs.
+RasterInput textured(const TriangleMesh& mesh, const Texture& tex) {
+  RasterInput in;
+  in.mesh = &mesh;
+  in.layers.push_back({nullptr, nullptr, &tex});
+  return in;
+}
+
 }  // namespace
 
 TEST(RenderCamera, AxisPointAtCentreAndFovTopEdgeAtRowZero) {
@@ -469,9 +477,7 @@ TEST(RenderOverlay, LinesAreDepthTestedWithBias) {
 TEST(RenderDeterminism, SameBytesAnyRunAnyThreadCount) {
   const Texture tex(checker(16, 8));
   const TriangleMesh sphere = uv_sphere(96, 48, 1);
-  RasterInput in;
-  in.mesh = &sphere;
-  in.layers.push_back({nullptr, nullptr, &tex});
+  RasterInput in = textured(sphere, tex);
   Polyline3 line;
   for (int k = 0; k <= 50; ++k) line.points.push_back(Vec3(1.0 + 0.02 * k, -0.01 * k, 0.3));
   in.overlays.push_back(line);
@@ -499,9 +505,7 @@ TEST(RenderDeterminism, SameBytesAnyRunAnyThreadCount) {
 TEST(RenderDeterminism, KeptTilesLeaveNoTrace) {
   const Texture tex(checker(16, 8));
   const TriangleMesh sphere = uv_sphere(96, 48, 1);
-  RasterInput in;
-  in.mesh = &sphere;
-  in.layers.push_back({nullptr, nullptr, &tex});
+  const RasterInput in = textured(sphere, tex);
   const RenderSettings s = settings_for(front_camera(3), 300, 220, 4);
   const Image first = rasterize(in, s);
   // Nearer (the sphere fills every tile, so every sample of every kept tile is written), other
