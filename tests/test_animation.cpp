@@ -142,7 +142,9 @@ TEST(Figure11, SplitsIntoTwoComponentsWithEveryVertexTextured) {
     ASSERT_EQ(mesh.mesh.uvs.size(), mesh.mesh.positions.size());
     for (const Vec2& uv : mesh.mesh.uvs) ASSERT_TRUE(uv.allFinite());
     EXPECT_EQ(mesh.texturing.counts.lost, 0);
-    EXPECT_EQ(mesh.texturing.counts.particles(), static_cast<long long>(mesh.mesh.positions.size()));
+    // One particle per vertex, plus those fault refinement tested and did not keep.
+    EXPECT_EQ(mesh.texturing.counts.particles(),
+              static_cast<long long>(mesh.mesh.positions.size()) + mesh.faults.tested - mesh.faults.vertices_added);
   }
 }
 

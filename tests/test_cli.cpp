@@ -102,6 +102,8 @@ TEST(Cli, BadUsageExitsTwo) {
   const fs::path demo = fs::path(BLOBTEX_SOURCE_DIR) / "scenes/demo.json";
   EXPECT_EQ(run("export " + demo.string() + " -o " + (scratch() / "x.stl").string()).code, 2);
   EXPECT_EQ(run("render " + demo.string() + " --width 0").code, 2);
+  EXPECT_EQ(run("render " + demo.string() + " --refine 9").code, 2);
+  EXPECT_EQ(run("export " + demo.string() + " --refine -1 -o " + (scratch() / "r.ply").string()).code, 2);
 }
 
 TEST(Cli, FailedWriteExitsOneAndKeepsNoPartialFile) {

@@ -578,6 +578,8 @@ std::vector<BadCase> bad_cases() {
        "must not be before \"start\""},
       {"FpsZero", scene(kPoint, R"("animation": {"fps": 0})"), "/animation/fps", "positive"},
       {"IsoZero", scene(kPoint, R"("iso": 0)"), "/iso", "must be a positive number, got 0"},
+      {"RefineNegative", scene(kPoint, R"("mesh": {"refine": -1})"), "/mesh/refine", "from 0 to 8"},
+      {"RefineTooDeep", scene(kPoint, R"("mesh": {"refine": 9})"), "/mesh/refine", "from 0 to 8"},
       {"WeightNegative", scene(point_with("", R"(, "weight": -2)")), "/model/weight", "positive"},
       {"DeepNesting100000", "{\"blobtex\": 1, \"model\": " + repeat("[", 100000) + repeat("]", 100000) + "}", ":1:",
        "nested deeper than"},

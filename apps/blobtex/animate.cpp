@@ -54,7 +54,7 @@ void check_video(const std::string& video) {
 }  // namespace
 
 int run_animate(const Options& o) {
-  const Scene scene = load_scene(o.scene);
+  const Scene scene = load_scene_for(o);
   if (!scene.texturing.support && scene.texturing.method != Method::color_blend)
     throw InputError(scene.file.string() + ": /texturing: rendering needs a texturing with a support and a texture");
   const AnimationSettings anim = animation_of(scene);

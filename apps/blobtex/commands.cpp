@@ -31,8 +31,14 @@ void require_texturing(const Scene& scene) {
 
 }  // namespace
 
+Scene load_scene_for(const Options& o) {
+  Scene scene = load_scene(o.scene);
+  if (o.refine) scene.mesh.refine = *o.refine;
+  return scene;
+}
+
 int run_render(const Options& o) {
-  const Scene scene = load_scene(o.scene);
+  const Scene scene = load_scene_for(o);
   const bool ray = o.renderer == "ray";
   if (ray && o.trajectories)
     throw InputError("--trajectories: only the raster renderer draws trajectories (use --renderer raster)");
@@ -67,7 +73,7 @@ int run_render(const Options& o) {
 }
 
 int run_export(const Options& o) {
-  const Scene scene = load_scene(o.scene);
+  const Scene scene = load_scene_for(o);
   const fs::path out = o.output;
   std::string ext = out.extension().string();
   for (char& c : ext) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
@@ -89,7 +95,7 @@ int run_export(const Options& o) {
 }
 
 int run_trace(const Options& o) {
-  const Scene scene = load_scene(o.scene);
+  const Scene scene = load_scene_for(o);
   require_texturing(scene);
   ProgressBar bar("trace", o.quiet);
   PipelineSettings settings;
@@ -97,6 +103,7 @@ int run_trace(const Options& o) {
   settings.resolution = o.resolution;
   settings.record_paths = true;
   settings.path_every = o.every;
+  settings.refine = 0;  // only the vertices' paths are written
   settings.progress = bar.callback();
   const TexturedMesh mesh = build_textured_mesh(scene, settings);
   export_trajectories(mesh.texturing.trajectories, o.output);

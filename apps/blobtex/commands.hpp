@@ -18,6 +18,7 @@ struct Options {
   std::string output;
   std::optional<double> time;
   std::optional<int> resolution;
+  std::optional<int> refine;  // overrides mesh.refine (fault refinement levels)
   std::optional<int> width, height;
   std::string renderer = "raster";
   bool trajectories = false;
@@ -29,6 +30,9 @@ struct Options {
   std::string video;   // animate --video out.mp4|out.gif
   std::string only;    // figures --only 3,10
 };
+
+// The scene file with the options that override it (--refine) applied.
+Scene load_scene_for(const Options& o);
 
 int run_render(const Options& o);
 int run_export(const Options& o);

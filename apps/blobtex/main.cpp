@@ -2,6 +2,7 @@
 #include "commands.hpp"
 
 #include "blobtex/common.hpp"
+#include "blobtex/scene.hpp"
 
 #include <CLI/CLI.hpp>
 
@@ -19,6 +20,10 @@ void add_scene(CLI::App* sub, Options& o) {
 void add_time(CLI::App* sub, Options& o) {
   sub->add_option("--time", o.time, "scene time t (default: animation start, else 0)");
 }
+void add_refine(CLI::App* sub, Options& o) {
+  sub->add_option("--refine", o.refine, "fault refinement levels (overrides mesh.refine; 0: off)")
+      ->check(CLI::Range(0, blobtex::SceneLimits::max_refine));
+}
 
 }  // namespace
 
@@ -34,6 +39,7 @@ int main(int argc, char** argv) {
   add_time(render, o);
   render->add_option("--width", o.width, "image width (pixels)")->check(CLI::Range(1, 16384));
   render->add_option("--height", o.height, "image height (pixels)")->check(CLI::Range(1, 16384));
+  add_refine(render, o);
   render->add_flag("--trajectories", o.trajectories, "draw particle trajectories over the surface");
   render->add_option("--every", o.every, "with --trajectories: one path every K vertices")->check(CLI::Range(1, 1 << 30));
 
@@ -42,6 +48,7 @@ int main(int argc, char** argv) {
   exp->add_option("-o,--output", o.output, "output mesh: .obj, .ply or .glb")->required();
   add_time(exp, o);
   exp->add_option("--resolution", o.resolution, "grid cells along the longest side")->check(CLI::Range(2, 4096));
+  add_refine(exp, o);
 
   auto* trace = app.add_subcommand("trace", "write particle trajectories as polylines (.obj or .ply)");
   add_scene(trace, o);
@@ -54,6 +61,7 @@ int main(int argc, char** argv) {
   add_scene(stats, o);
   add_time(stats, o);
   stats->add_option("--resolution", o.resolution, "grid cells along the longest side")->check(CLI::Range(2, 4096));
+  add_refine(stats, o);
   stats->add_flag("--json", o.json, "machine-readable output");
   stats->add_flag("--sliding", o.sliding, "texture sliding over the animation");
   stats->add_option("--renderer", o.renderer, "ray: also ray-trace the image and report rays, hits, particles/s")
@@ -67,6 +75,7 @@ int main(int argc, char** argv) {
   animate->add_option("--frames", o.frames, "frames A:B to render (half-open; default: all)");
   animate->add_option("--renderer", o.renderer, "raster | ray")->check(CLI::IsMember({"raster", "ray"}));
   animate->add_option("--video", o.video, "also assemble out.mp4 or out.gif with ffmpeg");
+  add_refine(animate, o);
   animate->add_option("--width", o.width, "image width (pixels)")->check(CLI::Range(1, 16384));
   animate->add_option("--height", o.height, "image height (pixels)")->check(CLI::Range(1, 16384));
 

@@ -18,6 +18,7 @@ namespace blobtex {
 struct PipelineSettings {
   double time = 0;                   // scene time t
   std::optional<int> resolution;     // overrides mesh.resolution
+  std::optional<int> refine;         // overrides mesh.refine (fault refinement levels)
   bool texture = true;               // compute texture coordinates (needs `texturing`)
   bool record_paths = false;         // keep particle trajectories
   int path_every = 1;                // with record_paths: keep every K-th vertex's path
@@ -26,7 +27,7 @@ struct PipelineSettings {
 
 // Wall-clock seconds per stage.
 struct StageTimes {
-  double field = 0, polygonize = 0, texture = 0, render = 0, write = 0;
+  double field = 0, polygonize = 0, texture = 0, refine = 0, render = 0, write = 0;
 };
 
 // A polygonized, textured surface at one time.
@@ -34,13 +35,15 @@ struct TexturedMesh {
   TriangleMesh mesh;                 // uvs filled when textured
   bool textured = false;
   bool periodic = false;             // the support's u wraps (sphere, cylinder)
-  TexturingResult texturing;         // outcomes, counts, paths
+  TexturingResult texturing;         // outcomes, counts, paths (refinement's particles included)
+  FaultStats faults;                 // what fault refinement added
   PolygonizeStats polygonize;
   StageTimes times;
   Aabb bounds;                       // of the polygonizer's box
 };
 
-// Polygonizes the scene's surface at `settings.time` and textures its vertices.
+// Polygonizes the scene's surface at `settings.time`, textures its vertices and refines the
+// triangles across faults of the mapping (refine_faults, mesh.refine levels).
 TexturedMesh build_textured_mesh(const Scene& scene, const PipelineSettings& settings);
 
 // Renders the textured mesh with the rasterizer (trajectories drawn over it when recorded).

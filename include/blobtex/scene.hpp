@@ -56,6 +56,7 @@ struct TexturingSettings {
 struct MeshSettings {
   int resolution = 128;           // cells along the longest side of the bounds
   std::optional<Aabb> bounds;     // unset: from the primitives' supports
+  int refine = 4;                 // fault refinement levels (FaultRefinement::levels); 0: off
 };
 
 // `camera`: perspective, vertical field of view in degrees.
@@ -110,6 +111,7 @@ struct Scene {
 // Limits that bad input is checked against up front (so we refuse instead of dying).
 struct SceneLimits {
   static constexpr int max_resolution = 4096;      // mesh.resolution
+  static constexpr int max_refine = 8;             // mesh.refine
   static constexpr int max_image_side = 16384;     // image.width/height
   static constexpr long long max_image_samples = 1LL << 30;  // width·height·samples
   static constexpr int max_depth = 256;            // nesting of the model tree

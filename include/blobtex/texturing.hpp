@@ -36,6 +36,8 @@ struct UvLayer {
   bool poles = true;            // sphere support: the pole rule applies
   std::vector<Vec2> uvs;        // per point
   std::vector<float> weights;   // per point α_i; empty: weight 1 everywhere
+  std::vector<Vec3> hits;       // per point: where its particle met the support (particle methods
+                                // with one layer; empty otherwise); refine_faults reads them
 };
 
 // One particle's path (when recorded).
@@ -103,6 +105,35 @@ TextureSet load_textures(const Scene& scene);
 // A mesh whose per-vertex uvs are made safe for export: vertices of triangles that straddle the
 // u seam or touch a pole are duplicated with the triangle's unwrapped uvs (unwrap_triangle_uv).
 TriangleMesh split_seams(const TriangleMesh& mesh, bool periodic);
+
+// Settings of refine_faults. Neighbouring particles can part to distant points of the support
+// (a fault of the mapping, where the field's flow splits); a triangle across such a fault
+// interpolates (u,v) over a jump it does not have, a shard of squeezed texture.
+struct FaultRefinement {
+  int levels = 4;           // times an edge across a fault may be halved; 0 turns refinement off
+  double screen = 2;        // an edge is tested when its support distance per unit length exceeds
+                            // this many times the mesh's median
+  double deviation = 0.25;  // it is split when its midpoint's particle lands farther than this
+                            // fraction of the edge's support distance from the edge ends' mean
+  Progress progress;        // cancel only
+};
+
+// What refine_faults did (for `stats`).
+struct FaultStats {
+  int levels = 0;                 // levels that split something
+  long long tested = 0;           // edges whose midpoint got a particle
+  long long split = 0;            // edges halved
+  long long vertices_added = 0;
+  double seconds = 0;
+};
+
+// Halves the edges of a textured mesh that cross a fault, tracing a particle from each new
+// vertex (the midpoint projected onto S, normal −∇F/|∇F|), level by level, so the raster and
+// the export show the fault as the ray tracer does: a clean line. Splits keep the mesh
+// watertight and its orientation. Acts on single-layer particle methods (a layer with hits)
+// and leaves other results as they are. Vertices, uvs, hits, outcomes and counts grow together.
+FaultStats refine_faults(const Scene& scene, const Field& field, double time, TriangleMesh& mesh,
+                         TexturingResult& texturing, const FaultRefinement& settings);
 
 // Stretch of the texture map (Sander et al. 2001), DESIGN §2 "Quality measures".
 struct StretchMeasures {

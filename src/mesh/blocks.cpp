@@ -111,6 +111,12 @@ TriangleMesh assemble(const std::vector<long long>& ids, const std::vector<Block
   TriangleMesh mesh;
   // Eigen vectors stay uninitialized here: their pages are first touched by the parallel copy,
   // as huge pages where the kernel has them.
+  // Capacity to spare for fault refinement's vertices (refine_faults): never touched unless
+  // used, so it costs address space only, and spares that step a copy into fresh pages.
+  const auto slack = [](long long count) { return static_cast<size_t>(count + count / 8 + 1024); };
+  mesh.positions.reserve(slack(vertex_offset[n]));
+  mesh.normals.reserve(slack(vertex_offset[n]));
+  mesh.triangles.reserve(slack(2 * triangle_offset[n]) / 2);
   mesh.positions.resize(vertex_offset[n]);
   mesh.normals.resize(vertex_offset[n]);
   mesh.triangles.resize(triangle_offset[n]);

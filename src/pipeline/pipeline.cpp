@@ -49,6 +49,11 @@ TexturedMesh build_textured_mesh(const Scene& scene, const PipelineSettings& set
   t0 = std::chrono::steady_clock::now();
   out.texturing = compute_texture_coordinates(scene, field, settings.time, out.mesh.positions, options);
   out.times.texture = seconds_since(t0);
+  FaultRefinement refine;
+  refine.levels = settings.refine.value_or(scene.mesh.refine);
+  refine.progress.cancel = settings.progress.cancel;
+  out.faults = refine_faults(scene, field, settings.time, out.mesh, out.texturing, refine);
+  out.times.refine = out.faults.seconds;
   out.textured = true;
   if (out.texturing.layers.size() == 1) {  // one uv set: it is the mesh's own
     out.mesh.uvs = out.texturing.layers[0].uvs;

@@ -77,9 +77,10 @@ Texturing read_texturing(const Value& value, const std::map<std::string, Texture
 }
 
 MeshSettings read_mesh(const Value& value) {
-  const Object o = value.object({"resolution", "bounds"});
+  const Object o = value.object({"resolution", "bounds", "refine"});
   MeshSettings m;
   if (auto v = o.find("resolution")) m.resolution = static_cast<int>(v->integer(1, SceneLimits::max_resolution));
+  if (auto v = o.find("refine")) m.refine = static_cast<int>(v->integer(0, SceneLimits::max_refine));
   if (auto v = o.find("bounds")) {
     const Object b = v->object({"min", "max"});
     Aabb box;

@@ -113,8 +113,13 @@ TraceCounts parallel_traces(std::size_t count, const TraceSettings& settings, co
   return total;
 }
 
+// Capacity for fault refinement's vertices (refine_faults), as the polygonizer leaves in the
+// mesh: untouched, it costs address space only.
+std::size_t with_slack(std::size_t points) { return points + points / 8 + 1024; }
+
 UvLayer layer_for(const SupportShape& shape, std::string texture, int primitive, std::size_t points) {
   UvLayer layer;
+  layer.uvs.reserve(with_slack(points));
   layer.texture = std::move(texture);
   layer.primitive = primitive;
   layer.periodic = periodic_u(shape);
@@ -159,8 +164,11 @@ void texture_single(const Scene& scene, const Field& field, double time, std::sp
       slot.held = field.crease_choices(points[i]);
       slot.job = {points[i], {&field, -1, slot.held}, &support, records(options, i)};
     };
+    layer.hits.reserve(with_slack(points.size()));
+    layer.hits.resize(points.size());
     result.counts = parallel_traces(points.size(), settings, options.progress, make, [&](std::size_t i, TraceResult& t) {
       layer.uvs[i] = t.uv;
+      layer.hits[i] = t.hit;
       result.outcomes[i] = t.outcome;
       if (records(options, i)) paths[i] = std::move(t.path);
     });
@@ -247,8 +255,11 @@ void texture_transform_blend(const Scene& scene, const Field& field, double time
     slot.held = field.crease_choices(points[k]);
     slot.job = {points[k], {&field, -1, slot.held}, &*slot.support, records(options, k)};
   };
+  layer.hits.reserve(with_slack(points.size()));
+  layer.hits.resize(points.size());
   result.counts = parallel_traces(points.size(), settings, options.progress, make, [&](std::size_t k, TraceResult& t) {
     layer.uvs[k] = t.uv;
+    layer.hits[k] = t.hit;
     result.outcomes[k] = t.outcome;
     if (records(options, k)) paths[k] = std::move(t.path);
   });
@@ -273,6 +284,7 @@ TexturingResult compute_texture_coordinates(const Scene& scene, const Field& fie
                                             std::span<const Vec3> points, const TexturingOptions& options) {
   const auto start = std::chrono::steady_clock::now();
   TexturingResult result;
+  result.outcomes.reserve(with_slack(points.size()));
   result.outcomes.assign(points.size(), Outcome::reached);
   switch (scene.texturing.method) {
     case Method::single:

@@ -1,0 +1,187 @@
+// Fault refinement: halving the edges across which neighbouring particles part (texturing.hpp).
+#include "blobtex/texturing.hpp"
+
+#include <tbb/parallel_for.h>
+
+#include <algorithm>
+#include <array>
+#include <chrono>
+#include <cstdint>
+#include <unordered_map>
+
+namespace blobtex {
+
+namespace {
+
+std::uint64_t edge_key(int a, int b) {
+  if (a > b) std::swap(a, b);
+  return (static_cast<std::uint64_t>(a) << 32) | static_cast<std::uint32_t>(b);
+}
+int key_first(std::uint64_t k) { return static_cast<int>(k >> 32); }
+int key_second(std::uint64_t k) { return static_cast<int>(k & 0xffffffffu); }
+
+// Support distance per unit length along an edge: how far the mapping stretches it.
+double spread(const TriangleMesh& mesh, const std::vector<Vec3>& hits, std::uint64_t k) {
+  const int a = key_first(k), b = key_second(k);
+  const double length = (mesh.positions[a] - mesh.positions[b]).norm();
+  return length > 0 ? (hits[a] - hits[b]).norm() / length : 0;
+}
+
+// The median spread of the triangles' edges, from at most 8192 of them evenly spread over the
+// mesh (an edge inside counts from both its triangles).
+double median_spread(const TriangleMesh& mesh, const std::vector<Vec3>& hits) {
+  const std::size_t edges = 3 * mesh.triangles.size(), stride = std::max<std::size_t>(1, edges / 8192);
+  std::vector<double> v;
+  for (std::size_t e = 0; e < edges; e += stride) {
+    const auto& t = mesh.triangles[e / 3];
+    const int c = static_cast<int>(e % 3);
+    v.push_back(spread(mesh, hits, edge_key(t[c], t[(c + 1) % 3])));
+  }
+  if (v.empty()) return 0;
+  auto mid = v.begin() + static_cast<std::ptrdiff_t>(v.size() / 2);
+  std::nth_element(v.begin(), mid, v.end());
+  return *mid;
+}
+
+// A new vertex: the edge's midpoint moved onto S (kept in place if Newton wanders off further
+// than the edge is long), with the outward normal there (the ends' mean where ∇F vanishes).
+void midpoint_vertex(const Field& field, const TriangleMesh& mesh, std::uint64_t k, Vec3& position, Vec3& normal) {
+  const int a = key_first(k), b = key_second(k);
+  const Vec3 mid = 0.5 * (mesh.positions[a] + mesh.positions[b]);
+  const Vec3 moved = project_to_surface(field, mid, 6);
+  const double length = (mesh.positions[a] - mesh.positions[b]).norm();
+  position = moved.allFinite() && (moved - mid).norm() <= length ? moved : mid;
+  const Vec3 g = field.sample(position).gradient;
+  const double n = g.norm();
+  if (std::isfinite(n) && n > 0) normal = -g / n;
+  else normal = (mesh.normals[a] + mesh.normals[b]).normalized();
+}
+
+// Replaces each active triangle that has split edges by the 2, 3 or 4 triangles that use the
+// edges' midpoints, in the same winding (the first in its slot, the others appended); `mid`
+// maps an edge key to its new vertex. Returns the triangles made, the next level's active ones.
+std::vector<int> split_triangles(TriangleMesh& mesh, const std::vector<int>& active,
+                                 const std::unordered_map<std::uint64_t, int>& mid) {
+  std::vector<int> made;
+  const auto& p = mesh.positions;
+  auto& tris = mesh.triangles;
+  const auto put = [&](int slot, int a, int b, int c) {
+    if (slot >= 0) tris[slot] = Eigen::Vector3i(a, b, c);
+    else tris.emplace_back(a, b, c);
+    made.push_back(slot >= 0 ? slot : static_cast<int>(tris.size()) - 1);
+  };
+  // Only a triangle with two ends of split edges can hold one: the others are passed by cheaply.
+  std::vector<char> end(mesh.positions.size(), 0);
+  for (const auto& [k, v] : mid) end[key_first(k)] = end[key_second(k)] = 1;
+  for (int f : active) {
+    const Eigen::Vector3i t = tris[f];
+    if (end[t[0]] + end[t[1]] + end[t[2]] < 2) continue;
+    std::array<int, 3> m{-1, -1, -1};  // m[c]: midpoint of edge (t[c], t[c+1])
+    int count = 0;
+    for (int c = 0; c < 3; ++c) {
+      auto it = mid.find(edge_key(t[c], t[(c + 1) % 3]));
+      if (it != mid.end()) m[c] = it->second, ++count;
+    }
+    if (count == 0) continue;
+    if (count == 3) {
+      put(f, t[0], m[0], m[2]);
+      put(-1, m[0], t[1], m[1]);
+      put(-1, m[2], m[1], t[2]);
+      put(-1, m[0], m[1], m[2]);
+      continue;
+    }
+    // Rotate so that edge (v0, v1) is split and, with two splits, (v1, v2) is the other one.
+    int r = 0;
+    if (count == 1) {
+      while (m[r] < 0) ++r;
+    } else {
+      while (!(m[r] >= 0 && m[(r + 1) % 3] >= 0)) ++r;
+    }
+    const int v0 = t[r], v1 = t[(r + 1) % 3], v2 = t[(r + 2) % 3];
+    const int m0 = m[r], m1 = m[(r + 1) % 3];
+    if (count == 1) {
+      put(f, v0, m0, v2);
+      put(-1, m0, v1, v2);
+      continue;
+    }
+    put(f, m0, v1, m1);
+    // The quad v0, m0, m1, v2 is cut along its shorter diagonal.
+    if ((p[v0] - p[m1]).squaredNorm() <= (p[m0] - p[v2]).squaredNorm()) {
+      put(-1, v0, m0, m1);
+      put(-1, v0, m1, v2);
+    } else {
+      put(-1, v0, m0, v2);
+      put(-1, m0, m1, v2);
+    }
+  }
+  return made;
+}
+
+}  // namespace
+
+FaultStats refine_faults(const Scene& scene, const Field& field, double time, TriangleMesh& mesh,
+                         TexturingResult& texturing, const FaultRefinement& settings) {
+  const auto start = std::chrono::steady_clock::now();
+  FaultStats stats;
+  if (settings.levels <= 0 || texturing.layers.size() != 1) return stats;
+  UvLayer& layer = texturing.layers[0];
+  if (layer.hits.size() != mesh.positions.size() || layer.uvs.size() != mesh.positions.size()) return stats;
+
+  // The mapping's usual stretch: the median over (a sample of) the unrefined mesh's edges.
+  // A level looks only at its active triangles: at first all, then those the previous level
+  // made, as only their edges are new; an edge that passed once is not tested again.
+  const double threshold = settings.screen * median_spread(mesh, layer.hits);
+  std::vector<int> active(mesh.triangles.size());
+  for (std::size_t f = 0; f < active.size(); ++f) active[f] = static_cast<int>(f);
+  int fresh = 0;  // vertices from this index on were added by the previous level
+  for (int level = 0; level < settings.levels && threshold > 0; ++level) {
+    settings.progress.check();
+    std::vector<std::uint64_t> candidates;
+    for (int f : active) {
+      const auto& t = mesh.triangles[f];
+      for (int c = 0; c < 3; ++c) {
+        const std::uint64_t k = edge_key(t[c], t[(c + 1) % 3]);
+        if ((key_first(k) >= fresh || key_second(k) >= fresh) && spread(mesh, layer.hits, k) > threshold)
+          candidates.push_back(k);
+      }
+    }
+    std::sort(candidates.begin(), candidates.end());
+    candidates.erase(std::unique(candidates.begin(), candidates.end()), candidates.end());
+    if (candidates.empty()) break;
+
+    std::vector<Vec3> points(candidates.size()), normals(candidates.size());
+    tbb::parallel_for(std::size_t(0), candidates.size(),
+                      [&](std::size_t c) { midpoint_vertex(field, mesh, candidates[c], points[c], normals[c]); });
+    TexturingOptions options;
+    options.progress.cancel = settings.progress.cancel;
+    TexturingResult traced = compute_texture_coordinates(scene, field, time, points, options);
+    texturing.counts.add(traced.counts);
+    stats.tested += static_cast<long long>(candidates.size());
+    const UvLayer& got = traced.layers.at(0);
+
+    std::unordered_map<std::uint64_t, int> mid;
+    for (std::size_t c = 0; c < candidates.size(); ++c) {
+      const int a = key_first(candidates[c]), b = key_second(candidates[c]);
+      const Vec3 chord_mean = 0.5 * (layer.hits[a] + layer.hits[b]);
+      const double span = (layer.hits[a] - layer.hits[b]).norm();
+      if (!((got.hits[c] - chord_mean).norm() > settings.deviation * span)) continue;  // linear enough
+      mid.emplace(candidates[c], static_cast<int>(mesh.positions.size()));
+      mesh.positions.push_back(points[c]);
+      mesh.normals.push_back(normals[c]);
+      layer.uvs.push_back(got.uvs[c]);
+      if (!mesh.uvs.empty()) mesh.uvs.push_back(got.uvs[c]);
+      layer.hits.push_back(got.hits[c]);
+      texturing.outcomes.push_back(traced.outcomes[c]);
+    }
+    if (mid.empty()) break;
+    fresh = static_cast<int>(mesh.positions.size() - mid.size());
+    active = split_triangles(mesh, active, mid);
+    stats.split += static_cast<long long>(mid.size());
+    stats.vertices_added += static_cast<long long>(mid.size());
+    ++stats.levels;
+  }
+  stats.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  return stats;
+}
+
+}  // namespace blobtex
