@@ -115,6 +115,8 @@ struct FaultRefinement {
                             // this many times the mesh's median
   double deviation = 0.25;  // it is split when its midpoint's particle lands farther than this
                             // fraction of the edge's support distance from the edge ends' mean
+  double budget = 0.5;      // no level starts once the added vertices exceed this fraction of the
+                            // mesh's own (a map that is rough everywhere must not multiply it)
   Progress progress;        // cancel only
 };
 

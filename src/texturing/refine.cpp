@@ -27,6 +27,12 @@ double spread(const TriangleMesh& mesh, const std::vector<Vec3>& hits, std::uint
   return length > 0 ? (hits[a] - hits[b]).norm() / length : 0;
 }
 
+// Whether an end of the edge lost its particle: its hit is only T's point nearest the start, so
+// the edge's spread says nothing of a fault (and particles near lost ones tend to be lost, dearly).
+bool lost(const TexturingResult& texturing, std::uint64_t k) {
+  return texturing.outcomes[key_first(k)] == Outcome::lost || texturing.outcomes[key_second(k)] == Outcome::lost;
+}
+
 // The median spread of the triangles' edges, from at most 8192 of them evenly spread over the
 // mesh (an edge inside counts from both its triangles).
 double median_spread(const TriangleMesh& mesh, const std::vector<Vec3>& hits) {
@@ -134,14 +140,17 @@ FaultStats refine_faults(const Scene& scene, const Field& field, double time, Tr
   std::vector<int> active(mesh.triangles.size());
   for (std::size_t f = 0; f < active.size(); ++f) active[f] = static_cast<int>(f);
   int fresh = 0;  // vertices from this index on were added by the previous level
+  const double budget = settings.budget * static_cast<double>(mesh.positions.size());
   for (int level = 0; level < settings.levels && threshold > 0; ++level) {
+    if (static_cast<double>(stats.vertices_added) > budget) break;
     settings.progress.check();
     std::vector<std::uint64_t> candidates;
     for (int f : active) {
       const auto& t = mesh.triangles[f];
       for (int c = 0; c < 3; ++c) {
         const std::uint64_t k = edge_key(t[c], t[(c + 1) % 3]);
-        if ((key_first(k) >= fresh || key_second(k) >= fresh) && spread(mesh, layer.hits, k) > threshold)
+        if ((key_first(k) >= fresh || key_second(k) >= fresh) && !lost(texturing, k) &&
+            spread(mesh, layer.hits, k) > threshold)
           candidates.push_back(k);
       }
     }
@@ -164,6 +173,7 @@ FaultStats refine_faults(const Scene& scene, const Field& field, double time, Tr
       const int a = key_first(candidates[c]), b = key_second(candidates[c]);
       const Vec3 chord_mean = 0.5 * (layer.hits[a] + layer.hits[b]);
       const double span = (layer.hits[a] - layer.hits[b]).norm();
+      if (traced.outcomes[c] == Outcome::lost) continue;  // its hit says nothing of the mapping
       if (!((got.hits[c] - chord_mean).norm() > settings.deviation * span)) continue;  // linear enough
       mid.emplace(candidates[c], static_cast<int>(mesh.positions.size()));
       mesh.positions.push_back(points[c]);
