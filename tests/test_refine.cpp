@@ -143,3 +143,34 @@ TEST(FaultRefinement, BringsTheRasterPictureToTheRayTracers) {
   EXPECT_GT(wrong_before, 40);  // there is something to repair
   EXPECT_LT(wrong_after, wrong_before * 2 / 3);
 }
+
+TEST(FaultRefinement, NoLevelStartsPastTheBudget) {
+  const Scene scene = critter(0);
+  const TexturedMesh base = build_textured_mesh(scene, {});
+  const Field field(scene.model, scene.iso, 0);
+  FaultRefinement settings;
+  settings.levels = 6;
+  TexturedMesh unlimited = base;
+  const FaultStats all = refine_faults(scene, field, 0, unlimited.mesh, unlimited.texturing, settings);
+  ASSERT_GT(all.levels, 1);  // the budget below has levels to stop
+  settings.budget = 0;       // the first level runs, none after it
+  TexturedMesh one = base;
+  const FaultStats first = refine_faults(scene, field, 0, one.mesh, one.texturing, settings);
+  EXPECT_EQ(first.levels, 1);
+  EXPECT_GT(first.vertices_added, 0);
+  EXPECT_LT(first.vertices_added, all.vertices_added);
+}
+
+TEST(FaultRefinement, LostParticlesNeitherStartNorMakeASplit) {
+  // The segment scene loses a few particles where its support is tangent to the flow.
+  const Scene scene = load_scene(std::string(BLOBTEX_SOURCE_DIR) + "/scenes/primitives/segment.json");
+  const TexturedMesh t = build_textured_mesh(scene, {});
+  ASSERT_GT(t.texturing.counts.lost, 0);  // there are lost particles to avoid
+  const std::size_t first = t.mesh.positions.size() - static_cast<std::size_t>(t.faults.vertices_added);
+  for (std::size_t v = first; v < t.mesh.positions.size(); ++v) ASSERT_NE(t.texturing.outcomes[v], Outcome::lost) << v;
+  // A lost vertex keeps every edge it had: none of its neighbours is new.
+  for (const auto& tri : t.mesh.triangles)
+    for (int c = 0; c < 3; ++c)
+      if (t.texturing.outcomes[tri[c]] == Outcome::lost)
+        for (int d = 0; d < 3; ++d) EXPECT_LT(static_cast<std::size_t>(tri[d]), first);
+}
