@@ -299,3 +299,26 @@ TEST(Field, HeldCreaseChoicesFollowTheStartSide) {
   EXPECT_LT(field.sample(right, held).value, field.sample(right).value);
   EXPECT_TRUE(Field(op(NodeKind::blend, {primitive(PointSkeleton{Vec3::Zero(), 1})}), 0.5).crease_choices(left).empty());
 }
+
+TEST(Field, APolylineHoldsTheNearestPieceOfTheStart) {
+  // An elbow: piece 0 along x to the corner, piece 1 up y. Inside the bend the nearest piece
+  // changes across the bisector x = y (a crease of the gradient); a held start stays on its piece.
+  for (Kernel kernel : {Kernel::wyvill, Kernel::metaball}) {
+    SCOPED_TRACE(static_cast<int>(kernel));
+    const Vec3 a(-1, 0, 0), corner(0, 0, 0), b(0, 1, 0);
+    const Field elbow(primitive(PolylineSkeleton{{a, corner, b}, {0.8, 0.8, 0.8}}, kernel), 0.5);
+    const Field first(primitive(SegmentSkeleton{a, corner, 0.8, 0.8}, kernel), 0.5);
+    const Field second(primitive(SegmentSkeleton{corner, b, 0.8, 0.8}, kernel), 0.5);
+    const Vec3 start(-0.30, 0.20, 0.1), across(-0.20, 0.30, 0.1);  // nearest: piece 0, then piece 1
+    const auto held = elbow.crease_choices(start);
+    ASSERT_EQ(held.size(), 1u);
+    EXPECT_EQ(held[0], 0);
+    EXPECT_EQ(elbow.crease_choices(across)[0], 1);
+    EXPECT_EQ(elbow.sample(start, held).value, elbow.sample(start).value);
+    const FieldSample h = elbow.sample(across, held), one = first.sample(across), free = elbow.sample(across);
+    EXPECT_NEAR(h.value, one.value, 1e-15);
+    EXPECT_LT((h.gradient - one.gradient).norm(), 1e-14);
+    EXPECT_NEAR(free.value, second.sample(across).value, 1e-15);
+    EXPECT_GT((h.gradient - free.gradient).norm(), 0.1);  // the crease's jump is what is held off
+  }
+}

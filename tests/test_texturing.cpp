@@ -241,3 +241,19 @@ TEST(Baselines, ProjectionAndSolidReadTheSupportFrameDirectly) {
   EXPECT_FALSE(solid.layers[0].periodic);
   EXPECT_EQ(proj.counts.steps, 0);
 }
+
+// The polyline scene's particles used to stall on the creases inside its bends (where the
+// nearest piece changes, the gradient jumps): rk45 shrank its steps to ~1e-5 and 128 of them ran
+// out of steps. Holding the start's piece (as an operator's choice is held) lets all arrive.
+TEST(Creases, PolylineParticlesHoldTheirPieceAndAllReachTheSupport) {
+  const Scene scene = load_scene(std::string(BLOBTEX_SOURCE_DIR) + "/scenes/primitives/polyline.json");
+  const Field field(scene.model, scene.iso, 0);
+  PolygonizeSettings ps;
+  ps.resolution = scene.mesh.resolution;
+  const TriangleMesh mesh = polygonize(field, ps);
+  const TexturingResult t = compute_texture_coordinates(scene, field, 0, mesh.positions);
+  EXPECT_EQ(t.counts.lost, 0);
+  EXPECT_EQ(t.counts.particles(), static_cast<long long>(mesh.positions.size()));
+  // Each lost particle had taken 120 000 evaluations; arriving ones take about a hundred.
+  EXPECT_LT(static_cast<double>(t.counts.field_evaluations) / t.counts.particles(), 300);
+}

@@ -81,10 +81,11 @@ class Field {
   // Supports: boxes, and balls for wyvill points; 0 when a lies in one.
   double flat_until(const Vec3& a, const Vec3& b, int primitive = -1) const;
 
-  // Which child decides each one-hot operator (union, intersection, difference) at x, indexed
-  // by the field's internal node numbering; empty when the model has no such operator. A
-  // particle holds these from its start point, so it stays on its own side of a crease instead
-  // of chattering across the gradient's jump there (as α is held, DESIGN §2).
+  // Which child decides each one-hot operator (union, intersection, difference) at x, and
+  // which piece of each polyline is nearest, indexed by the field's internal node numbering;
+  // empty when the model has neither. A particle holds these from its start point, so it stays
+  // on its own side of a crease instead of chattering across the gradient's jump there (as α
+  // is held, DESIGN §2).
   std::vector<int> crease_choices(const Vec3& x) const;
   // F_c and ∇F_c with the one-hot operators' choices held as given by crease_choices.
   FieldSample sample(const Vec3& x, std::span<const int> choices) const;

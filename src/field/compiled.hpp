@@ -54,6 +54,10 @@ struct CompiledPrimitive {
 
   double value(const Vec3& x) const;
   FieldSample sample(const Vec3& x) const;
+  // A polyline's nearest piece to x (the first of equally near ones), and F and ∇F of that one
+  // piece alone: a particle holds its start's piece, as it holds an operator's choice.
+  int nearest_piece_index(const Vec3& x) const;
+  FieldSample sample_piece(const Vec3& x, int piece) const;
 };
 
 // The hot kernels. They repeat the exact arithmetic the plain evaluation has always had (the

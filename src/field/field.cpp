@@ -175,8 +175,13 @@ void Field::Impl::finish() {
                (top.kind == NodeKind::blend && std::all_of(top.children.begin(), top.children.end(),
                                                            [&](int c) { return nodes[c].kind == NodeKind::primitive; }));
   bounds = node_bounds(root);
+  // A polyline's pieces meet at creases too (where the nearest piece changes), inside the primitive.
+  const auto polyline = [&](const CompiledNode& n) {
+    return n.kind == NodeKind::primitive && prims[n.primitive].form == detail::CompiledPrimitive::Form::polyline;
+  };
   for (const CompiledNode& n : nodes)
-    has_creases |= n.kind == NodeKind::union_ || n.kind == NodeKind::intersection || n.kind == NodeKind::difference;
+    has_creases |= n.kind == NodeKind::union_ || n.kind == NodeKind::intersection || n.kind == NodeKind::difference ||
+                   polyline(n);
   zero_value.assign(nodes.size(), 0.0);  // children come before parents
   reach.assign(nodes.size(), Aabb{});
   crease_below.assign(nodes.size(), 0);
@@ -184,6 +189,7 @@ void Field::Impl::finish() {
     const CompiledNode& n = nodes[i];
     if (n.kind == NodeKind::primitive) {
       reach[i] = prims[n.primitive].world_bounds;
+      crease_below[i] = polyline(n);
       continue;
     }
     zero_value[i] = combine(n, [&](int c) { return zero_value[c]; });
@@ -193,10 +199,14 @@ void Field::Impl::finish() {
   build_grid();
 }
 
-// The deciding child of every one-hot operator (−1 for the others).
+// The deciding child of every one-hot operator and the nearest piece of every polyline (−1 for
+// the other nodes).
 void Field::Impl::choose(int index, const Vec3& x, std::vector<int>& out) const {
   const CompiledNode& n = nodes[index];
-  if (n.kind == NodeKind::primitive) return;
+  if (n.kind == NodeKind::primitive) {
+    if (crease_below[index]) out[index] = prims[n.primitive].nearest_piece_index(x);
+    return;
+  }
   for (int c : n.children) choose(c, x, out);
   if (n.kind != NodeKind::union_ && n.kind != NodeKind::intersection && n.kind != NodeKind::difference) return;
   std::vector<double> v;
@@ -243,7 +253,7 @@ FieldSample Field::Impl::sample_held(int index, const Vec3& x, std::span<const i
       if (sum <= 0) return {};
       return {std::pow(sum, 1 / n.n), std::pow(sum, 1 / n.n - 1) * weighted};
     }
-    case NodeKind::primitive: return prims[n.primitive].sample(x);
+    case NodeKind::primitive: return prims[n.primitive].sample_piece(x, choices[index]);  // a polyline
   }
   return {};
 }

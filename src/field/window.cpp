@@ -142,6 +142,24 @@ FieldSample inline_sample_at(const CompiledPrimitive& c, const Vec3& x) {
       with_inline_kernels(c, [&](auto kernels) { return decltype(kernels)::sample(c, x.x(), x.y(), x.z()); });
   return {p.f, Vec3(p.gx, p.gy, p.gz)};
 }
+
+int CompiledPrimitive::nearest_piece_index(const Vec3& x) const {
+  if (segments.size() < 2) return 0;
+  const SkeletonSegment* piece;
+  (void)nearest_piece(*this, x.x(), x.y(), x.z(), piece);
+  return static_cast<int>(piece - segments.data());
+}
+
+FieldSample CompiledPrimitive::sample_piece(const Vec3& x, int piece) const {
+  if (!world_bounds.contains(x)) return {};
+  const SkeletonSegment& g = segments[static_cast<std::size_t>(piece)];
+  const SegmentPoint near = nearest_on(g, local_coordinate(*this, 0, x.x(), x.y(), x.z()),
+                                       local_coordinate(*this, 1, x.x(), x.y(), x.z()),
+                                       local_coordinate(*this, 2, x.x(), x.y(), x.z()));
+  const PointSample p =
+      with_kernel(*this, [&](auto kernel) { return piece_sample<decltype(kernel)::value>(*this, near, g); });
+  return {p.f, Vec3(p.gx, p.gy, p.gz)};
+}
 }  // namespace detail
 
 struct FieldWindow::Scratch {
