@@ -123,6 +123,51 @@ std::vector<int> split_triangles(TriangleMesh& mesh, const std::vector<int>& act
   return made;
 }
 
+// A level's candidates: the active triangles' edges with a new end (index ≥ fresh), no lost end
+// and a spread above the threshold, each once, in key order.
+std::vector<std::uint64_t> fault_candidates(const TriangleMesh& mesh, const TexturingResult& texturing,
+                                            const std::vector<int>& active, int fresh, double threshold) {
+  const std::vector<Vec3>& hits = texturing.layers[0].hits;
+  std::vector<std::uint64_t> candidates;
+  for (int f : active) {
+    const auto& t = mesh.triangles[f];
+    for (int c = 0; c < 3; ++c) {
+      const std::uint64_t k = edge_key(t[c], t[(c + 1) % 3]);
+      if ((key_first(k) >= fresh || key_second(k) >= fresh) && !lost(texturing, k) && spread(mesh, hits, k) > threshold)
+        candidates.push_back(k);
+    }
+  }
+  std::sort(candidates.begin(), candidates.end());
+  candidates.erase(std::unique(candidates.begin(), candidates.end()), candidates.end());
+  return candidates;
+}
+
+// The candidates along which the mapping is not linear (their midpoint's particle lands off the
+// chord), each appended as a new vertex with its particle's results; edge key → new vertex.
+std::unordered_map<std::uint64_t, int> keep_nonlinear(const std::vector<std::uint64_t>& candidates,
+                                                      const std::vector<Vec3>& points, const std::vector<Vec3>& normals,
+                                                      const TexturingResult& traced, const FaultRefinement& settings,
+                                                      TriangleMesh& mesh, TexturingResult& texturing) {
+  UvLayer& layer = texturing.layers[0];
+  const UvLayer& got = traced.layers.at(0);
+  std::unordered_map<std::uint64_t, int> mid;
+  for (std::size_t c = 0; c < candidates.size(); ++c) {
+    const int a = key_first(candidates[c]), b = key_second(candidates[c]);
+    const Vec3 chord_mean = 0.5 * (layer.hits[a] + layer.hits[b]);
+    const double span = (layer.hits[a] - layer.hits[b]).norm();
+    if (traced.outcomes[c] == Outcome::lost) continue;  // its hit says nothing of the mapping
+    if (!((got.hits[c] - chord_mean).norm() > settings.deviation * span)) continue;  // linear enough
+    mid.emplace(candidates[c], static_cast<int>(mesh.positions.size()));
+    mesh.positions.push_back(points[c]);
+    mesh.normals.push_back(normals[c]);
+    layer.uvs.push_back(got.uvs[c]);
+    if (!mesh.uvs.empty()) mesh.uvs.push_back(got.uvs[c]);
+    layer.hits.push_back(got.hits[c]);
+    texturing.outcomes.push_back(traced.outcomes[c]);
+  }
+  return mid;
+}
+
 }  // namespace
 
 FaultStats refine_faults(const Scene& scene, const Field& field, double time, TriangleMesh& mesh,
@@ -144,18 +189,7 @@ FaultStats refine_faults(const Scene& scene, const Field& field, double time, Tr
   for (int level = 0; level < settings.levels && threshold > 0; ++level) {
     if (static_cast<double>(stats.vertices_added) > budget) break;
     settings.progress.check();
-    std::vector<std::uint64_t> candidates;
-    for (int f : active) {
-      const auto& t = mesh.triangles[f];
-      for (int c = 0; c < 3; ++c) {
-        const std::uint64_t k = edge_key(t[c], t[(c + 1) % 3]);
-        if ((key_first(k) >= fresh || key_second(k) >= fresh) && !lost(texturing, k) &&
-            spread(mesh, layer.hits, k) > threshold)
-          candidates.push_back(k);
-      }
-    }
-    std::sort(candidates.begin(), candidates.end());
-    candidates.erase(std::unique(candidates.begin(), candidates.end()), candidates.end());
+    const std::vector<std::uint64_t> candidates = fault_candidates(mesh, texturing, active, fresh, threshold);
     if (candidates.empty()) break;
 
     std::vector<Vec3> points(candidates.size()), normals(candidates.size());
@@ -166,23 +200,9 @@ FaultStats refine_faults(const Scene& scene, const Field& field, double time, Tr
     TexturingResult traced = compute_texture_coordinates(scene, field, time, points, options);
     texturing.counts.add(traced.counts);
     stats.tested += static_cast<long long>(candidates.size());
-    const UvLayer& got = traced.layers.at(0);
 
-    std::unordered_map<std::uint64_t, int> mid;
-    for (std::size_t c = 0; c < candidates.size(); ++c) {
-      const int a = key_first(candidates[c]), b = key_second(candidates[c]);
-      const Vec3 chord_mean = 0.5 * (layer.hits[a] + layer.hits[b]);
-      const double span = (layer.hits[a] - layer.hits[b]).norm();
-      if (traced.outcomes[c] == Outcome::lost) continue;  // its hit says nothing of the mapping
-      if (!((got.hits[c] - chord_mean).norm() > settings.deviation * span)) continue;  // linear enough
-      mid.emplace(candidates[c], static_cast<int>(mesh.positions.size()));
-      mesh.positions.push_back(points[c]);
-      mesh.normals.push_back(normals[c]);
-      layer.uvs.push_back(got.uvs[c]);
-      if (!mesh.uvs.empty()) mesh.uvs.push_back(got.uvs[c]);
-      layer.hits.push_back(got.hits[c]);
-      texturing.outcomes.push_back(traced.outcomes[c]);
-    }
+    const std::unordered_map<std::uint64_t, int> mid =
+        keep_nonlinear(candidates, points, normals, traced, settings, mesh, texturing);
     if (mid.empty()) break;
     fresh = static_cast<int>(mesh.positions.size() - mid.size());
     active = split_triangles(mesh, active, mid);
