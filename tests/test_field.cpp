@@ -320,5 +320,10 @@ TEST(Field, APolylineHoldsTheNearestPieceOfTheStart) {
     EXPECT_LT((h.gradient - one.gradient).norm(), 1e-14);
     EXPECT_NEAR(free.value, second.sample(across).value, 1e-15);
     EXPECT_GT((h.gradient - free.gradient).norm(), 0.1);  // the crease's jump is what is held off
+    // The same hold for a particle of the primitive's own field.
+    EXPECT_EQ(elbow.primitive_piece(0, start), 0);
+    EXPECT_EQ(elbow.primitive_sample(0, across, 0).value, h.value);
+    EXPECT_EQ(elbow.primitive_sample(0, across, -1).value, elbow.primitive_sample(0, across).value);
   }
+  EXPECT_EQ(Field(primitive(SegmentSkeleton{}), 0.5).primitive_piece(0, Vec3::Zero()), -1);
 }

@@ -245,15 +245,21 @@ TEST(Baselines, ProjectionAndSolidReadTheSupportFrameDirectly) {
 // The polyline scene's particles used to stall on the creases inside its bends (where the
 // nearest piece changes, the gradient jumps): rk45 shrank its steps to ~1e-5 and 128 of them ran
 // out of steps. Holding the start's piece (as an operator's choice is held) lets all arrive.
+// Under color-blend the particles follow the polyline's own field (trace_field own), which has
+// the same creases: they hold the piece through Field::primitive_sample.
 TEST(Creases, PolylineParticlesHoldTheirPieceAndAllReachTheSupport) {
-  const Scene scene = load_scene(std::string(BLOBTEX_SOURCE_DIR) + "/scenes/primitives/polyline.json");
+  Scene scene = load_scene(std::string(BLOBTEX_SOURCE_DIR) + "/scenes/primitives/polyline.json");
   const Field field(scene.model, scene.iso, 0);
   PolygonizeSettings ps;
   ps.resolution = scene.mesh.resolution;
   const TriangleMesh mesh = polygonize(field, ps);
-  const TexturingResult t = compute_texture_coordinates(scene, field, 0, mesh.positions);
-  EXPECT_EQ(t.counts.lost, 0);
-  EXPECT_EQ(t.counts.particles(), static_cast<long long>(mesh.positions.size()));
-  // Each lost particle had taken 120 000 evaluations; arriving ones take about a hundred.
-  EXPECT_LT(static_cast<double>(t.counts.field_evaluations) / t.counts.particles(), 300);
+  for (Method method : {Method::single, Method::color_blend}) {
+    SCOPED_TRACE(static_cast<int>(method));
+    scene.texturing.method = method;
+    const TexturingResult t = compute_texture_coordinates(scene, field, 0, mesh.positions);
+    EXPECT_EQ(t.counts.lost, 0);
+    EXPECT_EQ(t.counts.particles(), static_cast<long long>(mesh.positions.size()));
+    // Each lost particle had taken 120 000 evaluations; arriving ones take about a hundred.
+    EXPECT_LT(static_cast<double>(t.counts.field_evaluations) / t.counts.particles(), 300);
+  }
 }

@@ -70,6 +70,11 @@ class Field {
   std::vector<double> contributions(const Vec3& x) const;
 
   FieldSample primitive_sample(int i, const Vec3& x) const;  // f_i and ∇f_i in world space
+  // A particle driven by f_i alone (color-blend's own field) holds a polyline's nearest piece
+  // at its start, as crease_choices does for F_c: that piece's index, −1 for other primitives;
+  // and f_i, ∇f_i of the held piece alone (piece < 0: primitive_sample).
+  int primitive_piece(int i, const Vec3& x) const;
+  FieldSample primitive_sample(int i, const Vec3& x, int piece) const;
   const Affine& primitive_to_world(int i) const;             // M_i: own transform times ancestors'
   const Node& primitive_node(int i) const;
   Aabb primitive_bounds(int i) const;                        // world box outside which f_i = 0

@@ -17,10 +17,12 @@ namespace blobtex {
 struct DrivingField {
   const Field* field = nullptr;
   int primitive = -1;           // < 0: the composite field
-  std::span<const int> choices; // held crease choices; empty: evaluate F_c as it is
+  std::span<const int> choices; // held crease choices (own field: the polyline piece, one entry);
+                                // empty: evaluate the field as it is
 
   FieldSample sample(const Vec3& x) const {
-    if (primitive >= 0) return field->primitive_sample(primitive, x);
+    if (primitive >= 0)
+      return choices.empty() ? field->primitive_sample(primitive, x) : field->primitive_sample(primitive, x, choices[0]);
     return choices.empty() ? field->sample(x) : field->sample(x, choices);
   }
 };

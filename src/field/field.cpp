@@ -372,6 +372,13 @@ std::vector<double> Field::contributions(const Vec3& x) const {
 }
 
 FieldSample Field::primitive_sample(int i, const Vec3& x) const { return impl_->prims[i].sample(x); }
+int Field::primitive_piece(int i, const Vec3& x) const {
+  const detail::CompiledPrimitive& c = impl_->prims[i];
+  return c.form == detail::CompiledPrimitive::Form::polyline ? c.nearest_piece_index(x) : -1;
+}
+FieldSample Field::primitive_sample(int i, const Vec3& x, int piece) const {
+  return piece < 0 ? impl_->prims[i].sample(x) : impl_->prims[i].sample_piece(x, piece);
+}
 const Affine& Field::primitive_to_world(int i) const { return impl_->prims[i].to_world; }
 const Node& Field::primitive_node(int i) const { return *impl_->prims[i].node; }
 Aabb Field::primitive_bounds(int i) const { return impl_->prims[i].world_bounds; }

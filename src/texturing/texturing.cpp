@@ -218,6 +218,7 @@ void texture_color_blend(const Scene& scene, const Field& field, double time, st
   const auto make = [&](std::size_t j, TraceSlot& slot) {
     const auto [k, i] = jobs[j];
     if (!own) slot.held = field.crease_choices(points[k]);
+    else if (const int piece = field.primitive_piece(i, points[k]); piece >= 0) slot.held = {piece};
     slot.job = {points[k], {&field, own ? i : -1, slot.held}, &supports[i], records(options, k)};
   };
   result.counts = parallel_traces(jobs.size(), settings, options.progress, make, [&](std::size_t j, TraceResult& t) {
