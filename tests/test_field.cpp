@@ -327,3 +327,20 @@ TEST(Field, APolylineHoldsTheNearestPieceOfTheStart) {
   }
   EXPECT_EQ(Field(primitive(SegmentSkeleton{}), 0.5).primitive_piece(0, Vec3::Zero()), -1);
 }
+
+TEST(Field, AHeldPolylineInAFlatBlendMatchesTheTreeWalk) {
+  // A flat blend takes its own loop over nearby primitives; the same blend nested one level
+  // deeper goes through the tree. Both hold the polyline's piece alike.
+  const Node elbow = primitive(PolylineSkeleton{{Vec3(-1, 0, 0), Vec3::Zero(), Vec3(0, 1, 0)}, {0.8, 0.8, 0.8}});
+  const Node blob = primitive(PointSkeleton{Vec3(0.6, 0.6, 0.2), 0.7});
+  const Field flat(op(NodeKind::blend, {elbow, blob}), 0.5);
+  const Field tree(op(NodeKind::blend, {op(NodeKind::blend, {elbow}), blob}), 0.5);
+  const Vec3 start(-0.30, 0.20, 0.1), across(-0.20, 0.30, 0.1);
+  const auto held_flat = flat.crease_choices(start), held_tree = tree.crease_choices(start);
+  ASSERT_FALSE(held_flat.empty());
+  ASSERT_FALSE(held_tree.empty());
+  const FieldSample a = flat.sample(across, held_flat), b = tree.sample(across, held_tree);
+  EXPECT_NEAR(a.value, b.value, 1e-15);
+  EXPECT_LT((a.gradient - b.gradient).norm(), 1e-14);
+  EXPECT_GT(std::abs(a.value - flat.sample(across).value), 1e-3);  // the hold changes the value here
+}

@@ -182,6 +182,9 @@ void Field::Impl::finish() {
   for (const CompiledNode& n : nodes)
     has_creases |= n.kind == NodeKind::union_ || n.kind == NodeKind::intersection || n.kind == NodeKind::difference ||
                    polyline(n);
+  prim_node.assign(prims.size(), -1);
+  for (std::size_t i = 0; i < nodes.size(); ++i)
+    if (nodes[i].kind == NodeKind::primitive) prim_node[nodes[i].primitive] = static_cast<int>(i);
   zero_value.assign(nodes.size(), 0.0);  // children come before parents
   reach.assign(nodes.size(), Aabb{});
   crease_below.assign(nodes.size(), 0);
@@ -328,20 +331,30 @@ double Field::value(const Vec3& x) const {
   return impl_->value(impl_->root, x);
 }
 
+namespace {
+
+// One primitive's term of a flat blend's sample at x (in its box): the wyvill point and
+// segment kernels inline, the others out of line.
+[[gnu::always_inline]] inline void add_term(const CompiledPrimitive& c, const Vec3& x, double& v, double& gx, double& gy,
+                                            double& gz) {
+  if (c.wyvill_point || c.wyvill_segment) {
+    const detail::PointSample p = c.wyvill_point ? detail::wyvill_point_sample(c, x.x(), x.y(), x.z())
+                                                 : detail::SegmentKernel<Kernel::wyvill>::sample(c, x.x(), x.y(), x.z());
+    v += p.f, gx += p.gx, gy += p.gy, gz += p.gz;
+  } else {
+    const FieldSample p = c.sample(x);
+    v += p.value, gx += p.gradient.x(), gy += p.gradient.y(), gz += p.gradient.z();
+  }
+}
+
+}  // namespace
+
 FieldSample Field::sample(const Vec3& x) const {
   if (impl_->flat_blend) {
     double v = 0, gx = 0, gy = 0, gz = 0;
     impl_->for_candidates(x, [&](int i) __attribute__((always_inline)) {
       const CompiledPrimitive& c = impl_->prims[i];
-      if (!c.world_bounds.contains(x)) return;
-      if (c.wyvill_point || c.wyvill_segment) {
-        const detail::PointSample p = c.wyvill_point ? detail::wyvill_point_sample(c, x.x(), x.y(), x.z())
-                                                     : detail::SegmentKernel<Kernel::wyvill>::sample(c, x.x(), x.y(), x.z());
-        v += p.f, gx += p.gx, gy += p.gy, gz += p.gz;
-      } else {
-        const FieldSample p = c.sample(x);
-        v += p.value, gx += p.gradient.x(), gy += p.gradient.y(), gz += p.gradient.z();
-      }
+      if (c.world_bounds.contains(x)) add_term(c, x, v, gx, gy, gz);
     });
     return {v, Vec3(gx, gy, gz)};
   }
@@ -357,6 +370,19 @@ std::vector<int> Field::crease_choices(const Vec3& x) const {
 
 FieldSample Field::sample(const Vec3& x, std::span<const int> choices) const {
   if (choices.empty()) return sample(x);
+  if (impl_->flat_blend) {
+    // Only polylines hold a choice in a flat blend: its loop over the candidates, as sample()'s
+    // (so a scene with one polyline among many blobs still visits only the blobs near x).
+    double v = 0, gx = 0, gy = 0, gz = 0;
+    impl_->for_candidates(x, [&](int i) __attribute__((always_inline)) {
+      const CompiledPrimitive& c = impl_->prims[i];
+      if (!c.world_bounds.contains(x)) return;
+      if (c.form != CompiledPrimitive::Form::polyline) return add_term(c, x, v, gx, gy, gz);
+      const FieldSample p = c.sample_piece(x, choices[impl_->prim_node[i]]);
+      v += p.value, gx += p.gradient.x(), gy += p.gradient.y(), gz += p.gradient.z();
+    });
+    return {v, Vec3(gx, gy, gz)};
+  }
   return impl_->sample_held(impl_->root, x, choices);
 }
 

@@ -44,6 +44,7 @@ struct Field::Impl {
   bool has_creases = false;
   PrimitiveGrid grid;
   Aabb bounds;
+  std::vector<int> prim_node;      // per primitive, its node
   std::vector<double> zero_value;  // each node's value where all its primitives are 0
   // Per node: the union of its primitives' support boxes (outside it the node is zero_value
   // with a zero gradient), and whether a one-hot operator lies below (held choices differ there).
