@@ -175,3 +175,25 @@ TEST(Cli, StatsReportsRayTracerCounts) {
   EXPECT_EQ(j["rays"]["primary"].get<long long>() % (40 * 30), 0);
   EXPECT_EQ(j["rays"]["lost"].get<long long>(), 0);
 }
+
+TEST(Cli, RefineOverridesTheSceneAndStatsReportsTheFaults) {
+  const fs::path scene = fs::path(BLOBTEX_SOURCE_DIR) / "scenes/demo.json";
+  const auto faults = [&](const std::string& extra) {
+    const fs::path out = scratch() / "faults.json";
+    const std::string cmd = std::string(BLOBTEX_CLI) + " stats " + scene.string() + " --json --resolution 48 " + extra +
+                            " > " + out.string() + " 2>/dev/null";
+    EXPECT_EQ(std::system(cmd.c_str()), 0);
+    std::ifstream in(out);
+    const nlohmann::json j = nlohmann::json::parse(in);
+    return std::pair{j["faults"], j["mesh"]["vertices"].get<long long>()};
+  };
+  const auto [off, plain] = faults("--refine 0");
+  const auto [two, refined2] = faults("--refine 2");
+  const auto [dflt, refined4] = faults("");  // the scene's own mesh.refine: 4 by default
+  EXPECT_EQ(off["levels"].get<int>(), 0);
+  EXPECT_EQ(off["vertices_added"].get<long long>(), 0);
+  EXPECT_EQ(two["levels"].get<int>(), 2);
+  EXPECT_EQ(refined2, plain + two["vertices_added"].get<long long>());
+  EXPECT_GT(dflt["vertices_added"].get<long long>(), two["vertices_added"].get<long long>());
+  EXPECT_EQ(refined4, plain + dflt["vertices_added"].get<long long>());
+}
