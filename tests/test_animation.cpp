@@ -202,6 +202,80 @@ TEST(Frames, SharedTexturesGiveTheSameFrame) {
   }
 }
 
+// The PLY header of a file, up to end_header.
+std::string ply_header(const fs::path& p) {
+  std::ifstream in(p, std::ios::binary);
+  std::string header, line;
+  while (std::getline(in, line) && line != "end_header") header += line + "\n";
+  return header;
+}
+
+// A mesh sequence holds, per frame, the mesh export_textured_mesh writes for that frame's time:
+// the seam-split textured mesh, vertex for vertex; no images.
+TEST(Frames, MeshSequenceHoldsEachFramesTexturedMesh) {
+  const Scene scene = load_scene(tiny_scene());
+  FrameSettings s;
+  s.first = 1;
+  s.last = 3;
+  s.mesh_format = ".ply";
+  s.output_dir = scratch() / "plys";
+  const FramesResult r = render_frames(scene, s);
+  EXPECT_EQ(names(s.output_dir), (std::set<std::string>{"frame_0001.ply", "frame_0002.ply"}));
+  ASSERT_EQ(r.files.size(), 2u);
+  long long particles = 0;
+  for (int k = 0; k < 2; ++k) {
+    PipelineSettings ps;
+    ps.time = animation_of(scene).time_of_frame(1 + k);
+    const TexturedMesh m = build_textured_mesh(scene, ps);
+    particles += m.texturing.counts.particles();
+    const std::size_t vertices = split_seams(m.mesh, m.periodic).positions.size();
+    const std::string header = ply_header(r.files[k]);
+    EXPECT_NE(header.find("element vertex " + std::to_string(vertices) + "\n"), std::string::npos) << header;
+    EXPECT_NE(header.find("property float u\n"), std::string::npos) << header;
+  }
+  EXPECT_EQ(r.counts.particles(), particles);
+  EXPECT_NE(bytes(r.files[0]), bytes(r.files[1]));  // it moves
+}
+
+// Color-blend meshes carry a uv set a primitive: .glb is refused before any frame (nothing
+// written, no folder made), .ply holds every layer.
+TEST(Frames, ColorBlendMeshSequencesGoOnlyToPly) {
+  Scene scene = load_scene(tiny_scene());
+  scene.texturing.method = Method::color_blend;
+  FrameSettings s;
+  s.last = 1;
+  s.mesh_format = ".glb";
+  s.output_dir = scratch() / "blend-glb";
+  EXPECT_THROW(render_frames(scene, s), InputError);
+  EXPECT_FALSE(fs::exists(s.output_dir));
+  s.mesh_format = ".ply";
+  s.output_dir = scratch() / "blend-ply";
+  const FramesResult r = render_frames(scene, s);
+  ASSERT_EQ(r.files.size(), 1u);
+  const std::string header = ply_header(r.files[0]);
+  for (const char* p : {"property float u0\n", "property float w0\n", "property float u1\n", "property float w1\n"})
+    EXPECT_NE(header.find(p), std::string::npos) << p << header;
+}
+
+TEST(AnimateCli, MeshesWriteGlbFramesAndRefuseImageOptions) {
+  const fs::path scene = tiny_scene(), dir = scratch() / "glbs";
+  ASSERT_EQ(run_cli("animate " + scene.string() + " -o " + dir.string() + " --meshes glb --frames 3: -q"), 0);
+  EXPECT_EQ(names(dir), (std::set<std::string>{"frame_0003.glb", "frame_0004.glb"}));
+  for (const char* f : {"frame_0003.glb", "frame_0004.glb"}) {
+    const std::string b = bytes(dir / f);
+    EXPECT_EQ(b.substr(0, 4), "glTF") << f;
+    EXPECT_NE(b.find("TEXCOORD_0"), std::string::npos) << f;
+  }
+  const fs::path none = scratch() / "glbs-refused";
+  for (const char* extra : {"--meshes fbx", "--meshes glb --video a.gif", "--meshes glb --renderer ray",
+                            "--meshes glb --width 20", "--meshes glb --resolution 1"}) {
+    std::string err;
+    EXPECT_EQ(run_cli("animate " + scene.string() + " -o " + none.string() + " " + extra + " -q", &err), 2) << extra;
+    EXPECT_EQ(std::count(err.begin(), err.end(), '\n'), 1) << err;
+  }
+  EXPECT_FALSE(fs::exists(none));
+}
+
 TEST(AnimateCli, SliceMatchesTheFullRun) {
   const fs::path scene = tiny_scene(), full = scratch() / "full", part = scratch() / "part";
   ASSERT_EQ(run_cli("animate " + scene.string() + " -o " + full.string() + " -q"), 0);

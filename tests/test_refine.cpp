@@ -171,6 +171,7 @@ TEST(FaultRefinement, LostParticlesNeitherStartNorMakeASplit) {
   // A lost vertex keeps every edge it had: none of its neighbours is new.
   for (const auto& tri : t.mesh.triangles)
     for (int c = 0; c < 3; ++c)
-      if (t.texturing.outcomes[tri[c]] == Outcome::lost)
+      if (t.texturing.outcomes[tri[c]] == Outcome::lost) {
         for (int d = 0; d < 3; ++d) EXPECT_LT(static_cast<std::size_t>(tri[d]), first);
+      }
 }

@@ -55,7 +55,8 @@ void check_video(const std::string& video) {
 
 int run_animate(const Options& o) {
   const Scene scene = load_scene_for(o);
-  if (!scene.texturing.support && scene.texturing.method != Method::color_blend)
+  const bool meshes = !o.meshes.empty();  // an untextured mesh sequence is still a mesh sequence
+  if (!meshes && !scene.texturing.support && scene.texturing.method != Method::color_blend)
     throw InputError(scene.file.string() + ": /texturing: rendering needs a texturing with a support and a texture");
   const AnimationSettings anim = animation_of(scene);
   const auto [first, last] = parse_frames(o.frames, anim.frames);
@@ -67,6 +68,8 @@ int run_animate(const Options& o) {
   s.renderer = o.renderer == "ray" ? Renderer::ray : Renderer::raster;
   s.width = o.width;
   s.height = o.height;
+  s.resolution = o.resolution;
+  if (meshes) s.mesh_format = "." + o.meshes;
   s.output_dir = o.output;
   s.progress = bar.callback();
   const FramesResult r = render_frames(scene, s);
@@ -75,7 +78,8 @@ int run_animate(const Options& o) {
     std::cerr << "blobtex: warning: " << r.counts.lost << " of " << r.counts.particles()
               << " particles did not reach the support (given its closest point)\n";
   if (!o.quiet)
-    std::cerr << "blobtex: wrote frames " << first << ".." << last - 1 << " to " << o.output << " ("
+    std::cerr << "blobtex: wrote " << (meshes ? "the meshes of frames " : "frames ") << first << ".." << last - 1
+              << " to " << o.output << " ("
               << r.seconds / (last - first) << " s per frame)\n";
   if (!o.video.empty()) {
     assemble_video(o.output, first, last - first, anim.fps, o.video);

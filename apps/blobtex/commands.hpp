@@ -28,6 +28,7 @@ struct Options {
   bool quiet = false;
   std::string frames;  // animate --frames A:B (half-open)
   std::string video;   // animate --video out.mp4|out.gif
+  std::string meshes;  // animate --meshes glb|ply|obj (a mesh a frame instead of an image)
   std::string only;    // figures --only 3,10
 };
 

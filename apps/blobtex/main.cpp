@@ -76,8 +76,17 @@ int main(int argc, char** argv) {
   animate->add_option("--renderer", o.renderer, "raster | ray")->check(CLI::IsMember({"raster", "ray"}));
   animate->add_option("--video", o.video, "also assemble out.mp4 or out.gif with ffmpeg");
   add_refine(animate, o);
-  animate->add_option("--width", o.width, "image width (pixels)")->check(CLI::Range(1, 16384));
-  animate->add_option("--height", o.height, "image height (pixels)")->check(CLI::Range(1, 16384));
+  auto* animate_width = animate->add_option("--width", o.width, "image width (pixels)")->check(CLI::Range(1, 16384));
+  auto* animate_height = animate->add_option("--height", o.height, "image height (pixels)")->check(CLI::Range(1, 16384));
+  animate->add_option("--resolution", o.resolution, "grid cells along the longest side")->check(CLI::Range(2, 4096));
+  animate
+      ->add_option("--meshes", o.meshes,
+                   "write each frame's textured mesh (DIR/frame_0000.glb ...) instead of an image: glb | ply | obj")
+      ->check(CLI::IsMember({"glb", "ply", "obj"}))
+      ->excludes(animate->get_option("--video"))
+      ->excludes(animate->get_option("--renderer"))
+      ->excludes(animate_width)
+      ->excludes(animate_height);
 
   auto* figures = app.add_subcommand("figures", "regenerate the paper's figures 2-11 from scenes/paper/");
   figures->add_option("-o,--output", o.output, "output folder")->required();

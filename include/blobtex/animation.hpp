@@ -25,8 +25,9 @@ enum class Renderer { raster, ray };
 // The scene's `animation`, or the format's default (0…1, 48 frames, 24 fps) when it has none.
 AnimationSettings animation_of(const Scene& scene);
 
-// DIR/frame_0000.png: the 4-digit index of the frame in the full animation.
-std::filesystem::path frame_path(const std::filesystem::path& dir, int frame);
+// DIR/frame_0000.png: the 4-digit index of the frame in the full animation (another
+// `extension`, such as ".glb", for mesh sequences).
+std::filesystem::path frame_path(const std::filesystem::path& dir, int frame, std::string_view extension = ".png");
 
 // A scene whose camera is fixed over the whole animation: the scene itself when it has a
 // camera, else a camera framing the surface's extent over every frame (sampled at up to 16
@@ -36,15 +37,21 @@ Scene with_animation_camera(const Scene& scene, double aspect);
 // One frame at `time`: the rasterized textured mesh, or the ray tracer's image.
 // `counts` (optional) receives the particle outcomes. `textures` (optional): the scene's
 // textures already built (load_textures), for the rasterizer; otherwise it builds them.
+// `resolution` (optional) overrides mesh.resolution.
 Image render_frame(const Scene& scene, double time, Renderer renderer, int width, int height,
                    const Progress& progress = {}, TraceCounts* counts = nullptr,
-                   const TextureSet* textures = nullptr);
+                   const TextureSet* textures = nullptr, std::optional<int> resolution = std::nullopt);
 
 struct FrameSettings {
   int first = 0;                    // first frame index rendered
   int last = -1;                    // one past the last; < 0: animation.frames
   Renderer renderer = Renderer::raster;
   std::optional<int> width, height; // unset: image.width / image.height
+  std::optional<int> resolution;    // overrides mesh.resolution
+  // Empty: a PNG image a frame. ".glb", ".ply" or ".obj": each frame's textured mesh instead
+  // (export_textured_mesh; `renderer`, the size and the camera then play no part), a mesh
+  // sequence for other tools.
+  std::string mesh_format;
   std::filesystem::path output_dir;
   Progress progress;                // fraction of [first, last) done
   const std::atomic<bool>* cancel = nullptr;  // raise to stop (throws Cancelled)
@@ -56,11 +63,13 @@ struct FramesResult {
   double seconds = 0;
 };
 
-// Renders frames [first, last) at AnimationSettings::time_of_frame(i) to DIR/frame_NNNN.png,
+// Renders frames [first, last) at AnimationSettings::time_of_frame(i) to DIR/frame_NNNN.png
+// (or writes their meshes to DIR/frame_NNNN.glb …, see FrameSettings::mesh_format),
 // frames in parallel, one per thread (each frame's meshing, texturing and rendering are parallel
 // too and help out once frames run short); the bytes of a frame depend neither on the slice nor
 // on the thread count. Each PNG is written to a temporary
-// name and renamed. InputError for a bad range; RunError when the folder cannot be made.
+// name and renamed. InputError for a bad range or a mesh format the scene's meshes cannot take
+// (before any frame); RunError when the folder cannot be made.
 FramesResult render_frames(const Scene& scene, const FrameSettings& settings);
 
 // The ffmpeg binary on PATH, if any.

@@ -60,6 +60,13 @@ Image render_textured_mesh(const Scene& scene, const TexturedMesh& mesh, const T
 // .obj it is refused with InputError rather than dropping layers. Throws InputError
 // for an unknown extension, RunError when writing fails.
 void export_textured_mesh(const Scene& scene, const TexturedMesh& mesh, const std::filesystem::path& path);
+// The same with the scene's textures already built (load_textures), for mesh sequences.
+void export_textured_mesh(const Scene& scene, const TexturedMesh& mesh, const TextureSet& textures,
+                          const std::filesystem::path& path);
+// Throws InputError, naming `path`, when export_textured_mesh would refuse a mesh of this scene
+// at `path` (unknown extension; a color-blend mesh to anything but .ply): checked before
+// meshing, so that no one waits for a mesh that cannot be written.
+void check_mesh_format(const Scene& scene, const std::filesystem::path& path);
 
 // Writes recorded trajectories as polylines: .obj (`l` elements) or .ply (edges).
 void export_trajectories(const std::vector<Trajectory>& trajectories, const std::filesystem::path& path);

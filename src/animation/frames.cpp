@@ -17,10 +17,10 @@ namespace fs = std::filesystem;
 
 AnimationSettings animation_of(const Scene& scene) { return scene.animation.value_or(AnimationSettings{}); }
 
-fs::path frame_path(const fs::path& dir, int frame) {
+fs::path frame_path(const fs::path& dir, int frame, std::string_view extension) {
   char name[32];
-  std::snprintf(name, sizeof name, "frame_%04d.png", frame);
-  return dir / name;
+  std::snprintf(name, sizeof name, "frame_%04d", frame);
+  return dir / (name + std::string(extension));
 }
 
 Scene with_animation_camera(const Scene& scene, double aspect) {
@@ -41,19 +41,36 @@ Scene with_animation_camera(const Scene& scene, double aspect) {
   return out;
 }
 
+namespace {
+
+// Whether the scene has a texturing to give a mesh texture coordinates.
+bool has_texturing(const Scene& scene) {
+  return scene.texturing.method == Method::color_blend || (scene.texturing.support && scene.texturing.texture);
+}
+
+TexturedMesh frame_mesh(const Scene& scene, double time, std::optional<int> resolution, bool texture,
+                        const Progress& progress) {
+  PipelineSettings settings;
+  settings.time = time;
+  settings.resolution = resolution;
+  settings.texture = texture;
+  settings.progress = progress;
+  return build_textured_mesh(scene, settings);
+}
+
+}  // namespace
+
 Image render_frame(const Scene& scene, double time, Renderer renderer, int width, int height,
-                   const Progress& progress, TraceCounts* counts, const TextureSet* textures) {
+                   const Progress& progress, TraceCounts* counts, const TextureSet* textures,
+                   std::optional<int> resolution) {
   if (renderer == Renderer::ray) {
     RayImage r = render_ray_traced(scene, time, width, height, progress);
     if (counts) *counts = r.stats.counts;
     return std::move(r.image);
   }
-  PipelineSettings settings;
-  settings.time = time;
   Progress half = progress;  // meshing and texturing: the first half, rasterizing the second
   if (progress.report) half.report = [&progress](double f) { progress(0.5 * f); };
-  settings.progress = half;
-  const TexturedMesh mesh = build_textured_mesh(scene, settings);
+  const TexturedMesh mesh = frame_mesh(scene, time, resolution, true, half);
   Progress second = progress;
   if (progress.report) second.report = [&progress](double f) { progress(0.5 + 0.5 * f); };
   if (counts) *counts = mesh.texturing.counts;
@@ -84,10 +101,13 @@ FramesResult render_frames(const Scene& input, const FrameSettings& s) {
   check_range(input, first, last, anim.frames);
   const int width = s.width.value_or(input.image.width), height = s.height.value_or(input.image.height);
   if (width < 1 || height < 1) throw InputError("frame size must be positive");
+  const bool meshes = !s.mesh_format.empty();
+  if (meshes) check_mesh_format(input, frame_path(s.output_dir, first, s.mesh_format));
   make_folder(s.output_dir);
-  const Scene scene = with_animation_camera(input, double(width) / height);
-  // Built once for all frames (the rasterizer's; the ray tracer builds its own per frame).
-  const TextureSet textures = s.renderer == Renderer::raster ? load_textures(scene) : TextureSet{};
+  // A mesh needs no camera (framing the whole animation polygonizes up to 16 frames).
+  const Scene scene = meshes ? input : with_animation_camera(input, double(width) / height);
+  // Built once for all frames (the rasterizer's and the meshes'; the ray tracer builds its own per frame).
+  const TextureSet textures = meshes || s.renderer == Renderer::raster ? load_textures(scene) : TextureSet{};
 
   const int n = last - first;
   FramesResult result;
@@ -112,10 +132,17 @@ FramesResult render_frames(const Scene& input, const FrameSettings& s) {
         Progress p = frame_progress;
         if (s.progress.report) p.report = [&report, k](double f) { report(k, f); };
         TraceCounts counts;
-        const Image image =
-            render_frame(scene, anim.time_of_frame(first + k), s.renderer, width, height, p, &counts, &textures);
-        result.files[k] = frame_path(s.output_dir, first + k);
-        write_png(image, result.files[k]);
+        const double time = anim.time_of_frame(first + k);
+        if (meshes) {
+          const TexturedMesh mesh = frame_mesh(scene, time, s.resolution, has_texturing(scene), p);
+          counts = mesh.texturing.counts;
+          result.files[k] = frame_path(s.output_dir, first + k, s.mesh_format);
+          export_textured_mesh(scene, mesh, textures, result.files[k]);
+        } else {
+          const Image image = render_frame(scene, time, s.renderer, width, height, p, &counts, &textures, s.resolution);
+          result.files[k] = frame_path(s.output_dir, first + k);
+          write_png(image, result.files[k]);
+        }
         std::lock_guard lock(mutex);
         result.counts.add(counts);
       });

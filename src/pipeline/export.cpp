@@ -70,16 +70,44 @@ void write_layered_ply(const TexturedMesh& t, const fs::path& path) {
   });
 }
 
+const Texture* scene_texture(const Scene& scene, const TextureSet& textures) {
+  if (!scene.texturing.texture) return nullptr;
+  const auto it = textures.find(*scene.texturing.texture);
+  return it == textures.end() ? nullptr : &it->second;
+}
+
+std::string color_blend_refusal(const fs::path& path, const std::string& ext) {
+  return path.string() + ": a color-blend mesh carries one uv set and weight per primitive; only .ply can hold them (" +
+         ext + " would keep one)";
+}
+
+void check_extension(const fs::path& path, const std::string& ext) {
+  if (ext != ".obj" && ext != ".ply" && ext != ".glb")
+    throw InputError(path.string() + ": unknown mesh format '" + ext + "' (use .obj, .ply or .glb)");
+}
+
 }  // namespace
+
+void check_mesh_format(const Scene& scene, const fs::path& path) {
+  const std::string ext = lower_extension(path);
+  check_extension(path, ext);
+  // Decided by the method, before any layer exists: a color-blend mesh has one layer a primitive.
+  if (scene.texturing.method == Method::color_blend && ext != ".ply") throw InputError(color_blend_refusal(path, ext));
+}
 
 void export_textured_mesh(const Scene& scene, const TexturedMesh& textured, const fs::path& path) {
   const std::string ext = lower_extension(path);
-  if (ext != ".obj" && ext != ".ply" && ext != ".glb")
-    throw InputError(path.string() + ": unknown mesh format '" + ext + "' (use .obj, .ply or .glb)");
+  // Only a textured .glb or .obj carries the texture image.
+  const bool image = textured.textured && textured.texturing.layers.size() <= 1 && (ext == ".glb" || ext == ".obj");
+  export_textured_mesh(scene, textured, image ? load_textures(scene) : TextureSet{}, path);
+}
+
+void export_textured_mesh(const Scene& scene, const TexturedMesh& textured, const TextureSet& textures,
+                          const fs::path& path) {
+  const std::string ext = lower_extension(path);
+  check_extension(path, ext);
   if (textured.textured && textured.texturing.layers.size() > 1) {
-    if (ext != ".ply")
-      throw InputError(path.string() + ": a color-blend mesh carries one uv set and weight per primitive; "
-                       "only .ply can hold them (" + ext + " would keep one)");
+    if (ext != ".ply") throw InputError(color_blend_refusal(path, ext));
     return write_layered_ply(textured, path);
   }
   // Seams are split into a copy only when there are uvs to split by.
@@ -87,24 +115,11 @@ void export_textured_mesh(const Scene& scene, const TexturedMesh& textured, cons
   if (textured.textured) split = split_seams(textured.mesh, textured.periodic);
   const TriangleMesh& mesh = split ? *split : textured.mesh;
   if (ext == ".ply") return write_ply(mesh, path);
-  if (ext == ".glb") {
-    const auto textures = load_textures(scene);
-    const Texture* texture = nullptr;
-    if (textured.textured && scene.texturing.texture) {
-      auto it = textures.find(*scene.texturing.texture);
-      if (it != textures.end()) texture = &it->second;
-    }
-    return write_glb(mesh, texture ? &texture->level(0) : nullptr, path);
-  }
+  const Texture* texture = textured.textured ? scene_texture(scene, textures) : nullptr;
+  if (ext == ".glb") return write_glb(mesh, texture ? &texture->level(0) : nullptr, path);
   if (!textured.textured) return write_obj(mesh, path);
   // OBJ with its material and texture image beside it; the OBJ goes last so a complete OBJ
   // never points at a missing material.
-  const auto textures = load_textures(scene);
-  const Texture* texture = nullptr;
-  if (scene.texturing.texture) {
-    auto it = textures.find(*scene.texturing.texture);
-    if (it != textures.end()) texture = &it->second;
-  }
   fs::path mtl = path;
   mtl.replace_extension(".mtl");
   if (texture) {
