@@ -7,6 +7,8 @@
 
 #include <filesystem>
 #include <fstream>
+#include <numbers>
+#include <sstream>
 
 using namespace blobtex;
 namespace fs = std::filesystem;
@@ -113,6 +115,152 @@ TEST(Export, ColorBlendGoesToLayeredPlyAndObjIsRefused) {
   for (std::size_t v = 0; v < t.mesh.positions.size(); ++v) {
     in.read(reinterpret_cast<char*>(row.data()), row.size() * sizeof(float));
     ASSERT_NEAR(row[8] + row[11], 1.0f, 1e-5f);
+  }
+  fs::remove(ply);
+}
+
+namespace {
+
+// TEXCOORD_0 of a .glb's one primitive, as read back, and its sampler's wrap (S, T).
+struct GlbUvs {
+  std::vector<Vec2> st;
+  int wrap_s = -1, wrap_t = -1;
+};
+GlbUvs read_glb_uvs(const fs::path& path) {
+  tinygltf::Model model;
+  tinygltf::TinyGLTF loader;
+  std::string err, warn;
+  GlbUvs out;
+  if (!loader.LoadBinaryFromFile(&model, &err, &warn, path.string())) return out;
+  const tinygltf::Accessor& a = model.accessors[model.meshes[0].primitives[0].attributes.at("TEXCOORD_0")];
+  const tinygltf::BufferView& view = model.bufferViews[a.bufferView];
+  const auto* f = reinterpret_cast<const float*>(model.buffers[view.buffer].data.data() + view.byteOffset + a.byteOffset);
+  for (std::size_t k = 0; k < a.count; ++k) out.st.emplace_back(f[2 * k], f[2 * k + 1]);
+  if (!model.samplers.empty()) out.wrap_s = model.samplers[0].wrapS, out.wrap_t = model.samplers[0].wrapT;
+  return out;
+}
+
+// The `vt` lines of an OBJ.
+std::vector<Vec2> read_obj_uvs(const fs::path& path) {
+  std::ifstream in(path);
+  std::vector<Vec2> out;
+  std::string line;
+  while (std::getline(in, line))
+    if (line.rfind("vt ", 0) == 0) {
+      std::istringstream s(line.substr(3));
+      double u = 0, v = 0;
+      s >> u >> v;
+      out.emplace_back(u, v);
+    }
+  return out;
+}
+
+std::string text_of(const fs::path& path) {
+  std::ifstream in(path);
+  std::stringstream s;
+  s << in.rdbuf();
+  return s.str();
+}
+
+}  // namespace
+
+// Other tools know nothing of a scene's texture transform: exported uvs carry it (scale,
+// rotation, offset, applied after the seam split), and the wrap goes to the glTF sampler and the
+// MTL's -clamp option, so the exported files show the texture as blobtex renders it.
+TEST(Export, TexturePlacementIsBakedIntoTheUvsAndWrapIntoTheSampler) {
+  Scene scene = sphere_mapped_blob();
+  TextureSpec& spec = scene.textures.at("c");
+  spec.scale = Vec2(2, -1);
+  spec.rotation_degrees = 30;
+  spec.offset = Vec2(0.1, 0.25);
+  spec.wrap = Wrap::clamp;
+  const TexturedMesh t = build_textured_mesh(scene, {});
+  const TriangleMesh split = split_seams(t.mesh, t.periodic);
+  const UvPlacement placement(spec);
+  ASSERT_NEAR(placement(Vec2(1, 0)).x(), 2 * std::cos(std::numbers::pi / 6) + 0.1, 1e-15);
+  const fs::path glb = temp("placed.glb"), obj = temp("placed.obj");
+  export_textured_mesh(scene, t, glb);
+  const GlbUvs g = read_glb_uvs(glb);
+  ASSERT_EQ(g.st.size(), split.uvs.size());
+  for (std::size_t k = 0; k < g.st.size(); ++k) {
+    const Vec2 want = placement(split.uvs[k]);
+    ASSERT_NEAR(g.st[k].x(), want.x(), 1e-6) << k;
+    ASSERT_NEAR(g.st[k].y(), 1 - want.y(), 1e-6) << k;  // glTF's t runs down the image
+  }
+  EXPECT_EQ(g.wrap_s, TINYGLTF_TEXTURE_WRAP_CLAMP_TO_EDGE);
+  EXPECT_EQ(g.wrap_t, TINYGLTF_TEXTURE_WRAP_CLAMP_TO_EDGE);
+  export_textured_mesh(scene, t, obj);
+  const std::vector<Vec2> vt = read_obj_uvs(obj);
+  ASSERT_EQ(vt.size(), split.uvs.size());
+  for (std::size_t k = 0; k < vt.size(); ++k) ASSERT_NEAR((vt[k] - placement(split.uvs[k])).norm(), 0, 1e-6) << k;
+  EXPECT_NE(text_of(temp("placed.mtl")).find("map_Kd -clamp on " + temp("placed.png").filename().string() + "\n"), std::string::npos);
+  spec.wrap = Wrap::repeat;
+  export_textured_mesh(scene, t, glb);
+  EXPECT_EQ(read_glb_uvs(glb).wrap_s, TINYGLTF_TEXTURE_WRAP_REPEAT);
+  for (const char* f : {"placed.glb", "placed.obj", "placed.mtl", "placed.png"}) fs::remove(temp(f));
+}
+
+// MTL has no mirrored repeat: an OBJ's mirror-wrapped texture is written as the image beside its
+// mirror images (2 × 2) for halved uvs, and that repeating image samples what the mirrored one
+// does. glTF has MIRRORED_REPEAT.
+TEST(Export, MirroredTextureOfAnObjIsTiledAndSamplesTheSame) {
+  Scene scene = sphere_mapped_blob();
+  TextureSpec& spec = scene.textures.at("c");
+  spec.pattern = UvGridPattern{5, 3};  // asymmetric cells: a wrong flip would show
+  spec.scale = Vec2(3, 1.5);
+  spec.wrap = Wrap::mirror;
+  const TexturedMesh t = build_textured_mesh(scene, {});
+  const fs::path obj = temp("mirror.obj"), glb = temp("mirror.glb");
+  export_textured_mesh(scene, t, obj);
+  const std::vector<Vec2> vt = read_obj_uvs(obj);
+  const TriangleMesh split = split_seams(t.mesh, t.periodic);
+  const UvPlacement placement(spec);
+  ASSERT_EQ(vt.size(), split.uvs.size());
+  for (std::size_t k = 0; k < vt.size(); ++k) ASSERT_NEAR((vt[k] - 0.5 * placement(split.uvs[k])).norm(), 0, 1e-6) << k;
+  const Texture mirrored(spec);
+  TextureSpec tiled_spec;
+  tiled_spec.pattern = ImagePattern{temp("mirror.png")};
+  const Texture tiled(tiled_spec);  // repeat, no placement
+  ASSERT_EQ(tiled.width(), 2 * mirrored.width());
+  ASSERT_EQ(tiled.height(), 2 * mirrored.height());
+  // Every exported vertex, and points across the mirror lines, sample alike at the finest level.
+  std::vector<Vec2> uvs(split.uvs.begin(), split.uvs.end());
+  for (double u = -0.4; u < 1.4; u += 0.0137) uvs.emplace_back(u, 0.37 * u + 0.05);
+  int compared = 0;
+  for (const Vec2& uv : uvs) {
+    const Color a = mirrored.sample(uv), b = tiled.sample(0.5 * placement(uv));
+    ASSERT_LT((a - b).cwiseAbs().maxCoeff(), 2e-3f) << uv.transpose();
+    ++compared;
+  }
+  EXPECT_GT(compared, 1000);
+  export_textured_mesh(scene, t, glb);
+  EXPECT_EQ(read_glb_uvs(glb).wrap_s, TINYGLTF_TEXTURE_WRAP_MIRRORED_REPEAT);
+  for (const char* f : {"mirror.glb", "mirror.obj", "mirror.mtl", "mirror.png"}) fs::remove(temp(f));
+}
+
+// A color-blend PLY's layers each take their own texture's placement.
+TEST(Export, LayeredPlyBakesEachLayersTexturePlacement) {
+  Scene scene = sphere_mapped_blob("color-blend");
+  scene.model.children[1].texture = "d";
+  scene.textures.at("d").scale = Vec2(4, 2);
+  scene.textures.at("d").offset = Vec2(0.5, 0);
+  const TexturedMesh t = build_textured_mesh(scene, {});
+  ASSERT_EQ(t.texturing.layers.size(), 2u);
+  const fs::path ply = temp("placed-cb.ply");
+  export_textured_mesh(scene, t, ply);
+  std::ifstream in(ply, std::ios::binary);
+  std::string line;
+  while (std::getline(in, line) && line != "end_header") {
+  }
+  const UvPlacement c(scene.textures.at("c")), d(scene.textures.at("d"));
+  std::vector<float> row(12);
+  for (std::size_t v = 0; v < t.mesh.positions.size(); ++v) {
+    in.read(reinterpret_cast<char*>(row.data()), row.size() * sizeof(float));
+    const Vec2 u0 = c(t.texturing.layers[0].uvs[v]), u1 = d(t.texturing.layers[1].uvs[v]);
+    ASSERT_FLOAT_EQ(row[6], float(u0.x())) << v;
+    ASSERT_FLOAT_EQ(row[7], float(u0.y())) << v;
+    ASSERT_FLOAT_EQ(row[9], float(u1.x())) << v;
+    ASSERT_FLOAT_EQ(row[10], float(u1.y())) << v;
   }
   fs::remove(ply);
 }

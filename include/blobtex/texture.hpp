@@ -42,6 +42,20 @@ struct TextureSpec {
   double rotation_degrees = 0;  // uv' = Rot(rotation)·(uv ⊙ scale) + offset, then wrap
 };
 
+// The texture's placement of (u,v), before its wrap: uv' = Rot(rotation)·(uv ⊙ scale) + offset.
+// Exported meshes carry uv' (so that other tools, which know nothing of the scene's texture
+// transform, show what blobtex renders) and leave the wrap to their sampler.
+struct UvPlacement {
+  UvPlacement() = default;
+  explicit UvPlacement(const TextureSpec& spec);
+  Vec2 operator()(const Vec2& uv) const {
+    const double su = uv.x() * scale.x(), sv = uv.y() * scale.y();
+    return {cos * su - sin * sv + offset.x(), sin * su + cos * sv + offset.y()};
+  }
+  Vec2 scale = Vec2::Ones(), offset = Vec2::Zero();
+  double cos = 1, sin = 0;  // of the rotation
+};
+
 // RGB8 image, rows top to bottom (row 0 is v = 1).
 struct Image {
   int width = 0, height = 0;
@@ -79,6 +93,8 @@ class Texture {
   Color sample(const Vec2& uv, double footprint = 0) const;
   // Bilinear lookup at a (fractional) mip level of texture-space st (already mapped).
   Color sample_level(const Vec2& st, double level) const;
+  const UvPlacement& placement() const { return placement_; }
+  Wrap wrap() const { return spec_.wrap; }
   int width() const;   // texels along u at the finest level
   int height() const;  // texels along v
   const Image& level(int i) const { return levels_[i]; }
@@ -89,7 +105,7 @@ class Texture {
 
   TextureSpec spec_;
   std::vector<Image> levels_;  // levels_[k] is ceil(width/2^k) × ceil(height/2^k), down to 1×1
-  double cos_ = 1, sin_ = 0;   // of spec_.rotation_degrees
+  UvPlacement placement_;
   double texels_per_uv_ = 1;   // max(|scale.u|·width, |scale.v|·height), for the level choice
 };
 

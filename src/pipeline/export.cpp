@@ -26,22 +26,52 @@ void append_number(std::string& s, double v) {
   s.append(buf, r.ptr);
 }
 
-// The MTL beside an OBJ: one material whose diffuse map is the texture PNG.
-void write_material(const fs::path& mtl, const fs::path& png) {
+// The MTL beside an OBJ: one material whose diffuse map is the texture PNG (clamped to its
+// edges for a clamp-wrapped texture; MTL has no mirrored repeat, see mirror_tiles).
+void write_material(const fs::path& mtl, const fs::path& png, bool clamp) {
   write_atomically(mtl, [&](std::ostream& out) {
     out << "# blobtex material\nnewmtl blobtex\nKa 1 1 1\nKd 1 1 1\nKs 0 0 0\nd 1\nillum 1\nmap_Kd "
-        << png.filename().string() << "\n";
+        << (clamp ? "-clamp on " : "") << png.filename().string() << "\n";
   });
+}
+
+// A mirror-wrapped texture as a plain repeating one: the image beside its mirror images, 2 × 2,
+// for texture coordinates halved. Column j ≥ W holds column 2W − 1 − j, row r < H (the top
+// half: t > 1/2) holds row H − 1 − r and row r ≥ H holds row r − H, so that repeat at period 1
+// over uv/2 samples what mirror at period 2 over uv does, neighbouring texels included.
+Image mirror_tiles(const Image& im) {
+  const int w = im.width, h = im.height;
+  Image out;
+  out.width = 2 * w;
+  out.height = 2 * h;
+  out.rgb.resize(static_cast<std::size_t>(out.width) * out.height * 3);
+  for (int r = 0; r < out.height; ++r)
+    for (int j = 0; j < out.width; ++j) {
+      const int x = j < w ? j : 2 * w - 1 - j, y = r < h ? h - 1 - r : r - h;
+      const unsigned char* from = &im.rgb[(static_cast<std::size_t>(y) * w + x) * 3];
+      std::copy_n(from, 3, &out.rgb[(static_cast<std::size_t>(r) * out.width + j) * 3]);
+    }
+  return out;
+}
+
+// The placement of the scene's texture `name` (identity when there is none).
+UvPlacement placement_of(const Scene& scene, const std::string* name) {
+  if (!name) return {};
+  const auto it = scene.textures.find(*name);
+  return it == scene.textures.end() ? UvPlacement{} : UvPlacement(it->second);
 }
 
 // PLY with u<i> v<i> w<i> vertex properties for every primitive layer (color-blend). Seams are
 // not split (each layer has its own); readers unwrap per triangle as our renderer does.
-void write_layered_ply(const TexturedMesh& t, const fs::path& path) {
+void write_layered_ply(const Scene& scene, const TexturedMesh& t, const fs::path& path) {
   const TriangleMesh& m = t.mesh;
   const auto& layers = t.texturing.layers;
+  std::vector<UvPlacement> placements;
+  for (const auto& l : layers) placements.push_back(placement_of(scene, &l.texture));
   write_atomically(path, [&](std::ostream& out) {
     out << "ply\nformat binary_little_endian 1.0\ncomment blobtex color-blend: per primitive i, u<i> v<i> "
-           "are its (u,v) and w<i> its weight alpha_i\n";
+           "are its texture coordinates (its texture's scale, rotation and offset applied) and w<i> its weight "
+           "alpha_i\n";
     for (const auto& l : layers) out << "comment layer " << l.primitive << " texture " << l.texture << "\n";
     out << "element vertex " << m.positions.size() << "\nproperty float x\nproperty float y\nproperty float z\n"
         << "property float nx\nproperty float ny\nproperty float nz\n";
@@ -57,10 +87,11 @@ void write_layered_ply(const TexturedMesh& t, const fs::path& path) {
       };
       for (int k = 0; k < 3; ++k) put(float(m.positions[v][k]));
       for (int k = 0; k < 3; ++k) put(m.normals.empty() ? 0.0f : float(m.normals[v][k]));
-      for (const auto& l : layers) {
-        put(float(l.uvs[v].x()));
-        put(float(l.uvs[v].y()));
-        put(l.weights.empty() ? 1.0f : l.weights[v]);
+      for (std::size_t l = 0; l < layers.size(); ++l) {
+        const Vec2 uv = placements[l](layers[l].uvs[v]);
+        put(float(uv.x()));
+        put(float(uv.y()));
+        put(layers[l].weights.empty() ? 1.0f : layers[l].weights[v]);
       }
     });
     records.write(m.triangles.size(), 13, [&](std::size_t t, char* p) {
@@ -108,15 +139,24 @@ void export_textured_mesh(const Scene& scene, const TexturedMesh& textured, cons
   check_extension(path, ext);
   if (textured.textured && textured.texturing.layers.size() > 1) {
     if (ext != ".ply") throw InputError(color_blend_refusal(path, ext));
-    return write_layered_ply(textured, path);
+    return write_layered_ply(scene, textured, path);
   }
-  // Seams are split into a copy only when there are uvs to split by.
+  // Seams are split into a copy only when there are uvs to split by. The copy's uvs then take
+  // the texture's placement (scale, rotation, offset; not its wrap, which is the sampler's):
+  // after the split, so that each triangle's uvs stay continuous.
   std::optional<TriangleMesh> split;
-  if (textured.textured) split = split_seams(textured.mesh, textured.periodic);
+  const Texture* texture = textured.textured ? scene_texture(scene, textures) : nullptr;
+  const Wrap wrap = texture ? texture->wrap() : Wrap::repeat;
+  if (textured.textured) {
+    split = split_seams(textured.mesh, textured.periodic);
+    const UvPlacement placement = placement_of(scene, scene.texturing.texture ? &*scene.texturing.texture : nullptr);
+    // OBJ's mirrored texture is tiled 2 × 2 (mirror_tiles) and sampled at half the coordinates.
+    const double half = ext == ".obj" && texture && wrap == Wrap::mirror ? 0.5 : 1.0;
+    for (Vec2& uv : split->uvs) uv = half * placement(uv);
+  }
   const TriangleMesh& mesh = split ? *split : textured.mesh;
   if (ext == ".ply") return write_ply(mesh, path);
-  const Texture* texture = textured.textured ? scene_texture(scene, textures) : nullptr;
-  if (ext == ".glb") return write_glb(mesh, texture ? &texture->level(0) : nullptr, path);
+  if (ext == ".glb") return write_glb(mesh, texture ? &texture->level(0) : nullptr, wrap, path);
   if (!textured.textured) return write_obj(mesh, path);
   // OBJ with its material and texture image beside it; the OBJ goes last so a complete OBJ
   // never points at a missing material.
@@ -125,8 +165,8 @@ void export_textured_mesh(const Scene& scene, const TexturedMesh& textured, cons
   if (texture) {
     fs::path png = path;
     png.replace_extension(".png");
-    write_png(texture->level(0), png);
-    write_material(mtl, png);
+    write_png(wrap == Wrap::mirror ? mirror_tiles(texture->level(0)) : texture->level(0), png);
+    write_material(mtl, png, wrap == Wrap::clamp);
     write_obj(mesh, path, mtl);
   } else {
     write_obj(mesh, path);

@@ -42,7 +42,16 @@ int add_accessor(tinygltf::Model& model, int view, int component, std::size_t co
   return static_cast<int>(model.accessors.size()) - 1;
 }
 
-void add_texture(tinygltf::Model& model, const Image& image, tinygltf::Material& material) {
+int gltf_wrap(Wrap wrap) {
+  switch (wrap) {
+    case Wrap::clamp: return TINYGLTF_TEXTURE_WRAP_CLAMP_TO_EDGE;
+    case Wrap::mirror: return TINYGLTF_TEXTURE_WRAP_MIRRORED_REPEAT;
+    case Wrap::repeat: break;
+  }
+  return TINYGLTF_TEXTURE_WRAP_REPEAT;
+}
+
+void add_texture(tinygltf::Model& model, const Image& image, Wrap wrap, tinygltf::Material& material) {
   const std::vector<unsigned char> png = encode_png(image);
   tinygltf::Image img;
   img.bufferView = add_view(model, png.data(), png.size(), 0);
@@ -51,7 +60,7 @@ void add_texture(tinygltf::Model& model, const Image& image, tinygltf::Material&
   tinygltf::Sampler sampler;
   sampler.magFilter = TINYGLTF_TEXTURE_FILTER_LINEAR;
   sampler.minFilter = TINYGLTF_TEXTURE_FILTER_LINEAR_MIPMAP_LINEAR;
-  sampler.wrapS = sampler.wrapT = TINYGLTF_TEXTURE_WRAP_REPEAT;
+  sampler.wrapS = sampler.wrapT = gltf_wrap(wrap);
   model.samplers.push_back(sampler);
   tinygltf::Texture texture;
   texture.sampler = 0;
@@ -62,7 +71,7 @@ void add_texture(tinygltf::Model& model, const Image& image, tinygltf::Material&
 
 }  // namespace
 
-void write_glb(const TriangleMesh& mesh, const Image* texture, const std::filesystem::path& path) {
+void write_glb(const TriangleMesh& mesh, const Image* texture, Wrap wrap, const std::filesystem::path& path) {
   tinygltf::Model model;
   model.asset.version = "2.0";
   model.asset.generator = "blobtex";
@@ -104,7 +113,7 @@ void write_glb(const TriangleMesh& mesh, const Image* texture, const std::filesy
   material.name = "blobtex";
   material.pbrMetallicRoughness.metallicFactor = 0;
   material.pbrMetallicRoughness.roughnessFactor = 0.8;
-  if (texture && !uvs.empty()) add_texture(model, *texture, material);
+  if (texture && !uvs.empty()) add_texture(model, *texture, wrap, material);
   model.materials.push_back(material);
   prim.material = 0;
 

@@ -9,7 +9,8 @@
 namespace blobtex {
 
 // Writes a .glb with positions, normals, TEXCOORD_0 (when uvs are present) and the texture
-// embedded as PNG (when given), through a temporary file.
-void write_glb(const TriangleMesh& mesh, const Image* texture, const std::filesystem::path& path);
+// embedded as PNG (when given), sampled with `wrap` (glTF's REPEAT, CLAMP_TO_EDGE or
+// MIRRORED_REPEAT), through a temporary file.
+void write_glb(const TriangleMesh& mesh, const Image* texture, Wrap wrap, const std::filesystem::path& path);
 
 }  // namespace blobtex

@@ -150,10 +150,14 @@ Image load_level0(const TexturePattern& pattern) {
 
 }  // namespace
 
-Texture::Texture(const TextureSpec& spec) : spec_(spec), levels_(build_pyramid(load_level0(spec.pattern))) {
+UvPlacement::UvPlacement(const TextureSpec& spec) : scale(spec.scale), offset(spec.offset) {
   const double a = spec.rotation_degrees * (std::numbers::pi / 180);
-  cos_ = std::cos(a);
-  sin_ = std::sin(a);
+  cos = std::cos(a);
+  sin = std::sin(a);
+}
+
+Texture::Texture(const TextureSpec& spec)
+    : spec_(spec), levels_(build_pyramid(load_level0(spec.pattern))), placement_(spec) {
   texels_per_uv_ = std::max(std::abs(spec.scale.x()) * width(), std::abs(spec.scale.y()) * height());
 }
 
@@ -161,10 +165,8 @@ int Texture::width() const { return levels_.front().width; }
 int Texture::height() const { return levels_.front().height; }
 
 Vec2 Texture::map_uv(const Vec2& uv) const {
-  const double su = uv.x() * spec_.scale.x(), sv = uv.y() * spec_.scale.y();
-  const double u = cos_ * su - sin_ * sv + spec_.offset.x();
-  const double v = sin_ * su + cos_ * sv + spec_.offset.y();
-  return {wrap_coordinate(u, spec_.wrap), wrap_coordinate(v, spec_.wrap)};
+  const Vec2 placed = placement_(uv);
+  return {wrap_coordinate(placed.x(), spec_.wrap), wrap_coordinate(placed.y(), spec_.wrap)};
 }
 
 Color Texture::bilinear(const Image& im, const Vec2& st) const {
