@@ -264,3 +264,35 @@ TEST(Export, LayeredPlyBakesEachLayersTexturePlacement) {
   }
   fs::remove(ply);
 }
+
+// glTF is +Y up; scenes are +Z up unless their camera says otherwise. The mesh's node turns the
+// camera's up to +Y, and the vertex data stay in scene coordinates.
+TEST(Export, GlbNodeTurnsTheScenesUpToPlusY) {
+  Scene scene = sphere_mapped_blob();
+  const TexturedMesh t = build_textured_mesh(scene, {});
+  const fs::path glb = temp("up.glb");
+  const auto node_turn = [&] {
+    tinygltf::Model model;
+    tinygltf::TinyGLTF loader;
+    std::string err, warn;
+    EXPECT_TRUE(loader.LoadBinaryFromFile(&model, &err, &warn, glb.string())) << err;
+    EXPECT_EQ(model.nodes.size(), 1u);
+    const std::vector<double>& r = model.nodes[0].rotation;
+    return r.empty() ? Eigen::Quaterniond::Identity() : Eigen::Quaterniond(r[3], r[0], r[1], r[2]);
+  };
+  for (const Vec3& up : {Vec3(0, 0, 1), Vec3(0, 1, 0), Vec3(0, -1, 0), Vec3(1, 1, 0).normalized()}) {
+    if (up == Vec3(0, 0, 1)) {
+      scene.camera.reset();  // the default camera's up
+    } else {
+      scene.camera = Camera{};
+      scene.camera->up = up;
+    }
+    export_textured_mesh(scene, t, glb);
+    const Eigen::Quaterniond q = node_turn();
+    EXPECT_NEAR(q.norm(), 1, 1e-12);
+    EXPECT_LT((q * up - Vec3::UnitY()).norm(), 1e-7) << up.transpose();
+  }
+  const GlbUvs g = read_glb_uvs(glb);  // the data itself is untouched
+  EXPECT_EQ(g.st.size(), split_seams(t.mesh, t.periodic).positions.size());
+  fs::remove(glb);
+}

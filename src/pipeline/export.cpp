@@ -156,7 +156,10 @@ void export_textured_mesh(const Scene& scene, const TexturedMesh& textured, cons
   }
   const TriangleMesh& mesh = split ? *split : textured.mesh;
   if (ext == ".ply") return write_ply(mesh, path);
-  if (ext == ".glb") return write_glb(mesh, texture ? &texture->level(0) : nullptr, wrap, path);
+  if (ext == ".glb") {
+    const Vec3 up = scene.camera ? scene.camera->up : Camera{}.up;  // what the renders show as up
+    return write_glb(mesh, texture ? &texture->level(0) : nullptr, wrap, up, path);
+  }
   if (!textured.textured) return write_obj(mesh, path);
   // OBJ with its material and texture image beside it; the OBJ goes last so a complete OBJ
   // never points at a missing material.

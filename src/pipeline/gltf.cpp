@@ -71,7 +71,8 @@ void add_texture(tinygltf::Model& model, const Image& image, Wrap wrap, tinygltf
 
 }  // namespace
 
-void write_glb(const TriangleMesh& mesh, const Image* texture, Wrap wrap, const std::filesystem::path& path) {
+void write_glb(const TriangleMesh& mesh, const Image* texture, Wrap wrap, const Vec3& up,
+               const std::filesystem::path& path) {
   tinygltf::Model model;
   model.asset.version = "2.0";
   model.asset.generator = "blobtex";
@@ -123,6 +124,8 @@ void write_glb(const TriangleMesh& mesh, const Image* texture, Wrap wrap, const 
   model.meshes.push_back(m);
   tinygltf::Node node;
   node.mesh = 0;
+  const Eigen::Quaterniond turn = Eigen::Quaterniond::FromTwoVectors(up, Vec3::UnitY());
+  if (!turn.isApprox(Eigen::Quaterniond::Identity(), 1e-15)) node.rotation = {turn.x(), turn.y(), turn.z(), turn.w()};
   model.nodes.push_back(node);
   tinygltf::Scene scene;
   scene.nodes.push_back(0);

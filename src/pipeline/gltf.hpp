@@ -10,7 +10,10 @@ namespace blobtex {
 
 // Writes a .glb with positions, normals, TEXCOORD_0 (when uvs are present) and the texture
 // embedded as PNG (when given), sampled with `wrap` (glTF's REPEAT, CLAMP_TO_EDGE or
-// MIRRORED_REPEAT), through a temporary file.
-void write_glb(const TriangleMesh& mesh, const Image* texture, Wrap wrap, const std::filesystem::path& path);
+// MIRRORED_REPEAT), through a temporary file. glTF is +Y up: the mesh's node turns the scene's
+// `up` (the camera's) to +Y, so that viewers show the surface upright, with the vertex data
+// left in scene coordinates.
+void write_glb(const TriangleMesh& mesh, const Image* texture, Wrap wrap, const Vec3& up,
+               const std::filesystem::path& path);
 
 }  // namespace blobtex
