@@ -95,6 +95,23 @@ TEST(Export, GlbHoldsTheMeshUvsAndTexture) {
   fs::remove(path);
 }
 
+TEST(Export, GlbOfAnEmptySurfaceIsAValidFileWithoutMesh) {
+  Scene scene = sphere_mapped_blob();
+  scene.iso = 5;  // above the field's maximum: no surface
+  const TexturedMesh t = build_textured_mesh(scene, {});
+  ASSERT_TRUE(t.mesh.triangles.empty());
+  const fs::path path = temp("empty.glb");
+  export_textured_mesh(scene, t, path);
+  tinygltf::Model model;
+  tinygltf::TinyGLTF loader;
+  std::string err, warn;
+  ASSERT_TRUE(loader.LoadBinaryFromFile(&model, &err, &warn, path.string())) << err;
+  EXPECT_TRUE(model.meshes.empty());
+  EXPECT_TRUE(model.accessors.empty());  // glTF forbids accessors with count 0
+  EXPECT_TRUE(model.bufferViews.empty());
+  fs::remove(path);
+}
+
 TEST(Export, ColorBlendGoesToLayeredPlyAndObjIsRefused) {
   Scene scene = sphere_mapped_blob("color-blend");
   scene.model.children[1].texture = "d";

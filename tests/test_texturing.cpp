@@ -263,3 +263,18 @@ TEST(Creases, PolylineParticlesHoldTheirPieceAndAllReachTheSupport) {
     EXPECT_LT(static_cast<double>(t.counts.field_evaluations) / t.counts.particles(), 300);
   }
 }
+
+TEST(Stretch, SliversWhoseJacobianOverflowsCountAsDegenerate) {
+  // A right triangle mapped to the unit uv triangle (stretch 1, conformal 1), and a sliver whose
+  // uv area (1e-300) passes the degeneracy test while its Jacobian overflows.
+  TriangleMesh m;
+  m.positions = {{0, 0, 0}, {1, 0, 0}, {0, 1, 0}, {0, 0, 1}, {1e10, 0, 1}, {0, 1e10, 1}};
+  m.uvs = {{0, 0}, {1, 0}, {0, 1}, {0, 0}, {1, 0}, {1, 2e-300}};
+  m.triangles = {{0, 1, 2}, {3, 4, 5}};
+  const StretchMeasures s = measure_stretch(m, false);
+  EXPECT_EQ(s.degenerate, 1);
+  EXPECT_NEAR(s.conformal_mean, 1, 1e-12);
+  EXPECT_NEAR(s.conformal_max, 1, 1e-12);
+  EXPECT_NEAR(s.l2, 1, 1e-12);
+  EXPECT_NEAR(s.linf, 1, 1e-12);
+}

@@ -79,6 +79,7 @@ int run_export(const Options& o) {
   for (char& c : ext) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
   if (ext != ".obj" && ext != ".ply" && ext != ".glb")
     throw InputError(out.string() + ": unknown mesh format '" + ext + "' (use .obj, .ply or .glb)");
+  check_mesh_format(scene, out);  // before the work: a color-blend scene goes only to .ply
   ProgressBar bar("export", o.quiet);
   PipelineSettings settings;
   settings.time = scene_time(scene, o);

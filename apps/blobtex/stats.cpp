@@ -46,10 +46,14 @@ nlohmann::json collect(const Scene& scene, const TexturedMesh& m, double time) {
                       {"seconds", m.texturing.seconds},
                       {"particles_per_second", m.texturing.seconds > 0 ? c.particles() / m.texturing.seconds : 0.0}};
     if (!m.texturing.primitive_particles.empty()) j["particles"]["per_primitive"] = m.texturing.primitive_particles;
-    if (scene.texturing.method == Method::transform_blend)
+    if (scene.texturing.method == Method::transform_blend) {
+      // Without particles (an empty surface) the range is empty: null, not ±inf.
+      const BlendStats& b = m.texturing.blend;
+      const bool any = b.det_min <= b.det_max;
       j["blend"] = {{"mode", scene.texturing.blend == BlendMode::rigid ? "rigid" : "linear"},
-                    {"det_min", m.texturing.blend.det_min}, {"det_max", m.texturing.blend.det_max},
-                    {"collapsed", m.texturing.blend.collapsed}};
+                    {"det_min", any ? json(b.det_min) : json(nullptr)}, {"det_max", any ? json(b.det_max) : json(nullptr)},
+                    {"collapsed", b.collapsed}};
+    }
     j["ghosting"] = ghosting(m.mesh, m.texturing, load_textures(scene));
     const StretchMeasures s = measure_stretch(m.mesh, m.periodic);
     if (m.texturing.layers.size() == 1) j["stretch"] = {{"l2", s.l2}, {"linf", s.linf}, {"conformal_mean", s.conformal_mean},
@@ -62,6 +66,7 @@ nlohmann::json collect(const Scene& scene, const TexturedMesh& m, double time) {
 void print_text(const nlohmann::json& j) {
   auto num = [](const nlohmann::json& v) {
     char buf[64];
+    if (v.is_null()) return std::string("-");
     if (v.is_number_integer()) std::snprintf(buf, sizeof buf, "%lld", v.get<long long>());
     else if (v.is_boolean()) std::snprintf(buf, sizeof buf, "%s", v.get<bool>() ? "yes" : "no");
     else std::snprintf(buf, sizeof buf, "%.6g", v.get<double>());

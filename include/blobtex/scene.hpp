@@ -117,6 +117,7 @@ struct SceneLimits {
   static constexpr int max_depth = 256;            // nesting of the model tree
   static constexpr int max_frames = 100000;
   static constexpr int max_texture_side = 16384;   // decoded image files
+  static constexpr double max_extent = 1e12;       // distance from the origin of any coordinate
 };
 
 // Reads and validates a scene file; throws InputError "file: /pointer: message".

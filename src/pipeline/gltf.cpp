@@ -19,7 +19,7 @@ int add_view(tinygltf::Model& model, const void* data, std::size_t bytes, int ta
   while (buffer.size() % 4) buffer.push_back(0);
   const std::size_t offset = buffer.size();
   buffer.resize(offset + bytes);
-  std::memcpy(buffer.data() + offset, data, bytes);
+  if (bytes) std::memcpy(buffer.data() + offset, data, bytes);  // data may be null when empty
   tinygltf::BufferView view;
   view.buffer = 0;
   view.byteOffset = offset;
@@ -76,6 +76,15 @@ void write_glb(const TriangleMesh& mesh, const Image* texture, Wrap wrap, const 
   tinygltf::Model model;
   model.asset.version = "2.0";
   model.asset.generator = "blobtex";
+  const auto write = [&] {
+    write_atomically(path, [&](std::ostream& out) {
+      tinygltf::TinyGLTF writer;
+      if (!writer.WriteGltfSceneToStream(&model, out, false, true)) throw RunError(path.string() + ": cannot write glTF");
+    });
+  };
+  // An empty surface (e.g. an iso-value above the field's maximum) gives a file with no mesh
+  // or scene: glTF forbids empty accessors and buffer views (and tinygltf drops an empty scene).
+  if (mesh.triangles.empty()) return write();
   model.buffers.resize(1);
 
   std::vector<float> positions, normals, uvs;
@@ -131,11 +140,7 @@ void write_glb(const TriangleMesh& mesh, const Image* texture, Wrap wrap, const 
   scene.nodes.push_back(0);
   model.scenes.push_back(scene);
   model.defaultScene = 0;
-
-  write_atomically(path, [&](std::ostream& out) {
-    tinygltf::TinyGLTF writer;
-    if (!writer.WriteGltfSceneToStream(&model, out, false, true)) throw RunError(path.string() + ": cannot write glTF");
-  });
+  write();
 }
 
 }  // namespace blobtex

@@ -98,6 +98,17 @@ AnimatedTransform read_placement(const Object& owner) {
         Value(k.source(), k.raw().at("time"), k.pointer() + "/time")
             .fail("key times must be strictly increasing, got " + format_number(key.time) + " after " +
                   format_number(placement.keys.back().time));
+      // Scale is interpolated linearly: a component that changes sign passes through 0 between
+      // the keys, where the transform is singular (a support's (u,v) would be NaN).
+      if (!placement.keys.empty()) {
+        const Vec3 before = placement.keys.back().transform.scale, after = key.transform.scale;
+        for (int c = 0; c < 3; ++c)
+          if (before[c] * after[c] < 0)
+            Value(k.source(), k.raw().contains("scale") ? k.raw().at("scale") : k.raw(),
+                  k.pointer() + (k.raw().contains("scale") ? "/scale" : ""))
+                .fail("a scale component changes sign from the previous key (" + format_number(before[c]) + " to " +
+                      format_number(after[c]) + "), so it would pass through 0, a singular transform, in between");
+      }
       placement.keys.push_back(key);
     }
   }
@@ -105,6 +116,14 @@ AnimatedTransform read_placement(const Object& owner) {
 }
 
 namespace {
+
+// A cylinder's height and a plane's extent divide coordinates (within SceneLimits::max_extent)
+// into (u,v): at least its reciprocal keeps (u,v) finite as floats in exported meshes.
+double at_least_reciprocal_extent(const Value& value) {
+  const double d = value.positive();
+  if (!(d >= 1 / SceneLimits::max_extent)) value.fail("must be at least 1e-12, got " + describe(value.raw()));
+  return d;
+}
 
 SphereShape read_sphere(const Value& value) {
   const Object o = value.object({"center", "radius"});
@@ -117,7 +136,7 @@ CylinderShape read_cylinder(const Value& value) {
   c.center = o.required("center").vec3();
   c.axis = o.required("axis").direction();
   c.radius = o.required("radius").positive();
-  c.height = o.required("height").positive();
+  c.height = at_least_reciprocal_extent(o.required("height"));
   return c;
 }
 
@@ -133,9 +152,9 @@ PlaneShape read_plane(const Value& value) {
     p.u_axis = in_plane.normalized();
   }
   const Value extent = o.required("extent");
-  if (extent.is_number()) p.extent = Vec2::Constant(extent.positive());
+  if (extent.is_number()) p.extent = Vec2::Constant(at_least_reciprocal_extent(extent));
   else if (extent.is_array() && extent.raw().size() == 2)
-    p.extent = {extent.element(0).positive(), extent.element(1).positive()};
+    p.extent = {at_least_reciprocal_extent(extent.element(0)), at_least_reciprocal_extent(extent.element(1))};
   else extent.fail("must be a positive number or an array of 2 positive numbers, got " + describe(extent.raw()));
   return p;
 }

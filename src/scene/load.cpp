@@ -76,6 +76,17 @@ Texturing read_texturing(const Value& value, const std::map<std::string, Texture
   return t;
 }
 
+// A point within SceneLimits::max_extent of the origin (see check_extent).
+Vec3 within_extent(const Value& value) {
+  const Vec3 p = value.vec3();
+  if (!(p.cwiseAbs().maxCoeff() <= SceneLimits::max_extent)) {
+    std::ostringstream limit;
+    limit << SceneLimits::max_extent;
+    value.fail("must lie within " + limit.str() + " of the origin on every axis, got " + describe(value.raw()));
+  }
+  return p;
+}
+
 MeshSettings read_mesh(const Value& value) {
   const Object o = value.object({"resolution", "bounds", "refine"});
   MeshSettings m;
@@ -84,8 +95,8 @@ MeshSettings read_mesh(const Value& value) {
   if (auto v = o.find("bounds")) {
     const Object b = v->object({"min", "max"});
     Aabb box;
-    box.min = b.required("min").vec3();
-    box.max = b.required("max").vec3();
+    box.min = within_extent(b.required("min"));
+    box.max = within_extent(b.required("max"));
     for (int i = 0; i < 3; ++i)
       if (!(box.min[i] < box.max[i]))
         v->fail("\"min\" must be below \"max\" on every axis, got " + describe(b.find("min")->raw()) + " and " +
@@ -98,8 +109,8 @@ MeshSettings read_mesh(const Value& value) {
 Camera read_camera(const Value& value) {
   const Object o = value.object({"eye", "target", "up", "fov"});
   Camera c;
-  c.eye = o.required("eye").vec3();
-  c.target = o.required("target").vec3();
+  c.eye = within_extent(o.required("eye"));
+  c.target = within_extent(o.required("target"));
   if (auto v = o.find("up")) c.up = v->direction();
   if (auto v = o.find("fov")) {
     c.fov = v->number();
@@ -189,6 +200,8 @@ Scene read_scene(const Value& root, const std::filesystem::path& file) {
     if (!find_node(scene.model, *scene.texturing.follow))
       texturing.follow->fail("no node is named \"" + *scene.texturing.follow + "\"");
   }
+
+  check_extent(scene, root);
 
   if (auto v = o.find("mesh")) scene.mesh = read_mesh(*v);
   if (auto v = o.find("camera")) scene.camera = read_camera(*v);

@@ -31,4 +31,7 @@ struct ModelContext {
 };
 Node read_model(const Value& value, const ModelContext& context);
 
+// Refuses a model or support that reaches beyond SceneLimits::max_extent (`root`: the document).
+void check_extent(const Scene& scene, const Value& root);
+
 }  // namespace blobtex::scene_detail

@@ -13,6 +13,13 @@ namespace {
 
 constexpr int kMaxCells = 4096;
 
+// Exported meshes carry (u,v) placed by scale and offset, as floats: both are bounded like
+// coordinates (SceneLimits::max_extent) so that the placed (u,v) stay finite.
+void within_extent(const Value& value, const Vec2& v) {
+  if (!(v.cwiseAbs().maxCoeff() <= SceneLimits::max_extent))
+    value.fail("must be at most 1e+12 in magnitude, got " + describe(value.raw()));
+}
+
 // `cells`: one integer for both directions, or [u, v].
 std::pair<int, int> read_cells(const Value& value) {
   if (value.is_array()) {
@@ -87,8 +94,9 @@ TextureSpec read_texture(const Value& value) {
     if (v->is_number()) spec.scale = Vec2::Constant(v->nonzero());
     else if (v->is_array() && v->raw().size() == 2) spec.scale = {v->element(0).nonzero(), v->element(1).nonzero()};
     else v->fail("must be a number or an array of 2 numbers, got " + describe(v->raw()));
+    within_extent(*v, spec.scale);
   }
-  if (auto v = o.find("offset")) spec.offset = v->vec2();
+  if (auto v = o.find("offset")) within_extent(*v, spec.offset = v->vec2());
   if (auto v = o.find("rotation")) spec.rotation_degrees = v->number();
   return spec;
 }

@@ -1,4 +1,9 @@
 // Seam splitting for export and the stretch measures of a uv map.
+// GCC 12 warns (-Wmaybe-uninitialized, ~130 times) inside its AVX-512 intrinsics' headers where
+// Eigen's JacobiSVD is instantiated with -march=native: false positives, silenced before any
+// header is read (the warnings carry the headers' locations).
+#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+#pragma GCC diagnostic ignored "-Wuninitialized"
 #include "blobtex/render.hpp"
 #include "blobtex/texturing.hpp"
 
@@ -57,17 +62,21 @@ StretchMeasures measure_stretch(const TriangleMesh& mesh, bool periodic) {
     const Vec3 n3 = (p1 - p0).cross(p2 - p0);
     const double a3 = 0.5 * n3.norm();
     if (std::abs(a_uv) < 1e-300 || a3 < 1e-300) { ++m.degenerate; continue; }
-    // Orientation: counted per sign; the minority (by area) are the folded-over triangles.
-    (a_uv < 0 ? negative : positive) += 1;
-    (a_uv < 0 ? area_negative : area_positive) += a3;
     // Jacobian of the map uv → 3D: columns ∂p/∂u, ∂p/∂v (Sander et al.).
     Eigen::Matrix<double, 3, 2> J;
     const double inv = 1 / (2 * a_uv);
     J.col(0) = ((p1 - p0) * e2.y() - (p2 - p0) * e1.y()) * inv;
     J.col(1) = ((p2 - p0) * e1.x() - (p1 - p0) * e2.x()) * inv;
+    // A sliver that passed the area test may still overflow J (JacobiSVD then returns garbage)
+    // or give γ = 0: degenerate too, or the means would be inf.
+    if (!J.allFinite()) { ++m.degenerate; continue; }
     const Eigen::Vector2d sv = Eigen::JacobiSVD<Eigen::Matrix<double, 3, 2>>(J).singularValues();
     const double G = sv[0], g = sv[1];
-    tris.push_back({a3, 0.5 * (G * G + g * g), G, g > 0 ? G / g : std::numeric_limits<double>::infinity()});
+    if (!(g > 0)) { ++m.degenerate; continue; }
+    // Orientation: counted per sign; the minority (by area) are the folded-over triangles.
+    (a_uv < 0 ? negative : positive) += 1;
+    (a_uv < 0 ? area_negative : area_positive) += a3;
+    tris.push_back({a3, 0.5 * (G * G + g * g), G, G / g});
     area3 += a3;
     area_uv += std::abs(a_uv);
   }
