@@ -255,29 +255,33 @@ TEST(Export, MirroredTextureOfAnObjIsTiledAndSamplesTheSame) {
   for (const char* f : {"mirror.glb", "mirror.obj", "mirror.mtl", "mirror.png"}) fs::remove(temp(f));
 }
 
-// A color-blend PLY's layers each take their own texture's placement.
-TEST(Export, LayeredPlyBakesEachLayersTexturePlacement) {
+// A color-blend PLY is not seam-split: its layers keep their supports' (u,v), whose u has
+// period 1 for a reader's per-triangle unwrap, and each layer's comment gives its placement.
+TEST(Export, LayeredPlyKeepsSupportUvsAndNamesEachLayersPlacement) {
   Scene scene = sphere_mapped_blob("color-blend");
   scene.model.children[1].texture = "d";
   scene.textures.at("d").scale = Vec2(4, 2);
   scene.textures.at("d").offset = Vec2(0.5, 0);
+  scene.textures.at("d").rotation_degrees = 15;
+  scene.textures.at("d").wrap = Wrap::mirror;
   const TexturedMesh t = build_textured_mesh(scene, {});
   ASSERT_EQ(t.texturing.layers.size(), 2u);
   const fs::path ply = temp("placed-cb.ply");
   export_textured_mesh(scene, t, ply);
   std::ifstream in(ply, std::ios::binary);
-  std::string line;
-  while (std::getline(in, line) && line != "end_header") {
-  }
-  const UvPlacement c(scene.textures.at("c")), d(scene.textures.at("d"));
+  std::string header, line;
+  while (std::getline(in, line) && line != "end_header") header += line + "\n";
+  EXPECT_NE(header.find("texture c scale 1 1 rotation 0 offset 0 0 wrap repeat\n"), std::string::npos) << header;
+  EXPECT_NE(header.find("texture d scale 4 2 rotation 15 offset 0.5 0 wrap mirror\n"), std::string::npos) << header;
   std::vector<float> row(12);
   for (std::size_t v = 0; v < t.mesh.positions.size(); ++v) {
     in.read(reinterpret_cast<char*>(row.data()), row.size() * sizeof(float));
-    const Vec2 u0 = c(t.texturing.layers[0].uvs[v]), u1 = d(t.texturing.layers[1].uvs[v]);
-    ASSERT_FLOAT_EQ(row[6], float(u0.x())) << v;
-    ASSERT_FLOAT_EQ(row[7], float(u0.y())) << v;
-    ASSERT_FLOAT_EQ(row[9], float(u1.x())) << v;
-    ASSERT_FLOAT_EQ(row[10], float(u1.y())) << v;
+    const Vec2 u0 = t.texturing.layers[0].uvs[v], u1 = t.texturing.layers[1].uvs[v];
+    ASSERT_EQ(row[6], float(u0.x())) << v;
+    ASSERT_EQ(row[7], float(u0.y())) << v;
+    ASSERT_EQ(row[9], float(u1.x())) << v;
+    ASSERT_EQ(row[10], float(u1.y())) << v;
+    ASSERT_TRUE(row[9] >= 0 && row[9] <= 1) << v;  // a support's u, not a placed one
   }
   fs::remove(ply);
 }

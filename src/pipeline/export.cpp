@@ -62,17 +62,26 @@ UvPlacement placement_of(const Scene& scene, const std::string* name) {
 }
 
 // PLY with u<i> v<i> w<i> vertex properties for every primitive layer (color-blend). Seams are
-// not split (each layer has its own); readers unwrap per triangle as our renderer does.
+// not split (each layer has its own); readers unwrap per triangle as our renderer does, so the
+// layers keep their support's (u,v), whose u has period 1, and each layer's comment line gives
+// its texture's placement (UvPlacement) and wrap, to apply after unwrapping.
 void write_layered_ply(const Scene& scene, const TexturedMesh& t, const fs::path& path) {
   const TriangleMesh& m = t.mesh;
   const auto& layers = t.texturing.layers;
-  std::vector<UvPlacement> placements;
-  for (const auto& l : layers) placements.push_back(placement_of(scene, &l.texture));
   write_atomically(path, [&](std::ostream& out) {
     out << "ply\nformat binary_little_endian 1.0\ncomment blobtex color-blend: per primitive i, u<i> v<i> "
-           "are its texture coordinates (its texture's scale, rotation and offset applied) and w<i> its weight "
-           "alpha_i\n";
-    for (const auto& l : layers) out << "comment layer " << l.primitive << " texture " << l.texture << "\n";
+           "are its support's (u,v) and w<i> its weight alpha_i; its texture maps (u,v) as "
+           "Rot(rotation)(uv * scale) + offset, then wraps\n";
+    for (const auto& l : layers) {
+      out << "comment layer " << l.primitive << " texture " << l.texture;
+      if (const auto it = scene.textures.find(l.texture); it != scene.textures.end()) {
+        const TextureSpec& spec = it->second;
+        const char* wrap = spec.wrap == Wrap::clamp ? "clamp" : spec.wrap == Wrap::mirror ? "mirror" : "repeat";
+        out << " scale " << spec.scale.x() << " " << spec.scale.y() << " rotation " << spec.rotation_degrees
+            << " offset " << spec.offset.x() << " " << spec.offset.y() << " wrap " << wrap;
+      }
+      out << "\n";
+    }
     out << "element vertex " << m.positions.size() << "\nproperty float x\nproperty float y\nproperty float z\n"
         << "property float nx\nproperty float ny\nproperty float nz\n";
     for (std::size_t l = 0; l < layers.size(); ++l)
@@ -87,11 +96,10 @@ void write_layered_ply(const Scene& scene, const TexturedMesh& t, const fs::path
       };
       for (int k = 0; k < 3; ++k) put(float(m.positions[v][k]));
       for (int k = 0; k < 3; ++k) put(m.normals.empty() ? 0.0f : float(m.normals[v][k]));
-      for (std::size_t l = 0; l < layers.size(); ++l) {
-        const Vec2 uv = placements[l](layers[l].uvs[v]);
-        put(float(uv.x()));
-        put(float(uv.y()));
-        put(layers[l].weights.empty() ? 1.0f : layers[l].weights[v]);
+      for (const auto& l : layers) {
+        put(float(l.uvs[v].x()));
+        put(float(l.uvs[v].y()));
+        put(l.weights.empty() ? 1.0f : l.weights[v]);
       }
     });
     records.write(m.triangles.size(), 13, [&](std::size_t t, char* p) {
