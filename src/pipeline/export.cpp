@@ -54,6 +54,16 @@ Image mirror_tiles(const Image& im) {
   return out;
 }
 
+// The finest pyramid level whose 2 × 2 tiling stays within an image file's largest side (a
+// 16384² texture would tile to 3 GiB): level 0 for textures up to 8192 texels a side.
+const Image& mirror_source(const Texture& texture) {
+  int level = 0;
+  while (level + 1 < texture.level_count() &&
+         2 * std::max(texture.level(level).width, texture.level(level).height) > SceneLimits::max_texture_side)
+    ++level;
+  return texture.level(level);
+}
+
 // The placement of the scene's texture `name` (identity when there is none).
 UvPlacement placement_of(const Scene& scene, const std::string* name) {
   if (!name) return {};
@@ -176,7 +186,7 @@ void export_textured_mesh(const Scene& scene, const TexturedMesh& textured, cons
   if (texture) {
     fs::path png = path;
     png.replace_extension(".png");
-    write_png(wrap == Wrap::mirror ? mirror_tiles(texture->level(0)) : texture->level(0), png);
+    write_png(wrap == Wrap::mirror ? mirror_tiles(mirror_source(*texture)) : texture->level(0), png);
     write_material(mtl, png, wrap == Wrap::clamp);
     write_obj(mesh, path, mtl);
   } else {
