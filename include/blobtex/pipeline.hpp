@@ -55,10 +55,12 @@ Image render_textured_mesh(const Scene& scene, const TexturedMesh& mesh, const T
                            int height, const Progress& progress = {}, RenderStats* stats = nullptr);
 
 // Writes the mesh by extension: .obj (+ .mtl and the texture .png beside it when textured),
-// .ply (u v vertex properties when textured). Seam vertices are split first. A color-blend mesh
-// (one uv set and weight per primitive) goes only to .ply, as u<i> v<i> w<i> properties; for
-// .obj it is refused with InputError rather than dropping layers. Throws InputError
-// for an unknown extension, RunError when writing fails.
+// .ply (u v vertex properties when textured), .glb (texture embedded; its node turns the
+// camera's up to glTF's +Y). Seam vertices are split first, then the uvs take the texture's
+// placement (UvPlacement) and the wrap goes to the format's sampler (docs/method.md §8). A
+// color-blend mesh (one uv set and weight per primitive) goes only to .ply, as u<i> v<i> w<i>
+// properties with the supports' (u,v); for .obj and .glb it is refused with InputError rather
+// than dropping layers. Throws InputError for an unknown extension, RunError when writing fails.
 void export_textured_mesh(const Scene& scene, const TexturedMesh& mesh, const std::filesystem::path& path);
 // The same with the scene's textures already built (load_textures), for mesh sequences.
 void export_textured_mesh(const Scene& scene, const TexturedMesh& mesh, const TextureSet& textures,
