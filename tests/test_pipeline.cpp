@@ -27,6 +27,15 @@ Scene sphere_mapped_blob(const std::string& method = "single") {
 
 fs::path temp(const std::string& name) { return fs::temp_directory_path() / ("blobtex-pipeline-" + name); }
 
+// Reads a .glb back with tinygltf; false (and the loader's message as a test failure) when it cannot.
+bool load_glb(const fs::path& path, tinygltf::Model& model) {
+  tinygltf::TinyGLTF loader;
+  std::string err, warn;
+  const bool ok = loader.LoadBinaryFromFile(&model, &err, &warn, path.string());
+  EXPECT_TRUE(ok) << path << ": " << err;
+  return ok;
+}
+
 double u_span(const TriangleMesh& m, const Eigen::Vector3i& t) {
   const double a = m.uvs[t[0]].x(), b = m.uvs[t[1]].x(), c = m.uvs[t[2]].x();
   return std::max({a, b, c}) - std::min({a, b, c});
@@ -81,9 +90,7 @@ TEST(Export, GlbHoldsTheMeshUvsAndTexture) {
   const fs::path path = temp("mesh.glb");
   export_textured_mesh(scene, t, path);
   tinygltf::Model model;
-  tinygltf::TinyGLTF loader;
-  std::string err, warn;
-  ASSERT_TRUE(loader.LoadBinaryFromFile(&model, &err, &warn, path.string())) << err;
+  ASSERT_TRUE(load_glb(path, model));
   const TriangleMesh split = split_seams(t.mesh, true);
   ASSERT_EQ(model.meshes.size(), 1u);
   const auto& prim = model.meshes[0].primitives[0];
@@ -103,9 +110,7 @@ TEST(Export, GlbOfAnEmptySurfaceIsAValidFileWithoutMesh) {
   const fs::path path = temp("empty.glb");
   export_textured_mesh(scene, t, path);
   tinygltf::Model model;
-  tinygltf::TinyGLTF loader;
-  std::string err, warn;
-  ASSERT_TRUE(loader.LoadBinaryFromFile(&model, &err, &warn, path.string())) << err;
+  ASSERT_TRUE(load_glb(path, model));
   EXPECT_TRUE(model.meshes.empty());
   EXPECT_TRUE(model.accessors.empty());  // glTF forbids accessors with count 0
   EXPECT_TRUE(model.bufferViews.empty());
@@ -145,10 +150,8 @@ struct GlbUvs {
 };
 GlbUvs read_glb_uvs(const fs::path& path) {
   tinygltf::Model model;
-  tinygltf::TinyGLTF loader;
-  std::string err, warn;
   GlbUvs out;
-  if (!loader.LoadBinaryFromFile(&model, &err, &warn, path.string())) return out;
+  if (!load_glb(path, model)) return out;
   const tinygltf::Accessor& a = model.accessors[model.meshes[0].primitives[0].attributes.at("TEXCOORD_0")];
   const tinygltf::BufferView& view = model.bufferViews[a.bufferView];
   const auto* f = reinterpret_cast<const float*>(model.buffers[view.buffer].data.data() + view.byteOffset + a.byteOffset);
@@ -294,9 +297,7 @@ TEST(Export, GlbNodeTurnsTheScenesUpToPlusY) {
   const fs::path glb = temp("up.glb");
   const auto node_turn = [&] {
     tinygltf::Model model;
-    tinygltf::TinyGLTF loader;
-    std::string err, warn;
-    EXPECT_TRUE(loader.LoadBinaryFromFile(&model, &err, &warn, glb.string())) << err;
+    EXPECT_TRUE(load_glb(glb, model));
     EXPECT_EQ(model.nodes.size(), 1u);
     const std::vector<double>& r = model.nodes[0].rotation;
     return r.empty() ? Eigen::Quaterniond::Identity() : Eigen::Quaterniond(r[3], r[0], r[1], r[2]);

@@ -19,11 +19,6 @@ double scene_time(const Scene& scene, const Options& o) {
   return scene.animation ? scene.animation->start : 0.0;
 }
 
-// color-blend takes its supports and textures from the primitives (the loader checked them).
-bool has_texturing(const Scene& scene) {
-  return scene.texturing.method == Method::color_blend || (scene.texturing.support && scene.texturing.texture);
-}
-
 void require_texturing(const Scene& scene) {
   if (!has_texturing(scene))
     throw InputError(scene.file.string() + ": /texturing: rendering needs a texturing with a support and a texture");
@@ -75,11 +70,7 @@ int run_render(const Options& o) {
 int run_export(const Options& o) {
   const Scene scene = load_scene_for(o);
   const fs::path out = o.output;
-  std::string ext = out.extension().string();
-  for (char& c : ext) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
-  if (ext != ".obj" && ext != ".ply" && ext != ".glb")
-    throw InputError(out.string() + ": unknown mesh format '" + ext + "' (use .obj, .ply or .glb)");
-  check_mesh_format(scene, out);  // before the work: a color-blend scene goes only to .ply
+  check_mesh_format(scene, out);  // before the work: the extension, and color-blend only to .ply
   ProgressBar bar("export", o.quiet);
   PipelineSettings settings;
   settings.time = scene_time(scene, o);

@@ -101,6 +101,9 @@ using TextureSet = std::map<std::string, Texture>;
 
 // The scene's textures, loaded and ready for lookup.
 TextureSet load_textures(const Scene& scene);
+// Whether the scene has what texturing a mesh needs: color-blend (the primitives' own supports
+// and textures, checked by the loader), or a global support and texture.
+bool has_texturing(const Scene& scene);
 
 // A mesh whose per-vertex uvs are made safe for export: vertices of triangles that straddle the
 // u seam or touch a pole are duplicated with the triangle's unwrapped uvs (unwrap_triangle_uv).

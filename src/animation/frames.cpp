@@ -43,11 +43,6 @@ Scene with_animation_camera(const Scene& scene, double aspect) {
 
 namespace {
 
-// Whether the scene has a texturing to give a mesh texture coordinates.
-bool has_texturing(const Scene& scene) {
-  return scene.texturing.method == Method::color_blend || (scene.texturing.support && scene.texturing.texture);
-}
-
 TexturedMesh frame_mesh(const Scene& scene, double time, std::optional<int> resolution, bool texture,
                         const Progress& progress) {
   PipelineSettings settings;

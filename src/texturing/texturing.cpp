@@ -25,6 +25,10 @@ SupportSurface global_support(const Scene& scene, double time) {
 
 bool periodic_u(const SupportShape& shape) { return !std::holds_alternative<PlaneShape>(shape); }
 
+bool has_texturing(const Scene& scene) {
+  return scene.texturing.method == Method::color_blend || (scene.texturing.support && scene.texturing.texture);
+}
+
 TextureSet load_textures(const Scene& scene) {
   TextureSet out;
   for (const auto& [name, spec] : scene.textures) out.emplace(name, Texture(spec));
