@@ -1,9 +1,9 @@
 #!/usr/bin/env bash
 # Checks blobtex's .glb exports with the Khronos glTF validator (the npm package
-# gltf-validator): every bundled scene that exports to .glb, an empty surface, and two frames of
-# `animate --meshes glb`. Prints each file's errors and warnings; exits 1 when any file has an
-# error. Not part of the test suite, which needs nothing outside Debian's packages: this script
-# installs Debian's nodejs and npm when node is missing, and the validator into BUILD/tools/.
+# gltf-validator): every bundled scene that exports to .glb (color-blend ones through their
+# baked atlas), an empty surface, and two frames of `animate --meshes glb`. Prints each file's
+# errors and warnings; exits 1 when any file has an error. Not part of the test suite, which
+# needs nothing outside Debian's packages: this script installs Debian's nodejs and npm when node is missing, and the validator into BUILD/tools/.
 #
 #   scripts/validate-gltf.sh [BUILD]     (default: build, after scripts/build.sh)
 set -euo pipefail
@@ -36,7 +36,7 @@ trap 'rm -rf "$out"' EXIT
 files=()
 for scene in "$root"/scenes/*.json "$root"/scenes/*/*.json; do
   name=$(basename "$(dirname "$scene")")-$(basename "$scene" .json)
-  # A color-blend mesh goes only to .ply (exit 2): nothing to validate.
+  # Scenes without a surface to export (exit 2) are skipped; color-blend ones give a baked atlas.
   if "$cli" export "$scene" -o "$out/$name.glb" --quiet --resolution 48 2>/dev/null; then files+=("$out/$name.glb"); fi
 done
 printf '%s\n' '{"blobtex": 1, "iso": 5, "textures": {"c": {"checker": {"cells": [4, 4]}}},' \

@@ -237,17 +237,20 @@ TEST(Frames, MeshSequenceHoldsEachFramesTexturedMesh) {
   EXPECT_NE(bytes(r.files[0]), bytes(r.files[1]));  // it moves
 }
 
-// Color-blend meshes carry a uv set a primitive: .glb is refused before any frame (nothing
-// written, no folder made), .ply holds every layer.
-TEST(Frames, ColorBlendMeshSequencesGoOnlyToPly) {
+// Color-blend meshes carry a uv set a primitive: .ply holds every layer, .glb their bake.
+TEST(Frames, ColorBlendMeshSequencesKeepLayersInPlyAndBakeThemInGlb) {
   Scene scene = load_scene(tiny_scene());
   scene.texturing.method = Method::color_blend;
   FrameSettings s;
   s.last = 1;
   s.mesh_format = ".glb";
   s.output_dir = scratch() / "blend-glb";
-  EXPECT_THROW(render_frames(scene, s), InputError);
-  EXPECT_FALSE(fs::exists(s.output_dir));
+  const FramesResult g = render_frames(scene, s);
+  ASSERT_EQ(g.files.size(), 1u);
+  const std::string glb = bytes(g.files[0]);
+  EXPECT_EQ(glb.substr(0, 4), "glTF");
+  EXPECT_NE(glb.find("TEXCOORD_0"), std::string::npos);
+  EXPECT_NE(glb.find("image/png"), std::string::npos);
   s.mesh_format = ".ply";
   s.output_dir = scratch() / "blend-ply";
   const FramesResult r = render_frames(scene, s);

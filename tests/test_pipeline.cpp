@@ -1,4 +1,5 @@
 // Scene to outputs: seams and poles of exported meshes, glTF and layered PLY files.
+#include "blobtex/atlas.hpp"
 #include "blobtex/pipeline.hpp"
 #include "blobtex/scene.hpp"
 
@@ -117,13 +118,11 @@ TEST(Export, GlbOfAnEmptySurfaceIsAValidFileWithoutMesh) {
   fs::remove(path);
 }
 
-TEST(Export, ColorBlendGoesToLayeredPlyAndObjIsRefused) {
+TEST(Export, ColorBlendGoesToLayeredPly) {
   Scene scene = sphere_mapped_blob("color-blend");
   scene.model.children[1].texture = "d";
   const TexturedMesh t = build_textured_mesh(scene, {});
   ASSERT_EQ(t.texturing.layers.size(), 2u);
-  EXPECT_THROW(export_textured_mesh(scene, t, temp("cb.obj")), InputError);
-  EXPECT_FALSE(fs::exists(temp("cb.obj")));
   const fs::path ply = temp("cb.ply");
   export_textured_mesh(scene, t, ply);
   std::ifstream in(ply, std::ios::binary);
@@ -317,4 +316,96 @@ TEST(Export, GlbNodeTurnsTheScenesUpToPlusY) {
   const GlbUvs g = read_glb_uvs(glb);  // the data itself is untouched
   EXPECT_EQ(g.st.size(), split_seams(t.mesh, t.periodic).positions.size());
   fs::remove(glb);
+}
+
+// A color-blend mesh to .glb and .obj: its layers baked into one atlas, a chart per triangle
+// (three vertices of its own each), sampled clamped and without mipmaps.
+TEST(Export, ColorBlendGoesToGlbAndObjThroughABakedAtlas) {
+  Scene scene = sphere_mapped_blob("color-blend");
+  scene.model.children[1].texture = "d";
+  const TexturedMesh t = build_textured_mesh(scene, {});
+  ASSERT_EQ(t.texturing.layers.size(), 2u);
+  const std::size_t corners = 3 * t.mesh.triangles.size();
+  const BakedAtlas atlas = bake_atlas(raster_input(scene, t, load_textures(scene)));
+
+  const fs::path glb = temp("cb.glb");
+  export_textured_mesh(scene, t, glb);
+  tinygltf::Model model;
+  ASSERT_TRUE(load_glb(glb, model));
+  const auto& prim = model.meshes.at(0).primitives.at(0);
+  EXPECT_EQ(model.accessors[prim.attributes.at("POSITION")].count, corners);
+  EXPECT_EQ(model.accessors[prim.attributes.at("TEXCOORD_0")].count, corners);
+  ASSERT_EQ(model.images.size(), 1u);
+  EXPECT_EQ(model.images[0].width, atlas.image.width);
+  EXPECT_EQ(model.images[0].height, atlas.image.height);
+  EXPECT_EQ(model.images[0].image, atlas.image.rgb.size() == 0 ? std::vector<unsigned char>{} : [&] {
+    std::vector<unsigned char> rgba;  // tinygltf decodes to RGBA
+    for (std::size_t i = 0; i < atlas.image.rgb.size(); i += 3)
+      rgba.insert(rgba.end(), {atlas.image.rgb[i], atlas.image.rgb[i + 1], atlas.image.rgb[i + 2], 255});
+    return rgba;
+  }());
+  ASSERT_EQ(model.samplers.size(), 1u);
+  EXPECT_EQ(model.samplers[0].wrapS, TINYGLTF_TEXTURE_WRAP_CLAMP_TO_EDGE);
+  EXPECT_EQ(model.samplers[0].wrapT, TINYGLTF_TEXTURE_WRAP_CLAMP_TO_EDGE);
+  EXPECT_EQ(model.samplers[0].minFilter, TINYGLTF_TEXTURE_FILTER_LINEAR);
+
+  const fs::path obj = temp("cb.obj"), mtl = temp("cb.mtl"), png = temp("cb.png");
+  export_textured_mesh(scene, t, obj);
+  std::ifstream in(obj);
+  std::size_t v = 0, vt = 0, f = 0;
+  for (std::string line; std::getline(in, line);) {
+    v += line.rfind("v ", 0) == 0, vt += line.rfind("vt ", 0) == 0, f += line.rfind("f ", 0) == 0;
+  }
+  EXPECT_EQ(v, corners);
+  EXPECT_EQ(vt, corners);
+  EXPECT_EQ(f, t.mesh.triangles.size());
+  std::ifstream m(mtl);
+  const std::string material((std::istreambuf_iterator<char>(m)), {});
+  EXPECT_NE(material.find("map_Kd -clamp on " + png.filename().string()), std::string::npos) << material;
+  EXPECT_EQ(read_image(png).rgb, atlas.image.rgb);
+  for (const fs::path& p : {glb, obj, mtl, png}) fs::remove(p);
+}
+
+// The baked mesh, rendered with its atlas as its one texture, shows what the layered mesh
+// shows: the same colors up to the atlas's resampling.
+TEST(Export, BakedAtlasRendersAsTheLayeredMesh) {
+  Scene scene = sphere_mapped_blob("color-blend");
+  scene.model.children[1].texture = "d";
+  const TexturedMesh t = build_textured_mesh(scene, {});
+  const TextureSet textures = load_textures(scene);
+  const RasterInput layered = raster_input(scene, t, textures);
+  AtlasSettings s;
+  s.max_cell = 32;  // denser than the render: its coarser mip levels are read too
+  const BakedAtlas atlas = bake_atlas(layered, s);
+  const fs::path png = temp("atlas.png");
+  write_png(atlas.image, png);
+  TextureSpec spec;
+  spec.pattern = ImagePattern{png};
+  spec.wrap = Wrap::clamp;
+  const Texture texture(spec);
+  RasterInput baked;
+  baked.mesh = &atlas.mesh;
+  baked.layers = {TextureLayer{nullptr, nullptr, &texture, false, false}};
+  Aabb box;
+  for (const Vec3& p : t.mesh.positions) box.extend(p);
+  RenderSettings view = render_settings(scene, box);
+  view.image.width = 480, view.image.height = 360;
+  view.camera = frame_bounds(box, 480.0 / 360);
+  const Image a = rasterize(layered, view), b = rasterize(baked, view);
+  double sum = 0;
+  long surface = 0, far = 0;
+  for (std::size_t i = 0; i < a.rgb.size(); i += 3) {
+    int d = 0;
+    for (int c = 0; c < 3; ++c) d = std::max(d, std::abs(int(a.rgb[i + c]) - int(b.rgb[i + c])));
+    const bool background = a.rgb[i] == b.rgb[i] && d == 0 && a.rgb[i] == a.rgb[0];
+    if (background) continue;
+    ++surface;
+    sum += d;
+    far += d > 64;
+  }
+  ASSERT_GT(surface, 10000);
+  // Measured: 2.08 and 26 of 42 903 (6e-4); without the charts' margins 3.86 and 79.
+  EXPECT_LT(sum / surface, 3.0) << "mean largest channel difference, of 255";
+  EXPECT_LT(double(far) / surface, 0.0015) << far << " of " << surface << " pixels differ by more than a quarter";
+  fs::remove(png);
 }

@@ -70,7 +70,7 @@ int run_render(const Options& o) {
 int run_export(const Options& o) {
   const Scene scene = load_scene_for(o);
   const fs::path out = o.output;
-  check_mesh_format(scene, out);  // before the work: the extension, and color-blend only to .ply
+  check_mesh_format(out);  // before the work
   ProgressBar bar("export", o.quiet);
   PipelineSettings settings;
   settings.time = scene_time(scene, o);
@@ -78,11 +78,18 @@ int run_export(const Options& o) {
   settings.texture = has_texturing(scene);
   settings.progress = bar.callback();
   const TexturedMesh mesh = build_textured_mesh(scene, settings);
-  export_textured_mesh(scene, mesh, out);
+  const MeshFile file = export_textured_mesh(scene, mesh, out);
   bar.done();
-  if (!o.quiet)
-    std::cerr << "blobtex: wrote " << out.string() << " (" << mesh.mesh.positions.size() << " vertices, "
-              << mesh.mesh.triangles.size() << " triangles" << (mesh.textured ? ", textured" : "") << ")\n";
+  if (o.quiet) return 0;
+  std::cerr << "blobtex: wrote " << out.string() << " (" << file.vertices << " vertices, " << file.triangles
+            << " triangles";
+  if (mesh.textured && mesh.texturing.layers.size() > 1 && !file.atlas)
+    std::cerr << ", " << mesh.texturing.layers.size() << " uv layers";
+  else if (file.uvs)
+    std::cerr << ", textured";
+  if (file.image_width > 0)
+    std::cerr << ", " << file.image_width << "x" << file.image_height << (file.atlas ? " baked atlas" : " texture");
+  std::cerr << ")\n";
   return 0;
 }
 

@@ -46,6 +46,11 @@ struct TexturedMesh {
 // triangles across faults of the mapping (refine_faults, mesh.refine levels).
 TexturedMesh build_textured_mesh(const Scene& scene, const PipelineSettings& settings);
 
+// The rasterizer's input for a textured mesh: one layer per uv set of mesh.texturing, with its
+// texture from `textures` (load_textures); no overlays. Throws InputError for a layer whose
+// texture the scene does not define.
+RasterInput raster_input(const Scene& scene, const TexturedMesh& mesh, const TextureSet& textures);
+
 // Renders the textured mesh with the rasterizer (trajectories drawn over it when recorded).
 Image render_textured_mesh(const Scene& scene, const TexturedMesh& mesh, int width, int height,
                            const Progress& progress = {}, RenderStats* stats = nullptr);
@@ -54,21 +59,31 @@ Image render_textured_mesh(const Scene& scene, const TexturedMesh& mesh, int wid
 Image render_textured_mesh(const Scene& scene, const TexturedMesh& mesh, const TextureSet& textures, int width,
                            int height, const Progress& progress = {}, RenderStats* stats = nullptr);
 
+// What export_textured_mesh wrote: the file's own counts (seam splits and atlas charts add
+// vertices to the surface's).
+struct MeshFile {
+  std::size_t vertices = 0, triangles = 0;
+  bool uvs = false;                       // texture coordinates written
+  int image_width = 0, image_height = 0;  // the texture image embedded or written beside it (0: none)
+  bool atlas = false;                     // that image is a baked atlas (color-blend to .glb/.obj)
+};
+
 // Writes the mesh by extension: .obj (+ .mtl and the texture .png beside it when textured),
 // .ply (u v vertex properties when textured), .glb (texture embedded; its node turns the
 // camera's up to glTF's +Y). Seam vertices are split first, then the uvs take the texture's
 // placement (UvPlacement) and the wrap goes to the format's sampler (docs/method.md §8). A
-// color-blend mesh (one uv set and weight per primitive) goes only to .ply, as u<i> v<i> w<i>
-// properties with the supports' (u,v); for .obj and .glb it is refused with InputError rather
-// than dropping layers. Throws InputError for an unknown extension, RunError when writing fails.
-void export_textured_mesh(const Scene& scene, const TexturedMesh& mesh, const std::filesystem::path& path);
+// color-blend mesh (one uv set and weight per primitive) goes to .ply as u<i> v<i> w<i>
+// properties with the supports' (u,v); to .obj and .glb its layers are baked into one atlas
+// image with a chart per triangle (bake_atlas), sampled clamped and without mipmaps. Returns
+// what was written. Throws InputError for an unknown extension, RunError when writing fails.
+MeshFile export_textured_mesh(const Scene& scene, const TexturedMesh& mesh, const std::filesystem::path& path);
 // The same with the scene's textures already built (load_textures), for mesh sequences.
-void export_textured_mesh(const Scene& scene, const TexturedMesh& mesh, const TextureSet& textures,
-                          const std::filesystem::path& path);
-// Throws InputError, naming `path`, when export_textured_mesh would refuse a mesh of this scene
-// at `path` (unknown extension; a color-blend mesh to anything but .ply): checked before
-// meshing, so that no one waits for a mesh that cannot be written.
-void check_mesh_format(const Scene& scene, const std::filesystem::path& path);
+MeshFile export_textured_mesh(const Scene& scene, const TexturedMesh& mesh, const TextureSet& textures,
+                              const std::filesystem::path& path);
+// Throws InputError, naming `path`, when export_textured_mesh would refuse it (an extension
+// other than .obj, .ply and .glb): checked before meshing, so that no one waits for a mesh
+// that cannot be written.
+void check_mesh_format(const std::filesystem::path& path);
 
 // Writes recorded trajectories as polylines: .obj (`l` elements) or .ply (edges).
 void export_trajectories(const std::vector<Trajectory>& trajectories, const std::filesystem::path& path);

@@ -97,7 +97,7 @@ FramesResult render_frames(const Scene& input, const FrameSettings& s) {
   const int width = s.width.value_or(input.image.width), height = s.height.value_or(input.image.height);
   if (width < 1 || height < 1) throw InputError("frame size must be positive");
   const bool meshes = !s.mesh_format.empty();
-  if (meshes) check_mesh_format(input, frame_path(s.output_dir, first, s.mesh_format));
+  if (meshes) check_mesh_format(frame_path(s.output_dir, first, s.mesh_format));
   make_folder(s.output_dir);
   // A mesh needs no camera (framing the whole animation polygonizes up to 16 frames).
   const Scene scene = meshes ? input : with_animation_camera(input, double(width) / height);

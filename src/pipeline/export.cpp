@@ -2,6 +2,7 @@
 #include "gltf.hpp"
 #include "mesh/ply_records.hpp"
 
+#include "blobtex/atlas.hpp"
 #include "blobtex/output.hpp"
 #include "blobtex/pipeline.hpp"
 
@@ -125,9 +126,37 @@ const Texture* scene_texture(const Scene& scene, const TextureSet& textures) {
   return it == textures.end() ? nullptr : &it->second;
 }
 
-std::string color_blend_refusal(const fs::path& path, const std::string& ext) {
-  return path.string() + ": a color-blend mesh carries one uv set and weight per primitive; only .ply can hold them (" +
-         ext + " would keep one)";
+// The OBJ with its material and texture image beside it; the OBJ goes last so a complete OBJ
+// never points at a missing material.
+void write_textured_obj(const TriangleMesh& mesh, const Image& image, bool clamp, const fs::path& path) {
+  fs::path mtl = path, png = path;
+  mtl.replace_extension(".mtl");
+  png.replace_extension(".png");
+  write_png(image, png);
+  write_material(mtl, png, clamp);
+  write_obj(mesh, path, mtl);
+}
+
+// The camera's up, which the renders show as up (glTF's node turns it to +Y).
+Vec3 scene_up(const Scene& scene) { return scene.camera ? scene.camera->up : Camera{}.up; }
+
+MeshFile written(const TriangleMesh& mesh, const Image* image = nullptr, bool atlas = false) {
+  MeshFile f;
+  f.vertices = mesh.positions.size();
+  f.triangles = mesh.triangles.size();
+  f.uvs = !mesh.uvs.empty();
+  if (image) f.image_width = image->width, f.image_height = image->height;
+  f.atlas = atlas;
+  return f;
+}
+
+// A color-blend mesh to a format with one uv set: its layers baked into an atlas (bake_atlas).
+MeshFile write_baked(const Scene& scene, const TexturedMesh& t, const TextureSet& textures, const std::string& ext,
+                     const fs::path& path) {
+  const BakedAtlas atlas = bake_atlas(raster_input(scene, t, textures));
+  if (ext == ".glb") write_glb(atlas.mesh, {&atlas.image, Wrap::clamp, false}, scene_up(scene), path);
+  else write_textured_obj(atlas.mesh, atlas.image, true, path);
+  return written(atlas.mesh, &atlas.image, true);
 }
 
 void check_extension(const fs::path& path, const std::string& ext) {
@@ -137,27 +166,23 @@ void check_extension(const fs::path& path, const std::string& ext) {
 
 }  // namespace
 
-void check_mesh_format(const Scene& scene, const fs::path& path) {
+void check_mesh_format(const fs::path& path) { check_extension(path, lower_extension(path)); }
+
+MeshFile export_textured_mesh(const Scene& scene, const TexturedMesh& textured, const fs::path& path) {
   const std::string ext = lower_extension(path);
-  check_extension(path, ext);
-  // Decided by the method, before any layer exists: a color-blend mesh has one layer a primitive.
-  if (scene.texturing.method == Method::color_blend && ext != ".ply") throw InputError(color_blend_refusal(path, ext));
+  // Only a textured .glb or .obj carries texture images.
+  const bool images = textured.textured && (ext == ".glb" || ext == ".obj");
+  return export_textured_mesh(scene, textured, images ? load_textures(scene) : TextureSet{}, path);
 }
 
-void export_textured_mesh(const Scene& scene, const TexturedMesh& textured, const fs::path& path) {
-  const std::string ext = lower_extension(path);
-  // Only a textured .glb or .obj carries the texture image.
-  const bool image = textured.textured && textured.texturing.layers.size() <= 1 && (ext == ".glb" || ext == ".obj");
-  export_textured_mesh(scene, textured, image ? load_textures(scene) : TextureSet{}, path);
-}
-
-void export_textured_mesh(const Scene& scene, const TexturedMesh& textured, const TextureSet& textures,
-                          const fs::path& path) {
+MeshFile export_textured_mesh(const Scene& scene, const TexturedMesh& textured, const TextureSet& textures,
+                              const fs::path& path) {
   const std::string ext = lower_extension(path);
   check_extension(path, ext);
   if (textured.textured && textured.texturing.layers.size() > 1) {
-    if (ext != ".ply") throw InputError(color_blend_refusal(path, ext));
-    return write_layered_ply(scene, textured, path);
+    if (ext != ".ply") return write_baked(scene, textured, textures, ext, path);
+    write_layered_ply(scene, textured, path);
+    return written(textured.mesh);
   }
   // Seams are split into a copy only when there are uvs to split by. The copy's uvs then take
   // the texture's placement (scale, rotation, offset; not its wrap, which is the sampler's):
@@ -173,25 +198,26 @@ void export_textured_mesh(const Scene& scene, const TexturedMesh& textured, cons
     for (Vec2& uv : split->uvs) uv = half * placement(uv);
   }
   const TriangleMesh& mesh = split ? *split : textured.mesh;
-  if (ext == ".ply") return write_ply(mesh, path);
+  if (ext == ".ply") {
+    write_ply(mesh, path);
+    return written(mesh);
+  }
+  const Image* image = texture ? &texture->level(0) : nullptr;
   if (ext == ".glb") {
-    const Vec3 up = scene.camera ? scene.camera->up : Camera{}.up;  // what the renders show as up
-    return write_glb(mesh, texture ? &texture->level(0) : nullptr, wrap, up, path);
+    write_glb(mesh, {image, wrap, true}, scene_up(scene), path);
+    return written(mesh, image);
   }
-  if (!textured.textured) return write_obj(mesh, path);
-  // OBJ with its material and texture image beside it; the OBJ goes last so a complete OBJ
-  // never points at a missing material.
-  fs::path mtl = path;
-  mtl.replace_extension(".mtl");
-  if (texture) {
-    fs::path png = path;
-    png.replace_extension(".png");
-    write_png(wrap == Wrap::mirror ? mirror_tiles(mirror_source(*texture)) : texture->level(0), png);
-    write_material(mtl, png, wrap == Wrap::clamp);
-    write_obj(mesh, path, mtl);
-  } else {
+  if (!texture) {
     write_obj(mesh, path);
+    return written(mesh);
   }
+  if (wrap != Wrap::mirror) {
+    write_textured_obj(mesh, *image, wrap == Wrap::clamp, path);
+    return written(mesh, image);
+  }
+  const Image tiles = mirror_tiles(mirror_source(*texture));
+  write_textured_obj(mesh, tiles, false, path);
+  return written(mesh, &tiles);
 }
 
 void export_trajectories(const std::vector<Trajectory>& trajectories, const fs::path& path) {

@@ -1,4 +1,8 @@
 // Binary glTF 2.0 (.glb) export through tinygltf: one mesh, one material with the texture.
+// Eigen's FromTwoVectors instantiates JacobiSVD, whose AVX-512 intrinsics draw GCC 12's false
+// -Wmaybe-uninitialized warnings (as in seams.cpp): silenced before any header is read.
+#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+#pragma GCC diagnostic ignored "-Wuninitialized"
 #include "gltf.hpp"
 
 #include "blobtex/output.hpp"
@@ -51,16 +55,16 @@ int gltf_wrap(Wrap wrap) {
   return TINYGLTF_TEXTURE_WRAP_REPEAT;
 }
 
-void add_texture(tinygltf::Model& model, const Image& image, Wrap wrap, tinygltf::Material& material) {
-  const std::vector<unsigned char> png = encode_png(image);
+void add_texture(tinygltf::Model& model, const GlbTexture& t, tinygltf::Material& material) {
+  const std::vector<unsigned char> png = encode_png(*t.image);
   tinygltf::Image img;
   img.bufferView = add_view(model, png.data(), png.size(), 0);
   img.mimeType = "image/png";
   model.images.push_back(img);
   tinygltf::Sampler sampler;
   sampler.magFilter = TINYGLTF_TEXTURE_FILTER_LINEAR;
-  sampler.minFilter = TINYGLTF_TEXTURE_FILTER_LINEAR_MIPMAP_LINEAR;
-  sampler.wrapS = sampler.wrapT = gltf_wrap(wrap);
+  sampler.minFilter = t.mipmaps ? TINYGLTF_TEXTURE_FILTER_LINEAR_MIPMAP_LINEAR : TINYGLTF_TEXTURE_FILTER_LINEAR;
+  sampler.wrapS = sampler.wrapT = gltf_wrap(t.wrap);
   model.samplers.push_back(sampler);
   tinygltf::Texture texture;
   texture.sampler = 0;
@@ -71,8 +75,7 @@ void add_texture(tinygltf::Model& model, const Image& image, Wrap wrap, tinygltf
 
 }  // namespace
 
-void write_glb(const TriangleMesh& mesh, const Image* texture, Wrap wrap, const Vec3& up,
-               const std::filesystem::path& path) {
+void write_glb(const TriangleMesh& mesh, const GlbTexture& texture, const Vec3& up, const std::filesystem::path& path) {
   tinygltf::Model model;
   model.asset.version = "2.0";
   model.asset.generator = "blobtex";
@@ -123,7 +126,7 @@ void write_glb(const TriangleMesh& mesh, const Image* texture, Wrap wrap, const 
   material.name = "blobtex";
   material.pbrMetallicRoughness.metallicFactor = 0;
   material.pbrMetallicRoughness.roughnessFactor = 0.8;
-  if (texture && !uvs.empty()) add_texture(model, *texture, wrap, material);
+  if (texture.image && !uvs.empty()) add_texture(model, texture, material);
   model.materials.push_back(material);
   prim.material = 0;
 

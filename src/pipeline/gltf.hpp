@@ -8,12 +8,17 @@
 
 namespace blobtex {
 
+// The texture of a .glb: its image and how viewers are to sample it.
+struct GlbTexture {
+  const Image* image = nullptr;  // none: an untextured material
+  Wrap wrap = Wrap::repeat;      // glTF's REPEAT, CLAMP_TO_EDGE or MIRRORED_REPEAT
+  bool mipmaps = true;           // false for atlases, whose coarser levels would mix charts
+};
+
 // Writes a .glb with positions, normals, TEXCOORD_0 (when uvs are present) and the texture
-// embedded as PNG (when given), sampled with `wrap` (glTF's REPEAT, CLAMP_TO_EDGE or
-// MIRRORED_REPEAT), through a temporary file. glTF is +Y up: the mesh's node turns the scene's
-// `up` (the camera's) to +Y, so that viewers show the surface upright, with the vertex data
-// left in scene coordinates.
-void write_glb(const TriangleMesh& mesh, const Image* texture, Wrap wrap, const Vec3& up,
-               const std::filesystem::path& path);
+// embedded as PNG (when given), through a temporary file. glTF is +Y up: the mesh's node turns
+// the scene's `up` (the camera's) to +Y, so that viewers show the surface upright, with the
+// vertex data left in scene coordinates.
+void write_glb(const TriangleMesh& mesh, const GlbTexture& texture, const Vec3& up, const std::filesystem::path& path);
 
 }  // namespace blobtex

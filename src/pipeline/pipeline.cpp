@@ -62,13 +62,7 @@ TexturedMesh build_textured_mesh(const Scene& scene, const PipelineSettings& set
   return out;
 }
 
-Image render_textured_mesh(const Scene& scene, const TexturedMesh& mesh, int width, int height,
-                           const Progress& progress, RenderStats* stats) {
-  return render_textured_mesh(scene, mesh, load_textures(scene), width, height, progress, stats);
-}
-
-Image render_textured_mesh(const Scene& scene, const TexturedMesh& mesh, const TextureSet& textures, int width,
-                           int height, const Progress& progress, RenderStats* stats) {
+RasterInput raster_input(const Scene& scene, const TexturedMesh& mesh, const TextureSet& textures) {
   RasterInput input;
   input.mesh = &mesh.mesh;
   for (const UvLayer& l : mesh.texturing.layers) {
@@ -82,6 +76,17 @@ Image render_textured_mesh(const Scene& scene, const TexturedMesh& mesh, const T
     layer.poles = l.poles;
     input.layers.push_back(layer);
   }
+  return input;
+}
+
+Image render_textured_mesh(const Scene& scene, const TexturedMesh& mesh, int width, int height,
+                           const Progress& progress, RenderStats* stats) {
+  return render_textured_mesh(scene, mesh, load_textures(scene), width, height, progress, stats);
+}
+
+Image render_textured_mesh(const Scene& scene, const TexturedMesh& mesh, const TextureSet& textures, int width,
+                           int height, const Progress& progress, RenderStats* stats) {
+  RasterInput input = raster_input(scene, mesh, textures);
   for (const Trajectory& t : mesh.texturing.trajectories)
     if (t.path.size() >= 2) input.overlays.push_back(Polyline3{t.path, trajectory_color(t.primitive), 1.2, true});
   // Frame what was actually extracted, not the (padded) polygonizer box.

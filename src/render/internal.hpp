@@ -71,6 +71,9 @@ struct Tile {
   double sample_y(int sy) const { return ys[size_t(sy)]; }
 };
 
+// Throws std::invalid_argument, naming `caller`, for a RasterInput whose arrays disagree: no
+// mesh, a layer without a texture, attribute arrays of the wrong size, indices out of range.
+void check_input(const RasterInput& in, const char* caller);
 // The pixels the near-clipped triangle may cover (clamped to the image); empty when it is
 // off screen, behind the eye or degenerate. `clipped` tells whether it crossed the near plane.
 Rect triangle_bounds(const Frame& frame, int t, bool* clipped);

@@ -39,6 +39,30 @@ void Tile::reset(const Rect& r, int grid_side) {
   for (int j = 0; j < sh; ++j) ys[size_t(j)] = rect.y0 + (j + 0.5) / grid;
 }
 
+namespace {
+void check_size(const char* caller, size_t n, size_t expected, const char* what) {
+  if (n != expected)
+    throw std::invalid_argument(std::string(caller) + ": " + what + " has " + std::to_string(n) +
+                                " entries, expected " + std::to_string(expected));
+}
+}  // namespace
+
+void check_input(const RasterInput& in, const char* caller) {
+  const std::string who(caller);
+  if (!in.mesh) throw std::invalid_argument(who + ": no mesh");
+  const TriangleMesh& mesh = *in.mesh;
+  const size_t nv = mesh.positions.size();
+  if (!mesh.normals.empty()) check_size(caller, mesh.normals.size(), nv, "mesh normals");
+  for (const TextureLayer& layer : in.layers) {
+    if (!layer.texture) throw std::invalid_argument(who + ": texture layer without a texture");
+    check_size(caller, layer.uvs ? layer.uvs->size() : mesh.uvs.size(), nv, "layer uvs");
+    if (layer.weights) check_size(caller, layer.weights->size(), nv, "layer weights");
+  }
+  for (const Eigen::Vector3i& t : mesh.triangles)
+    if ((t.array() < 0).any() || (t.array() >= int(nv)).any())
+      throw std::invalid_argument(who + ": triangle index out of range");
+}
+
 }  // namespace render_detail
 
 namespace {
@@ -47,26 +71,9 @@ using namespace render_detail;
 
 constexpr int max_grid = 16;
 
-void check_size(size_t n, size_t expected, const char* what) {
-  if (n != expected)
-    throw std::invalid_argument(std::string("rasterize: ") + what + " has " + std::to_string(n) +
-                                " entries, expected " + std::to_string(expected));
-}
-
 void validate(const RasterInput& in, const RenderSettings& s) {
-  if (!in.mesh) throw std::invalid_argument("rasterize: no mesh");
+  check_input(in, "rasterize");
   if (s.image.width < 1 || s.image.height < 1) throw std::invalid_argument("rasterize: image size must be positive");
-  const TriangleMesh& mesh = *in.mesh;
-  const size_t nv = mesh.positions.size();
-  if (!mesh.normals.empty()) check_size(mesh.normals.size(), nv, "mesh normals");
-  for (const TextureLayer& layer : in.layers) {
-    if (!layer.texture) throw std::invalid_argument("rasterize: texture layer without a texture");
-    check_size(layer.uvs ? layer.uvs->size() : mesh.uvs.size(), nv, "layer uvs");
-    if (layer.weights) check_size(layer.weights->size(), nv, "layer weights");
-  }
-  for (const Eigen::Vector3i& t : mesh.triangles)
-    if ((t.array() < 0).any() || (t.array() >= int(nv)).any())
-      throw std::invalid_argument("rasterize: triangle index out of range");
 }
 
 Frame make_frame(const RasterInput& in, const RenderSettings& s) {
