@@ -3,7 +3,8 @@
 # gltf-validator): every bundled scene that exports to .glb (color-blend ones through their
 # baked atlas), an empty surface, and two frames of `animate --meshes glb`. Prints each file's
 # errors and warnings; exits 1 when any file has an error. Not part of the test suite, which
-# needs nothing outside Debian's packages: this script installs Debian's nodejs and npm when node is missing, and the validator into BUILD/tools/.
+# needs nothing outside Debian's packages: this script installs Debian's nodejs and npm when node
+# is missing, and the validator into BUILD/tools/.
 #
 #   scripts/validate-gltf.sh [BUILD]     (default: build, after scripts/build.sh)
 set -euo pipefail

@@ -404,8 +404,9 @@ TEST(Export, BakedAtlasRendersAsTheLayeredMesh) {
     far += d > 64;
   }
   ASSERT_GT(surface, 10000);
-  // Measured: 2.08 and 26 of 42 903 (6e-4); without the charts' margins 3.86 and 79.
-  EXPECT_LT(sum / surface, 3.0) << "mean largest channel difference, of 255";
-  EXPECT_LT(double(far) / surface, 0.0015) << far << " of " << surface << " pixels differ by more than a quarter";
+  // Measured: 1.58 and 7 of 42 880 (1.6e-4); with cells in mesh order and no pairs 2.08 and 26,
+  // and with no margins either 3.86 and 79.
+  EXPECT_LT(sum / surface, 2.5) << "mean largest channel difference, of 255";
+  EXPECT_LT(double(far) / surface, 0.0008) << far << " of " << surface << " pixels differ by more than a quarter";
   fs::remove(png);
 }
