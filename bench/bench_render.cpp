@@ -2,8 +2,10 @@
 // samples shaded and triangles drawn per second at 800×600, 4 samples per pixel, on 1 and 2
 // threads (tbb::global_control), to show both cores busy. rasterize_scene builds the scene's
 // textures in each render, as `blobtex render` and `export` do; rasterize_frame takes them
-// built, as each frame of an animation does. And building a texture (pattern and mip pyramid).
+// built, as each frame of an animation does. And building a texture (pattern and mip pyramid),
+// and baking Figure 6's color-blend layers into an atlas (what `export` to .glb/.obj adds).
 //   build/bench/bench_render [--benchmark_filter=demo]
+#include "blobtex/atlas.hpp"
 #include "blobtex/pipeline.hpp"
 #include "blobtex/texture.hpp"
 
@@ -85,6 +87,27 @@ void texture_build(benchmark::State& state, int threads) {
   state.counters["threads"] = double(tbb::global_control::active_value(tbb::global_control::max_allowed_parallelism));
 }
 
+const std::string fig06 = BLOBTEX_SOURCE_DIR "/scenes/paper/fig06.json";
+
+// bake_atlas over the textured mesh (built once, outside the timing): texels and triangles a second.
+void atlas_bake(benchmark::State& state, const std::string& file, int threads) {
+  const Prepared& p = prepare(file);
+  const TextureSet textures = load_textures(p.scene);
+  const RasterInput input = raster_input(p.scene, p.mesh, textures);
+  tbb::global_control limit(tbb::global_control::max_allowed_parallelism, threads);
+  double texels = 0, triangles = 0;
+  for (auto _ : state) {
+    const BakedAtlas atlas = bake_atlas(input);
+    benchmark::DoNotOptimize(atlas.image.rgb.data());
+    texels += double(atlas.image.width) * atlas.image.height;
+    triangles += double(atlas.mesh.triangles.size());
+  }
+  state.counters["texels/s"] = benchmark::Counter(texels, benchmark::Counter::kIsRate);
+  state.counters["triangles/s"] = benchmark::Counter(triangles, benchmark::Counter::kIsRate);
+  state.counters["layers"] = double(input.layers.size());
+  state.counters["threads"] = double(tbb::global_control::active_value(tbb::global_control::max_allowed_parallelism));
+}
+
 }  // namespace
 
 BENCHMARK_CAPTURE(rasterize_scene, demo_800x600_1thread, demo, 1)->Unit(benchmark::kMillisecond)->UseRealTime();
@@ -93,5 +116,7 @@ BENCHMARK_CAPTURE(rasterize_frame, demo_800x600_1thread, demo, 1)->Unit(benchmar
 BENCHMARK_CAPTURE(rasterize_frame, demo_800x600_2threads, demo, 2)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK_CAPTURE(texture_build, checker_16x8_1thread, 1)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK_CAPTURE(texture_build, checker_16x8_2threads, 2)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK_CAPTURE(atlas_bake, fig06_1thread, fig06, 1)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK_CAPTURE(atlas_bake, fig06_2threads, fig06, 2)->Unit(benchmark::kMillisecond)->UseRealTime();
 
 BENCHMARK_MAIN();
