@@ -160,6 +160,23 @@ TEST(Cli, ExportWritesObjWithMaterialAndTexture) {
   EXPECT_EQ(v, vt);  // one uv per (seam-split) vertex
 }
 
+// A color-blend scene (Figure 5) to .glb: its layers baked into an atlas, and the line says what
+// the file holds (three vertices a triangle, the atlas's size), not the surface's own counts.
+TEST(Cli, ExportOfAColorBlendSceneToGlbReportsItsAtlas) {
+  const fs::path fig05 = fs::path(BLOBTEX_SOURCE_DIR) / "scenes/paper/fig05.json";
+  const fs::path glb = scratch() / "fig05.glb";
+  const CliRun r = run("export " + fig05.string() + " -o " + glb.string() + " --resolution 20");
+  ASSERT_EQ(r.code, 0) << r.err;
+  EXPECT_TRUE(fs::exists(glb));
+  const auto at = r.err.find(" vertices, "), end = r.err.find(" triangles");
+  ASSERT_NE(at, std::string::npos) << r.err;
+  const long vertices = std::stol(r.err.substr(r.err.rfind('(', at) + 1)), triangles = std::stol(r.err.substr(at + 11, end));
+  EXPECT_EQ(vertices, 3 * triangles) << r.err;
+  EXPECT_NE(r.err.find(" baked atlas)"), std::string::npos) << r.err;
+  const CliRun ply = run("export " + fig05.string() + " -o " + (scratch() / "fig05.ply").string() + " --resolution 20");
+  EXPECT_NE(ply.err.find(" 2 uv layers)"), std::string::npos) << ply.err;
+}
+
 TEST(Cli, StatsReportsRayTracerCounts) {
   const fs::path scene = fs::path(BLOBTEX_SOURCE_DIR) / "scenes/primitives/point.json";
   const fs::path out = scratch() / "stats.json";
