@@ -173,6 +173,13 @@ TEST(Cli, ExportOfAColorBlendSceneToGlbReportsItsAtlas) {
   const long vertices = std::stol(r.err.substr(r.err.rfind('(', at) + 1)), triangles = std::stol(r.err.substr(at + 11, end));
   EXPECT_EQ(vertices, 3 * triangles) << r.err;
   EXPECT_NE(r.err.find(" baked atlas)"), std::string::npos) << r.err;
+  // --atlas 128: the atlas's larger side within 128 (its cells are 7 texels, 18 to a row).
+  const CliRun small = run("export " + fig05.string() + " -o " + glb.string() + " --resolution 20 --atlas 128");
+  const auto x = small.err.find("x", small.err.rfind(", "));
+  ASSERT_NE(x, std::string::npos) << small.err;
+  const int w = std::stoi(small.err.substr(small.err.rfind(", ") + 2)), h = std::stoi(small.err.substr(x + 1));
+  EXPECT_EQ(std::max(w, h), 126) << small.err;
+  EXPECT_EQ(run("export " + fig05.string() + " -o " + glb.string() + " --atlas 63").code, 2);
   const CliRun ply = run("export " + fig05.string() + " -o " + (scratch() / "fig05.ply").string() + " --resolution 20");
   EXPECT_NE(ply.err.find(" 2 uv layers)"), std::string::npos) << ply.err;
 }

@@ -70,6 +70,7 @@ int run_animate(const Options& o) {
   s.height = o.height;
   s.resolution = o.resolution;
   if (meshes) s.mesh_format = "." + o.meshes;
+  if (o.atlas) s.atlas.max_side = *o.atlas;
   s.output_dir = o.output;
   s.progress = bar.callback();
   const FramesResult r = render_frames(scene, s);

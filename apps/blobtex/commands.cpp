@@ -78,7 +78,9 @@ int run_export(const Options& o) {
   settings.texture = has_texturing(scene);
   settings.progress = bar.callback();
   const TexturedMesh mesh = build_textured_mesh(scene, settings);
-  const MeshFile file = export_textured_mesh(scene, mesh, out);
+  AtlasSettings atlas;
+  if (o.atlas) atlas.max_side = *o.atlas;
+  const MeshFile file = export_textured_mesh(scene, mesh, out, atlas);
   bar.done();
   if (o.quiet) return 0;
   std::cerr << "blobtex: wrote " << out.string() << " (" << file.vertices << " vertices, " << file.triangles

@@ -29,6 +29,7 @@ struct Options {
   std::string frames;  // animate --frames A:B (half-open)
   std::string video;   // animate --video out.mp4|out.gif
   std::string meshes;  // animate --meshes glb|ply|obj (a mesh a frame instead of an image)
+  std::optional<int> atlas;  // export / animate --meshes: a baked atlas's largest side
   std::string only;    // figures --only 3,10
 };
 

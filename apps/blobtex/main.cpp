@@ -24,6 +24,12 @@ void add_refine(CLI::App* sub, Options& o) {
   sub->add_option("--refine", o.refine, "fault refinement levels (overrides mesh.refine; 0: off)")
       ->check(CLI::Range(0, blobtex::SceneLimits::max_refine));
 }
+CLI::Option* add_atlas(CLI::App* sub, Options& o) {
+  return sub
+      ->add_option("--atlas", o.atlas,
+                   "color-blend to .glb/.obj: the baked atlas's largest side in texels (default 2048)")
+      ->check(CLI::Range(64, blobtex::SceneLimits::max_texture_side));
+}
 
 }  // namespace
 
@@ -49,6 +55,7 @@ int main(int argc, char** argv) {
   add_time(exp, o);
   exp->add_option("--resolution", o.resolution, "grid cells along the longest side")->check(CLI::Range(2, 4096));
   add_refine(exp, o);
+  add_atlas(exp, o);
 
   auto* trace = app.add_subcommand("trace", "write particle trajectories as polylines (.obj or .ply)");
   add_scene(trace, o);
@@ -87,6 +94,7 @@ int main(int argc, char** argv) {
       ->excludes(animate->get_option("--renderer"))
       ->excludes(animate_width)
       ->excludes(animate_height);
+  add_atlas(animate, o)->needs(animate->get_option("--meshes"));
 
   auto* figures = app.add_subcommand("figures", "regenerate the paper's figures 2-11 from scenes/paper/");
   figures->add_option("-o,--output", o.output, "output folder")->required();

@@ -2,6 +2,7 @@
 // comparison of texturing methods on one scene, and image strips for the paper's figures.
 #pragma once
 
+#include "blobtex/atlas.hpp"
 #include "blobtex/common.hpp"
 #include "blobtex/particles.hpp"
 #include "blobtex/scene.hpp"
@@ -52,6 +53,7 @@ struct FrameSettings {
   // (export_textured_mesh; `renderer`, the size and the camera then play no part), a mesh
   // sequence for other tools.
   std::string mesh_format;
+  AtlasSettings atlas;              // with mesh_format .glb/.obj: a color-blend scene's baked atlas
   std::filesystem::path output_dir;
   Progress progress;                // fraction of [first, last) done
   const std::atomic<bool>* cancel = nullptr;  // raise to stop (throws Cancelled)

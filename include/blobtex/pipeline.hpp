@@ -1,6 +1,7 @@
 // The whole job, scene to outputs, as library calls (the CLI is a thin shell over these).
 #pragma once
 
+#include "blobtex/atlas.hpp"
 #include "blobtex/common.hpp"
 #include "blobtex/field.hpp"
 #include "blobtex/mesh.hpp"
@@ -76,10 +77,12 @@ struct MeshFile {
 // properties with the supports' (u,v); to .obj and .glb its layers are baked into one atlas
 // image with a chart per triangle (bake_atlas), sampled clamped and without mipmaps. Returns
 // what was written. Throws InputError for an unknown extension, RunError when writing fails.
-MeshFile export_textured_mesh(const Scene& scene, const TexturedMesh& mesh, const std::filesystem::path& path);
+// `atlas` sizes the baked atlas (only color-blend to .obj/.glb bakes one).
+MeshFile export_textured_mesh(const Scene& scene, const TexturedMesh& mesh, const std::filesystem::path& path,
+                              const AtlasSettings& atlas = {});
 // The same with the scene's textures already built (load_textures), for mesh sequences.
 MeshFile export_textured_mesh(const Scene& scene, const TexturedMesh& mesh, const TextureSet& textures,
-                              const std::filesystem::path& path);
+                              const std::filesystem::path& path, const AtlasSettings& atlas = {});
 // Throws InputError, naming `path`, when export_textured_mesh would refuse it (an extension
 // other than .obj, .ply and .glb): checked before meshing, so that no one waits for a mesh
 // that cannot be written.

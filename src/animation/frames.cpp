@@ -132,7 +132,7 @@ FramesResult render_frames(const Scene& input, const FrameSettings& s) {
           const TexturedMesh mesh = frame_mesh(scene, time, s.resolution, has_texturing(scene), p);
           counts = mesh.texturing.counts;
           result.files[k] = frame_path(s.output_dir, first + k, s.mesh_format);
-          export_textured_mesh(scene, mesh, textures, result.files[k]);
+          export_textured_mesh(scene, mesh, textures, result.files[k], s.atlas);
         } else {
           const Image image = render_frame(scene, time, s.renderer, width, height, p, &counts, &textures, s.resolution);
           result.files[k] = frame_path(s.output_dir, first + k);

@@ -2,7 +2,6 @@
 #include "gltf.hpp"
 #include "mesh/ply_records.hpp"
 
-#include "blobtex/atlas.hpp"
 #include "blobtex/output.hpp"
 #include "blobtex/pipeline.hpp"
 
@@ -152,8 +151,8 @@ MeshFile written(const TriangleMesh& mesh, const Image* image = nullptr, bool at
 
 // A color-blend mesh to a format with one uv set: its layers baked into an atlas (bake_atlas).
 MeshFile write_baked(const Scene& scene, const TexturedMesh& t, const TextureSet& textures, const std::string& ext,
-                     const fs::path& path) {
-  const BakedAtlas atlas = bake_atlas(raster_input(scene, t, textures));
+                     const fs::path& path, const AtlasSettings& settings) {
+  const BakedAtlas atlas = bake_atlas(raster_input(scene, t, textures), settings);
   if (ext == ".glb") write_glb(atlas.mesh, {&atlas.image, Wrap::clamp, false}, scene_up(scene), path);
   else write_textured_obj(atlas.mesh, atlas.image, true, path);
   return written(atlas.mesh, &atlas.image, true);
@@ -168,19 +167,20 @@ void check_extension(const fs::path& path, const std::string& ext) {
 
 void check_mesh_format(const fs::path& path) { check_extension(path, lower_extension(path)); }
 
-MeshFile export_textured_mesh(const Scene& scene, const TexturedMesh& textured, const fs::path& path) {
+MeshFile export_textured_mesh(const Scene& scene, const TexturedMesh& textured, const fs::path& path,
+                              const AtlasSettings& atlas) {
   const std::string ext = lower_extension(path);
   // Only a textured .glb or .obj carries texture images.
   const bool images = textured.textured && (ext == ".glb" || ext == ".obj");
-  return export_textured_mesh(scene, textured, images ? load_textures(scene) : TextureSet{}, path);
+  return export_textured_mesh(scene, textured, images ? load_textures(scene) : TextureSet{}, path, atlas);
 }
 
 MeshFile export_textured_mesh(const Scene& scene, const TexturedMesh& textured, const TextureSet& textures,
-                              const fs::path& path) {
+                              const fs::path& path, const AtlasSettings& atlas) {
   const std::string ext = lower_extension(path);
   check_extension(path, ext);
   if (textured.textured && textured.texturing.layers.size() > 1) {
-    if (ext != ".ply") return write_baked(scene, textured, textures, ext, path);
+    if (ext != ".ply") return write_baked(scene, textured, textures, ext, path, atlas);
     write_layered_ply(scene, textured, path);
     return written(textured.mesh);
   }
