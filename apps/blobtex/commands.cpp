@@ -85,9 +85,9 @@ int run_export(const Options& o) {
   if (o.quiet) return 0;
   std::cerr << "blobtex: wrote " << out.string() << " (" << file.vertices << " vertices, " << file.triangles
             << " triangles";
-  if (mesh.textured && mesh.texturing.layers.size() > 1 && !file.atlas)
-    std::cerr << ", " << mesh.texturing.layers.size() << " uv layers";
-  else if (file.uvs)
+  if (file.uv_sets > 1)
+    std::cerr << ", " << file.uv_sets << " uv layers";
+  else if (file.uv_sets == 1)
     std::cerr << ", textured";
   if (file.image_width > 0)
     std::cerr << ", " << file.image_width << "x" << file.image_height << (file.atlas ? " baked atlas" : " texture");

@@ -64,7 +64,7 @@ Image render_textured_mesh(const Scene& scene, const TexturedMesh& mesh, const T
 // vertices to the surface's).
 struct MeshFile {
   std::size_t vertices = 0, triangles = 0;
-  bool uvs = false;                       // texture coordinates written
+  int uv_sets = 0;                        // texture coordinates a vertex (a color-blend PLY: one a layer)
   int image_width = 0, image_height = 0;  // the texture image embedded or written beside it (0: none)
   bool atlas = false;                     // that image is a baked atlas (color-blend to .glb/.obj)
 };

@@ -139,13 +139,13 @@ void write_textured_obj(const TriangleMesh& mesh, const Image& image, bool clamp
 // The camera's up, which the renders show as up (glTF's node turns it to +Y).
 Vec3 scene_up(const Scene& scene) { return scene.camera ? scene.camera->up : Camera{}.up; }
 
+// What a file of `mesh` and `image` holds (an empty surface's .glb holds no image).
 MeshFile written(const TriangleMesh& mesh, const Image* image = nullptr, bool atlas = false) {
   MeshFile f;
   f.vertices = mesh.positions.size();
   f.triangles = mesh.triangles.size();
-  f.uvs = !mesh.uvs.empty();
-  if (image) f.image_width = image->width, f.image_height = image->height;
-  f.atlas = atlas;
+  f.uv_sets = mesh.uvs.empty() ? 0 : 1;
+  if (image && f.triangles > 0) f.image_width = image->width, f.image_height = image->height, f.atlas = atlas;
   return f;
 }
 
@@ -182,7 +182,9 @@ MeshFile export_textured_mesh(const Scene& scene, const TexturedMesh& textured, 
   if (textured.textured && textured.texturing.layers.size() > 1) {
     if (ext != ".ply") return write_baked(scene, textured, textures, ext, path, atlas);
     write_layered_ply(scene, textured, path);
-    return written(textured.mesh);
+    MeshFile f = written(textured.mesh);
+    f.uv_sets = int(textured.texturing.layers.size());
+    return f;
   }
   // Seams are split into a copy only when there are uvs to split by. The copy's uvs then take
   // the texture's placement (scale, rotation, offset; not its wrap, which is the sampler's):
