@@ -396,7 +396,9 @@ TEST(Tracer, KinematicLanesTakeDormandPrinceSteps) {
     Vec3 c;
     Vec3 gradient(const Vec3& x) const { return m * x + c; }
   };
-  std::vector<Lane> lanes(7);
+  // One whole block and part of a second: the last block has unused lanes.
+  constexpr std::size_t w = detail::kLanes;
+  std::vector<Lane> lanes(w + 3);
   for (Lane& l : lanes) {
     l.m = Mat3::Identity() + 0.6 * Mat3::Random();
     l.c = vec();
@@ -408,14 +410,14 @@ TEST(Tracer, KinematicLanesTakeDormandPrinceSteps) {
     l.start.k0 = l.start.s * l.gradient(l.start.x).normalized();
   }
   lanes[3].m.setZero(), lanes[3].c.setZero(), lanes[3].start.k0 = lanes[3].start.last_direction;  // flat
-  lanes[5] = lanes[0];  // the same particle in another block
+  lanes[w + 1] = lanes[0];  // the same particle in another block
   constexpr double tol = 1e-6;
 
   detail::KinematicLanes kl;
   kl.reset(lanes.size());
   for (std::size_t m = 0; m < lanes.size(); ++m) kl.load(m, lanes[m].start);
-  // Arrays with room for 8 (the lanes store whole vectors of 4).
-  std::vector<double> x(8), y(8), z(8), v(8), gx(8), gy(8), gz(8);
+  // Arrays with room for two blocks (the lanes store whole vectors of kLanes).
+  std::vector<double> x(2 * w), y(2 * w), z(2 * w), v(2 * w), gx(2 * w), gy(2 * w), gz(2 * w);
   for (int i = 1; i < 7; ++i) {
     kl.stage_points(i, {x.data(), y.data(), z.data()});
     for (std::size_t m = 0; m < lanes.size(); ++m) {
@@ -456,7 +458,7 @@ TEST(Tracer, KinematicLanesTakeDormandPrinceSteps) {
     for (int i = 0; i < 7; ++i) EXPECT_LT((kl.force(m, i) - k[i]).norm(), 1e-13) << "lane " << m << " stage " << i;
   }
   EXPECT_EQ(kl.step(3).flat_stages, 6);
-  const detail::LaneStep first = kl.step(0), again = kl.step(5);
+  const detail::LaneStep first = kl.step(0), again = kl.step(w + 1);
   EXPECT_EQ(std::memcmp(first.end.data(), again.end.data(), sizeof(Vec3)), 0);
   EXPECT_EQ(first.error, again.error);
   EXPECT_EQ(first.factor, again.factor);

@@ -25,7 +25,7 @@ bool batchable(const DrivingField& f) { return f.primitive < 0 && f.choices.empt
 // points a field call on average on bench_blobs_64, against 64), and each round's fixed costs
 // fell on them.
 constexpr std::size_t kInFlight = 64;
-static_assert(kInFlight % 4 == 0, "the lanes store whole vectors of 4");
+static_assert(kInFlight % detail::kLanes == 0, "the lanes store whole vectors of kLanes");
 
 // Fewer points than this are sampled one by one (Field::sample, the same bits as a batch).
 constexpr std::size_t kFewest = 2;
@@ -178,7 +178,7 @@ class Lockstep {
   std::vector<int> sub_slots_;
   bool lanes_;  // kinematic rk45: lane_round()
   detail::KinematicLanes lane_;
-  // The lanes' stage points and their samples, as arrays (kInFlight is a multiple of 4).
+  // The lanes' stage points and their samples, as arrays (kInFlight is a multiple of kLanes).
   std::vector<double> lane_x_ = std::vector<double>(kInFlight), lane_y_ = lane_x_, lane_z_ = lane_x_;
   std::vector<double> lane_v_ = lane_x_, lane_gx_ = lane_x_, lane_gy_ = lane_x_, lane_gz_ = lane_x_;
 };

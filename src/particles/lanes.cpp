@@ -1,4 +1,4 @@
-// Dormand–Prince 5(4) stages of kinematic particles, four to a vector: the scalar form spent
+// Dormand–Prince 5(4) stages of kinematic particles, kLanes to a vector: the scalar form spent
 // about a quarter of a batch's time on these sums and unit forces (perf, demo), one particle at
 // a time, each a chain of dependent latencies.
 #include "lanes.hpp"
@@ -8,15 +8,46 @@
 #include <algorithm>
 #include <utility>
 
+#if defined(EIGEN_VECTORIZE_AVX512) && EIGEN_FAST_MATH
+#include <immintrin.h>
+#endif
+
+// GCC 12.2 warns of its own _mm512_undefined_pd in 8-wide intrinsics (PR 105593).
+#pragma GCC diagnostic push
+#pragma GCC diagnostic ignored "-Wuninitialized"
+#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+
 namespace blobtex::detail {
+
+namespace {
+
+// √ of each lane, correctly rounded (std::sqrt's bits, as the scalar tracer takes it). Eigen's
+// own 8-wide sqrt is not: under its default EIGEN_FAST_MATH, psqrt<Packet8d> (taken for sizes
+// that are multiples of 8) is rsqrt14 and two Newton steps; its 4- and 2-wide ones are exact.
+inline Lanes sqrt_lanes(const Lanes& a) {
+#if defined(EIGEN_VECTORIZE_AVX512) && EIGEN_FAST_MATH
+  if constexpr (kLanes % 8 == 0) {
+    Lanes r;  // fixed-size Eigen arrays of 8k doubles are 64-byte aligned
+    for (int l = 0; l < kLanes; l += 8) _mm512_store_pd(r.data() + l, _mm512_sqrt_pd(_mm512_load_pd(a.data() + l)));
+    return r;
+  }
+#endif
+  return a.sqrt();
+}
+
+}  // namespace
+
+Lanes step_factors(const Lanes& error, double tolerance) {
+  return (0.9 * (0.2 * (tolerance / error).log()).exp()).min(5.0).max(0.2);
+}
 
 void KinematicLanes::reset(std::size_t n) {
   n_ = n;
-  blocks_.resize((n + 3) / 4);
-  if (n % 4 == 0) return;
+  blocks_.resize((n + kLanes - 1) / kLanes);
+  if (n % kLanes == 0) return;
   // Unused lanes of the last block: zeros (a step of length 0 from the origin), never garbage.
   Block& b = blocks_.back();
-  for (A4* a : {&b.h, &b.s, &b.vanishing, &b.flat, &b.error}) a->setZero();
+  for (Lanes* a : {&b.h, &b.s, &b.vanishing, &b.flat, &b.error}) a->setZero();
   for (int c = 0; c < 3; ++c) {
     b.x[c].setZero(), b.last[c].setZero(), b.point[c].setZero();
     for (int i = 0; i < 7; ++i) b.k[i][c].setZero();
@@ -24,8 +55,8 @@ void KinematicLanes::reset(std::size_t n) {
 }
 
 void KinematicLanes::load(std::size_t m, const LaneStart& p) {
-  Block& b = blocks_[m / 4];
-  const int l = static_cast<int>(m % 4);
+  Block& b = blocks_[m / kLanes];
+  const int l = static_cast<int>(m % kLanes);
   for (int c = 0; c < 3; ++c) {
     b.x[c][l] = p.x[c];
     b.k[0][c][l] = p.k0[c];
@@ -43,11 +74,11 @@ namespace {
 // zeros drop out), and the three components' chains of multiply-adds run side by side in
 // registers.
 template <int I, class Block, int... J>
-[[gnu::always_inline]] inline void add_stages(const Block& b, Eigen::Array4d& x, Eigen::Array4d& y, Eigen::Array4d& z,
+[[gnu::always_inline]] inline void add_stages(const Block& b, Lanes& x, Lanes& y, Lanes& z,
                                               std::integer_sequence<int, J...>) {
   const auto add = [&]<int K>(std::integral_constant<int, K>) {
     if constexpr (kA[I][K] != 0) {
-      const Eigen::Array4d ha = b.h * kA[I][K];
+      const Lanes ha = b.h * kA[I][K];
       x += ha * b.k[K][0], y += ha * b.k[K][1], z += ha * b.k[K][2];
     }
   };
@@ -58,13 +89,13 @@ template <int I, class Block, int... J>
 
 template <int I>
 void KinematicLanes::stage_points_at(const StagePoints& out) {
-  for (std::size_t first = 0; first < n_; first += 4) {
-    Block& b = blocks_[first / 4];
-    A4 x, y, z;  // assigned, not copy-constructed: a plain copy went by 16-byte moves, then
+  for (std::size_t first = 0; first < n_; first += kLanes) {
+    Block& b = blocks_[first / kLanes];
+    Lanes x, y, z;  // assigned, not copy-constructed: a plain copy went by 16-byte moves, then
     x = b.x[0], y = b.x[1], z = b.x[2];  // stalled 32-byte reads on store forwarding
     add_stages<I>(b, x, y, z, std::make_integer_sequence<int, I>{});
     b.point[0] = x, b.point[1] = y, b.point[2] = z;
-    Eigen::Map<A4>(out.x + first) = x, Eigen::Map<A4>(out.y + first) = y, Eigen::Map<A4>(out.z + first) = z;
+    Eigen::Map<Lanes>(out.x + first) = x, Eigen::Map<Lanes>(out.y + first) = y, Eigen::Map<Lanes>(out.z + first) = z;
   }
 }
 
@@ -82,15 +113,15 @@ void KinematicLanes::stage_points(int i, const StagePoints& out) {
 // The unit force s∇F/|∇F|, or the last direction of travel where ∇F vanishes (rare: fixed up
 // lane by lane). Lanes past n hold whatever the arrays hold there; they are never read back.
 void KinematicLanes::stage_forces(int i, const SampleArrays& samples) {
-  for (std::size_t first = 0; first < n_; first += 4) {
-    Block& b = blocks_[first / 4];
-    const A4 g[3] = {Eigen::Map<const A4>(samples.gx + first), Eigen::Map<const A4>(samples.gy + first),
-                     Eigen::Map<const A4>(samples.gz + first)};
-    const A4 norm = (g[0] * g[0] + g[1] * g[1] + g[2] * g[2]).sqrt();
-    const A4 scale = b.s / norm;
+  for (std::size_t first = 0; first < n_; first += kLanes) {
+    Block& b = blocks_[first / kLanes];
+    const Lanes g[3] = {Eigen::Map<const Lanes>(samples.gx + first), Eigen::Map<const Lanes>(samples.gy + first),
+                        Eigen::Map<const Lanes>(samples.gz + first)};
+    const Lanes norm = sqrt_lanes(g[0] * g[0] + g[1] * g[1] + g[2] * g[2]);
+    const Lanes scale = b.s / norm;
     for (int c = 0; c < 3; ++c) b.k[i][c] = scale * g[c];
     if ((norm > b.vanishing).all()) continue;  // the usual case: no lane is flat
-    for (int l = 0; l < 4; ++l) {
+    for (int l = 0; l < kLanes; ++l) {
       if (norm[l] > b.vanishing[l]) continue;
       for (int c = 0; c < 3; ++c) b.k[i][c][l] = b.last[c][l];
       b.flat[l] += 1;
@@ -102,19 +133,19 @@ void KinematicLanes::stage_forces(int i, const SampleArrays& samples) {
 // particle's bits are the same in a batch as alone.
 void KinematicLanes::finish(double tolerance) {
   for (Block& b : blocks_) {
-    A4 e[3];
+    Lanes e[3];
     for (int c = 0; c < 3; ++c) {
       e[c] = (b.h * error_weight(0)) * b.k[0][c];
       for (int i = 2; i < 7; ++i) e[c] += (b.h * error_weight(i)) * b.k[i][c];  // weight 1 is 0
     }
-    b.error = (e[0] * e[0] + e[1] * e[1] + e[2] * e[2]).sqrt();
+    b.error = sqrt_lanes(e[0] * e[0] + e[1] * e[1] + e[2] * e[2]);
     b.factor = step_factors(b.error, tolerance);
   }
 }
 
 LaneStep KinematicLanes::step(std::size_t m) const {
-  const Block& b = blocks_[m / 4];
-  const int l = static_cast<int>(m % 4);
+  const Block& b = blocks_[m / kLanes];
+  const int l = static_cast<int>(m % kLanes);
   LaneStep s;
   s.end = Vec3(b.point[0][l], b.point[1][l], b.point[2][l]);
   s.error = b.error[l];
@@ -124,9 +155,11 @@ LaneStep KinematicLanes::step(std::size_t m) const {
 }
 
 Vec3 KinematicLanes::force(std::size_t m, int i) const {
-  const Block& b = blocks_[m / 4];
-  const int l = static_cast<int>(m % 4);
+  const Block& b = blocks_[m / kLanes];
+  const int l = static_cast<int>(m % kLanes);
   return Vec3(b.k[i][0][l], b.k[i][1][l], b.k[i][2][l]);
 }
 
 }  // namespace blobtex::detail
+
+#pragma GCC diagnostic pop

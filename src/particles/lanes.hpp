@@ -1,4 +1,4 @@
-// Private: the Runge–Kutta arithmetic of a lockstep batch of kinematic rk45 particles, four
+// Private: the Runge–Kutta arithmetic of a lockstep batch of kinematic rk45 particles, kLanes
 // particles to a vector. Each particle's decisions (accept, reject, cross, stride) stay in
 // Particle; the lanes only take its step's stages 1–6 and its end. A lane's result depends on
 // nothing but its own inputs, so one particle has the same bits in any batch and any slot.
@@ -12,6 +12,10 @@
 #include <vector>
 
 namespace blobtex::detail {
+
+// Particles to a vector: 8 doubles, one AVX-512 register (two AVX2 ones where there is none).
+inline constexpr int kLanes = 8;
+using Lanes = Eigen::Array<double, kLanes, 1>;
 
 // What the lanes need of a particle's step: where it starts, its length, stage 0's force, and
 // what the unit force needs where ∇F vanishes.
@@ -39,12 +43,11 @@ struct StagePoints {
   double* z = nullptr;
 };
 
-// rk45's next step over this one, 0.9 (tol/error)^0.2 clamped to [0.2, 5], for four errors at
-// once (the power as exp(0.2 log), vectorized: a scalar pow was 3% of a batch). An error of 0
-// gives 5. A kinematic particle traced alone takes its factor from lane 0, for the same bits.
-inline Eigen::Array4d step_factors(const Eigen::Array4d& error, double tolerance) {
-  return (0.9 * (0.2 * (tolerance / error).log()).exp()).min(5.0).max(0.2);
-}
+// rk45's next step over this one, 0.9 (tol/error)^0.2 clamped to [0.2, 5], for kLanes errors
+// at once (the power as exp(0.2 log), vectorized: a scalar pow was 3% of a batch). An error of
+// 0 gives 5. A kinematic particle traced alone takes its factor from lane 0, for the same bits.
+// (Defined in lanes.cpp, whose pragmas quiet GCC 12.2's false warnings in 8-wide exp and log.)
+Lanes step_factors(const Lanes& error, double tolerance);
 
 class KinematicLanes {
  public:
@@ -52,7 +55,7 @@ class KinematicLanes {
   void reset(std::size_t n);
   void load(std::size_t m, const LaneStart& start);
   // Stage i ≥ 1's points of every particle, into out's arrays at [0 … n). Each array has
-  // room for n rounded up to a multiple of 4: the lanes store whole vectors.
+  // room for n rounded up to a multiple of kLanes: the lanes store whole vectors.
   void stage_points(int i, const StagePoints& out);
   // Stage i's forces from the field's gradients at those points (arrays as above).
   void stage_forces(int i, const SampleArrays& samples);
@@ -66,12 +69,11 @@ class KinematicLanes {
   template <int I>
   void stage_points_at(const StagePoints& out);
 
-  using A4 = Eigen::Array4d;
-  struct Block {  // particles 4b … 4b + 3
-    A4 x[3], h, s, vanishing, last[3];
-    A4 k[7][3];
-    A4 point[3];  // the last stage's point (after stage 6: the step's end)
-    A4 flat, error, factor;
+  struct Block {  // particles kLanes b … kLanes b + kLanes − 1
+    Lanes x[3], h, s, vanishing, last[3];
+    Lanes k[7][3];
+    Lanes point[3];  // the last stage's point (after stage 6: the step's end)
+    Lanes flat, error, factor;
   };
   std::vector<Block> blocks_;
   std::size_t n_ = 0;

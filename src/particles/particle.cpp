@@ -259,13 +259,13 @@ void Particle::end_step() {
 // Far from the clamp's bounds the clamp decides, exactly as in step_factors ((5/0.9)^5 ≈ 5293,
 // (0.2/0.9)^5 ≈ 5.4e-4), and the power need not be taken. Kinematic particles take the lanes'
 // function, so that one alone has the bits it has in a batch; the other models never run in
-// the lanes, and one scalar pow costs them less than four lanes' exp and log (dynamic and
-// electric rk45 were 4–6% slower with those, measured).
+// the lanes, and one scalar pow costs them less than a vector's exp and log (dynamic and
+// electric rk45 were 4–6% slower with those at four lanes, measured).
 double Particle::step_factor(double error) const {
   const double tol = settings_->error_tolerance, ratio = tol / error;
   if (ratio > 6000) return 5.0;
   if (ratio < 5e-4) return 0.2;
-  if (settings_->motion == MotionModel::kinematic) return step_factors(Eigen::Array4d::Constant(error), tol)[0];
+  if (settings_->motion == MotionModel::kinematic) return step_factors(Lanes::Constant(error), tol)[0];
   return std::clamp(0.9 * std::pow(ratio, 0.2), 0.2, 5.0);
 }
 
