@@ -92,7 +92,7 @@ TEST(Atlas, ChartsNeverReadTheirNeighboursTexels) {
   const Color a(0.9f, 0.1f, 0.2f), b(0.1f, 0.3f, 0.9f);
   std::mt19937 rng(7);
   std::uniform_real_distribution<double> unit(0, 1);
-  for (const int cell : {5, 6, 9, 12, 13, 24, 32}) {
+  for (const int cell : {5, 6, 9, 12, 13, 24, 32, 64}) {
     AtlasSettings s;
     s.min_cell = s.max_cell = cell;
     const BakedAtlas atlas = bake_atlas(cells.input(), s);
@@ -210,10 +210,12 @@ TEST(Atlas, MeshCopiesCornersAndTheAtlasFitsItsSide) {
       EXPECT_TRUE(uv.x() > 0 && uv.x() < 1 && uv.y() > 0 && uv.y() < 1) << uv.transpose();
     }
   }
-  // 1000 cells (no triangle shares an edge): 32 × 32 of 32 texels (2048 / 32 = 64, capped).
-  EXPECT_EQ(atlas.cell, 32);
-  EXPECT_EQ(atlas.image.width, 32 * 32);
-  EXPECT_EQ(atlas.image.height, 32 * 32);
+  // 1000 cells (no triangle shares an edge): 32 × 32 of 2048 / 32 = 64 texels.
+  EXPECT_EQ(atlas.cell, 64);
+  EXPECT_EQ(atlas.image.width, 32 * 64);
+  EXPECT_EQ(atlas.image.height, 32 * 64);
+  s.max_cell = 40;  // capped
+  EXPECT_EQ(bake_atlas(cells.input(), s).image.width, 32 * 40);
   s.max_side = 64;  // 64 / 32 = 2 < min_cell: the atlas grows to 32 cells of 5
   const BakedAtlas small = bake_atlas(cells.input(), s);
   EXPECT_EQ(small.cell, 5);

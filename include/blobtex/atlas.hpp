@@ -14,7 +14,7 @@ namespace blobtex {
 struct AtlasSettings {
   int max_side = 2048;  // the atlas's largest side in texels, grown (up to 16384) when the cells
                         // of min_cell texels would not fit
-  int max_cell = 32;    // at most this many texels a side per cell (a pair of triangles)
+  int max_cell = 64;    // at most this many texels a side per cell (a pair of triangles)
   int min_cell = 5;     // at least this many (a cell's second triangle then spans 2 texels a leg)
   Progress progress;    // reported per block of cells; cancel to stop (throws Cancelled)
 };
