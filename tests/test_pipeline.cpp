@@ -319,7 +319,7 @@ TEST(Export, GlbNodeTurnsTheScenesUpToPlusY) {
 }
 
 // A color-blend mesh to .glb and .obj: its layers baked into one atlas, a chart per triangle
-// (three vertices of its own each), sampled clamped and without mipmaps.
+// (three vertices of its own each), sampled clamped, and in glTF without mipmaps.
 TEST(Export, ColorBlendGoesToGlbAndObjThroughABakedAtlas) {
   Scene scene = sphere_mapped_blob("color-blend");
   scene.model.children[1].texture = "d";

@@ -6,9 +6,9 @@
 #include <tbb/parallel_for.h>
 
 #include <algorithm>
-#include <cstdint>
 #include <atomic>
 #include <cmath>
+#include <cstdint>
 #include <stdexcept>
 
 namespace blobtex {
