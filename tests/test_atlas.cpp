@@ -117,6 +117,9 @@ TEST(Atlas, ChartsNeverReadTheirNeighboursTexels) {
         }
     }
     EXPECT_GT(lookups, 501 * 19);
+    // The 5 grid positions without a cell mirror a neighbour: no texel is left black.
+    for (std::size_t i = 0; i < atlas.image.rgb.size(); i += 3)
+      ASSERT_GT(atlas.image.rgb[i] + atlas.image.rgb[i + 1] + atlas.image.rgb[i + 2], 0) << "texel " << i / 3;
   }
 }
 

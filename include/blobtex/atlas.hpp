@@ -38,7 +38,8 @@ struct BakedAtlas {
 // belong to the same surface points; a triangle left unpaired has a cell of its own. The
 // charts keep apart by a margin (a twelfth of the cell) and a texel diagonal, so that bilinear
 // lookups inside one chart never read another's texels, and the cells follow a Hilbert curve
-// over the atlas, so that neighbouring cells hold nearby surface. A texel takes the blend
+// over the atlas, so that neighbouring cells hold nearby surface (the positions it leaves
+// empty mirror a neighbouring cell). A texel takes the blend
 // Σ w_l·texture_l(uv_l) / Σ w_l (base_color where the weights vanish) at its centre, with uv_l
 // and w_l interpolated linearly over the triangle (periodic layers unwrapped per triangle, as
 // the rasterizer does) and each texture sampled over the texel's footprint. Texels outside a

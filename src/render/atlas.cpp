@@ -252,6 +252,38 @@ Layout layout(std::size_t cells, std::size_t triangles, const AtlasSettings& s) 
   return out;
 }
 
+// The grid's positions that the Hilbert curve left without a cell (fewer than a row) take the
+// mirror image of a neighbouring cell across their shared edge, rather than staying black, so
+// that a viewer's coarser mip levels find the same colors on both sides of that edge.
+void fill_unused_cells(const Layout& lay, Image& image) {
+  const int s = lay.cell, cols = lay.columns, rows = lay.rows;
+  std::vector<char> filled(std::size_t(cols) * std::size_t(rows), 0);
+  for (const auto& [x, y] : lay.at) filled[std::size_t(y) * cols + x] = 1;
+  const auto copy = [&](int x, int y, int nx, int ny) {  // cell (x, y) ← mirror of cell (nx, ny)
+    for (int j = 0; j < s; ++j)
+      for (int i = 0; i < s; ++i) {
+        const int si = nx != x ? s - 1 - i : i, sj = ny != y ? s - 1 - j : j;
+        const unsigned char* from = &image.rgb[(std::size_t(image.height - 1 - (ny * s + sj)) * image.width + nx * s + si) * 3];
+        std::copy_n(from, 3, &image.rgb[(std::size_t(image.height - 1 - (y * s + j)) * image.width + x * s + i) * 3]);
+      }
+  };
+  for (bool changed = true; changed;) {  // a position whose neighbours are all unused waits a pass
+    changed = false;
+    for (int y = 0; y < rows; ++y)
+      for (int x = 0; x < cols; ++x) {
+        if (filled[std::size_t(y) * cols + x]) continue;
+        const int nbr[4][2] = {{x - 1, y}, {x + 1, y}, {x, y - 1}, {x, y + 1}};
+        for (const auto& [nx, ny] : nbr) {
+          if (nx < 0 || ny < 0 || nx >= cols || ny >= rows || !filled[std::size_t(ny) * cols + nx]) continue;
+          copy(x, y, nx, ny);
+          filled[std::size_t(y) * cols + x] = 1;
+          changed = true;
+          break;
+        }
+      }
+  }
+}
+
 }  // namespace
 
 BakedAtlas bake_atlas(const RasterInput& in, const AtlasSettings& settings) {
@@ -310,6 +342,7 @@ BakedAtlas bake_atlas(const RasterInput& in, const AtlasSettings& settings) {
     }
     settings.progress(double(done.fetch_add(range.size()) + range.size()) / double(cells.size()));
   });
+  fill_unused_cells(lay, out.image);
   return out;
 }
 
