@@ -364,6 +364,18 @@ TEST(Export, ColorBlendGoesToGlbAndObjThroughABakedAtlas) {
   EXPECT_NE(material.find("map_Kd -clamp on " + png.filename().string()), std::string::npos) << material;
   EXPECT_EQ(read_image(png).rgb, atlas.image.rgb);
   for (const fs::path& p : {glb, obj, mtl, png}) fs::remove(p);
+  // An atlas that cannot be made (here: cells below 5 texels) is a RunError naming the file,
+  // with nothing written.
+  AtlasSettings bad;
+  bad.min_cell = 4;
+  const fs::path none = temp("cb-none.glb");
+  try {
+    export_textured_mesh(scene, t, none, bad);
+    ADD_FAILURE() << "no error";
+  } catch (const RunError& e) {
+    EXPECT_NE(std::string(e.what()).find(none.string() + ": bake_atlas"), std::string::npos) << e.what();
+  }
+  EXPECT_FALSE(fs::exists(none));
 }
 
 // The baked mesh, rendered with its atlas as its one texture, shows what the layered mesh

@@ -7,6 +7,7 @@
 
 #include <charconv>
 #include <optional>
+#include <stdexcept>
 #include <string>
 
 namespace blobtex {
@@ -152,7 +153,13 @@ MeshFile written(const TriangleMesh& mesh, const Image* image = nullptr, bool at
 // A color-blend mesh to a format with one uv set: its layers baked into an atlas (bake_atlas).
 MeshFile write_baked(const Scene& scene, const TexturedMesh& t, const TextureSet& textures, const std::string& ext,
                      const fs::path& path, const AtlasSettings& settings) {
-  const BakedAtlas atlas = bake_atlas(raster_input(scene, t, textures), settings);
+  const BakedAtlas atlas = [&] {
+    try {
+      return bake_atlas(raster_input(scene, t, textures), settings);
+    } catch (const std::invalid_argument& e) {  // more triangles than the largest atlas holds
+      throw RunError(path.string() + ": " + e.what() + "; .ply keeps the layers without baking");
+    }
+  }();
   if (ext == ".glb") write_glb(atlas.mesh, {&atlas.image, Wrap::clamp, false}, scene_up(scene), path);
   else write_textured_obj(atlas.mesh, atlas.image, true, path);
   return written(atlas.mesh, &atlas.image, true);
