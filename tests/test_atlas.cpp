@@ -139,7 +139,7 @@ TEST(Atlas, TrianglesThatShareAnEdgeShareACellAlongIt) {
     const Vec2 b0 = atlas.mesh.uvs[6 * q + 3].cwiseProduct(W), b2 = atlas.mesh.uvs[6 * q + 4].cwiseProduct(W);
     // Each end moves up the diagonal by e along one axis and e + 1 along the other (the second
     // chart's leg is a texel shorter).
-    for (const Vec2 d : {Vec2(b0 - a0), Vec2(b2 - a2)}) {
+    for (const Vec2& d : {Vec2(b0 - a0), Vec2(b2 - a2)}) {
       EXPECT_NEAR(std::min(d.x(), d.y()), 4, 1e-9) << q;
       EXPECT_NEAR(std::max(d.x(), d.y()), 5, 1e-9) << q;
     }

@@ -1,4 +1,8 @@
 // Field: kernels, primitives, operators, transforms, contributions and keyframes (DESIGN §2).
+// GCC 12 warns falsely (-Wmaybe-uninitialized) inside its AVX-512 intrinsics' headers where
+// Eigen's 8-wide reductions are inlined (as in seams.cpp): silenced before any header is read.
+#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+#pragma GCC diagnostic ignored "-Wuninitialized"
 #include "model_builders.hpp"
 #include "blobtex/field.hpp"
 

@@ -1,4 +1,8 @@
 // Texturing methods: single, color-blend, transform-blend (paper §5), blending math, ghosting.
+// GCC 12 warns falsely (-Wmaybe-uninitialized) inside its AVX-512 intrinsics' headers where
+// Eigen's 8-wide reductions are inlined (as in seams.cpp): silenced before any header is read.
+#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+#pragma GCC diagnostic ignored "-Wuninitialized"
 #include "blobtex/blending.hpp"
 #include "blobtex/mesh.hpp"
 #include "blobtex/scene.hpp"

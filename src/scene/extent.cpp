@@ -2,6 +2,10 @@
 // moved by its transforms and those of its ancestors at any time, must stay within
 // SceneLimits::max_extent. Beyond it squared lengths, areas and volumes overflow and float
 // outputs hold inf, so such a scene is refused here rather than exported as NaN.
+// GCC 12 warns falsely (-Wmaybe-uninitialized) inside its AVX-512 intrinsics' headers where
+// Eigen's 8-wide reductions are inlined (as in seams.cpp): silenced before any header is read.
+#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+#pragma GCC diagnostic ignored "-Wuninitialized"
 #include "scene/readers.hpp"
 
 #include "blobtex/field.hpp"
