@@ -26,6 +26,13 @@ Scene sphere_mapped_blob(const std::string& method = "single") {
                      "inline.json");
 }
 
+// sphere_mapped_blob under color-blend with a texture of its own on the second point: two layers.
+Scene two_layer_blob() {
+  Scene scene = sphere_mapped_blob("color-blend");
+  scene.model.children[1].texture = "d";
+  return scene;
+}
+
 fs::path temp(const std::string& name) { return fs::temp_directory_path() / ("blobtex-pipeline-" + name); }
 
 // Reads a .glb back with tinygltf; false (and the loader's message as a test failure) when it cannot.
@@ -119,8 +126,7 @@ TEST(Export, GlbOfAnEmptySurfaceIsAValidFileWithoutMesh) {
 }
 
 TEST(Export, ColorBlendGoesToLayeredPly) {
-  Scene scene = sphere_mapped_blob("color-blend");
-  scene.model.children[1].texture = "d";
+  Scene scene = two_layer_blob();
   const TexturedMesh t = build_textured_mesh(scene, {});
   ASSERT_EQ(t.texturing.layers.size(), 2u);
   const fs::path ply = temp("cb.ply");
@@ -260,8 +266,7 @@ TEST(Export, MirroredTextureOfAnObjIsTiledAndSamplesTheSame) {
 // A color-blend PLY is not seam-split: its layers keep their supports' (u,v), whose u has
 // period 1 for a reader's per-triangle unwrap, and each layer's comment gives its placement.
 TEST(Export, LayeredPlyKeepsSupportUvsAndNamesEachLayersPlacement) {
-  Scene scene = sphere_mapped_blob("color-blend");
-  scene.model.children[1].texture = "d";
+  Scene scene = two_layer_blob();
   scene.textures.at("d").scale = Vec2(4, 2);
   scene.textures.at("d").offset = Vec2(0.5, 0);
   scene.textures.at("d").rotation_degrees = 15;
@@ -321,8 +326,7 @@ TEST(Export, GlbNodeTurnsTheScenesUpToPlusY) {
 // A color-blend mesh to .glb and .obj: its layers baked into one atlas, a chart per triangle
 // (three vertices of its own each), sampled clamped, and in glTF without mipmaps.
 TEST(Export, ColorBlendGoesToGlbAndObjThroughABakedAtlas) {
-  Scene scene = sphere_mapped_blob("color-blend");
-  scene.model.children[1].texture = "d";
+  Scene scene = two_layer_blob();
   const TexturedMesh t = build_textured_mesh(scene, {});
   ASSERT_EQ(t.texturing.layers.size(), 2u);
   const std::size_t corners = 3 * t.mesh.triangles.size();
@@ -381,8 +385,7 @@ TEST(Export, ColorBlendGoesToGlbAndObjThroughABakedAtlas) {
 // The baked mesh, rendered with its atlas as its one texture, shows what the layered mesh
 // shows: the same colors up to the atlas's resampling.
 TEST(Export, BakedAtlasRendersAsTheLayeredMesh) {
-  Scene scene = sphere_mapped_blob("color-blend");
-  scene.model.children[1].texture = "d";
+  Scene scene = two_layer_blob();
   const TexturedMesh t = build_textured_mesh(scene, {});
   const TextureSet textures = load_textures(scene);
   const RasterInput layered = raster_input(scene, t, textures);
