@@ -161,7 +161,7 @@ TEST(Cli, ExportWritesObjWithMaterialAndTexture) {
 }
 
 // A color-blend scene (Figure 5) to .glb: its layers baked into an atlas, and the line says what
-// the file holds (three vertices a triangle, the atlas's size), not the surface's own counts.
+// the file holds (the charts' vertices, shared inside each chart, and the atlas's size).
 TEST(Cli, ExportOfAColorBlendSceneToGlbReportsItsAtlas) {
   const fs::path fig05 = fs::path(BLOBTEX_SOURCE_DIR) / "scenes/paper/fig05.json";
   const fs::path glb = scratch() / "fig05.glb";
@@ -171,14 +171,18 @@ TEST(Cli, ExportOfAColorBlendSceneToGlbReportsItsAtlas) {
   const auto at = r.err.find(" vertices, "), end = r.err.find(" triangles");
   ASSERT_NE(at, std::string::npos) << r.err;
   const long vertices = std::stol(r.err.substr(r.err.rfind('(', at) + 1)), triangles = std::stol(r.err.substr(at + 11, end));
-  EXPECT_EQ(vertices, 3 * triangles) << r.err;
+  // A closed surface has about half as many vertices as triangles; the charts' borders add some.
+  EXPECT_GT(vertices, triangles / 2) << r.err;
+  EXPECT_LT(vertices, triangles) << r.err;
   EXPECT_NE(r.err.find(" baked atlas)"), std::string::npos) << r.err;
-  // --atlas 128: the atlas's larger side within 128 (its cells are 7 texels, 18 to a row).
+  // --atlas 128: the atlas's larger side within 128, and filled to within a chart's rounding.
   const CliRun small = run("export " + fig05.string() + " -o " + glb.string() + " --resolution 20 --atlas 128");
   const auto x = small.err.find("x", small.err.rfind(", "));
   ASSERT_NE(x, std::string::npos) << small.err;
   const int w = std::stoi(small.err.substr(small.err.rfind(", ") + 2)), h = std::stoi(small.err.substr(x + 1));
-  EXPECT_EQ(std::max(w, h), 126) << small.err;
+  EXPECT_LE(std::max(w, h), 128) << small.err;
+  EXPECT_GE(std::max(w, h), 112) << small.err;
+  EXPECT_EQ(w % 4 + h % 4, 0) << small.err;
   EXPECT_EQ(run("export " + fig05.string() + " -o " + glb.string() + " --atlas 63").code, 2);
   const CliRun ply = run("export " + fig05.string() + " -o " + (scratch() / "fig05.ply").string() + " --resolution 20");
   EXPECT_NE(ply.err.find(" 2 uv layers)"), std::string::npos) << ply.err;

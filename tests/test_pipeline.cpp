@@ -323,14 +323,15 @@ TEST(Export, GlbNodeTurnsTheScenesUpToPlusY) {
   fs::remove(glb);
 }
 
-// A color-blend mesh to .glb and .obj: its layers baked into one atlas, a chart per triangle
-// (three vertices of its own each), sampled clamped, and in glTF without mipmaps.
+// A color-blend mesh to .glb and .obj: its layers baked into one atlas of charts (vertices shared
+// inside each chart), sampled clamped and mipmapped.
 TEST(Export, ColorBlendGoesToGlbAndObjThroughABakedAtlas) {
   Scene scene = two_layer_blob();
   const TexturedMesh t = build_textured_mesh(scene, {});
   ASSERT_EQ(t.texturing.layers.size(), 2u);
-  const std::size_t corners = 3 * t.mesh.triangles.size();
   const BakedAtlas atlas = bake_atlas(raster_input(scene, t, load_textures(scene)));
+  const std::size_t corners = atlas.mesh.positions.size();
+  EXPECT_LT(corners, t.mesh.positions.size() + t.mesh.positions.size() / 4);  // border copies only
 
   const fs::path glb = temp("cb.glb");
   export_textured_mesh(scene, t, glb);
@@ -351,7 +352,7 @@ TEST(Export, ColorBlendGoesToGlbAndObjThroughABakedAtlas) {
   ASSERT_EQ(model.samplers.size(), 1u);
   EXPECT_EQ(model.samplers[0].wrapS, TINYGLTF_TEXTURE_WRAP_CLAMP_TO_EDGE);
   EXPECT_EQ(model.samplers[0].wrapT, TINYGLTF_TEXTURE_WRAP_CLAMP_TO_EDGE);
-  EXPECT_EQ(model.samplers[0].minFilter, TINYGLTF_TEXTURE_FILTER_LINEAR);
+  EXPECT_EQ(model.samplers[0].minFilter, TINYGLTF_TEXTURE_FILTER_LINEAR_MIPMAP_LINEAR);
 
   const fs::path obj = temp("cb.obj"), mtl = temp("cb.mtl"), png = temp("cb.png");
   export_textured_mesh(scene, t, obj);
@@ -368,10 +369,10 @@ TEST(Export, ColorBlendGoesToGlbAndObjThroughABakedAtlas) {
   EXPECT_NE(material.find("map_Kd -clamp on " + png.filename().string()), std::string::npos) << material;
   EXPECT_EQ(read_image(png).rgb, atlas.image.rgb);
   for (const fs::path& p : {glb, obj, mtl, png}) fs::remove(p);
-  // An atlas that cannot be made (here: cells below 5 texels) is a RunError naming the file,
-  // with nothing written.
+  // An atlas that cannot be made (here: no gutter) is a RunError naming the file, with nothing
+  // written.
   AtlasSettings bad;
-  bad.min_cell = 4;
+  bad.gutter = 0;
   const fs::path none = temp("cb-none.glb");
   try {
     export_textured_mesh(scene, t, none, bad);
@@ -383,14 +384,15 @@ TEST(Export, ColorBlendGoesToGlbAndObjThroughABakedAtlas) {
 }
 
 // The baked mesh, rendered with its atlas as its one texture, shows what the layered mesh
-// shows: the same colors up to the atlas's resampling.
+// shows: the same colors up to the atlas's resampling, close up and minified (where the
+// renderer reads the atlas's coarser mip levels).
 TEST(Export, BakedAtlasRendersAsTheLayeredMesh) {
   Scene scene = two_layer_blob();
   const TexturedMesh t = build_textured_mesh(scene, {});
   const TextureSet textures = load_textures(scene);
   const RasterInput layered = raster_input(scene, t, textures);
   AtlasSettings s;
-  s.max_cell = 32;  // denser than the render: its coarser mip levels are read too
+  s.max_edge_texels = 32;  // denser than the render: its coarser mip levels are read too
   const BakedAtlas atlas = bake_atlas(layered, s);
   const fs::path png = temp("atlas.png");
   write_png(atlas.image, png);
@@ -403,25 +405,39 @@ TEST(Export, BakedAtlasRendersAsTheLayeredMesh) {
   baked.layers = {TextureLayer{nullptr, nullptr, &texture, false, false}};
   Aabb box;
   for (const Vec3& p : t.mesh.positions) box.extend(p);
-  RenderSettings view = render_settings(scene, box);
-  view.image.width = 480, view.image.height = 360;
-  view.camera = frame_bounds(box, 480.0 / 360);
-  const Image a = rasterize(layered, view), b = rasterize(baked, view);
-  double sum = 0;
-  long surface = 0, far = 0;
-  for (std::size_t i = 0; i < a.rgb.size(); i += 3) {
-    int d = 0;
-    for (int c = 0; c < 3; ++c) d = std::max(d, std::abs(int(a.rgb[i + c]) - int(b.rgb[i + c])));
-    const bool background = a.rgb[i] == b.rgb[i] && d == 0 && a.rgb[i] == a.rgb[0];
-    if (background) continue;
-    ++surface;
-    sum += d;
-    far += d > 64;
-  }
-  ASSERT_GT(surface, 10000);
-  // Measured: 1.58 and 7 of 42 880 (1.6e-4); with cells in mesh order and no pairs 2.08 and 26,
-  // and with no margins either 3.86 and 79.
-  EXPECT_LT(sum / surface, 2.5) << "mean largest channel difference, of 255";
-  EXPECT_LT(double(far) / surface, 0.0008) << far << " of " << surface << " pixels differ by more than a quarter";
+  struct Difference {
+    double mean = 0, far = 0;  // largest channel difference over the surface; share beyond 64
+    long surface = 0;
+  };
+  const auto compare = [&](int width, int height) {
+    RenderSettings view = render_settings(scene, box);
+    view.image.width = width, view.image.height = height;
+    view.camera = frame_bounds(box, double(width) / height);
+    const Image a = rasterize(layered, view), b = rasterize(baked, view);
+    Difference out;
+    long far = 0;
+    for (std::size_t i = 0; i < a.rgb.size(); i += 3) {
+      int d = 0;
+      for (int c = 0; c < 3; ++c) d = std::max(d, std::abs(int(a.rgb[i + c]) - int(b.rgb[i + c])));
+      const bool background = a.rgb[i] == b.rgb[i] && d == 0 && a.rgb[i] == a.rgb[0];
+      if (background) continue;
+      ++out.surface;
+      out.mean += d;
+      far += d > 64;
+    }
+    out.mean /= double(std::max(1L, out.surface));
+    out.far = double(far) / double(std::max(1L, out.surface));
+    return out;
+  };
+  // Measured (a 1244 × 1152 atlas of 6 charts): 480 × 360 0.89 and no pixel beyond 64 (the
+  // per-triangle cells of the atlas before this one: 1.58 and 7 of 42 880); 120 × 90, where the
+  // atlas is minified ~10×, 2.59 and none.
+  const Difference close = compare(480, 360), small = compare(120, 90);
+  ASSERT_GT(close.surface, 40000);
+  ASSERT_GT(small.surface, 2500);
+  EXPECT_LT(close.mean, 1.2) << "mean largest channel difference, of 255";
+  EXPECT_LT(close.far, 1e-4) << "share of pixels that differ by more than a quarter";
+  EXPECT_LT(small.mean, 3.5);
+  EXPECT_LT(small.far, 2e-3);
   fs::remove(png);
 }

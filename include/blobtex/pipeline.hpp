@@ -75,7 +75,7 @@ struct MeshFile {
 // placement (UvPlacement) and the wrap goes to the format's sampler (docs/method.md §8). A
 // color-blend mesh (one uv set and weight per primitive) goes to .ply as u<i> v<i> w<i>
 // properties with the supports' (u,v); to .obj and .glb its layers are baked into one atlas
-// image with a chart per triangle (bake_atlas), sampled clamped (glTF: without mipmaps). Returns
+// image of charts (bake_atlas), sampled clamped and mipmapped. Returns
 // what was written. Throws InputError for an unknown extension, RunError when writing fails.
 // `atlas` sizes the baked atlas (only color-blend to .obj/.glb bakes one).
 MeshFile export_textured_mesh(const Scene& scene, const TexturedMesh& mesh, const std::filesystem::path& path,

@@ -160,7 +160,7 @@ MeshFile write_baked(const Scene& scene, const TexturedMesh& t, const TextureSet
       throw RunError(path.string() + ": " + e.what() + "; .ply keeps the layers without baking");
     }
   }();
-  if (ext == ".glb") write_glb(atlas.mesh, {&atlas.image, Wrap::clamp, false}, scene_up(scene), path);
+  if (ext == ".glb") write_glb(atlas.mesh, {&atlas.image, Wrap::clamp, true}, scene_up(scene), path);
   else write_textured_obj(atlas.mesh, atlas.image, true, path);
   return written(atlas.mesh, &atlas.image, true);
 }

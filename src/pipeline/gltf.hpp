@@ -12,7 +12,7 @@ namespace blobtex {
 struct GlbTexture {
   const Image* image = nullptr;  // none: an untextured material
   Wrap wrap = Wrap::repeat;      // glTF's REPEAT, CLAMP_TO_EDGE or MIRRORED_REPEAT
-  bool mipmaps = true;           // false for atlases, whose coarser levels would mix charts
+  bool mipmaps = true;           // minFilter LINEAR_MIPMAP_LINEAR, else LINEAR
 };
 
 // Writes a .glb with positions, normals, TEXCOORD_0 (when uvs are present) and the texture

@@ -1,6 +1,8 @@
-// Baking blended texture layers into a per-triangle atlas (bake_atlas).
+// Baking blended texture layers into an atlas of charts (bake_atlas); the charts and their
+// packing are charts.cpp's.
 #include "blobtex/atlas.hpp"
 
+#include "charts.hpp"
 #include "internal.hpp"
 
 #include <tbb/parallel_for.h>
@@ -9,279 +11,249 @@
 #include <atomic>
 #include <cmath>
 #include <cstdint>
+#include <limits>
 #include <stdexcept>
 
 namespace blobtex {
 
+using atlas_detail::Chart;
+using atlas_detail::Packing;
+using atlas_detail::Placement;
+
 namespace {
 
-// One triangle's chart in its cell, in texel units from the cell's lower left corner (y up):
-// corner 0 at `origin`, corners 1 and 2 `leg` texels from it along ±x and ±y (sign +1 for the
-// cell's first triangle, −1 for its second, which is turned by a half turn).
-struct Chart {
-  Vec2 origin;
-  double sign = 1, leg = 1;
-  Vec2 corner(int k) const {
-    return origin + sign * leg * Vec2(k == 1 ? 1 : 0, k == 2 ? 1 : 0);
-  }
+// One texture layer at one triangle: uv and weight at its corners, unwrapped as the rasterizer
+// unwraps them (gather_attributes), and the uv change per texel.
+struct LayerCorners {
+  std::array<Vec2, 3> uv;
+  std::array<double, 3> weight;
+  double footprint = 0;
 };
 
-// Texels of margin between a chart and its cell's edges, beyond the half texel that bilinear
-// lookups need: a viewer that minifies a dense atlas reads coarser mip levels, whose texels
-// reach further (without it, hairlines of the neighbouring charts showed along the edges in
-// renders of a 32-texel atlas). A twelfth of the cell, so that small cells keep their texels.
-int margin(int cell) { return cell / 12; }
-
-// With margin k, the first triangle's hypotenuse lies on x + y = s − e and the second's on
-// x + y = s + 1 + e, e = 1 + 1.5k, so that bilinear lookups on or inside the first read texel
-// centres with x + y ≤ s and those of the second centres with x + y ≥ s + 1: texel (i, j)
-// belongs to the first when i + j + 1 ≤ s. The legs are then s − 2 − 3.5k and s − 3 − 3.5k.
-Chart chart(int cell, int second) {
-  const double s = cell, k = margin(cell), m = 0.5 + k, e = 1 + 1.5 * k;
-  if (second == 0) return {Vec2(m, m), 1.0, s - e - 2 * m};
-  return {Vec2(s - m, s - m), -1.0, s - 1 - e - 2 * m};
-}
-
-// The texture layers of one triangle: uv and weight at its corners, unwrapped as the
-// rasterizer unwraps them (gather_attributes), and each layer's uv change per texel.
-struct CornerLayers {
-  std::vector<std::array<Vec2, 3>> uv;
-  std::vector<std::array<double, 3>> weight;
-  std::vector<double> footprint;
-};
-
-// `local[c]`: the triangle's corner (0…2) that sits at chart corner c.
-void gather(const RasterInput& in, int t, const std::array<int, 3>& local, double leg, CornerLayers& out) {
+// `q`: the triangle's corners in texels; `out`: one entry per layer. The footprint is the
+// rasterizer's, max(|∂uv/∂x|, |∂uv/∂y|) per texel.
+void gather(const RasterInput& in, int t, const std::array<Vec2, 3>& q, LayerCorners* out) {
   const Eigen::Vector3i& tri = in.mesh->triangles[size_t(t)];
-  const size_t n = in.layers.size();
-  out.uv.resize(n);
-  out.weight.resize(n);
-  out.footprint.resize(n);
-  for (size_t l = 0; l < n; ++l) {
+  Eigen::Matrix2d texels;
+  texels << q[1] - q[0], q[2] - q[0];
+  const double det = texels.determinant();
+  const Eigen::Matrix2d inverse = std::abs(det) > 1e-12 ? Eigen::Matrix2d(texels.inverse()) : Eigen::Matrix2d::Zero();
+  for (size_t l = 0; l < in.layers.size(); ++l) {
     const TextureLayer& layer = in.layers[l];
     const std::vector<Vec2>& uvs = layer.uvs ? *layer.uvs : in.mesh->uvs;
-    std::array<Vec2, 3> uv{uvs[size_t(tri[0])], uvs[size_t(tri[1])], uvs[size_t(tri[2])]};
-    if (layer.periodic_u) unwrap_triangle_uv(uv, layer.poles);
-    for (int c = 0; c < 3; ++c) {
-      const int k = local[size_t(c)];
-      out.uv[l][size_t(c)] = uv[size_t(k)];
-      out.weight[l][size_t(c)] = layer.weights ? double((*layer.weights)[size_t(tri[k])]) : 1.0;
-    }
-    const auto& u = out.uv[l];
-    out.footprint[l] = std::max((u[1] - u[0]).norm(), (u[2] - u[0]).norm()) / leg;
+    LayerCorners& c = out[l];
+    c.uv = {uvs[size_t(tri[0])], uvs[size_t(tri[1])], uvs[size_t(tri[2])]};
+    if (layer.periodic_u) unwrap_triangle_uv(c.uv, layer.poles);
+    for (int k = 0; k < 3; ++k) c.weight[size_t(k)] = layer.weights ? double((*layer.weights)[size_t(tri[k])]) : 1.0;
+    Eigen::Matrix2d change;
+    change << c.uv[1] - c.uv[0], c.uv[2] - c.uv[0];
+    const Eigen::Matrix2d per_texel = change * inverse;
+    c.footprint = std::max(per_texel.col(0).norm(), per_texel.col(1).norm());
   }
 }
 
-// The blend at barycentric (l0, l1, l2) of the triangle, as the rasterizer's fragments take it.
-Color blend(const RasterInput& in, const CornerLayers& c, const double b[3]) {
+// The blend at barycentric (b0, b1, b2) of the triangle, as the rasterizer's fragments take it.
+Color blend(const RasterInput& in, const LayerCorners* c, const double b[3]) {
   Eigen::Vector3d sum = Eigen::Vector3d::Zero();
   double total = 0;
   for (size_t l = 0; l < in.layers.size(); ++l) {
-    const auto& w = c.weight[l];
+    const auto& w = c[l].weight;
     const double weight = b[0] * w[0] + b[1] * w[1] + b[2] * w[2];
     if (!(weight > 1e-12)) continue;
-    const auto& uv = c.uv[l];
+    const auto& uv = c[l].uv;
     const Vec2 at = b[0] * uv[0] + b[1] * uv[1] + b[2] * uv[2];
-    sum += weight * in.layers[l].texture->sample(at, c.footprint[l]).cast<double>();
+    sum += weight * in.layers[l].texture->sample(at, c[l].footprint).cast<double>();
     total += weight;
   }
   if (!(total > 0)) return in.base_color;
   return total == 1 ? Color(sum.cast<float>()) : Color((sum / total).cast<float>());
 }
 
-// The barycentric coordinates of texel centre p in the chart, clamped onto the triangle (the
-// gutter's texels repeat the edge's colors).
-void barycentric(const Chart& ch, const Vec2& p, double b[3]) {
-  double b1 = std::max(0.0, ch.sign * (p.x() - ch.origin.x()) / ch.leg);
-  double b2 = std::max(0.0, ch.sign * (p.y() - ch.origin.y()) / ch.leg);
-  if (b1 + b2 > 1) {
-    const double s = b1 + b2;
-    b1 /= s, b2 /= s;
-  }
-  b[0] = 1 - b1 - b2, b[1] = b1, b[2] = b2;
-}
-
-// One cell's triangles: `first` at the lower left and `second` (or none, −1) at the upper right;
-// corners[c] is the triangle's corner at chart corner c. A pair shares an edge, which both
-// charts lay along their hypotenuses end to end, so that the colors across the cell's diagonal
-// are those of the same surface points.
-struct Cell {
-  int triangle[2] = {-1, -1};
-  std::array<int, 3> corners[2] = {{0, 1, 2}, {0, 1, 2}};
-};
-
-// Interleaves the low 10 bits of x, y, z (a Morton code): nearby points get nearby codes.
-std::uint32_t morton(std::uint32_t x, std::uint32_t y, std::uint32_t z) {
-  const auto spread = [](std::uint32_t v) {
-    v &= 0x3ff;
-    v = (v | (v << 16)) & 0x030000ff;
-    v = (v | (v << 8)) & 0x0300f00f;
-    v = (v | (v << 4)) & 0x030c30c3;
-    return (v | (v << 2)) & 0x09249249;
-  };
-  return spread(x) | (spread(y) << 1) | (spread(z) << 2);
-}
-
-// The triangles in the Morton order of their centroids, so that consecutive cells (which the
-// Hilbert curve below keeps side by side) hold nearby surface and the coarser mip levels of a
-// viewer mix nearby colors at the cells' edges.
-std::vector<int> spatial_order(const TriangleMesh& m) {
-  const std::size_t nt = m.triangles.size();
-  Aabb box;
-  for (const Vec3& p : m.positions) box.extend(p);
-  const Vec3 lo = box.empty() ? Vec3::Zero() : box.min;
-  const Vec3 span = box.empty() ? Vec3::Ones() : Vec3((box.max - box.min).cwiseMax(1e-300));
-  std::vector<std::pair<std::uint32_t, int>> keyed(nt);
-  for (std::size_t t = 0; t < nt; ++t) {
-    const Eigen::Vector3i& tri = m.triangles[t];
-    const Vec3 c = (m.positions[size_t(tri[0])] + m.positions[size_t(tri[1])] + m.positions[size_t(tri[2])]) / 3;
-    const Vec3 q = ((c - lo).cwiseQuotient(span) * 1023.0).cwiseMax(0.0).cwiseMin(1023.0);
-    keyed[t] = {morton(std::uint32_t(q.x()), std::uint32_t(q.y()), std::uint32_t(q.z())), int(t)};
-  }
-  std::sort(keyed.begin(), keyed.end());
-  std::vector<int> order(nt);
-  for (std::size_t i = 0; i < nt; ++i) order[i] = keyed[i].second;
-  return order;
-}
-
-// Pairs triangles that share an edge (greedily, in spatial order, each with its nearest-ranked
-// free neighbour); a triangle left without one gets a cell of its own.
-std::vector<Cell> pair_triangles(const TriangleMesh& m) {
-  const std::size_t nt = m.triangles.size();
-  const std::vector<int> order = spatial_order(m);
-  std::vector<int> rank(nt);
-  for (std::size_t i = 0; i < nt; ++i) rank[size_t(order[i])] = int(i);
-  // Edges keyed by their two vertices; an edge of exactly two triangles joins them.
-  struct Side {
-    std::uint64_t key;
-    int triangle, opposite;  // the triangle's corner opposite the edge
-  };
-  std::vector<Side> sides;
-  sides.reserve(3 * nt);
-  for (std::size_t t = 0; t < nt; ++t)
-    for (int k = 0; k < 3; ++k) {
-      const auto a = std::uint32_t(m.triangles[t][(k + 1) % 3]), b = std::uint32_t(m.triangles[t][(k + 2) % 3]);
-      sides.push_back({(std::uint64_t(std::min(a, b)) << 32) | std::max(a, b), int(t), k});
+// The distance from p to the triangle q, with the barycentric coordinates of its nearest point.
+double nearest(const std::array<Vec2, 3>& q, const Vec2& p, double b[3]) {
+  const Vec2 e1 = q[1] - q[0], e2 = q[2] - q[0], d = p - q[0];
+  const double det = e1.x() * e2.y() - e1.y() * e2.x();
+  if (std::abs(det) > 1e-300) {
+    const double b1 = (d.x() * e2.y() - d.y() * e2.x()) / det, b2 = (e1.x() * d.y() - e1.y() * d.x()) / det;
+    if (b1 >= 0 && b2 >= 0 && b1 + b2 <= 1) {
+      b[0] = 1 - b1 - b2, b[1] = b1, b[2] = b2;
+      return 0;
     }
-  std::sort(sides.begin(), sides.end(), [](const Side& x, const Side& y) { return x.key < y.key; });
-  std::vector<std::array<std::pair<int, int>, 3>> across(nt);  // (neighbour, its opposite corner) per corner
-  for (auto& a : across) a.fill({-1, -1});
+  }
+  double best = std::numeric_limits<double>::infinity();
+  for (int k = 0; k < 3; ++k) {
+    const Vec2 a = q[size_t(k)], edge = q[size_t((k + 1) % 3)] - a;
+    const double len2 = edge.squaredNorm();
+    const double s = len2 > 0 ? std::clamp((p - a).dot(edge) / len2, 0.0, 1.0) : 0.0;
+    const double dist = (p - a - s * edge).norm();
+    if (dist < best) {
+      best = dist;
+      b[k] = 1 - s, b[(k + 1) % 3] = s, b[(k + 2) % 3] = 0;
+    }
+  }
+  return best;
+}
+
+// Whether p lies in the triangle q, up to rounding (a texel centre on an edge shared by two
+// triangles must land in one of them), with its barycentric coordinates.
+bool inside(const std::array<Vec2, 3>& q, const Vec2& p, double b[3]) {
+  const Vec2 e1 = q[1] - q[0], e2 = q[2] - q[0], d = p - q[0];
+  const double det = e1.x() * e2.y() - e1.y() * e2.x();
+  if (!(std::abs(det) > 1e-300)) return false;
+  const double b1 = (d.x() * e2.y() - d.y() * e2.x()) / det, b2 = (e1.x() * d.y() - e1.y() * d.x()) / det;
+  constexpr double tol = 1e-9;
+  if (!(b1 >= -tol && b2 >= -tol && b1 + b2 <= 1 + tol)) return false;
+  b[1] = std::max(b1, 0.0), b[2] = std::max(b2, 0.0);
+  const double s = b[1] + b[2];
+  if (s > 1) b[1] /= s, b[2] /= s;
+  b[0] = 1 - b[1] - b[2];
+  return true;
+}
+
+// The chart's triangles with an edge that no other triangle of the chart shares: only these
+// can be nearest to a texel outside the chart.
+std::vector<char> border_triangles(const TriangleMesh& m, const Chart& chart) {
+  std::vector<std::pair<std::uint64_t, int>> sides;
+  sides.reserve(3 * chart.triangles.size());
+  for (std::size_t i = 0; i < chart.triangles.size(); ++i)
+    for (int k = 0; k < 3; ++k) {
+      const auto a = std::uint32_t(m.triangles[size_t(chart.triangles[i])][k]);
+      const auto b = std::uint32_t(m.triangles[size_t(chart.triangles[i])][(k + 1) % 3]);
+      sides.emplace_back((std::uint64_t(std::min(a, b)) << 32) | std::max(a, b), int(i));
+    }
+  std::sort(sides.begin(), sides.end());
+  std::vector<char> border(chart.triangles.size(), 0);
   for (std::size_t i = 0; i < sides.size();) {
     std::size_t j = i;
-    while (j < sides.size() && sides[j].key == sides[i].key) ++j;
-    if (j - i == 2 && sides[i].triangle != sides[i + 1].triangle) {
-      const Side &x = sides[i], &y = sides[i + 1];
-      across[size_t(x.triangle)][size_t(x.opposite)] = {y.triangle, y.opposite};
-      across[size_t(y.triangle)][size_t(y.opposite)] = {x.triangle, x.opposite};
-    }
+    while (j < sides.size() && sides[j].first == sides[i].first) ++j;
+    if (j - i != 2)
+      for (std::size_t k = i; k < j; ++k) border[size_t(sides[k].second)] = 1;
     i = j;
   }
-  std::vector<char> taken(nt, 0);
-  std::vector<Cell> cells;
-  cells.reserve(nt / 2 + 1);
-  for (const int t : order) {
-    if (taken[size_t(t)]) continue;
-    taken[size_t(t)] = 1;
-    Cell cell;
-    cell.triangle[0] = t;
-    int best = -1;
-    for (int k = 0; k < 3; ++k) {
-      const int u = across[size_t(t)][size_t(k)].first;
-      if (u >= 0 && !taken[size_t(u)] && (best < 0 || rank[size_t(u)] < rank[size_t(across[size_t(t)][size_t(best)].first)]))
-        best = k;
-    }
-    if (best >= 0) {
-      const auto [u, j] = across[size_t(t)][size_t(best)];
-      taken[size_t(u)] = 1;
-      cell.triangle[1] = u;
-      // First: its free corner at the right angle, the edge's ends P, Q at chart corners 1, 2.
-      // Second: its free corner at the right angle, P at chart corner 2 and Q at 1, which puts
-      // each end of the edge at the same side of the diagonal in both charts.
-      const int p = m.triangles[size_t(t)][(best + 1) % 3];
-      cell.corners[0] = {best, (best + 1) % 3, (best + 2) % 3};
-      const int u1 = (j + 1) % 3, u2 = (j + 2) % 3;
-      const bool p_first = m.triangles[size_t(u)][u1] == p;
-      cell.corners[1] = {j, p_first ? u2 : u1, p_first ? u1 : u2};
-    }
-    cells.push_back(cell);
-  }
-  return cells;
+  return border;
 }
 
-// Cell (x, y) of the d-th step of a Hilbert curve over an n × n grid (n a power of two):
-// consecutive steps are side by side.
-std::pair<int, int> hilbert(int n, long long d) {
-  int x = 0, y = 0;
-  for (int s = 1; s < n; s *= 2) {
-    const int rx = int(1 & (d / 2)), ry = int(1 & (d ^ rx));
-    if (ry == 0) {
-      if (rx == 1) x = s - 1 - x, y = s - 1 - y;
-      std::swap(x, y);
-    }
-    x += s * rx, y += s * ry;
-    d /= 4;
-  }
-  return {x, y};
-}
-
-struct Layout {
-  int cell = 0, columns = 0, rows = 0;
-  std::vector<std::pair<int, int>> at;  // (column, row) of each cell, along a Hilbert curve
+struct Box {
+  int x0 = 0, y0 = 0, x1 = -1, y1 = -1;  // texels, inclusive
 };
 
-Layout layout(std::size_t cells, std::size_t triangles, const AtlasSettings& s) {
-  if (s.min_cell < 5 || s.max_cell < s.min_cell || s.max_side < s.min_cell)
-    throw std::invalid_argument("bake_atlas: cells need min_cell ≥ 5, max_cell ≥ min_cell and max_side ≥ min_cell");
-  const std::size_t n = std::max<std::size_t>(1, cells);
-  Layout out;
-  out.columns = int(std::ceil(std::sqrt(double(n))));
-  out.rows = int((n + std::size_t(out.columns) - 1) / std::size_t(out.columns));
-  const int fit = std::max(1, std::min(s.max_side, SceneLimits::max_texture_side) / out.columns);
-  out.cell = std::clamp(fit, s.min_cell, s.max_cell);
-  if (double(out.columns) * out.cell > SceneLimits::max_texture_side)
-    throw std::invalid_argument("bake_atlas: " + std::to_string(triangles) + " triangles do not fit a " +
-                                std::to_string(SceneLimits::max_texture_side) + "² atlas at " +
-                                std::to_string(s.min_cell) + " texels a cell");
-  int side = 1;
-  while (side < out.columns) side *= 2;
-  out.at.reserve(cells);
-  for (long long d = 0; out.at.size() < cells; ++d) {
-    const auto [x, y] = hilbert(side, d);
-    if (x < out.columns && y < out.rows) out.at.emplace_back(x, y);
-  }
-  return out;
+// Bakes one chart into its rectangle of the image; `filled` marks the texels written. Each
+// texel goes to the triangle nearest its centre: one that holds it, else (in the gutter) the
+// nearest border triangle within `gutter` texels. The rectangle is done in bands of rows, in
+// parallel; each band looks at the triangles that reach it, in the chart's order, so that the
+// result does not depend on the threads.
+void bake_chart(const RasterInput& in, const Chart& chart, const Placement& at, double density, int gutter,
+                Image& image, std::vector<char>& filled) {
+  const TriangleMesh& m = *in.mesh;
+  const std::size_t nt = chart.triangles.size(), nl = in.layers.size();
+  const int w = at.width, h = at.height;
+  const std::vector<char> border = border_triangles(m, chart);
+  std::vector<std::array<Vec2, 3>> q(nt);
+  std::vector<Box> boxes(nt);
+  std::vector<LayerCorners> layers(nt * nl);
+  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, nt, 256), [&](const tbb::blocked_range<std::size_t>& r) {
+    for (std::size_t i = r.begin(); i != r.end(); ++i) {
+      const int t = chart.triangles[i];
+      for (int k = 0; k < 3; ++k)
+        q[i][size_t(k)] = Vec2(gutter, gutter) + (chart.project(m.positions[size_t(m.triangles[size_t(t)][k])]) - chart.min) * density;
+      const double reach = border[i] ? gutter : 0;
+      const Vec2 lo = q[i][0].cwiseMin(q[i][1]).cwiseMin(q[i][2]), hi = q[i][0].cwiseMax(q[i][1]).cwiseMax(q[i][2]);
+      // Texel x holds centre x + 0.5: those within reach of [lo, hi].
+      boxes[i] = {std::max(0, int(std::ceil(lo.x() - reach - 0.5))), std::max(0, int(std::ceil(lo.y() - reach - 0.5))),
+                  std::min(w - 1, int(std::floor(hi.x() + reach - 0.5))), std::min(h - 1, int(std::floor(hi.y() + reach - 0.5)))};
+      gather(in, t, q[i], &layers[i * nl]);
+    }
+  });
+  constexpr int kBand = 16;
+  const int bands = (h + kBand - 1) / kBand;
+  std::vector<std::vector<int>> reaching(static_cast<std::size_t>(bands));
+  for (std::size_t i = 0; i < nt; ++i)
+    for (int b = std::max(0, boxes[i].y0 / kBand); b <= boxes[i].y1 / kBand && b < bands; ++b)
+      reaching[size_t(b)].push_back(int(i));
+  tbb::parallel_for(0, bands, [&](int band) {
+    const int y_lo = band * kBand, y_hi = std::min(h, y_lo + kBand);
+    const std::size_t size = std::size_t(y_hi - y_lo) * std::size_t(w);
+    std::vector<float> distance(size, std::numeric_limits<float>::infinity());
+    std::vector<int> owner(size, -1);
+    std::vector<std::array<double, 2>> bary(size);
+    for (const int i : reaching[size_t(band)]) {
+      const Box& b = boxes[size_t(i)];
+      for (int y = std::max(b.y0, y_lo); y <= std::min(b.y1, y_hi - 1); ++y)
+        for (int x = b.x0; x <= b.x1; ++x) {
+          const std::size_t k = std::size_t(y - y_lo) * w + x;
+          if (distance[k] == 0) continue;  // a triangle holds it already
+          double c[3];
+          const Vec2 p(x + 0.5, y + 0.5);
+          const double d = inside(q[size_t(i)], p, c) ? 0.0 : border[size_t(i)] ? nearest(q[size_t(i)], p, c) : HUGE_VAL;
+          if (d <= gutter && float(d) < distance[k]) distance[k] = float(d), owner[k] = i, bary[k] = {c[1], c[2]};
+        }
+    }
+    for (int y = y_lo; y < y_hi; ++y)
+      for (int x = 0; x < w; ++x) {
+        const std::size_t k = std::size_t(y - y_lo) * w + x;
+        if (owner[k] < 0) continue;
+        const double c[3] = {1 - bary[k][0] - bary[k][1], bary[k][0], bary[k][1]};
+        const int ix = at.x + x, iy = image.height - 1 - (at.y + y);
+        image.set(ix, iy, blend(in, &layers[size_t(owner[k]) * nl], c));
+        filled[std::size_t(iy) * image.width + ix] = 1;
+      }
+  });
 }
 
-// The grid's positions that the Hilbert curve left without a cell (fewer than a row) take the
-// mirror image of a neighbouring cell across their shared edge, rather than staying black, so
-// that a viewer's coarser mip levels find the same colors on both sides of that edge.
-void fill_unused_cells(const Layout& lay, Image& image) {
-  const int s = lay.cell, cols = lay.columns, rows = lay.rows;
-  std::vector<char> filled(std::size_t(cols) * std::size_t(rows), 0);
-  for (const auto& [x, y] : lay.at) filled[std::size_t(y) * cols + x] = 1;
-  const auto copy = [&](int x, int y, int nx, int ny) {  // cell (x, y) ← mirror of cell (nx, ny)
-    for (int j = 0; j < s; ++j)
-      for (int i = 0; i < s; ++i) {
-        const int si = nx != x ? s - 1 - i : i, sj = ny != y ? s - 1 - j : j;
-        const unsigned char* from = &image.rgb[(std::size_t(image.height - 1 - (ny * s + sj)) * image.width + nx * s + si) * 3];
-        std::copy_n(from, 3, &image.rgb[(std::size_t(image.height - 1 - (y * s + j)) * image.width + x * s + i) * 3]);
-      }
+// Texels outside every chart's gutter take the average color of the filled texels around them
+// (push–pull: a pyramid of averages of the filled texels, read back down where a level has
+// none), so that a viewer's coarse mip levels blend charts with their own colors, not black.
+void fill_background(Image& image, const std::vector<char>& filled, const Color& fallback) {
+  struct Level {
+    int w = 0, h = 0;
+    std::vector<Eigen::Vector4f> px;  // summed rgb and count; after the pull, a color and 1
+    Eigen::Vector4f& at(int x, int y) { return px[std::size_t(y) * w + x]; }
   };
-  for (bool changed = true; changed;) {  // a position whose neighbours are all unused waits a pass
-    changed = false;
-    for (int y = 0; y < rows; ++y)
-      for (int x = 0; x < cols; ++x) {
-        if (filled[std::size_t(y) * cols + x]) continue;
-        const int nbr[4][2] = {{x - 1, y}, {x + 1, y}, {x, y - 1}, {x, y + 1}};
-        for (const auto& [nx, ny] : nbr) {
-          if (nx < 0 || ny < 0 || nx >= cols || ny >= rows || !filled[std::size_t(ny) * cols + nx]) continue;
-          copy(x, y, nx, ny);
-          filled[std::size_t(y) * cols + x] = 1;
-          changed = true;
-          break;
+  const int W = image.width, H = image.height;
+  std::vector<Level> levels;
+  Level first;  // level 1, from the image itself
+  first.w = (W + 1) / 2, first.h = (H + 1) / 2;
+  first.px.assign(std::size_t(first.w) * std::size_t(first.h), Eigen::Vector4f::Zero());
+  tbb::parallel_for(0, first.h, [&](int y) {
+    for (int x = 0; x < first.w; ++x)
+      for (int dy = 0; dy < 2; ++dy)
+        for (int dx = 0; dx < 2; ++dx) {
+          const int fx = 2 * x + dx, fy = 2 * y + dy;
+          if (fx >= W || fy >= H || !filled[std::size_t(fy) * W + fx]) continue;
+          const Color c = image.at(fx, fy);
+          first.at(x, y) += Eigen::Vector4f(c[0], c[1], c[2], 1);
         }
+  });
+  levels.push_back(std::move(first));
+  while (levels.back().w > 1 || levels.back().h > 1) {
+    Level& fine = levels.back();
+    Level coarse;
+    coarse.w = (fine.w + 1) / 2, coarse.h = (fine.h + 1) / 2;
+    coarse.px.assign(std::size_t(coarse.w) * std::size_t(coarse.h), Eigen::Vector4f::Zero());
+    for (int y = 0; y < fine.h; ++y)
+      for (int x = 0; x < fine.w; ++x) coarse.at(x / 2, y / 2) += fine.at(x, y);
+    levels.push_back(std::move(coarse));
+  }
+  // Pull: every level's texels as colors, the empty ones from the level above.
+  Eigen::Vector4f& top = levels.back().px[0];
+  top = top[3] > 0 ? Eigen::Vector4f(top / top[3]) : Eigen::Vector4f(fallback[0], fallback[1], fallback[2], 1);
+  for (std::size_t l = levels.size() - 1; l-- > 0;) {
+    Level& fine = levels[l];
+    Level& coarse = levels[l + 1];
+    for (int y = 0; y < fine.h; ++y)
+      for (int x = 0; x < fine.w; ++x) {
+        Eigen::Vector4f& p = fine.at(x, y);
+        p = p[3] > 0 ? Eigen::Vector4f(p / p[3]) : coarse.at(x / 2, y / 2);
       }
   }
+  Level& one = levels[0];
+  tbb::parallel_for(0, H, [&](int y) {
+    for (int x = 0; x < W; ++x)
+      if (!filled[std::size_t(y) * W + x]) {
+        const Eigen::Vector4f& c = one.at(x / 2, y / 2);
+        image.set(x, y, Color(c[0], c[1], c[2]));
+      }
+  });
 }
 
 }  // namespace
@@ -289,60 +261,50 @@ void fill_unused_cells(const Layout& lay, Image& image) {
 BakedAtlas bake_atlas(const RasterInput& in, const AtlasSettings& settings) {
   render_detail::check_input(in, "bake_atlas");
   const TriangleMesh& src = *in.mesh;
-  const std::size_t nt = src.triangles.size();
-  const std::vector<Cell> cells = pair_triangles(src);
-  const Layout lay = layout(cells.size(), nt, settings);
-  const int s = lay.cell;
+  const std::vector<Chart> charts = atlas_detail::make_charts(src);
+  const Packing pack = atlas_detail::pack_charts(src, charts, settings);
   BakedAtlas out;
-  out.cell = s;
-  out.image.width = lay.columns * s;
-  out.image.height = lay.rows * s;
-  out.image.rgb.resize(std::size_t(out.image.width) * std::size_t(out.image.height) * 3);
-  const double W = out.image.width, H = out.image.height;
+  out.charts = int(charts.size());
+  out.density = pack.density;
+  out.image.width = pack.width;
+  out.image.height = pack.height;
+  out.image.rgb.assign(std::size_t(pack.width) * std::size_t(pack.height) * 3, 0);
+  const double W = pack.width, H = pack.height;
 
+  // The mesh: a vertex per source vertex and chart.
   TriangleMesh& m = out.mesh;
-  m.positions.resize(3 * nt);
-  if (!src.normals.empty()) m.normals.resize(3 * nt);
-  m.uvs.resize(3 * nt);
-  m.triangles.resize(nt);
-  for (std::size_t t = 0; t < nt; ++t) {
-    const Eigen::Vector3i& tri = src.triangles[t];
-    for (int k = 0; k < 3; ++k) {
-      m.positions[3 * t + size_t(k)] = src.positions[size_t(tri[k])];
-      if (!src.normals.empty()) m.normals[3 * t + size_t(k)] = src.normals[size_t(tri[k])];
-    }
-    m.triangles[t] = Eigen::Vector3i(int(3 * t), int(3 * t + 1), int(3 * t + 2));
-  }
-  std::atomic<std::size_t> done{0};
-  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, cells.size(), 64), [&](const tbb::blocked_range<std::size_t>& range) {
-    settings.progress.check();
-    CornerLayers corners;
-    for (std::size_t c = range.begin(); c != range.end(); ++c) {
-      const Cell& cell = cells[c];
-      const auto [col, row] = lay.at[c];
-      const Vec2 lower_left(col * s, row * s);
-      const bool alone = cell.triangle[1] < 0;
-      for (int second = 0; second < 2 && cell.triangle[second] >= 0; ++second) {
-        const int t = cell.triangle[second];
-        const Chart ch = chart(s, second);
-        const auto& local = cell.corners[second];
-        for (int corner = 0; corner < 3; ++corner) {
-          const Vec2 at = lower_left + ch.corner(corner);
-          m.uvs[3 * size_t(t) + size_t(local[size_t(corner)])] = Vec2(at.x() / W, at.y() / H);
+  m.triangles.resize(src.triangles.size());
+  std::vector<int> seen(src.positions.size(), -1), index(src.positions.size(), -1);
+  for (std::size_t c = 0; c < charts.size(); ++c) {
+    const Chart& chart = charts[c];
+    for (const int t : chart.triangles) {
+      for (int k = 0; k < 3; ++k) {
+        const int v = src.triangles[size_t(t)][k];
+        if (seen[size_t(v)] != int(c)) {
+          seen[size_t(v)] = int(c);
+          index[size_t(v)] = int(m.positions.size());
+          const Vec3& p = src.positions[size_t(v)];
+          m.positions.push_back(p);
+          if (!src.normals.empty()) m.normals.push_back(src.normals[size_t(v)]);
+          const Vec2 at = pack.at[c].origin + (chart.project(p) - chart.min) * pack.density;
+          m.uvs.emplace_back(at.x() / W, at.y() / H);
         }
-        gather(in, t, local, ch.leg, corners);
-        for (int j = 0; j < s; ++j)
-          for (int i = 0; i < s; ++i) {
-            if (!alone && (i + j + 1 <= s) != (second == 0)) continue;  // the other triangle's texel
-            double b[3];
-            barycentric(ch, Vec2(i + 0.5, j + 0.5), b);
-            out.image.set(col * s + i, out.image.height - 1 - (row * s + j), blend(in, corners, b));
-          }
+        m.triangles[size_t(t)][k] = index[size_t(v)];
       }
     }
-    settings.progress(double(done.fetch_add(range.size()) + range.size()) / double(cells.size()));
+  }
+
+  std::vector<char> filled(std::size_t(pack.width) * std::size_t(pack.height), 0);
+  std::atomic<std::size_t> done{0};
+  const std::size_t total = std::max<std::size_t>(1, src.triangles.size());
+  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, charts.size(), 1), [&](const tbb::blocked_range<std::size_t>& r) {
+    for (std::size_t c = r.begin(); c != r.end(); ++c) {
+      settings.progress.check();
+      bake_chart(in, charts[c], pack.at[c], pack.density, settings.gutter, out.image, filled);
+      settings.progress(double(done.fetch_add(charts[c].triangles.size()) + charts[c].triangles.size()) / double(total));
+    }
   });
-  fill_unused_cells(lay, out.image);
+  fill_background(out.image, filled, in.base_color);
   return out;
 }
 
