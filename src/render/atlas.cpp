@@ -261,7 +261,7 @@ void fill_background(Image& image, const std::vector<char>& filled, const Color&
 BakedAtlas bake_atlas(const RasterInput& in, const AtlasSettings& settings) {
   render_detail::check_input(in, "bake_atlas");
   const TriangleMesh& src = *in.mesh;
-  const std::vector<Chart> charts = atlas_detail::make_charts(src);
+  std::vector<Chart> charts = atlas_detail::make_charts(src);
   const Packing pack = atlas_detail::pack_charts(src, charts, settings);
   BakedAtlas out;
   out.charts = int(charts.size());

@@ -298,48 +298,105 @@ std::vector<Chart> split(const TriangleMesh& m, const Topology& topo, const Char
 
 int round_up4(double x) { return 4 * int(std::ceil(x / 4 - 1e-9)); }
 
-struct Shelves {
+// A packing of the charts' rectangles: where each goes and whether it is turned by a quarter.
+struct Layout {
   long long width = 0, height = 0;  // used (64 bits: trial densities may overshoot far)
   std::vector<Placement> at;        // valid when width and height fit an image
+  std::vector<char> turned;
 };
 
-// Shelf packing of the charts' rectangles, tallest first, into rows `row` texels wide.
-Shelves shelves(const std::vector<std::array<int, 2>>& size, const std::vector<int>& order, int row) {
-  Shelves out;
-  out.at.resize(size.size());
-  long long x = 0, y = 0, shelf = 0;
+// Rectangles of `size` (multiples of 4) packed bottom-left on a skyline `row` texels wide,
+// largest side first: each goes, upright or turned, where its top ends lowest (then leftmost).
+Layout skyline(const std::vector<std::array<int, 2>>& size, long long row) {
+  const std::size_t n = size.size();
+  std::vector<int> order(n);
+  std::iota(order.begin(), order.end(), 0);
+  std::stable_sort(order.begin(), order.end(), [&](int a, int b) {
+    const auto& p = size[size_t(a)];
+    const auto& q = size[size_t(b)];
+    const int pa = std::max(p[0], p[1]), qa = std::max(q[0], q[1]);
+    return pa != qa ? pa > qa : std::min(p[0], p[1]) > std::min(q[0], q[1]);
+  });
+  struct Segment {
+    long long x, y, w;
+  };
+  std::vector<Segment> sky{{0, 0, row}};
+  Layout out;
+  out.at.resize(n);
+  out.turned.assign(n, 0);
   for (const int c : order) {
-    const auto [w, h] = size[size_t(c)];
-    if (x > 0 && x + w > row) y += shelf, x = 0, shelf = 0;
-    out.at[size_t(c)].x = int(std::min<long long>(x, 1 << 30)), out.at[size_t(c)].y = int(std::min<long long>(y, 1 << 30));
-    out.at[size_t(c)].width = w, out.at[size_t(c)].height = h;
-    x += w;
-    shelf = std::max<long long>(shelf, h);
-    out.width = std::max(out.width, x);
+    long long best_top = std::numeric_limits<long long>::max(), best_x = 0, best_y = 0;
+    int best_turn = -1;
+    for (int turn = 0; turn < 2; ++turn) {
+      const long long w = size[size_t(c)][turn], h = size[size_t(c)][1 - turn];
+      for (std::size_t i = 0; i < sky.size() && sky[i].x + w <= row; ++i) {
+        long long y = 0;
+        for (std::size_t j = i; j < sky.size() && sky[j].x < sky[i].x + w; ++j) y = std::max(y, sky[j].y);
+        if (y + h < best_top || (y + h == best_top && sky[i].x < best_x))
+          best_top = y + h, best_x = sky[i].x, best_y = y, best_turn = turn;
+      }
+    }
+    if (best_turn < 0) {  // wider than the row either way
+      out.width = out.height = std::numeric_limits<long long>::max() / 4;
+      return out;
+    }
+    const long long w = size[size_t(c)][best_turn], h = size[size_t(c)][1 - best_turn];
+    Placement& at = out.at[size_t(c)];
+    at.x = int(std::min<long long>(best_x, 1 << 30)), at.y = int(std::min<long long>(best_y, 1 << 30));
+    at.width = int(w), at.height = int(h);
+    out.turned[size_t(c)] = char(best_turn);
+    out.width = std::max(out.width, best_x + w);
+    out.height = std::max(out.height, best_top);
+    // The skyline: the new top over [x, x + w), what was there cut away.
+    std::vector<Segment> next;
+    next.reserve(sky.size() + 2);
+    for (const Segment& g : sky) {
+      if (g.x + g.w <= best_x || g.x >= best_x + w) {
+        if (g.x >= best_x + w && (next.empty() || next.back().x + next.back().w <= best_x))
+          next.push_back({best_x, best_top, w});
+        next.push_back(g);
+        continue;
+      }
+      if (g.x < best_x) next.push_back({g.x, g.y, best_x - g.x});
+      if (next.empty() || next.back().x + next.back().w <= best_x) next.push_back({best_x, best_top, w});
+      if (g.x + g.w > best_x + w) next.push_back({best_x + w, g.y, g.x + g.w - best_x - w});
+    }
+    if (next.empty() || next.back().x + next.back().w <= best_x) next.push_back({best_x, best_top, w});
+    sky.clear();
+    for (const Segment& g : next) {  // merge neighbours of one height
+      if (!sky.empty() && sky.back().y == g.y && sky.back().x + sky.back().w == g.x) sky.back().w += g.w;
+      else sky.push_back(g);
+    }
   }
-  out.height = y + shelf;
   return out;
 }
 
-// The squarest shelf packing at `density`, of a few row widths tried.
-Shelves squarest(const std::vector<Chart>& charts, const std::vector<int>& order, double density, int gutter) {
+// The charts' rectangles at `density`: the projection's extent and the gutter, rounded up to 4.
+std::vector<std::array<int, 2>> rectangles(const std::vector<Chart>& charts, double density, int gutter) {
   std::vector<std::array<int, 2>> size(charts.size());
-  double area = 0;
-  int widest = 4;
   for (std::size_t c = 0; c < charts.size(); ++c) {
     // Saturated far beyond the largest image, so that a density too high for it cannot overflow.
     const Vec2 e = ((charts[c].max - charts[c].min) * density).cwiseMin(double(1 << 24));
     size[c] = {round_up4(std::ceil(e.x()) + 2 * gutter), round_up4(std::ceil(e.y()) + 2 * gutter)};
-    area += double(size[c][0]) * size[c][1];
-    widest = std::max(widest, size[c][0]);
   }
-  Shelves best;
+  return size;
+}
+
+// The squarest skyline packing of the rectangles, of a few row widths tried.
+Layout squarest(const std::vector<std::array<int, 2>>& size) {
+  double area = 0;
+  int narrowest = 4;  // every rectangle fits a row this wide, turned or not
+  for (const auto& r : size) {
+    area += double(r[0]) * r[1];
+    narrowest = std::max(narrowest, std::min(r[0], r[1]));
+  }
+  Layout best;
   double best_side = std::numeric_limits<double>::infinity();
-  double row = std::max(double(widest), std::sqrt(area));
-  for (int attempt = 0; attempt < 24; ++attempt, row *= 1.05) {
-    Shelves s = shelves(size, order, round_up4(std::min(row, 1e9)));
-    const double side = double(std::max(s.width, s.height));
-    if (side < best_side) best_side = side, best = std::move(s);
+  double row = std::max(double(narrowest), std::sqrt(area));
+  for (int attempt = 0; attempt < 16; ++attempt, row *= 1.05) {
+    Layout l = skyline(size, round_up4(std::min(row, 1e9)));
+    const double side = double(std::max(l.width, l.height));
+    if (side < best_side) best_side = side, best = std::move(l);
     if (best.height <= best.width) break;
   }
   return best;
@@ -391,7 +448,7 @@ std::vector<Chart> make_charts(const TriangleMesh& m) {
   return charts;
 }
 
-Packing pack_charts(const TriangleMesh& m, const std::vector<Chart>& charts, const AtlasSettings& s) {
+Packing pack_charts(const TriangleMesh& m, std::vector<Chart>& charts, const AtlasSettings& s) {
   const int largest = SceneLimits::max_texture_side;
   if (s.max_side < 16 || s.max_side > largest || s.gutter < 1 || s.gutter > 64 || !(s.min_edge_texels > 0) ||
       !(s.max_edge_texels >= s.min_edge_texels) || !(s.max_edge_texels <= largest))
@@ -402,38 +459,48 @@ Packing pack_charts(const TriangleMesh& m, const std::vector<Chart>& charts, con
     out.width = out.height = 4;
     return out;
   }
-  std::vector<int> order(charts.size());
-  std::iota(order.begin(), order.end(), 0);
-  std::stable_sort(order.begin(), order.end(), [&](int a, int b) {
-    const Vec2 ea = charts[size_t(a)].max - charts[size_t(a)].min, eb = charts[size_t(b)].max - charts[size_t(b)].min;
-    return ea.y() != eb.y() ? ea.y() > eb.y() : ea.x() > eb.x();
-  });
   const double edge = median_edge(m);
   const double most = s.max_edge_texels / edge, least = s.min_edge_texels / edge;
-  const auto side = [&](double density) {
-    const Shelves p = squarest(charts, order, density, s.gutter);
-    return std::max(p.width, p.height);
+  // Whether the charts fit a square of max_side at this density.
+  const auto fits = [&](double density) {
+    const Layout l = skyline(rectangles(charts, density, s.gutter), s.max_side);
+    return l.width <= s.max_side && l.height <= s.max_side;
   };
   double density = most;
-  if (side(most) > s.max_side) {
-    // The largest density that fits: halve until it fits, then bisect (the side grows with it).
+  if (!fits(most)) {
+    // The largest density that fits: halve until it fits, then bisect.
     double lo = most, hi = most;
-    for (int i = 0; i < 64 && side(lo) > s.max_side; ++i) hi = lo, lo /= 2;
-    for (int i = 0; i < 20; ++i) {
+    for (int i = 0; i < 64 && !fits(lo); ++i) hi = lo, lo /= 2;
+    for (int i = 0; i < 16; ++i) {
       const double mid = std::sqrt(lo * hi);
-      (side(mid) <= s.max_side ? lo : hi) = mid;
+      (fits(mid) ? lo : hi) = mid;
     }
     density = std::max(lo, least);
   }
-  Shelves p = squarest(charts, order, density, s.gutter);
-  if (std::max(p.width, p.height) > largest)
+  const std::vector<std::array<int, 2>> size = rectangles(charts, density, s.gutter);
+  Layout l = squarest(size);
+  if (density < most) {  // filling max_side: its own row may pack tighter than the squarest
+    Layout full = skyline(size, s.max_side);
+    if (full.width <= s.max_side && full.height <= s.max_side && std::max(full.width, full.height) <= std::max(l.width, l.height))
+      l = std::move(full);
+  }
+  if (std::max(l.width, l.height) > largest)
     throw std::invalid_argument("bake_atlas: " + std::to_string(m.triangles.size()) + " triangles in " +
                                 std::to_string(charts.size()) + " charts do not fit a " + std::to_string(largest) +
                                 "² atlas at " + std::to_string(s.min_edge_texels) + " texels a median edge");
   out.density = density;
-  out.width = int(p.width), out.height = int(p.height);
-  out.at = std::move(p.at);
-  for (Placement& at : out.at) at.origin = Vec2(at.x + s.gutter, at.y + s.gutter);
+  out.width = int(l.width), out.height = int(l.height);
+  out.at = std::move(l.at);
+  for (std::size_t c = 0; c < charts.size(); ++c) {
+    if (l.turned[c]) {  // a quarter turn: (u, v) → (v, −u) keeps u × v
+      Chart& ch = charts[c];
+      const Vec3 u = ch.u_axis;
+      ch.u_axis = ch.v_axis, ch.v_axis = -u;
+      const Vec2 lo = ch.min, hi = ch.max;
+      ch.min = Vec2(lo.y(), -hi.x()), ch.max = Vec2(hi.y(), -lo.x());
+    }
+    out.at[c].origin = Vec2(out.at[c].x + s.gutter, out.at[c].y + s.gutter);
+  }
   return out;
 }
 

@@ -37,13 +37,14 @@ struct Packing {
   std::vector<Placement> at;  // per chart
 };
 
-// Packs the charts' rectangles (each with `settings.gutter` texels around its projection) on
-// shelves into a roughly square image, at the largest density that fits settings.max_side, at
-// most `max_edge_texels` texels along the mesh's median edge and at least `min_edge_texels`
-// (the image then grows past max_side, up to SceneLimits::max_texture_side). Rectangles start
-// and end on multiples of 4 texels, so that a viewer's first two coarser mip levels never mix
-// two of them in one texel. Throws std::invalid_argument when the settings are out of range or
-// the charts do not fit the largest image.
-Packing pack_charts(const TriangleMesh& mesh, const std::vector<Chart>& charts, const AtlasSettings& settings);
+// Packs the charts' rectangles (each with `settings.gutter` texels around its projection) on a
+// skyline into a roughly square image, turning some by a quarter (which rewrites their axes and
+// extent), at the largest density that fits settings.max_side, at most `max_edge_texels` texels
+// along the mesh's median edge and at least `min_edge_texels` (the image then grows past
+// max_side, up to SceneLimits::max_texture_side). Rectangles start and end on multiples of 4
+// texels, so that a viewer's first two coarser mip levels never mix two of them in one texel.
+// Throws std::invalid_argument when the settings are out of range or the charts do not fit the
+// largest image.
+Packing pack_charts(const TriangleMesh& mesh, std::vector<Chart>& charts, const AtlasSettings& settings);
 
 }  // namespace blobtex::atlas_detail
