@@ -245,7 +245,7 @@ TEST(Atlas, ChartsNeverReadTheirNeighboursTexels) {
 }
 
 // On closed surfaces the charts lie flat: no atlas triangle turns over or covers another, none
-// is stretched (an orthographic projection only shortens, by at most 0.35 across), and a
+// is stretched (an orthographic projection only shortens, keeping 0.35 of a width or more), and a
 // sphere needs about a chart per axis direction.
 TEST(Atlas, ChartsLieFlatWithoutOverlapsOrTurnedTriangles) {
   TriangleMesh two = sphere(24, 48);

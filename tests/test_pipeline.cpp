@@ -429,9 +429,9 @@ TEST(Export, BakedAtlasRendersAsTheLayeredMesh) {
     out.far = double(far) / double(std::max(1L, out.surface));
     return out;
   };
-  // Measured (a 1244 × 1152 atlas of 6 charts): 480 × 360 0.89 and no pixel beyond 64 (the
+  // Measured (a 1152 × 1204 atlas of 6 charts): 480 × 360 0.83 and no pixel beyond 64 (the
   // per-triangle cells of the atlas before this one: 1.58 and 7 of 42 880); 120 × 90, where the
-  // atlas is minified ~10×, 2.59 and none.
+  // atlas is minified ~10×, 2.93 and none.
   const Difference close = compare(480, 360), small = compare(120, 90);
   ASSERT_GT(close.surface, 40000);
   ASSERT_GT(small.surface, 2500);

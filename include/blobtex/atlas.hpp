@@ -35,20 +35,21 @@ struct BakedAtlas {
 // - Each triangle takes the axis direction (±x, ±y, ±z) nearest its normal; borders are
 //   smoothed and small islands join their neighbours; each connected piece of one direction is
 //   a chart, flattened by orthographic projection onto the plane across its mean normal (no
-//   triangle turns over, and one is shortened across by at most a factor 0.35). A chart whose
-//   projection overlaps itself is halved until no piece does.
-// - All charts share one density (texels per scene unit) and are packed on shelves into a
-//   roughly square image, each in a rectangle with `gutter` texels around it, starting and
-//   ending on multiples of 4 texels.
+//   triangle turns over or grows, and none keeps less than 0.35 of its width across). A chart
+//   whose projection overlaps itself is halved until no piece does.
+// - All charts share one density (texels per scene unit) and are packed bottom-left on a
+//   skyline (upright or turned by a quarter) into a roughly square image, each in a rectangle
+//   with `gutter` texels around it, starting and ending on multiples of 4 texels.
 // - A texel takes, at the surface point nearest its centre (gutter texels take the chart edge's
 //   nearest point), the blend Σ w_l·texture_l(uv_l) / Σ w_l (base_color where the weights
 //   vanish), with uv_l and w_l interpolated linearly over the triangle (periodic layers unwrapped
 //   per triangle, as the rasterizer does) and each texture sampled over the texel's footprint.
-//   Texels outside every rectangle's gutter take the average of the nearby charts (push–pull),
-//   so that coarse mip levels darken nothing.
-// Bilinear lookups at mip levels 0 and 1 inside a chart read only its own rectangle; coarser
-// levels mix neighbouring charts along their borders. Throws std::invalid_argument for settings
-// out of range, an inconsistent input, or charts that do not fit 16384² at min_edge_texels.
+//   Texels outside every chart's gutter take the average of the nearby charts (push–pull), so
+//   that coarse mip levels darken nothing.
+// With a gutter of 2 or more, bilinear lookups inside a chart at mip levels 0 and 1 (2 × 2 box
+// filtered) read only its own texels; coarser levels mix neighbouring charts along their
+// borders. Throws std::invalid_argument for settings out of range, an inconsistent input, or
+// charts that do not fit 16384² at min_edge_texels.
 BakedAtlas bake_atlas(const RasterInput& input, const AtlasSettings& settings = {});
 
 }  // namespace blobtex

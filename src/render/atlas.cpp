@@ -211,27 +211,35 @@ void fill_background(Image& image, const std::vector<char>& filled, const Color&
   };
   const int W = image.width, H = image.height;
   std::vector<Level> levels;
+  // Each coarser texel sums the (up to) four below it: no level needs clearing first.
   Level first;  // level 1, from the image itself
   first.w = (W + 1) / 2, first.h = (H + 1) / 2;
-  first.px.assign(std::size_t(first.w) * std::size_t(first.h), Eigen::Vector4f::Zero());
+  first.px.resize(std::size_t(first.w) * std::size_t(first.h));
   tbb::parallel_for(0, first.h, [&](int y) {
-    for (int x = 0; x < first.w; ++x)
-      for (int dy = 0; dy < 2; ++dy)
-        for (int dx = 0; dx < 2; ++dx) {
-          const int fx = 2 * x + dx, fy = 2 * y + dy;
-          if (fx >= W || fy >= H || !filled[std::size_t(fy) * W + fx]) continue;
-          const Color c = image.at(fx, fy);
-          first.at(x, y) += Eigen::Vector4f(c[0], c[1], c[2], 1);
-        }
+    for (int x = 0; x < first.w; ++x) {
+      Eigen::Vector4f sum = Eigen::Vector4f::Zero();
+      for (int fy = 2 * y; fy < std::min(H, 2 * y + 2); ++fy)
+        for (int fx = 2 * x; fx < std::min(W, 2 * x + 2); ++fx)
+          if (filled[std::size_t(fy) * W + fx]) {
+            const Color c = image.at(fx, fy);
+            sum += Eigen::Vector4f(c[0], c[1], c[2], 1);
+          }
+      first.at(x, y) = sum;
+    }
   });
   levels.push_back(std::move(first));
   while (levels.back().w > 1 || levels.back().h > 1) {
     Level& fine = levels.back();
     Level coarse;
     coarse.w = (fine.w + 1) / 2, coarse.h = (fine.h + 1) / 2;
-    coarse.px.assign(std::size_t(coarse.w) * std::size_t(coarse.h), Eigen::Vector4f::Zero());
-    for (int y = 0; y < fine.h; ++y)
-      for (int x = 0; x < fine.w; ++x) coarse.at(x / 2, y / 2) += fine.at(x, y);
+    coarse.px.resize(std::size_t(coarse.w) * std::size_t(coarse.h));
+    for (int y = 0; y < coarse.h; ++y)
+      for (int x = 0; x < coarse.w; ++x) {
+        Eigen::Vector4f sum = Eigen::Vector4f::Zero();
+        for (int fy = 2 * y; fy < std::min(fine.h, 2 * y + 2); ++fy)
+          for (int fx = 2 * x; fx < std::min(fine.w, 2 * x + 2); ++fx) sum += fine.at(fx, fy);
+        coarse.at(x, y) = sum;
+      }
     levels.push_back(std::move(coarse));
   }
   // Pull: every level's texels as colors, the empty ones from the level above.

@@ -15,7 +15,7 @@ namespace blobtex::atlas_detail {
 namespace {
 
 // A triangle may sit in a chart of direction d only if its normal is within ~69° of d
-// (cos ≥ 0.35): the projection then shortens it across by at most that factor.
+// (cos ≥ 0.35): the projection then keeps at least that share of its width across.
 constexpr double kMinCos = 0.35;
 // Islands of fewer triangles than this join a larger neighbour when their normals allow it:
 // every chart costs a gutter, and the seams between charts are where coarse mip levels blur.
