@@ -1,5 +1,5 @@
 // Private: the charts of a baked atlas (bake_atlas) — cutting a mesh into pieces that flatten
-// without overlap, and packing their rectangles into one image.
+// without overlap (charts.cpp), and packing them into one image (packing.cpp).
 #pragma once
 
 #include "blobtex/atlas.hpp"
