@@ -107,6 +107,24 @@ TriangleMesh helical_ramp() {
   return m;
 }
 
+// A flat plate (normal +z) with a short, steep ridge raised in its middle: the ridge's faces
+// lean ~72° from +z (cos 0.32), too far to join the plate's chart, though few enough to be an
+// island.
+TriangleMesh ridged_plate() {
+  TriangleMesh m;
+  const int n = 12;
+  for (int j = 0; j <= n; ++j)
+    for (int i = 0; i <= n; ++i) m.positions.emplace_back(i, j, j == n / 2 && i >= 5 && i <= 7 ? 3.0 : 0.0);
+  const auto at = [&](int i, int j) { return j * (n + 1) + i; };
+  for (int j = 0; j < n; ++j)
+    for (int i = 0; i < n; ++i) {
+      m.triangles.emplace_back(at(i, j), at(i + 1, j), at(i + 1, j + 1));
+      m.triangles.emplace_back(at(i, j), at(i + 1, j + 1), at(i, j + 1));
+    }
+  m.uvs.assign(m.positions.size(), Vec2(0.5, 0.5));
+  return m;
+}
+
 RasterInput plain_input(const TriangleMesh& m, const Texture& texture) {
   RasterInput in;
   in.mesh = &m;
@@ -244,9 +262,10 @@ TEST(Atlas, ChartsNeverReadTheirNeighboursTexels) {
   }
 }
 
-// On closed surfaces the charts lie flat: no atlas triangle turns over or covers another, none
-// is stretched (an orthographic projection only shortens, keeping 0.35 of a width or more), and a
-// sphere needs about a chart per axis direction.
+// The charts lie flat: no atlas triangle turns over or covers another, none is stretched (an
+// orthographic projection only shortens, keeping 0.35 of a width or more, here too where a small
+// steep ridge could have joined its plate's chart), and a sphere needs about a chart per axis
+// direction.
 TEST(Atlas, ChartsLieFlatWithoutOverlapsOrTurnedTriangles) {
   TriangleMesh two = sphere(24, 48);
   const TriangleMesh other = sphere(16, 32, 0.6, Vec3(1.1, 0.2, 0));  // a second, intersecting body
@@ -255,13 +274,13 @@ TEST(Atlas, ChartsLieFlatWithoutOverlapsOrTurnedTriangles) {
   two.normals.insert(two.normals.end(), other.normals.begin(), other.normals.end());
   two.uvs.insert(two.uvs.end(), other.uvs.begin(), other.uvs.end());
   for (const Eigen::Vector3i& t : other.triangles) two.triangles.push_back(t + Eigen::Vector3i::Constant(offset));
-  const std::vector<TriangleMesh> meshes = {sphere(24, 48), two};
+  const std::vector<TriangleMesh> meshes = {sphere(24, 48), two, ridged_plate()};
   for (const TriangleMesh& mesh : meshes) {
     const TriangleMesh* m = &mesh;
     const BakedAtlas atlas = bake_atlas(plain_input(*m, grey()));
-    const bool one = m->positions.size() < two.positions.size();
-    EXPECT_GE(atlas.charts, one ? 6 : 12);
-    EXPECT_LE(atlas.charts, one ? 8 : 20);
+    if (m == &meshes[0]) EXPECT_TRUE(atlas.charts >= 6 && atlas.charts <= 8) << atlas.charts;
+    if (m == &meshes[1]) EXPECT_TRUE(atlas.charts >= 12 && atlas.charts <= 20) << atlas.charts;
+    if (m == &meshes[2]) EXPECT_GE(atlas.charts, 3);  // the plate, and the ridge's two sides
     for (std::size_t t = 0; t < m->triangles.size(); ++t) {
       const std::array<Vec2, 3> q = texel_corners(atlas, int(t));
       const Eigen::Vector3i& tri = m->triangles[t];

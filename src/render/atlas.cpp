@@ -1,5 +1,5 @@
-// Baking blended texture layers into an atlas of charts (bake_atlas); the charts and their
-// packing are charts.cpp's.
+// Baking blended texture layers into an atlas of charts (bake_atlas); the charts are cut in
+// charts.cpp and laid out in packing.cpp.
 #include "blobtex/atlas.hpp"
 
 #include "charts.hpp"
