@@ -228,7 +228,7 @@ TEST(Frames, MeshSequenceHoldsEachFramesTexturedMesh) {
     ps.time = animation_of(scene).time_of_frame(1 + k);
     const TexturedMesh m = build_textured_mesh(scene, ps);
     particles += m.texturing.counts.particles();
-    const std::size_t vertices = split_seams(m.mesh, m.periodic).positions.size();
+    const std::size_t vertices = split_seams(m.mesh, m.periodic, m.poles).positions.size();
     const std::string header = ply_header(r.files[k]);
     EXPECT_NE(header.find("element vertex " + std::to_string(vertices) + "\n"), std::string::npos) << header;
     EXPECT_NE(header.find("property float u\n"), std::string::npos) << header;

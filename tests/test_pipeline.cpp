@@ -51,6 +51,56 @@ double u_span(const TriangleMesh& m, const Eigen::Vector3i& t) {
 
 }  // namespace
 
+// A cylinder support has no poles, and its v runs past 0 and 1 (a segment's end caps send their
+// particles far along the axis): the seam split must not take those vertices for poles, or the
+// triangles around a cap's tip keep a u span of most of the texture (a viewer then shows the
+// whole texture squeezed into each of them).
+TEST(Seams, CylinderCapsAreSplitWithoutThePoleRule) {
+  Scene scene = load_scene(fs::path(BLOBTEX_SOURCE_DIR) / "scenes/primitives/segment.json");
+  PipelineSettings ps;
+  ps.resolution = 40;
+  const TexturedMesh t = build_textured_mesh(scene, ps);
+  ASSERT_TRUE(t.periodic);
+  ASSERT_FALSE(t.poles);
+  long outside = 0;
+  for (const Vec2& uv : t.mesh.uvs) outside += uv.y() < 0 || uv.y() > 1;
+  EXPECT_GT(outside, 20);  // the caps' particles reach T beyond the cylinder's height
+  const auto wide = [](const TriangleMesh& m) {
+    long n = 0;
+    for (const auto& tri : m.triangles) n += u_span(m, tri) > 0.5;
+    return n;
+  };
+  EXPECT_GT(wide(split_seams(t.mesh, true, true)), 10);  // the pole rule leaves them unsplit
+  EXPECT_EQ(wide(split_seams(t.mesh, t.periodic, t.poles)), 0);
+  // And the exported file is split the same way.
+  const fs::path obj = temp("segment.obj");
+  export_textured_mesh(scene, t, obj);
+  std::ifstream in(obj);
+  std::vector<double> u;
+  long wide_faces = 0, faces = 0;
+  for (std::string line; std::getline(in, line);) {
+    std::istringstream ls(line);
+    std::string tag;
+    ls >> tag;
+    if (tag == "vt") {
+      double a = 0;
+      ls >> a;
+      u.push_back(a);
+    } else if (tag == "f") {
+      double lo = 1e300, hi = -1e300;
+      for (std::string corner; ls >> corner;) {
+        const double a = u.at(std::stoul(corner.substr(corner.find('/') + 1)) - 1);
+        lo = std::min(lo, a), hi = std::max(hi, a);
+      }
+      ++faces;
+      wide_faces += hi - lo > 0.5;
+    }
+  }
+  EXPECT_EQ(faces, long(t.mesh.triangles.size()));
+  EXPECT_EQ(wide_faces, 0);
+  for (const char* f : {"segment.obj", "segment.mtl", "segment.png"}) fs::remove(temp(f));
+}
+
 TEST(Seams, ExportedAndRenderedTrianglesNeverSpanMoreThanHalfTheTexture) {
   const Scene scene = sphere_mapped_blob();
   const TexturedMesh t = build_textured_mesh(scene, {});
@@ -58,7 +108,7 @@ TEST(Seams, ExportedAndRenderedTrianglesNeverSpanMoreThanHalfTheTexture) {
   long straddling = 0;
   for (const auto& tri : t.mesh.triangles) straddling += u_span(t.mesh, tri) > 0.5;
   EXPECT_GT(straddling, 10);  // the raw map has a seam: the check below can fail
-  const TriangleMesh split = split_seams(t.mesh, true);
+  const TriangleMesh split = split_seams(t.mesh, true, true);
   EXPECT_GT(split.positions.size(), t.mesh.positions.size());
   // The only triangles allowed a wide u span are the few the pole axis passes through, where
   // every u meets (no unwrapping can help there); they must sit at the poles.
@@ -99,7 +149,7 @@ TEST(Export, GlbHoldsTheMeshUvsAndTexture) {
   export_textured_mesh(scene, t, path);
   tinygltf::Model model;
   ASSERT_TRUE(load_glb(path, model));
-  const TriangleMesh split = split_seams(t.mesh, true);
+  const TriangleMesh split = split_seams(t.mesh, true, true);
   ASSERT_EQ(model.meshes.size(), 1u);
   const auto& prim = model.meshes[0].primitives[0];
   EXPECT_EQ(model.accessors[prim.attributes.at("POSITION")].count, split.positions.size());
@@ -200,7 +250,7 @@ TEST(Export, TexturePlacementIsBakedIntoTheUvsAndWrapIntoTheSampler) {
   spec.offset = Vec2(0.1, 0.25);
   spec.wrap = Wrap::clamp;
   const TexturedMesh t = build_textured_mesh(scene, {});
-  const TriangleMesh split = split_seams(t.mesh, t.periodic);
+  const TriangleMesh split = split_seams(t.mesh, t.periodic, t.poles);
   const UvPlacement placement(spec);
   ASSERT_NEAR(placement(Vec2(1, 0)).x(), 2 * std::cos(std::numbers::pi / 6) + 0.1, 1e-15);
   const fs::path glb = temp("placed.glb"), obj = temp("placed.obj");
@@ -238,7 +288,7 @@ TEST(Export, MirroredTextureOfAnObjIsTiledAndSamplesTheSame) {
   const fs::path obj = temp("mirror.obj"), glb = temp("mirror.glb");
   export_textured_mesh(scene, t, obj);
   const std::vector<Vec2> vt = read_obj_uvs(obj);
-  const TriangleMesh split = split_seams(t.mesh, t.periodic);
+  const TriangleMesh split = split_seams(t.mesh, t.periodic, t.poles);
   const UvPlacement placement(spec);
   ASSERT_EQ(vt.size(), split.uvs.size());
   for (std::size_t k = 0; k < vt.size(); ++k) ASSERT_NEAR((vt[k] - 0.5 * placement(split.uvs[k])).norm(), 0, 1e-6) << k;
@@ -319,7 +369,7 @@ TEST(Export, GlbNodeTurnsTheScenesUpToPlusY) {
     EXPECT_LT((q * up - Vec3::UnitY()).norm(), 1e-7) << up.transpose();
   }
   const GlbUvs g = read_glb_uvs(glb);  // the data itself is untouched
-  EXPECT_EQ(g.st.size(), split_seams(t.mesh, t.periodic).positions.size());
+  EXPECT_EQ(g.st.size(), split_seams(t.mesh, t.periodic, t.poles).positions.size());
   fs::remove(glb);
 }
 

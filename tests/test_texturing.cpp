@@ -275,7 +275,7 @@ TEST(Stretch, SliversWhoseJacobianOverflowsCountAsDegenerate) {
   m.positions = {{0, 0, 0}, {1, 0, 0}, {0, 1, 0}, {0, 0, 1}, {1e10, 0, 1}, {0, 1e10, 1}};
   m.uvs = {{0, 0}, {1, 0}, {0, 1}, {0, 0}, {1, 0}, {1, 2e-300}};
   m.triangles = {{0, 1, 2}, {3, 4, 5}};
-  const StretchMeasures s = measure_stretch(m, false);
+  const StretchMeasures s = measure_stretch(m, false, false);
   EXPECT_EQ(s.degenerate, 1);
   EXPECT_NEAR(s.conformal_mean, 1, 1e-12);
   EXPECT_NEAR(s.conformal_max, 1, 1e-12);

@@ -36,6 +36,7 @@ struct TexturedMesh {
   TriangleMesh mesh;                 // uvs filled when textured
   bool textured = false;
   bool periodic = false;             // the support's u wraps (sphere, cylinder)
+  bool poles = false;                // the support is a sphere: u means nothing at v = 0, 1
   TexturingResult texturing;         // outcomes, counts, paths (refinement's particles included)
   FaultStats faults;                 // what fault refinement added
   PolygonizeStats polygonize;

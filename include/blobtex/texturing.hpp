@@ -106,8 +106,10 @@ TextureSet load_textures(const Scene& scene);
 bool has_texturing(const Scene& scene);
 
 // A mesh whose per-vertex uvs are made safe for export: vertices of triangles that straddle the
-// u seam or touch a pole are duplicated with the triangle's unwrapped uvs (unwrap_triangle_uv).
-TriangleMesh split_seams(const TriangleMesh& mesh, bool periodic);
+// u seam or (with `poles`, for a sphere support) touch a pole are duplicated with the
+// triangle's unwrapped uvs (unwrap_triangle_uv). A cylinder's v runs past 0 and 1 and has no
+// poles: the pole rule there would leave seam triangles unsplit.
+TriangleMesh split_seams(const TriangleMesh& mesh, bool periodic, bool poles);
 
 // Settings of refine_faults. Neighbouring particles can part to distant points of the support
 // (a fault of the mapping, where the field's flow splits); a triangle across such a fault
@@ -151,7 +153,8 @@ struct StretchMeasures {
   long long seam = 0;         // triangles straddling the seam (unwrapped, counted apart)
   long long degenerate = 0;   // triangles with zero uv area (excluded)
 };
-// `mesh.uvs` per vertex; periodic: whether u wraps (seam triangles are unwrapped and counted).
-StretchMeasures measure_stretch(const TriangleMesh& mesh, bool periodic);
+// `mesh.uvs` per vertex; periodic: whether u wraps (seam triangles are unwrapped and counted);
+// poles: the sphere pole rule, as in split_seams.
+StretchMeasures measure_stretch(const TriangleMesh& mesh, bool periodic, bool poles);
 
 }  // namespace blobtex

@@ -200,7 +200,7 @@ MeshFile export_textured_mesh(const Scene& scene, const TexturedMesh& textured, 
   const Texture* texture = textured.textured ? scene_texture(scene, textures) : nullptr;
   const Wrap wrap = texture ? texture->wrap() : Wrap::repeat;
   if (textured.textured) {
-    split = split_seams(textured.mesh, textured.periodic);
+    split = split_seams(textured.mesh, textured.periodic, textured.poles);
     const UvPlacement placement = placement_of(scene, scene.texturing.texture ? &*scene.texturing.texture : nullptr);
     // OBJ's mirrored texture is tiled 2 × 2 (mirror_tiles) and sampled at half the coordinates.
     const double half = ext == ".obj" && texture && wrap == Wrap::mirror ? 0.5 : 1.0;

@@ -58,6 +58,7 @@ TexturedMesh build_textured_mesh(const Scene& scene, const PipelineSettings& set
   if (out.texturing.layers.size() == 1) {  // one uv set: it is the mesh's own
     out.mesh.uvs = out.texturing.layers[0].uvs;
     out.periodic = out.texturing.layers[0].periodic;
+    out.poles = out.texturing.layers[0].poles;
   }
   return out;
 }
