@@ -25,13 +25,25 @@ namespace {
 // One texture layer at one triangle: uv and weight at its corners, unwrapped as the rasterizer
 // unwraps them (gather_attributes), and the uv change per texel.
 struct LayerCorners {
+  const TextureLayer* layer = nullptr;
   std::array<Vec2, 3> uv;
   std::array<double, 3> weight;
   double footprint = 0;
 };
 
-// `q`: the triangle's corners in texels; `out`: one entry per layer. The footprint is the
-// rasterizer's, max(|∂uv/∂x|, |∂uv/∂y|) per texel.
+// Whether layer l has weight at a corner of triangle t (a color-blend surface of many primitives
+// has only a few at each triangle: the others need no lookups and no memory).
+bool active(const RasterInput& in, std::size_t l, int t) {
+  const TextureLayer& layer = in.layers[l];
+  if (!layer.weights) return true;
+  const Eigen::Vector3i& tri = in.mesh->triangles[size_t(t)];
+  for (int k = 0; k < 3; ++k)
+    if ((*layer.weights)[size_t(tri[k])] > 0) return true;
+  return false;
+}
+
+// The active layers of triangle t, appended to `out`. `q`: the triangle's corners in texels.
+// The footprint is the rasterizer's, max(|∂uv/∂x|, |∂uv/∂y|) per texel.
 void gather(const RasterInput& in, int t, const std::array<Vec2, 3>& q, LayerCorners* out) {
   const Eigen::Vector3i& tri = in.mesh->triangles[size_t(t)];
   Eigen::Matrix2d texels;
@@ -39,9 +51,11 @@ void gather(const RasterInput& in, int t, const std::array<Vec2, 3>& q, LayerCor
   const double det = texels.determinant();
   const Eigen::Matrix2d inverse = std::abs(det) > 1e-12 ? Eigen::Matrix2d(texels.inverse()) : Eigen::Matrix2d::Zero();
   for (size_t l = 0; l < in.layers.size(); ++l) {
+    if (!active(in, l, t)) continue;
     const TextureLayer& layer = in.layers[l];
     const std::vector<Vec2>& uvs = layer.uvs ? *layer.uvs : in.mesh->uvs;
-    LayerCorners& c = out[l];
+    LayerCorners& c = *out++;
+    c.layer = &layer;
     c.uv = {uvs[size_t(tri[0])], uvs[size_t(tri[1])], uvs[size_t(tri[2])]};
     if (layer.periodic_u) unwrap_triangle_uv(c.uv, layer.poles);
     for (int k = 0; k < 3; ++k) c.weight[size_t(k)] = layer.weights ? double((*layer.weights)[size_t(tri[k])]) : 1.0;
@@ -52,17 +66,18 @@ void gather(const RasterInput& in, int t, const std::array<Vec2, 3>& q, LayerCor
   }
 }
 
-// The blend at barycentric (b0, b1, b2) of the triangle, as the rasterizer's fragments take it.
-Color blend(const RasterInput& in, const LayerCorners* c, const double b[3]) {
+// The blend at barycentric (b0, b1, b2) of the triangle, as the rasterizer's fragments take it,
+// over its active layers [c, end).
+Color blend(const RasterInput& in, const LayerCorners* c, const LayerCorners* end, const double b[3]) {
   Eigen::Vector3d sum = Eigen::Vector3d::Zero();
   double total = 0;
-  for (size_t l = 0; l < in.layers.size(); ++l) {
-    const auto& w = c[l].weight;
+  for (; c != end; ++c) {
+    const auto& w = c->weight;
     const double weight = b[0] * w[0] + b[1] * w[1] + b[2] * w[2];
     if (!(weight > 1e-12)) continue;
-    const auto& uv = c[l].uv;
+    const auto& uv = c->uv;
     const Vec2 at = b[0] * uv[0] + b[1] * uv[1] + b[2] * uv[2];
-    sum += weight * in.layers[l].texture->sample(at, c[l].footprint).cast<double>();
+    sum += weight * c->layer->texture->sample(at, c->footprint).cast<double>();
     total += weight;
   }
   if (!(total > 0)) return in.base_color;
@@ -150,7 +165,12 @@ void bake_chart(const RasterInput& in, const Chart& chart, const Placement& at, 
   const std::vector<char> border = border_triangles(m, chart);
   std::vector<std::array<Vec2, 3>> q(nt);
   std::vector<Box> boxes(nt);
-  std::vector<LayerCorners> layers(nt * nl);
+  std::vector<std::size_t> first(nt + 1, 0);  // triangle i's active layers: [first[i], first[i + 1])
+  for (std::size_t i = 0; i < nt; ++i) {
+    first[i + 1] = first[i];
+    for (std::size_t l = 0; l < nl; ++l) first[i + 1] += active(in, l, chart.triangles[i]);
+  }
+  std::vector<LayerCorners> layers(first[nt]);
   tbb::parallel_for(tbb::blocked_range<std::size_t>(0, nt, 256), [&](const tbb::blocked_range<std::size_t>& r) {
     for (std::size_t i = r.begin(); i != r.end(); ++i) {
       const int t = chart.triangles[i];
@@ -161,7 +181,7 @@ void bake_chart(const RasterInput& in, const Chart& chart, const Placement& at, 
       // Texel x holds centre x + 0.5: those within reach of [lo, hi].
       boxes[i] = {std::max(0, int(std::ceil(lo.x() - reach - 0.5))), std::max(0, int(std::ceil(lo.y() - reach - 0.5))),
                   std::min(w - 1, int(std::floor(hi.x() + reach - 0.5))), std::min(h - 1, int(std::floor(hi.y() + reach - 0.5)))};
-      gather(in, t, q[i], &layers[i * nl]);
+      gather(in, t, q[i], layers.data() + first[i]);
     }
   });
   constexpr int kBand = 16;
@@ -194,7 +214,8 @@ void bake_chart(const RasterInput& in, const Chart& chart, const Placement& at, 
         if (owner[k] < 0) continue;
         const double c[3] = {1 - bary[k][0] - bary[k][1], bary[k][0], bary[k][1]};
         const int ix = at.x + x, iy = image.height - 1 - (at.y + y);
-        image.set(ix, iy, blend(in, &layers[size_t(owner[k]) * nl], c));
+        const std::size_t o = size_t(owner[k]);
+        image.set(ix, iy, blend(in, layers.data() + first[o], layers.data() + first[o + 1], c));
         filled[std::size_t(iy) * image.width + ix] = 1;
       }
   });
