@@ -1,6 +1,7 @@
 // Scene to outputs: seams and poles of exported meshes, glTF and layered PLY files.
 #include "blobtex/atlas.hpp"
 #include "blobtex/pipeline.hpp"
+#include "blobtex/raytrace.hpp"
 #include "blobtex/scene.hpp"
 
 #include <gtest/gtest.h>
@@ -55,6 +56,50 @@ double u_span(const TriangleMesh& m, const Eigen::Vector3i& t) {
 // particles far along the axis): the seam split must not take those vertices for poles, or the
 // triangles around a cap's tip keep a u span of most of the texture (a viewer then shows the
 // whole texture squeezed into each of them).
+// A support that neither encloses any of the surface nor lies inside it is bad input (DESIGN
+// §5): one error naming the file and the support's pointer, before any particle runs; one that
+// lies inside the object, or cuts it, is fine.
+TEST(Texturing, ASupportThatNoParticleCanReachIsAnInputError) {
+  const auto expect_error = [](const std::string& text, const std::string& pointer) {
+    const Scene scene = parse_scene(text, "far.json");
+    for (const bool ray : {false, true}) {  // the mesh's pipeline and the ray tracer's
+      try {
+        if (ray) render_ray_traced(scene, 0, 16, 12);
+        else build_textured_mesh(scene, {});
+        ADD_FAILURE() << "no error for " << pointer << (ray ? " (ray tracer)" : "");
+      } catch (const InputError& e) {
+        EXPECT_NE(std::string(e.what()).find("far.json: " + pointer + ": the support neither encloses"), std::string::npos)
+            << e.what();
+      }
+    }
+  };
+  const std::string point = R"({"point": {"center": [0, 0, 0], "radius": 1}})";
+  const std::string head = R"({"blobtex": 1, "textures": {"c": {"checker": {}}}, "mesh": {"resolution": 24}, )";
+  expect_error(head + R"("model": )" + point +
+                   R"(, "texturing": {"support": {"sphere": {"center": [100, 100, 100], "radius": 1}}, "texture": "c"}})",
+               "/texturing/support");
+  expect_error(head + R"("model": )" + point +
+                   R"(, "texturing": {"support": {"plane": {"point": [0, 0, -100], "normal": [0, 0, 1], "extent": 1}}, "texture": "c"}})",
+               "/texturing/support");
+  expect_error(head + R"("model": {"blend": [
+      {"point": {"center": [-0.8, 0, 0], "radius": 1.8}, "texture": "c", "support": {"sphere": {"center": [-0.8, 0, 0], "radius": 1.6}}},
+      {"point": {"center": [0.8, 0, 0], "radius": 1.8}, "texture": "c", "support": {"sphere": {"center": [50, 50, 50], "radius": 0.1}}}]},
+    "texturing": {"method": "color-blend"}})",
+               "/model/blend/1/support");
+  expect_error(head + R"("model": )" + point +
+                   R"(, "texturing": {"method": "transform-blend", "support": {"sphere": {"center": [9, 0, 0], "radius": 1}}, "texture": "c"}})",
+               "/texturing/support");
+  // Inside the object (a small sphere at its centre), and cutting it: no error.
+  for (const char* support : {R"({"sphere": {"center": [0, 0, 0], "radius": 0.2}})",
+                              R"({"plane": {"point": [0, 0, 0], "normal": [0, 0, 1], "extent": 1}})"}) {
+    const Scene scene = parse_scene(head + R"("model": )" + point + R"(, "texturing": {"support": )" + support +
+                                        R"(, "texture": "c"}})",
+                                    "near.json");
+    const TexturedMesh t = build_textured_mesh(scene, {});
+    EXPECT_GT(t.texturing.counts.reached, 0) << support;
+  }
+}
+
 TEST(Seams, CylinderCapsAreSplitWithoutThePoleRule) {
   Scene scene = load_scene(fs::path(BLOBTEX_SOURCE_DIR) / "scenes/primitives/segment.json");
   PipelineSettings ps;

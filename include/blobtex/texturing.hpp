@@ -78,9 +78,16 @@ struct PrimitiveSupport {
   const SupportSpec* support = nullptr;
   Affine placement = Affine::Identity();  // the spec's scene coordinates → world, at the time
   std::string texture;
+  std::string pointer;                    // where the support is written in the scene file
 };
 // One entry per primitive (depth-first); throws InputError naming a primitive left without.
 std::vector<PrimitiveSupport> primitive_supports(const Scene& scene, double time);
+
+// DESIGN §5: throws InputError, naming the scene file and the support's pointer, when a support
+// of the particle methods (single, color-blend, transform-blend) could be reached by no
+// particle: it holds none of the `surface` points (the whole polygonized surface) and does not
+// lie inside the object. Projection, solid and an empty surface pass.
+void require_reachable_supports(const Scene& scene, const Field& field, double time, std::span<const Vec3> surface);
 
 // Texture coordinates for `points` (already on S) by the scene's method at `time`:
 // single: one particle per point against the global support (paper §3);

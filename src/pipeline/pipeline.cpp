@@ -41,6 +41,7 @@ TexturedMesh build_textured_mesh(const Scene& scene, const PipelineSettings& set
   out.bounds = poly.bounds ? *poly.bounds : field.bounds();
 
   if (!settings.texture) return out;
+  require_reachable_supports(scene, field, settings.time, out.mesh.positions);
   TexturingOptions options;
   options.record_paths = settings.record_paths;
   options.path_every = settings.path_every;

@@ -341,6 +341,12 @@ RayImage ray_trace(const Scene& scene, const Field& field, const RaySettings& se
   const ImageSettings& im = settings.render.image;
   if (im.width <= 0 || im.height <= 0) throw std::invalid_argument("ray_trace: the image has no pixels");
   const Context c(scene, field, settings);
+  if (settings.texture) {  // a support no particle can reach is bad input, as for the mesh (a coarse one here)
+    PolygonizeSettings coarse;
+    coarse.resolution = 32;
+    coarse.bounds = scene.mesh.bounds;
+    require_reachable_supports(scene, field, settings.time, polygonize(field, coarse).positions);
+  }
   const auto textures = settings.texture ? load_textures(scene) : std::map<std::string, Texture>{};
   RayImage out;
   out.image = Image::filled(im.width, im.height, im.background);

@@ -7,7 +7,9 @@
 #include <tbb/parallel_for.h>
 
 #include <algorithm>
+#include <atomic>
 #include <chrono>
+#include <sstream>
 #include <mutex>
 #include <optional>
 
@@ -41,6 +43,7 @@ struct Inherited {
   const SupportSpec* support = nullptr;
   Affine placement = Affine::Identity();
   const std::string* texture = nullptr;
+  std::string pointer;
 };
 
 void collect_supports(const Scene& scene, const Node& node, const Affine& parent, Inherited inherited, double time,
@@ -49,6 +52,7 @@ void collect_supports(const Scene& scene, const Node& node, const Affine& parent
   if (node.support) {
     inherited.support = &*node.support;
     inherited.placement = world * node.support->transform.at(time);
+    inherited.pointer = (node.pointer.empty() ? std::string("/model") : node.pointer) + "/support";
   }
   if (node.texture) inherited.texture = &*node.texture;
   if (node.kind != NodeKind::primitive) {
@@ -59,9 +63,11 @@ void collect_supports(const Scene& scene, const Node& node, const Affine& parent
   if (inherited.support) {
     p.support = inherited.support;
     p.placement = inherited.placement;
+    p.pointer = inherited.pointer;
   } else if (scene.texturing.support) {  // the fallback sits in the primitive's own frame
     p.support = &*scene.texturing.support;
     p.placement = world * scene.texturing.support->transform.at(time);
+    p.pointer = "/texturing/support";
   }
   if (inherited.texture) p.texture = *inherited.texture;
   else if (scene.texturing.texture) p.texture = *scene.texturing.texture;
@@ -70,6 +76,27 @@ void collect_supports(const Scene& scene, const Node& node, const Affine& parent
                      ": color-blend needs a support and a texture for every primitive (its own, an "
                      "ancestor's, or texturing's)");
   out.push_back(std::move(p));
+}
+
+// Throws unless one of `supports` holds a point of the surface or lies inside the object. A
+// support whose region holds no surface point lies either wholly inside the object (its point
+// nearest any surface point is inside too) or wholly outside it.
+void require_reachable(const Scene& scene, const Field& field, double time, std::span<const SupportSurface> supports,
+                       std::span<const Vec3> starts, const std::string& pointer) {
+  if (starts.empty() || supports.empty()) return;
+  for (const SupportSurface& t : supports)
+    if (field.value(t.closest_point(starts[0])) > field.iso()) return;
+  std::atomic<bool> held{false};
+  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, starts.size(), 4096), [&](const tbb::blocked_range<std::size_t>& r) {
+    for (std::size_t i = r.begin(); i != r.end() && !held.load(std::memory_order_relaxed); ++i)
+      for (const SupportSurface& t : supports)
+        if (t.inside(starts[i])) held = true;
+  });
+  if (held) return;
+  std::ostringstream at;
+  at << time;
+  throw InputError(scene.file.string() + ": " + pointer + ": the support neither encloses any of the surface nor lies " +
+                   "inside it (at time " + at.str() + "): no particle could reach it");
 }
 
 Outcome worse(Outcome a, Outcome b) { return static_cast<int>(a) > static_cast<int>(b) ? a : b; }
@@ -278,6 +305,33 @@ void texture_transform_blend(const Scene& scene, const Field& field, double time
 }
 
 }  // namespace
+
+void require_reachable_supports(const Scene& scene, const Field& field, double time, std::span<const Vec3> surface) {
+  switch (scene.texturing.method) {
+    case Method::single: {
+      const SupportSurface t = global_support(scene, time);
+      require_reachable(scene, field, time, std::span(&t, 1), surface, "/texturing/support");
+      break;
+    }
+    case Method::color_blend:
+      for (const PrimitiveSupport& p : primitive_supports(scene, time)) {
+        const SupportSurface t(p.support->shape, p.placement);
+        require_reachable(scene, field, time, std::span(&t, 1), surface, p.pointer);
+      }
+      break;
+    case Method::transform_blend: {  // the support as each primitive carries it
+      if (!scene.texturing.support) global_support(scene, time);  // throws the clear error
+      const SupportSpec& spec = *scene.texturing.support;
+      std::vector<SupportSurface> copies;
+      for (int i = 0; i < field.primitive_count(); ++i)
+        copies.emplace_back(spec.shape, field.primitive_to_world(i) * spec.transform.at(time));
+      require_reachable(scene, field, time, copies, surface, "/texturing/support");
+      break;
+    }
+    case Method::projection:
+    case Method::solid: break;  // no particles: any support gives a mapping
+  }
+}
 
 std::vector<PrimitiveSupport> primitive_supports(const Scene& scene, double time) {
   std::vector<PrimitiveSupport> out;
