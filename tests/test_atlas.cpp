@@ -278,9 +278,13 @@ TEST(Atlas, ChartsLieFlatWithoutOverlapsOrTurnedTriangles) {
   for (const TriangleMesh& mesh : meshes) {
     const TriangleMesh* m = &mesh;
     const BakedAtlas atlas = bake_atlas(plain_input(*m, grey()));
-    if (m == &meshes[0]) EXPECT_TRUE(atlas.charts >= 6 && atlas.charts <= 8) << atlas.charts;
-    if (m == &meshes[1]) EXPECT_TRUE(atlas.charts >= 12 && atlas.charts <= 20) << atlas.charts;
-    if (m == &meshes[2]) EXPECT_GE(atlas.charts, 3);  // the plate, and the ridge's two sides
+    if (m == &meshes[0]) {
+      EXPECT_TRUE(atlas.charts >= 6 && atlas.charts <= 8) << atlas.charts;
+    } else if (m == &meshes[1]) {
+      EXPECT_TRUE(atlas.charts >= 12 && atlas.charts <= 20) << atlas.charts;
+    } else {
+      EXPECT_GE(atlas.charts, 3);  // the plate, and the ridge's two sides
+    }
     for (std::size_t t = 0; t < m->triangles.size(); ++t) {
       const std::array<Vec2, 3> q = texel_corners(atlas, int(t));
       const Eigen::Vector3i& tri = m->triangles[t];

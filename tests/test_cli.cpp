@@ -104,6 +104,12 @@ TEST(Cli, BadUsageExitsTwo) {
   EXPECT_EQ(run("render " + demo.string() + " --width 0").code, 2);
   EXPECT_EQ(run("render " + demo.string() + " --refine 9").code, 2);
   EXPECT_EQ(run("export " + demo.string() + " --refine -1 -o " + (scratch() / "r.ply").string()).code, 2);
+  // A time that is not a finite number would give an empty surface and a run that seems fine.
+  for (const char* t : {"nan", "inf", "1e999", "''"}) {
+    const CliRun r = run("stats " + demo.string() + " --resolution 8 --time " + t);
+    EXPECT_EQ(r.code, 2) << t;
+    EXPECT_NE(r.err.find("--time: must be a finite number"), std::string::npos) << r.err;
+  }
 }
 
 TEST(Cli, FailedWriteExitsOneAndKeepsNoPartialFile) {

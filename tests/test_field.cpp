@@ -5,6 +5,7 @@
 #pragma GCC diagnostic ignored "-Wuninitialized"
 #include "model_builders.hpp"
 #include "blobtex/field.hpp"
+#include "blobtex/scene.hpp"
 
 #include <gtest/gtest.h>
 
@@ -71,6 +72,21 @@ TEST(Kernel, DerivativesMatchDifferences) {
       const double fd = (kernel_value(k, q + h) - kernel_value(k, q - h)) / (2 * h);
       EXPECT_NEAR(kernel_derivative(k, q), fd, 1e-6) << static_cast<int>(k) << " q=" << q;
     }
+}
+
+// Thousands of coincident primitives would fill every cell of a primitive index with all of
+// them (40 000 × 48³ entries overflowed its int offsets and wrote out of bounds): past a budget
+// the field goes without one, with the same values.
+TEST(Field, CoincidentPrimitivesBeyondTheIndexBudgetStillEvaluate) {
+  std::string blend;
+  for (int i = 0; i < 40000; ++i) blend += std::string(i ? "," : "") + R"({"segment": {"a": [0, 0, 0], "b": [0, 0, 0], "radius": 1}})";
+  const Scene scene = parse_scene(R"({"blobtex": 1, "model": {"blend": [)" + blend + "]}}", "many.json");
+  const Field field(scene.model, 0.5);
+  for (const Vec3& p : {Vec3(0, 0, 0), Vec3(0.3, 0.2, -0.1), Vec3(2, 0, 0)}) {
+    const double q = p.norm();  // distance / radius
+    const double k = q < 1 ? 1 - 4.0 / 9 * std::pow(q, 6) + 17.0 / 9 * std::pow(q, 4) - 22.0 / 9 * q * q : 0;
+    EXPECT_NEAR(field.value(p), 40000 * k, 1e-9 * 40000) << p.transpose();
+  }
 }
 
 TEST(Field, GradientMatchesFiniteDifferencesEverywhere) {

@@ -673,6 +673,24 @@ TEST(Scene, LoadSceneReportsUnreadableFiles) {
     EXPECT_EQ(std::string(e.what()), (scratch() / "missing.json").string() + ": cannot open: No such file or directory");
   }
   EXPECT_THROW(load_scene(scratch()), InputError);
+  // A device would be read forever (/dev/zero); a FIFO would block.
+  try {
+    load_scene("/dev/zero");
+    FAIL();
+  } catch (const InputError& e) {
+    EXPECT_EQ(std::string(e.what()), "/dev/zero: not a regular file");
+  }
+}
+
+// The parser would take a NUL byte for the end of the text and ignore what follows.
+TEST(Scene, ANulByteIsASyntaxErrorAtItsPlace) {
+  const std::string text = std::string(R"({"blobtex": 1, "model": {"point": {"center": [0, 0, 0], "radius": 1}}})") + '\0' + " {{{";
+  try {
+    parse_scene(text, "nul.json");
+    FAIL();
+  } catch (const InputError& e) {
+    EXPECT_EQ(std::string(e.what()), "nul.json:1:71: syntax error: a NUL byte (JSON text has none)");
+  }
 }
 
 // ---------------------------------------------------------------- bundled scenes

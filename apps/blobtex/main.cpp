@@ -6,6 +6,7 @@
 
 #include <CLI/CLI.hpp>
 
+#include <cmath>
 #include <iostream>
 
 using blobtex::cli::Options;
@@ -17,8 +18,17 @@ void add_scene(CLI::App* sub, Options& o) {
   sub->add_flag("-q,--quiet", o.quiet, "no progress output");
 }
 
+// A time must be a finite number: NaN or infinity would give every transform NaN, an empty
+// surface, and a run that looks as if it succeeded.
+const CLI::Validator finite_number(
+    [](std::string& text) {
+      double x = 0;
+      return CLI::detail::lexical_cast(text, x) && std::isfinite(x) ? std::string() : "must be a finite number, got " + text;
+    },
+    "FINITE");
+
 void add_time(CLI::App* sub, Options& o) {
-  sub->add_option("--time", o.time, "scene time t (default: animation start, else 0)");
+  sub->add_option("--time", o.time, "scene time t (default: animation start, else 0)")->check(finite_number);
 }
 void add_refine(CLI::App* sub, Options& o) {
   sub->add_option("--refine", o.refine, "fault refinement levels (overrides mesh.refine; 0: off)")

@@ -118,6 +118,7 @@ struct SceneLimits {
   static constexpr int max_frames = 100000;
   static constexpr int max_texture_side = 16384;   // decoded image files
   static constexpr double max_extent = 1e12;       // distance from the origin of any coordinate
+  static constexpr long long max_scene_bytes = 256LL << 20;  // a scene file
 };
 
 // Reads and validates a scene file; throws InputError "file: /pointer: message".

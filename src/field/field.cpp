@@ -42,6 +42,9 @@ Aabb Field::Impl::node_bounds(int index) const {
   return box;
 }
 
+// At most this many (primitive, cell) entries in a primitive index: 128 MiB of ints.
+constexpr long long kMaxIndexPairs = 1LL << 25;
+
 // A grid over `bounds` listing, per cell, the boxes (by position, ascending) that meet it; about
 // 9 cells per axis per cube root of the count (at most 48). Empty (not built) for fewer than 8
 // boxes. A box may also be left out of cells it meets but where its primitive is exactly zero:
@@ -87,6 +90,21 @@ static PrimitiveGrid index_boxes(const std::vector<Aabb>& boxes, const Aabb& bou
         }
     }
   };
+  // Boxes that overlap nearly everywhere (thousands of coincident primitives) would make the
+  // index larger than the field it serves, and its int offsets overflow: no index then, and the
+  // field visits every primitive, as it must anyway.
+  long long pairs = 0;  // at most: every cell of each box's range
+  for (const Aabb& b : boxes) {
+    if (b.empty()) continue;
+    long long cells = 1;
+    for (int k = 0; k < 3; ++k) {
+      const int lo = std::clamp(static_cast<int>(std::floor((b.min[k] - bounds.min[k]) * grid.inv_cell[k])), 0, grid.cells[k] - 1);
+      const int hi = std::clamp(static_cast<int>(std::floor((b.max[k] - bounds.min[k]) * grid.inv_cell[k])), 0, grid.cells[k] - 1);
+      cells *= hi - lo + 1;
+    }
+    pairs += cells;
+  }
+  if (pairs > kMaxIndexPairs) return PrimitiveGrid{};
   grid.offsets.assign(total + 1, 0);
   for_pairs([&](int c, int) { ++grid.offsets[c + 1]; });
   for (int c = 0; c < total; ++c) grid.offsets[c + 1] += grid.offsets[c];

@@ -168,6 +168,9 @@ std::size_t token_start(std::string_view text, std::size_t offset, const std::st
 }  // namespace
 
 json parse_document(std::string_view text, const Source& source, int max_bracket_depth) {
+  // The parser takes a NUL byte for the end of the input and would ignore what follows it.
+  if (const std::size_t nul = text.find('\0'); nul != std::string_view::npos)
+    fail_at(source, text, nul, "syntax error: a NUL byte (JSON text has none)");
   check_depth(text, source, max_bracket_depth);
   PointerTracker tracker;
   json::parser_callback_t callback = [&tracker](int, json::parse_event_t event, json& parsed) {

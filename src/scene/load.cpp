@@ -224,6 +224,12 @@ Scene parse_scene(std::string_view text, const std::filesystem::path& file) {
 Scene load_scene(const std::filesystem::path& file) {
   std::error_code ec;
   if (std::filesystem::is_directory(file, ec)) throw InputError(file.string() + ": is a directory, not a scene file");
+  // A device or a pipe could be read forever (/dev/zero) or block (a FIFO with no writer).
+  if (std::filesystem::exists(file, ec) && !std::filesystem::is_regular_file(file, ec))
+    throw InputError(file.string() + ": not a regular file");
+  if (const auto size = std::filesystem::file_size(file, ec); !ec && size > SceneLimits::max_scene_bytes)
+    throw InputError(file.string() + ": " + std::to_string(size) + " bytes: a scene file may have at most " +
+                     std::to_string(SceneLimits::max_scene_bytes));
   std::ifstream in(file, std::ios::binary);
   if (!in) throw InputError(file.string() + ": cannot open: " + std::strerror(errno));
   std::ostringstream text;
