@@ -56,6 +56,21 @@ double u_span(const TriangleMesh& m, const Eigen::Vector3i& t) {
 // particles far along the axis): the seam split must not take those vertices for poles, or the
 // triangles around a cap's tip keep a u span of most of the texture (a viewer then shows the
 // whole texture squeezed into each of them).
+// Only the textures something uses are built (a fuzzed scene defined 5 000 unused checkers, ~1 MB
+// each): texturing's and the nodes'.
+TEST(Texturing, OnlyUsedTexturesAreBuilt) {
+  std::string defined;
+  for (int i = 0; i < 50; ++i) defined += R"("unused)" + std::to_string(i) + R"(": {"checker": {}}, )";
+  const Scene scene = parse_scene(R"({"blobtex": 1, "textures": {)" + defined + R"("c": {"checker": {}}, "d": {"checker": {}}},
+      "model": {"blend": [{"point": {"center": [0, 0, 0], "radius": 1}, "texture": "d"},
+                          {"point": {"center": [1, 0, 0], "radius": 1}}]},
+      "texturing": {"support": {"sphere": {"center": [0, 0, 0], "radius": 2}}, "texture": "c"}})",
+                                  "used.json");
+  const TextureSet textures = load_textures(scene);
+  EXPECT_EQ(textures.size(), 2u);
+  EXPECT_EQ(textures.count("c") + textures.count("d"), 2u);
+}
+
 // A support that neither encloses any of the surface nor lies inside it is bad input (DESIGN
 // §5): one error naming the file and the support's pointer, before any particle runs; one that
 // lies inside the object, or cuts it, is fine.

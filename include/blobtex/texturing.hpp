@@ -106,7 +106,8 @@ double ghosting(const TriangleMesh& mesh, const TexturingResult& result, const s
 // A scene's textures by name, ready for lookup.
 using TextureSet = std::map<std::string, Texture>;
 
-// The scene's textures, loaded and ready for lookup.
+// The scene's textures that something uses (texturing's, or a node's), loaded and ready for
+// lookup. A texture defined and used nowhere is not built: each costs its image and mip levels.
 TextureSet load_textures(const Scene& scene);
 // Whether the scene has what texturing a mesh needs: color-blend (the primitives' own supports
 // and textures, checked by the loader), or a global support and texture.

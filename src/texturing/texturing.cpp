@@ -12,6 +12,7 @@
 #include <sstream>
 #include <mutex>
 #include <optional>
+#include <set>
 
 namespace blobtex {
 
@@ -31,9 +32,20 @@ bool has_texturing(const Scene& scene) {
   return scene.texturing.method == Method::color_blend || (scene.texturing.support && scene.texturing.texture);
 }
 
+namespace {
+void used_textures(const Node& node, std::set<std::string>& out) {
+  if (node.texture) out.insert(*node.texture);
+  for (const Node& child : node.children) used_textures(child, out);
+}
+}  // namespace
+
 TextureSet load_textures(const Scene& scene) {
+  std::set<std::string> used;
+  if (scene.texturing.texture) used.insert(*scene.texturing.texture);
+  used_textures(scene.model, used);
   TextureSet out;
-  for (const auto& [name, spec] : scene.textures) out.emplace(name, Texture(spec));
+  for (const auto& [name, spec] : scene.textures)
+    if (used.count(name)) out.emplace(name, Texture(spec));
   return out;
 }
 
