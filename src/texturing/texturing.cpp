@@ -9,10 +9,10 @@
 #include <algorithm>
 #include <atomic>
 #include <chrono>
-#include <sstream>
 #include <mutex>
 #include <optional>
 #include <set>
+#include <sstream>
 
 namespace blobtex {
 
@@ -94,15 +94,15 @@ void collect_supports(const Scene& scene, const Node& node, const Affine& parent
 // support whose region holds no surface point lies either wholly inside the object (its point
 // nearest any surface point is inside too) or wholly outside it.
 void require_reachable(const Scene& scene, const Field& field, double time, std::span<const SupportSurface> supports,
-                       std::span<const Vec3> starts, const std::string& pointer) {
-  if (starts.empty() || supports.empty()) return;
+                       std::span<const Vec3> surface, const std::string& pointer) {
+  if (surface.empty() || supports.empty()) return;
   for (const SupportSurface& t : supports)
-    if (field.value(t.closest_point(starts[0])) > field.iso()) return;
+    if (field.value(t.closest_point(surface[0])) > field.iso()) return;
   std::atomic<bool> held{false};
-  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, starts.size(), 4096), [&](const tbb::blocked_range<std::size_t>& r) {
+  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, surface.size(), 4096), [&](const tbb::blocked_range<std::size_t>& r) {
     for (std::size_t i = r.begin(); i != r.end() && !held.load(std::memory_order_relaxed); ++i)
       for (const SupportSurface& t : supports)
-        if (t.inside(starts[i])) held = true;
+        if (t.inside(surface[i])) held = true;
   });
   if (held) return;
   std::ostringstream at;
