@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Checks blobtex's .glb exports with the Khronos glTF validator (the npm package
 # gltf-validator): every bundled scene that exports to .glb (color-blend ones through their
-# baked atlas), an empty surface, and two frames of `animate --meshes glb`. Prints each file's
+# baked atlas), an empty surface, two frames of `animate --meshes glb`, and animated .glb
+# flipbooks (`animate -o FILE.glb`) of a single-support and a color-blend scene. Prints each file's
 # errors and warnings; exits 1 when any file has an error. Not part of the test suite, which
 # needs nothing outside Debian's packages: this script installs Debian's nodejs and npm when node
 # is missing, and the validator into BUILD/tools/.
@@ -45,5 +46,7 @@ printf '%s\n' '{"blobtex": 1, "iso": 5, "textures": {"c": {"checker": {"cells": 
   '"texturing": {"support": {"sphere": {"center": [0, 0, 0], "radius": 2}}, "texture": "c"}}' > "$out/empty.json"
 "$cli" export "$out/empty.json" -o "$out/empty.glb" --quiet
 "$cli" animate "$root/scenes/demo.json" -o "$out/frames" --meshes glb --frames 0:2 --resolution 48 --quiet
-files+=("$out/empty.glb" "$out"/frames/*.glb)
+"$cli" animate "$root/scenes/demo.json" -o "$out/demo-flipbook.glb" --frames 0:6 --resolution 48 --quiet
+"$cli" animate "$root/scenes/paper/fig07.json" -o "$out/fig07-flipbook.glb" --frames 0:3 --resolution 32 --atlas 256 --quiet
+files+=("$out/empty.glb" "$out"/frames/*.glb "$out/demo-flipbook.glb" "$out/fig07-flipbook.glb")
 node "$tools/validate.mjs" "${files[@]}"

@@ -7,6 +7,7 @@
 # The page and render driver are scripts/view-glb/{page.html,render.mjs}.
 #
 #   scripts/view-glb.sh [BUILD] OUT_DIR FILE.glb...     (default BUILD: build)
+#   VIEW_GLB_TIMES=0,1.5 scripts/view-glb.sh ...        an animated .glb played to those seconds
 set -euo pipefail
 root=$(cd "$(dirname "$0")/.." && pwd)
 build=$root/build

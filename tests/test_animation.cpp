@@ -5,10 +5,12 @@
 #include "scratch_dir.hpp"
 
 #include <gtest/gtest.h>
+#include <tiny_gltf.h>
 
 #include <algorithm>
 #include <cmath>
 #include <cstdlib>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <set>
@@ -76,6 +78,44 @@ fs::path tiny_scene() {
 }
 
 }  // namespace
+
+// Reads a .glb back with tinygltf (a failed load is a test failure).
+tinygltf::Model load_glb(const fs::path& path) {
+  tinygltf::TinyGLTF loader;
+  tinygltf::Model model;
+  std::string err, warn;
+  EXPECT_TRUE(loader.LoadBinaryFromFile(&model, &err, &warn, path.string())) << path << ": " << err;
+  return model;
+}
+
+// The floats an accessor holds (tightly packed, as blobtex writes them).
+std::vector<float> floats(const tinygltf::Model& m, int accessor) {
+  const tinygltf::Accessor& a = m.accessors.at(accessor);
+  const tinygltf::BufferView& v = m.bufferViews.at(a.bufferView);
+  const int per = a.type == TINYGLTF_TYPE_VEC3 ? 3 : a.type == TINYGLTF_TYPE_VEC2 ? 2 : 1;
+  std::vector<float> out(a.count * per);
+  std::memcpy(out.data(), m.buffers.at(v.buffer).data.data() + v.byteOffset + a.byteOffset, out.size() * 4);
+  return out;
+}
+
+// The scale (x component) that node `node`'s STEP scale channel gives at time t: the last key at
+// or before t, or the first key before any.
+double step_scale(const tinygltf::Model& m, int node, double t) {
+  const tinygltf::Animation& a = m.animations.at(0);
+  for (const auto& c : a.channels) {
+    if (c.target_node != node || c.target_path != "scale") continue;
+    const tinygltf::AnimationSampler& s = a.samplers.at(c.sampler);
+    EXPECT_EQ(s.interpolation, "STEP");
+    const std::vector<float> times = floats(m, s.input), scales = floats(m, s.output);
+    EXPECT_EQ(scales.size(), 3 * times.size());
+    EXPECT_TRUE(std::is_sorted(times.begin(), times.end()));
+    std::size_t k = 0;
+    while (k + 1 < times.size() && times[k + 1] <= t) ++k;
+    return scales[3 * k];
+  }
+  ADD_FAILURE() << "no scale channel for node " << node;
+  return -1;
+}
 
 // Figure 3: one fixed support under a moving part slides; supports carried by the primitives don't.
 TEST(Sliding, Figure3FixedSupportSlidesPerPrimitiveSupportsDoNot) {
@@ -277,6 +317,107 @@ TEST(AnimateCli, MeshesWriteGlbFramesAndRefuseImageOptions) {
     EXPECT_EQ(std::count(err.begin(), err.end(), '\n'), 1) << err;
   }
   EXPECT_FALSE(fs::exists(none));
+}
+
+// A flipbook .glb: a node a frame under one root, each frame's mesh the one the single-frame
+// .glb export writes for that time (the same floats), shown exactly during its own 1/fps by STEP
+// scale keys, with the one texture image shared.
+TEST(Flipbook, ShowsEachFrameInTurnAtTheAnimationsFps) {
+  const Scene scene = load_scene(tiny_scene());  // 5 frames at 10 fps
+  const fs::path path = scratch() / "flipbook.glb";
+  MeshAnimationSettings s;
+  s.first = 1;
+  s.last = 4;
+  const MeshAnimationFile f = export_mesh_animation(scene, path, s);
+  EXPECT_EQ(f.frames, 3);
+  EXPECT_EQ(f.images, 1);
+  EXPECT_DOUBLE_EQ(f.duration, 0.3);
+  const tinygltf::Model m = load_glb(path);
+  ASSERT_EQ(m.nodes.size(), 4u);
+  EXPECT_EQ(m.scenes.at(0).nodes, std::vector<int>{0});
+  EXPECT_EQ(m.nodes[0].children, (std::vector<int>{1, 2, 3}));
+  EXPECT_EQ(m.images.size(), 1u);
+  EXPECT_EQ(m.materials.size(), 1u);
+  ASSERT_EQ(m.animations.size(), 1u);
+  // The root turns the camera's up (here the default camera's) to glTF's +Y.
+  const std::vector<double>& q = m.nodes[0].rotation;
+  ASSERT_EQ(q.size(), 4u);
+  const Vec3 up = (Eigen::Quaterniond(q[3], q[0], q[1], q[2]) * Camera{}.up.normalized());
+  EXPECT_NEAR((up - Vec3::UnitY()).norm(), 0, 1e-12);
+  long long particles = 0, vertices = 0;
+  for (int k = 0; k < 3; ++k) {
+    const tinygltf::Node& node = m.nodes[1 + k];
+    EXPECT_EQ(node.name, "frame_000" + std::to_string(1 + k));
+    PipelineSettings ps;
+    ps.time = animation_of(scene).time_of_frame(1 + k);
+    const TexturedMesh one = build_textured_mesh(scene, ps);
+    particles += one.texturing.counts.particles();
+    const fs::path single = scratch() / ("single-" + std::to_string(k) + ".glb");
+    export_textured_mesh(scene, one, single);
+    const tinygltf::Model o = load_glb(single);
+    const auto& got = m.meshes.at(node.mesh).primitives.at(0).attributes;
+    const auto& want = o.meshes.at(0).primitives.at(0).attributes;
+    for (const char* attr : {"POSITION", "NORMAL", "TEXCOORD_0"})
+      EXPECT_EQ(floats(m, got.at(attr)), floats(o, want.at(attr))) << attr << " of frame " << 1 + k;
+    vertices += static_cast<long long>(m.accessors.at(got.at("POSITION")).count);
+    // Frame k (the file's) shows from k/10 s to (k+1)/10 s, and the last frame holds after the end.
+    for (int j = 0; j < 3; ++j) EXPECT_EQ(step_scale(m, 1 + k, (j + 0.5) / 10), j == k ? 1 : 0) << k << " at " << j;
+    EXPECT_EQ(step_scale(m, 1 + k, 0.35), k == 2 ? 1 : 0);
+    // Without playback only the first frame shows.
+    EXPECT_EQ(node.scale.empty() ? 1.0 : node.scale.at(0), k == 0 ? 1 : 0);
+  }
+  EXPECT_EQ(f.counts.particles(), particles);
+  EXPECT_EQ(static_cast<long long>(f.vertices), vertices);
+  EXPECT_NE(floats(m, m.meshes[0].primitives[0].attributes.at("POSITION")),
+            floats(m, m.meshes[2].primitives[0].attributes.at("POSITION")));  // it moves
+}
+
+// A color-blend flipbook bakes an atlas a frame: an image and a material each.
+TEST(Flipbook, ColorBlendBakesAnAtlasAFrame) {
+  Scene scene = load_scene(tiny_scene());
+  scene.texturing.method = Method::color_blend;
+  const fs::path path = scratch() / "flipbook-blend.glb";
+  MeshAnimationSettings s;
+  s.last = 2;
+  s.atlas.max_side = 256;
+  const MeshAnimationFile f = export_mesh_animation(scene, path, s);
+  EXPECT_EQ(f.images, 2);
+  const tinygltf::Model m = load_glb(path);
+  EXPECT_EQ(m.images.size(), 2u);
+  ASSERT_EQ(m.meshes.size(), 2u);
+  EXPECT_NE(m.meshes[0].primitives[0].material, m.meshes[1].primitives[0].material);
+  for (const auto& image : m.images) EXPECT_LE(std::max(image.width, image.height), 256);
+}
+
+TEST(Flipbook, RefusesOtherFormatsAndBadRangesBeforeAnyFrame) {
+  const Scene scene = load_scene(tiny_scene());
+  EXPECT_THROW(export_mesh_animation(scene, scratch() / "flipbook.ply", {}), InputError);
+  MeshAnimationSettings s;
+  s.first = 3;
+  s.last = 9;
+  EXPECT_THROW(export_mesh_animation(scene, scratch() / "refused.glb", s), InputError);
+  EXPECT_FALSE(fs::exists(scratch() / "refused.glb"));
+}
+
+// `animate -o FILE.glb` writes the flipbook; image options have no meaning there, and --atlas
+// needs a mesh to bake for.
+TEST(AnimateCli, GlbOutputIsOneAnimatedMesh) {
+  const fs::path scene = tiny_scene(), glb = scratch() / "cli-flipbook.glb";
+  ASSERT_EQ(run_cli("animate " + scene.string() + " -o " + glb.string() + " --frames 0:2 -q"), 0);
+  const tinygltf::Model m = load_glb(glb);
+  EXPECT_EQ(m.nodes.size(), 3u);
+  EXPECT_EQ(m.animations.size(), 1u);
+  const fs::path refused = scratch() / "cli-refused.glb";
+  for (const char* extra : {"--video a.gif", "--renderer ray", "--width 20", "--frames 2:9"}) {
+    std::string err;
+    EXPECT_EQ(run_cli("animate " + scene.string() + " -o " + refused.string() + " " + extra + " -q", &err), 2) << extra;
+    EXPECT_EQ(std::count(err.begin(), err.end(), '\n'), 1) << err;
+  }
+  EXPECT_FALSE(fs::exists(refused));
+  std::string err;
+  EXPECT_EQ(run_cli("animate " + scene.string() + " -o " + (scratch() / "atlas-pngs").string() + " --atlas 256 -q", &err), 2);
+  EXPECT_NE(err.find("--atlas"), std::string::npos) << err;
+  EXPECT_FALSE(fs::exists(scratch() / "atlas-pngs"));
 }
 
 TEST(AnimateCli, SliceMatchesTheFullRun) {

@@ -51,9 +51,46 @@ void check_video(const std::string& video) {
     throw RunError("--video: ffmpeg not found on PATH (scripts/setup.sh installs Debian's ffmpeg); nothing rendered");
 }
 
+bool is_glb(const std::string& path) {
+  std::string ext = fs::path(path).extension().string();
+  for (char& c : ext) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+  return ext == ".glb";
+}
+
+// `animate -o FILE.glb`: the frames' textured meshes in one animated .glb.
+int run_flipbook(const Options& o) {
+  const char* image_only = !o.video.empty() ? "--video" : o.renderer_given ? "--renderer"
+                           : o.width ? "--width" : o.height ? "--height" : nullptr;
+  if (image_only)
+    throw InputError(std::string(image_only) + ": -o " + o.output + " writes an animated mesh, not images");
+  const Scene scene = load_scene_for(o);
+  const AnimationSettings anim = animation_of(scene);
+  const auto [first, last] = parse_frames(o.frames, anim.frames);
+  ProgressBar bar("animate", o.quiet);
+  MeshAnimationSettings s;
+  s.first = first;
+  s.last = last;
+  s.resolution = o.resolution;
+  if (o.atlas) s.atlas.max_side = *o.atlas;
+  s.progress = bar.callback();
+  const MeshAnimationFile f = export_mesh_animation(scene, o.output, s);
+  bar.done();
+  if (f.counts.lost > 0)
+    std::cerr << "blobtex: warning: " << f.counts.lost << " of " << f.counts.particles()
+              << " particles did not reach the support (given its closest point)\n";
+  if (!o.quiet)
+    std::cerr << "blobtex: wrote " << o.output << ": frames " << first << ".." << last - 1 << " (" << f.frames
+              << " meshes, " << f.triangles << " triangles, " << f.images << (f.images == 1 ? " image, " : " images, ")
+              << f.duration << " s at " << anim.fps << " fps; " << f.seconds / f.frames << " s per frame)\n";
+  return 0;
+}
+
 }  // namespace
 
 int run_animate(const Options& o) {
+  if (o.meshes.empty() && is_glb(o.output)) return run_flipbook(o);
+  if (o.atlas && o.meshes.empty())
+    throw InputError("--atlas: needs --meshes glb|obj or -o FILE.glb (a baked atlas belongs to a mesh)");
   const Scene scene = load_scene_for(o);
   const bool meshes = !o.meshes.empty();  // an untextured mesh sequence is still a mesh sequence
   if (!meshes && !scene.texturing.support && scene.texturing.method != Method::color_blend)

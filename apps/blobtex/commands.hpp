@@ -21,6 +21,7 @@ struct Options {
   std::optional<int> refine;  // overrides mesh.refine (fault refinement levels)
   std::optional<int> width, height;
   std::string renderer = "raster";
+  bool renderer_given = false;  // animate: --renderer was on the command line
   bool trajectories = false;
   int every = 1;
   bool json = false;

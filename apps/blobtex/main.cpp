@@ -88,7 +88,8 @@ int main(int argc, char** argv) {
 
   auto* animate = app.add_subcommand("animate", "render the animation's frames (DIR/frame_0000.png ...), optionally a video");
   add_scene(animate, o);
-  animate->add_option("-o,--output", o.output, "output folder for the frames")->required();
+  animate->add_option("-o,--output", o.output, "output folder for the frames, or FILE.glb: one animated mesh (a flipbook)")
+      ->required();
   animate->add_option("--frames", o.frames, "frames A:B to render (half-open; default: all)");
   animate->add_option("--renderer", o.renderer, "raster | ray")->check(CLI::IsMember({"raster", "ray"}));
   animate->add_option("--video", o.video, "also assemble out.mp4 or out.gif with ffmpeg");
@@ -104,7 +105,7 @@ int main(int argc, char** argv) {
       ->excludes(animate->get_option("--renderer"))
       ->excludes(animate_width)
       ->excludes(animate_height);
-  add_atlas(animate, o)->needs(animate->get_option("--meshes"));
+  add_atlas(animate, o);  // with --meshes or -o FILE.glb (checked by run_animate)
 
   auto* figures = app.add_subcommand("figures", "regenerate the paper's figures 2-11 from scenes/paper/");
   figures->add_option("-o,--output", o.output, "output folder")->required();
@@ -128,7 +129,10 @@ int main(int argc, char** argv) {
     if (exp->parsed()) return blobtex::cli::run_export(o);
     if (trace->parsed()) return blobtex::cli::run_trace(o);
     if (stats->parsed()) return blobtex::cli::run_stats(o);
-    if (animate->parsed()) return blobtex::cli::run_animate(o);
+    if (animate->parsed()) {
+      o.renderer_given = animate->get_option("--renderer")->count() > 0;
+      return blobtex::cli::run_animate(o);
+    }
     if (figures->parsed()) return blobtex::cli::run_figures(o);
   } catch (const blobtex::InputError& e) {
     std::cerr << "blobtex: " << e.what() << "\n";

@@ -74,6 +74,35 @@ struct FramesResult {
 // (before any frame); RunError when the folder cannot be made.
 FramesResult render_frames(const Scene& scene, const FrameSettings& settings);
 
+// Settings of export_mesh_animation.
+struct MeshAnimationSettings {
+  int first = 0;                    // first frame index written
+  int last = -1;                    // one past the last; < 0: animation.frames
+  std::optional<int> resolution;    // overrides mesh.resolution
+  AtlasSettings atlas;              // a color-blend scene's baked atlas, one a frame
+  Progress progress;                // fraction of [first, last) done
+  const std::atomic<bool>* cancel = nullptr;  // raise to stop (throws Cancelled)
+};
+
+// What export_mesh_animation wrote.
+struct MeshAnimationFile {
+  int frames = 0;
+  std::size_t vertices = 0, triangles = 0;  // over all frames
+  int images = 0;                           // embedded images (one texture, or an atlas a frame)
+  double duration = 0;                      // the clip's length in seconds: frames / fps
+  TraceCounts counts;                       // particles over all frames
+  double seconds = 0;
+};
+
+// Writes frames [first, last) as one animated .glb, a flipbook: each frame's textured mesh, as
+// export_textured_mesh writes it to .glb, on its own node, shown in turn at the animation's fps
+// by STEP scale keys (frame k from k/fps to (k+1)/fps); without playback, viewers show the first.
+// Frames share the scene's texture image; a color-blend scene bakes an atlas a frame. Frames are
+// meshed in parallel as in render_frames, and the file is written once, through a temporary
+// name. InputError for a bad range or a path that does not end in .glb (before any frame).
+MeshAnimationFile export_mesh_animation(const Scene& scene, const std::filesystem::path& path,
+                                        const MeshAnimationSettings& settings);
+
 // The ffmpeg binary on PATH, if any.
 std::optional<std::filesystem::path> find_ffmpeg();
 

@@ -1,5 +1,7 @@
 // node render.mjs TOOLS_DIR OUT_DIR FILE.glb...: renders each .glb with three.js in headless
-// Chromium to OUT_DIR/<name>.png (640x480) and prints what three.js loaded. TOOLS_DIR holds
+// Chromium to OUT_DIR/<name>.png (640x480) and prints what three.js loaded. With VIEW_GLB_TIMES
+// set (e.g. "0,0.5,1.9"), each file's first animation is played to each of those times in
+// seconds instead, to OUT_DIR/<name>-t<time>.png. TOOLS_DIR holds
 // node_modules with three and playwright-core (scripts/view-glb.sh installs them there).
 // A tiny http server on 127.0.0.1 serves page.html, three.js and the files: module scripts and
 // import maps are not allowed from file:// pages.
@@ -39,16 +41,17 @@ const browser = await chromium.launch({
 let failed = false;
 try {
   fs.mkdirSync(outDir, {recursive: true});
-  for (const [i, f] of files.entries()) {
+  const times = process.env.VIEW_GLB_TIMES ? process.env.VIEW_GLB_TIMES.split(',') : [null];
+  for (const [i, f] of files.entries()) for (const time of times) {
     const page = await browser.newPage({viewport: {width: 640, height: 480}});
     const logs = [];
     page.on('console', m => { if (m.type() === 'error' || m.type() === 'warning') logs.push(`${m.type()}: ${m.text()}`); });
     page.on('pageerror', e => logs.push(`pageerror: ${e}`));
     const t0 = Date.now();
-    await page.goto(`${base}/page.html?model=/model/${i}.glb`);
+    await page.goto(`${base}/page.html?model=/model/${i}.glb` + (time === null ? '' : `&time=${time}`));
     await page.waitForFunction(() => window.viewGlb && window.viewGlb.done, null, {timeout: 120000});
     const r = await page.evaluate(() => window.viewGlb);
-    const png = path.join(outDir, path.basename(f, '.glb') + '.png');
+    const png = path.join(outDir, path.basename(f, '.glb') + (time === null ? '' : `-t${time}`) + '.png');
     if (r.error) { failed = true; console.log(`${f}: ERROR ${r.error}`); }
     else {
       await page.locator('canvas').screenshot({path: png});

@@ -1,5 +1,6 @@
 // Frame sequences of an animation (issue 6): one PNG per frame, two frames in flight.
 #include "blobtex/animation.hpp"
+#include "frame_loop.hpp"
 
 #include "blobtex/pipeline.hpp"
 #include "blobtex/raytrace.hpp"
@@ -41,8 +42,6 @@ Scene with_animation_camera(const Scene& scene, double aspect) {
   return out;
 }
 
-namespace {
-
 TexturedMesh frame_mesh(const Scene& scene, double time, std::optional<int> resolution, bool texture,
                         const Progress& progress) {
   PipelineSettings settings;
@@ -52,8 +51,6 @@ TexturedMesh frame_mesh(const Scene& scene, double time, std::optional<int> reso
   settings.progress = progress;
   return build_textured_mesh(scene, settings);
 }
-
-}  // namespace
 
 Image render_frame(const Scene& scene, double time, Renderer renderer, int width, int height,
                    const Progress& progress, TraceCounts* counts, const TextureSet* textures,
@@ -73,13 +70,45 @@ Image render_frame(const Scene& scene, double time, Renderer renderer, int width
   return render_textured_mesh(scene, mesh, width, height, second);
 }
 
-namespace {
-
 void check_range(const Scene& scene, int first, int last, int frames) {
   if (first < 0 || last > frames || first >= last)
     throw InputError(scene.file.string() + ": frames " + std::to_string(first) + ":" + std::to_string(last) +
                      ": not a non-empty range within the animation's 0:" + std::to_string(frames));
 }
+
+TraceCounts for_each_frame(int n, const Progress& progress, const std::atomic<bool>* cancel,
+                           const std::function<TraceCounts(int, const Progress&)>& frame) {
+  std::vector<double> fraction(n, 0.0);  // progress of each frame, under `mutex`
+  std::mutex mutex;
+  TraceCounts total;
+  Progress frame_progress;
+  frame_progress.cancel = cancel ? cancel : progress.cancel;
+  auto report = [&](int k, double f) {
+    std::lock_guard lock(mutex);
+    fraction[k] = f;
+    double sum = 0;
+    for (double x : fraction) sum += x;
+    progress(sum / n);
+  };
+  tbb::parallel_for(tbb::blocked_range<int>(0, n, 1), [&](const tbb::blocked_range<int>& r) {
+    for (int k = r.begin(); k != r.end(); ++k) {
+      frame_progress.check();
+      // Isolated: a thread waiting inside this frame helps with this frame only, so frames finish
+      // in about the order they started.
+      tbb::this_task_arena::isolate([&] {
+        Progress p = frame_progress;
+        if (progress.report) p.report = [&report, k](double f) { report(k, f); };
+        const TraceCounts counts = frame(k, p);
+        std::lock_guard lock(mutex);
+        total.add(counts);
+      });
+      report(k, 1.0);
+    }
+  });
+  return total;
+}
+
+namespace {
 
 void make_folder(const fs::path& dir) {
   std::error_code ec;
@@ -107,42 +136,19 @@ FramesResult render_frames(const Scene& input, const FrameSettings& s) {
   const int n = last - first;
   FramesResult result;
   result.files.resize(n);
-  std::vector<double> fraction(n, 0.0);  // progress of each frame, under `mutex`
-  std::mutex mutex;
-  Progress frame_progress;
-  frame_progress.cancel = s.cancel ? s.cancel : s.progress.cancel;
-  auto report = [&](int k, double f) {
-    std::lock_guard lock(mutex);
-    fraction[k] = f;
-    double sum = 0;
-    for (double x : fraction) sum += x;
-    s.progress(sum / n);
-  };
-  tbb::parallel_for(tbb::blocked_range<int>(0, n, 1), [&](const tbb::blocked_range<int>& r) {
-    for (int k = r.begin(); k != r.end(); ++k) {
-      frame_progress.check();
-      // Isolated: a thread waiting inside this frame helps with this frame only, so frames finish
-      // in about the order they started.
-      tbb::this_task_arena::isolate([&] {
-        Progress p = frame_progress;
-        if (s.progress.report) p.report = [&report, k](double f) { report(k, f); };
-        TraceCounts counts;
-        const double time = anim.time_of_frame(first + k);
-        if (meshes) {
-          const TexturedMesh mesh = frame_mesh(scene, time, s.resolution, has_texturing(scene), p);
-          counts = mesh.texturing.counts;
-          result.files[k] = frame_path(s.output_dir, first + k, s.mesh_format);
-          export_textured_mesh(scene, mesh, textures, result.files[k], s.atlas);
-        } else {
-          const Image image = render_frame(scene, time, s.renderer, width, height, p, &counts, &textures, s.resolution);
-          result.files[k] = frame_path(s.output_dir, first + k);
-          write_png(image, result.files[k]);
-        }
-        std::lock_guard lock(mutex);
-        result.counts.add(counts);
-      });
-      report(k, 1.0);
+  result.counts = for_each_frame(n, s.progress, s.cancel, [&](int k, const Progress& p) {
+    const double time = anim.time_of_frame(first + k);
+    if (meshes) {
+      const TexturedMesh mesh = frame_mesh(scene, time, s.resolution, has_texturing(scene), p);
+      result.files[k] = frame_path(s.output_dir, first + k, s.mesh_format);
+      export_textured_mesh(scene, mesh, textures, result.files[k], s.atlas);
+      return mesh.texturing.counts;
     }
+    TraceCounts counts;
+    const Image image = render_frame(scene, time, s.renderer, width, height, p, &counts, &textures, s.resolution);
+    result.files[k] = frame_path(s.output_dir, first + k);
+    write_png(image, result.files[k]);
+    return counts;
   });
   result.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   return result;

@@ -137,9 +137,6 @@ void write_textured_obj(const TriangleMesh& mesh, const Image& image, bool clamp
   write_obj(mesh, path, mtl);
 }
 
-// The camera's up, which the renders show as up (glTF's node turns it to +Y).
-Vec3 scene_up(const Scene& scene) { return scene.camera ? scene.camera->up : Camera{}.up; }
-
 // What a file of `mesh` and `image` holds (an empty surface's .glb holds no image).
 MeshFile written(const TriangleMesh& mesh, const Image* image = nullptr, bool atlas = false) {
   MeshFile f;
@@ -150,19 +147,64 @@ MeshFile written(const TriangleMesh& mesh, const Image* image = nullptr, bool at
   return f;
 }
 
-// A color-blend mesh to a format with one uv set: its layers baked into an atlas (bake_atlas).
-MeshFile write_baked(const Scene& scene, const TexturedMesh& t, const TextureSet& textures, const std::string& ext,
-                     const fs::path& path, const AtlasSettings& settings) {
-  const BakedAtlas atlas = [&] {
-    try {
-      return bake_atlas(raster_input(scene, t, textures), settings);
-    } catch (const std::invalid_argument& e) {  // more triangles than the largest atlas holds
-      throw RunError(path.string() + ": " + e.what() + "; .ply keeps the layers without baking");
-    }
-  }();
-  if (ext == ".glb") write_glb(atlas.mesh, {&atlas.image, Wrap::clamp, true}, scene_up(scene), path);
-  else write_textured_obj(atlas.mesh, atlas.image, true, path);
-  return written(atlas.mesh, &atlas.image, true);
+// A color-blend mesh's layers baked into an atlas (bake_atlas), for a format with one uv set.
+BakedAtlas baked(const Scene& scene, const TexturedMesh& t, const TextureSet& textures, const fs::path& path,
+                 const AtlasSettings& settings) {
+  try {
+    return bake_atlas(raster_input(scene, t, textures), settings);
+  } catch (const std::invalid_argument& e) {  // more triangles than the largest atlas holds
+    throw RunError(path.string() + ": " + e.what() + "; .ply keeps the layers without baking");
+  }
+}
+
+bool layered(const TexturedMesh& t) { return t.textured && t.texturing.layers.size() > 1; }
+
+// A one-layer textured mesh with its seams split and its uvs in the texture's placement (scale,
+// rotation, offset; not its wrap, which is the sampler's): after the split, so that each
+// triangle's uvs stay continuous. `scale` halves them for OBJ's mirrored tiles (mirror_tiles).
+TriangleMesh placed(const Scene& scene, const TexturedMesh& textured, double scale) {
+  TriangleMesh split = split_seams(textured.mesh, textured.periodic, textured.poles);
+  const UvPlacement placement = placement_of(scene, scene.texturing.texture ? &*scene.texturing.texture : nullptr);
+  for (Vec2& uv : split.uvs) uv = scale * placement(uv);
+  return split;
+}
+
+MeshFile written(const GlbMesh& g, bool atlas) {
+  MeshFile f;
+  f.vertices = g.positions.size() / 3;
+  f.triangles = g.indices.size() / 3;
+  f.uv_sets = g.uvs.empty() ? 0 : 1;
+  if (g.texture.image && !g.uvs.empty() && f.triangles > 0)
+    f.image_width = g.texture.image->width, f.image_height = g.texture.image->height, f.atlas = atlas;
+  return f;
+}
+
+MeshFile write_obj_file(const Scene& scene, const TexturedMesh& textured, const TextureSet& textures,
+                        const fs::path& path, const AtlasSettings& settings) {
+  if (layered(textured)) {
+    const BakedAtlas atlas = baked(scene, textured, textures, path, settings);
+    write_textured_obj(atlas.mesh, atlas.image, true, path);
+    return written(atlas.mesh, &atlas.image, true);
+  }
+  const Texture* texture = textured.textured ? scene_texture(scene, textures) : nullptr;
+  if (!textured.textured) {
+    write_obj(textured.mesh, path);
+    return written(textured.mesh);
+  }
+  const Wrap wrap = texture ? texture->wrap() : Wrap::repeat;
+  // OBJ's mirrored texture is tiled 2 × 2 (mirror_tiles) and sampled at half the coordinates.
+  const TriangleMesh mesh = placed(scene, textured, texture && wrap == Wrap::mirror ? 0.5 : 1.0);
+  if (!texture) {
+    write_obj(mesh, path);
+    return written(mesh);
+  }
+  if (wrap != Wrap::mirror) {
+    write_textured_obj(mesh, texture->level(0), wrap == Wrap::clamp, path);
+    return written(mesh, &texture->level(0));
+  }
+  const Image tiles = mirror_tiles(mirror_source(*texture));
+  write_textured_obj(mesh, tiles, false, path);
+  return written(mesh, &tiles);
 }
 
 void check_extension(const fs::path& path, const std::string& ext) {
@@ -171,6 +213,23 @@ void check_extension(const fs::path& path, const std::string& ext) {
 }
 
 }  // namespace
+
+GlbMesh glb_mesh(const Scene& scene, const TexturedMesh& textured, const TextureSet& textures,
+                 const AtlasSettings& atlas, const fs::path& path, bool* is_atlas) {
+  if (is_atlas) *is_atlas = layered(textured);
+  if (layered(textured)) {
+    BakedAtlas a = baked(scene, textured, textures, path, atlas);
+    GlbMesh g = encode_glb_mesh(a.mesh, {});
+    g.texture = {std::make_shared<const Image>(std::move(a.image)), Wrap::clamp, true};
+    return g;
+  }
+  if (!textured.textured) return encode_glb_mesh(textured.mesh, {});
+  const Texture* texture = scene_texture(scene, textures);
+  const GlbTexture t = texture ? GlbTexture{borrowed(texture->level(0)), texture->wrap(), true} : GlbTexture{};
+  return encode_glb_mesh(placed(scene, textured, 1.0), t);
+}
+
+Vec3 scene_up(const Scene& scene) { return scene.camera ? scene.camera->up : Camera{}.up; }
 
 void check_mesh_format(const fs::path& path) { check_extension(path, lower_extension(path)); }
 
@@ -186,47 +245,27 @@ MeshFile export_textured_mesh(const Scene& scene, const TexturedMesh& textured, 
                               const fs::path& path, const AtlasSettings& atlas) {
   const std::string ext = lower_extension(path);
   check_extension(path, ext);
-  if (textured.textured && textured.texturing.layers.size() > 1) {
-    if (ext != ".ply") return write_baked(scene, textured, textures, ext, path, atlas);
+  if (ext == ".glb") {
+    bool is_atlas = false;
+    const GlbMesh g = glb_mesh(scene, textured, textures, atlas, path, &is_atlas);
+    write_glb(g, scene_up(scene), path);
+    return written(g, is_atlas);
+  }
+  if (ext == ".obj") return write_obj_file(scene, textured, textures, path, atlas);
+  if (layered(textured)) {
     write_layered_ply(scene, textured, path);
     MeshFile f = written(textured.mesh);
     f.uv_sets = int(textured.texturing.layers.size());
     return f;
   }
-  // Seams are split into a copy only when there are uvs to split by. The copy's uvs then take
-  // the texture's placement (scale, rotation, offset; not its wrap, which is the sampler's):
-  // after the split, so that each triangle's uvs stay continuous.
-  std::optional<TriangleMesh> split;
-  const Texture* texture = textured.textured ? scene_texture(scene, textures) : nullptr;
-  const Wrap wrap = texture ? texture->wrap() : Wrap::repeat;
-  if (textured.textured) {
-    split = split_seams(textured.mesh, textured.periodic, textured.poles);
-    const UvPlacement placement = placement_of(scene, scene.texturing.texture ? &*scene.texturing.texture : nullptr);
-    // OBJ's mirrored texture is tiled 2 × 2 (mirror_tiles) and sampled at half the coordinates.
-    const double half = ext == ".obj" && texture && wrap == Wrap::mirror ? 0.5 : 1.0;
-    for (Vec2& uv : split->uvs) uv = half * placement(uv);
+  // Seams are split into a copy only when there are uvs to split by.
+  if (!textured.textured) {
+    write_ply(textured.mesh, path);
+    return written(textured.mesh);
   }
-  const TriangleMesh& mesh = split ? *split : textured.mesh;
-  if (ext == ".ply") {
-    write_ply(mesh, path);
-    return written(mesh);
-  }
-  const Image* image = texture ? &texture->level(0) : nullptr;
-  if (ext == ".glb") {
-    write_glb(mesh, {image, wrap, true}, scene_up(scene), path);
-    return written(mesh, image);
-  }
-  if (!texture) {
-    write_obj(mesh, path);
-    return written(mesh);
-  }
-  if (wrap != Wrap::mirror) {
-    write_textured_obj(mesh, *image, wrap == Wrap::clamp, path);
-    return written(mesh, image);
-  }
-  const Image tiles = mirror_tiles(mirror_source(*texture));
-  write_textured_obj(mesh, tiles, false, path);
-  return written(mesh, &tiles);
+  const TriangleMesh mesh = placed(scene, textured, 1.0);
+  write_ply(mesh, path);
+  return written(mesh);
 }
 
 void export_trajectories(const std::vector<Trajectory>& trajectories, const fs::path& path) {

@@ -1,4 +1,4 @@
-// Binary glTF 2.0 (.glb) export through tinygltf: one mesh, one material with the texture.
+// Binary glTF 2.0 (.glb) export through tinygltf: one mesh, or a flipbook of frame meshes.
 // Eigen's FromTwoVectors instantiates JacobiSVD, whose AVX-512 intrinsics draw GCC 12's false
 // -Wmaybe-uninitialized warnings (as in seams.cpp): silenced before any header is read.
 #pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
@@ -12,6 +12,7 @@
 
 #include <cstring>
 #include <fstream>
+#include <map>
 
 namespace blobtex {
 
@@ -46,6 +47,14 @@ int add_accessor(tinygltf::Model& model, int view, int component, std::size_t co
   return static_cast<int>(model.accessors.size()) - 1;
 }
 
+// A float accessor over `values` (count = values / components).
+int add_floats(tinygltf::Model& model, const std::vector<float>& values, int type, int components, int target,
+               std::vector<double> min = {}, std::vector<double> max = {}) {
+  const int view = add_view(model, values.data(), values.size() * 4, target);
+  return add_accessor(model, view, TINYGLTF_COMPONENT_TYPE_FLOAT, values.size() / components, type, std::move(min),
+                      std::move(max));
+}
+
 int gltf_wrap(Wrap wrap) {
   switch (wrap) {
     case Wrap::clamp: return TINYGLTF_TEXTURE_WRAP_CLAMP_TO_EDGE;
@@ -55,95 +64,207 @@ int gltf_wrap(Wrap wrap) {
   return TINYGLTF_TEXTURE_WRAP_REPEAT;
 }
 
-void add_texture(tinygltf::Model& model, const GlbTexture& t, tinygltf::Material& material) {
-  const std::vector<unsigned char> png = encode_png(*t.image);
-  tinygltf::Image img;
-  img.bufferView = add_view(model, png.data(), png.size(), 0);
-  img.mimeType = "image/png";
-  model.images.push_back(img);
-  tinygltf::Sampler sampler;
-  sampler.magFilter = TINYGLTF_TEXTURE_FILTER_LINEAR;
-  sampler.minFilter = t.mipmaps ? TINYGLTF_TEXTURE_FILTER_LINEAR_MIPMAP_LINEAR : TINYGLTF_TEXTURE_FILTER_LINEAR;
-  sampler.wrapS = sampler.wrapT = gltf_wrap(t.wrap);
-  model.samplers.push_back(sampler);
-  tinygltf::Texture texture;
-  texture.sampler = 0;
-  texture.source = 0;
-  model.textures.push_back(texture);
-  material.pbrMetallicRoughness.baseColorTexture.index = 0;
+// Builds a model's materials: one per distinct (image, sampling), each image embedded once, and
+// one plain material for untextured meshes.
+class Materials {
+ public:
+  explicit Materials(tinygltf::Model& model) : model_(model) {}
+
+  int of(const GlbMesh& mesh) {
+    const GlbTexture& t = mesh.texture;
+    const bool textured = t.image && !mesh.uvs.empty();
+    const Key key{textured ? t.image.get() : nullptr, textured ? int(t.wrap) : 0, textured && t.mipmaps};
+    if (const auto it = materials_.find(key); it != materials_.end()) return it->second;
+    tinygltf::Material material;
+    material.name = "blobtex";
+    material.pbrMetallicRoughness.metallicFactor = 0;
+    material.pbrMetallicRoughness.roughnessFactor = 0.8;
+    if (textured) material.pbrMetallicRoughness.baseColorTexture.index = texture(t);
+    model_.materials.push_back(material);
+    return materials_[key] = static_cast<int>(model_.materials.size()) - 1;
+  }
+
+ private:
+  using Key = std::tuple<const Image*, int, bool>;
+
+  int texture(const GlbTexture& t) {
+    int source = 0;
+    if (const auto it = images_.find(t.image.get()); it != images_.end()) source = it->second;
+    else {
+      const std::vector<unsigned char> png = encode_png(*t.image);
+      tinygltf::Image img;
+      img.bufferView = add_view(model_, png.data(), png.size(), 0);
+      img.mimeType = "image/png";
+      model_.images.push_back(img);
+      source = images_[t.image.get()] = static_cast<int>(model_.images.size()) - 1;
+    }
+    tinygltf::Sampler sampler;
+    sampler.magFilter = TINYGLTF_TEXTURE_FILTER_LINEAR;
+    sampler.minFilter = t.mipmaps ? TINYGLTF_TEXTURE_FILTER_LINEAR_MIPMAP_LINEAR : TINYGLTF_TEXTURE_FILTER_LINEAR;
+    sampler.wrapS = sampler.wrapT = gltf_wrap(t.wrap);
+    model_.samplers.push_back(sampler);
+    tinygltf::Texture texture;
+    texture.sampler = static_cast<int>(model_.samplers.size()) - 1;
+    texture.source = source;
+    model_.textures.push_back(texture);
+    return static_cast<int>(model_.textures.size()) - 1;
+  }
+
+  tinygltf::Model& model_;
+  std::map<Key, int> materials_;
+  std::map<const Image*, int> images_;
+};
+
+// Adds `mesh` to the model and returns its index (-1 for an empty mesh, which glTF cannot hold).
+int add_mesh(tinygltf::Model& model, Materials& materials, const GlbMesh& mesh) {
+  if (mesh.indices.empty()) return -1;
+  tinygltf::Primitive prim;
+  prim.mode = TINYGLTF_MODE_TRIANGLES;
+  prim.attributes["POSITION"] = add_floats(model, mesh.positions, TINYGLTF_TYPE_VEC3, 3, TINYGLTF_TARGET_ARRAY_BUFFER,
+                                           {mesh.lo.begin(), mesh.lo.end()}, {mesh.hi.begin(), mesh.hi.end()});
+  prim.attributes["NORMAL"] = add_floats(model, mesh.normals, TINYGLTF_TYPE_VEC3, 3, TINYGLTF_TARGET_ARRAY_BUFFER);
+  if (!mesh.uvs.empty())
+    prim.attributes["TEXCOORD_0"] = add_floats(model, mesh.uvs, TINYGLTF_TYPE_VEC2, 2, TINYGLTF_TARGET_ARRAY_BUFFER);
+  const int view = add_view(model, mesh.indices.data(), mesh.indices.size() * 4, TINYGLTF_TARGET_ELEMENT_ARRAY_BUFFER);
+  prim.indices = add_accessor(model, view, TINYGLTF_COMPONENT_TYPE_UNSIGNED_INT, mesh.indices.size(),
+                              TINYGLTF_TYPE_SCALAR);
+  prim.material = materials.of(mesh);
+  tinygltf::Mesh m;
+  m.name = mesh.name;
+  m.primitives.push_back(prim);
+  model.meshes.push_back(m);
+  return static_cast<int>(model.meshes.size()) - 1;
+}
+
+// The rotation that turns the scene's up to glTF's +Y (none when it already is +Y).
+std::vector<double> up_turn(const Vec3& up) {
+  const Eigen::Quaterniond turn = Eigen::Quaterniond::FromTwoVectors(up, Vec3::UnitY());
+  if (turn.isApprox(Eigen::Quaterniond::Identity(), 1e-15)) return {};
+  return {turn.x(), turn.y(), turn.z(), turn.w()};
+}
+
+tinygltf::Model new_model() {
+  tinygltf::Model model;
+  model.asset.version = "2.0";
+  model.asset.generator = "blobtex";
+  model.buffers.resize(1);
+  return model;
+}
+
+void write_model(tinygltf::Model& model, const std::filesystem::path& path) {
+  if (model.buffers[0].data.empty()) model.buffers.clear();  // glTF forbids an empty buffer
+  write_atomically(path, [&](std::ostream& out) {
+    tinygltf::TinyGLTF writer;
+    if (!writer.WriteGltfSceneToStream(&model, out, false, true)) throw RunError(path.string() + ": cannot write glTF");
+  });
+}
+
+// The STEP scale keys that show frame k of n from k/fps to (k+1)/fps: scale 0 before (from time
+// 0) and after, 1 while shown. The last frame keeps a key at n/fps, so that the clip lasts n
+// frames and a looping viewer shows the last frame as long as the others.
+void add_frame_keys(tinygltf::Model& model, tinygltf::Animation& animation, int node, int k, int n, double fps) {
+  std::vector<float> times, scales;
+  const auto key = [&](int frame, float scale) {
+    times.push_back(static_cast<float>(frame / fps));
+    scales.insert(scales.end(), {scale, scale, scale});
+  };
+  if (k > 0) key(0, 0);
+  key(k, 1);
+  key(k + 1, k + 1 < n ? 0 : 1);
+  tinygltf::AnimationSampler sampler;
+  sampler.input = add_floats(model, times, TINYGLTF_TYPE_SCALAR, 1, 0, {times.front()}, {times.back()});
+  sampler.output = add_floats(model, scales, TINYGLTF_TYPE_VEC3, 3, 0);
+  sampler.interpolation = "STEP";
+  animation.samplers.push_back(sampler);
+  tinygltf::AnimationChannel channel;
+  channel.sampler = static_cast<int>(animation.samplers.size()) - 1;
+  channel.target_node = node;
+  channel.target_path = "scale";
+  animation.channels.push_back(channel);
 }
 
 }  // namespace
 
-void write_glb(const TriangleMesh& mesh, const GlbTexture& texture, const Vec3& up, const std::filesystem::path& path) {
-  tinygltf::Model model;
-  model.asset.version = "2.0";
-  model.asset.generator = "blobtex";
-  const auto write = [&] {
-    write_atomically(path, [&](std::ostream& out) {
-      tinygltf::TinyGLTF writer;
-      if (!writer.WriteGltfSceneToStream(&model, out, false, true)) throw RunError(path.string() + ": cannot write glTF");
-    });
-  };
-  // An empty surface (e.g. an iso-value above the field's maximum) gives a file with no mesh
-  // or scene: glTF forbids empty accessors and buffer views (and tinygltf drops an empty scene).
-  if (mesh.triangles.empty()) return write();
-  model.buffers.resize(1);
-
-  std::vector<float> positions, normals, uvs;
-  std::vector<double> lo(3, std::numeric_limits<double>::infinity()), hi(3, -std::numeric_limits<double>::infinity());
-  for (std::size_t v = 0; v < mesh.positions.size(); ++v) {
+GlbMesh encode_glb_mesh(const TriangleMesh& mesh, GlbTexture texture) {
+  GlbMesh g;
+  g.texture = std::move(texture);
+  const std::size_t n = mesh.positions.size();
+  g.positions.reserve(3 * n);
+  g.normals.reserve(3 * n);
+  g.lo.fill(std::numeric_limits<float>::infinity());
+  g.hi.fill(-std::numeric_limits<float>::infinity());
+  for (std::size_t v = 0; v < n; ++v)
     for (int k = 0; k < 3; ++k) {
       const float p = static_cast<float>(mesh.positions[v][k]);
-      positions.push_back(p);
-      lo[k] = std::min<double>(lo[k], p);
-      hi[k] = std::max<double>(hi[k], p);
-      normals.push_back(mesh.normals.empty() ? 0.0f : static_cast<float>(mesh.normals[v][k]));
+      g.positions.push_back(p);
+      g.lo[k] = std::min(g.lo[k], p);
+      g.hi[k] = std::max(g.hi[k], p);
+      g.normals.push_back(mesh.normals.empty() ? 0.0f : static_cast<float>(mesh.normals[v][k]));
     }
-    if (!mesh.uvs.empty()) {
-      uvs.push_back(static_cast<float>(mesh.uvs[v].x()));
-      uvs.push_back(static_cast<float>(1.0 - mesh.uvs[v].y()));  // glTF's t runs down the image
+  if (!mesh.uvs.empty()) {
+    g.uvs.reserve(2 * n);
+    for (const Vec2& uv : mesh.uvs) {
+      g.uvs.push_back(static_cast<float>(uv.x()));
+      g.uvs.push_back(static_cast<float>(1.0 - uv.y()));  // glTF's t runs down the image
     }
   }
-  std::vector<std::uint32_t> indices;
+  g.indices.reserve(3 * mesh.triangles.size());
   for (const auto& t : mesh.triangles)
-    for (int k = 0; k < 3; ++k) indices.push_back(static_cast<std::uint32_t>(t[k]));
+    for (int k = 0; k < 3; ++k) g.indices.push_back(static_cast<std::uint32_t>(t[k]));
+  return g;
+}
 
-  tinygltf::Primitive prim;
-  prim.mode = TINYGLTF_MODE_TRIANGLES;
-  const std::size_t n = mesh.positions.size();
-  prim.attributes["POSITION"] = add_accessor(model, add_view(model, positions.data(), positions.size() * 4, TINYGLTF_TARGET_ARRAY_BUFFER),
-                                             TINYGLTF_COMPONENT_TYPE_FLOAT, n, TINYGLTF_TYPE_VEC3, lo, hi);
-  prim.attributes["NORMAL"] = add_accessor(model, add_view(model, normals.data(), normals.size() * 4, TINYGLTF_TARGET_ARRAY_BUFFER),
-                                           TINYGLTF_COMPONENT_TYPE_FLOAT, n, TINYGLTF_TYPE_VEC3);
-  if (!uvs.empty())
-    prim.attributes["TEXCOORD_0"] = add_accessor(model, add_view(model, uvs.data(), uvs.size() * 4, TINYGLTF_TARGET_ARRAY_BUFFER),
-                                                 TINYGLTF_COMPONENT_TYPE_FLOAT, n, TINYGLTF_TYPE_VEC2);
-  prim.indices = add_accessor(model, add_view(model, indices.data(), indices.size() * 4, TINYGLTF_TARGET_ELEMENT_ARRAY_BUFFER),
-                              TINYGLTF_COMPONENT_TYPE_UNSIGNED_INT, indices.size(), TINYGLTF_TYPE_SCALAR);
+void write_glb(const GlbMesh& mesh, const Vec3& up, const std::filesystem::path& path) {
+  tinygltf::Model model = new_model();
+  // An empty surface (e.g. an iso-value above the field's maximum) gives a file with no mesh
+  // or scene: glTF forbids empty accessors and buffer views (and tinygltf drops an empty scene).
+  if (!mesh.indices.empty()) {
+    Materials materials(model);
+    tinygltf::Node node;
+    node.mesh = add_mesh(model, materials, mesh);
+    node.rotation = up_turn(up);
+    model.nodes.push_back(node);
+    tinygltf::Scene scene;
+    scene.nodes.push_back(0);
+    model.scenes.push_back(scene);
+    model.defaultScene = 0;
+  }
+  write_model(model, path);
+}
 
-  tinygltf::Material material;
-  material.name = "blobtex";
-  material.pbrMetallicRoughness.metallicFactor = 0;
-  material.pbrMetallicRoughness.roughnessFactor = 0.8;
-  if (texture.image && !uvs.empty()) add_texture(model, texture, material);
-  model.materials.push_back(material);
-  prim.material = 0;
-
-  tinygltf::Mesh m;
-  m.name = "surface";
-  m.primitives.push_back(prim);
-  model.meshes.push_back(m);
-  tinygltf::Node node;
-  node.mesh = 0;
-  const Eigen::Quaterniond turn = Eigen::Quaterniond::FromTwoVectors(up, Vec3::UnitY());
-  if (!turn.isApprox(Eigen::Quaterniond::Identity(), 1e-15)) node.rotation = {turn.x(), turn.y(), turn.z(), turn.w()};
-  model.nodes.push_back(node);
-  tinygltf::Scene scene;
-  scene.nodes.push_back(0);
-  model.scenes.push_back(scene);
-  model.defaultScene = 0;
-  write();
+void write_glb_frames(std::span<const GlbMesh> frames, std::span<const std::string> names, double fps,
+                      const Vec3& up, const std::filesystem::path& path) {
+  if (frames.size() != names.size()) throw std::invalid_argument("write_glb_frames: a name for every frame");
+  if (!(fps > 0)) throw std::invalid_argument("write_glb_frames: fps must be positive");
+  tinygltf::Model model = new_model();
+  const int n = static_cast<int>(frames.size());
+  bool any = false;
+  for (const GlbMesh& f : frames) any = any || !f.indices.empty();
+  if (any) {
+    Materials materials(model);
+    tinygltf::Node root;
+    root.name = "blobtex";
+    root.rotation = up_turn(up);
+    model.nodes.push_back(root);
+    tinygltf::Animation animation;
+    animation.name = "frames";
+    for (int k = 0; k < n; ++k) {
+      tinygltf::Node node;
+      node.name = names[k];
+      node.mesh = add_mesh(model, materials, frames[k]);
+      if (k > 0) node.scale = {0, 0, 0};  // without playback, frame 0 shows alone
+      model.nodes.push_back(node);
+      const int index = static_cast<int>(model.nodes.size()) - 1;
+      model.nodes[0].children.push_back(index);
+      if (n > 1) add_frame_keys(model, animation, index, k, n, fps);
+    }
+    if (n > 1) model.animations.push_back(animation);
+    tinygltf::Scene scene;
+    scene.nodes.push_back(0);
+    model.scenes.push_back(scene);
+    model.defaultScene = 0;
+  }
+  write_model(model, path);
 }
 
 }  // namespace blobtex

@@ -1,24 +1,65 @@
-// Private: binary glTF export.
+// Private: binary glTF export, one mesh or a flipbook of frames.
 #pragma once
 
 #include "blobtex/mesh.hpp"
+#include "blobtex/pipeline.hpp"
 #include "blobtex/texture.hpp"
 
+#include <array>
+#include <cstdint>
 #include <filesystem>
+#include <memory>
+#include <span>
+#include <string>
 
 namespace blobtex {
 
-// The texture of a .glb: its image and how viewers are to sample it.
+// The texture of a .glb mesh: its image and how viewers are to sample it. Meshes that share an
+// image (the frames of a single-support animation) share it in the file too.
 struct GlbTexture {
-  const Image* image = nullptr;  // none: an untextured material
-  Wrap wrap = Wrap::repeat;      // glTF's REPEAT, CLAMP_TO_EDGE or MIRRORED_REPEAT
-  bool mipmaps = true;           // minFilter LINEAR_MIPMAP_LINEAR, else LINEAR
+  std::shared_ptr<const Image> image;  // none: an untextured material
+  Wrap wrap = Wrap::repeat;            // glTF's REPEAT, CLAMP_TO_EDGE or MIRRORED_REPEAT
+  bool mipmaps = true;                 // minFilter LINEAR_MIPMAP_LINEAR, else LINEAR
 };
 
-// Writes a .glb with positions, normals, TEXCOORD_0 (when uvs are present) and the texture
-// embedded as PNG (when given), through a temporary file. glTF is +Y up: the mesh's node turns
-// the scene's `up` (the camera's) to +Y, so that viewers show the surface upright, with the
-// vertex data left in scene coordinates.
-void write_glb(const TriangleMesh& mesh, const GlbTexture& texture, const Vec3& up, const std::filesystem::path& path);
+// A non-owning handle on an image that outlives the write (a scene texture's level).
+inline std::shared_ptr<const Image> borrowed(const Image& image) { return {std::shared_ptr<const Image>(), &image}; }
+
+// One mesh as a .glb stores it: float positions, normals and TEXCOORD_0 (t down the image),
+// 32-bit indices, and the positions' bounds, which glTF requires. Encoded frame by frame, so that
+// a long sequence holds floats, not the doubles of its meshes.
+struct GlbMesh {
+  std::vector<float> positions, normals, uvs;  // uvs empty: no TEXCOORD_0
+  std::vector<std::uint32_t> indices;
+  std::array<float, 3> lo{}, hi{};
+  GlbTexture texture;
+  std::string name = "surface";
+};
+
+// Encodes `mesh` (its uvs, when present, as TEXCOORD_0) with `texture`.
+GlbMesh encode_glb_mesh(const TriangleMesh& mesh, GlbTexture texture);
+
+// Writes a .glb of one mesh, texture embedded as PNG, through a temporary file. glTF is +Y up:
+// the mesh's node turns the scene's `up` (the camera's) to +Y, so that viewers show the surface
+// upright, with the vertex data left in scene coordinates. An empty mesh gives a file with no
+// scene (glTF forbids empty accessors).
+void write_glb(const GlbMesh& mesh, const Vec3& up, const std::filesystem::path& path);
+
+// Writes a flipbook .glb: frame k's mesh on its own node, shown from k/fps to (k+1)/fps by an
+// animation of STEP scale keys (1 while shown, 0 otherwise), the only way glTF 2.0 has to show
+// and hide a node. The nodes hang under one root that turns `up` to +Y; without playback, viewers
+// show frame 0. Each distinct image is embedded once. `names` (one per frame) name the nodes.
+void write_glb_frames(std::span<const GlbMesh> frames, std::span<const std::string> names, double fps,
+                      const Vec3& up, const std::filesystem::path& path);
+
+// The .glb mesh of a textured surface, as export_textured_mesh writes it: a color-blend
+// surface's layers baked into one atlas (`atlas`; *is_atlas set), else its seams split and its
+// uvs in the texture's placement, with the scene's texture borrowed from `textures` (which must
+// outlive the result). `path` names the file in messages.
+GlbMesh glb_mesh(const Scene& scene, const TexturedMesh& textured, const TextureSet& textures,
+                 const AtlasSettings& atlas, const std::filesystem::path& path, bool* is_atlas = nullptr);
+
+// The camera's up, which the renders show as up (glTF's root node turns it to +Y).
+Vec3 scene_up(const Scene& scene);
 
 }  // namespace blobtex
