@@ -443,6 +443,34 @@ TEST(RenderRaster, WeightedLayersBlendPerFragment) {
   expect_color_near(pixel(im, int(left.x()), int(left.y())), Color(r, 0, 1 - r), 0.02);
 }
 
+// A triangle samples only the layers with weight at one of its corners (a color-blend surface of
+// many primitives has a layer each): layers of zero weight change no byte, and a layer weighted
+// at a single corner still blends into that corner's triangle, and into no other.
+TEST(RenderRaster, LayersWithoutWeightAtATrianglesCornersChangeNothing) {
+  TextureSpec red, green, blue;
+  red.pattern = CheckerPattern{1, 1, Color(1, 0, 0), Color(1, 0, 0)};
+  green.pattern = CheckerPattern{1, 1, Color(0, 1, 0), Color(0, 1, 0)};
+  blue.pattern = CheckerPattern{1, 1, Color(0, 0, 1), Color(0, 0, 1)};
+  const Texture tr(red), tg(green), tb(blue);
+  const TriangleMesh mesh = quad(Vec3(-1, 0, -1), Vec3(2, 0, 0), Vec3(0, 0, 2));  // triangles {0,1,2}, {0,2,3}
+  const std::vector<float> ones{1, 1, 1, 1}, zeros{0, 0, 0, 0}, corner{0, 1, 0, 0};  // vertex 1: (1, -1)
+  RasterInput two, many;
+  two.mesh = many.mesh = &mesh;
+  two.layers = {{nullptr, &ones, &tr}, {nullptr, &corner, &tg}};
+  many.layers.push_back({nullptr, &ones, &tr});
+  for (int k = 0; k < 38; ++k) many.layers.push_back({nullptr, &zeros, &tb});
+  many.layers.push_back({nullptr, &corner, &tg});
+  const Camera cam = front_camera();
+  const Image a = rasterize(two, settings_for(cam)), b = rasterize(many, settings_for(cam));
+  EXPECT_EQ(a.rgb, b.rgb);
+  const View view = make_view(cam, 200, 150);
+  // (0.6, -0.6) lies in triangle {0,1,2} with barycentric 0.6 on vertex 1: (red + 0.6 green) / 1.6.
+  const Vec3 near_corner = view.project(Vec3(0.6, 0, -0.6));
+  expect_color_near(pixel(b, int(near_corner.x()), int(near_corner.y())), Color(0.625f, 0.375f, 0), 0.02);
+  const Vec3 other = view.project(Vec3(-0.5, 0, 0.5));  // triangle {0,2,3}: no green at its corners
+  expect_color_near(pixel(b, int(other.x()), int(other.y())), Color(1, 0, 0), tol8);
+}
+
 TEST(RenderOverlay, LinesAreDepthTestedWithBias) {
   TriangleMesh mesh = quad(Vec3(-1, 0, -1), Vec3(2, 0, 0), Vec3(0, 0, 2));
   RasterInput in;

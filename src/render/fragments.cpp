@@ -13,15 +13,18 @@ double combine(const double c[3], const double* A, int m, int d) {
   return c[0] * A[d] + c[1] * A[m + d] + c[2] * A[2 * m + d];
 }
 
-// Blend of the texture layers at the fragment; `attr` are the interpolated attributes.
-Color albedo(const Frame& f, const ScreenTriangle& s, const double* A, const double* attr, double inv_q) {
+// Blend of the triangle's active texture layers at the fragment; `attr` are the interpolated
+// attributes.
+Color albedo(const Frame& f, const Tile& tile, const ScreenTriangle& s, const double* A, const double* attr,
+             double inv_q) {
   const auto& layers = f.input->layers;
   if (layers.empty()) return f.input->base_color;
-  const int m = f.attr_count;
+  const int m = s.m;
   Eigen::Vector3d sum = Eigen::Vector3d::Zero();
   double total = 0;
-  for (size_t l = 0; l < layers.size(); ++l) {
-    const int o = 3 + 3 * int(l);
+  for (int j = 0; 3 + 3 * j < m; ++j) {
+    const size_t l = size_t(tile.layer_ids[s.layers + size_t(j)]);
+    const int o = 3 + 3 * j;
     const double w = attr[o + 2];
     if (!(w > 1e-12)) continue;
     const double u = attr[o], v = attr[o + 1];
@@ -45,7 +48,7 @@ Color fragment(const Frame& f, const Tile& tile, const ScreenTriangle& s, int sx
   for (int k = 0; k < 3; ++k) l[k] = s.a[k] * px + s.b[k] * py + s.c[k];
   const double q = l[0] * s.q[0] + l[1] * s.q[1] + l[2] * s.q[2];
   const double inv_q = 1.0 / q;
-  const int m = f.attr_count;
+  const int m = s.m;
   const double* A = tile.pool.data() + s.attrs;
   for (int d = 0; d < m; ++d) attr[d] = combine(l, A, m, d) * inv_q;
   Vec3 normal = s.flat_normal;
@@ -55,7 +58,7 @@ Color fragment(const Frame& f, const Tile& tile, const ScreenTriangle& s, int sx
     if (len > 0 && std::isfinite(len)) normal = n / len;
   }
   const Vec3 to_eye = -f.view.ray_direction(tile.plane_xs[size_t(sx)], tile.plane_ys[size_t(sy)]);
-  return shade(albedo(f, s, A, attr, inv_q), normal, to_eye, f.shading, f.image);
+  return shade(albedo(f, tile, s, A, attr, inv_q), normal, to_eye, f.shading, f.image);
 }
 
 }  // namespace

@@ -24,7 +24,7 @@ struct Frame {
   std::vector<Light> lights;
   std::vector<ShadingLight> shading;  // the lights as shade() takes them
   int grid = 1;                // sub-samples per pixel side
-  int attr_count = 3;          // per vertex: normal (3), then (u, v, weight) per layer
+  int attr_count = 3;          // at most per vertex: normal (3), then (u, v, weight) per layer
   bool has_normals = false;
   double line_bias = 0;
   std::vector<Vec3> camera;    // vertex positions in camera space
@@ -37,7 +37,9 @@ struct ScreenTriangle {
   double q[3]{};               // 1/z
   double a[3]{}, b[3]{}, c[3]{};  // barycentric l_k = a_k x + b_k y + c_k
   double dqdx = 0, dqdy = 0;   // screen derivatives of 1/z
-  size_t attrs = 0;            // offset in the tile's pool: 3 × attr_count values, each × q_k
+  size_t attrs = 0;            // offset in the tile's pool: 3 × m values, each × q_k
+  int m = 3;                   // attributes per vertex: normal (3), then (u, v, weight) per active layer
+  size_t layers = 0;           // offset in the tile's layer_ids: the (m − 3) / 3 active layers, ascending
   Vec3 flat_normal = Vec3::UnitZ();  // geometric normal, facing the viewer
   double normal_sign = 1;      // applied to interpolated vertex normals (two-sided)
 };
@@ -61,6 +63,9 @@ struct Tile {
   std::vector<Color> color;
   std::vector<ScreenTriangle> triangles;
   std::vector<double> pool;      // triangle attributes
+  // Per triangle, the layers with weight at a corner (only those are stored and sampled: a
+  // color-blend surface of K primitives has K layers, of which a triangle sees a few).
+  std::vector<int> layer_ids;
   std::vector<double> scratch;   // clipping work space
   std::vector<double> xs, ys;    // the samples' pixel coordinates (a division each, made once)
   std::vector<double> plane_xs, plane_ys;  // View::plane_x / plane_y of the samples (shading)

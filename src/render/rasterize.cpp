@@ -33,6 +33,7 @@ void Tile::reset(const Rect& r, int grid_side) {
   color.resize(n);
   triangles.clear();
   pool.clear();
+  layer_ids.clear();
   xs.resize(size_t(sw) + row_pad);
   ys.resize(size_t(sh));
   for (int i = 0; i < sw + row_pad; ++i) xs[size_t(i)] = rect.x0 + (i + 0.5) / grid;

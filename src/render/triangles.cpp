@@ -3,6 +3,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <span>
 
 namespace blobtex::render_detail {
 
@@ -12,22 +13,32 @@ double orient(double ax, double ay, double bx, double by, double px, double py) 
   return (bx - ax) * (py - ay) - (by - ay) * (px - ax);
 }
 
-// Per-vertex attributes of mesh triangle t (normal, then u, v, w per layer), uv's unwrapped.
-void gather_attributes(const Frame& f, int t, double* out) {
+// The layers with weight at one of triangle t's corners, appended to `ids` in ascending order. A
+// layer without weights at none: its interpolated weight is 0 everywhere, and shading skips it.
+void active_layers(const Frame& f, int t, std::vector<int>& ids) {
   const Eigen::Vector3i& tri = f.mesh->triangles[t];
-  const int m = f.attr_count;
+  const auto& layers = f.input->layers;
+  for (size_t l = 0; l < layers.size(); ++l) {
+    const std::vector<float>* w = layers[l].weights;
+    if (!w || (*w)[tri[0]] > 0 || (*w)[tri[1]] > 0 || (*w)[tri[2]] > 0) ids.push_back(int(l));
+  }
+}
+
+// Per-vertex attributes of mesh triangle t (normal, then u, v, w per layer of `ids`), uv's unwrapped.
+void gather_attributes(const Frame& f, int t, std::span<const int> ids, double* out) {
+  const Eigen::Vector3i& tri = f.mesh->triangles[t];
+  const int m = 3 + 3 * int(ids.size());
   for (int k = 0; k < 3; ++k) {
     const Vec3 n = f.has_normals ? f.mesh->normals[tri[k]] : Vec3::Zero();
     for (int d = 0; d < 3; ++d) out[k * m + d] = n[d];
   }
-  const auto& layers = f.input->layers;
-  for (size_t l = 0; l < layers.size(); ++l) {
-    const TextureLayer& layer = layers[l];
+  for (size_t j = 0; j < ids.size(); ++j) {
+    const TextureLayer& layer = f.input->layers[size_t(ids[j])];
     const std::vector<Vec2>& uvs = layer.uvs ? *layer.uvs : f.mesh->uvs;
     std::array<Vec2, 3> uv{uvs[tri[0]], uvs[tri[1]], uvs[tri[2]]};
     if (layer.periodic_u) unwrap_triangle_uv(uv, layer.poles);
     for (int k = 0; k < 3; ++k) {
-      double* a = out + k * m + 3 + 3 * l;
+      double* a = out + k * m + 3 + 3 * j;
       a[0] = uv[k].x();
       a[1] = uv[k].y();
       a[2] = layer.weights ? double((*layer.weights)[tri[k]]) : 1.0;
@@ -189,11 +200,14 @@ void rasterize_triangle(const Frame& f, int t, Tile& tile) {
   ScreenTriangle proto;
   proto.source = t;
   if (!facing(f, t, proto.flat_normal, proto.normal_sign)) return;
-  const int m = f.attr_count;
+  proto.layers = tile.layer_ids.size();
+  active_layers(f, t, tile.layer_ids);
+  const std::span<const int> active(tile.layer_ids.data() + proto.layers, tile.layer_ids.size() - proto.layers);
+  const int m = proto.m = 3 + 3 * int(active.size());
   tile.scratch.resize(size_t(7 * m));
   double* in_attrs = tile.scratch.data();
   double* out_attrs = in_attrs + 3 * m;
-  gather_attributes(f, t, in_attrs);
+  gather_attributes(f, t, active, in_attrs);
   const Eigen::Vector3i& tri = f.mesh->triangles[t];
   const Vec3 in[3] = {f.camera[tri[0]], f.camera[tri[1]], f.camera[tri[2]]};
   const int ids[3] = {tri[0], tri[1], tri[2]};
