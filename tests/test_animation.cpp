@@ -370,6 +370,17 @@ TEST(Flipbook, ShowsEachFrameInTurnAtTheAnimationsFps) {
   EXPECT_EQ(static_cast<long long>(f.vertices), vertices);
   EXPECT_NE(floats(m, m.meshes[0].primitives[0].attributes.at("POSITION")),
             floats(m, m.meshes[2].primitives[0].attributes.at("POSITION")));  // it moves
+  // y_up: the root turns nothing, and the data are turned instead.
+  s.y_up = true;
+  export_mesh_animation(scene, path, s);
+  const tinygltf::Model turned = load_glb(path);
+  EXPECT_TRUE(turned.nodes.at(0).rotation.empty());
+  const Eigen::Matrix3d r = turn_up_to_y(scene).toRotationMatrix();
+  const std::vector<float> a = floats(m, m.meshes[1].primitives[0].attributes.at("POSITION")),
+                           b = floats(turned, turned.meshes[1].primitives[0].attributes.at("POSITION"));
+  ASSERT_EQ(a.size(), b.size());
+  for (std::size_t k = 0; k < a.size(); k += 3)
+    ASSERT_LT((r * Vec3(a[k], a[k + 1], a[k + 2]) - Vec3(b[k], b[k + 1], b[k + 2])).norm(), 1e-6) << k;
 }
 
 // A color-blend flipbook bakes an atlas a frame: an image and a material each.

@@ -166,6 +166,37 @@ TEST(Cli, ExportWritesObjWithMaterialAndTexture) {
   EXPECT_EQ(v, vt);  // one uv per (seam-split) vertex
 }
 
+// --y-up turns the demo (camera up +Z) so that +Z becomes +Y: (x, y, z) -> (x, z, -y).
+TEST(Cli, ExportYUpTurnsTheCamerasUpToPlusY) {
+  const fs::path demo = fs::path(BLOBTEX_SOURCE_DIR) / "scenes/demo.json";
+  const fs::path plain = scratch() / "plain.obj", up = scratch() / "up.obj";
+  ASSERT_EQ(run("export " + demo.string() + " -o " + plain.string() + " --resolution 16").code, 0);
+  ASSERT_EQ(run("export " + demo.string() + " -o " + up.string() + " --resolution 16 --y-up").code, 0);
+  const auto vertices = [](const fs::path& p) {
+    std::ifstream in(p);
+    std::vector<blobtex::Vec3> out;
+    std::string line;
+    while (std::getline(in, line))
+      if (line.rfind("v ", 0) == 0) {
+        std::istringstream s(line.substr(2));
+        blobtex::Vec3 v;
+        s >> v.x() >> v.y() >> v.z();
+        out.push_back(v);
+      }
+    return out;
+  };
+  const std::vector<blobtex::Vec3> a = vertices(plain), b = vertices(up);
+  ASSERT_EQ(a.size(), b.size());
+  ASSERT_GT(a.size(), 100u);
+  for (std::size_t k = 0; k < a.size(); ++k)
+    ASSERT_LT((blobtex::Vec3(a[k].x(), a[k].z(), -a[k].y()) - b[k]).norm(), 1e-6) << k;
+  // animate turns meshes only.
+  const CliRun r = run("animate " + demo.string() + " -o " + (scratch() / "yup-frames").string() + " --y-up");
+  EXPECT_EQ(r.code, 2);
+  EXPECT_NE(r.err.find("--y-up"), std::string::npos) << r.err;
+  EXPECT_FALSE(fs::exists(scratch() / "yup-frames"));
+}
+
 // A color-blend scene (Figure 5) to .glb: its layers baked into an atlas, and the line says what
 // the file holds (the charts' vertices, shared inside each chart, and the atlas's size).
 TEST(Cli, ExportOfAColorBlendSceneToGlbReportsItsAtlas) {

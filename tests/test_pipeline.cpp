@@ -433,6 +433,124 @@ TEST(Export, GlbNodeTurnsTheScenesUpToPlusY) {
   fs::remove(glb);
 }
 
+// A binary PLY's vertex element (float properties only, as blobtex writes them): one row of
+// values per vertex, and the property names.
+struct PlyVertices {
+  std::vector<std::string> names;
+  std::vector<std::vector<float>> rows;
+};
+PlyVertices read_ply_vertices(const fs::path& path) {
+  std::ifstream in(path, std::ios::binary);
+  PlyVertices out;
+  std::string line;
+  std::size_t count = 0;
+  bool in_vertex = false;
+  while (std::getline(in, line) && line != "end_header") {
+    std::istringstream s(line);
+    std::string word, type, name;
+    s >> word;
+    if (word == "element") {
+      s >> name >> count;
+      in_vertex = name == "vertex";
+      if (!in_vertex) continue;
+      out.rows.resize(count);
+    } else if (word == "property" && in_vertex) {
+      s >> type >> name;
+      EXPECT_EQ(type, "float") << name;
+      out.names.push_back(name);
+    }
+  }
+  for (auto& row : out.rows) {
+    row.resize(out.names.size());
+    in.read(reinterpret_cast<char*>(row.data()), std::streamsize(row.size() * 4));
+  }
+  EXPECT_TRUE(in.good()) << path;
+  return out;
+}
+
+// The `v` and `vn` lines of an OBJ, in order.
+std::vector<Vec3> read_obj_vectors(const fs::path& path, const std::string& tag) {
+  std::ifstream in(path);
+  std::vector<Vec3> out;
+  std::string line;
+  while (std::getline(in, line))
+    if (line.rfind(tag + " ", 0) == 0) {
+      std::istringstream s(line.substr(tag.size() + 1));
+      Vec3 v;
+      s >> v.x() >> v.y() >> v.z();
+      out.push_back(v);
+    }
+  return out;
+}
+
+// The POSITION or NORMAL floats of a .glb's first primitive, as 3-vectors.
+std::vector<Vec3> read_glb_vectors(const tinygltf::Model& model, const std::string& attribute) {
+  const tinygltf::Accessor& a = model.accessors.at(model.meshes.at(0).primitives.at(0).attributes.at(attribute));
+  const tinygltf::BufferView& view = model.bufferViews[a.bufferView];
+  const auto* f = reinterpret_cast<const float*>(model.buffers[view.buffer].data.data() + view.byteOffset + a.byteOffset);
+  std::vector<Vec3> out;
+  for (std::size_t k = 0; k < a.count; ++k) out.emplace_back(f[3 * k], f[3 * k + 1], f[3 * k + 2]);
+  return out;
+}
+
+void expect_turned(const std::vector<Vec3>& plain, const std::vector<Vec3>& turned, const Eigen::Matrix3d& r,
+                   double tol, const std::string& what) {
+  ASSERT_EQ(plain.size(), turned.size()) << what;
+  ASSERT_FALSE(plain.empty()) << what;
+  double worst = 0;
+  for (std::size_t k = 0; k < plain.size(); ++k) worst = std::max(worst, (r * plain[k] - turned[k]).norm());
+  EXPECT_LT(worst, tol) << what;
+}
+
+// --y-up: every format's positions and normals turned by the rotation that takes the camera's up
+// to +Y, everything else as without it (a .glb's node then turns nothing).
+TEST(Export, YUpTurnsTheVertexDataOfEveryFormat) {
+  for (const bool layered : {false, true}) {
+    Scene scene = layered ? two_layer_blob() : sphere_mapped_blob();
+    scene.camera = Camera{};
+    scene.camera->up = Vec3(1, 1, 0).normalized();
+    const TexturedMesh t = build_textured_mesh(scene, {});
+    const Eigen::Matrix3d r = turn_up_to_y(scene).toRotationMatrix();
+    ASSERT_LT((r * scene.camera->up - Vec3::UnitY()).norm(), 1e-12);
+    MeshExportSettings y_up;
+    y_up.y_up = true;
+    const std::string tag = layered ? "yup-layered" : "yup";
+    const fs::path obj = temp(tag + ".obj"), obj_up = temp(tag + "-up.obj");
+    export_textured_mesh(scene, t, obj);
+    export_textured_mesh(scene, t, obj_up, y_up);
+    for (const std::string v : {"v", "vn"})
+      expect_turned(read_obj_vectors(obj, v), read_obj_vectors(obj_up, v), r, 1e-6, tag + " obj " + v);
+    EXPECT_EQ(read_obj_uvs(obj), read_obj_uvs(obj_up));
+    const fs::path glb = temp(tag + ".glb"), glb_up = temp(tag + "-up.glb");
+    export_textured_mesh(scene, t, glb);
+    export_textured_mesh(scene, t, glb_up, y_up);
+    tinygltf::Model plain, turned;
+    ASSERT_TRUE(load_glb(glb, plain) && load_glb(glb_up, turned));
+    EXPECT_EQ(plain.nodes.at(0).rotation.size(), 4u);
+    EXPECT_TRUE(turned.nodes.at(0).rotation.empty());
+    for (const char* attr : {"POSITION", "NORMAL"})
+      expect_turned(read_glb_vectors(plain, attr), read_glb_vectors(turned, attr), r, 1e-6, tag + " glb " + attr);
+    const fs::path ply = temp(tag + ".ply"), ply_up = temp(tag + "-up.ply");
+    export_textured_mesh(scene, t, ply);
+    export_textured_mesh(scene, t, ply_up, y_up);
+    const PlyVertices a = read_ply_vertices(ply), b = read_ply_vertices(ply_up);
+    ASSERT_EQ(a.names, b.names);
+    ASSERT_EQ(a.rows.size(), b.rows.size());
+    std::vector<Vec3> pa, pb, na, nb;
+    for (std::size_t k = 0; k < a.rows.size(); ++k) {
+      pa.emplace_back(a.rows[k][0], a.rows[k][1], a.rows[k][2]);
+      pb.emplace_back(b.rows[k][0], b.rows[k][1], b.rows[k][2]);
+      na.emplace_back(a.rows[k][3], a.rows[k][4], a.rows[k][5]);
+      nb.emplace_back(b.rows[k][3], b.rows[k][4], b.rows[k][5]);
+      EXPECT_TRUE(std::equal(a.rows[k].begin() + 6, a.rows[k].end(), b.rows[k].begin() + 6)) << k;  // uvs, weights
+    }
+    expect_turned(pa, pb, r, 1e-6, tag + " ply positions");
+    expect_turned(na, nb, r, 1e-6, tag + " ply normals");
+    for (const fs::path& p : {obj, obj_up, glb, glb_up, ply, ply_up}) fs::remove(p);
+    for (const std::string f : {tag + ".mtl", tag + ".png", tag + "-up.mtl", tag + "-up.png"}) fs::remove(temp(f));
+  }
+}
+
 // A color-blend mesh to .glb and .obj: its layers baked into one atlas of charts (vertices shared
 // inside each chart), sampled clamped and mipmapped.
 TEST(Export, ColorBlendGoesToGlbAndObjThroughABakedAtlas) {
@@ -481,8 +599,8 @@ TEST(Export, ColorBlendGoesToGlbAndObjThroughABakedAtlas) {
   for (const fs::path& p : {glb, obj, mtl, png}) fs::remove(p);
   // An atlas that cannot be made (here: no gutter) is a RunError naming the file, with nothing
   // written.
-  AtlasSettings bad;
-  bad.gutter = 0;
+  MeshExportSettings bad;
+  bad.atlas.gutter = 0;
   const fs::path none = temp("cb-none.glb");
   try {
     export_textured_mesh(scene, t, none, bad);

@@ -72,6 +72,7 @@ int run_flipbook(const Options& o) {
   s.last = last;
   s.resolution = o.resolution;
   if (o.atlas) s.atlas.max_side = *o.atlas;
+  s.y_up = o.y_up;
   s.progress = bar.callback();
   const MeshAnimationFile f = export_mesh_animation(scene, o.output, s);
   bar.done();
@@ -91,6 +92,8 @@ int run_animate(const Options& o) {
   if (o.meshes.empty() && is_glb(o.output)) return run_flipbook(o);
   if (o.atlas && o.meshes.empty())
     throw InputError("--atlas: needs --meshes glb|obj or -o FILE.glb (a baked atlas belongs to a mesh)");
+  if (o.y_up && o.meshes.empty())
+    throw InputError("--y-up: needs --meshes glb|ply|obj or -o FILE.glb (it turns exported meshes)");
   const Scene scene = load_scene_for(o);
   const bool meshes = !o.meshes.empty();  // an untextured mesh sequence is still a mesh sequence
   if (!meshes && !scene.texturing.support && scene.texturing.method != Method::color_blend)
@@ -107,7 +110,8 @@ int run_animate(const Options& o) {
   s.height = o.height;
   s.resolution = o.resolution;
   if (meshes) s.mesh_format = "." + o.meshes;
-  if (o.atlas) s.atlas.max_side = *o.atlas;
+  if (o.atlas) s.mesh_export.atlas.max_side = *o.atlas;
+  s.mesh_export.y_up = o.y_up;
   s.output_dir = o.output;
   s.progress = bar.callback();
   const FramesResult r = render_frames(scene, s);

@@ -78,9 +78,10 @@ int run_export(const Options& o) {
   settings.texture = has_texturing(scene);
   settings.progress = bar.callback();
   const TexturedMesh mesh = build_textured_mesh(scene, settings);
-  AtlasSettings atlas;
-  if (o.atlas) atlas.max_side = *o.atlas;
-  const MeshFile file = export_textured_mesh(scene, mesh, out, atlas);
+  MeshExportSettings how;
+  if (o.atlas) how.atlas.max_side = *o.atlas;
+  how.y_up = o.y_up;
+  const MeshFile file = export_textured_mesh(scene, mesh, out, how);
   bar.done();
   if (o.quiet) return 0;
   std::cerr << "blobtex: wrote " << out.string() << " (" << file.vertices << " vertices, " << file.triangles

@@ -30,6 +30,7 @@ struct Options {
   std::string frames;  // animate --frames A:B (half-open)
   std::string video;   // animate --video out.mp4|out.gif
   std::string meshes;  // animate --meshes glb|ply|obj (a mesh a frame instead of an image)
+  bool y_up = false;  // export / animate --meshes: vertex data with the camera's up as +Y
   std::optional<int> atlas;  // export / animate --meshes: a baked atlas's largest side
   std::string only;    // figures --only 3,10
 };

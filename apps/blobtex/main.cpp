@@ -41,6 +41,12 @@ CLI::Option* add_atlas(CLI::App* sub, Options& o) {
       ->check(CLI::Range(64, blobtex::SceneLimits::max_texture_side));
 }
 
+void add_y_up(CLI::App* sub, Options& o) {
+  sub->add_flag("--y-up", o.y_up,
+                "turn the vertex data so that the camera's up is +Y (as most OBJ/PLY readers expect; .glb: in the data "
+                "instead of its node)");
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -66,6 +72,7 @@ int main(int argc, char** argv) {
   exp->add_option("--resolution", o.resolution, "grid cells along the longest side")->check(CLI::Range(2, 4096));
   add_refine(exp, o);
   add_atlas(exp, o);
+  add_y_up(exp, o);
 
   auto* trace = app.add_subcommand("trace", "write particle trajectories as polylines (.obj or .ply)");
   add_scene(trace, o);
@@ -106,6 +113,7 @@ int main(int argc, char** argv) {
       ->excludes(animate_width)
       ->excludes(animate_height);
   add_atlas(animate, o);  // with --meshes or -o FILE.glb (checked by run_animate)
+  add_y_up(animate, o);   // with --meshes (checked by run_animate)
 
   auto* figures = app.add_subcommand("figures", "regenerate the paper's figures 2-11 from scenes/paper/");
   figures->add_option("-o,--output", o.output, "output folder")->required();

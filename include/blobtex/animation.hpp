@@ -5,6 +5,7 @@
 #include "blobtex/atlas.hpp"
 #include "blobtex/common.hpp"
 #include "blobtex/particles.hpp"
+#include "blobtex/pipeline.hpp"
 #include "blobtex/scene.hpp"
 #include "blobtex/texture.hpp"
 #include "blobtex/texturing.hpp"
@@ -53,7 +54,7 @@ struct FrameSettings {
   // (export_textured_mesh; `renderer`, the size and the camera then play no part), a mesh
   // sequence for other tools.
   std::string mesh_format;
-  AtlasSettings atlas;              // with mesh_format .glb/.obj: a color-blend scene's baked atlas
+  MeshExportSettings mesh_export;   // with mesh_format: the atlas (.glb/.obj) and the up axis
   std::filesystem::path output_dir;
   Progress progress;                // fraction of [first, last) done
   const std::atomic<bool>* cancel = nullptr;  // raise to stop (throws Cancelled)
@@ -80,6 +81,7 @@ struct MeshAnimationSettings {
   int last = -1;                    // one past the last; < 0: animation.frames
   std::optional<int> resolution;    // overrides mesh.resolution
   AtlasSettings atlas;              // a color-blend scene's baked atlas, one a frame
+  bool y_up = false;                // the camera's up turned to +Y in the vertex data, not the root node
   Progress progress;                // fraction of [first, last) done
   const std::atomic<bool>* cancel = nullptr;  // raise to stop (throws Cancelled)
 };

@@ -70,6 +70,14 @@ struct MeshFile {
   bool atlas = false;                     // that image is a baked atlas (color-blend to .glb/.obj)
 };
 
+// How export_textured_mesh writes a mesh.
+struct MeshExportSettings {
+  AtlasSettings atlas;  // sizes the baked atlas (only color-blend to .obj/.glb bakes one)
+  // Turn the vertex data (positions and normals) so that the camera's up is +Y, the up of most
+  // tools that read OBJ and PLY. Off: scene coordinates (a .glb's node then carries the turn).
+  bool y_up = false;
+};
+
 // Writes the mesh by extension: .obj (+ .mtl and the texture .png beside it when textured),
 // .ply (u v vertex properties when textured), .glb (texture embedded; its node turns the
 // camera's up to glTF's +Y). Seam vertices are split first, then the uvs take the texture's
@@ -78,12 +86,14 @@ struct MeshFile {
 // properties with the supports' (u,v); to .obj and .glb its layers are baked into one atlas
 // image of charts (bake_atlas), sampled clamped and mipmapped. Returns
 // what was written. Throws InputError for an unknown extension, RunError when writing fails.
-// `atlas` sizes the baked atlas (only color-blend to .obj/.glb bakes one).
 MeshFile export_textured_mesh(const Scene& scene, const TexturedMesh& mesh, const std::filesystem::path& path,
-                              const AtlasSettings& atlas = {});
+                              const MeshExportSettings& settings = {});
 // The same with the scene's textures already built (load_textures), for mesh sequences.
 MeshFile export_textured_mesh(const Scene& scene, const TexturedMesh& mesh, const TextureSet& textures,
-                              const std::filesystem::path& path, const AtlasSettings& atlas = {});
+                              const std::filesystem::path& path, const MeshExportSettings& settings = {});
+// The rotation export_textured_mesh applies with `y_up`: the shortest turn of the camera's up
+// (the default camera's without one) to +Y.
+Eigen::Quaterniond turn_up_to_y(const Scene& scene);
 // Throws InputError, naming `path`, when export_textured_mesh would refuse it (an extension
 // other than .obj, .ply and .glb): checked before meshing, so that no one waits for a mesh
 // that cannot be written.

@@ -21,19 +21,20 @@ MeshAnimationFile export_mesh_animation(const Scene& scene, const fs::path& path
   const int first = s.first, last = s.last < 0 ? anim.frames : s.last;
   check_range(scene, first, last, anim.frames);
   const TextureSet textures = load_textures(scene);
+  const Eigen::Quaterniond turn = turn_up_to_y(scene);
   const int n = last - first;
   std::vector<GlbMesh> frames(n);
   std::vector<std::string> names(n);
   MeshAnimationFile file;
   file.counts = for_each_frame(n, s.progress, s.cancel, [&](int k, const Progress& p) {
     const TexturedMesh mesh = frame_mesh(scene, anim.time_of_frame(first + k), s.resolution, has_texturing(scene), p);
-    frames[k] = glb_mesh(scene, mesh, textures, s.atlas, path);
+    frames[k] = glb_mesh(scene, mesh, textures, s.atlas, path, nullptr, s.y_up ? &turn : nullptr);
     char name[32];
     std::snprintf(name, sizeof name, "frame_%04d", first + k);  // the frame's index in the whole animation
     frames[k].name = names[k] = name;
     return mesh.texturing.counts;
   });
-  write_glb_frames(frames, names, anim.fps, scene_up(scene), path);
+  write_glb_frames(frames, names, anim.fps, s.y_up ? Vec3::UnitY() : scene_up(scene), path);
   std::set<const Image*> images;
   for (const GlbMesh& f : frames) {
     file.vertices += f.positions.size() / 3;

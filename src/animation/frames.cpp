@@ -141,7 +141,7 @@ FramesResult render_frames(const Scene& input, const FrameSettings& s) {
     if (meshes) {
       const TexturedMesh mesh = frame_mesh(scene, time, s.resolution, has_texturing(scene), p);
       result.files[k] = frame_path(s.output_dir, first + k, s.mesh_format);
-      export_textured_mesh(scene, mesh, textures, result.files[k], s.atlas);
+      export_textured_mesh(scene, mesh, textures, result.files[k], s.mesh_export);
       return mesh.texturing.counts;
     }
     TraceCounts counts;

@@ -76,7 +76,9 @@ UvPlacement placement_of(const Scene& scene, const std::string* name) {
 // not split (each layer has its own); readers unwrap per triangle as our renderer does, so the
 // layers keep their support's (u,v), whose u has period 1, and each layer's comment line gives
 // its texture's placement (UvPlacement) and wrap, to apply after unwrapping.
-void write_layered_ply(const Scene& scene, const TexturedMesh& t, const fs::path& path) {
+void write_layered_ply(const Scene& scene, const TexturedMesh& t, const fs::path& path,
+                       const Eigen::Quaterniond* turn) {
+  const Eigen::Matrix3d r = turn ? turn->toRotationMatrix() : Eigen::Matrix3d::Identity();
   const TriangleMesh& m = t.mesh;
   const auto& layers = t.texturing.layers;
   write_atomically(path, [&](std::ostream& out) {
@@ -105,8 +107,10 @@ void write_layered_ply(const Scene& scene, const TexturedMesh& t, const fs::path
         put_le(p, x);
         p += 4;
       };
-      for (int k = 0; k < 3; ++k) put(float(m.positions[v][k]));
-      for (int k = 0; k < 3; ++k) put(m.normals.empty() ? 0.0f : float(m.normals[v][k]));
+      const Vec3 x = turn ? Vec3(r * m.positions[v]) : m.positions[v];
+      for (int k = 0; k < 3; ++k) put(float(x[k]));
+      const Vec3 n = m.normals.empty() ? Vec3::Zero() : turn ? Vec3(r * m.normals[v]) : m.normals[v];
+      for (int k = 0; k < 3; ++k) put(float(n[k]));
       for (const auto& l : layers) {
         put(float(l.uvs[v].x()));
         put(float(l.uvs[v].y()));
@@ -159,14 +163,30 @@ BakedAtlas baked(const Scene& scene, const TexturedMesh& t, const TextureSet& te
 
 bool layered(const TexturedMesh& t) { return t.textured && t.texturing.layers.size() > 1; }
 
+// Rotates the mesh's positions and normals by `turn` (MeshExportSettings::y_up; none: unchanged).
+TriangleMesh&& turned(TriangleMesh&& m, const Eigen::Quaterniond* turn) {
+  if (!turn) return std::move(m);
+  const Eigen::Matrix3d r = turn->toRotationMatrix();
+  for (Vec3& p : m.positions) p = r * p;
+  for (Vec3& n : m.normals) n = r * n;
+  return std::move(m);
+}
+
+// `mesh` itself, or its turned copy, kept in `copy`.
+const TriangleMesh& turned(const TriangleMesh& mesh, const Eigen::Quaterniond* turn, std::optional<TriangleMesh>& copy) {
+  if (!turn) return mesh;
+  copy = turned(TriangleMesh(mesh), turn);
+  return *copy;
+}
+
 // A one-layer textured mesh with its seams split and its uvs in the texture's placement (scale,
 // rotation, offset; not its wrap, which is the sampler's): after the split, so that each
 // triangle's uvs stay continuous. `scale` halves them for OBJ's mirrored tiles (mirror_tiles).
-TriangleMesh placed(const Scene& scene, const TexturedMesh& textured, double scale) {
+TriangleMesh placed(const Scene& scene, const TexturedMesh& textured, double scale, const Eigen::Quaterniond* turn) {
   TriangleMesh split = split_seams(textured.mesh, textured.periodic, textured.poles);
   const UvPlacement placement = placement_of(scene, scene.texturing.texture ? &*scene.texturing.texture : nullptr);
   for (Vec2& uv : split.uvs) uv = scale * placement(uv);
-  return split;
+  return turned(std::move(split), turn);
 }
 
 MeshFile written(const GlbMesh& g, bool atlas) {
@@ -180,20 +200,23 @@ MeshFile written(const GlbMesh& g, bool atlas) {
 }
 
 MeshFile write_obj_file(const Scene& scene, const TexturedMesh& textured, const TextureSet& textures,
-                        const fs::path& path, const AtlasSettings& settings) {
+                        const fs::path& path, const AtlasSettings& settings, const Eigen::Quaterniond* turn) {
   if (layered(textured)) {
-    const BakedAtlas atlas = baked(scene, textured, textures, path, settings);
+    BakedAtlas atlas = baked(scene, textured, textures, path, settings);
+    turned(std::move(atlas.mesh), turn);
     write_textured_obj(atlas.mesh, atlas.image, true, path);
     return written(atlas.mesh, &atlas.image, true);
   }
   const Texture* texture = textured.textured ? scene_texture(scene, textures) : nullptr;
   if (!textured.textured) {
-    write_obj(textured.mesh, path);
-    return written(textured.mesh);
+    std::optional<TriangleMesh> copy;
+    const TriangleMesh& mesh = turned(textured.mesh, turn, copy);
+    write_obj(mesh, path);
+    return written(mesh);
   }
   const Wrap wrap = texture ? texture->wrap() : Wrap::repeat;
   // OBJ's mirrored texture is tiled 2 × 2 (mirror_tiles) and sampled at half the coordinates.
-  const TriangleMesh mesh = placed(scene, textured, texture && wrap == Wrap::mirror ? 0.5 : 1.0);
+  const TriangleMesh mesh = placed(scene, textured, texture && wrap == Wrap::mirror ? 0.5 : 1.0, turn);
   if (!texture) {
     write_obj(mesh, path);
     return written(mesh);
@@ -215,18 +238,21 @@ void check_extension(const fs::path& path, const std::string& ext) {
 }  // namespace
 
 GlbMesh glb_mesh(const Scene& scene, const TexturedMesh& textured, const TextureSet& textures,
-                 const AtlasSettings& atlas, const fs::path& path, bool* is_atlas) {
+                 const AtlasSettings& atlas, const fs::path& path, bool* is_atlas, const Eigen::Quaterniond* turn) {
   if (is_atlas) *is_atlas = layered(textured);
   if (layered(textured)) {
     BakedAtlas a = baked(scene, textured, textures, path, atlas);
-    GlbMesh g = encode_glb_mesh(a.mesh, {});
+    GlbMesh g = encode_glb_mesh(turned(std::move(a.mesh), turn), {});
     g.texture = {std::make_shared<const Image>(std::move(a.image)), Wrap::clamp, true};
     return g;
   }
-  if (!textured.textured) return encode_glb_mesh(textured.mesh, {});
+  if (!textured.textured) {
+    std::optional<TriangleMesh> copy;
+    return encode_glb_mesh(turned(textured.mesh, turn, copy), {});
+  }
   const Texture* texture = scene_texture(scene, textures);
   const GlbTexture t = texture ? GlbTexture{borrowed(texture->level(0)), texture->wrap(), true} : GlbTexture{};
-  return encode_glb_mesh(placed(scene, textured, 1.0), t);
+  return encode_glb_mesh(placed(scene, textured, 1.0, turn), t);
 }
 
 Vec3 scene_up(const Scene& scene) { return scene.camera ? scene.camera->up : Camera{}.up; }
@@ -234,36 +260,41 @@ Vec3 scene_up(const Scene& scene) { return scene.camera ? scene.camera->up : Cam
 void check_mesh_format(const fs::path& path) { check_extension(path, lower_extension(path)); }
 
 MeshFile export_textured_mesh(const Scene& scene, const TexturedMesh& textured, const fs::path& path,
-                              const AtlasSettings& atlas) {
+                              const MeshExportSettings& settings) {
   const std::string ext = lower_extension(path);
   // Only a textured .glb or .obj carries texture images.
   const bool images = textured.textured && (ext == ".glb" || ext == ".obj");
-  return export_textured_mesh(scene, textured, images ? load_textures(scene) : TextureSet{}, path, atlas);
+  return export_textured_mesh(scene, textured, images ? load_textures(scene) : TextureSet{}, path, settings);
 }
 
 MeshFile export_textured_mesh(const Scene& scene, const TexturedMesh& textured, const TextureSet& textures,
-                              const fs::path& path, const AtlasSettings& atlas) {
+                              const fs::path& path, const MeshExportSettings& settings) {
   const std::string ext = lower_extension(path);
   check_extension(path, ext);
+  const std::optional<Eigen::Quaterniond> turn_value =
+      settings.y_up ? std::optional(turn_up_to_y(scene)) : std::nullopt;
+  const Eigen::Quaterniond* turn = turn_value ? &*turn_value : nullptr;
   if (ext == ".glb") {
     bool is_atlas = false;
-    const GlbMesh g = glb_mesh(scene, textured, textures, atlas, path, &is_atlas);
-    write_glb(g, scene_up(scene), path);
+    const GlbMesh g = glb_mesh(scene, textured, textures, settings.atlas, path, &is_atlas, turn);
+    write_glb(g, turn ? Vec3::UnitY() : scene_up(scene), path);  // turned data need no turning node
     return written(g, is_atlas);
   }
-  if (ext == ".obj") return write_obj_file(scene, textured, textures, path, atlas);
+  if (ext == ".obj") return write_obj_file(scene, textured, textures, path, settings.atlas, turn);
   if (layered(textured)) {
-    write_layered_ply(scene, textured, path);
+    write_layered_ply(scene, textured, path, turn);
     MeshFile f = written(textured.mesh);
     f.uv_sets = int(textured.texturing.layers.size());
     return f;
   }
   // Seams are split into a copy only when there are uvs to split by.
   if (!textured.textured) {
-    write_ply(textured.mesh, path);
-    return written(textured.mesh);
+    std::optional<TriangleMesh> copy;
+    const TriangleMesh& mesh = turned(textured.mesh, turn, copy);
+    write_ply(mesh, path);
+    return written(mesh);
   }
-  const TriangleMesh mesh = placed(scene, textured, 1.0);
+  const TriangleMesh mesh = placed(scene, textured, 1.0, turn);
   write_ply(mesh, path);
   return written(mesh);
 }

@@ -138,7 +138,7 @@ int add_mesh(tinygltf::Model& model, Materials& materials, const GlbMesh& mesh) 
 
 // The rotation that turns the scene's up to glTF's +Y (none when it already is +Y).
 std::vector<double> up_turn(const Vec3& up) {
-  const Eigen::Quaterniond turn = Eigen::Quaterniond::FromTwoVectors(up, Vec3::UnitY());
+  const Eigen::Quaterniond turn = turn_to_y(up);
   if (turn.isApprox(Eigen::Quaterniond::Identity(), 1e-15)) return {};
   return {turn.x(), turn.y(), turn.z(), turn.w()};
 }
@@ -184,6 +184,11 @@ void add_frame_keys(tinygltf::Model& model, tinygltf::Animation& animation, int 
 }
 
 }  // namespace
+
+Eigen::Quaterniond turn_to_y(const Vec3& up) { return Eigen::Quaterniond::FromTwoVectors(up, Vec3::UnitY()); }
+
+// Here, where FromTwoVectors' false warnings are silenced (see the top of this file).
+Eigen::Quaterniond turn_up_to_y(const Scene& scene) { return turn_to_y(scene_up(scene)); }
 
 GlbMesh encode_glb_mesh(const TriangleMesh& mesh, GlbTexture texture) {
   GlbMesh g;

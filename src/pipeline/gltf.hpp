@@ -55,11 +55,16 @@ void write_glb_frames(std::span<const GlbMesh> frames, std::span<const std::stri
 // The .glb mesh of a textured surface, as export_textured_mesh writes it: a color-blend
 // surface's layers baked into one atlas (`atlas`; *is_atlas set), else its seams split and its
 // uvs in the texture's placement, with the scene's texture borrowed from `textures` (which must
-// outlive the result). `path` names the file in messages.
+// outlive the result). `path` names the file in messages. `turn` (optional) rotates positions and
+// normals (MeshExportSettings::y_up).
 GlbMesh glb_mesh(const Scene& scene, const TexturedMesh& textured, const TextureSet& textures,
-                 const AtlasSettings& atlas, const std::filesystem::path& path, bool* is_atlas = nullptr);
+                 const AtlasSettings& atlas, const std::filesystem::path& path, bool* is_atlas = nullptr,
+                 const Eigen::Quaterniond* turn = nullptr);
 
 // The camera's up, which the renders show as up (glTF's root node turns it to +Y).
 Vec3 scene_up(const Scene& scene);
+
+// The shortest rotation that takes `up` to +Y.
+Eigen::Quaterniond turn_to_y(const Vec3& up);
 
 }  // namespace blobtex
