@@ -410,6 +410,32 @@ TEST(Flipbook, RefusesOtherFormatsAndBadRangesBeforeAnyFrame) {
   EXPECT_FALSE(fs::exists(scratch() / "refused.glb"));
 }
 
+// Texture keys animate the placement: a keyed texture's frame is the frame of the same scene with
+// that time's placement fixed, in the rasterizer, the ray tracer and the exported uvs alike.
+TEST(Frames, TextureKeysGiveEachFrameItsPlacement) {
+  Scene keyed = load_scene(tiny_scene());
+  TextureSpec& spec = keyed.textures.at("c");
+  spec.keys = {{0, Vec2(1, 1), Vec2(0, 0), 0}, {1, Vec2(1, 2), Vec2(0.25, 0), 30}};
+  const TextureSet textures = load_textures(keyed);
+  for (double t : {0.25, 0.75}) {
+    Scene fixed = keyed;
+    fixed.textures.at("c") = spec.at(t);
+    const std::string when = "t = " + std::to_string(t);
+    for (const Renderer r : {Renderer::raster, Renderer::ray}) {
+      const Image a = render_frame(keyed, t, r, 40, 30, {}, nullptr, &textures), b = render_frame(fixed, t, r, 40, 30);
+      EXPECT_EQ(a.rgb, b.rgb) << when;
+    }
+    PipelineSettings ps;
+    ps.time = t;
+    const TexturedMesh mesh = build_textured_mesh(keyed, ps);
+    const fs::path pa = scratch() / "keyed.ply", pb = scratch() / "fixed.ply";
+    export_textured_mesh(keyed, mesh, pa);
+    export_textured_mesh(fixed, mesh, pb);
+    EXPECT_EQ(bytes(pa), bytes(pb)) << when;
+  }
+  EXPECT_NE(render_frame(keyed, 0.25, Renderer::raster, 40, 30).rgb, render_frame(keyed, 0.75, Renderer::raster, 40, 30).rgb);
+}
+
 // `animate -o FILE.glb` writes the flipbook; image options have no meaning there, and --atlas
 // needs a mesh to bake for.
 TEST(AnimateCli, GlbOutputIsOneAnimatedMesh) {

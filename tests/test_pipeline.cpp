@@ -518,7 +518,7 @@ TEST(Export, YUpTurnsTheVertexDataOfEveryFormat) {
     const fs::path obj = temp(tag + ".obj"), obj_up = temp(tag + "-up.obj");
     export_textured_mesh(scene, t, obj);
     export_textured_mesh(scene, t, obj_up, y_up);
-    for (const std::string v : {"v", "vn"})
+    for (const char* v : {"v", "vn"})
       expect_turned(read_obj_vectors(obj, v), read_obj_vectors(obj_up, v), r, 1e-6, tag + " obj " + v);
     EXPECT_EQ(read_obj_uvs(obj), read_obj_uvs(obj_up));
     const fs::path glb = temp(tag + ".glb"), glb_up = temp(tag + "-up.glb");
@@ -547,7 +547,7 @@ TEST(Export, YUpTurnsTheVertexDataOfEveryFormat) {
     expect_turned(pa, pb, r, 1e-6, tag + " ply positions");
     expect_turned(na, nb, r, 1e-6, tag + " ply normals");
     for (const fs::path& p : {obj, obj_up, glb, glb_up, ply, ply_up}) fs::remove(p);
-    for (const std::string f : {tag + ".mtl", tag + ".png", tag + "-up.mtl", tag + "-up.png"}) fs::remove(temp(f));
+    for (const std::string& f : {tag + ".mtl", tag + ".png", tag + "-up.mtl", tag + "-up.png"}) fs::remove(temp(f));
   }
 }
 

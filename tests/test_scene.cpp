@@ -138,6 +138,7 @@ TEST(Scene, FullSceneFillsEveryField) {
   EXPECT_EQ(grid.cells_u, 4);
   EXPECT_EQ(grid.cells_v, 4);
   EXPECT_EQ(std::get<UvGridPattern>(s.textures.at("plain").pattern).cells_u, 8);
+  EXPECT_TRUE(checker.keys.empty());
 
   // Model tree.
   const Node& root = s.model;
@@ -322,6 +323,25 @@ TEST(Scene, IntegersWrittenAsFloatsAndSingleCellCounts) {
   EXPECT_EQ(s.image.width, 64);
   const auto& c = std::get<CheckerPattern>(s.textures.at("t").pattern);
   EXPECT_EQ(c.cells_u, 8);  // defaults
+}
+
+// Texture keys: a key's missing scale, offset or rotation is the texture's own.
+TEST(Scene, TextureKeysTakeTheTexturesOwnPlacementWhereTheyAreSilent) {
+  const Scene s = parse_scene(R"({"blobtex": 1, "textures": {"c": {"checker": {}, "scale": 2, "offset": [0.5, 0],
+      "rotation": 10, "keys": [{"time": 0}, {"time": 1.5, "offset": [1, 1]}, {"time": 2, "scale": [1, -3], "rotation": 90}]}},
+      "model": )" + kPoint + "}", "keys.json");
+  const std::vector<TexturePlacementKey>& k = s.textures.at("c").keys;
+  ASSERT_EQ(k.size(), 3u);
+  EXPECT_EQ(k[0].time, 0);
+  EXPECT_EQ(k[0].scale, Vec2(2, 2));
+  EXPECT_EQ(k[0].offset, Vec2(0.5, 0));
+  EXPECT_EQ(k[0].rotation_degrees, 10);
+  EXPECT_EQ(k[1].time, 1.5);
+  EXPECT_EQ(k[1].offset, Vec2(1, 1));
+  EXPECT_EQ(k[1].scale, Vec2(2, 2));
+  EXPECT_EQ(k[2].scale, Vec2(1, -3));
+  EXPECT_EQ(k[2].offset, Vec2(0.5, 0));
+  EXPECT_EQ(k[2].rotation_degrees, 90);
 }
 
 TEST(Scene, TransformBlendAcceptsRepeatsOfTheCommonSupportAndTexture) {
@@ -521,6 +541,16 @@ std::vector<BadCase> bad_cases() {
        "must be one of \"repeat\", \"clamp\", \"mirror\", got \"repaet\" (did you mean \"repeat\"?)"},
       {"TextureScaleZero", with_texture(R"({"checker": {}, "scale": [0, 1]})"), "/textures/t/scale/0", "non-zero"},
       {"TextureWithoutPattern", with_texture(R"({"wrap": "clamp"})"), "/textures/t", "needs one of"},
+      {"TextureKeysEmpty", with_texture(R"({"checker": {}, "keys": []})"), "/textures/t/keys", "at least 1"},
+      {"TextureKeyWithoutTime", with_texture(R"({"checker": {}, "keys": [{"offset": [1, 0]}]})"), "/textures/t/keys/0",
+       "needs a \"time\""},
+      {"TextureKeyTimesNotIncreasing",
+       with_texture(R"({"checker": {}, "keys": [{"time": 1}, {"time": 1, "rotation": 5}]})"), "/textures/t/keys/1/time",
+       "strictly increasing, got 1 after 1"},
+      {"TextureKeyScaleZero", with_texture(R"({"checker": {}, "keys": [{"time": 0, "scale": [1, 0]}]})"),
+       "/textures/t/keys/0/scale/1", "non-zero"},
+      {"TextureKeyUnknownKey", with_texture(R"({"checker": {}, "keys": [{"time": 0, "ofset": [1, 0]}]})"),
+       "/textures/t/keys/0/ofset", "offset"},
       {"EscapedTextureName", R"({"blobtex": 1, "textures": {"a/b~c": {"uvgrid": {}, "wrap": 3}}, "model": )" + kPoint + "}",
        "/textures/a~1b~0c/wrap", "must be one of"},
       {"BadKernel", scene(point_with("", R"(, "kernel": "wyvil")")), "/model/kernel",

@@ -122,6 +122,48 @@ TEST(MapUv, ScaleOffsetRotation) {
   expect_uv(r30.map_uv({0.1, 0.2}), c * su - s * sv + 0.5, s * su + c * sv + 0.25);
 }
 
+// Texture keys: scale, offset and rotation linear between keys, held outside them.
+TEST(PlacementKeys, InterpolateLinearlyAndHoldOutsideTheirRange) {
+  TextureSpec spec;
+  spec.scale = Vec2(7, 7);  // unused once there are keys
+  spec.keys = {{0, Vec2(1, 1), Vec2(0, 0), 0}, {2, Vec2(2, 4), Vec2(1, 0.5), 90}, {3, Vec2(2, 4), Vec2(1, 0.5), -90}};
+  const TextureSpec mid = spec.at(1);
+  EXPECT_TRUE(mid.keys.empty());
+  EXPECT_EQ(mid.scale, Vec2(1.5, 2.5));
+  EXPECT_EQ(mid.offset, Vec2(0.5, 0.25));
+  EXPECT_DOUBLE_EQ(mid.rotation_degrees, 45);
+  EXPECT_DOUBLE_EQ(spec.at(2.5).rotation_degrees, 0);
+  EXPECT_EQ(spec.at(2).offset, Vec2(1, 0.5));  // a key's own time gives the key
+  EXPECT_DOUBLE_EQ(spec.at(2).rotation_degrees, 90);
+  EXPECT_EQ(spec.at(-5).scale, Vec2(1, 1));
+  EXPECT_DOUBLE_EQ(spec.at(9).rotation_degrees, -90);
+  TextureSpec fixed;
+  fixed.offset = Vec2(0.3, 0.1);
+  EXPECT_EQ(fixed.at(4).offset, Vec2(0.3, 0.1));
+}
+
+// A placed copy shares the pyramid and samples exactly as a texture built with that placement.
+TEST(PlacementKeys, PlacedTextureSharesThePyramidAndSamplesAsABuiltOne) {
+  TextureSpec spec;
+  spec.pattern = UvGridPattern{5, 3};
+  spec.wrap = Wrap::mirror;
+  spec.keys = {{0, Vec2(1, 1), Vec2(0, 0), 0}, {1, Vec2(3, -2), Vec2(0.25, 0.5), 60}};
+  const Texture base(spec);
+  const Texture placed = base.placed(spec.at(0.5)), built(spec.at(0.5));
+  EXPECT_EQ(&placed.level(0), &base.level(0));
+  EXPECT_EQ(placed.wrap(), Wrap::mirror);
+  int differ = 0;
+  for (int i = 0; i < 40; ++i) {
+    const Vec2 uv(0.013 + 0.047 * i, 0.9 - 0.031 * i);
+    for (double footprint : {0.0, 0.01, 0.2}) {
+      EXPECT_EQ(placed.sample(uv, footprint), built.sample(uv, footprint)) << i << " " << footprint;
+      differ += placed.sample(uv, footprint) != base.sample(uv, footprint);
+    }
+    EXPECT_EQ(placed.map_uv(uv), built.map_uv(uv));
+  }
+  EXPECT_GT(differ, 60);  // the placement did change
+}
+
 TEST(Checker, CellCentresAlternate) {
   const CheckerPattern pattern{4, 3, Color(0.9f, 0.8f, 0.1f), Color(0.1f, 0.2f, 0.7f)};
   TextureSpec spec;

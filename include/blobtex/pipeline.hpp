@@ -33,6 +33,7 @@ struct StageTimes {
 
 // A polygonized, textured surface at one time.
 struct TexturedMesh {
+  double time = 0;                   // the scene time it was built at (PipelineSettings::time)
   TriangleMesh mesh;                 // uvs filled when textured
   bool textured = false;
   bool periodic = false;             // the support's u wraps (sphere, cylinder)
@@ -49,7 +50,8 @@ struct TexturedMesh {
 TexturedMesh build_textured_mesh(const Scene& scene, const PipelineSettings& settings);
 
 // The rasterizer's input for a textured mesh: one layer per uv set of mesh.texturing, with its
-// texture from `textures` (load_textures); no overlays. Throws InputError for a layer whose
+// texture from `textures` (load_textures), placed as they are (textures_at places animated
+// ones at mesh.time, as render_textured_mesh and the exports do); no overlays. Throws InputError for a layer whose
 // texture the scene does not define.
 RasterInput raster_input(const Scene& scene, const TexturedMesh& mesh, const TextureSet& textures);
 

@@ -33,6 +33,14 @@ struct UvGridPattern {
 
 using TexturePattern = std::variant<CheckerPattern, ImagePattern, UvGridPattern>;
 
+// The texture's placement at one time: a key of TextureSpec::keys.
+struct TexturePlacementKey {
+  double time = 0;
+  Vec2 scale = Vec2::Ones();
+  Vec2 offset = Vec2::Zero();
+  double rotation_degrees = 0;
+};
+
 // A texture as written in the scene.
 struct TextureSpec {
   TexturePattern pattern;
@@ -40,6 +48,13 @@ struct TextureSpec {
   Vec2 scale = Vec2::Ones();
   Vec2 offset = Vec2::Zero();
   double rotation_degrees = 0;  // uv' = Rot(rotation)·(uv ⊙ scale) + offset, then wrap
+  // The placement over time instead (empty: fixed), times strictly increasing: scale, offset and
+  // rotation interpolate linearly between keys and hold outside their range. The paper's
+  // "variation of these parameters in time" that animates a texture on a moving surface.
+  std::vector<TexturePlacementKey> keys{};
+
+  // This texture with its placement at `time` and no keys (itself when it has none).
+  TextureSpec at(double time) const;
 };
 
 // The texture's placement of (u,v), before its wrap: uv' = Rot(rotation)·(uv ⊙ scale) + offset.
@@ -81,6 +96,10 @@ void write_png(const Image& image, const std::filesystem::path& path);
 class Texture {
  public:
   explicit Texture(const TextureSpec& spec);  // loads images; throws InputError
+  // The same texture with the placement of `spec` (its pattern and wrap are this one's; e.g.
+  // TextureSpec::at of this one's spec): shares the mip pyramid, so it costs no image work.
+  Texture placed(const TextureSpec& spec) const;
+  const TextureSpec& spec() const { return spec_; }
 
   // Applies the (u,v) transform and wrap mode: result in [0,1]² (texture space). repeat gives
   // [0,1) (fractional part), clamp [0,1], mirror a triangle wave (mirror(1.5) = 0.5). A
@@ -97,14 +116,15 @@ class Texture {
   Wrap wrap() const { return spec_.wrap; }
   int width() const;   // texels along u at the finest level
   int height() const;  // texels along v
-  const Image& level(int i) const { return levels_[i]; }
-  int level_count() const { return static_cast<int>(levels_.size()); }
+  const Image& level(int i) const { return (*levels_)[i]; }
+  int level_count() const { return static_cast<int>(levels_->size()); }
 
  private:
   Color bilinear(const Image& im, const Vec2& st) const;
 
   TextureSpec spec_;
-  std::vector<Image> levels_;  // levels_[k] is ceil(width/2^k) × ceil(height/2^k), down to 1×1
+  // (*levels_)[k] is ceil(width/2^k) × ceil(height/2^k), down to 1×1; shared by placed copies.
+  std::shared_ptr<const std::vector<Image>> levels_;
   UvPlacement placement_;
   double texels_per_uv_ = 1;   // max(|scale.u|·width, |scale.v|·height), for the level choice
 };

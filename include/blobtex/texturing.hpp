@@ -109,6 +109,9 @@ using TextureSet = std::map<std::string, Texture>;
 // The scene's textures that something uses (texturing's, or a node's), loaded and ready for
 // lookup. A texture defined and used nowhere is not built: each costs its image and mip levels.
 TextureSet load_textures(const Scene& scene);
+// The textures with their placement at `time` (TextureSpec::keys; Texture::placed): cheap copies
+// that share the built pyramids. Textures without keys come back as they are.
+TextureSet textures_at(const TextureSet& textures, double time);
 // Whether the scene has what texturing a mesh needs: color-blend (the primitives' own supports
 // and textures, checked by the loader), or a global support and texture.
 bool has_texturing(const Scene& scene);

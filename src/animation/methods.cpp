@@ -109,7 +109,7 @@ std::vector<MethodReport> compare_methods(const Scene& scene, std::span<const Me
         p.resolution = settings.resolution;
         p.progress.cancel = settings.progress.cancel;
         const TexturedMesh mesh = build_textured_mesh(v, p);
-        r.ghosting = ghosting(mesh.mesh, mesh.texturing, load_textures(v));
+        r.ghosting = ghosting(mesh.mesh, mesh.texturing, textures_at(load_textures(v), mesh.time));
       }
     } catch (const InputError& e) {
       r.available = false;

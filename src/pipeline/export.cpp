@@ -65,11 +65,11 @@ const Image& mirror_source(const Texture& texture) {
   return texture.level(level);
 }
 
-// The placement of the scene's texture `name` (identity when there is none).
-UvPlacement placement_of(const Scene& scene, const std::string* name) {
+// The placement of the scene's texture `name` at `time` (identity when there is none).
+UvPlacement placement_of(const Scene& scene, const std::string* name, double time) {
   if (!name) return {};
   const auto it = scene.textures.find(*name);
-  return it == scene.textures.end() ? UvPlacement{} : UvPlacement(it->second);
+  return it == scene.textures.end() ? UvPlacement{} : UvPlacement(it->second.at(time));
 }
 
 // PLY with u<i> v<i> w<i> vertex properties for every primitive layer (color-blend). Seams are
@@ -88,7 +88,7 @@ void write_layered_ply(const Scene& scene, const TexturedMesh& t, const fs::path
     for (const auto& l : layers) {
       out << "comment layer " << l.primitive << " texture " << l.texture;
       if (const auto it = scene.textures.find(l.texture); it != scene.textures.end()) {
-        const TextureSpec& spec = it->second;
+        const TextureSpec spec = it->second.at(t.time);
         const char* wrap = spec.wrap == Wrap::clamp ? "clamp" : spec.wrap == Wrap::mirror ? "mirror" : "repeat";
         out << " scale " << spec.scale.x() << " " << spec.scale.y() << " rotation " << spec.rotation_degrees
             << " offset " << spec.offset.x() << " " << spec.offset.y() << " wrap " << wrap;
@@ -155,7 +155,8 @@ MeshFile written(const TriangleMesh& mesh, const Image* image = nullptr, bool at
 BakedAtlas baked(const Scene& scene, const TexturedMesh& t, const TextureSet& textures, const fs::path& path,
                  const AtlasSettings& settings) {
   try {
-    return bake_atlas(raster_input(scene, t, textures), settings);
+    const TextureSet placed = textures_at(textures, t.time);
+    return bake_atlas(raster_input(scene, t, placed), settings);
   } catch (const std::invalid_argument& e) {  // more triangles than the largest atlas holds
     throw RunError(path.string() + ": " + e.what() + "; .ply keeps the layers without baking");
   }
@@ -184,7 +185,8 @@ const TriangleMesh& turned(const TriangleMesh& mesh, const Eigen::Quaterniond* t
 // triangle's uvs stay continuous. `scale` halves them for OBJ's mirrored tiles (mirror_tiles).
 TriangleMesh placed(const Scene& scene, const TexturedMesh& textured, double scale, const Eigen::Quaterniond* turn) {
   TriangleMesh split = split_seams(textured.mesh, textured.periodic, textured.poles);
-  const UvPlacement placement = placement_of(scene, scene.texturing.texture ? &*scene.texturing.texture : nullptr);
+  const UvPlacement placement =
+      placement_of(scene, scene.texturing.texture ? &*scene.texturing.texture : nullptr, textured.time);
   for (Vec2& uv : split.uvs) uv = scale * placement(uv);
   return turned(std::move(split), turn);
 }

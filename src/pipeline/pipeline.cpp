@@ -27,6 +27,7 @@ Color trajectory_color(int primitive) {
 
 TexturedMesh build_textured_mesh(const Scene& scene, const PipelineSettings& settings) {
   TexturedMesh out;
+  out.time = settings.time;
   auto t0 = std::chrono::steady_clock::now();
   const Field field(scene.model, scene.iso, settings.time);
   out.times.field = seconds_since(t0);
@@ -88,7 +89,8 @@ Image render_textured_mesh(const Scene& scene, const TexturedMesh& mesh, int wid
 
 Image render_textured_mesh(const Scene& scene, const TexturedMesh& mesh, const TextureSet& textures, int width,
                            int height, const Progress& progress, RenderStats* stats) {
-  RasterInput input = raster_input(scene, mesh, textures);
+  const TextureSet placed = textures_at(textures, mesh.time);  // outlives `input`, which points into it
+  RasterInput input = raster_input(scene, mesh, placed);
   for (const Trajectory& t : mesh.texturing.trajectories)
     if (t.path.size() >= 2) input.overlays.push_back(Polyline3{t.path, trajectory_color(t.primitive), 1.2, true});
   // Frame what was actually extracted, not the (padded) polygonizer box.

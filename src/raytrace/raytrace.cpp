@@ -347,7 +347,7 @@ RayImage ray_trace(const Scene& scene, const Field& field, const RaySettings& se
     coarse.bounds = scene.mesh.bounds;
     require_reachable_supports(scene, field, settings.time, polygonize(field, coarse).positions);
   }
-  const auto textures = settings.texture ? load_textures(scene) : std::map<std::string, Texture>{};
+  const auto textures = settings.texture ? textures_at(load_textures(scene), settings.time) : TextureSet{};
   RayImage out;
   out.image = Image::filled(im.width, im.height, im.background);
   if (settings.aovs) out.aovs = empty_aovs(im.width, im.height);

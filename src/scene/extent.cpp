@@ -77,12 +77,6 @@ double local_radius(const SupportShape& shape) {
       shape);
 }
 
-std::string format_number(double d) {
-  std::ostringstream s;
-  s << d;
-  return s.str();
-}
-
 class ExtentCheck {
  public:
   ExtentCheck(const Value& root) : root_(root) {}

@@ -11,12 +11,6 @@ namespace {
 
 constexpr double kSingular = 1e-12;  // |det| of a linear part below this: singular
 
-std::string format_number(double d) {
-  std::ostringstream s;
-  s << d;
-  return s.str();
-}
-
 Mat4 read_matrix(const Value& value) {
   if (!value.is_array() || value.raw().size() != 4)
     value.fail("must be a 4×4 matrix: an array of 4 rows of 4 numbers, got " + describe(value.raw()));

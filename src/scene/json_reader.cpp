@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cctype>
 #include <cmath>
+#include <sstream>
 #include <unordered_set>
 
 namespace blobtex::scene_detail {
@@ -199,6 +200,12 @@ std::string pointer_token(std::string_view key) {
     else out += c;
   }
   return out;
+}
+
+std::string format_number(double d) {
+  std::ostringstream s;
+  s << d;
+  return s.str();
 }
 
 std::string describe(const json& v) {

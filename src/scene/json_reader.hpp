@@ -31,6 +31,7 @@ json parse_document(std::string_view text, const Source& source, int max_bracket
 
 std::string pointer_token(std::string_view key);        // RFC 6901 escaping of one key
 std::string describe(const json& value);                 // "-1", "\"abc\"", "an object", …
+std::string format_number(double d);                     // as a stream prints it: "1", "0.5", "1e+12"
 std::string quoted_list(const std::vector<std::string_view>& words);  // "\"a\", \"b\""
 // The closest word to `word` (small edit distance), or empty when none is close.
 std::string_view closest(std::string_view word, const std::vector<std::string_view>& words);

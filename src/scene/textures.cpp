@@ -75,8 +75,38 @@ ImagePattern read_image_file(const Value& value) {
   return {path};
 }
 
+// `scale`: a number or [su, sv], with non-zero components, bounded like coordinates.
+Vec2 read_scale(const Value& v) {
+  Vec2 scale;
+  if (v.is_number()) scale = Vec2::Constant(v.nonzero());
+  else if (v.is_array() && v.raw().size() == 2) scale = {v.element(0).nonzero(), v.element(1).nonzero()};
+  else v.fail("must be a number or an array of 2 numbers, got " + describe(v.raw()));
+  within_extent(v, scale);
+  return scale;
+}
+
+// The placement keys of `spec` (times strictly increasing); a key's missing scale, offset or
+// rotation is the texture's own.
+std::vector<TexturePlacementKey> read_placement_keys(const Value& value, const TextureSpec& spec) {
+  std::vector<TexturePlacementKey> keys;
+  for (const Value& item : value.elements(1)) {
+    const Object k = item.object({"time", "scale", "offset", "rotation"});
+    const auto time = k.find("time");
+    if (!time) k.fail("a texture key needs a \"time\"");
+    TexturePlacementKey key{time->number(), spec.scale, spec.offset, spec.rotation_degrees};
+    if (!keys.empty() && !(key.time > keys.back().time))
+      time->fail("key times must be strictly increasing, got " + format_number(key.time) + " after " +
+                 format_number(keys.back().time));
+    if (auto v = k.find("scale")) key.scale = read_scale(*v);
+    if (auto v = k.find("offset")) within_extent(*v, key.offset = v->vec2());
+    if (auto v = k.find("rotation")) key.rotation_degrees = v->number();
+    keys.push_back(key);
+  }
+  return keys;
+}
+
 TextureSpec read_texture(const Value& value) {
-  const Object o = value.object({"checker", "image", "uvgrid", "wrap", "scale", "offset", "rotation"});
+  const Object o = value.object({"checker", "image", "uvgrid", "wrap", "scale", "offset", "rotation", "keys"});
   const auto patterns = o.present({"checker", "image", "uvgrid"});
   if (patterns.empty()) o.fail("a texture needs one of \"checker\", \"image\", \"uvgrid\"");
   if (patterns.size() > 1)
@@ -90,14 +120,10 @@ TextureSpec read_texture(const Value& value) {
 
   if (auto v = o.find("wrap"))
     spec.wrap = v->choice<Wrap>({{"repeat", Wrap::repeat}, {"clamp", Wrap::clamp}, {"mirror", Wrap::mirror}});
-  if (auto v = o.find("scale")) {
-    if (v->is_number()) spec.scale = Vec2::Constant(v->nonzero());
-    else if (v->is_array() && v->raw().size() == 2) spec.scale = {v->element(0).nonzero(), v->element(1).nonzero()};
-    else v->fail("must be a number or an array of 2 numbers, got " + describe(v->raw()));
-    within_extent(*v, spec.scale);
-  }
+  if (auto v = o.find("scale")) spec.scale = read_scale(*v);
   if (auto v = o.find("offset")) within_extent(*v, spec.offset = v->vec2());
   if (auto v = o.find("rotation")) spec.rotation_degrees = v->number();
+  if (auto v = o.find("keys")) spec.keys = read_placement_keys(*v, spec);
   return spec;
 }
 

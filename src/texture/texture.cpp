@@ -156,13 +156,50 @@ UvPlacement::UvPlacement(const TextureSpec& spec) : scale(spec.scale), offset(sp
   sin = std::sin(a);
 }
 
+TextureSpec TextureSpec::at(double time) const {
+  if (keys.empty()) return *this;
+  TextureSpec out = *this;
+  out.keys.clear();
+  const auto set = [&out](const TexturePlacementKey& k) {
+    out.scale = k.scale;
+    out.offset = k.offset;
+    out.rotation_degrees = k.rotation_degrees;
+  };
+  if (!(time > keys.front().time)) set(keys.front());  // also NaN
+  else if (time >= keys.back().time) set(keys.back());
+  else {
+    const auto b = std::upper_bound(keys.begin(), keys.end(), time,
+                                    [](double t, const TexturePlacementKey& k) { return t < k.time; });
+    const TexturePlacementKey& k0 = *(b - 1);
+    const TexturePlacementKey& k1 = *b;
+    const double f = (time - k0.time) / (k1.time - k0.time);
+    out.scale = k0.scale + f * (k1.scale - k0.scale);
+    out.offset = k0.offset + f * (k1.offset - k0.offset);
+    out.rotation_degrees = k0.rotation_degrees + f * (k1.rotation_degrees - k0.rotation_degrees);
+  }
+  return out;
+}
+
 Texture::Texture(const TextureSpec& spec)
-    : spec_(spec), levels_(build_pyramid(load_level0(spec.pattern))), placement_(spec) {
+    : spec_(spec),
+      levels_(std::make_shared<const std::vector<Image>>(build_pyramid(load_level0(spec.pattern)))),
+      placement_(spec) {
   texels_per_uv_ = std::max(std::abs(spec.scale.x()) * width(), std::abs(spec.scale.y()) * height());
 }
 
-int Texture::width() const { return levels_.front().width; }
-int Texture::height() const { return levels_.front().height; }
+Texture Texture::placed(const TextureSpec& spec) const {
+  Texture t = *this;
+  t.spec_.scale = spec.scale;
+  t.spec_.offset = spec.offset;
+  t.spec_.rotation_degrees = spec.rotation_degrees;
+  t.spec_.keys = spec.keys;
+  t.placement_ = UvPlacement(spec);
+  t.texels_per_uv_ = std::max(std::abs(spec.scale.x()) * width(), std::abs(spec.scale.y()) * height());
+  return t;
+}
+
+int Texture::width() const { return levels_->front().width; }
+int Texture::height() const { return levels_->front().height; }
 
 Vec2 Texture::map_uv(const Vec2& uv) const {
   const Vec2 placed = placement_(uv);
@@ -185,13 +222,14 @@ Color Texture::bilinear(const Image& im, const Vec2& st) const {
 
 Color Texture::sample_level(const Vec2& st, double level) const {
   const int last = level_count() - 1;
-  if (!(level > 0)) return bilinear(levels_.front(), st);  // also NaN
-  if (level >= last) return bilinear(levels_.back(), st);
+  const std::vector<Image>& levels = *levels_;
+  if (!(level > 0)) return bilinear(levels.front(), st);  // also NaN
+  if (level >= last) return bilinear(levels.back(), st);
   const int l0 = static_cast<int>(level);
   const auto f = static_cast<float>(level - l0);
-  const Color c0 = bilinear(levels_[l0], st);
+  const Color c0 = bilinear(levels[l0], st);
   if (f == 0) return c0;
-  return (1 - f) * c0 + f * bilinear(levels_[l0 + 1], st);
+  return (1 - f) * c0 + f * bilinear(levels[l0 + 1], st);
 }
 
 Color Texture::sample(const Vec2& uv, double footprint) const {

@@ -49,6 +49,13 @@ TextureSet load_textures(const Scene& scene) {
   return out;
 }
 
+TextureSet textures_at(const TextureSet& textures, double time) {
+  TextureSet out;
+  for (const auto& [name, texture] : textures)
+    out.emplace(name, texture.spec().keys.empty() ? texture : texture.placed(texture.spec().at(time)));
+  return out;
+}
+
 namespace {
 
 struct Inherited {
