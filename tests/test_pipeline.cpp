@@ -214,9 +214,43 @@ TEST(Export, GlbHoldsTheMeshUvsAndTexture) {
   const auto& prim = model.meshes[0].primitives[0];
   EXPECT_EQ(model.accessors[prim.attributes.at("POSITION")].count, split.positions.size());
   EXPECT_EQ(model.accessors[prim.attributes.at("TEXCOORD_0")].count, split.positions.size());
-  EXPECT_EQ(model.accessors[prim.indices].count, 3 * split.triangles.size());
+  const tinygltf::Accessor& indices = model.accessors[prim.indices];
+  EXPECT_EQ(indices.count, 3 * split.triangles.size());
+  // Fewer than 65 535 vertices: 16-bit indices, the triangles' own.
+  ASSERT_EQ(indices.componentType, TINYGLTF_COMPONENT_TYPE_UNSIGNED_SHORT);
+  const tinygltf::BufferView& iv = model.bufferViews[indices.bufferView];
+  const auto* index = reinterpret_cast<const std::uint16_t*>(model.buffers[iv.buffer].data.data() + iv.byteOffset +
+                                                             indices.byteOffset);
+  for (std::size_t t = 0; t < split.triangles.size(); ++t)
+    for (int c = 0; c < 3; ++c) ASSERT_EQ(index[3 * t + c], split.triangles[t][c]) << t;
   ASSERT_EQ(model.images.size(), 1u);
   EXPECT_EQ(model.images[0].width, Texture(scene.textures.at("c")).width());
+  fs::remove(path);
+}
+
+// 65 535 vertices and more: 32-bit indices (glTF forbids an index of the type's largest value).
+TEST(Export, GlbOfALargeMeshKeeps32BitIndices) {
+  TexturedMesh t;
+  const int nu = 300, nv = 219;  // 65 700 vertices
+  for (int j = 0; j < nv; ++j)
+    for (int i = 0; i < nu; ++i) {
+      t.mesh.positions.emplace_back(i, j, 0);
+      t.mesh.normals.emplace_back(0, 0, 1);
+    }
+  for (int j = 0; j + 1 < nv; ++j)
+    for (int i = 0; i + 1 < nu; ++i) t.mesh.triangles.emplace_back(j * nu + i, j * nu + i + 1, (j + 1) * nu + i + 1);
+  const fs::path path = temp("large.glb");
+  export_textured_mesh(parse_scene(R"({"blobtex": 1, "model": {"point": {"center": [0, 0, 0], "radius": 1}}})", "x.json"),
+                       t, path);
+  tinygltf::Model model;
+  ASSERT_TRUE(load_glb(path, model));
+  const tinygltf::Accessor& a = model.accessors[model.meshes.at(0).primitives.at(0).indices];
+  ASSERT_EQ(a.componentType, TINYGLTF_COMPONENT_TYPE_UNSIGNED_INT);
+  const tinygltf::BufferView& v = model.bufferViews[a.bufferView];
+  const auto* index = reinterpret_cast<const std::uint32_t*>(model.buffers[v.buffer].data.data() + v.byteOffset + a.byteOffset);
+  ASSERT_EQ(a.count, 3 * t.mesh.triangles.size());
+  for (std::size_t k = 0; k < t.mesh.triangles.size(); ++k)
+    for (int c = 0; c < 3; ++c) ASSERT_EQ(index[3 * k + c], std::uint32_t(t.mesh.triangles[k][c])) << k;
   fs::remove(path);
 }
 

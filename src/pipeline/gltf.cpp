@@ -10,6 +10,7 @@
 #include <stb_image_write.h>
 #include <tiny_gltf.h>
 
+#include <algorithm>
 #include <cstring>
 #include <fstream>
 #include <map>
@@ -125,9 +126,17 @@ int add_mesh(tinygltf::Model& model, Materials& materials, const GlbMesh& mesh) 
   prim.attributes["NORMAL"] = add_floats(model, mesh.normals, TINYGLTF_TYPE_VEC3, 3, TINYGLTF_TARGET_ARRAY_BUFFER);
   if (!mesh.uvs.empty())
     prim.attributes["TEXCOORD_0"] = add_floats(model, mesh.uvs, TINYGLTF_TYPE_VEC2, 2, TINYGLTF_TARGET_ARRAY_BUFFER);
-  const int view = add_view(model, mesh.indices.data(), mesh.indices.size() * 4, TINYGLTF_TARGET_ELEMENT_ARRAY_BUFFER);
-  prim.indices = add_accessor(model, view, TINYGLTF_COMPONENT_TYPE_UNSIGNED_INT, mesh.indices.size(),
-                              TINYGLTF_TYPE_SCALAR);
+  // 16-bit indices when the vertices allow (at most 65 535 of them): half the index bytes.
+  const std::uint32_t top = *std::max_element(mesh.indices.begin(), mesh.indices.end());
+  if (top < 65535) {
+    const std::vector<std::uint16_t> shorts(mesh.indices.begin(), mesh.indices.end());
+    const int view = add_view(model, shorts.data(), shorts.size() * 2, TINYGLTF_TARGET_ELEMENT_ARRAY_BUFFER);
+    prim.indices = add_accessor(model, view, TINYGLTF_COMPONENT_TYPE_UNSIGNED_SHORT, shorts.size(), TINYGLTF_TYPE_SCALAR);
+  } else {
+    const int view = add_view(model, mesh.indices.data(), mesh.indices.size() * 4, TINYGLTF_TARGET_ELEMENT_ARRAY_BUFFER);
+    prim.indices = add_accessor(model, view, TINYGLTF_COMPONENT_TYPE_UNSIGNED_INT, mesh.indices.size(),
+                                TINYGLTF_TYPE_SCALAR);
+  }
   prim.material = materials.of(mesh);
   tinygltf::Mesh m;
   m.name = mesh.name;
