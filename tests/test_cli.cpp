@@ -117,6 +117,18 @@ TEST(Cli, FailedWriteExitsOneAndKeepsNoPartialFile) {
   const CliRun r = run("export " + scene.string() + " -o /nonexistent-dir/out.ply --resolution 16");
   EXPECT_EQ(r.code, 1) << r.err;
   EXPECT_EQ(r.err.rfind("blobtex: ", 0), 0u);
+  // Found before the work (check_destination), with what is wrong.
+  EXPECT_NE(r.err.find("the folder /nonexistent-dir does not exist"), std::string::npos) << r.err;
+  for (const std::string& command : {"render " + scene.string() + " -o " + scratch().string(),
+                                     "trace " + scene.string() + " -o " + scratch().string(),
+                                     "animate " + scene.string() + " -o " + (scratch() / "f").string() + " --video " +
+                                         scratch().string() + "/none/v.gif"}) {
+    const CliRun f = run(command);
+    EXPECT_EQ(f.code, 1) << command << ": " << f.err;
+    EXPECT_NE(f.err.find("cannot write"), std::string::npos) << f.err;
+    EXPECT_EQ(std::count(f.err.begin(), f.err.end(), '\n'), 1) << f.err;
+  }
+  EXPECT_FALSE(fs::exists(scratch() / "f"));
 }
 
 TEST(Cli, DemoRendersBothCheckerColorsOverAPlausibleAreaAndRepeatsExactly) {

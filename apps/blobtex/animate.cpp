@@ -4,6 +4,7 @@
 #include "progress.hpp"
 
 #include "blobtex/animation.hpp"
+#include "blobtex/output.hpp"
 
 #include <nlohmann/json.hpp>
 
@@ -47,6 +48,7 @@ void check_video(const std::string& video) {
   for (char& c : ext) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
   if (ext != ".mp4" && ext != ".gif")
     throw InputError("--video " + video + ": unknown video format '" + ext + "' (use .mp4 or .gif)");
+  check_destination(video);
   if (!find_ffmpeg())  // before rendering, so no one waits for frames that cannot become a video
     throw RunError("--video: ffmpeg not found on PATH (scripts/setup.sh installs Debian's ffmpeg); nothing rendered");
 }

@@ -2,6 +2,7 @@
 
 #include "progress.hpp"
 
+#include "blobtex/output.hpp"
 #include "blobtex/pipeline.hpp"
 #include "blobtex/raytrace.hpp"
 #include "blobtex/scene.hpp"
@@ -38,6 +39,8 @@ int run_render(const Options& o) {
   if (ray && o.trajectories)
     throw InputError("--trajectories: only the raster renderer draws trajectories (use --renderer raster)");
   require_texturing(scene);
+  const fs::path out = o.output.empty() ? fs::path(o.scene).filename().replace_extension(".png") : fs::path(o.output);
+  check_destination(out);  // before the work
   ProgressBar bar("render", o.quiet);
   const double time = scene_time(scene, o);
   const int width = o.width.value_or(scene.image.width), height = o.height.value_or(scene.image.height);
@@ -57,7 +60,6 @@ int run_render(const Options& o) {
     image = render_textured_mesh(scene, mesh, width, height, bar.callback());
     c = mesh.texturing.counts;
   }
-  const fs::path out = o.output.empty() ? fs::path(o.scene).filename().replace_extension(".png") : fs::path(o.output);
   write_png(image, out);
   bar.done();
   if (c.lost > 0)
@@ -71,6 +73,7 @@ int run_export(const Options& o) {
   const Scene scene = load_scene_for(o);
   const fs::path out = o.output;
   check_mesh_format(out);  // before the work
+  check_destination(out);
   ProgressBar bar("export", o.quiet);
   PipelineSettings settings;
   settings.time = scene_time(scene, o);
@@ -99,6 +102,7 @@ int run_export(const Options& o) {
 int run_trace(const Options& o) {
   const Scene scene = load_scene_for(o);
   require_texturing(scene);
+  check_destination(o.output);
   ProgressBar bar("trace", o.quiet);
   PipelineSettings settings;
   settings.time = scene_time(scene, o);

@@ -17,4 +17,9 @@ void write_atomically(const std::filesystem::path& path, const std::function<voi
 void write_atomically_by_name(const std::filesystem::path& path,
                               const std::function<void(const std::filesystem::path& temporary)>& write);
 
+// Throws RunError, naming `path`, when a file could not be written there at all: its folder is
+// missing or not a folder, or `path` is a folder. Commands call it before their work, so that no
+// one waits for a result that has nowhere to go (write_atomically still reports what fails later).
+void check_destination(const std::filesystem::path& path);
+
 }  // namespace blobtex

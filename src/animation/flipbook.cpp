@@ -1,5 +1,6 @@
 // An animation as one .glb flipbook: a mesh a frame, shown in turn by STEP scale keys.
 #include "blobtex/animation.hpp"
+#include "blobtex/output.hpp"
 
 #include "frame_loop.hpp"
 #include "pipeline/gltf.hpp"
@@ -20,6 +21,7 @@ MeshAnimationFile export_mesh_animation(const Scene& scene, const fs::path& path
   const AnimationSettings anim = animation_of(scene);
   const int first = s.first, last = s.last < 0 ? anim.frames : s.last;
   check_range(scene, first, last, anim.frames);
+  check_destination(path);
   const TextureSet textures = load_textures(scene);
   const Eigen::Quaterniond turn = turn_up_to_y(scene);
   const int n = last - first;

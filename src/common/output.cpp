@@ -32,6 +32,14 @@ void write_atomically_by_name(const fs::path& path, const std::function<void(con
   }
 }
 
+void check_destination(const fs::path& path) {
+  std::error_code ec;
+  const fs::path folder = path.parent_path().empty() ? fs::path(".") : path.parent_path();
+  if (!fs::exists(folder, ec)) throw RunError(path.string() + ": cannot write: the folder " + folder.string() + " does not exist");
+  if (!fs::is_directory(folder, ec)) throw RunError(path.string() + ": cannot write: " + folder.string() + " is not a folder");
+  if (fs::is_directory(path, ec)) throw RunError(path.string() + ": cannot write: it is a folder");
+}
+
 void write_atomically(const fs::path& path, const std::function<void(std::ostream&)>& write) {
   write_atomically_by_name(path, [&](const fs::path& tmp) {
     std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
