@@ -1,5 +1,6 @@
 // Frame sequences of an animation (issue 6): one PNG per frame, two frames in flight.
 #include "blobtex/animation.hpp"
+
 #include "frame_loop.hpp"
 
 #include "blobtex/pipeline.hpp"
