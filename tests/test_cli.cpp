@@ -118,9 +118,10 @@ TEST(Cli, FailedWriteExitsOneAndKeepsNoPartialFile) {
   EXPECT_EQ(r.code, 1) << r.err;
   EXPECT_EQ(r.err.rfind("blobtex: ", 0), 0u);
   // Found before the work (check_destination), with what is wrong.
+  fs::create_directories(scratch() / "folder.obj");
   EXPECT_NE(r.err.find("the folder /nonexistent-dir does not exist"), std::string::npos) << r.err;
   for (const std::string& command : {"render " + scene.string() + " -o " + scratch().string(),
-                                     "trace " + scene.string() + " -o " + scratch().string(),
+                                     "trace " + scene.string() + " -o " + (scratch() / "folder.obj").string(),
                                      "animate " + scene.string() + " -o " + (scratch() / "f").string() + " --video " +
                                          scratch().string() + "/none/v.gif"}) {
     const CliRun f = run(command);
@@ -202,6 +203,18 @@ TEST(Cli, ExportYUpTurnsTheCamerasUpToPlusY) {
   ASSERT_GT(a.size(), 100u);
   for (std::size_t k = 0; k < a.size(); ++k)
     ASSERT_LT((blobtex::Vec3(a[k].x(), a[k].z(), -a[k].y()) - b[k]).norm(), 1e-6) << k;
+  // trace turns its paths the same way.
+  const fs::path paths = scratch() / "paths.obj", paths_up = scratch() / "paths-up.obj";
+  ASSERT_EQ(run("trace " + demo.string() + " -o " + paths.string() + " --resolution 12 --every 7").code, 0);
+  ASSERT_EQ(run("trace " + demo.string() + " -o " + paths_up.string() + " --resolution 12 --every 7 --y-up").code, 0);
+  const std::vector<blobtex::Vec3> c = vertices(paths), d = vertices(paths_up);
+  ASSERT_EQ(c.size(), d.size());
+  ASSERT_GT(c.size(), 10u);
+  for (std::size_t k = 0; k < c.size(); ++k)
+    ASSERT_LT((blobtex::Vec3(c[k].x(), c[k].z(), -c[k].y()) - d[k]).norm(), 1e-6) << k;
+  const CliRun bad = run("trace " + demo.string() + " -o " + (scratch() / "paths.txt").string());
+  EXPECT_EQ(bad.code, 2);
+  EXPECT_NE(bad.err.find("unknown trajectory format"), std::string::npos) << bad.err;
   // animate turns meshes only.
   const CliRun r = run("animate " + demo.string() + " -o " + (scratch() / "yup-frames").string() + " --y-up");
   EXPECT_EQ(r.code, 2);

@@ -102,6 +102,7 @@ int run_export(const Options& o) {
 int run_trace(const Options& o) {
   const Scene scene = load_scene_for(o);
   require_texturing(scene);
+  check_trajectory_format(o.output);  // before the work
   check_destination(o.output);
   ProgressBar bar("trace", o.quiet);
   PipelineSettings settings;
@@ -112,7 +113,8 @@ int run_trace(const Options& o) {
   settings.refine = 0;  // only the vertices' paths are written
   settings.progress = bar.callback();
   const TexturedMesh mesh = build_textured_mesh(scene, settings);
-  export_trajectories(mesh.texturing.trajectories, o.output);
+  const Eigen::Quaterniond turn = turn_up_to_y(scene);
+  export_trajectories(mesh.texturing.trajectories, o.output, o.y_up ? &turn : nullptr);
   bar.done();
   if (!o.quiet) std::cerr << "blobtex: wrote " << o.output << "\n";
   return 0;

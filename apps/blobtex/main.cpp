@@ -80,6 +80,7 @@ int main(int argc, char** argv) {
   add_time(trace, o);
   trace->add_option("--every", o.every, "trace every K-th mesh vertex")->check(CLI::Range(1, 1 << 30));
   trace->add_option("--resolution", o.resolution, "grid cells along the longest side")->check(CLI::Range(2, 4096));
+  add_y_up(trace, o);
 
   auto* stats = app.add_subcommand("stats", "print model, mesh, particle and texture statistics");
   add_scene(stats, o);

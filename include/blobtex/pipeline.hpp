@@ -102,6 +102,11 @@ Eigen::Quaterniond turn_up_to_y(const Scene& scene);
 void check_mesh_format(const std::filesystem::path& path);
 
 // Writes recorded trajectories as polylines: .obj (`l` elements) or .ply (edges).
-void export_trajectories(const std::vector<Trajectory>& trajectories, const std::filesystem::path& path);
+// `turn` (optional) rotates the points, as MeshExportSettings::y_up does a mesh's (turn_up_to_y).
+void export_trajectories(const std::vector<Trajectory>& trajectories, const std::filesystem::path& path,
+                         const Eigen::Quaterniond* turn = nullptr);
+// Throws InputError, naming `path`, when export_trajectories would refuse it (an extension other
+// than .obj and .ply): checked before tracing.
+void check_trajectory_format(const std::filesystem::path& path);
 
 }  // namespace blobtex

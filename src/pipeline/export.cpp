@@ -301,12 +301,23 @@ MeshFile export_textured_mesh(const Scene& scene, const TexturedMesh& textured, 
   return written(mesh);
 }
 
-void export_trajectories(const std::vector<Trajectory>& trajectories, const fs::path& path) {
-  std::vector<std::vector<Vec3>> paths;
-  for (const auto& t : trajectories) paths.push_back(t.path);
+void check_trajectory_format(const fs::path& path) {
   const std::string ext = lower_extension(path);
   if (ext != ".obj" && ext != ".ply")
     throw InputError(path.string() + ": unknown trajectory format '" + ext + "' (use .obj or .ply)");
+}
+
+void export_trajectories(const std::vector<Trajectory>& trajectories, const fs::path& path,
+                         const Eigen::Quaterniond* turn) {
+  check_trajectory_format(path);
+  const std::string ext = lower_extension(path);
+  std::vector<std::vector<Vec3>> paths;
+  const Eigen::Matrix3d r = turn ? turn->toRotationMatrix() : Eigen::Matrix3d::Identity();
+  for (const auto& t : trajectories) {
+    paths.push_back(t.path);
+    if (turn)
+      for (Vec3& x : paths.back()) x = r * x;
+  }
   long long vertices = 0, edges = 0;
   for (const auto& p : paths)
     if (p.size() >= 2) { vertices += static_cast<long long>(p.size()); edges += static_cast<long long>(p.size()) - 1; }
