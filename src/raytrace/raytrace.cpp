@@ -355,7 +355,11 @@ RayImage ray_trace(const Scene& scene, const Field& field, const RaySettings& se
   const Progress& progress = settings.render.progress;
   const int n = c.pattern.n;
   // Bands of up to 64 rows, about 2^18 samples each: memory stays bounded, the textured batches large.
-  const int rows = std::clamp(int((1 << 18) / (std::max(1, im.width) * n)), 1, 64);
+  // A color-blend band holds a (u,v) and weight for every sample in each primitive's layer, so
+  // with more than 16 layers the band shrinks to keep about 2^22 of those (80 MB).
+  const int layers = settings.texture && scene.texturing.method == Method::color_blend ? field.primitive_count() : 1;
+  const long long budget = layers > 16 ? (1LL << 22) / layers : (1LL << 18);
+  const int rows = int(std::clamp<long long>(budget / (std::max(1, im.width) * n), 1, 64));
   const int bands = (im.height + rows - 1) / rows;
   Band band;
   band.width = im.width;
