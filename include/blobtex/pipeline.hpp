@@ -50,9 +50,9 @@ struct TexturedMesh {
 TexturedMesh build_textured_mesh(const Scene& scene, const PipelineSettings& settings);
 
 // The rasterizer's input for a textured mesh: one layer per uv set of mesh.texturing, with its
-// texture from `textures` (load_textures), placed as they are (textures_at places animated
-// ones at mesh.time, as render_textured_mesh and the exports do); no overlays. Throws InputError for a layer whose
-// texture the scene does not define.
+// texture from `textures` (load_textures) placed as it is there (textures_at places keyed ones
+// at mesh.time, as render_textured_mesh and the exports do); no overlays. Throws InputError for
+// a layer whose texture the scene does not define.
 RasterInput raster_input(const Scene& scene, const TexturedMesh& mesh, const TextureSet& textures);
 
 // Renders the textured mesh with the rasterizer (trajectories drawn over it when recorded).

@@ -165,18 +165,18 @@ BakedAtlas baked(const Scene& scene, const TexturedMesh& t, const TextureSet& te
 bool layered(const TexturedMesh& t) { return t.textured && t.texturing.layers.size() > 1; }
 
 // Rotates the mesh's positions and normals by `turn` (MeshExportSettings::y_up; none: unchanged).
-TriangleMesh&& turned(TriangleMesh&& m, const Eigen::Quaterniond* turn) {
-  if (!turn) return std::move(m);
+void turn_mesh(TriangleMesh& m, const Eigen::Quaterniond* turn) {
+  if (!turn) return;
   const Eigen::Matrix3d r = turn->toRotationMatrix();
   for (Vec3& p : m.positions) p = r * p;
   for (Vec3& n : m.normals) n = r * n;
-  return std::move(m);
 }
 
 // `mesh` itself, or its turned copy, kept in `copy`.
 const TriangleMesh& turned(const TriangleMesh& mesh, const Eigen::Quaterniond* turn, std::optional<TriangleMesh>& copy) {
   if (!turn) return mesh;
-  copy = turned(TriangleMesh(mesh), turn);
+  copy = mesh;
+  turn_mesh(*copy, turn);
   return *copy;
 }
 
@@ -188,7 +188,8 @@ TriangleMesh placed(const Scene& scene, const TexturedMesh& textured, double sca
   const UvPlacement placement =
       placement_of(scene, scene.texturing.texture ? &*scene.texturing.texture : nullptr, textured.time);
   for (Vec2& uv : split.uvs) uv = scale * placement(uv);
-  return turned(std::move(split), turn);
+  turn_mesh(split, turn);
+  return split;
 }
 
 MeshFile written(const GlbMesh& g, bool atlas) {
@@ -205,7 +206,7 @@ MeshFile write_obj_file(const Scene& scene, const TexturedMesh& textured, const 
                         const fs::path& path, const AtlasSettings& settings, const Eigen::Quaterniond* turn) {
   if (layered(textured)) {
     BakedAtlas atlas = baked(scene, textured, textures, path, settings);
-    turned(std::move(atlas.mesh), turn);
+    turn_mesh(atlas.mesh, turn);
     write_textured_obj(atlas.mesh, atlas.image, true, path);
     return written(atlas.mesh, &atlas.image, true);
   }
@@ -244,7 +245,8 @@ GlbMesh glb_mesh(const Scene& scene, const TexturedMesh& textured, const Texture
   if (is_atlas) *is_atlas = layered(textured);
   if (layered(textured)) {
     BakedAtlas a = baked(scene, textured, textures, path, atlas);
-    GlbMesh g = encode_glb_mesh(turned(std::move(a.mesh), turn), {});
+    turn_mesh(a.mesh, turn);
+    GlbMesh g = encode_glb_mesh(a.mesh, {});
     g.texture = {std::make_shared<const Image>(std::move(a.image)), Wrap::clamp, true};
     return g;
   }
