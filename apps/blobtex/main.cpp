@@ -94,7 +94,9 @@ int main(int argc, char** argv) {
   stats->add_option("--width", o.width, "with --renderer ray: image width")->check(CLI::Range(1, 16384));
   stats->add_option("--height", o.height, "with --renderer ray: image height")->check(CLI::Range(1, 16384));
 
-  auto* animate = app.add_subcommand("animate", "render the animation's frames (DIR/frame_0000.png ...), optionally a video");
+  auto* animate = app.add_subcommand("animate",
+                                     "render the animation's frames (DIR/frame_0000.png ...), optionally a video; "
+                                     "or write their meshes (--meshes, -o FILE.glb)");
   add_scene(animate, o);
   animate->add_option("-o,--output", o.output, "output folder for the frames, or FILE.glb: one animated mesh (a flipbook)")
       ->required();
