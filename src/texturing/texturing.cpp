@@ -8,6 +8,7 @@
 
 #include <algorithm>
 #include <atomic>
+#include <bit>
 #include <chrono>
 #include <mutex>
 #include <optional>
@@ -235,32 +236,40 @@ void texture_color_blend(const Scene& scene, const Field& field, double time, st
   const double eps = scene.texturing.contribution_epsilon;
   std::vector<SupportSurface> supports;
   for (const auto& p : prims) supports.emplace_back(p.support->shape, p.placement);
-  for (int i = 0; i < count; ++i) {
-    result.layers.push_back(layer_for(prims[i].support->shape, prims[i].texture, i, points.size()));
-    result.layers.back().weights.assign(points.size(), 0.0f);
-  }
-  // α_i at every start point, held fixed along the trajectories.
-  std::vector<char> needed(points.size() * count, 0);
+  // A layer per primitive, each a (u,v) and a weight for every point: built in parallel, since
+  // with many primitives their first page touches were most of the work.
+  result.layers.resize(count);
+  tbb::parallel_for(0, count, [&](int i) {
+    result.layers[i] = layer_for(prims[i].support->shape, prims[i].texture, i, points.size());
+    result.layers[i].weights.assign(points.size(), 0.0f);
+  });
+  // α_i at every start point, held fixed along the trajectories; per point, a bit for each
+  // primitive with α_i > ε, which gets a particle (bits: K/8 bytes a point, not K).
+  const std::size_t words = (static_cast<std::size_t>(count) + 63) / 64;
+  std::vector<std::uint64_t> needed(points.size() * words, 0);
   tbb::parallel_for(std::size_t(0), points.size(), [&](std::size_t k) {
     std::vector<double> alpha(count);
     field.contributions(points[k], alpha);
     for (int i = 0; i < count; ++i) {
+      if (alpha[i] == 0) continue;  // the weights start at 0
       result.layers[i].weights[k] = static_cast<float>(alpha[i]);
-      needed[k * count + i] = alpha[i] > eps;
+      if (alpha[i] > eps) needed[k * words + i / 64] |= std::uint64_t(1) << (i % 64);
     }
   });
   if (options.triangles) {  // also trace where an interpolated weight reaches from a neighbour
-    std::vector<char> grown = needed;
+    std::vector<std::uint64_t> grown = needed;
     for (const auto& t : *options.triangles)
-      for (int i = 0; i < count; ++i)
-        if (needed[t[0] * count + i] || needed[t[1] * count + i] || needed[t[2] * count + i])
-          for (int c = 0; c < 3; ++c) grown[t[c] * count + i] = 1;
+      for (std::size_t w = 0; w < words; ++w) {
+        const std::uint64_t any = needed[t[0] * words + w] | needed[t[1] * words + w] | needed[t[2] * words + w];
+        for (int c = 0; c < 3; ++c) grown[t[c] * words + w] |= any;
+      }
     needed.swap(grown);
   }
-  std::vector<std::pair<int, int>> jobs;  // (point, primitive)
+  std::vector<std::pair<int, int>> jobs;  // (point, primitive), primitives ascending per point
   for (std::size_t k = 0; k < points.size(); ++k)
-    for (int i = 0; i < count; ++i)
-      if (needed[k * count + i]) jobs.emplace_back(static_cast<int>(k), i);
+    for (std::size_t w = 0; w < words; ++w)
+      for (std::uint64_t bits = needed[k * words + w]; bits; bits &= bits - 1)
+        jobs.emplace_back(static_cast<int>(k), static_cast<int>(64 * w) + std::countr_zero(bits));
   const bool own = scene.texturing.effective_trace_field() == TraceField::own;
   const TraceSettings settings = trace_settings(scene, field, options);
   std::vector<Outcome> outcome(jobs.size(), Outcome::reached);
