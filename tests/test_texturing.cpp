@@ -188,6 +188,43 @@ TEST(CompositeMethods, UnionCreaseUsesEachSidesOwnPrimitive) {
   EXPECT_GT(on_b, 20);
 }
 
+// Color-blend traces primitive i's particle from every vertex of every triangle with a corner where
+// α_i > ε, so that (u_i, v_i) can be interpolated wherever it has weight. 70 primitives: the
+// traced set is kept as bits, 64 to a word, and primitive 64 onwards lives in the second word.
+TEST(CompositeMethods, ColorBlendTracesEveryCornerOfTrianglesWhereAPrimitiveWeighs) {
+  std::string prims;
+  for (int k = 0; k < 70; ++k) {
+    const std::string c = "[" + std::to_string(0.6 * (k % 10)) + ", " + std::to_string(0.6 * (k / 10)) + ", 0]";
+    prims += std::string(k ? ", " : "") + R"({"point": {"center": )" + c + R"(, "radius": 0.6}, "texture": "red",
+        "support": {"sphere": {"center": )" + c + R"(, "radius": 0.7}}})";
+  }
+  const Scene scene = parse_scene(R"({"blobtex": 1, "textures": {"red": {"checker": {}}}, "model": {"blend": [)" + prims +
+                                      R"(]}, "texturing": {"method": "color-blend"}})",
+                                  "grid.json");
+  const Field field(scene.model, scene.iso);
+  PolygonizeSettings ps;
+  ps.resolution = 48;
+  const TriangleMesh mesh = polygonize(field, ps);
+  TexturingOptions o;
+  o.triangles = &mesh.triangles;
+  const TexturingResult r = compute_texture_coordinates(scene, field, 0, mesh.positions, o);
+  ASSERT_EQ(r.layers.size(), 70u);
+  ASSERT_EQ(r.primitive_particles.size(), 70u);
+  const double eps = scene.texturing.contribution_epsilon;
+  long long total = 0;
+  for (int i = 0; i < 70; ++i) {
+    const std::vector<float>& w = r.layers[i].weights;
+    std::vector<char> traced(mesh.positions.size(), 0);
+    for (const auto& t : mesh.triangles)
+      if (w[t[0]] > eps || w[t[1]] > eps || w[t[2]] > eps) traced[t[0]] = traced[t[1]] = traced[t[2]] = 1;
+    const long long expected = std::count(traced.begin(), traced.end(), 1);
+    EXPECT_EQ(r.primitive_particles[i], expected) << "primitive " << i;
+    EXPECT_GT(expected, 0) << i;
+    total += expected;
+  }
+  EXPECT_EQ(r.counts.particles(), total);
+}
+
 TEST(Ghosting, ColorBlendGhostsInTheBlendAndTransformBlendDoesNot) {
   Scene cb = two_blobs("color-blend", "", "", 0.9);
   Scene tb = two_blobs("transform-blend", "", "", 0.9);
