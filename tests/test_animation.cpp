@@ -383,6 +383,33 @@ TEST(Flipbook, ShowsEachFrameInTurnAtTheAnimationsFps) {
     ASSERT_LT((r * Vec3(a[k], a[k + 1], a[k + 2]) - Vec3(b[k], b[k + 1], b[k + 2])).norm(), 1e-6) << k;
 }
 
+// A frame whose surface is empty (here: the blob has left the mesh's bounds) gets no node; the
+// clip still lasts frames/fps, and the others show in their own time.
+TEST(Flipbook, EmptyFramesGetNoNodeAndTheClipKeepsItsLength) {
+  const Scene scene = parse_scene(R"({"blobtex": 1, "textures": {"c": {"checker": {}}},
+    "model": {"point": {"center": [0, 0, 0], "radius": 1},
+              "keys": [{"time": 0}, {"time": 0.5}, {"time": 1, "translate": [10, 0, 0]}]},
+    "texturing": {"support": {"sphere": {"center": [0, 0, 0], "radius": 2}}, "texture": "c"},
+    "mesh": {"resolution": 16, "bounds": {"min": [-1.5, -1.5, -1.5], "max": [1.5, 1.5, 1.5]}},
+    "animation": {"frames": 6, "fps": 6}})",
+                                  scratch() / "vanish.json");
+  const fs::path path = scratch() / "vanish.glb";
+  const MeshAnimationFile f = export_mesh_animation(scene, path, {});
+  EXPECT_EQ(f.frames, 6);
+  const tinygltf::Model m = load_glb(path);
+  std::vector<std::string> shown;
+  for (std::size_t k = 1; k < m.nodes.size(); ++k) shown.push_back(m.nodes[k].name);
+  ASSERT_GE(shown.size(), 2u);
+  ASSERT_LT(shown.size(), 6u);  // the last frames are empty
+  EXPECT_EQ(shown.front(), "frame_0000");
+  ASSERT_EQ(m.animations.size(), 1u);
+  for (const auto& sampler : m.animations[0].samplers) EXPECT_FLOAT_EQ(floats(m, sampler.input).back(), 1.0f);
+  for (std::size_t k = 1; k < m.nodes.size(); ++k) {
+    const int frame = std::stoi(m.nodes[k].name.substr(6));
+    for (int j = 0; j < 6; ++j) EXPECT_EQ(step_scale(m, int(k), (j + 0.5) / 6), j == frame ? 1 : 0) << frame << " " << j;
+  }
+}
+
 // A color-blend flipbook bakes an atlas a frame: an image and a material each.
 TEST(Flipbook, ColorBlendBakesAnAtlasAFrame) {
   Scene scene = load_scene(tiny_scene());

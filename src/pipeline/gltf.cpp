@@ -169,8 +169,8 @@ void write_model(tinygltf::Model& model, const std::filesystem::path& path) {
 }
 
 // The STEP scale keys that show frame k of n from k/fps to (k+1)/fps: scale 0 before (from time
-// 0) and after, 1 while shown. The last frame keeps a key at n/fps, so that the clip lasts n
-// frames and a looping viewer shows the last frame as long as the others.
+// 0) and after, 1 while shown. Every channel ends with a key at n/fps, so that the clip lasts n
+// frames whichever frames have a mesh, and a looping viewer shows the last as long as the others.
 void add_frame_keys(tinygltf::Model& model, tinygltf::Animation& animation, int node, int k, int n, double fps) {
   std::vector<float> times, scales;
   const auto key = [&](int frame, float scale) {
@@ -179,7 +179,8 @@ void add_frame_keys(tinygltf::Model& model, tinygltf::Animation& animation, int 
   };
   if (k > 0) key(0, 0);
   key(k, 1);
-  key(k + 1, k + 1 < n ? 0 : 1);
+  if (k + 1 < n) key(k + 1, 0);
+  key(n, k + 1 < n ? 0 : 1);
   tinygltf::AnimationSampler sampler;
   sampler.input = add_floats(model, times, TINYGLTF_TYPE_SCALAR, 1, 0, {times.front()}, {times.back()});
   sampler.output = add_floats(model, scales, TINYGLTF_TYPE_VEC3, 3, 0);
@@ -262,11 +263,14 @@ void write_glb_frames(std::span<const GlbMesh> frames, std::span<const std::stri
     model.nodes.push_back(root);
     tinygltf::Animation animation;
     animation.name = "frames";
+    bool first = true;
     for (int k = 0; k < n; ++k) {
+      if (frames[k].indices.empty()) continue;  // an empty surface: nothing to show in its time
       tinygltf::Node node;
       node.name = names[k];
       node.mesh = add_mesh(model, materials, frames[k]);
-      if (k > 0) node.scale = {0, 0, 0};  // without playback, frame 0 shows alone
+      if (!first) node.scale = {0, 0, 0};  // without playback, the first frame with a mesh shows alone
+      first = false;
       model.nodes.push_back(node);
       const int index = static_cast<int>(model.nodes.size()) - 1;
       model.nodes[0].children.push_back(index);

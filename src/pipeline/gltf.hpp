@@ -48,7 +48,9 @@ void write_glb(const GlbMesh& mesh, const Vec3& up, const std::filesystem::path&
 // Writes a flipbook .glb: frame k's mesh on its own node, shown from k/fps to (k+1)/fps by an
 // animation of STEP scale keys (1 while shown, 0 otherwise), the only way glTF 2.0 has to show
 // and hide a node. The nodes hang under one root that turns `up` to +Y; without playback, viewers
-// show frame 0. Each distinct image is embedded once. `names` (one per frame) name the nodes.
+// show the first frame (with a mesh). A frame with an empty mesh gets no node (nothing shows in its time); the clip
+// lasts n/fps all the same. Each distinct image is embedded once. `names` (one per frame) name
+// the nodes.
 void write_glb_frames(std::span<const GlbMesh> frames, std::span<const std::string> names, double fps,
                       const Vec3& up, const std::filesystem::path& path);
 
