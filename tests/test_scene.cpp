@@ -31,6 +31,17 @@ const fs::path& scratch() {
     const unsigned char huge[] = {0x89, 'P', 'N', 'G', '\r', '\n', 0x1a, '\n', 0, 0, 0, 13, 'I', 'H', 'D', 'R',
                                   0,    0,   0x4e, 0x20, 0, 0, 0, 1, 8, 2, 0, 0, 0, 0, 0, 0, 0};
     std::ofstream(d / "huge.png", std::ios::binary).write(reinterpret_cast<const char*>(huge), sizeof huge);
+    // Uncompressed formats whose headers claim far more pixels than the file holds (stb would
+    // zero-fill them), and a complete small PPM.
+    std::ofstream(d / "short.ppm", std::ios::binary) << "P6\n16384 16384\n255\n";
+    std::ofstream(d / "small.ppm", std::ios::binary) << "P6\n2 1\n255\n" << std::string("\xff\x00\x00\x00\xff\x00", 6);
+    unsigned char bmp[54] = {'B', 'M'};
+    bmp[10] = 54;                      // pixel data offset
+    bmp[14] = 40;                      // BITMAPINFOHEADER
+    bmp[18] = 0x00, bmp[19] = 0x10;    // width 4096
+    bmp[22] = 0x00, bmp[23] = 0x10;    // height 4096
+    bmp[26] = 1, bmp[28] = 24;         // planes, bits per pixel; compression 0 (none)
+    std::ofstream(d / "short.bmp", std::ios::binary).write(reinterpret_cast<const char*>(bmp), sizeof bmp);
     return d;
   }();
   return dir;
@@ -325,6 +336,17 @@ TEST(Scene, IntegersWrittenAsFloatsAndSingleCellCounts) {
   EXPECT_EQ(c.cells_u, 8);  // defaults
 }
 
+// A complete uncompressed image passes the size check that refuses truncated ones.
+TEST(Scene, CompleteUncompressedImageIsAccepted) {
+  const fs::path file = scratch() / "small-ppm.json";
+  std::ofstream(file) << R"({"blobtex": 1, "textures": {"t": {"image": "small.ppm"}}, "model": )" + kPoint + "}";
+  const Scene s = load_scene(file);
+  const Texture t(s.textures.at("t"));
+  EXPECT_EQ(t.width(), 2);
+  EXPECT_EQ(t.level(0).at(0, 0), Color(1, 0, 0));
+  EXPECT_EQ(t.level(0).at(1, 0), Color(0, 1, 0));
+}
+
 // Texture keys: a key's missing scale, offset or rotation is the texture's own.
 TEST(Scene, TextureKeysTakeTheTexturesOwnPlacementWhereTheyAreSilent) {
   const Scene s = parse_scene(R"({"blobtex": 1, "textures": {"c": {"checker": {}, "scale": 2, "offset": [0.5, 0],
@@ -449,6 +471,10 @@ std::vector<BadCase> bad_cases() {
       {"TruncatedImage", with_texture(R"({"image": "truncated.png"})"), "/textures/t/image",
        "cannot decode image file"},
       {"HugeImage", with_texture(R"({"image": "huge.png"})"), "/textures/t/image", "20000×1 pixels"},
+      {"TruncatedPpm", with_texture(R"({"image": "short.ppm"})"), "/textures/t/image",
+       "is truncated: its header claims 16384×16384 pixels, at least 805306368 bytes, and the file has 19"},
+      {"TruncatedBmp", with_texture(R"({"image": "short.bmp"})"), "/textures/t/image",
+       "is truncated: its header claims 4096×4096 pixels, at least 50331648 bytes, and the file has 54"},
       {"ImageIsAFolder", with_texture(R"({"image": "."})"), "/textures/t/image", "not a regular file"},
       {"EmptyModel", scene("{}"), "/model", "a node needs one of"},
       {"ModelMissing", R"({"blobtex": 1})", "/", "missing required key \"model\""},

@@ -4,6 +4,7 @@
 #include <stb_image.h>
 
 #include <cstdlib>
+#include <fstream>
 #include <memory>
 #include <system_error>
 
@@ -50,6 +51,25 @@ UvGridPattern read_uvgrid(const Value& value) {
   return p;
 }
 
+// The least a file of an uncompressed format must hold for the w × h pixels its header claims
+// (binary PNM, BMP without compression), read from its header; 0 for other formats. stb fills a
+// short file's missing pixels with zeros, and a 19-byte header claiming 16384² pixels took 22 s
+// and 2 GB to be accepted.
+std::uintmax_t uncompressed_bytes(const std::filesystem::path& path, int w, int h) {
+  unsigned char head[34] = {};
+  std::ifstream in(path, std::ios::binary);
+  in.read(reinterpret_cast<char*>(head), sizeof head);
+  const std::uintmax_t pixels = std::uintmax_t(w) * std::uintmax_t(h);
+  if (head[0] == 'P' && (head[1] == '5' || head[1] == '6')) return pixels * (head[1] == '6' ? 3 : 1);
+  if (in.gcount() == sizeof head && head[0] == 'B' && head[1] == 'M') {
+    const unsigned bits = head[28] | head[29] << 8;
+    const unsigned compression = head[30] | head[31] << 8 | head[32] << 16 | unsigned(head[33]) << 24;
+    if (compression != 0 && compression != 3) return 0;  // RLE: no fixed size
+    return (std::uintmax_t(w) * bits + 31) / 32 * 4 * std::uintmax_t(h);
+  }
+  return 0;
+}
+
 // Resolves the path against the scene's folder and makes sure stb can decode it, so that a bad
 // file is reported here, with its pointer, rather than in the middle of a render.
 ImagePattern read_image_file(const Value& value) {
@@ -68,6 +88,13 @@ ImagePattern read_image_file(const Value& value) {
   if (w > SceneLimits::max_texture_side || h > SceneLimits::max_texture_side)
     value.fail("image " + shown + " is " + std::to_string(w) + "×" + std::to_string(h) + " pixels; at most " +
                std::to_string(SceneLimits::max_texture_side) + " per side are allowed");
+  if (const std::uintmax_t least = uncompressed_bytes(path, w, h); least > 0) {
+    const std::uintmax_t size = std::filesystem::file_size(path, ec);
+    if (!ec && size < least)
+      value.fail("image file " + shown + " is truncated: its header claims " + std::to_string(w) + "×" +
+                 std::to_string(h) + " pixels, at least " + std::to_string(least) + " bytes, and the file has " +
+                 std::to_string(size));
+  }
   // The header is fine; a truncated or corrupt body only shows when decoding.
   std::unique_ptr<unsigned char, void (*)(void*)> pixels(stbi_load(shown.c_str(), &w, &h, &channels, 3), stbi_image_free);
   if (!pixels)
