@@ -14,7 +14,7 @@ double orient(double ax, double ay, double bx, double by, double px, double py) 
 }
 
 // The layers with weight at one of triangle t's corners, appended to `ids` in ascending order. A
-// layer without weights at none: its interpolated weight is 0 everywhere, and shading skips it.
+// layer with no weight at any corner interpolates to 0 all over the triangle, which shading skips.
 void active_layers(const Frame& f, int t, std::vector<int>& ids) {
   const Eigen::Vector3i& tri = f.mesh->triangles[t];
   const auto& layers = f.input->layers;
