@@ -251,7 +251,7 @@ std::string ply_header(const fs::path& p) {
 }
 
 // A mesh sequence holds, per frame, the mesh export_textured_mesh writes for that frame's time:
-// the seam-split textured mesh, vertex for vertex; no images.
+// the seam-split textured mesh, vertex for vertex, with its texture image beside it.
 TEST(Frames, MeshSequenceHoldsEachFramesTexturedMesh) {
   const Scene scene = load_scene(tiny_scene());
   FrameSettings s;
@@ -260,7 +260,8 @@ TEST(Frames, MeshSequenceHoldsEachFramesTexturedMesh) {
   s.mesh_format = ".ply";
   s.output_dir = scratch() / "plys";
   const FramesResult r = render_frames(scene, s);
-  EXPECT_EQ(names(s.output_dir), (std::set<std::string>{"frame_0001.ply", "frame_0002.ply"}));
+  EXPECT_EQ(names(s.output_dir), (std::set<std::string>{"frame_0001.ply", "frame_0001_texture.png", "frame_0002.ply",
+                                                        "frame_0002_texture.png"}));
   ASSERT_EQ(r.files.size(), 2u);
   long long particles = 0;
   for (int k = 0; k < 2; ++k) {
@@ -455,7 +456,10 @@ TEST(Frames, TextureKeysGiveEachFrameItsPlacement) {
     PipelineSettings ps;
     ps.time = t;
     const TexturedMesh mesh = build_textured_mesh(keyed, ps);
-    const fs::path pa = scratch() / "keyed.ply", pb = scratch() / "fixed.ply";
+    // The same file name in two folders: a PLY names its texture image.
+    fs::create_directories(scratch() / "keyed");
+    fs::create_directories(scratch() / "fixed");
+    const fs::path pa = scratch() / "keyed" / "frame.ply", pb = scratch() / "fixed" / "frame.ply";
     export_textured_mesh(keyed, mesh, pa);
     export_textured_mesh(fixed, mesh, pb);
     EXPECT_EQ(bytes(pa), bytes(pb)) << when;

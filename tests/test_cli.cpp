@@ -158,12 +158,38 @@ TEST(Cli, DemoRendersBothCheckerColorsOverAPlausibleAreaAndRepeatsExactly) {
   EXPECT_GT(whitish, object / 5);
 }
 
+// The texture image of an OBJ or PLY is <stem>_texture.png: it had been <stem>.png, and so an
+// export beside a render of the same name (out/demo.png, out/demo.obj), or mesh frames beside
+// rendered frames, overwrote the pictures.
+TEST(Cli, MeshExportsLeaveRendersOfTheSameNameAlone) {
+  const fs::path demo = fs::path(BLOBTEX_SOURCE_DIR) / "scenes/demo.json";
+  const fs::path dir = scratch() / "beside";
+  fs::create_directories(dir);
+  const auto contents = [](const fs::path& p) {
+    std::ifstream in(p, std::ios::binary);
+    return std::string((std::istreambuf_iterator<char>(in)), {});
+  };
+  ASSERT_EQ(run("render " + demo.string() + " -o " + (dir / "demo.png").string() + " --width 40 --height 30 -q").code, 0);
+  const std::string picture = contents(dir / "demo.png");
+  for (const char* ext : {".obj", ".ply"}) {
+    ASSERT_EQ(run("export " + demo.string() + " -o " + (dir / "demo").string() + ext + " --resolution 16 -q").code, 0);
+    EXPECT_EQ(contents(dir / "demo.png"), picture) << ext;
+    EXPECT_EQ(blobtex::read_image(dir / "demo_texture.png").width, 1024) << ext;  // the checker's image
+  }
+  ASSERT_EQ(run("animate " + demo.string() + " -o " + dir.string() + " --frames 0:2 --width 40 --height 30 -q").code, 0);
+  const std::string frame = contents(dir / "frame_0001.png");
+  ASSERT_EQ(run("animate " + demo.string() + " -o " + dir.string() + " --frames 0:2 --resolution 16 --meshes obj -q").code, 0);
+  EXPECT_EQ(contents(dir / "frame_0001.png"), frame);
+  EXPECT_TRUE(fs::exists(dir / "frame_0001_texture.png"));
+  EXPECT_NE(contents(dir / "frame_0001.mtl").find("map_Kd frame_0001_texture.png\n"), std::string::npos);
+}
+
 TEST(Cli, ExportWritesObjWithMaterialAndTexture) {
   const fs::path demo = fs::path(BLOBTEX_SOURCE_DIR) / "scenes/demo.json";
   const fs::path obj = scratch() / "demo.obj";
   ASSERT_EQ(run("export " + demo.string() + " -o " + obj.string() + " --resolution 32").code, 0);
   EXPECT_TRUE(fs::exists(scratch() / "demo.mtl"));
-  EXPECT_TRUE(fs::exists(scratch() / "demo.png"));
+  EXPECT_TRUE(fs::exists(scratch() / "demo_texture.png"));
   std::ifstream in(obj);
   std::string line;
   long v = 0, vt = 0, f = 0;

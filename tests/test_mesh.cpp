@@ -567,6 +567,7 @@ TEST(MeshIo, PlyRoundTrip) {
     std::istringstream header(data.substr(0, end));
     std::string line;
     size_t vertices = 0, faces = 0, properties = 0;
+    std::vector<std::string> names;
     std::getline(header, line);
     EXPECT_EQ(line, "ply");
     std::getline(header, line);
@@ -574,20 +575,28 @@ TEST(MeshIo, PlyRoundTrip) {
     while (std::getline(header, line)) {
       if (line.rfind("element vertex ", 0) == 0) vertices = std::stoul(line.substr(15));
       if (line.rfind("element face ", 0) == 0) faces = std::stoul(line.substr(13));
-      if (line.rfind("property float ", 0) == 0) ++properties;
+      if (line.rfind("property float ", 0) == 0) ++properties, names.push_back(line.substr(15));
     }
     EXPECT_EQ(vertices, mesh.positions.size());
     EXPECT_EQ(faces, mesh.triangles.size());
-    EXPECT_EQ(properties, uvs ? 8u : 6u);
+    // The uvs go under both names readers know: u v (VTK) and s t (Blender before 4.0).
+    const std::vector<std::string> position_normal{"x", "y", "z", "nx", "ny", "nz"};
+    std::vector<std::string> expected = position_normal;
+    if (uvs) expected.insert(expected.end(), {"u", "v", "s", "t"});
+    EXPECT_EQ(names, expected);
     const char* body = data.data() + end + 11;
     ASSERT_EQ(data.size() - (end + 11), vertices * properties * 4 + faces * 13);
     const auto f32 = [&](size_t offset) { float x; std::memcpy(&x, body + offset, 4); return x; };
     const size_t last = vertices - 1, stride = properties * 4;
     EXPECT_FLOAT_EQ(f32(last * stride + 4), float(mesh.positions[last].y()));
     EXPECT_FLOAT_EQ(f32(last * stride + 20), float(mesh.normals[last].z()));
-    if (uvs) {
-      EXPECT_FLOAT_EQ(f32(last * stride + 28), float(mesh.uvs[last].y()));
-    }
+    if (uvs)
+      for (size_t v : {size_t(0), last}) {
+        EXPECT_EQ(f32(v * stride + 24), float(mesh.uvs[v].x()));
+        EXPECT_EQ(f32(v * stride + 28), float(mesh.uvs[v].y()));
+        EXPECT_EQ(f32(v * stride + 32), float(mesh.uvs[v].x()));
+        EXPECT_EQ(f32(v * stride + 36), float(mesh.uvs[v].y()));
+      }
     const char* face = body + vertices * stride + (faces - 1) * 13;
     EXPECT_EQ(face[0], 3);
     std::int32_t idx[3];

@@ -158,7 +158,7 @@ TEST(Seams, CylinderCapsAreSplitWithoutThePoleRule) {
   }
   EXPECT_EQ(faces, long(t.mesh.triangles.size()));
   EXPECT_EQ(wide_faces, 0);
-  for (const char* f : {"segment.obj", "segment.mtl", "segment.png"}) fs::remove(temp(f));
+  for (const char* f : {"segment.obj", "segment.mtl", "segment_texture.png"}) fs::remove(temp(f));
 }
 
 TEST(Seams, ExportedAndRenderedTrianglesNeverSpanMoreThanHalfTheTexture) {
@@ -333,6 +333,41 @@ std::string text_of(const fs::path& path) {
 
 }  // namespace
 
+// A binary PLY's vertex element (float properties only, as blobtex writes them): one row of
+// values per vertex, and the property names.
+struct PlyVertices {
+  std::vector<std::string> names;
+  std::vector<std::vector<float>> rows;
+};
+PlyVertices read_ply_vertices(const fs::path& path) {
+  std::ifstream in(path, std::ios::binary);
+  PlyVertices out;
+  std::string line;
+  std::size_t count = 0;
+  bool in_vertex = false;
+  while (std::getline(in, line) && line != "end_header") {
+    std::istringstream s(line);
+    std::string word, type, name;
+    s >> word;
+    if (word == "element") {
+      s >> name >> count;
+      in_vertex = name == "vertex";
+      if (!in_vertex) continue;
+      out.rows.resize(count);
+    } else if (word == "property" && in_vertex) {
+      s >> type >> name;
+      EXPECT_EQ(type, "float") << name;
+      out.names.push_back(name);
+    }
+  }
+  for (auto& row : out.rows) {
+    row.resize(out.names.size());
+    in.read(reinterpret_cast<char*>(row.data()), std::streamsize(row.size() * 4));
+  }
+  EXPECT_TRUE(in.good()) << path;
+  return out;
+}
+
 // Other tools know nothing of a scene's texture transform: exported uvs carry it (scale,
 // rotation, offset, applied after the seam split), and the wrap goes to the glTF sampler and the
 // MTL's -clamp option, so the exported files show the texture as blobtex renders it.
@@ -362,11 +397,25 @@ TEST(Export, TexturePlacementIsBakedIntoTheUvsAndWrapIntoTheSampler) {
   const std::vector<Vec2> vt = read_obj_uvs(obj);
   ASSERT_EQ(vt.size(), split.uvs.size());
   for (std::size_t k = 0; k < vt.size(); ++k) ASSERT_NEAR((vt[k] - placement(split.uvs[k])).norm(), 0, 1e-6) << k;
-  EXPECT_NE(text_of(temp("placed.mtl")).find("map_Kd -clamp on " + temp("placed.png").filename().string() + "\n"), std::string::npos);
+  EXPECT_NE(text_of(temp("placed.mtl")).find("map_Kd -clamp on " + texture_image_path(obj).filename().string() + "\n"), std::string::npos);
+  // A PLY takes the same uvs (under u v and s t) and names the same image.
+  const fs::path ply = temp("placed.ply");
+  export_textured_mesh(scene, t, ply);
+  const PlyVertices p = read_ply_vertices(ply);
+  ASSERT_EQ(p.names, (std::vector<std::string>{"x", "y", "z", "nx", "ny", "nz", "u", "v", "s", "t"}));
+  ASSERT_EQ(p.rows.size(), vt.size());
+  for (std::size_t k = 0; k < vt.size(); ++k) {
+    ASSERT_EQ(p.rows[k][6], float(vt[k].x())) << k;
+    ASSERT_EQ(p.rows[k][7], float(vt[k].y())) << k;
+    ASSERT_EQ(p.rows[k][8], p.rows[k][6]) << k;
+    ASSERT_EQ(p.rows[k][9], p.rows[k][7]) << k;
+  }
+  EXPECT_NE(text_of(ply).find("\ncomment TextureFile " + texture_image_path(ply).filename().string() + "\n"), std::string::npos);
+  EXPECT_EQ(read_image(temp("placed_texture.png")).rgb, Texture(spec).level(0).rgb);
   spec.wrap = Wrap::repeat;
   export_textured_mesh(scene, t, glb);
   EXPECT_EQ(read_glb_uvs(glb).wrap_s, TINYGLTF_TEXTURE_WRAP_REPEAT);
-  for (const char* f : {"placed.glb", "placed.obj", "placed.mtl", "placed.png"}) fs::remove(temp(f));
+  for (const char* f : {"placed.glb", "placed.obj", "placed.mtl", "placed.ply", "placed_texture.png"}) fs::remove(temp(f));
 }
 
 // MTL has no mirrored repeat: an OBJ's mirror-wrapped texture is written as the image beside its
@@ -388,7 +437,7 @@ TEST(Export, MirroredTextureOfAnObjIsTiledAndSamplesTheSame) {
   for (std::size_t k = 0; k < vt.size(); ++k) ASSERT_NEAR((vt[k] - 0.5 * placement(split.uvs[k])).norm(), 0, 1e-6) << k;
   const Texture mirrored(spec);
   TextureSpec tiled_spec;
-  tiled_spec.pattern = ImagePattern{temp("mirror.png")};
+  tiled_spec.pattern = ImagePattern{temp("mirror_texture.png")};
   const Texture tiled(tiled_spec);  // repeat, no placement
   ASSERT_EQ(tiled.width(), 2 * mirrored.width());
   ASSERT_EQ(tiled.height(), 2 * mirrored.height());
@@ -404,7 +453,16 @@ TEST(Export, MirroredTextureOfAnObjIsTiledAndSamplesTheSame) {
   EXPECT_GT(compared, 1000);
   export_textured_mesh(scene, t, glb);
   EXPECT_EQ(read_glb_uvs(glb).wrap_s, TINYGLTF_TEXTURE_WRAP_MIRRORED_REPEAT);
-  for (const char* f : {"mirror.glb", "mirror.obj", "mirror.mtl", "mirror.png"}) fs::remove(temp(f));
+  // PLY has no sampler either: the same tiles, the same halved uvs.
+  const fs::path ply = temp("mirror-ply.ply");
+  export_textured_mesh(scene, t, ply);
+  EXPECT_EQ(read_image(temp("mirror-ply_texture.png")).rgb, read_image(temp("mirror_texture.png")).rgb);
+  const PlyVertices p = read_ply_vertices(ply);
+  ASSERT_EQ(p.rows.size(), vt.size());
+  for (std::size_t k = 0; k < vt.size(); ++k) ASSERT_EQ(p.rows[k][6], float(vt[k].x())) << k;
+  for (const char* f : {"mirror.glb", "mirror.obj", "mirror.mtl", "mirror_texture.png", "mirror-ply.ply",
+                        "mirror-ply_texture.png"})
+    fs::remove(temp(f));
 }
 
 // A color-blend PLY is not seam-split: its layers keep their supports' (u,v), whose u has
@@ -467,40 +525,6 @@ TEST(Export, GlbNodeTurnsTheScenesUpToPlusY) {
   fs::remove(glb);
 }
 
-// A binary PLY's vertex element (float properties only, as blobtex writes them): one row of
-// values per vertex, and the property names.
-struct PlyVertices {
-  std::vector<std::string> names;
-  std::vector<std::vector<float>> rows;
-};
-PlyVertices read_ply_vertices(const fs::path& path) {
-  std::ifstream in(path, std::ios::binary);
-  PlyVertices out;
-  std::string line;
-  std::size_t count = 0;
-  bool in_vertex = false;
-  while (std::getline(in, line) && line != "end_header") {
-    std::istringstream s(line);
-    std::string word, type, name;
-    s >> word;
-    if (word == "element") {
-      s >> name >> count;
-      in_vertex = name == "vertex";
-      if (!in_vertex) continue;
-      out.rows.resize(count);
-    } else if (word == "property" && in_vertex) {
-      s >> type >> name;
-      EXPECT_EQ(type, "float") << name;
-      out.names.push_back(name);
-    }
-  }
-  for (auto& row : out.rows) {
-    row.resize(out.names.size());
-    in.read(reinterpret_cast<char*>(row.data()), std::streamsize(row.size() * 4));
-  }
-  EXPECT_TRUE(in.good()) << path;
-  return out;
-}
 
 // The `v` and `vn` lines of an OBJ, in order.
 std::vector<Vec3> read_obj_vectors(const fs::path& path, const std::string& tag) {
@@ -581,7 +605,8 @@ TEST(Export, YUpTurnsTheVertexDataOfEveryFormat) {
     expect_turned(pa, pb, r, 1e-6, tag + " ply positions");
     expect_turned(na, nb, r, 1e-6, tag + " ply normals");
     for (const fs::path& p : {obj, obj_up, glb, glb_up, ply, ply_up}) fs::remove(p);
-    for (const std::string& f : {tag + ".mtl", tag + ".png", tag + "-up.mtl", tag + "-up.png"}) fs::remove(temp(f));
+    for (const std::string& f : {tag + ".mtl", tag + "_texture.png", tag + "-up.mtl", tag + "-up_texture.png"})
+      fs::remove(temp(f));
   }
 }
 
@@ -616,7 +641,7 @@ TEST(Export, ColorBlendGoesToGlbAndObjThroughABakedAtlas) {
   EXPECT_EQ(model.samplers[0].wrapT, TINYGLTF_TEXTURE_WRAP_CLAMP_TO_EDGE);
   EXPECT_EQ(model.samplers[0].minFilter, TINYGLTF_TEXTURE_FILTER_LINEAR_MIPMAP_LINEAR);
 
-  const fs::path obj = temp("cb.obj"), mtl = temp("cb.mtl"), png = temp("cb.png");
+  const fs::path obj = temp("cb.obj"), mtl = temp("cb.mtl"), png = temp("cb_texture.png");
   export_textured_mesh(scene, t, obj);
   std::ifstream in(obj);
   std::size_t v = 0, vt = 0, f = 0;

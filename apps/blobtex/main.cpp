@@ -43,8 +43,8 @@ CLI::Option* add_atlas(CLI::App* sub, Options& o) {
 
 void add_y_up(CLI::App* sub, Options& o) {
   sub->add_flag("--y-up", o.y_up,
-                "turn the vertex data so that the camera's up is +Y (as most OBJ/PLY readers expect; .glb: in the data "
-                "instead of its node)");
+                "turn the vertex data so that the camera's up is +Y (as Blender's and three.js's OBJ readers expect; "
+                "Blender's PLY reader takes +Z; .glb: in the data instead of its node)");
 }
 
 }  // namespace
@@ -65,7 +65,7 @@ int main(int argc, char** argv) {
   render->add_flag("--trajectories", o.trajectories, "draw particle trajectories over the surface");
   render->add_option("--every", o.every, "with --trajectories: one path every K vertices")->check(CLI::Range(1, 1 << 30));
 
-  auto* exp = app.add_subcommand("export", "write the textured mesh (.obj + .mtl + .png, .ply, or .glb)");
+  auto* exp = app.add_subcommand("export", "write the textured mesh (.obj + .mtl + _texture.png, .ply + _texture.png, or .glb)");
   add_scene(exp, o);
   exp->add_option("-o,--output", o.output, "output mesh: .obj, .ply or .glb")->required();
   add_time(exp, o);

@@ -53,7 +53,10 @@ MeshMeasures measure(const TriangleMesh& mesh);
 // `material`: when set, a `mtllib`/`usemtl` pair names that MTL file (written separately).
 void write_obj(const TriangleMesh& mesh, const std::filesystem::path& path,
                const std::optional<std::filesystem::path>& material = std::nullopt);
-// Writes binary little-endian PLY (x y z nx ny nz [u v]) to a temp name, then renames it.
-void write_ply(const TriangleMesh& mesh, const std::filesystem::path& path);
+// Writes binary little-endian PLY (x y z nx ny nz [u v s t]) to a temp name, then renames it.
+// The uvs are written twice, as u v and as s t, since readers differ in the names they know.
+// `texture`: when set, a `comment TextureFile` line names that image (written separately).
+void write_ply(const TriangleMesh& mesh, const std::filesystem::path& path,
+               const std::optional<std::filesystem::path>& texture = std::nullopt);
 
 }  // namespace blobtex

@@ -70,6 +70,7 @@ struct MeshFile {
   int uv_sets = 0;                        // texture coordinates a vertex (a color-blend PLY: one a layer)
   int image_width = 0, image_height = 0;  // the texture image embedded or written beside it (0: none)
   bool atlas = false;                     // that image is a baked atlas (color-blend to .glb/.obj)
+  std::filesystem::path image_file;       // where that image was written (.obj, .ply); empty: embedded or none
 };
 
 // How export_textured_mesh writes a mesh.
@@ -80,8 +81,9 @@ struct MeshExportSettings {
   bool y_up = false;
 };
 
-// Writes the mesh by extension: .obj (+ .mtl and the texture .png beside it when textured),
-// .ply (u v vertex properties when textured), .glb (texture embedded; its node turns the
+// Writes the mesh by extension: .obj (+ .mtl and the texture image beside it when textured),
+// .ply (u v and s t vertex properties, and the texture image beside it named by a TextureFile
+// comment, when textured), .glb (texture embedded; its node turns the
 // camera's up to glTF's +Y). Seam vertices are split first, then the uvs take the texture's
 // placement (UvPlacement) and the wrap goes to the format's sampler (docs/method.md §8). A
 // color-blend mesh (one uv set and weight per primitive) goes to .ply as u<i> v<i> w<i>
@@ -93,6 +95,9 @@ MeshFile export_textured_mesh(const Scene& scene, const TexturedMesh& mesh, cons
 // The same with the scene's textures already built (load_textures), for mesh sequences.
 MeshFile export_textured_mesh(const Scene& scene, const TexturedMesh& mesh, const TextureSet& textures,
                               const std::filesystem::path& path, const MeshExportSettings& settings = {});
+// Where export_textured_mesh writes the texture image of an .obj or .ply at `mesh`: beside it,
+// named <stem>_texture.png, so that it never takes the name of a render of the same scene.
+std::filesystem::path texture_image_path(const std::filesystem::path& mesh);
 // The rotation export_textured_mesh applies with `y_up`: the shortest turn of the camera's up
 // (the default camera's without one) to +Y.
 Eigen::Quaterniond turn_up_to_y(const Scene& scene);

@@ -145,11 +145,11 @@ void obj_faces(ObjLines& lines, const TriangleMesh& mesh, Attributes at) {
   });
 }
 
-// The vertex records (x y z [nx ny nz] [u v] as float32), then the faces (uchar 3, three int32).
+// The vertex records (x y z [nx ny nz] [u v s t] as float32), then the faces (uchar 3, three int32).
 void write_ply_body(std::ostream& out, const TriangleMesh& mesh, Attributes at) {
   using mesh_detail::put_le;
   mesh_detail::PlyRecords records(out);
-  const size_t floats = 3 + (at.normals ? 3 : 0) + (at.uvs ? 2 : 0);
+  const size_t floats = 3 + (at.normals ? 3 : 0) + (at.uvs ? 4 : 0);
   records.write(mesh.positions.size(), 4 * floats, [&](size_t v, char* p) {
     const auto put = [&p](double x) {
       put_le(p, float(x));
@@ -158,7 +158,8 @@ void write_ply_body(std::ostream& out, const TriangleMesh& mesh, Attributes at) 
     for (int c = 0; c < 3; ++c) put(mesh.positions[v][c]);
     if (at.normals)
       for (int c = 0; c < 3; ++c) put(mesh.normals[v][c]);
-    if (at.uvs) put(mesh.uvs[v].x()), put(mesh.uvs[v].y());
+    if (at.uvs)
+      for (int twice = 0; twice < 2; ++twice) put(mesh.uvs[v].x()), put(mesh.uvs[v].y());
   });
   records.write(mesh.triangles.size(), 13, [&](size_t t, char* p) {
     p[0] = 3;
@@ -192,15 +193,18 @@ void write_obj(const TriangleMesh& mesh, const std::filesystem::path& path,
   });
 }
 
-void write_ply(const TriangleMesh& mesh, const std::filesystem::path& path) {
+void write_ply(const TriangleMesh& mesh, const std::filesystem::path& path,
+               const std::optional<std::filesystem::path>& texture) {
   const Attributes at = attributes(mesh);
   write_atomically(path, [&](std::ostream& out) {
     Buffer b(out);
     b.text("ply\nformat binary_little_endian 1.0\ncomment written by blobtex\n");
+    if (texture) b.text("comment TextureFile ").text(texture->filename().string()).text("\n");
     b.text("element vertex ").number(static_cast<long long>(mesh.positions.size())).text("\n");
     b.text("property float x\nproperty float y\nproperty float z\n");
     if (at.normals) b.text("property float nx\nproperty float ny\nproperty float nz\n");
-    if (at.uvs) b.text("property float u\nproperty float v\n");
+    // The uvs twice: VTK reads u v, Blender's importer before 4.0 only s t.
+    if (at.uvs) b.text("property float u\nproperty float v\nproperty float s\nproperty float t\n");
     b.text("element face ").number(static_cast<long long>(mesh.triangles.size())).text("\n");
     b.text("property list uchar int vertex_indices\nend_header\n");
     b.flush();

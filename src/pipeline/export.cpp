@@ -133,21 +133,24 @@ const Texture* scene_texture(const Scene& scene, const TextureSet& textures) {
 // The OBJ with its material and texture image beside it; the OBJ goes last so a complete OBJ
 // never points at a missing material.
 void write_textured_obj(const TriangleMesh& mesh, const Image& image, bool clamp, const fs::path& path) {
-  fs::path mtl = path, png = path;
+  fs::path mtl = path;
   mtl.replace_extension(".mtl");
-  png.replace_extension(".png");
+  const fs::path png = texture_image_path(path);
   write_png(image, png);
   write_material(mtl, png, clamp);
   write_obj(mesh, path, mtl);
 }
 
-// What a file of `mesh` and `image` holds (an empty surface's .glb holds no image).
-MeshFile written(const TriangleMesh& mesh, const Image* image = nullptr, bool atlas = false) {
+// What a file of `mesh` and `image` holds (an empty surface's .glb holds no image); `beside`:
+// the mesh file whose texture image was written beside it.
+MeshFile written(const TriangleMesh& mesh, const Image* image = nullptr, bool atlas = false,
+                 const fs::path* beside = nullptr) {
   MeshFile f;
   f.vertices = mesh.positions.size();
   f.triangles = mesh.triangles.size();
   f.uv_sets = mesh.uvs.empty() ? 0 : 1;
   if (image && f.triangles > 0) f.image_width = image->width, f.image_height = image->height, f.atlas = atlas;
+  if (image && beside) f.image_file = texture_image_path(*beside);
   return f;
 }
 
@@ -202,35 +205,69 @@ MeshFile written(const GlbMesh& g, bool atlas) {
   return f;
 }
 
+// A one-layer textured mesh as the formats that keep the texture image beside them (OBJ, PLY)
+// take it: placed (see `placed`), with the texture's level 0, or for a mirror wrap its 2 × 2
+// tiles at half the coordinates (neither format can say "mirrored repeat"; mirror_tiles).
+struct ImageBeside {
+  TriangleMesh mesh;
+  Image tiles;                  // mirror wrap only
+  const Image* image = nullptr;
+  bool clamp = false;           // the texture clamps to its edges
+};
+ImageBeside with_image(const Scene& scene, const TexturedMesh& textured, const Texture& texture,
+                       const Eigen::Quaterniond* turn) {
+  ImageBeside b;
+  const Wrap wrap = texture.wrap();
+  b.mesh = placed(scene, textured, wrap == Wrap::mirror ? 0.5 : 1.0, turn);
+  b.clamp = wrap == Wrap::clamp;
+  if (wrap == Wrap::mirror) {
+    b.tiles = mirror_tiles(mirror_source(texture));
+    b.image = &b.tiles;
+  } else {
+    b.image = &texture.level(0);
+  }
+  return b;
+}
+
+// A mesh file without an image: the placed uvs when textured (seams are split into a copy only
+// when there are uvs to split by), else the surface as it is.
+template <class Write>
+MeshFile without_image(const Scene& scene, const TexturedMesh& textured, const Eigen::Quaterniond* turn,
+                       const Write& write) {
+  std::optional<TriangleMesh> copy;
+  if (textured.textured) copy = placed(scene, textured, 1.0, turn);
+  const TriangleMesh& mesh = copy ? *copy : turned(textured.mesh, turn, copy);
+  write(mesh);
+  return written(mesh);
+}
+
 MeshFile write_obj_file(const Scene& scene, const TexturedMesh& textured, const TextureSet& textures,
                         const fs::path& path, const AtlasSettings& settings, const Eigen::Quaterniond* turn) {
   if (layered(textured)) {
     BakedAtlas atlas = baked(scene, textured, textures, path, settings);
     turn_mesh(atlas.mesh, turn);
     write_textured_obj(atlas.mesh, atlas.image, true, path);
-    return written(atlas.mesh, &atlas.image, true);
+    return written(atlas.mesh, &atlas.image, true, &path);
   }
   const Texture* texture = textured.textured ? scene_texture(scene, textures) : nullptr;
-  if (!textured.textured) {
-    std::optional<TriangleMesh> copy;
-    const TriangleMesh& mesh = turned(textured.mesh, turn, copy);
-    write_obj(mesh, path);
-    return written(mesh);
-  }
-  const Wrap wrap = texture ? texture->wrap() : Wrap::repeat;
-  // OBJ's mirrored texture is tiled 2 × 2 (mirror_tiles) and sampled at half the coordinates.
-  const TriangleMesh mesh = placed(scene, textured, texture && wrap == Wrap::mirror ? 0.5 : 1.0, turn);
-  if (!texture) {
-    write_obj(mesh, path);
-    return written(mesh);
-  }
-  if (wrap != Wrap::mirror) {
-    write_textured_obj(mesh, texture->level(0), wrap == Wrap::clamp, path);
-    return written(mesh, &texture->level(0));
-  }
-  const Image tiles = mirror_tiles(mirror_source(*texture));
-  write_textured_obj(mesh, tiles, false, path);
-  return written(mesh, &tiles);
+  if (!texture)
+    return without_image(scene, textured, turn, [&](const TriangleMesh& m) { write_obj(m, path); });
+  const ImageBeside b = with_image(scene, textured, *texture, turn);
+  write_textured_obj(b.mesh, *b.image, b.clamp, path);
+  return written(b.mesh, b.image, false, &path);
+}
+
+// A one-layer PLY (u v s t), with its texture image beside it named by a TextureFile comment.
+MeshFile write_ply_file(const Scene& scene, const TexturedMesh& textured, const TextureSet& textures,
+                        const fs::path& path, const Eigen::Quaterniond* turn) {
+  const Texture* texture = textured.textured ? scene_texture(scene, textures) : nullptr;
+  if (!texture)
+    return without_image(scene, textured, turn, [&](const TriangleMesh& m) { write_ply(m, path); });
+  const ImageBeside b = with_image(scene, textured, *texture, turn);
+  const fs::path png = texture_image_path(path);
+  write_png(*b.image, png);  // first, so that a complete PLY never names a missing image
+  write_ply(b.mesh, path, png);
+  return written(b.mesh, b.image, false, &path);
 }
 
 void check_extension(const fs::path& path, const std::string& ext) {
@@ -259,6 +296,10 @@ GlbMesh glb_mesh(const Scene& scene, const TexturedMesh& textured, const Texture
   return encode_glb_mesh(placed(scene, textured, 1.0, turn), t);
 }
 
+fs::path texture_image_path(const fs::path& mesh) {
+  return mesh.parent_path() / (mesh.stem().string() + "_texture.png");
+}
+
 Vec3 scene_up(const Scene& scene) { return scene.camera ? scene.camera->up : Camera{}.up; }
 
 void check_mesh_format(const fs::path& path) { check_extension(path, lower_extension(path)); }
@@ -266,8 +307,9 @@ void check_mesh_format(const fs::path& path) { check_extension(path, lower_exten
 MeshFile export_textured_mesh(const Scene& scene, const TexturedMesh& textured, const fs::path& path,
                               const MeshExportSettings& settings) {
   const std::string ext = lower_extension(path);
-  // Only a textured .glb or .obj carries texture images.
-  const bool images = textured.textured && (ext == ".glb" || ext == ".obj");
+  check_extension(path, ext);
+  // A layered PLY carries no image; the other textured files carry one (or an atlas).
+  const bool images = textured.textured && !(ext == ".ply" && layered(textured));
   return export_textured_mesh(scene, textured, images ? load_textures(scene) : TextureSet{}, path, settings);
 }
 
@@ -291,16 +333,7 @@ MeshFile export_textured_mesh(const Scene& scene, const TexturedMesh& textured, 
     f.uv_sets = int(textured.texturing.layers.size());
     return f;
   }
-  // Seams are split into a copy only when there are uvs to split by.
-  if (!textured.textured) {
-    std::optional<TriangleMesh> copy;
-    const TriangleMesh& mesh = turned(textured.mesh, turn, copy);
-    write_ply(mesh, path);
-    return written(mesh);
-  }
-  const TriangleMesh mesh = placed(scene, textured, 1.0, turn);
-  write_ply(mesh, path);
-  return written(mesh);
+  return write_ply_file(scene, textured, textures, path, turn);
 }
 
 void check_trajectory_format(const fs::path& path) {
