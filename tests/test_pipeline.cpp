@@ -485,11 +485,14 @@ TEST(Export, LayeredPlyKeepsSupportUvsAndNamesEachLayersPlacement) {
   std::vector<float> row(12);
   for (std::size_t v = 0; v < t.mesh.positions.size(); ++v) {
     in.read(reinterpret_cast<char*>(row.data()), row.size() * sizeof(float));
-    const Vec2 u0 = t.texturing.layers[0].uvs[v], u1 = t.texturing.layers[1].uvs[v];
+    const UvLayer &l0 = t.texturing.layers[0], &l1 = t.texturing.layers[1];
+    const Vec2 u0 = l0.uv_at(v), u1 = l1.uv_at(v);
     ASSERT_EQ(row[6], float(u0.x())) << v;
     ASSERT_EQ(row[7], float(u0.y())) << v;
+    ASSERT_EQ(row[8], l0.weight_at(v)) << v;
     ASSERT_EQ(row[9], float(u1.x())) << v;
     ASSERT_EQ(row[10], float(u1.y())) << v;
+    ASSERT_EQ(row[11], l1.weight_at(v)) << v;
     ASSERT_TRUE(row[9] >= 0 && row[9] <= 1) << v;  // a support's u, not a placed one
   }
   fs::remove(ply);

@@ -1,5 +1,6 @@
 // Tests of the software rasterizer: camera, unwrap, shading, z-buffer, perspective, supersampling,
 // clipping, overlays, determinism and cancellation.
+#include "blobtex/atlas.hpp"
 #include "blobtex/render.hpp"
 
 #include <gtest/gtest.h>
@@ -469,6 +470,53 @@ TEST(RenderRaster, LayersWithoutWeightAtATrianglesCornersChangeNothing) {
   expect_color_near(pixel(b, int(near_corner.x()), int(near_corner.y())), Color(0.625f, 0.375f, 0), 0.02);
   const Vec3 other = view.project(Vec3(-0.5, 0, 0.5));  // triangle {0,2,3}: no green at its corners
   expect_color_near(pixel(b, int(other.x()), int(other.y())), Color(1, 0, 0), tol8);
+}
+
+// A sparse layer (TextureLayer::points: color-blend's layer a primitive) holds only the vertices
+// where it weighs; the others weigh 0. It renders and bakes as the dense layer with those zeros
+// does, byte for byte; a sparse layer without entries changes nothing.
+TEST(RenderRaster, SparseLayersRenderAsTheirDenseSelves) {
+  TextureSpec red, green;
+  red.pattern = CheckerPattern{4, 2, Color(1, 0, 0), Color(0.5f, 0, 0)};
+  green.pattern = CheckerPattern{3, 3, Color(0, 1, 0), Color(0, 0.4f, 0.2f)};
+  const Texture tr(red), tg(green);
+  // Two quads side by side: vertices 0–3 on the left, 4–7 on the right.
+  TriangleMesh mesh = quad(Vec3(-1, 0, -1), Vec3(1, 0, 0), Vec3(0, 0, 2));
+  append(mesh, quad(Vec3(0, 0, -1), Vec3(1, 0, 0), Vec3(0, 0, 2)));
+  // Dense: green weighs 0.7 at vertex 5 and 0.4 at vertex 6, both on the right; its uvs
+  // elsewhere (0, 0).
+  std::vector<Vec2> green_uvs(8, Vec2::Zero());
+  green_uvs[5] = Vec2(0.9, 0.1);
+  green_uvs[6] = Vec2(0.8, 0.7);
+  const std::vector<float> green_w{0, 0, 0, 0, 0, 0.7f, 0.4f, 0}, red_w{1, 1, 0.5f, 1, 1, 1, 0.5f, 1};
+  const std::vector<int> held{5, 6}, none{};
+  const std::vector<Vec2> held_uvs{green_uvs[5], green_uvs[6]}, no_uvs{};
+  const std::vector<float> held_w{0.7f, 0.4f}, no_w{};
+  RasterInput dense, sparse;
+  dense.mesh = sparse.mesh = &mesh;
+  dense.layers = {{nullptr, &red_w, &tr}, {&green_uvs, &green_w, &tg}};
+  sparse.layers = {{nullptr, &red_w, &tr}, {&no_uvs, &no_w, &tg, true, true, &none},
+                   {&held_uvs, &held_w, &tg, true, true, &held}};
+  EXPECT_EQ(sparse.layers[2].weight(0), 0.0);
+  EXPECT_EQ(sparse.layers[2].weight(6), double(0.4f));
+  EXPECT_EQ(sparse.layers[2].uv(mesh.uvs, 7), Vec2::Zero());
+  EXPECT_EQ(sparse.layers[2].uv(mesh.uvs, 5), green_uvs[5]);
+  const Camera cam = front_camera();
+  const Image a = rasterize(dense, settings_for(cam)), b = rasterize(sparse, settings_for(cam));
+  EXPECT_EQ(a.rgb, b.rgb);
+  AtlasSettings atlas;
+  atlas.max_side = 256;
+  EXPECT_EQ(bake_atlas(dense, atlas).image.rgb, bake_atlas(sparse, atlas).image.rgb);
+  // The check of the input: points must ascend within the mesh, and match the entries.
+  const std::vector<int> unsorted{6, 5}, outside{5, 8};
+  for (const std::vector<int>* p : {&unsorted, &outside}) {
+    RasterInput bad = sparse;
+    bad.layers[2].points = p;
+    EXPECT_THROW(rasterize(bad, settings_for(cam)), std::invalid_argument);
+  }
+  RasterInput short_uvs = sparse;
+  short_uvs.layers[2].uvs = &no_uvs;
+  EXPECT_THROW(rasterize(short_uvs, settings_for(cam)), std::invalid_argument);
 }
 
 TEST(RenderOverlay, LinesAreDepthTestedWithBias) {

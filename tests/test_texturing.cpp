@@ -134,10 +134,14 @@ TEST(CompositeMethods, WhereOnePrimitiveAloneContributesBothMethodsGiveItsOwnMap
   ASSERT_EQ(c.layers.size(), 2u);
   for (std::size_t k = 0; k < points.size(); ++k) {
     EXPECT_LT(uv_distance(t.layers[0].uvs[k], expected.layers[0].uvs[k]), 1e-9);
-    EXPECT_LT(uv_distance(c.layers[0].uvs[k], expected.layers[0].uvs[k]), 1e-9);
-    EXPECT_EQ(c.layers[0].weights[k], 1.0f);
-    EXPECT_EQ(c.layers[1].weights[k], 0.0f);
+    EXPECT_LT(uv_distance(c.layers[0].uv_at(k), expected.layers[0].uvs[k]), 1e-9);
+    EXPECT_EQ(c.layers[0].weight_at(k), 1.0f);
+    EXPECT_EQ(c.layers[1].weight_at(k), 0.0f);
   }
+  // b weighs nowhere here: its sparse layer holds no point, a's holds every one.
+  EXPECT_TRUE(c.layers[1].sparse);
+  EXPECT_TRUE(c.layers[1].points.empty());
+  EXPECT_EQ(c.layers[0].points.size(), points.size());
   EXPECT_EQ(c.primitive_particles[1], 0);
 }
 
@@ -158,7 +162,7 @@ TEST(CompositeMethods, RigidlyMovedPrimitiveKeepsItsLocalTextureCoordinates) {
     const std::size_t layer = r1.layers.size() == 2 ? 1 : 0;
     EXPECT_EQ(r1.counts.lost + r2.counts.lost, 0);
     for (std::size_t k = 0; k < points1.size(); ++k)
-      EXPECT_LT(uv_distance(r1.layers[layer].uvs[k], r2.layers[layer].uvs[k]), 1e-6) << method;
+      EXPECT_LT(uv_distance(r1.layers[layer].uv_at(k), r2.layers[layer].uv_at(k)), 1e-6) << method;
   }
 }
 
@@ -213,10 +217,16 @@ TEST(CompositeMethods, ColorBlendTracesEveryCornerOfTrianglesWhereAPrimitiveWeig
   const double eps = scene.texturing.contribution_epsilon;
   long long total = 0;
   for (int i = 0; i < 70; ++i) {
-    const std::vector<float>& w = r.layers[i].weights;
+    const UvLayer& l = r.layers[i];
     std::vector<char> traced(mesh.positions.size(), 0);
     for (const auto& t : mesh.triangles)
-      if (w[t[0]] > eps || w[t[1]] > eps || w[t[2]] > eps) traced[t[0]] = traced[t[1]] = traced[t[2]] = 1;
+      if (l.weight_at(t[0]) > eps || l.weight_at(t[1]) > eps || l.weight_at(t[2]) > eps)
+        traced[t[0]] = traced[t[1]] = traced[t[2]] = 1;
+    // The layer holds the points where it weighs and those it traced, and only those.
+    for (std::size_t k = 0; k < mesh.positions.size(); ++k) {
+      const bool weighs = field.contributions(mesh.positions[k])[std::size_t(i)] != 0;
+      ASSERT_EQ(l.entry(k) >= 0, weighs || traced[k]) << "primitive " << i << " point " << k;
+    }
     const long long expected = std::count(traced.begin(), traced.end(), 1);
     EXPECT_EQ(r.primitive_particles[i], expected) << "primitive " << i;
     EXPECT_GT(expected, 0) << i;

@@ -204,8 +204,8 @@ TEST(TracerBatch, TexturingGivesTheSameBitsOnAnyThreadCount) {
     ASSERT_EQ(runs[0].layers.size(), runs[1].layers.size());
     for (std::size_t l = 0; l < runs[0].layers.size(); ++l)
       for (std::size_t k = 0; k < points.size(); ++k) {
-        EXPECT_EQ(runs[0].layers[l].uvs[k].x(), runs[1].layers[l].uvs[k].x());
-        EXPECT_EQ(runs[0].layers[l].uvs[k].y(), runs[1].layers[l].uvs[k].y());
+        EXPECT_EQ(runs[0].layers[l].uv_at(k).x(), runs[1].layers[l].uv_at(k).x());
+        EXPECT_EQ(runs[0].layers[l].uv_at(k).y(), runs[1].layers[l].uv_at(k).y());
       }
     EXPECT_EQ(runs[0].outcomes, runs[1].outcomes);
     EXPECT_EQ(runs[0].counts.steps, runs[1].counts.steps);
@@ -244,8 +244,8 @@ TEST(TracerBatch, IndexedAndTreeFieldsTextureAlike) {
     ASSERT_EQ(a.layers.size(), b.layers.size());
     for (std::size_t l = 0; l < a.layers.size(); ++l)
       for (std::size_t k = 0; k < points.size(); ++k) {
-        ASSERT_EQ(a.layers[l].uvs[k].x(), b.layers[l].uvs[k].x()) << k;
-        ASSERT_EQ(a.layers[l].uvs[k].y(), b.layers[l].uvs[k].y()) << k;
+        ASSERT_EQ(a.layers[l].uv_at(k).x(), b.layers[l].uv_at(k).x()) << k;
+        ASSERT_EQ(a.layers[l].uv_at(k).y(), b.layers[l].uv_at(k).y()) << k;
       }
     EXPECT_EQ(a.outcomes, b.outcomes);
     EXPECT_EQ(a.counts.steps, b.counts.steps);

@@ -156,17 +156,7 @@ Polyline3 circle(const Vec3& c, const Vec3& a, const Vec3& b, double r, const Co
 // The textured mesh with our own overlays (the scene must have a camera, as all figure scenes do).
 Image render_overlaid(const Scene& scene, const TexturedMesh& mesh, std::vector<Polyline3> overlays, int w, int h) {
   const auto textures = load_textures(scene);
-  RasterInput input;
-  input.mesh = &mesh.mesh;
-  for (const UvLayer& l : mesh.texturing.layers) {
-    TextureLayer layer;
-    layer.uvs = &l.uvs;
-    layer.weights = l.weights.empty() ? nullptr : &l.weights;
-    layer.texture = &textures.at(l.texture);
-    layer.periodic_u = l.periodic;
-    layer.poles = l.poles;
-    input.layers.push_back(layer);
-  }
+  RasterInput input = raster_input(scene, mesh, textures);
   input.overlays = std::move(overlays);
   RenderSettings settings = render_settings(scene, mesh.bounds);
   settings.image.width = w;

@@ -89,6 +89,14 @@ struct TextureLayer {
   const Texture* texture = nullptr;
   bool periodic_u = true;  // apply unwrap_triangle_uv (false for plane supports)
   bool poles = true;       // with periodic_u: the sphere pole rule
+  // A sparse layer (color-blend): the vertices that `uvs` and `weights` hold, one entry each,
+  // ascending; the other vertices weigh 0. nullptr: one entry per vertex.
+  const std::vector<int>* points = nullptr;
+
+  // Vertex v's (u,v), from `mesh_uvs` when `uvs` is nullptr; (0, 0) where a sparse layer has none.
+  Vec2 uv(const std::vector<Vec2>& mesh_uvs, int v) const;
+  // Vertex v's weight: 1 without weights, 0 where a sparse layer has no entry.
+  double weight(int v) const;
 };
 
 // A line drawn over the surface (e.g. a particle trajectory).

@@ -29,15 +29,27 @@ struct TexturingOptions {
 };
 
 // One set of texture coordinates over the points: a texture, its per-point (u,v) and weights.
+// A dense layer holds every point, by index. A sparse one (color-blend: a layer per primitive,
+// each weighing at few points) holds only `points`, and its uvs and weights are per entry; the
+// other points have weight 0 and uv (0, 0). Read a layer through entry, uv_at and weight_at.
 struct UvLayer {
   std::string texture;          // name in Scene::textures
   int primitive = -1;           // color-blend: whose support; −1 for single-layer methods
   bool periodic = true;         // u wraps (sphere, cylinder support)
   bool poles = true;            // sphere support: the pole rule applies
-  std::vector<Vec2> uvs;        // per point
-  std::vector<float> weights;   // per point α_i; empty: weight 1 everywhere
+  bool sparse = false;          // uvs and weights are per entry of `points`
+  std::vector<int> points;      // sparse: the points held, ascending (color-blend: α_i ≠ 0 or traced)
+  std::vector<Vec2> uvs;        // per point (sparse: per entry)
+  std::vector<float> weights;   // per point α_i (sparse: per entry); empty: weight 1 everywhere
   std::vector<Vec3> hits;       // per point: where its particle met the support (particle methods
                                 // with one layer; empty otherwise); refine_faults reads them
+
+  // Where point k is held: k in a dense layer; its index in `points` in a sparse one, −1 if absent.
+  std::ptrdiff_t entry(std::size_t k) const;
+  Vec2 uv_at(std::size_t k) const;       // (0, 0) where a sparse layer does not hold k
+  float weight_at(std::size_t k) const;  // 1 without weights; 0 where a sparse layer does not hold k
+  // Every point's uv, the absent ones (0, 0): `count` points.
+  std::vector<Vec2> dense_uvs(std::size_t count) const;
 };
 
 // One particle's path (when recorded).
@@ -64,6 +76,15 @@ struct TexturingResult {
   BlendStats blend;
   double seconds = 0;
 };
+
+// Per point, the layers that hold it (every dense layer; a sparse one where it has an entry),
+// ascending, with the point's entry in each: point k's are [offsets[k], offsets[k + 1]).
+struct PointLayers {
+  std::vector<std::size_t> offsets;
+  std::vector<int> layer;
+  std::vector<std::size_t> entry;
+};
+PointLayers point_layers(const TexturingResult& result, std::size_t points);
 
 // The support of `single`, `projection` and `solid` placed at time t; throws InputError when
 // the scene has none.

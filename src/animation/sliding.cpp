@@ -47,9 +47,9 @@ std::vector<PointUv> uvs_at(const Scene& scene, const Field& field, double time,
     const int l = per_primitive ? primitive[k] : 0;
     const UvLayer& layer = result.layers[l];
     out[k].layer = l;
-    out[k].uv = layer.uvs[k];
+    out[k].uv = layer.uv_at(k);
     // color-blend traces primitive i only where α_i > ε: elsewhere its layer has no answer.
-    out[k].valid = layer.weights.empty() || layer.weights[k] > eps;
+    out[k].valid = layer.weights.empty() || layer.weight_at(k) > eps;
     out[k].valid = out[k].valid && out[k].uv.allFinite();
   }
   return out;

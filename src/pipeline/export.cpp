@@ -102,6 +102,7 @@ void write_layered_ply(const Scene& scene, const TexturedMesh& t, const fs::path
     out << "element face " << m.triangles.size() << "\nproperty list uchar int vertex_indices\nend_header\n";
     using mesh_detail::put_le;
     mesh_detail::PlyRecords records(out);
+    const PointLayers held = point_layers(t.texturing, m.positions.size());
     records.write(m.positions.size(), 4 * (6 + 3 * layers.size()), [&](std::size_t v, char* p) {
       const auto put = [&p](float x) {
         put_le(p, x);
@@ -111,10 +112,15 @@ void write_layered_ply(const Scene& scene, const TexturedMesh& t, const fs::path
       for (int k = 0; k < 3; ++k) put(float(x[k]));
       const Vec3 n = m.normals.empty() ? Vec3::Zero() : turn ? Vec3(r * m.normals[v]) : m.normals[v];
       for (int k = 0; k < 3; ++k) put(float(n[k]));
-      for (const auto& l : layers) {
-        put(float(l.uvs[v].x()));
-        put(float(l.uvs[v].y()));
-        put(l.weights.empty() ? 1.0f : l.weights[v]);
+      // A layer that does not hold v: uv (0, 0), weight 0 (all bits zero).
+      std::fill(p, p + 12 * layers.size(), char(0));
+      for (std::size_t j = held.offsets[v]; j < held.offsets[v + 1]; ++j) {
+        const UvLayer& l = layers[std::size_t(held.layer[j])];
+        const std::size_t e = held.entry[j];
+        char* q = p + 12 * std::size_t(held.layer[j]);
+        put_le(q, float(l.uvs[e].x()));
+        put_le(q + 4, float(l.uvs[e].y()));
+        put_le(q + 8, l.weights.empty() ? 1.0f : l.weights[e]);
       }
     });
     records.write(m.triangles.size(), 13, [&](std::size_t t, char* p) {

@@ -58,7 +58,7 @@ TexturedMesh build_textured_mesh(const Scene& scene, const PipelineSettings& set
   out.times.refine = out.faults.seconds;
   out.textured = true;
   if (out.texturing.layers.size() == 1) {  // one uv set: it is the mesh's own
-    out.mesh.uvs = out.texturing.layers[0].uvs;
+    out.mesh.uvs = out.texturing.layers[0].dense_uvs(out.mesh.positions.size());
     out.periodic = out.texturing.layers[0].periodic;
     out.poles = out.texturing.layers[0].poles;
   }
@@ -74,6 +74,7 @@ RasterInput raster_input(const Scene& scene, const TexturedMesh& mesh, const Tex
     TextureLayer layer;
     layer.uvs = &l.uvs;
     layer.weights = l.weights.empty() ? nullptr : &l.weights;
+    layer.points = l.sparse ? &l.points : nullptr;
     layer.texture = &it->second;
     layer.periodic_u = l.periodic;
     layer.poles = l.poles;

@@ -95,6 +95,7 @@ struct Band {
   std::vector<Sample> samples;  // ((y − y0)·width + x)·n + k
   std::vector<Vec3> points;     // hit points, in sample order
   TexturingResult texturing;
+  PointLayers held;  // per point, the layers that hold it
   std::vector<const Texture*> layer_textures;
   size_t index(int x, int y, int k) const { return (size_t(y - y0) * size_t(width) + size_t(x)) * size_t(n) + size_t(k); }
 };
@@ -186,11 +187,13 @@ void texture_band(const Context& c, Band& band, const std::map<std::string, Text
       band.points.push_back(s.point);
     }
   band.texturing = TexturingResult{};
+  band.held = PointLayers{};
   band.layer_textures.clear();
   if (!c.settings->texture || band.points.empty()) return;
   TexturingOptions options;
   options.progress = progress;
   band.texturing = compute_texture_coordinates(*c.scene, *c.field, c.settings->time, band.points, options);
+  band.held = point_layers(band.texturing, band.points.size());
   for (const UvLayer& l : band.texturing.layers) {
     auto it = textures.find(l.texture);
     if (it == textures.end())
@@ -199,19 +202,19 @@ void texture_band(const Context& c, Band& band, const std::map<std::string, Text
   }
 }
 
-double layer_weight(const UvLayer& l, int point) { return l.weights.empty() ? 1.0 : double(l.weights[size_t(point)]); }
+double layer_weight(const UvLayer& l, int point) { return double(l.weight_at(size_t(point))); }
 
 // |Δuv| per pixel from the same sample of the neighbouring pixels: the smaller of the two sides
 // (a silhouette or seam on one side does not blur), the larger of the two axes.
 double pixel_footprint(const Context& c, const Band& band, const UvLayer& l, int x, int y, int k) {
   const int self = band.samples[band.index(x, y, k)].point_index;
-  const Vec2 uv = l.uvs[size_t(self)];
+  const Vec2 uv = l.uv_at(size_t(self));
   const Vec2 at = c.sample_position(x, y, k);
   auto derivative = [&](int nx, int ny) {
     if (nx < 0 || nx >= band.width || ny < band.y0 || ny >= band.y1) return inf;
     const int other = band.samples[band.index(nx, ny, k)].point_index;
     if (other < 0 || !(layer_weight(l, other) > c.epsilon)) return inf;
-    Vec2 d = l.uvs[size_t(other)] - uv;
+    Vec2 d = l.uv_at(size_t(other)) - uv;
     if (l.periodic) d.x() -= std::round(d.x());
     return d.norm() / (c.sample_position(nx, ny, k) - at).norm();
   };
@@ -227,11 +230,14 @@ Color albedo(const Context& c, const Band& band, int x, int y, int k, int point)
   const double per_sample = 1 / std::sqrt(double(band.n));
   Vec3 sum = Vec3::Zero();
   double total = 0;
-  for (size_t i = 0; i < layers.size(); ++i) {
-    const double w = layer_weight(layers[i], point);
-    if (!(w > c.epsilon) && !layers[i].weights.empty()) continue;  // not traced
-    const double footprint = pixel_footprint(c, band, layers[i], x, y, k) * per_sample;
-    sum += w * band.layer_textures[i]->sample(layers[i].uvs[size_t(point)], footprint).cast<double>();
+  const PointLayers& held = band.held;
+  for (size_t j = held.offsets[size_t(point)]; j < held.offsets[size_t(point) + 1]; ++j) {
+    const size_t i = size_t(held.layer[j]), e = held.entry[j];
+    const UvLayer& l = layers[i];
+    const double w = l.weights.empty() ? 1.0 : double(l.weights[e]);
+    if (!(w > c.epsilon) && !l.weights.empty()) continue;  // not traced
+    const double footprint = pixel_footprint(c, band, l, x, y, k) * per_sample;
+    sum += w * band.layer_textures[i]->sample(l.uvs[e], footprint).cast<double>();
     total += w;
   }
   return total > 0 ? Color((sum / total).cast<float>()) : c.settings->base_color;
@@ -284,7 +290,7 @@ void store_aovs(const Band& band, int x, int y, int width, RayAovs& aovs) {
   aovs.position[at] = s.point;
   aovs.normal[at] = s.normal;
   aovs.depth[at] = s.t;
-  if (!band.texturing.layers.empty()) aovs.uv[at] = band.texturing.layers[0].uvs[size_t(s.point_index)];
+  if (!band.texturing.layers.empty()) aovs.uv[at] = band.texturing.layers[0].uv_at(size_t(s.point_index));
 }
 
 // Pixel (x, y): its samples shaded, lights blocked where their shadow ray hit; `at` is the

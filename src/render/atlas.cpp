@@ -31,34 +31,23 @@ struct LayerCorners {
   double footprint = 0;
 };
 
-// Whether layer l has weight at a corner of triangle t (a color-blend surface of many primitives
-// has only a few at each triangle: the others need no lookups and no memory).
-bool active(const RasterInput& in, std::size_t l, int t) {
-  const TextureLayer& layer = in.layers[l];
-  if (!layer.weights) return true;
-  const Eigen::Vector3i& tri = in.mesh->triangles[size_t(t)];
-  for (int k = 0; k < 3; ++k)
-    if ((*layer.weights)[size_t(tri[k])] > 0) return true;
-  return false;
-}
-
-// The active layers of triangle t, appended to `out`. `q`: the triangle's corners in texels.
-// The footprint is the rasterizer's, max(|∂uv/∂x|, |∂uv/∂y|) per texel.
-void gather(const RasterInput& in, int t, const std::array<Vec2, 3>& q, LayerCorners* out) {
+// The active layers `ids` of triangle t, appended to `out`. `q`: the triangle's corners in
+// texels. The footprint is the rasterizer's, max(|∂uv/∂x|, |∂uv/∂y|) per texel.
+void gather(const RasterInput& in, const std::vector<int>& ids, int t, const std::array<Vec2, 3>& q,
+            LayerCorners* out) {
   const Eigen::Vector3i& tri = in.mesh->triangles[size_t(t)];
   Eigen::Matrix2d texels;
   texels << q[1] - q[0], q[2] - q[0];
   const double det = texels.determinant();
   const Eigen::Matrix2d inverse = std::abs(det) > 1e-12 ? Eigen::Matrix2d(texels.inverse()) : Eigen::Matrix2d::Zero();
-  for (size_t l = 0; l < in.layers.size(); ++l) {
-    if (!active(in, l, t)) continue;
-    const TextureLayer& layer = in.layers[l];
-    const std::vector<Vec2>& uvs = layer.uvs ? *layer.uvs : in.mesh->uvs;
+  for (const int l : ids) {
+    const TextureLayer& layer = in.layers[size_t(l)];
+    const std::vector<Vec2>& mesh_uvs = in.mesh->uvs;
     LayerCorners& c = *out++;
     c.layer = &layer;
-    c.uv = {uvs[size_t(tri[0])], uvs[size_t(tri[1])], uvs[size_t(tri[2])]};
+    c.uv = {layer.uv(mesh_uvs, tri[0]), layer.uv(mesh_uvs, tri[1]), layer.uv(mesh_uvs, tri[2])};
     if (layer.periodic_u) unwrap_triangle_uv(c.uv, layer.poles);
-    for (int k = 0; k < 3; ++k) c.weight[size_t(k)] = layer.weights ? double((*layer.weights)[size_t(tri[k])]) : 1.0;
+    for (int k = 0; k < 3; ++k) c.weight[size_t(k)] = layer.weight(tri[k]);
     Eigen::Matrix2d change;
     change << c.uv[1] - c.uv[0], c.uv[2] - c.uv[0];
     const Eigen::Matrix2d per_texel = change * inverse;
@@ -157,21 +146,24 @@ struct Box {
 // nearest border triangle within `gutter` texels. The rectangle is done in bands of rows, in
 // parallel; each band looks at the triangles that reach it, in the chart's order, so that the
 // result does not depend on the threads.
-void bake_chart(const RasterInput& in, const Chart& chart, const Placement& at, double density, int gutter,
-                Image& image, std::vector<char>& filled) {
+void bake_chart(const RasterInput& in, const render_detail::VertexLayers& layers_at, const Chart& chart,
+                const Placement& at, double density, int gutter, Image& image, std::vector<char>& filled) {
   const TriangleMesh& m = *in.mesh;
-  const std::size_t nt = chart.triangles.size(), nl = in.layers.size();
+  const std::size_t nt = chart.triangles.size();
   const int w = at.width, h = at.height;
   const std::vector<char> border = border_triangles(m, chart);
   std::vector<std::array<Vec2, 3>> q(nt);
   std::vector<Box> boxes(nt);
   std::vector<std::size_t> first(nt + 1, 0);  // triangle i's active layers: [first[i], first[i + 1])
+  std::vector<int> ids;
   for (std::size_t i = 0; i < nt; ++i) {
-    first[i + 1] = first[i];
-    for (std::size_t l = 0; l < nl; ++l) first[i + 1] += active(in, l, chart.triangles[i]);
+    ids.clear();
+    layers_at.of_triangle(m.triangles[size_t(chart.triangles[i])], ids);
+    first[i + 1] = first[i] + ids.size();
   }
   std::vector<LayerCorners> layers(first[nt]);
   tbb::parallel_for(tbb::blocked_range<std::size_t>(0, nt, 256), [&](const tbb::blocked_range<std::size_t>& r) {
+    std::vector<int> ids;
     for (std::size_t i = r.begin(); i != r.end(); ++i) {
       const int t = chart.triangles[i];
       for (int k = 0; k < 3; ++k)
@@ -181,7 +173,9 @@ void bake_chart(const RasterInput& in, const Chart& chart, const Placement& at, 
       // Texel x holds centre x + 0.5: those within reach of [lo, hi].
       boxes[i] = {std::max(0, int(std::ceil(lo.x() - reach - 0.5))), std::max(0, int(std::ceil(lo.y() - reach - 0.5))),
                   std::min(w - 1, int(std::floor(hi.x() + reach - 0.5))), std::min(h - 1, int(std::floor(hi.y() + reach - 0.5)))};
-      gather(in, t, q[i], layers.data() + first[i]);
+      ids.clear();
+      layers_at.of_triangle(m.triangles[size_t(t)], ids);
+      gather(in, ids, t, q[i], layers.data() + first[i]);
     }
   });
   constexpr int kBand = 16;
@@ -324,12 +318,13 @@ BakedAtlas bake_atlas(const RasterInput& in, const AtlasSettings& settings) {
   }
 
   std::vector<char> filled(std::size_t(pack.width) * std::size_t(pack.height), 0);
+  const render_detail::VertexLayers layers_at = render_detail::vertex_layers(in);
   std::atomic<std::size_t> done{0};
   const std::size_t total = std::max<std::size_t>(1, src.triangles.size());
   tbb::parallel_for(tbb::blocked_range<std::size_t>(0, charts.size(), 1), [&](const tbb::blocked_range<std::size_t>& r) {
     for (std::size_t c = r.begin(); c != r.end(); ++c) {
       settings.progress.check();
-      bake_chart(in, charts[c], pack.at[c], pack.density, settings.gutter, out.image, filled);
+      bake_chart(in, layers_at, charts[c], pack.at[c], pack.density, settings.gutter, out.image, filled);
       settings.progress(double(done.fetch_add(charts[c].triangles.size()) + charts[c].triangles.size()) / double(total));
     }
   });

@@ -3,6 +3,7 @@
 
 #include "blobtex/render.hpp"
 
+#include <cstdint>
 #include <vector>
 
 namespace blobtex::render_detail {
@@ -14,6 +15,18 @@ struct Rect {
   int x0 = 0, y0 = 0, x1 = 0, y1 = 0;
   bool empty() const { return x1 <= x0 || y1 <= y0; }
 };
+
+// Which layers weigh at each vertex (TextureLayer weight > 0), so that a triangle of a surface
+// with many layers visits only its own few.
+struct VertexLayers {
+  std::vector<int> always;             // layers without weights: weight 1 everywhere
+  std::vector<std::uint32_t> offsets;  // vertex v's layers: ids[offsets[v], offsets[v + 1]), ascending
+  std::vector<int> ids;
+  // Appends the layers with weight at a corner of `tri` to `out`, ascending. A layer with no
+  // weight at any corner interpolates to 0 all over the triangle, which shading skips.
+  void of_triangle(const Eigen::Vector3i& tri, std::vector<int>& out) const;
+};
+VertexLayers vertex_layers(const RasterInput& in);
 
 // Everything constant over one rasterize() call.
 struct Frame {
@@ -28,6 +41,7 @@ struct Frame {
   bool has_normals = false;
   double line_bias = 0;
   std::vector<Vec3> camera;    // vertex positions in camera space
+  VertexLayers layers_at;      // the layers each vertex sees
 };
 
 // A near-clipped, projected triangle ready for sampling.

@@ -56,8 +56,16 @@ void check_input(const RasterInput& in, const char* caller) {
   if (!mesh.normals.empty()) check_size(caller, mesh.normals.size(), nv, "mesh normals");
   for (const TextureLayer& layer : in.layers) {
     if (!layer.texture) throw std::invalid_argument(who + ": texture layer without a texture");
-    check_size(caller, layer.uvs ? layer.uvs->size() : mesh.uvs.size(), nv, "layer uvs");
-    if (layer.weights) check_size(caller, layer.weights->size(), nv, "layer weights");
+    const size_t entries = layer.points ? layer.points->size() : nv;
+    if (layer.points && !layer.uvs) throw std::invalid_argument(who + ": a sparse layer without its own uvs");
+    check_size(caller, layer.uvs ? layer.uvs->size() : mesh.uvs.size(), entries, "layer uvs");
+    if (layer.weights) check_size(caller, layer.weights->size(), entries, "layer weights");
+    if (layer.points) {
+      const std::vector<int>& p = *layer.points;
+      for (size_t e = 0; e < p.size(); ++e)
+        if (p[e] < 0 || size_t(p[e]) >= nv || (e > 0 && p[e] <= p[e - 1]))
+          throw std::invalid_argument(who + ": a sparse layer's points must ascend within the mesh's vertices");
+    }
   }
   for (const Eigen::Vector3i& t : mesh.triangles)
     if ((t.array() < 0).any() || (t.array() >= int(nv)).any())
@@ -89,6 +97,7 @@ Frame make_frame(const RasterInput& in, const RenderSettings& s) {
   f.grid = std::clamp(int(std::ceil(std::sqrt(double(std::max(1, s.image.samples))) - 1e-9)), 1, max_grid);
   f.attr_count = 3 + 3 * int(in.layers.size());
   f.has_normals = !in.mesh->normals.empty();
+  f.layers_at = vertex_layers(in);
   f.line_bias = std::max(0.0, s.line_depth_bias);
   const auto& p = in.mesh->positions;
   f.camera.resize(p.size());

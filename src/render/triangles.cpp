@@ -13,17 +13,6 @@ double orient(double ax, double ay, double bx, double by, double px, double py) 
   return (bx - ax) * (py - ay) - (by - ay) * (px - ax);
 }
 
-// The layers with weight at one of triangle t's corners, appended to `ids` in ascending order. A
-// layer with no weight at any corner interpolates to 0 all over the triangle, which shading skips.
-void active_layers(const Frame& f, int t, std::vector<int>& ids) {
-  const Eigen::Vector3i& tri = f.mesh->triangles[t];
-  const auto& layers = f.input->layers;
-  for (size_t l = 0; l < layers.size(); ++l) {
-    const std::vector<float>* w = layers[l].weights;
-    if (!w || (*w)[tri[0]] > 0 || (*w)[tri[1]] > 0 || (*w)[tri[2]] > 0) ids.push_back(int(l));
-  }
-}
-
 // Per-vertex attributes of mesh triangle t (normal, then u, v, w per layer of `ids`), uv's unwrapped.
 void gather_attributes(const Frame& f, int t, std::span<const int> ids, double* out) {
   const Eigen::Vector3i& tri = f.mesh->triangles[t];
@@ -34,14 +23,14 @@ void gather_attributes(const Frame& f, int t, std::span<const int> ids, double* 
   }
   for (size_t j = 0; j < ids.size(); ++j) {
     const TextureLayer& layer = f.input->layers[size_t(ids[j])];
-    const std::vector<Vec2>& uvs = layer.uvs ? *layer.uvs : f.mesh->uvs;
-    std::array<Vec2, 3> uv{uvs[tri[0]], uvs[tri[1]], uvs[tri[2]]};
+    const std::vector<Vec2>& mesh_uvs = f.mesh->uvs;
+    std::array<Vec2, 3> uv{layer.uv(mesh_uvs, tri[0]), layer.uv(mesh_uvs, tri[1]), layer.uv(mesh_uvs, tri[2])};
     if (layer.periodic_u) unwrap_triangle_uv(uv, layer.poles);
     for (int k = 0; k < 3; ++k) {
       double* a = out + k * m + 3 + 3 * j;
       a[0] = uv[k].x();
       a[1] = uv[k].y();
-      a[2] = layer.weights ? double((*layer.weights)[tri[k]]) : 1.0;
+      a[2] = layer.weight(tri[k]);
     }
   }
 }
@@ -201,7 +190,7 @@ void rasterize_triangle(const Frame& f, int t, Tile& tile) {
   proto.source = t;
   if (!facing(f, t, proto.flat_normal, proto.normal_sign)) return;
   proto.layers = tile.layer_ids.size();
-  active_layers(f, t, tile.layer_ids);
+  f.layers_at.of_triangle(f.mesh->triangles[t], tile.layer_ids);
   const std::span<const int> active(tile.layer_ids.data() + proto.layers, tile.layer_ids.size() - proto.layers);
   const int m = proto.m = 3 + 3 * int(active.size());
   tile.scratch.resize(size_t(7 * m));

@@ -16,22 +16,30 @@ double ghosting(const TriangleMesh& mesh, const TexturingResult& result, const s
     tex.push_back(it == textures.end() ? nullptr : &it->second);
   }
   double total = 0, weighted = 0;
+  const PointLayers held = point_layers(result, mesh.positions.size());
   std::vector<Color> colors(result.layers.size());
   for (std::size_t v = 0; v < mesh.positions.size(); ++v) {
     double wsum = 0;
     Color mean = Color::Zero();
-    for (std::size_t l = 0; l < result.layers.size(); ++l) {
-      const float w = result.layers[l].weights.empty() ? 1.0f : result.layers[l].weights[v];
+    // The layers that hold v, ascending: those that do not weigh 0 there.
+    const auto weight = [&](std::size_t j) {
+      const UvLayer& l = result.layers[std::size_t(held.layer[j])];
+      return l.weights.empty() ? 1.0f : l.weights[held.entry[j]];
+    };
+    for (std::size_t j = held.offsets[v]; j < held.offsets[v + 1]; ++j) {
+      const std::size_t l = std::size_t(held.layer[j]);
+      const float w = weight(j);
       if (w <= 0 || !tex[l]) continue;
-      colors[l] = tex[l]->sample(result.layers[l].uvs[v]);
+      colors[l] = tex[l]->sample(result.layers[l].uvs[held.entry[j]]);
       mean += w * colors[l];
       wsum += w;
     }
     if (wsum <= 0) continue;
     mean /= static_cast<float>(wsum);
     double spread = 0;
-    for (std::size_t l = 0; l < result.layers.size(); ++l) {
-      const float w = result.layers[l].weights.empty() ? 1.0f : result.layers[l].weights[v];
+    for (std::size_t j = held.offsets[v]; j < held.offsets[v + 1]; ++j) {
+      const std::size_t l = std::size_t(held.layer[j]);
+      const float w = weight(j);
       if (w <= 0 || !tex[l]) continue;
       spread += (w / wsum) * (colors[l] - mean).norm();
     }

@@ -236,23 +236,18 @@ void texture_color_blend(const Scene& scene, const Field& field, double time, st
   const double eps = scene.texturing.contribution_epsilon;
   std::vector<SupportSurface> supports;
   for (const auto& p : prims) supports.emplace_back(p.support->shape, p.placement);
-  // A layer per primitive, each a (u,v) and a weight for every point: built in parallel, since
-  // with many primitives their first page touches were most of the work.
-  result.layers.resize(count);
-  tbb::parallel_for(0, count, [&](int i) {
-    result.layers[i] = layer_for(prims[i].support->shape, prims[i].texture, i, points.size());
-    result.layers[i].weights.assign(points.size(), 0.0f);
-  });
-  // α_i at every start point, held fixed along the trajectories; per point, a bit for each
-  // primitive with α_i > ε, which gets a particle (bits: K/8 bytes a point, not K).
+  // α_i at every start point, held fixed along the trajectories: the nonzero ones per point, and
+  // a bit for each primitive with α_i > ε, which gets a particle (bits: K/8 bytes a point, not K).
   const std::size_t words = (static_cast<std::size_t>(count) + 63) / 64;
-  std::vector<std::uint64_t> needed(points.size() * words, 0);
+  std::vector<std::uint64_t> needed(points.size() * words, 0), held(points.size() * words, 0);
+  std::vector<std::vector<float>> nonzero(points.size());  // per point: its α_i ≠ 0, i ascending
   tbb::parallel_for(std::size_t(0), points.size(), [&](std::size_t k) {
     std::vector<double> alpha(count);
     field.contributions(points[k], alpha);
     for (int i = 0; i < count; ++i) {
-      if (alpha[i] == 0) continue;  // the weights start at 0
-      result.layers[i].weights[k] = static_cast<float>(alpha[i]);
+      if (alpha[i] == 0) continue;
+      nonzero[k].push_back(static_cast<float>(alpha[i]));
+      held[k * words + i / 64] |= std::uint64_t(1) << (i % 64);
       if (alpha[i] > eps) needed[k * words + i / 64] |= std::uint64_t(1) << (i % 64);
     }
   });
@@ -265,30 +260,58 @@ void texture_color_blend(const Scene& scene, const Field& field, double time, st
       }
     needed.swap(grown);
   }
-  std::vector<std::pair<int, int>> jobs;  // (point, primitive), primitives ascending per point
+  // A sparse layer per primitive: the points where it weighs or is traced, in point order.
+  result.layers.resize(count);
+  std::vector<std::size_t> entries(count, 0);
   for (std::size_t k = 0; k < points.size(); ++k)
     for (std::size_t w = 0; w < words; ++w)
-      for (std::uint64_t bits = needed[k * words + w]; bits; bits &= bits - 1)
-        jobs.emplace_back(static_cast<int>(k), static_cast<int>(64 * w) + std::countr_zero(bits));
+      for (std::uint64_t bits = held[k * words + w] | needed[k * words + w]; bits; bits &= bits - 1)
+        ++entries[64 * w + std::countr_zero(bits)];
+  tbb::parallel_for(0, count, [&](int i) {
+    result.layers[i] = layer_for(prims[i].support->shape, prims[i].texture, i, entries[i]);
+    result.layers[i].sparse = true;
+    result.layers[i].points.reserve(entries[i]);
+    result.layers[i].weights.assign(entries[i], 0.0f);
+  });
+  struct Job {
+    int point, primitive;
+    std::size_t entry;  // in the primitive's layer
+  };
+  std::vector<Job> jobs;  // primitives ascending per point
+  for (std::size_t k = 0; k < points.size(); ++k) {
+    std::size_t next = 0;  // in nonzero[k]
+    for (std::size_t w = 0; w < words; ++w) {
+      const std::uint64_t weighs = held[k * words + w], traced = needed[k * words + w];
+      for (std::uint64_t bits = weighs | traced; bits; bits &= bits - 1) {
+        const int i = static_cast<int>(64 * w) + std::countr_zero(bits);
+        const std::uint64_t bit = std::uint64_t(1) << (i % 64);
+        UvLayer& layer = result.layers[i];
+        const std::size_t e = layer.points.size();
+        layer.points.push_back(static_cast<int>(k));
+        if (weighs & bit) layer.weights[e] = nonzero[k][next++];
+        if (traced & bit) jobs.push_back({static_cast<int>(k), i, e});
+      }
+    }
+  }
   const bool own = scene.texturing.effective_trace_field() == TraceField::own;
   const TraceSettings settings = trace_settings(scene, field, options);
   std::vector<Outcome> outcome(jobs.size(), Outcome::reached);
   std::vector<std::vector<Vec3>> paths(options.record_paths ? jobs.size() : 0);
   const auto make = [&](std::size_t j, TraceSlot& slot) {
-    const auto [k, i] = jobs[j];
+    const auto [k, i, e] = jobs[j];
     if (!own) slot.held = field.crease_choices(points[k]);
     else if (const int piece = field.primitive_piece(i, points[k]); piece >= 0) slot.held = {piece};
     slot.job = {points[k], {&field, own ? i : -1, slot.held}, &supports[i], records(options, k)};
   };
   result.counts = parallel_traces(jobs.size(), settings, options.progress, make, [&](std::size_t j, TraceResult& t) {
-    const auto [k, i] = jobs[j];
-    result.layers[i].uvs[k] = t.uv;
+    const auto [k, i, e] = jobs[j];
+    result.layers[i].uvs[e] = t.uv;
     outcome[j] = t.outcome;
     if (records(options, k)) paths[j] = std::move(t.path);
   });
   result.primitive_particles.assign(count, 0);
   for (std::size_t j = 0; j < jobs.size(); ++j) {
-    const auto [k, i] = jobs[j];
+    const auto [k, i, e] = jobs[j];
     ++result.primitive_particles[i];
     result.outcomes[k] = worse(result.outcomes[k], outcome[j]);
     if (!paths.empty() && !paths[j].empty()) result.trajectories.push_back({k, i, std::move(paths[j])});
