@@ -57,6 +57,7 @@ VertexLayers vertex_layers(const RasterInput& in) {
 void VertexLayers::of_triangle(const Eigen::Vector3i& tri, std::vector<int>& out) const {
   const size_t start = out.size();
   out.insert(out.end(), always.begin(), always.end());
+  if (ids.empty()) return;  // no weighted layers (one uv set): nothing to merge
   for (int k = 0; k < 3; ++k)
     out.insert(out.end(), ids.begin() + offsets[size_t(tri[k])], ids.begin() + offsets[size_t(tri[k]) + 1]);
   const auto first = out.begin() + std::ptrdiff_t(start);
