@@ -613,6 +613,41 @@ TEST(Export, YUpTurnsTheVertexDataOfEveryFormat) {
   }
 }
 
+// A color-blend surface of one primitive has one uv set, exported as a single support's is, with
+// that primitive's texture and placement: they had been `texturing`'s (here another texture).
+TEST(Export, ColorBlendOfOnePrimitiveCarriesThatPrimitivesTexture) {
+  Scene scene = parse_scene(R"({"blobtex": 1,
+    "textures": {"own": {"checker": {"cells": [8, 4], "colors": ["#ff0000", "#ffffff"]}, "scale": [2, 1]},
+                 "global": {"checker": {"cells": [8, 4], "colors": ["#0000ff", "#ffffff"]}}},
+    "model": {"point": {"center": [0, 0, 0], "radius": 1.5},
+              "support": {"sphere": {"center": [0, 0, 0], "radius": 2}}, "texture": "own"},
+    "texturing": {"method": "color-blend", "support": {"sphere": {"center": [0, 0, 0], "radius": 2}}, "texture": "global"},
+    "mesh": {"resolution": 24}})",
+                            "one.json");
+  const TexturedMesh t = build_textured_mesh(scene, {});
+  ASSERT_EQ(t.texturing.layers.size(), 1u);
+  const Image own = Texture(scene.textures.at("own")).level(0);
+  const fs::path obj = temp("one.obj"), ply = temp("one.ply"), glb = temp("one.glb");
+  export_textured_mesh(scene, t, obj);
+  EXPECT_EQ(read_image(texture_image_path(obj)).rgb, own.rgb);
+  export_textured_mesh(scene, t, ply);
+  EXPECT_EQ(read_image(texture_image_path(ply)).rgb, own.rgb);
+  export_textured_mesh(scene, t, glb);
+  tinygltf::Model model;
+  ASSERT_TRUE(load_glb(glb, model));
+  ASSERT_EQ(model.images.size(), 1u);
+  std::vector<unsigned char> rgba;  // tinygltf decodes to RGBA
+  for (std::size_t i = 0; i < own.rgb.size(); i += 3) rgba.insert(rgba.end(), {own.rgb[i], own.rgb[i + 1], own.rgb[i + 2], 255});
+  EXPECT_EQ(model.images[0].image, rgba);
+  // The uvs take "own"'s scale: u spans twice the support's.
+  const std::vector<Vec2> vt = read_obj_uvs(obj);
+  const TriangleMesh split = split_seams(t.mesh, t.periodic, t.poles);
+  ASSERT_EQ(vt.size(), split.uvs.size());
+  for (std::size_t k = 0; k < vt.size(); ++k) ASSERT_NEAR(vt[k].x(), 2 * split.uvs[k].x(), 1e-6) << k;
+  for (const fs::path& p : {obj, ply, glb, texture_image_path(obj), texture_image_path(ply), temp("one.mtl")})
+    fs::remove(p);
+}
+
 // A color-blend mesh to .glb and .obj: its layers baked into one atlas of charts (vertices shared
 // inside each chart), sampled clamped and mipmapped.
 TEST(Export, ColorBlendGoesToGlbAndObjThroughABakedAtlas) {

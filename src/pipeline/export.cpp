@@ -130,9 +130,17 @@ void write_layered_ply(const Scene& scene, const TexturedMesh& t, const fs::path
   });
 }
 
-const Texture* scene_texture(const Scene& scene, const TextureSet& textures) {
-  if (!scene.texturing.texture) return nullptr;
-  const auto it = textures.find(*scene.texturing.texture);
+// The name of a one-layer mesh's texture: its layer's (a color-blend of one primitive has that
+// primitive's, not `texturing`'s), else none.
+const std::string* texture_name(const TexturedMesh& t) {
+  if (!t.textured || t.texturing.layers.size() != 1 || t.texturing.layers[0].texture.empty()) return nullptr;
+  return &t.texturing.layers[0].texture;
+}
+
+const Texture* mesh_texture(const TexturedMesh& t, const TextureSet& textures) {
+  const std::string* name = texture_name(t);
+  if (!name) return nullptr;
+  const auto it = textures.find(*name);
   return it == textures.end() ? nullptr : &it->second;
 }
 
@@ -195,7 +203,7 @@ const TriangleMesh& turned(const TriangleMesh& mesh, const Eigen::Quaterniond* t
 TriangleMesh placed(const Scene& scene, const TexturedMesh& textured, double scale, const Eigen::Quaterniond* turn) {
   TriangleMesh split = split_seams(textured.mesh, textured.periodic, textured.poles);
   const UvPlacement placement =
-      placement_of(scene, scene.texturing.texture ? &*scene.texturing.texture : nullptr, textured.time);
+      placement_of(scene, texture_name(textured), textured.time);
   for (Vec2& uv : split.uvs) uv = scale * placement(uv);
   turn_mesh(split, turn);
   return split;
@@ -255,7 +263,7 @@ MeshFile write_obj_file(const Scene& scene, const TexturedMesh& textured, const 
     write_textured_obj(atlas.mesh, atlas.image, true, path);
     return written(atlas.mesh, &atlas.image, true, &path);
   }
-  const Texture* texture = textured.textured ? scene_texture(scene, textures) : nullptr;
+  const Texture* texture = mesh_texture(textured, textures);
   if (!texture)
     return without_image(scene, textured, turn, [&](const TriangleMesh& m) { write_obj(m, path); });
   const ImageBeside b = with_image(scene, textured, *texture, turn);
@@ -266,7 +274,7 @@ MeshFile write_obj_file(const Scene& scene, const TexturedMesh& textured, const 
 // A one-layer PLY (u v s t), with its texture image beside it named by a TextureFile comment.
 MeshFile write_ply_file(const Scene& scene, const TexturedMesh& textured, const TextureSet& textures,
                         const fs::path& path, const Eigen::Quaterniond* turn) {
-  const Texture* texture = textured.textured ? scene_texture(scene, textures) : nullptr;
+  const Texture* texture = mesh_texture(textured, textures);
   if (!texture)
     return without_image(scene, textured, turn, [&](const TriangleMesh& m) { write_ply(m, path); });
   const ImageBeside b = with_image(scene, textured, *texture, turn);
@@ -297,7 +305,7 @@ GlbMesh glb_mesh(const Scene& scene, const TexturedMesh& textured, const Texture
     std::optional<TriangleMesh> copy;
     return encode_glb_mesh(turned(textured.mesh, turn, copy), {});
   }
-  const Texture* texture = scene_texture(scene, textures);
+  const Texture* texture = mesh_texture(textured, textures);
   const GlbTexture t = texture ? GlbTexture{borrowed(texture->level(0)), texture->wrap(), true} : GlbTexture{};
   return encode_glb_mesh(placed(scene, textured, 1.0, turn), t);
 }
