@@ -2,6 +2,7 @@
 // Figure 10, frame slices of `animate`, video assembly and image strips.
 #include "blobtex/animation.hpp"
 #include "blobtex/pipeline.hpp"
+#include "pipeline/gltf.hpp"
 #include "scratch_dir.hpp"
 
 #include <gtest/gtest.h>
@@ -412,6 +413,38 @@ TEST(Flipbook, EmptyFramesGetNoNodeAndTheClipKeepsItsLength) {
 }
 
 // A color-blend flipbook bakes an atlas a frame: an image and a material each.
+// The flipbook writer takes frames one at a time and may drop each once it is in. A frame's own
+// image (an atlas) is then never looked up by its address, which the next frame's may reuse:
+// here one owned image changes between two frames, as a freed and reallocated one would, and
+// both versions are embedded. A borrowed image (a scene texture) is embedded once for all.
+TEST(Flipbook, OwnedImagesAreNotTakenForEachOtherByTheirAddress) {
+  TriangleMesh tri;
+  tri.positions = {Vec3(0, 0, 0), Vec3(1, 0, 0), Vec3(0, 1, 0)};
+  tri.normals.assign(3, Vec3::UnitZ());
+  tri.uvs = {Vec2(0, 0), Vec2(1, 0), Vec2(0, 1)};
+  tri.triangles = {Eigen::Vector3i(0, 1, 2)};
+  const auto image = std::make_shared<Image>(Image::filled(2, 2, Color(1, 0, 0)));
+  const fs::path path = scratch() / "owned.glb";
+  {
+    GlbFlipbook book(2, 24, Vec3::UnitZ());
+    book.add(encode_glb_mesh(tri, {image, Wrap::clamp, true}), "a");
+    *image = Image::filled(2, 2, Color(0, 1, 0));  // the same address, another picture
+    book.add(encode_glb_mesh(tri, {image, Wrap::clamp, true}), "b");
+    EXPECT_EQ(book.images(), 2);
+    book.write(path);
+  }
+  const tinygltf::Model model = load_glb(path);
+  ASSERT_EQ(model.images.size(), 2u);
+  EXPECT_EQ(model.images[0].image[0], 255);  // red
+  EXPECT_EQ(model.images[1].image[0], 0);    // green
+  EXPECT_EQ(model.images[1].image[1], 255);
+  const Image lasting = Image::filled(2, 2, Color(0, 0, 1));
+  GlbFlipbook shared(3, 24, Vec3::UnitZ());
+  for (const char* name : {"a", "b", "c"}) shared.add(encode_glb_mesh(tri, {borrowed(lasting), Wrap::repeat, true}), name);
+  EXPECT_EQ(shared.images(), 1);
+  EXPECT_THROW(shared.add(encode_glb_mesh(tri, {}), "d"), std::invalid_argument);  // more than announced
+}
+
 TEST(Flipbook, ColorBlendBakesAnAtlasAFrame) {
   Scene scene = load_scene(tiny_scene());
   scene.texturing.method = Method::color_blend;

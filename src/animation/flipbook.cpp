@@ -7,7 +7,8 @@
 
 #include <chrono>
 #include <cstdio>
-#include <set>
+#include <map>
+#include <mutex>
 
 namespace blobtex {
 namespace fs = std::filesystem;
@@ -25,26 +26,33 @@ MeshAnimationFile export_mesh_animation(const Scene& scene, const fs::path& path
   const TextureSet textures = load_textures(scene);
   const Eigen::Quaterniond turn = turn_up_to_y(scene);
   const int n = last - first;
-  std::vector<GlbMesh> frames(n);
-  std::vector<std::string> names(n);
   MeshAnimationFile file;
+  // Frames finish in about the order they start: each goes into the file's buffer once those
+  // before it are in, and its own mesh is dropped.
+  GlbFlipbook book(n, anim.fps, s.y_up ? Vec3::UnitY() : scene_up(scene));
+  std::mutex order;
+  std::map<int, GlbMesh> waiting;
+  int next = 0;
   file.counts = for_each_frame(n, s.progress, s.cancel, [&](int k, const Progress& p) {
     const TexturedMesh mesh = frame_mesh(scene, anim.time_of_frame(first + k), s.resolution, has_texturing(scene), p);
-    frames[k] = glb_mesh(scene, mesh, textures, s.atlas, path, nullptr, s.y_up ? &turn : nullptr);
+    GlbMesh g = glb_mesh(scene, mesh, textures, s.atlas, path, nullptr, s.y_up ? &turn : nullptr);
     char name[32];
     std::snprintf(name, sizeof name, "frame_%04d", first + k);  // the frame's index in the whole animation
-    frames[k].name = names[k] = name;
+    g.name = name;
+    std::lock_guard lock(order);
+    file.vertices += g.positions.size() / 3;
+    file.triangles += g.indices.size() / 3;
+    waiting.emplace(k, std::move(g));
+    for (auto it = waiting.find(next); it != waiting.end(); it = waiting.find(next)) {
+      book.add(it->second, it->second.name);
+      waiting.erase(it);
+      ++next;
+    }
     return mesh.texturing.counts;
   });
-  write_glb_frames(frames, names, anim.fps, s.y_up ? Vec3::UnitY() : scene_up(scene), path);
-  std::set<const Image*> images;
-  for (const GlbMesh& f : frames) {
-    file.vertices += f.positions.size() / 3;
-    file.triangles += f.indices.size() / 3;
-    if (f.texture.image && !f.uvs.empty() && !f.indices.empty()) images.insert(f.texture.image.get());
-  }
+  book.write(path);
   file.frames = n;
-  file.images = static_cast<int>(images.size());
+  file.images = book.images();
   file.duration = n / anim.fps;
   file.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   return file;

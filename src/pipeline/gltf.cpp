@@ -71,33 +71,47 @@ class Materials {
  public:
   explicit Materials(tinygltf::Model& model) : model_(model) {}
 
+  // A borrowed image (no owner: a scene texture's level) outlives the writer and is looked up by
+  // its address. An owned one (a frame's atlas) may be freed once its frame is in the model and
+  // its address reused by the next frame's, so it is never looked up: it has no other user.
   int of(const GlbMesh& mesh) {
     const GlbTexture& t = mesh.texture;
     const bool textured = t.image && !mesh.uvs.empty();
+    const bool lasting = !textured || t.image.use_count() == 0;
     const Key key{textured ? t.image.get() : nullptr, textured ? int(t.wrap) : 0, textured && t.mipmaps};
+    if (!lasting) return add_material(t);
     if (const auto it = materials_.find(key); it != materials_.end()) return it->second;
-    tinygltf::Material material;
-    material.name = "blobtex";
-    material.pbrMetallicRoughness.metallicFactor = 0;
-    material.pbrMetallicRoughness.roughnessFactor = 0.8;
-    if (textured) material.pbrMetallicRoughness.baseColorTexture.index = texture(t);
-    model_.materials.push_back(material);
-    return materials_[key] = static_cast<int>(model_.materials.size()) - 1;
+    return materials_[key] = add_material(textured ? &t : nullptr);
   }
+
+  int images() const { return static_cast<int>(model_.images.size()); }
 
  private:
   using Key = std::tuple<const Image*, int, bool>;
 
+  int add_material(const GlbTexture& t) { return add_material(&t); }
+  int add_material(const GlbTexture* t) {
+    tinygltf::Material material;
+    material.name = "blobtex";
+    material.pbrMetallicRoughness.metallicFactor = 0;
+    material.pbrMetallicRoughness.roughnessFactor = 0.8;
+    if (t) material.pbrMetallicRoughness.baseColorTexture.index = texture(*t);
+    model_.materials.push_back(material);
+    return static_cast<int>(model_.materials.size()) - 1;
+  }
+
   int texture(const GlbTexture& t) {
     int source = 0;
-    if (const auto it = images_.find(t.image.get()); it != images_.end()) source = it->second;
+    const bool lasting = t.image.use_count() == 0;
+    if (const auto it = images_.find(t.image.get()); lasting && it != images_.end()) source = it->second;
     else {
       const std::vector<unsigned char> png = encode_png(*t.image);
       tinygltf::Image img;
       img.bufferView = add_view(model_, png.data(), png.size(), 0);
       img.mimeType = "image/png";
       model_.images.push_back(img);
-      source = images_[t.image.get()] = static_cast<int>(model_.images.size()) - 1;
+      source = static_cast<int>(model_.images.size()) - 1;
+      if (lasting) images_[t.image.get()] = source;
     }
     tinygltf::Sampler sampler;
     sampler.magFilter = TINYGLTF_TEXTURE_FILTER_LINEAR;
@@ -247,42 +261,77 @@ void write_glb(const GlbMesh& mesh, const Vec3& up, const std::filesystem::path&
   write_model(model, path);
 }
 
+struct GlbFlipbook::State {
+  tinygltf::Model model = new_model();
+  Materials materials{model};
+  tinygltf::Animation animation;
+  int frames = 0, added = 0;
+  double fps = 24;
+  Vec3 up = Vec3::UnitZ();
+  bool first = true;  // no frame with a mesh yet
+};
+
+GlbFlipbook::GlbFlipbook(int frames, double fps, const Vec3& up) : state_(std::make_unique<State>()) {
+  if (frames < 0) throw std::invalid_argument("GlbFlipbook: a negative frame count");
+  if (!(fps > 0)) throw std::invalid_argument("GlbFlipbook: fps must be positive");
+  state_->frames = frames;
+  state_->fps = fps;
+  state_->up = up;
+  state_->animation.name = "frames";
+}
+
+GlbFlipbook::~GlbFlipbook() = default;
+
+void GlbFlipbook::add(const GlbMesh& frame, const std::string& name) {
+  State& s = *state_;
+  if (s.added >= s.frames) throw std::invalid_argument("GlbFlipbook: more frames than announced");
+  const int k = s.added++;
+  if (frame.indices.empty()) return;  // an empty surface: nothing to show in its time
+  tinygltf::Model& model = s.model;
+  if (s.first) {  // the root, before the first frame's node
+    tinygltf::Node root;
+    root.name = "blobtex";
+    root.rotation = up_turn(s.up);
+    model.nodes.push_back(root);
+  }
+  // The buffer grows to about the frames so far, scaled to all of them, not to twice its size.
+  auto& buffer = model.buffers[0].data;
+  const std::size_t estimate = buffer.size() + (frame.positions.size() + frame.normals.size() + frame.uvs.size()) * 4 +
+                               frame.indices.size() * 4 + 4096;
+  if (estimate > buffer.capacity())
+    buffer.reserve(std::max(estimate, estimate / std::size_t(k + 1) * std::size_t(s.frames) + estimate / 16));
+  tinygltf::Node node;
+  node.name = name;
+  node.mesh = add_mesh(model, s.materials, frame);
+  if (!s.first) node.scale = {0, 0, 0};  // without playback, the first frame with a mesh shows alone
+  s.first = false;
+  model.nodes.push_back(node);
+  const int index = static_cast<int>(model.nodes.size()) - 1;
+  model.nodes[0].children.push_back(index);
+  if (s.frames > 1) add_frame_keys(model, s.animation, index, k, s.frames, s.fps);
+}
+
+int GlbFlipbook::images() const { return state_->materials.images(); }
+
+void GlbFlipbook::write(const std::filesystem::path& path) {
+  State& s = *state_;
+  if (s.added != s.frames) throw std::invalid_argument("GlbFlipbook: fewer frames than announced");
+  if (!s.first) {
+    if (s.frames > 1) s.model.animations.push_back(s.animation);
+    tinygltf::Scene scene;
+    scene.nodes.push_back(0);
+    s.model.scenes.push_back(scene);
+    s.model.defaultScene = 0;
+  }
+  write_model(s.model, path);
+}
+
 void write_glb_frames(std::span<const GlbMesh> frames, std::span<const std::string> names, double fps,
                       const Vec3& up, const std::filesystem::path& path) {
   if (frames.size() != names.size()) throw std::invalid_argument("write_glb_frames: a name for every frame");
-  if (!(fps > 0)) throw std::invalid_argument("write_glb_frames: fps must be positive");
-  tinygltf::Model model = new_model();
-  const int n = static_cast<int>(frames.size());
-  bool any = false;
-  for (const GlbMesh& f : frames) any = any || !f.indices.empty();
-  if (any) {
-    Materials materials(model);
-    tinygltf::Node root;
-    root.name = "blobtex";
-    root.rotation = up_turn(up);
-    model.nodes.push_back(root);
-    tinygltf::Animation animation;
-    animation.name = "frames";
-    bool first = true;
-    for (int k = 0; k < n; ++k) {
-      if (frames[k].indices.empty()) continue;  // an empty surface: nothing to show in its time
-      tinygltf::Node node;
-      node.name = names[k];
-      node.mesh = add_mesh(model, materials, frames[k]);
-      if (!first) node.scale = {0, 0, 0};  // without playback, the first frame with a mesh shows alone
-      first = false;
-      model.nodes.push_back(node);
-      const int index = static_cast<int>(model.nodes.size()) - 1;
-      model.nodes[0].children.push_back(index);
-      if (n > 1) add_frame_keys(model, animation, index, k, n, fps);
-    }
-    if (n > 1) model.animations.push_back(animation);
-    tinygltf::Scene scene;
-    scene.nodes.push_back(0);
-    model.scenes.push_back(scene);
-    model.defaultScene = 0;
-  }
-  write_model(model, path);
+  GlbFlipbook book(static_cast<int>(frames.size()), fps, up);
+  for (std::size_t k = 0; k < frames.size(); ++k) book.add(frames[k], names[k]);
+  book.write(path);
 }
 
 }  // namespace blobtex

@@ -54,6 +54,21 @@ void write_glb(const GlbMesh& mesh, const Vec3& up, const std::filesystem::path&
 void write_glb_frames(std::span<const GlbMesh> frames, std::span<const std::string> names, double fps,
                       const Vec3& up, const std::filesystem::path& path);
 
+// write_glb_frames a frame at a time: each frame's data goes into the file's buffer as it is
+// added (in frame order), so that a long sequence is not also held as its meshes. The same bytes.
+class GlbFlipbook {
+ public:
+  GlbFlipbook(int frames, double fps, const Vec3& up);
+  ~GlbFlipbook();
+  void add(const GlbMesh& frame, const std::string& name);  // frame k at its k-th call
+  int images() const;                                        // images embedded so far
+  void write(const std::filesystem::path& path);             // after every frame was added
+
+ private:
+  struct State;
+  std::unique_ptr<State> state_;
+};
+
 // The .glb mesh of a textured surface, as export_textured_mesh writes it: a color-blend
 // surface's layers baked into one atlas (`atlas`; *is_atlas set), else its seams split and its
 // uvs in the texture's placement, with the scene's texture borrowed from `textures` (which must
