@@ -83,7 +83,7 @@ int run_flipbook(const Options& o) {
               << " particles did not reach the support (given its closest point)\n";
   if (!o.quiet)
     std::cerr << "blobtex: wrote " << o.output << ": frames " << first << ".." << last - 1 << " (" << f.frames
-              << " frames, " << f.triangles << " triangles, " << f.images << (f.images == 1 ? " image, " : " images, ")
+              << (f.frames == 1 ? " frame, " : " frames, ") << f.triangles << " triangles, " << f.images << (f.images == 1 ? " image, " : " images, ")
               << f.duration << " s at " << anim.fps << " fps; " << f.seconds / f.frames << " s per frame)\n";
   return 0;
 }
