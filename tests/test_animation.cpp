@@ -13,6 +13,7 @@
 #include <cstdlib>
 #include <cstring>
 #include <filesystem>
+#include <numbers>
 #include <fstream>
 #include <set>
 #include <sstream>
@@ -163,6 +164,40 @@ TEST(Sliding, RigidMotionOfALonePrimitiveIsZero) {
   // The same support held still instead (single) slides by many texels.
   const SlidingMeasure fixed = measure_sliding(with_method(scene, variant(Method::single)), s);
   EXPECT_GT(fixed.mean, 10);
+}
+
+// Texture keys move the texture itself over the surface, and the sliding measure counts it: a
+// lone blob in a concentric sphere (a still mapping) under a texture whose offset runs u from 0
+// to 0.25 over the animation slides by 0.25·t·sin(πv)·width texels at a point of latitude v.
+TEST(Sliding, TextureKeysSlideByTheirOffset) {
+  Scene scene = parse_scene(R"({"blobtex": 1, "textures": {"c": {"checker": {"cells": [8, 4]},
+      "keys": [{"time": 0, "offset": [0, 0]}, {"time": 1, "offset": [0.25, 0]}]}},
+    "model": {"point": {"center": [0, 0, 0], "radius": 1}},
+    "texturing": {"support": {"sphere": {"center": [0, 0, 0], "radius": 1.5}}, "texture": "c"},
+    "animation": {"frames": 5}})",
+                            "keyed.json");
+  SlidingSettings s;
+  s.resolution = 24;
+  const SlidingSamples samples = sliding_samples(scene, s);
+  ASSERT_GT(samples.points.size(), 100u);
+  const SlidingMeasure m = measure_sliding(scene, samples, s);
+  ASSERT_EQ(m.frames, 4);
+  const Field field(scene.model, scene.iso, 0);
+  const TexturingResult uv = compute_texture_coordinates(scene, field, 0, samples.points);
+  const double width = Texture(scene.textures.at("c")).width();
+  double sum = 0, top = 0;
+  for (int f = 1; f <= 4; ++f)
+    for (const Vec2& p : uv.layers[0].uvs) {
+      const double d = 0.25 * (f / 4.0) * std::sin(std::numbers::pi * p.y()) * width;
+      sum += d;
+      top = std::max(top, d);
+    }
+  EXPECT_EQ(m.samples, 4 * static_cast<long long>(samples.points.size()));
+  EXPECT_NEAR(m.mean, sum / double(m.samples), 1e-9 * width);
+  EXPECT_NEAR(m.max, top, 1e-9 * width);
+  // Without the keys the same mapping does not slide.
+  scene.textures.at("c").keys.clear();
+  EXPECT_LT(measure_sliding(scene, samples, s).max, 1e-6);
 }
 
 TEST(Sliding, NeedsAnAnimation) {

@@ -55,27 +55,36 @@ std::vector<PointUv> uvs_at(const Scene& scene, const Field& field, double time,
   return out;
 }
 
-// Texels between two (u,v) of one layer: u wrapped when periodic and shortened to the length of
-// its parallel on a sphere, then the texture's scale and rotation, then its size.
+// Texels between a layer's (u,v) a at the reference time and b at a later one: b − a plus, for a
+// texture with keys, the placement's own motion at a (P_now(a) − P_then(a), taken back to the
+// support's (u,v) through P_now), u wrapped when periodic and shortened to the length of its
+// parallel on a sphere, then the texture's scale and rotation now, then its size.
 struct TexelMetric {
-  Vec2 scale = Vec2::Ones();
-  double cos = 1, sin = 0;
+  UvPlacement now, then;  // the texture's placement at the two times
   double width = 1, height = 1;
   bool periodic = true;
   bool poles = false;  // sphere: a parallel's length is sin(πv), and u means nothing at a pole
 
+  // P_now⁻¹'s linear part applied to a texture-space change x: rotated back, then unscaled.
+  Vec2 unplace(const Vec2& x) const {
+    const Vec2 r(now.cos * x.x() + now.sin * x.y(), -now.sin * x.x() + now.cos * x.y());
+    return r.cwiseQuotient(now.scale);
+  }
+
   double operator()(const Vec2& a, const Vec2& b) const {
-    Vec2 d = b - a;
+    Vec2 d = b - a + unplace(now(a) - then(a));
     if (periodic) d.x() -= std::round(d.x());
     if (poles) d.x() *= std::sin(std::numbers::pi * std::clamp(0.5 * (a.y() + b.y()), 0.0, 1.0));
-    d = d.cwiseProduct(scale);
-    const Vec2 r(cos * d.x() - sin * d.y(), sin * d.x() + cos * d.y());
+    d = d.cwiseProduct(now.scale);
+    const Vec2 r(now.cos * d.x() - now.sin * d.y(), now.sin * d.x() + now.cos * d.y());
     return std::hypot(r.x() * width, r.y() * height);
   }
 };
 
-std::vector<TexelMetric> metrics(const Scene& scene, const TexturingResult& result) {
-  const auto textures = load_textures(scene);
+// Each layer's metric between the reference time `then` and `now` (texture keys: its placement
+// at each).
+std::vector<TexelMetric> metrics(const Scene& scene, const TexturingResult& result, const TextureSet& textures,
+                                 double then, double now) {
   std::vector<TexelMetric> out;
   for (const UvLayer& layer : result.layers) {
     TexelMetric m;
@@ -84,10 +93,8 @@ std::vector<TexelMetric> metrics(const Scene& scene, const TexturingResult& resu
     auto spec = scene.textures.find(layer.texture);
     auto tex = textures.find(layer.texture);
     if (spec != scene.textures.end() && tex != textures.end()) {
-      m.scale = spec->second.scale;
-      const double a = spec->second.rotation_degrees * std::numbers::pi / 180;
-      m.cos = std::cos(a);
-      m.sin = std::sin(a);
+      m.now = UvPlacement(spec->second.at(now));
+      m.then = UvPlacement(spec->second.at(then));
       m.width = tex->second.width();
       m.height = tex->second.height();
     }
@@ -154,7 +161,7 @@ SlidingMeasure measure_sliding(const Scene& scene, const SlidingSamples& samples
   const std::vector<PointUv> reference =
       uvs_at(scene, field0, samples.first_time, samples.points, samples.primitive, result);
   m.counts.add(result.counts);
-  const std::vector<TexelMetric> metric = metrics(scene, result);
+  const TextureSet textures = load_textures(scene);  // for their sizes
 
   const std::vector<int> frames = compared_frames(samples.first_frame, anim.frames, settings.max_frames);
   m.frames = static_cast<int>(frames.size());
@@ -171,6 +178,8 @@ SlidingMeasure measure_sliding(const Scene& scene, const SlidingSamples& samples
     }
     const std::vector<PointUv> now = uvs_at(scene, field, t, carried, samples.primitive, result);
     m.counts.add(result.counts);
+    // The frame's layers name the same textures as the reference's, in the same order.
+    const std::vector<TexelMetric> metric = metrics(scene, result, textures, samples.first_time, t);
     for (std::size_t k = 0; k < now.size(); ++k) {
       if (!reference[k].valid || !now[k].valid) {
         ++m.skipped;
