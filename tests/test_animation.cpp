@@ -287,7 +287,7 @@ std::string ply_header(const fs::path& p) {
 }
 
 // A mesh sequence holds, per frame, the mesh export_textured_mesh writes for that frame's time:
-// the seam-split textured mesh, vertex for vertex, with its texture image beside it.
+// the seam-split textured mesh, vertex for vertex; the frames share one texture image.
 TEST(Frames, MeshSequenceHoldsEachFramesTexturedMesh) {
   const Scene scene = load_scene(tiny_scene());
   FrameSettings s;
@@ -296,8 +296,7 @@ TEST(Frames, MeshSequenceHoldsEachFramesTexturedMesh) {
   s.mesh_format = ".ply";
   s.output_dir = scratch() / "plys";
   const FramesResult r = render_frames(scene, s);
-  EXPECT_EQ(names(s.output_dir), (std::set<std::string>{"frame_0001.ply", "frame_0001_texture.png", "frame_0002.ply",
-                                                        "frame_0002_texture.png"}));
+  EXPECT_EQ(names(s.output_dir), (std::set<std::string>{"frame_0001.ply", "frame_0002.ply", "frames_texture.png"}));
   ASSERT_EQ(r.files.size(), 2u);
   long long particles = 0;
   for (int k = 0; k < 2; ++k) {

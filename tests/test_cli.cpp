@@ -180,8 +180,16 @@ TEST(Cli, MeshExportsLeaveRendersOfTheSameNameAlone) {
   const std::string frame = contents(dir / "frame_0001.png");
   ASSERT_EQ(run("animate " + demo.string() + " -o " + dir.string() + " --frames 0:2 --resolution 16 --meshes obj -q").code, 0);
   EXPECT_EQ(contents(dir / "frame_0001.png"), frame);
-  EXPECT_TRUE(fs::exists(dir / "frame_0001_texture.png"));
-  EXPECT_NE(contents(dir / "frame_0001.mtl").find("map_Kd frame_0001_texture.png\n"), std::string::npos);
+  // The frames share one texture image, written once.
+  EXPECT_FALSE(fs::exists(dir / "frame_0001_texture.png"));
+  EXPECT_EQ(blobtex::read_image(dir / "frames_texture.png").width, 1024);
+  for (const char* mtl : {"frame_0000.mtl", "frame_0001.mtl"})
+    EXPECT_NE(contents(dir / mtl).find("map_Kd frames_texture.png\n"), std::string::npos) << mtl;
+  // A color-blend frame's atlas is its own.
+  const fs::path fig07 = fs::path(BLOBTEX_SOURCE_DIR) / "scenes/paper/fig07.json", atlases = scratch() / "atlases";
+  ASSERT_EQ(run("animate " + fig07.string() + " -o " + atlases.string() + " --frames 0:2 --resolution 16 --meshes obj -q").code, 0);
+  EXPECT_FALSE(fs::exists(atlases / "frames_texture.png"));
+  EXPECT_NE(contents(atlases / "frame_0000_texture.png"), contents(atlases / "frame_0001_texture.png"));
 }
 
 TEST(Cli, ExportWritesObjWithMaterialAndTexture) {

@@ -79,6 +79,12 @@ struct MeshExportSettings {
   // Turn the vertex data (positions and normals) so that the camera's up is +Y, the up of most
   // tools that read OBJ and PLY. Off: scene coordinates (a .glb's node then carries the turn).
   bool y_up = false;
+  // An .obj's or .ply's texture image (one uv set; a baked atlas always goes beside its mesh) is
+  // written to this file, in the mesh's folder, instead of <stem>_texture.png; with
+  // `write_texture` false it is only named (another call writes it): the frames of a mesh
+  // sequence share one image.
+  std::optional<std::filesystem::path> texture_file;
+  bool write_texture = true;
 };
 
 // Writes the mesh by extension: .obj (+ .mtl and the texture image beside it when textured),

@@ -10,6 +10,7 @@
 #include <tbb/parallel_for.h>
 #include <tbb/task_arena.h>
 
+#include <atomic>
 #include <chrono>
 #include <cstdio>
 #include <mutex>
@@ -137,12 +138,19 @@ FramesResult render_frames(const Scene& input, const FrameSettings& s) {
   const int n = last - first;
   FramesResult result;
   result.files.resize(n);
+  // A mesh sequence's frames share the texture image (its placement is in each frame's uvs): the
+  // first frame to be exported writes it, once, not a copy a frame. Atlases stay a frame's own.
+  MeshExportSettings mesh_export = s.mesh_export;
+  if (meshes && s.mesh_format != ".glb") mesh_export.texture_file = s.output_dir / "frames_texture.png";
+  std::atomic<bool> texture_claimed{false};
   result.counts = for_each_frame(n, s.progress, s.cancel, [&](int k, const Progress& p) {
     const double time = anim.time_of_frame(first + k);
     if (meshes) {
       const TexturedMesh mesh = frame_mesh(scene, time, s.resolution, has_texturing(scene), p);
       result.files[k] = frame_path(s.output_dir, first + k, s.mesh_format);
-      export_textured_mesh(scene, mesh, textures, result.files[k], s.mesh_export);
+      MeshExportSettings e = mesh_export;
+      e.write_texture = !texture_claimed.exchange(true);
+      export_textured_mesh(scene, mesh, textures, result.files[k], e);
       return mesh.texturing.counts;
     }
     TraceCounts counts;

@@ -146,25 +146,31 @@ const Texture* mesh_texture(const TexturedMesh& t, const TextureSet& textures) {
 
 // The OBJ with its material and texture image beside it; the OBJ goes last so a complete OBJ
 // never points at a missing material.
-void write_textured_obj(const TriangleMesh& mesh, const Image& image, bool clamp, const fs::path& path) {
+// `png` written (unless `write_image` is false: another call writes it), then the MTL, then the OBJ.
+void write_textured_obj(const TriangleMesh& mesh, const Image& image, bool clamp, const fs::path& path,
+                        const fs::path& png, bool write_image = true) {
   fs::path mtl = path;
   mtl.replace_extension(".mtl");
-  const fs::path png = texture_image_path(path);
-  write_png(image, png);
+  if (write_image) write_png(image, png);
   write_material(mtl, png, clamp);
   write_obj(mesh, path, mtl);
 }
 
-// What a file of `mesh` and `image` holds (an empty surface's .glb holds no image); `beside`:
-// the mesh file whose texture image was written beside it.
+// Where a one-uv-set mesh's texture image goes (MeshExportSettings::texture_file, else beside it).
+fs::path image_path(const fs::path& mesh, const MeshExportSettings& settings) {
+  return settings.texture_file ? *settings.texture_file : texture_image_path(mesh);
+}
+
+// What a file of `mesh` and `image` holds (an empty surface's .glb holds no image); `file`: where
+// the image was written, when not embedded.
 MeshFile written(const TriangleMesh& mesh, const Image* image = nullptr, bool atlas = false,
-                 const fs::path* beside = nullptr) {
+                 const fs::path* file = nullptr) {
   MeshFile f;
   f.vertices = mesh.positions.size();
   f.triangles = mesh.triangles.size();
   f.uv_sets = mesh.uvs.empty() ? 0 : 1;
   if (image && f.triangles > 0) f.image_width = image->width, f.image_height = image->height, f.atlas = atlas;
-  if (image && beside) f.image_file = texture_image_path(*beside);
+  if (image && file) f.image_file = *file;
   return f;
 }
 
@@ -256,32 +262,34 @@ MeshFile without_image(const Scene& scene, const TexturedMesh& textured, const E
 }
 
 MeshFile write_obj_file(const Scene& scene, const TexturedMesh& textured, const TextureSet& textures,
-                        const fs::path& path, const AtlasSettings& settings, const Eigen::Quaterniond* turn) {
-  if (layered(textured)) {
-    BakedAtlas atlas = baked(scene, textured, textures, path, settings);
+                        const fs::path& path, const MeshExportSettings& settings, const Eigen::Quaterniond* turn) {
+  if (layered(textured)) {  // a frame's own atlas: always beside it
+    BakedAtlas atlas = baked(scene, textured, textures, path, settings.atlas);
     turn_mesh(atlas.mesh, turn);
-    write_textured_obj(atlas.mesh, atlas.image, true, path);
-    return written(atlas.mesh, &atlas.image, true, &path);
+    const fs::path png = texture_image_path(path);
+    write_textured_obj(atlas.mesh, atlas.image, true, path, png);
+    return written(atlas.mesh, &atlas.image, true, &png);
   }
   const Texture* texture = mesh_texture(textured, textures);
   if (!texture)
     return without_image(scene, textured, turn, [&](const TriangleMesh& m) { write_obj(m, path); });
   const ImageBeside b = with_image(scene, textured, *texture, turn);
-  write_textured_obj(b.mesh, *b.image, b.clamp, path);
-  return written(b.mesh, b.image, false, &path);
+  const fs::path png = image_path(path, settings);
+  write_textured_obj(b.mesh, *b.image, b.clamp, path, png, settings.write_texture);
+  return written(b.mesh, b.image, false, &png);
 }
 
 // A one-layer PLY (u v s t), with its texture image beside it named by a TextureFile comment.
 MeshFile write_ply_file(const Scene& scene, const TexturedMesh& textured, const TextureSet& textures,
-                        const fs::path& path, const Eigen::Quaterniond* turn) {
+                        const fs::path& path, const MeshExportSettings& settings, const Eigen::Quaterniond* turn) {
   const Texture* texture = mesh_texture(textured, textures);
   if (!texture)
     return without_image(scene, textured, turn, [&](const TriangleMesh& m) { write_ply(m, path); });
   const ImageBeside b = with_image(scene, textured, *texture, turn);
-  const fs::path png = texture_image_path(path);
-  write_png(*b.image, png);  // first, so that a complete PLY never names a missing image
+  const fs::path png = image_path(path, settings);
+  if (settings.write_texture) write_png(*b.image, png);  // first: a complete PLY never names a missing image
   write_ply(b.mesh, path, png);
-  return written(b.mesh, b.image, false, &path);
+  return written(b.mesh, b.image, false, &png);
 }
 
 void check_extension(const fs::path& path, const std::string& ext) {
@@ -340,14 +348,14 @@ MeshFile export_textured_mesh(const Scene& scene, const TexturedMesh& textured, 
     write_glb(g, turn ? Vec3::UnitY() : scene_up(scene), path);  // turned data need no turning node
     return written(g, is_atlas);
   }
-  if (ext == ".obj") return write_obj_file(scene, textured, textures, path, settings.atlas, turn);
+  if (ext == ".obj") return write_obj_file(scene, textured, textures, path, settings, turn);
   if (layered(textured)) {
     write_layered_ply(scene, textured, path, turn);
     MeshFile f = written(textured.mesh);
     f.uv_sets = int(textured.texturing.layers.size());
     return f;
   }
-  return write_ply_file(scene, textured, textures, path, turn);
+  return write_ply_file(scene, textured, textures, path, settings, turn);
 }
 
 void check_trajectory_format(const fs::path& path) {
