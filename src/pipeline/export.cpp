@@ -144,9 +144,8 @@ const Texture* mesh_texture(const TexturedMesh& t, const TextureSet& textures) {
   return it == textures.end() ? nullptr : &it->second;
 }
 
-// The OBJ with its material and texture image beside it; the OBJ goes last so a complete OBJ
-// never points at a missing material.
-// `png` written (unless `write_image` is false: another call writes it), then the MTL, then the OBJ.
+// The OBJ with its material and texture image `png` (written here unless `write_image` is false:
+// another call writes it); the OBJ goes last so a complete OBJ never points at a missing material.
 void write_textured_obj(const TriangleMesh& mesh, const Image& image, bool clamp, const fs::path& path,
                         const fs::path& png, bool write_image = true) {
   fs::path mtl = path;
