@@ -2,7 +2,8 @@
 # Checks blobtex's .glb exports with the Khronos glTF validator (the npm package
 # gltf-validator): every bundled scene that exports to .glb (color-blend ones through their
 # baked atlas), an empty surface, two frames of `animate --meshes glb`, and animated .glb
-# flipbooks (`animate -o FILE.glb`) of a single-support and a color-blend scene. Prints each file's
+# flipbooks (`animate -o FILE.glb`) of a single-support and a color-blend scene, and quantized
+# ones (`--quantize`). Prints each file's
 # errors and warnings; exits 1 when any file has an error. Not part of the test suite, which
 # needs nothing outside Debian's packages: this script installs Debian's nodejs and npm when node
 # is missing, and the validator into BUILD/tools/.
@@ -48,5 +49,11 @@ printf '%s\n' '{"blobtex": 1, "iso": 5, "textures": {"c": {"checker": {"cells": 
 "$cli" animate "$root/scenes/demo.json" -o "$out/frames" --meshes glb --frames 0:2 --resolution 48 --quiet
 "$cli" animate "$root/scenes/demo.json" -o "$out/demo-flipbook.glb" --frames 0:6 --resolution 48 --quiet
 "$cli" animate "$root/scenes/paper/fig07.json" -o "$out/fig07-flipbook.glb" --frames 0:3 --resolution 32 --atlas 256 --quiet
-files+=("$out/empty.glb" "$out"/frames/*.glb "$out/demo-flipbook.glb" "$out/fig07-flipbook.glb")
+# Quantized (KHR_mesh_quantization): a mesh with uvs in [0, 1] (the demo's) and one past it (the
+# label's repeats), and a flipbook.
+"$cli" export "$root/scenes/demo.json" -o "$out/demo-quantized.glb" --quantize --resolution 48 --quiet
+"$cli" export "$root/scenes/textures/scrolling-label.json" -o "$out/label-quantized.glb" --quantize --resolution 48 --quiet
+"$cli" animate "$root/scenes/demo.json" -o "$out/demo-flipbook-quantized.glb" --frames 0:6 --resolution 48 --quantize --quiet
+files+=("$out/empty.glb" "$out"/frames/*.glb "$out/demo-flipbook.glb" "$out/fig07-flipbook.glb" "$out/demo-quantized.glb"
+        "$out/label-quantized.glb" "$out/demo-flipbook-quantized.glb")
 node "$tools/validate.mjs" "${files[@]}"

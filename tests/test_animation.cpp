@@ -553,6 +553,44 @@ TEST(AnimateCli, GlbOutputIsOneAnimatedMesh) {
   EXPECT_EQ(run_cli("animate " + scene.string() + " -o " + (scratch() / "atlas-pngs").string() + " --atlas 256 -q", &err), 2);
   EXPECT_NE(err.find("--atlas"), std::string::npos) << err;
   EXPECT_FALSE(fs::exists(scratch() / "atlas-pngs"));
+  // --quantize: a quantized flipbook; refused where the output is not glTF.
+  const fs::path quantized = scratch() / "cli-quantized.glb";
+  ASSERT_EQ(run_cli("animate " + scene.string() + " -o " + quantized.string() + " --frames 0:2 --quantize -q"), 0);
+  EXPECT_EQ(load_glb(quantized).extensionsRequired, std::vector<std::string>{"KHR_mesh_quantization"});
+  for (const std::string& extra : {"--meshes ply", "--meshes obj", ""}) {
+    const fs::path dir = scratch() / "quantized-refused";
+    EXPECT_EQ(run_cli("animate " + scene.string() + " -o " + dir.string() + " --quantize " + extra + " -q", &err), 2) << extra;
+    EXPECT_NE(err.find("--quantize"), std::string::npos) << err;
+    EXPECT_FALSE(fs::exists(dir)) << extra;
+  }
+  EXPECT_EQ(run_cli("export " + scene.string() + " -o " + (scratch() / "q.obj").string() + " --quantize -q", &err), 2);
+  EXPECT_FALSE(fs::exists(scratch() / "q.obj"));
+}
+
+// A quantized flipbook: each frame's node moves its grid to the frame's centre and shows it at
+// the grid's scale, which its STEP keys take instead of 1 (0 hides it, as before).
+TEST(Flipbook, QuantizedFramesShowAtTheirGridsScale) {
+  TriangleMesh a;
+  a.positions = {Vec3(0, 0, 0), Vec3(2, 0, 0), Vec3(0, 1, 0)};
+  a.normals.assign(3, Vec3::UnitZ());
+  a.triangles = {Eigen::Vector3i(0, 1, 2)};
+  TriangleMesh b = a;
+  for (Vec3& p : b.positions) p = 3 * p + Vec3(1, 1, 1);
+  const fs::path path = scratch() / "quantized-frames.glb";
+  GlbFlipbook book(2, 10, Vec3::UnitY(), true);
+  book.add(encode_glb_mesh(a, {}), "a");
+  book.add(encode_glb_mesh(b, {}), "b");
+  book.write(path);
+  const tinygltf::Model m = load_glb(path);
+  ASSERT_EQ(m.nodes.size(), 3u);
+  EXPECT_EQ(m.nodes[1].scale, (std::vector<double>{1, 1, 1}));  // a's half side: x spans 0 … 2
+  EXPECT_EQ(m.nodes[1].translation, (std::vector<double>{1, 0.5, 0}));
+  EXPECT_EQ(m.nodes[2].scale, (std::vector<double>{0, 0, 0}));  // hidden without playback
+  EXPECT_EQ(m.nodes[2].translation, (std::vector<double>{4, 2.5, 1}));
+  EXPECT_DOUBLE_EQ(step_scale(m, 1, 0.05), 1);
+  EXPECT_DOUBLE_EQ(step_scale(m, 1, 0.15), 0);
+  EXPECT_DOUBLE_EQ(step_scale(m, 2, 0.05), 0);
+  EXPECT_DOUBLE_EQ(step_scale(m, 2, 0.15), 3);  // b's half side: 3 × a's
 }
 
 TEST(AnimateCli, SliceMatchesTheFullRun) {

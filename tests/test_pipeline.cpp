@@ -3,10 +3,12 @@
 #include "blobtex/pipeline.hpp"
 #include "blobtex/raytrace.hpp"
 #include "blobtex/scene.hpp"
+#include "pipeline/gltf.hpp"
 
 #include <gtest/gtest.h>
 #include <tiny_gltf.h>
 
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <numbers>
@@ -646,6 +648,97 @@ TEST(Export, ColorBlendOfOnePrimitiveCarriesThatPrimitivesTexture) {
   for (std::size_t k = 0; k < vt.size(); ++k) ASSERT_NEAR(vt[k].x(), 2 * split.uvs[k].x(), 1e-6) << k;
   for (const fs::path& p : {obj, ply, glb, texture_image_path(obj), texture_image_path(ply), temp("one.mtl")})
     fs::remove(p);
+}
+
+// An accessor's values as doubles, `normalized` integers divided by their type's largest value
+// (KHR_mesh_quantization), in the bufferView's stride.
+std::vector<double> accessor_values(const tinygltf::Model& m, int index) {
+  const tinygltf::Accessor& a = m.accessors[size_t(index)];
+  const tinygltf::BufferView& v = m.bufferViews[size_t(a.bufferView)];
+  const unsigned char* base = m.buffers[size_t(v.buffer)].data.data() + v.byteOffset + a.byteOffset;
+  const int n = tinygltf::GetNumComponentsInType(a.type), size = tinygltf::GetComponentSizeInBytes(a.componentType);
+  const size_t stride = v.byteStride ? v.byteStride : size_t(n * size);
+  std::vector<double> out;
+  for (size_t i = 0; i < a.count; ++i)
+    for (int c = 0; c < n; ++c) {
+      const unsigned char* p = base + i * stride + size_t(c * size);
+      double x = 0;
+      switch (a.componentType) {
+        case TINYGLTF_COMPONENT_TYPE_FLOAT: { float f; std::memcpy(&f, p, 4); x = f; break; }
+        case TINYGLTF_COMPONENT_TYPE_SHORT: { std::int16_t s; std::memcpy(&s, p, 2); x = a.normalized ? s / 32767.0 : s; break; }
+        case TINYGLTF_COMPONENT_TYPE_UNSIGNED_SHORT: { std::uint16_t s; std::memcpy(&s, p, 2); x = a.normalized ? s / 65535.0 : s; break; }
+        case TINYGLTF_COMPONENT_TYPE_BYTE: { std::int8_t s; std::memcpy(&s, p, 1); x = a.normalized ? s / 127.0 : s; break; }
+        default: ADD_FAILURE() << "component type " << a.componentType;
+      }
+      out.push_back(x);
+    }
+  return out;
+}
+
+// --quantize (KHR_mesh_quantization, required): 16-bit positions on the mesh's box, which the
+// node scales back (one factor for all axes) and moves; byte normals; 16-bit uvs where they all
+// lie in [0, 1], floats where not. Decoded, every value is within its grid step of the float file's.
+TEST(Export, QuantizedGlbDecodesToTheFloatMeshWithinItsGrid) {
+  TriangleMesh mesh;
+  mesh.positions = {Vec3(-1, 2, 0.5), Vec3(3, 2.5, 0.25), Vec3(0.5, 4, 1), Vec3(1.2, 2.2, 0.4)};
+  for (const Vec3& n : {Vec3(0, 0, 1), Vec3(1, 2, 3), Vec3(-1, 0, 0.2), Vec3(0.3, -0.7, 0.5)}) mesh.normals.push_back(n.normalized());
+  mesh.triangles = {Eigen::Vector3i(0, 1, 2), Eigen::Vector3i(0, 3, 1)};
+  const Image image = Image::filled(4, 4, Color(1, 0, 0));
+  const Vec3 up(0, 0, 1);
+  for (const double reach : {1.0, 1.5}) {  // uvs within [0, 1], then past it
+    SCOPED_TRACE(reach);
+    mesh.uvs = {Vec2(0, 0), Vec2(reach, 0.25), Vec2(0.5, 1), Vec2(0.125, 0.5)};
+    const GlbMesh g = encode_glb_mesh(mesh, {borrowed(image), Wrap::repeat, true});
+    const fs::path plain = temp("plain.glb"), packed = temp("quantized.glb");
+    write_glb(g, up, plain, false);
+    write_glb(g, up, packed, true);
+    tinygltf::Model f, q;
+    ASSERT_TRUE(load_glb(plain, f));
+    ASSERT_TRUE(load_glb(packed, q));
+    EXPECT_EQ(q.extensionsRequired, std::vector<std::string>{"KHR_mesh_quantization"});
+    const tinygltf::Primitive &pf = f.meshes[0].primitives[0], &pq = q.meshes[0].primitives[0];
+    const tinygltf::Node& node = q.nodes[0];
+    ASSERT_EQ(node.scale.size(), 3u);
+    EXPECT_EQ(node.scale[0], node.scale[1]);  // one factor: normals keep their directions
+    EXPECT_EQ(node.scale[0], node.scale[2]);
+    EXPECT_EQ(node.rotation, f.nodes[0].rotation);
+    const double half = node.scale[0];
+    EXPECT_DOUBLE_EQ(half, 2.0);  // the box's largest half side (x: −1 … 3)
+    // The node maps q to T + R (half · q): undo T and R to compare in the mesh's own frame.
+    const Eigen::Quaterniond r = turn_to_y(up);
+    const Vec3 t(node.translation[0], node.translation[1], node.translation[2]);
+    const std::vector<double> a = accessor_values(f, pf.attributes.at("POSITION")),
+                              b = accessor_values(q, pq.attributes.at("POSITION"));
+    ASSERT_EQ(a.size(), b.size());
+    for (size_t v = 0; v < a.size() / 3; ++v) {
+      const Vec3 local = r.inverse() * t + half * Vec3(b[3 * v], b[3 * v + 1], b[3 * v + 2]);
+      EXPECT_LT((local - Vec3(a[3 * v], a[3 * v + 1], a[3 * v + 2])).cwiseAbs().maxCoeff(), half / 32767 + 1e-6) << v;
+    }
+    EXPECT_EQ(q.accessors[size_t(pq.attributes.at("POSITION"))].componentType, TINYGLTF_COMPONENT_TYPE_SHORT);
+    const std::vector<double> na = accessor_values(f, pf.attributes.at("NORMAL")), nb = accessor_values(q, pq.attributes.at("NORMAL"));
+    for (size_t k = 0; k < na.size(); ++k) EXPECT_NEAR(nb[k], na[k], 0.5 / 127 + 1e-9) << k;
+    const tinygltf::Accessor& uv = q.accessors[size_t(pq.attributes.at("TEXCOORD_0"))];
+    EXPECT_EQ(uv.componentType, reach <= 1 ? TINYGLTF_COMPONENT_TYPE_UNSIGNED_SHORT : TINYGLTF_COMPONENT_TYPE_FLOAT);
+    const std::vector<double> ua = accessor_values(f, pf.attributes.at("TEXCOORD_0")),
+                              ub = accessor_values(q, pq.attributes.at("TEXCOORD_0"));
+    for (size_t k = 0; k < ua.size(); ++k) EXPECT_NEAR(ub[k], ua[k], 0.5 / 65535 + 1e-9) << k;
+    EXPECT_EQ(accessor_values(q, pq.indices), accessor_values(f, pf.indices));
+    fs::remove(plain);
+    fs::remove(packed);
+  }
+  // A real surface's file: positions 12 → 8 bytes and normals 12 → 4 a vertex.
+  const Scene scene = sphere_mapped_blob();
+  const TexturedMesh t = build_textured_mesh(scene, {});
+  MeshExportSettings quantized;
+  quantized.quantize = true;
+  const fs::path plain = temp("blob.glb"), packed = temp("blob-quantized.glb");
+  export_textured_mesh(scene, t, plain);
+  const MeshFile file = export_textured_mesh(scene, t, packed, quantized);
+  EXPECT_EQ(file.vertices, export_textured_mesh(scene, t, plain).vertices);
+  const double saved = double(fs::file_size(plain) - fs::file_size(packed)) / double(file.vertices);
+  EXPECT_GT(saved, 11.5) << saved << " bytes a vertex";  // 12 less, but for the JSON's few more
+  fs::remove(plain);
+  fs::remove(packed);
 }
 
 // A color-blend mesh to .glb and .obj: its layers baked into one atlas of charts (vertices shared

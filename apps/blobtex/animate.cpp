@@ -53,11 +53,7 @@ void check_video(const std::string& video) {
     throw RunError("--video: ffmpeg not found on PATH (scripts/setup.sh installs Debian's ffmpeg); nothing rendered");
 }
 
-bool is_glb(const std::string& path) {
-  std::string ext = fs::path(path).extension().string();
-  for (char& c : ext) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
-  return ext == ".glb";
-}
+
 
 // `animate -o FILE.glb`: the frames' textured meshes in one animated .glb.
 int run_flipbook(const Options& o) {
@@ -75,6 +71,7 @@ int run_flipbook(const Options& o) {
   s.resolution = o.resolution;
   if (o.atlas) s.atlas.max_side = *o.atlas;
   s.y_up = o.y_up;
+  s.quantize = o.quantize;
   s.progress = bar.callback();
   const MeshAnimationFile f = export_mesh_animation(scene, o.output, s);
   bar.done();
@@ -96,6 +93,8 @@ int run_animate(const Options& o) {
     throw InputError("--atlas: needs --meshes glb|obj or -o FILE.glb (a baked atlas belongs to a mesh)");
   if (o.y_up && o.meshes.empty())
     throw InputError("--y-up: needs --meshes glb|ply|obj or -o FILE.glb (it turns exported meshes)");
+  if (o.quantize && o.meshes != "glb")
+    throw InputError("--quantize: needs --meshes glb or -o FILE.glb (only glTF holds quantized meshes)");
   const Scene scene = load_scene_for(o);
   const bool meshes = !o.meshes.empty();  // an untextured mesh sequence is still a mesh sequence
   if (!meshes && !scene.texturing.support && scene.texturing.method != Method::color_blend)
@@ -114,6 +113,7 @@ int run_animate(const Options& o) {
   if (meshes) s.mesh_format = "." + o.meshes;
   if (o.atlas) s.mesh_export.atlas.max_side = *o.atlas;
   s.mesh_export.y_up = o.y_up;
+  s.mesh_export.quantize = o.quantize;
   s.output_dir = o.output;
   s.progress = bar.callback();
   const FramesResult r = render_frames(scene, s);

@@ -27,6 +27,12 @@ void require_texturing(const Scene& scene) {
 
 }  // namespace
 
+bool is_glb(const std::string& path) {
+  std::string ext = fs::path(path).extension().string();
+  for (char& c : ext) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+  return ext == ".glb";
+}
+
 Scene load_scene_for(const Options& o) {
   Scene scene = load_scene(o.scene);
   if (o.refine) scene.mesh.refine = *o.refine;
@@ -73,6 +79,8 @@ int run_export(const Options& o) {
   const Scene scene = load_scene_for(o);
   const fs::path out = o.output;
   check_mesh_format(out);  // before the work
+  if (o.quantize && !is_glb(out.string()))
+    throw InputError("--quantize: " + out.string() + " is not a .glb (only glTF holds quantized meshes)");
   check_destination(out);
   ProgressBar bar("export", o.quiet);
   PipelineSettings settings;
@@ -84,6 +92,7 @@ int run_export(const Options& o) {
   MeshExportSettings how;
   if (o.atlas) how.atlas.max_side = *o.atlas;
   how.y_up = o.y_up;
+  how.quantize = o.quantize;
   const MeshFile file = export_textured_mesh(scene, mesh, out, how);
   bar.done();
   if (o.quiet) return 0;

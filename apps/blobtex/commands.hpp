@@ -31,6 +31,7 @@ struct Options {
   std::string video;   // animate --video out.mp4|out.gif
   std::string meshes;  // animate --meshes glb|ply|obj (a mesh a frame instead of an image)
   bool y_up = false;  // export / animate --meshes: vertex data with the camera's up as +Y
+  bool quantize = false;  // export / animate to .glb: KHR_mesh_quantization
   std::optional<int> atlas;  // export / animate --meshes: a baked atlas's largest side
   std::string only;    // figures --only 3,10
 };
@@ -48,5 +49,8 @@ int run_figures(const Options& o);
 // stats --sliding: sliding (and ghosting at `time`) of every comparison variant of the scene.
 nlohmann::json sliding_json(const Scene& scene, const Options& o, double time);
 void print_sliding(const nlohmann::json& sliding);
+
+// Whether `path` names a .glb (any case).
+bool is_glb(const std::string& path);
 
 }  // namespace blobtex::cli

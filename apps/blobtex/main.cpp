@@ -41,6 +41,12 @@ CLI::Option* add_atlas(CLI::App* sub, Options& o) {
       ->check(CLI::Range(64, blobtex::SceneLimits::max_texture_side));
 }
 
+void add_quantize(CLI::App* sub, Options& o) {
+  sub->add_flag("--quantize", o.quantize,
+                ".glb: KHR_mesh_quantization, about a third smaller (16-bit positions on the mesh's box, byte "
+                "normals; viewers must support the extension)");
+}
+
 void add_y_up(CLI::App* sub, Options& o) {
   sub->add_flag("--y-up", o.y_up,
                 "turn the vertex data so that the camera's up is +Y (as Blender's and three.js's OBJ readers expect; "
@@ -73,6 +79,7 @@ int main(int argc, char** argv) {
   add_refine(exp, o);
   add_atlas(exp, o);
   add_y_up(exp, o);
+  add_quantize(exp, o);
 
   auto* trace = app.add_subcommand("trace", "write particle trajectories as polylines (.obj or .ply)");
   add_scene(trace, o);
@@ -117,6 +124,7 @@ int main(int argc, char** argv) {
       ->excludes(animate_height);
   add_atlas(animate, o);  // with --meshes or -o FILE.glb (checked by run_animate)
   add_y_up(animate, o);   // with --meshes (checked by run_animate)
+  add_quantize(animate, o);  // with --meshes glb or -o FILE.glb
 
   auto* figures = app.add_subcommand("figures", "regenerate the paper's figures 2-11 from scenes/paper/");
   figures->add_option("-o,--output", o.output, "output folder")->required();

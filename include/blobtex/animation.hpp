@@ -82,6 +82,7 @@ struct MeshAnimationSettings {
   std::optional<int> resolution;    // overrides mesh.resolution
   AtlasSettings atlas;              // a color-blend scene's baked atlas, one a frame
   bool y_up = false;                // the camera's up turned to +Y in the vertex data, not the root node
+  bool quantize = false;            // KHR_mesh_quantization (MeshExportSettings::quantize)
   Progress progress;                // fraction of [first, last) done
   const std::atomic<bool>* cancel = nullptr;  // raise to stop (throws Cancelled)
 };

@@ -29,7 +29,7 @@ MeshAnimationFile export_mesh_animation(const Scene& scene, const fs::path& path
   MeshAnimationFile file;
   // Frames finish in about the order they start: each goes into the file's buffer once those
   // before it are in, and its own mesh is dropped.
-  GlbFlipbook book(n, anim.fps, s.y_up ? Vec3::UnitY() : scene_up(scene));
+  GlbFlipbook book(n, anim.fps, s.y_up ? Vec3::UnitY() : scene_up(scene), s.quantize);
   std::mutex order;
   std::map<int, GlbMesh> waiting;
   int next = 0;

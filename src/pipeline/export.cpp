@@ -344,7 +344,7 @@ MeshFile export_textured_mesh(const Scene& scene, const TexturedMesh& textured, 
   if (ext == ".glb") {
     bool is_atlas = false;
     const GlbMesh g = glb_mesh(scene, textured, textures, settings.atlas, path, &is_atlas, turn);
-    write_glb(g, turn ? Vec3::UnitY() : scene_up(scene), path);  // turned data need no turning node
+    write_glb(g, turn ? Vec3::UnitY() : scene_up(scene), path, settings.quantize);  // turned data need no turning node
     return written(g, is_atlas);
   }
   if (ext == ".obj") return write_obj_file(scene, textured, textures, path, settings, turn);

@@ -11,7 +11,10 @@
 #include <tiny_gltf.h>
 
 #include <algorithm>
+#include <cmath>
 #include <cstring>
+#include <functional>
+#include <type_traits>
 #include <fstream>
 #include <map>
 
@@ -19,8 +22,9 @@ namespace blobtex {
 
 namespace {
 
-// Appends raw bytes to the single buffer, 4-byte aligned, and returns a buffer view on them.
-int add_view(tinygltf::Model& model, const void* data, std::size_t bytes, int target) {
+// Appends raw bytes to the single buffer, 4-byte aligned, and returns a buffer view on them
+// (`stride`: byteStride, for vertex attributes padded to 4 bytes; 0: none).
+int add_view(tinygltf::Model& model, const void* data, std::size_t bytes, int target, int stride = 0) {
   auto& buffer = model.buffers[0].data;
   while (buffer.size() % 4) buffer.push_back(0);
   const std::size_t offset = buffer.size();
@@ -31,15 +35,17 @@ int add_view(tinygltf::Model& model, const void* data, std::size_t bytes, int ta
   view.byteOffset = offset;
   view.byteLength = bytes;
   if (target) view.target = target;
+  if (stride) view.byteStride = stride;
   model.bufferViews.push_back(view);
   return static_cast<int>(model.bufferViews.size()) - 1;
 }
 
 int add_accessor(tinygltf::Model& model, int view, int component, std::size_t count, int type,
-                 std::vector<double> min = {}, std::vector<double> max = {}) {
+                 std::vector<double> min = {}, std::vector<double> max = {}, bool normalized = false) {
   tinygltf::Accessor a;
   a.bufferView = view;
   a.componentType = component;
+  a.normalized = normalized;
   a.count = count;
   a.type = type;
   a.minValues = std::move(min);
@@ -54,6 +60,29 @@ int add_floats(tinygltf::Model& model, const std::vector<float>& values, int typ
   const int view = add_view(model, values.data(), values.size() * 4, target);
   return add_accessor(model, view, TINYGLTF_COMPONENT_TYPE_FLOAT, values.size() / components, type, std::move(min),
                       std::move(max));
+}
+
+// KHR_mesh_quantization: vertex attributes as normalized integers, each vertex's padded to 4 bytes.
+// `values` (`components` a vertex) map to integers by q = round(v · top), clamped to ±top (or
+// [0, top] when unsigned); min and max, as glTF asks of POSITION, are the integers'.
+template <class Int>
+int add_normalized(tinygltf::Model& model, const std::vector<float>& values, int components, int type, int component,
+                   double top, bool bounds, const std::function<double(std::size_t, int)>& value) {
+  const std::size_t count = values.size() / std::size_t(components);
+  const int stride = (components * int(sizeof(Int)) + 3) / 4 * 4;
+  const std::size_t per = std::size_t(stride) / sizeof(Int);
+  std::vector<Int> out(count * per, Int(0));
+  std::vector<double> lo(components, top), hi(components, -top);
+  const double bottom = std::is_signed_v<Int> ? -top : 0.0;
+  for (std::size_t v = 0; v < count; ++v)
+    for (int c = 0; c < components; ++c) {
+      const double q = std::clamp(std::round(value(v, c) * top), bottom, top);
+      out[v * per + std::size_t(c)] = static_cast<Int>(q);
+      lo[c] = std::min(lo[c], q), hi[c] = std::max(hi[c], q);
+    }
+  const int view = add_view(model, out.data(), out.size() * sizeof(Int), TINYGLTF_TARGET_ARRAY_BUFFER, stride);
+  return add_accessor(model, view, component, count, type, bounds ? lo : std::vector<double>{},
+                      bounds ? hi : std::vector<double>{}, true);
 }
 
 int gltf_wrap(Wrap wrap) {
@@ -130,16 +159,56 @@ class Materials {
   std::map<const Image*, int> images_;
 };
 
+// A quantized mesh's position grid: positions are stored as (p − centre) / half in [−1, 1], and its
+// node scales them back by `half` (one factor on all axes, so that the normals keep their
+// directions) and moves them by `centre`.
+struct Grid {
+  Vec3 centre = Vec3::Zero();
+  double half = 1;
+};
+Grid grid_of(const GlbMesh& mesh) {
+  Grid g;
+  double half = 0;
+  for (int k = 0; k < 3; ++k) {
+    g.centre[k] = 0.5 * (double(mesh.lo[k]) + double(mesh.hi[k]));
+    half = std::max(half, 0.5 * (double(mesh.hi[k]) - double(mesh.lo[k])));
+  }
+  if (half > 0 && std::isfinite(half)) g.half = half;
+  return g;
+}
+
+constexpr const char* kQuantization = "KHR_mesh_quantization";
+
 // Adds `mesh` to the model and returns its index (-1 for an empty mesh, which glTF cannot hold).
-int add_mesh(tinygltf::Model& model, Materials& materials, const GlbMesh& mesh) {
+// With `grid`, quantized (KHR_mesh_quantization): positions as 16-bit integers on the grid,
+// normals as bytes, uvs as 16-bit integers when they all lie in [0, 1] (else floats: ours run
+// past 1 when the texture repeats, and rescaling them would need KHR_texture_transform).
+int add_mesh(tinygltf::Model& model, Materials& materials, const GlbMesh& mesh, const Grid* grid = nullptr) {
   if (mesh.indices.empty()) return -1;
   tinygltf::Primitive prim;
   prim.mode = TINYGLTF_MODE_TRIANGLES;
-  prim.attributes["POSITION"] = add_floats(model, mesh.positions, TINYGLTF_TYPE_VEC3, 3, TINYGLTF_TARGET_ARRAY_BUFFER,
-                                           {mesh.lo.begin(), mesh.lo.end()}, {mesh.hi.begin(), mesh.hi.end()});
-  prim.attributes["NORMAL"] = add_floats(model, mesh.normals, TINYGLTF_TYPE_VEC3, 3, TINYGLTF_TARGET_ARRAY_BUFFER);
-  if (!mesh.uvs.empty())
+  if (!grid) {
+    prim.attributes["POSITION"] = add_floats(model, mesh.positions, TINYGLTF_TYPE_VEC3, 3, TINYGLTF_TARGET_ARRAY_BUFFER,
+                                             {mesh.lo.begin(), mesh.lo.end()}, {mesh.hi.begin(), mesh.hi.end()});
+    prim.attributes["NORMAL"] = add_floats(model, mesh.normals, TINYGLTF_TYPE_VEC3, 3, TINYGLTF_TARGET_ARRAY_BUFFER);
+  } else {
+    const auto& p = mesh.positions;
+    const auto& n = mesh.normals;
+    prim.attributes["POSITION"] = add_normalized<std::int16_t>(
+        model, p, 3, TINYGLTF_TYPE_VEC3, TINYGLTF_COMPONENT_TYPE_SHORT, 32767, true,
+        [&](std::size_t v, int c) { return (double(p[3 * v + std::size_t(c)]) - grid->centre[c]) / grid->half; });
+    prim.attributes["NORMAL"] = add_normalized<std::int8_t>(model, n, 3, TINYGLTF_TYPE_VEC3, TINYGLTF_COMPONENT_TYPE_BYTE, 127,
+                                                            false, [&](std::size_t v, int c) { return double(n[3 * v + std::size_t(c)]); });
+  }
+  const bool unit_uvs = std::all_of(mesh.uvs.begin(), mesh.uvs.end(), [](float x) { return x >= 0 && x <= 1; });
+  if (!mesh.uvs.empty() && grid && unit_uvs) {
+    const auto& t = mesh.uvs;
+    prim.attributes["TEXCOORD_0"] =
+        add_normalized<std::uint16_t>(model, t, 2, TINYGLTF_TYPE_VEC2, TINYGLTF_COMPONENT_TYPE_UNSIGNED_SHORT, 65535,
+                                      false, [&](std::size_t v, int c) { return double(t[2 * v + std::size_t(c)]); });
+  } else if (!mesh.uvs.empty()) {
     prim.attributes["TEXCOORD_0"] = add_floats(model, mesh.uvs, TINYGLTF_TYPE_VEC2, 2, TINYGLTF_TARGET_ARRAY_BUFFER);
+  }
   // 16-bit indices when the vertices allow (at most 65 535 of them): half the index bytes.
   const std::uint32_t top = *std::max_element(mesh.indices.begin(), mesh.indices.end());
   if (top < 65535) {
@@ -166,11 +235,15 @@ std::vector<double> up_turn(const Vec3& up) {
   return {turn.x(), turn.y(), turn.z(), turn.w()};
 }
 
-tinygltf::Model new_model() {
+tinygltf::Model new_model(bool quantize = false) {
   tinygltf::Model model;
   model.asset.version = "2.0";
   model.asset.generator = "blobtex";
   model.buffers.resize(1);
+  if (quantize) {  // a viewer without it cannot read the integer attributes: required
+    model.extensionsUsed.push_back(kQuantization);
+    model.extensionsRequired.push_back(kQuantization);
+  }
   return model;
 }
 
@@ -185,16 +258,17 @@ void write_model(tinygltf::Model& model, const std::filesystem::path& path) {
 // The STEP scale keys that show frame k of n from k/fps to (k+1)/fps: scale 0 before (from time
 // 0) and after, 1 while shown. Every channel ends with a key at n/fps, so that the clip lasts n
 // frames whichever frames have a mesh, and a looping viewer shows the last as long as the others.
-void add_frame_keys(tinygltf::Model& model, tinygltf::Animation& animation, int node, int k, int n, double fps) {
+void add_frame_keys(tinygltf::Model& model, tinygltf::Animation& animation, int node, int k, int n, double fps,
+                    float shown = 1) {
   std::vector<float> times, scales;
   const auto key = [&](int frame, float scale) {
     times.push_back(static_cast<float>(frame / fps));
     scales.insert(scales.end(), {scale, scale, scale});
   };
   if (k > 0) key(0, 0);
-  key(k, 1);
+  key(k, shown);
   if (k + 1 < n) key(k + 1, 0);
-  key(n, k + 1 < n ? 0 : 1);
+  key(n, k + 1 < n ? 0 : shown);
   tinygltf::AnimationSampler sampler;
   sampler.input = add_floats(model, times, TINYGLTF_TYPE_SCALAR, 1, 0, {times.front()}, {times.back()});
   sampler.output = add_floats(model, scales, TINYGLTF_TYPE_VEC3, 3, 0);
@@ -243,15 +317,21 @@ GlbMesh encode_glb_mesh(const TriangleMesh& mesh, GlbTexture texture) {
   return g;
 }
 
-void write_glb(const GlbMesh& mesh, const Vec3& up, const std::filesystem::path& path) {
-  tinygltf::Model model = new_model();
+void write_glb(const GlbMesh& mesh, const Vec3& up, const std::filesystem::path& path, bool quantize) {
+  tinygltf::Model model = new_model(quantize);
   // An empty surface (e.g. an iso-value above the field's maximum) gives a file with no mesh
   // or scene: glTF forbids empty accessors and buffer views (and tinygltf drops an empty scene).
   if (!mesh.indices.empty()) {
     Materials materials(model);
     tinygltf::Node node;
-    node.mesh = add_mesh(model, materials, mesh);
+    const Grid grid = grid_of(mesh);
+    node.mesh = add_mesh(model, materials, mesh, quantize ? &grid : nullptr);
     node.rotation = up_turn(up);
+    if (quantize) {  // world = R (centre + half · q): T = R centre, S = half
+      const Vec3 t = turn_to_y(up) * grid.centre;
+      node.translation = {t.x(), t.y(), t.z()};
+      node.scale = {grid.half, grid.half, grid.half};
+    }
     model.nodes.push_back(node);
     tinygltf::Scene scene;
     scene.nodes.push_back(0);
@@ -262,16 +342,19 @@ void write_glb(const GlbMesh& mesh, const Vec3& up, const std::filesystem::path&
 }
 
 struct GlbFlipbook::State {
-  tinygltf::Model model = new_model();
+  explicit State(bool quantize) : model(new_model(quantize)), quantize(quantize) {}
+  tinygltf::Model model;
   Materials materials{model};
   tinygltf::Animation animation;
   int frames = 0, added = 0;
   double fps = 24;
   Vec3 up = Vec3::UnitZ();
+  bool quantize = false;
   bool first = true;  // no frame with a mesh yet
 };
 
-GlbFlipbook::GlbFlipbook(int frames, double fps, const Vec3& up) : state_(std::make_unique<State>()) {
+GlbFlipbook::GlbFlipbook(int frames, double fps, const Vec3& up, bool quantize)
+    : state_(std::make_unique<State>(quantize)) {
   if (frames < 0) throw std::invalid_argument("GlbFlipbook: a negative frame count");
   if (!(fps > 0)) throw std::invalid_argument("GlbFlipbook: fps must be positive");
   state_->frames = frames;
@@ -302,13 +385,20 @@ void GlbFlipbook::add(const GlbMesh& frame, const std::string& name) {
     buffer.reserve(std::max(estimate, estimate / std::size_t(k + 1) * std::size_t(s.frames) + estimate / 16));
   tinygltf::Node node;
   node.name = name;
-  node.mesh = add_mesh(model, s.materials, frame);
+  const Grid grid = grid_of(frame);
+  node.mesh = add_mesh(model, s.materials, frame, s.quantize ? &grid : nullptr);
+  // Shown at scale 1, or a quantized frame at its grid's scale (and moved to its centre).
+  const float shown = s.quantize ? static_cast<float>(grid.half) : 1.0f;
+  if (s.quantize) {
+    node.translation = {grid.centre.x(), grid.centre.y(), grid.centre.z()};
+    node.scale = {shown, shown, shown};
+  }
   if (!s.first) node.scale = {0, 0, 0};  // without playback, the first frame with a mesh shows alone
   s.first = false;
   model.nodes.push_back(node);
   const int index = static_cast<int>(model.nodes.size()) - 1;
   model.nodes[0].children.push_back(index);
-  if (s.frames > 1) add_frame_keys(model, s.animation, index, k, s.frames, s.fps);
+  if (s.frames > 1) add_frame_keys(model, s.animation, index, k, s.frames, s.fps, shown);
 }
 
 int GlbFlipbook::images() const { return state_->materials.images(); }
@@ -329,7 +419,7 @@ void GlbFlipbook::write(const std::filesystem::path& path) {
 void write_glb_frames(std::span<const GlbMesh> frames, std::span<const std::string> names, double fps,
                       const Vec3& up, const std::filesystem::path& path) {
   if (frames.size() != names.size()) throw std::invalid_argument("write_glb_frames: a name for every frame");
-  GlbFlipbook book(static_cast<int>(frames.size()), fps, up);
+  GlbFlipbook book(static_cast<int>(frames.size()), fps, up, false);
   for (std::size_t k = 0; k < frames.size(); ++k) book.add(frames[k], names[k]);
   book.write(path);
 }

@@ -43,7 +43,8 @@ GlbMesh encode_glb_mesh(const TriangleMesh& mesh, GlbTexture texture);
 // the mesh's node turns the scene's `up` (the camera's) to +Y, so that viewers show the surface
 // upright, with the vertex data left in scene coordinates. An empty mesh gives a file with no
 // scene (glTF forbids empty accessors).
-void write_glb(const GlbMesh& mesh, const Vec3& up, const std::filesystem::path& path);
+// With `quantize`, KHR_mesh_quantization (required): see MeshExportSettings::quantize.
+void write_glb(const GlbMesh& mesh, const Vec3& up, const std::filesystem::path& path, bool quantize = false);
 
 // Writes a flipbook .glb: frame k's mesh on its own node, shown from k/fps to (k+1)/fps by an
 // animation of STEP scale keys (1 while shown, 0 otherwise), the only way glTF 2.0 has to show
@@ -58,7 +59,7 @@ void write_glb_frames(std::span<const GlbMesh> frames, std::span<const std::stri
 // added (in frame order), so that a long sequence is not also held as its meshes. The same bytes.
 class GlbFlipbook {
  public:
-  GlbFlipbook(int frames, double fps, const Vec3& up);
+  GlbFlipbook(int frames, double fps, const Vec3& up, bool quantize = false);
   ~GlbFlipbook();
   void add(const GlbMesh& frame, const std::string& name);  // frame k at its k-th call
   int images() const;                                        // images embedded so far
