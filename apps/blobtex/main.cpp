@@ -43,7 +43,7 @@ CLI::Option* add_atlas(CLI::App* sub, Options& o) {
 
 void add_quantize(CLI::App* sub, Options& o) {
   sub->add_flag("--quantize", o.quantize,
-                ".glb: KHR_mesh_quantization, about a third smaller (16-bit positions on the mesh's box, byte "
+                ".glb: KHR_mesh_quantization, about a quarter smaller (16-bit positions on the mesh's box, byte "
                 "normals; viewers must support the extension)");
 }
 

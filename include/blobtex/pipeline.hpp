@@ -87,7 +87,7 @@ struct MeshExportSettings {
   bool write_texture = true;
   // .glb only: KHR_mesh_quantization (a required extension): positions as 16-bit integers on the
   // mesh's box, scaled back by its node; normals as bytes; uvs as 16-bit integers when they all
-  // lie in [0, 1]. About a third smaller; positions within 1/65 534 of the box's largest side.
+  // lie in [0, 1]. About a quarter smaller (the demo: 27%); positions within 1/65 534 of the box's largest side.
   bool quantize = false;
 };
 
