@@ -557,7 +557,7 @@ TEST(AnimateCli, GlbOutputIsOneAnimatedMesh) {
   const fs::path quantized = scratch() / "cli-quantized.glb";
   ASSERT_EQ(run_cli("animate " + scene.string() + " -o " + quantized.string() + " --frames 0:2 --quantize -q"), 0);
   EXPECT_EQ(load_glb(quantized).extensionsRequired, std::vector<std::string>{"KHR_mesh_quantization"});
-  for (const std::string& extra : {"--meshes ply", "--meshes obj", ""}) {
+  for (const char* extra : {"--meshes ply", "--meshes obj", ""}) {
     const fs::path dir = scratch() / "quantized-refused";
     EXPECT_EQ(run_cli("animate " + scene.string() + " -o " + dir.string() + " --quantize " + extra + " -q", &err), 2) << extra;
     EXPECT_NE(err.find("--quantize"), std::string::npos) << err;
