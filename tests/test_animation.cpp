@@ -556,7 +556,9 @@ TEST(AnimateCli, GlbOutputIsOneAnimatedMesh) {
   // --quantize: a quantized flipbook; refused where the output is not glTF.
   const fs::path quantized = scratch() / "cli-quantized.glb";
   ASSERT_EQ(run_cli("animate " + scene.string() + " -o " + quantized.string() + " --frames 0:2 --quantize -q"), 0);
-  EXPECT_EQ(load_glb(quantized).extensionsRequired, std::vector<std::string>{"KHR_mesh_quantization"});
+  // (and KHR_texture_transform, which maps this scene's uvs, past [0, 1], back from 16 bits)
+  EXPECT_EQ(load_glb(quantized).extensionsRequired,
+            (std::vector<std::string>{"KHR_mesh_quantization", "KHR_texture_transform"}));
   for (const char* extra : {"--meshes ply", "--meshes obj", ""}) {
     const fs::path dir = scratch() / "quantized-refused";
     EXPECT_EQ(run_cli("animate " + scene.string() + " -o " + dir.string() + " --quantize " + extra + " -q", &err), 2) << extra;

@@ -676,8 +676,9 @@ std::vector<double> accessor_values(const tinygltf::Model& m, int index) {
 }
 
 // --quantize (KHR_mesh_quantization, required): 16-bit positions on the mesh's box, which the
-// node scales back (one factor for all axes) and moves; byte normals; 16-bit uvs where they all
-// lie in [0, 1], floats where not. Decoded, every value is within its grid step of the float file's.
+// node scales back (one factor for all axes) and moves; byte normals; 16-bit uvs, on their own
+// box where they leave [0, 1] (KHR_texture_transform, then required, maps them back). Decoded,
+// every value is within its grid step of the float file's.
 TEST(Export, QuantizedGlbDecodesToTheFloatMeshWithinItsGrid) {
   TriangleMesh mesh;
   mesh.positions = {Vec3(-1, 2, 0.5), Vec3(3, 2.5, 0.25), Vec3(0.5, 4, 1), Vec3(1.2, 2.2, 0.4)};
@@ -695,7 +696,11 @@ TEST(Export, QuantizedGlbDecodesToTheFloatMeshWithinItsGrid) {
     tinygltf::Model f, q;
     ASSERT_TRUE(load_glb(plain, f));
     ASSERT_TRUE(load_glb(packed, q));
-    EXPECT_EQ(q.extensionsRequired, std::vector<std::string>{"KHR_mesh_quantization"});
+    const std::vector<std::string> required =
+        reach <= 1 ? std::vector<std::string>{"KHR_mesh_quantization"}
+                   : std::vector<std::string>{"KHR_mesh_quantization", "KHR_texture_transform"};
+    EXPECT_EQ(q.extensionsRequired, required);
+    EXPECT_EQ(q.extensionsUsed, required);
     const tinygltf::Primitive &pf = f.meshes[0].primitives[0], &pq = q.meshes[0].primitives[0];
     const tinygltf::Node& node = q.nodes[0];
     ASSERT_EQ(node.scale.size(), 3u);
@@ -718,12 +723,47 @@ TEST(Export, QuantizedGlbDecodesToTheFloatMeshWithinItsGrid) {
     const std::vector<double> na = accessor_values(f, pf.attributes.at("NORMAL")), nb = accessor_values(q, pq.attributes.at("NORMAL"));
     for (size_t k = 0; k < na.size(); ++k) EXPECT_NEAR(nb[k], na[k], 0.5 / 127 + 1e-9) << k;
     const tinygltf::Accessor& uv = q.accessors[size_t(pq.attributes.at("TEXCOORD_0"))];
-    EXPECT_EQ(uv.componentType, reach <= 1 ? TINYGLTF_COMPONENT_TYPE_UNSIGNED_SHORT : TINYGLTF_COMPONENT_TYPE_FLOAT);
+    EXPECT_EQ(uv.componentType, TINYGLTF_COMPONENT_TYPE_UNSIGNED_SHORT);
+    // The material's transform: none in [0, 1]; else the uvs' box, u over [0, 1.5] (t = 1 − v
+    // spans [0, 1]), and uv = offset + scale · q.
+    const tinygltf::ExtensionMap& ext = q.materials.at(0).pbrMetallicRoughness.baseColorTexture.extensions;
+    double offset[2] = {0, 0}, scale[2] = {1, 1};
+    if (reach > 1) {
+      ASSERT_EQ(ext.count("KHR_texture_transform"), 1u);
+      const tinygltf::Value& tt = ext.at("KHR_texture_transform");
+      for (int c = 0; c < 2; ++c) {
+        offset[c] = tt.Get("offset").Get(c).GetNumberAsDouble();
+        scale[c] = tt.Get("scale").Get(c).GetNumberAsDouble();
+      }
+      EXPECT_EQ(offset[0], 0.0);
+      EXPECT_EQ(offset[1], 0.0);
+      EXPECT_EQ(scale[0], 1.5);
+      EXPECT_EQ(scale[1], 1.0);
+      EXPECT_FALSE(tt.Has("rotation"));
+    } else {
+      EXPECT_TRUE(ext.empty());
+    }
     const std::vector<double> ua = accessor_values(f, pf.attributes.at("TEXCOORD_0")),
                               ub = accessor_values(q, pq.attributes.at("TEXCOORD_0"));
-    for (size_t k = 0; k < ua.size(); ++k) EXPECT_NEAR(ub[k], ua[k], 0.5 / 65535 + 1e-9) << k;
+    for (size_t k = 0; k < ua.size(); ++k)
+      EXPECT_NEAR(offset[k % 2] + scale[k % 2] * ub[k], ua[k], 0.5 * scale[k % 2] / 65535 + 1e-9) << k;
     EXPECT_EQ(accessor_values(q, pq.indices), accessor_values(f, pf.indices));
     fs::remove(plain);
+    fs::remove(packed);
+  }
+  // uvs over more than 16384 texels of their image (here 4 texels a unit, u over 4200 units)
+  // would step more than a quarter texel in 16 bits: they stay floats, with no transform.
+  {
+    mesh.uvs = {Vec2(0, 0), Vec2(4200, 0.25), Vec2(0.5, 1), Vec2(0.125, 0.5)};
+    const fs::path packed = temp("coarse.glb");
+    write_glb(encode_glb_mesh(mesh, {borrowed(image), Wrap::repeat, true}), up, packed, true);
+    tinygltf::Model q;
+    ASSERT_TRUE(load_glb(packed, q));
+    EXPECT_EQ(q.extensionsRequired, std::vector<std::string>{"KHR_mesh_quantization"});
+    const int uv = q.meshes[0].primitives[0].attributes.at("TEXCOORD_0");
+    EXPECT_EQ(q.accessors[size_t(uv)].componentType, TINYGLTF_COMPONENT_TYPE_FLOAT);
+    EXPECT_EQ(accessor_values(q, uv)[2], 4200.0);
+    EXPECT_TRUE(q.materials.at(0).pbrMetallicRoughness.baseColorTexture.extensions.empty());
     fs::remove(packed);
   }
   // A real surface's file: positions 12 → 8 bytes and normals 12 → 4 a vertex.

@@ -43,8 +43,8 @@ CLI::Option* add_atlas(CLI::App* sub, Options& o) {
 
 void add_quantize(CLI::App* sub, Options& o) {
   sub->add_flag("--quantize", o.quantize,
-                ".glb: KHR_mesh_quantization, about a quarter smaller (16-bit positions on the mesh's box, byte "
-                "normals; viewers must support the extension)");
+                ".glb: KHR_mesh_quantization, about a third smaller (16-bit positions and uvs on their boxes, "
+                "byte normals; viewers must support it and KHR_texture_transform)");
 }
 
 void add_y_up(CLI::App* sub, Options& o) {

@@ -86,8 +86,10 @@ struct MeshExportSettings {
   std::optional<std::filesystem::path> texture_file;
   bool write_texture = true;
   // .glb only: KHR_mesh_quantization (a required extension): positions as 16-bit integers on the
-  // mesh's box, scaled back by its node; normals as bytes; uvs as 16-bit integers when they all
-  // lie in [0, 1]. About a quarter smaller (the demo: 27%); positions within 1/65 534 of the box's largest side.
+  // mesh's box, scaled back by its node; normals as bytes; uvs as 16-bit integers, on their own
+  // box where they leave [0, 1] (KHR_texture_transform, then required too, maps them back; floats
+  // where 16 bits would step more than a quarter texel). About a third smaller (the demo: 36%);
+  // positions within 1/65 534 of the box's largest side.
   bool quantize = false;
 };
 

@@ -11,12 +11,15 @@
 #include <tiny_gltf.h>
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <cstring>
 #include <functional>
 #include <type_traits>
 #include <fstream>
+#include <limits>
 #include <map>
+#include <optional>
 
 namespace blobtex {
 
@@ -94,7 +97,16 @@ int gltf_wrap(Wrap wrap) {
   return TINYGLTF_TEXTURE_WRAP_REPEAT;
 }
 
-// Builds a model's materials: one per distinct (image, sampling), each image embedded once, and
+constexpr const char* kTextureTransform = "KHR_texture_transform";
+
+// A quantized mesh's uv box: its uvs are stored as (uv − offset) / scale, in [0, 1], and its
+// material's KHR_texture_transform maps them back. Identity for uvs already in [0, 1].
+struct UvBox {
+  std::array<double, 2> offset{0, 0}, scale{1, 1};
+  bool identity() const { return offset == std::array<double, 2>{0, 0} && scale == std::array<double, 2>{1, 1}; }
+};
+
+// Builds a model's materials: one per distinct (image, sampling, uv box), each image embedded once, and
 // one plain material for untextured meshes.
 class Materials {
  public:
@@ -103,30 +115,50 @@ class Materials {
   // A borrowed image (no owner: a scene texture's level) outlives the writer and is looked up by
   // its address. An owned one (a frame's atlas) may be freed once its frame is in the model and
   // its address reused by the next frame's, so it is never looked up: it has no other user.
-  int of(const GlbMesh& mesh) {
+  // `uv_box`: the KHR_texture_transform that maps the mesh's stored uvs back (none: identity).
+  int of(const GlbMesh& mesh, const UvBox* uv_box = nullptr) {
     const GlbTexture& t = mesh.texture;
     const bool textured = t.image && !mesh.uvs.empty();
     const bool lasting = !textured || t.image.use_count() == 0;
-    const Key key{textured ? t.image.get() : nullptr, textured ? int(t.wrap) : 0, textured && t.mipmaps};
-    if (!lasting) return add_material(t);
+    const UvBox box = textured && uv_box ? *uv_box : UvBox{};
+    const Key key{textured ? t.image.get() : nullptr, textured ? int(t.wrap) : 0, textured && t.mipmaps,
+                  {box.offset[0], box.offset[1], box.scale[0], box.scale[1]}};
+    if (!lasting) return add_material(&t, box);
     if (const auto it = materials_.find(key); it != materials_.end()) return it->second;
-    return materials_[key] = add_material(textured ? &t : nullptr);
+    return materials_[key] = add_material(textured ? &t : nullptr, box);
   }
 
   int images() const { return static_cast<int>(model_.images.size()); }
 
  private:
-  using Key = std::tuple<const Image*, int, bool>;
+  using Key = std::tuple<const Image*, int, bool, std::array<double, 4>>;
 
-  int add_material(const GlbTexture& t) { return add_material(&t); }
-  int add_material(const GlbTexture* t) {
+  int add_material(const GlbTexture* t, const UvBox& box) {
     tinygltf::Material material;
     material.name = "blobtex";
     material.pbrMetallicRoughness.metallicFactor = 0;
     material.pbrMetallicRoughness.roughnessFactor = 0.8;
-    if (t) material.pbrMetallicRoughness.baseColorTexture.index = texture(*t);
+    if (t) {
+      tinygltf::TextureInfo& info = material.pbrMetallicRoughness.baseColorTexture;
+      info.index = texture(*t);
+      if (!box.identity()) info.extensions[kTextureTransform] = texture_transform(box);
+    }
     model_.materials.push_back(material);
     return static_cast<int>(model_.materials.size()) - 1;
+  }
+
+  // uv' = offset + scale · uv (no rotation); the extension is then required, as without it a
+  // viewer would sample the stored [0, 1] uvs.
+  tinygltf::Value texture_transform(const UvBox& box) {
+    for (auto* list : {&model_.extensionsUsed, &model_.extensionsRequired})
+      if (std::find(list->begin(), list->end(), kTextureTransform) == list->end()) list->push_back(kTextureTransform);
+    const auto pair = [](const std::array<double, 2>& a) {
+      return tinygltf::Value(tinygltf::Value::Array{tinygltf::Value(a[0]), tinygltf::Value(a[1])});
+    };
+    tinygltf::Value::Object transform;
+    transform["offset"] = pair(box.offset);
+    transform["scale"] = pair(box.scale);
+    return tinygltf::Value(std::move(transform));
   }
 
   int texture(const GlbTexture& t) {
@@ -179,10 +211,36 @@ Grid grid_of(const GlbMesh& mesh) {
 
 constexpr const char* kQuantization = "KHR_mesh_quantization";
 
+// The largest image side times the uv span that 16-bit uvs may cover: a step of at most a quarter
+// texel, which is what [0, 1] uvs on the largest image a scene may hold (16384²) get.
+constexpr double kUvTexels = 16384;
+
+// How a quantized mesh stores its uvs: on their own box (KHR_texture_transform maps them back;
+// ours run past [0, 1] where the texture repeats), as they are when they lie in [0, 1], or none
+// (floats) when 16 bits over the box would step more than a quarter texel of the mesh's image.
+std::optional<UvBox> quantized_uvs(const GlbMesh& mesh) {
+  const auto& t = mesh.uvs;
+  if (t.empty()) return std::nullopt;
+  // Within half a step of [0, 1] (e.g. −1e-17 from a rounding): the step's own clamp covers it.
+  constexpr double slack = 0.5 / 65535;
+  if (std::all_of(t.begin(), t.end(), [](float x) { return x >= -slack && x <= 1 + slack; })) return UvBox{};
+  if (!mesh.texture.image) return std::nullopt;  // nothing samples them: left as they are
+  const int sides[2] = {mesh.texture.image->width, mesh.texture.image->height};
+  UvBox box;
+  for (int c = 0; c < 2; ++c) {
+    double lo = std::numeric_limits<double>::infinity(), hi = -lo;
+    for (std::size_t k = std::size_t(c); k < t.size(); k += 2) lo = std::min(lo, double(t[k])), hi = std::max(hi, double(t[k]));
+    if (!std::isfinite(lo) || !std::isfinite(hi)) return std::nullopt;
+    box.offset[c] = lo;
+    box.scale[c] = hi > lo ? hi - lo : 1;
+    if (box.scale[c] * sides[c] > kUvTexels) return std::nullopt;
+  }
+  return box;
+}
+
 // Adds `mesh` to the model and returns its index (-1 for an empty mesh, which glTF cannot hold).
 // With `grid`, quantized (KHR_mesh_quantization): positions as 16-bit integers on the grid,
-// normals as bytes, uvs as 16-bit integers when they all lie in [0, 1] (else floats: ours run
-// past 1 when the texture repeats, and rescaling them would need KHR_texture_transform).
+// normals as bytes, uvs as 16-bit integers on their box (quantized_uvs).
 int add_mesh(tinygltf::Model& model, Materials& materials, const GlbMesh& mesh, const Grid* grid = nullptr) {
   if (mesh.indices.empty()) return -1;
   tinygltf::Primitive prim;
@@ -200,12 +258,13 @@ int add_mesh(tinygltf::Model& model, Materials& materials, const GlbMesh& mesh, 
     prim.attributes["NORMAL"] = add_normalized<std::int8_t>(model, n, 3, TINYGLTF_TYPE_VEC3, TINYGLTF_COMPONENT_TYPE_BYTE, 127,
                                                             false, [&](std::size_t v, int c) { return double(n[3 * v + std::size_t(c)]); });
   }
-  const bool unit_uvs = std::all_of(mesh.uvs.begin(), mesh.uvs.end(), [](float x) { return x >= 0 && x <= 1; });
-  if (!mesh.uvs.empty() && grid && unit_uvs) {
+  const std::optional<UvBox> uv_box = grid ? quantized_uvs(mesh) : std::nullopt;
+  if (uv_box) {
     const auto& t = mesh.uvs;
-    prim.attributes["TEXCOORD_0"] =
-        add_normalized<std::uint16_t>(model, t, 2, TINYGLTF_TYPE_VEC2, TINYGLTF_COMPONENT_TYPE_UNSIGNED_SHORT, 65535,
-                                      false, [&](std::size_t v, int c) { return double(t[2 * v + std::size_t(c)]); });
+    const UvBox& b = *uv_box;
+    prim.attributes["TEXCOORD_0"] = add_normalized<std::uint16_t>(
+        model, t, 2, TINYGLTF_TYPE_VEC2, TINYGLTF_COMPONENT_TYPE_UNSIGNED_SHORT, 65535, false,
+        [&](std::size_t v, int c) { return (double(t[2 * v + std::size_t(c)]) - b.offset[c]) / b.scale[c]; });
   } else if (!mesh.uvs.empty()) {
     prim.attributes["TEXCOORD_0"] = add_floats(model, mesh.uvs, TINYGLTF_TYPE_VEC2, 2, TINYGLTF_TARGET_ARRAY_BUFFER);
   }
@@ -220,7 +279,7 @@ int add_mesh(tinygltf::Model& model, Materials& materials, const GlbMesh& mesh, 
     prim.indices = add_accessor(model, view, TINYGLTF_COMPONENT_TYPE_UNSIGNED_INT, mesh.indices.size(),
                                 TINYGLTF_TYPE_SCALAR);
   }
-  prim.material = materials.of(mesh);
+  prim.material = materials.of(mesh, uv_box ? &*uv_box : nullptr);
   tinygltf::Mesh m;
   m.name = mesh.name;
   m.primitives.push_back(prim);
