@@ -335,6 +335,62 @@ std::string text_of(const fs::path& path) {
 
 }  // namespace
 
+// A ring on a torus support (scenes/primitives/ring_torus.json): the ring's field depends only on
+// the distance from its circle, so every particle runs straight to the circle and meets T at
+// the torus's own (u,v) of its start, none lost. Both coordinates wrap: the mesh has a u seam
+// and a v seam (the inner equator), and split, exported and drawn triangles straddle neither.
+TEST(Seams, TorusSupportMapsARingExactlyAndWrapsBothWays) {
+  const Scene scene = load_scene(fs::path(BLOBTEX_SOURCE_DIR) / "scenes/primitives/ring_torus.json");
+  PipelineSettings ps;
+  ps.resolution = 40;
+  const TexturedMesh t = build_textured_mesh(scene, ps);
+  ASSERT_TRUE(t.periodic);
+  ASSERT_TRUE(t.periodic_v);
+  ASSERT_FALSE(t.poles);
+  EXPECT_EQ(t.texturing.counts.lost, 0);
+  EXPECT_EQ(t.texturing.counts.coasted, 0);
+  const SupportSurface torus = global_support(scene, 0);
+  double worst = 0;
+  for (std::size_t v = 0; v < t.mesh.positions.size(); ++v) {
+    Vec2 d = t.mesh.uvs[v] - torus.uv(t.mesh.positions[v]);
+    d -= d.array().round().matrix();  // the same point of the circle either side of a seam
+    worst = std::max(worst, d.cwiseAbs().maxCoeff());
+  }
+  EXPECT_LT(worst, 1e-6);
+  const auto spans = [](const TriangleMesh& m, const Eigen::Vector3i& tri, int c) {
+    const double a = m.uvs[tri[0]][c], b = m.uvs[tri[1]][c], d = m.uvs[tri[2]][c];
+    return std::max({a, b, d}) - std::min({a, b, d});
+  };
+  const auto wide = [&](const TriangleMesh& m, int c) {
+    long n = 0;
+    for (const auto& tri : m.triangles) n += spans(m, tri, c) > 0.5;
+    return n;
+  };
+  EXPECT_GT(wide(t.mesh, 0), 10);  // the raw map has both seams: the checks below can fail
+  EXPECT_GT(wide(t.mesh, 1), 10);
+  EXPECT_GT(wide(split_seams(t.mesh, true, false), 1), 10);  // u only: the v seam stays
+  const TriangleMesh split = split_seams(t.mesh, t.periodic, t.poles, t.periodic_v);
+  EXPECT_EQ(wide(split, 0), 0);
+  EXPECT_EQ(wide(split, 1), 0);
+  EXPECT_EQ(split.triangles.size(), t.mesh.triangles.size());
+  for (const auto& tri : t.mesh.triangles) {  // what the rasterizer draws
+    std::array<Vec2, 3> uv = {t.mesh.uvs[tri[0]], t.mesh.uvs[tri[1]], t.mesh.uvs[tri[2]]};
+    unwrap_triangle_uv(uv, t.poles, t.periodic_v);
+    for (int c = 0; c < 2; ++c)
+      ASSERT_LE(std::max({uv[0][c], uv[1][c], uv[2][c]}) - std::min({uv[0][c], uv[1][c], uv[2][c]}), 0.5);
+  }
+  // The exported file holds the split mesh (its texture's u scale of 4 applied).
+  const fs::path obj = temp("torus.obj");
+  export_textured_mesh(scene, t, obj);
+  const std::vector<Vec2> vt = read_obj_uvs(obj);
+  ASSERT_EQ(vt.size(), split.uvs.size());
+  for (std::size_t k = 0; k < vt.size(); ++k) {
+    ASSERT_NEAR(vt[k].x(), 4 * split.uvs[k].x(), 1e-6) << k;
+    ASSERT_NEAR(vt[k].y(), split.uvs[k].y(), 1e-6) << k;
+  }
+  for (const char* f : {"torus.obj", "torus.mtl", "torus_texture.png"}) fs::remove(temp(f));
+}
+
 // A binary PLY's vertex element (float properties only, as blobtex writes them): one row of
 // values per vertex, and the property names.
 struct PlyVertices {

@@ -206,6 +206,29 @@ TEST(RenderUnwrap, PoleVertexTakesMeanOfOthers) {
   EXPECT_DOUBLE_EQ(plain[2].x(), 1.3);
 }
 
+// A torus support's v wraps too: its seam is cut like u's, and no vertex is taken for a pole.
+TEST(RenderUnwrap, PeriodicVSpansTheShortWayToo) {
+  std::array<Vec2, 3> uv{Vec2(0.95, 0.97), Vec2(0.05, 0.02), Vec2(0.0, 0.1)};
+  unwrap_triangle_uv(uv, true, true);
+  EXPECT_DOUBLE_EQ(uv[0].x(), 0.95);
+  EXPECT_DOUBLE_EQ(uv[1].x(), 1.05);
+  EXPECT_DOUBLE_EQ(uv[2].x(), 1.0);
+  EXPECT_DOUBLE_EQ(uv[0].y(), 0.97);
+  EXPECT_DOUBLE_EQ(uv[1].y(), 1.02);
+  EXPECT_DOUBLE_EQ(uv[2].y(), 1.1);
+  // Without periodic_v, v stays and v = 1 − 1e-7 counts as a pole (its u the others' mean).
+  std::array<Vec2, 3> sphere{Vec2(0.2, 0.97), Vec2(0.9, 1 - 1e-7), Vec2(0.4, 0.1)};
+  std::array<Vec2, 3> torus = sphere;
+  unwrap_triangle_uv(sphere, true, false);
+  unwrap_triangle_uv(torus, true, true);
+  EXPECT_DOUBLE_EQ(sphere[1].y(), 1 - 1e-7);
+  EXPECT_DOUBLE_EQ(sphere[1].x(), 0.5 * (0.2 + 0.4));
+  EXPECT_DOUBLE_EQ(torus[1].x(), 0.9);  // no poles on a torus: u is cut at its seam instead
+  EXPECT_DOUBLE_EQ(torus[0].x(), 1.2);
+  EXPECT_DOUBLE_EQ(torus[2].y(), 1.1);
+  EXPECT_DOUBLE_EQ(torus[0].y(), 0.97);
+}
+
 TEST(RenderShade, LambertAmbientAndSpecular) {
   ImageSettings image;
   image.ambient = 0.2;

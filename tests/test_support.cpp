@@ -315,7 +315,8 @@ TEST(Support, LineCrossingIsTheFirstSignChange) {
   for (const Affine& m : {Affine(Affine::Identity()), similarity(2.0), shear})
     for (const SupportShape& shape :
          {SupportShape(SphereShape{Vec3(0.2, 0, -0.1), 1.3}), SupportShape(CylinderShape{Vec3::Zero(), Vec3(1, 1, 0).normalized(), 0.8, 2}),
-          SupportShape(PlaneShape{Vec3(0, 0.5, 0), Vec3(0, 0, 1), std::nullopt, Vec2(1, 1)})})
+          SupportShape(PlaneShape{Vec3(0, 0.5, 0), Vec3(0, 0, 1), std::nullopt, Vec2(1, 1)}),
+          SupportShape(TorusShape{Vec3(0.1, 0, 0.2), Vec3(1, 0, 1).normalized(), 1.5, 0.6})})
       for (int k = 0; k < 200; ++k) {
         const SupportSurface t(shape, m);
         const Vec3 x = m * Vec3(3 * uni(rng), 3 * uni(rng), 3 * uni(rng)), d = random_unit(rng) * (0.5 + uni(rng) + 1);
@@ -332,6 +333,101 @@ TEST(Support, LineCrossingIsTheFirstSignChange) {
         EXPECT_NEAR(t.implicit(x + at * d), 0, 1e-9) << "line " << k;
         EXPECT_LT(g0 * t.implicit(x + (at * (1 + 1e-6) + 1e-6) * d), 0) << "line " << k << ": no sign change";
       }
-  EXPECT_GT(crossed, 300);
-  EXPECT_GT(missed, 100);
+  EXPECT_GT(crossed, 400);
+  EXPECT_GT(missed, 150);
+}
+
+// The torus (not in DESIGN §2; support.hpp): u around the axis, v around the tube, 0.5 on the
+// outer equator; g_T the exact signed distance, ρ the distance from the axis.
+TEST(Torus, UvMatchesTheAnglesAndImplicitIsSignedDistance) {
+  const double R = 2, r = 0.5;
+  const SupportSurface t(TorusShape{Vec3::Zero(), Vec3::UnitZ(), R, r});
+  // (angle around the axis φ, around the tube θ, distance from the core circle d)
+  std::mt19937 rng(5);
+  std::uniform_real_distribution<double> angle(-pi + 1e-9, pi - 1e-9), dist(0.01, 1.9);
+  for (int k = 0; k < 500; ++k) {
+    const double phi = angle(rng), theta = angle(rng), d = dist(rng);
+    const double rho = R + d * std::cos(theta);
+    const Vec3 x(rho * std::cos(phi), rho * std::sin(phi), d * std::sin(theta));
+    EXPECT_NEAR(t.implicit(x), d - r, 1e-12) << k;
+    const Vec2 uv = t.uv(x);
+    EXPECT_NEAR(uv.x(), phi / (2 * pi) + 0.5, 1e-12) << k;
+    EXPECT_NEAR(uv.y(), theta / (2 * pi) + 0.5, 1e-12) << k;
+  }
+  expect_near(Vec3(t.uv(Vec3(R + r, 0, 0)).x(), t.uv(Vec3(R + r, 0, 0)).y(), 0), Vec3(0.5, 0.5, 0), 1e-15);
+  EXPECT_NEAR(t.uv(Vec3(R, 0, r)).y(), 0.75, 1e-15);   // the top of the tube
+  EXPECT_NEAR(t.uv(Vec3(R, 0, -r)).y(), 0.25, 1e-15);  // its bottom
+  EXPECT_NEAR(t.uv(Vec3(0, R, 0)).x(), 0.75, 1e-15);
+  EXPECT_NEAR(t.implicit(Vec3::Zero()), R - r, 1e-15);  // the centre: R from the core circle
+  EXPECT_NEAR(t.implicit(Vec3(R, 0, 0)), -r, 1e-15);    // the core circle
+  EXPECT_NEAR(t.size(), R + r, 1e-15);
+}
+
+// closest_point lies on T, |g_T| away, along the line from the core circle; centre_point is the
+// nearest core-circle point; their degenerate cases (axis, core circle) as documented.
+TEST(Torus, ClosestAndCenterPoints) {
+  const double R = 1.5, r = 0.4;
+  const SupportSurface t(TorusShape{Vec3::Zero(), Vec3::UnitZ(), R, r});
+  std::mt19937 rng(9);
+  std::uniform_real_distribution<double> uni(-2.5, 2.5);
+  for (int k = 0; k < 300; ++k) {
+    const Vec3 x(uni(rng), uni(rng), 0.5 * uni(rng));
+    const Vec3 c = t.closest_point(x), m = t.center_point(x);
+    EXPECT_NEAR(t.implicit(c), 0, 1e-12) << k;
+    EXPECT_NEAR((x - c).norm(), std::abs(t.implicit(x)), 1e-12) << k;
+    EXPECT_NEAR(std::hypot(m.x(), m.y()), R, 1e-12) << k;
+    EXPECT_NEAR(m.z(), 0, 1e-15) << k;
+    EXPECT_NEAR(Vec2(m.x(), m.y()).normalized().dot(Vec2(x.x(), x.y()).normalized()), 1, 1e-12) << k;
+    EXPECT_NEAR((c - m).normalized().dot((x - m).normalized()), 1, 1e-9) << k;  // one line
+  }
+  // On the axis: the +x side, towards the point from the core circle's +x point.
+  expect_near(t.closest_point(Vec3(0, 0, 1)), Vec3(R, 0, 0) + r * Vec3(-R, 0, 1).normalized(), 1e-15);
+  expect_near(t.closest_point(Vec3::Zero()), Vec3(R - r, 0, 0), 1e-15);
+  expect_near(t.closest_point(Vec3(0, R, 0)), Vec3(0, R + r, 0), 1e-15);  // on the core: outside
+  expect_near(t.center_point(Vec3(0, 0, 3)), Vec3(R, 0, 0), 1e-15);
+}
+
+// A torus along another axis, placed by a similarity: the shape's values at the mapped points.
+TEST(Torus, PlacedAlongAnAxis) {
+  const TorusShape shape{Vec3(1, 0, 0), Vec3(0, 1, 0), 1, 0.25};
+  const Affine m = similarity(3.0);
+  const SupportSurface local(shape), placed(shape, m);
+  const Mat3 frame = frame_for_axis(Vec3(0, 1, 0));
+  const Vec3 on = Vec3(1, 0, 0) + frame * Vec3(1.25, 0, 0);  // the outer equator, +x of the frame
+  EXPECT_NEAR(local.implicit(on), 0, 1e-15);
+  EXPECT_NEAR(local.uv(on).y(), 0.5, 1e-15);
+  std::mt19937 rng(4);
+  std::uniform_real_distribution<double> uni(-2, 2);
+  for (int k = 0; k < 100; ++k) {
+    const Vec3 x(uni(rng), uni(rng), uni(rng));
+    const Vec3 world = m * x;
+    EXPECT_NEAR(placed.implicit(world), local.implicit(x), 1e-12);
+    EXPECT_NEAR((placed.uv(world) - local.uv(x)).norm(), 0, 1e-12);
+    expect_near(placed.closest_point(world), m * local.closest_point(x), 1e-11);
+    expect_near(placed.center_point(world), m * local.center_point(x), 1e-11);
+  }
+  EXPECT_NEAR(placed.size(), 3.75, 1e-12);
+}
+
+// Analytic crossings of the torus: through the tube, across the hole, from inside, missing it.
+TEST(Torus, LineCrossings) {
+  const SupportSurface t(TorusShape{Vec3::Zero(), Vec3::UnitZ(), 2, 0.5});
+  constexpr double none = std::numeric_limits<double>::infinity();
+  EXPECT_NEAR(t.line_crossing(Vec3(5, 0, 0), Vec3(-1, 0, 0)), 2.5, 1e-11);        // the outer equator
+  EXPECT_NEAR(t.line_crossing(Vec3(0, 0, 0), Vec3(1, 0, 0)), 1.5, 1e-11);         // from the hole
+  EXPECT_NEAR(t.line_crossing(Vec3(2, 0, 0), Vec3(0, 0, 1)), 0.5, 1e-11);         // from the core, up
+  EXPECT_NEAR(t.line_crossing(Vec3(2, 0, 3), Vec3(0, 0, -2)), 1.25, 1e-11);       // t, not distance
+  EXPECT_NEAR(t.line_crossing(Vec3(2.4, 0, 0), Vec3(-1, 0, 0)), 0.9, 1e-11);      // inside: out
+  EXPECT_EQ(t.line_crossing(Vec3(0, 0, 3), Vec3(0, 0, -1)), none);                // down the axis
+  EXPECT_EQ(t.line_crossing(Vec3(5, 0, 0.6), Vec3(-1, 0, 0)), none);              // over the top
+  EXPECT_EQ(t.line_crossing(Vec3(5, 0, 0), Vec3(1, 0, 0)), none);                 // away
+  EXPECT_EQ(t.line_crossing(Vec3(5, 0, 0), Vec3(0, 0, 0)), none);
+  // Tangent to the top (z = 0.5 over the core) from outside: it touches without crossing.
+  EXPECT_EQ(t.line_crossing(Vec3(5, 0, 0.5), Vec3(-1, 0, 0)), none);
+  // Just below it, the line cuts the tube twice on each side of the hole: the first is at
+  // x = 2 + √(0.5² − 0.499²), where ρ − R = √(r² − z²).
+  EXPECT_NEAR(t.line_crossing(Vec3(5, 0, 0.499), Vec3(-1, 0, 0)), 3 - std::sqrt(0.25 - 0.499 * 0.499), 1e-12);
+  // From the far side of the hole's first tube: out of it, then across the hole to the next.
+  EXPECT_NEAR(t.line_crossing(Vec3(1.6, 0, 0), Vec3(-1, 0, 0)), 0.1, 1e-12);
+  EXPECT_NEAR(t.line_crossing(Vec3(1.4, 0, 0), Vec3(-1, 0, 0)), 1.4 + 1.5, 1e-12);
 }

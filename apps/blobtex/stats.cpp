@@ -55,7 +55,7 @@ nlohmann::json collect(const Scene& scene, const TexturedMesh& m, double time) {
                     {"collapsed", b.collapsed}};
     }
     j["ghosting"] = ghosting(m.mesh, m.texturing, load_textures(scene));
-    const StretchMeasures s = measure_stretch(m.mesh, m.periodic, m.poles);
+    const StretchMeasures s = measure_stretch(m.mesh, m.periodic, m.poles, m.periodic_v);
     if (m.texturing.layers.size() == 1) j["stretch"] = {{"l2", s.l2}, {"linf", s.linf}, {"conformal_mean", s.conformal_mean},
                     {"conformal_max", s.conformal_max}, {"flipped", s.flipped}, {"mirrored", s.mirrored},
                     {"seam_triangles", s.seam}, {"degenerate", s.degenerate}};

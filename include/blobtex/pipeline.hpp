@@ -36,8 +36,9 @@ struct TexturedMesh {
   double time = 0;                   // the scene time it was built at (PipelineSettings::time)
   TriangleMesh mesh;                 // uvs filled when textured
   bool textured = false;
-  bool periodic = false;             // the support's u wraps (sphere, cylinder)
+  bool periodic = false;             // the support's u wraps (sphere, cylinder, torus)
   bool poles = false;                // the support is a sphere: u means nothing at v = 0, 1
+  bool periodic_v = false;           // the support's v wraps too (torus)
   TexturingResult texturing;         // outcomes, counts, paths (refinement's particles included)
   FaultStats faults;                 // what fault refinement added
   PolygonizeStats polygonize;

@@ -75,12 +75,13 @@ std::vector<ShadingLight> shading_lights(std::span<const Light> lights);
 Color shade(const Color& albedo, const Vec3& normal, const Vec3& to_eye, std::span<const ShadingLight> lights,
             const ImageSettings& image, std::span<const float> visibility = {});
 
-// Per-triangle (u,v) fix-up for periodic u (sphere, cylinder supports):
+// Per-triangle (u,v) fix-up for periodic u (sphere, cylinder, torus supports):
 // - seam: when the u's span more than 0.5, whole turns are added to some of them so that the
 //   triangle spans the seam the short way (the texture's repeat wrap does the rest);
 // - poles (when `poles`): a vertex with v within 1e-6 of 0 or 1 takes the mean u of the other,
-//   non-pole vertices (u is meaningless at a sphere pole).
-void unwrap_triangle_uv(std::array<Vec2, 3>& uv, bool poles = true);
+//   non-pole vertices (u is meaningless at a sphere pole);
+// - with `periodic_v` (torus), v's seam the same way as u's (and no poles).
+void unwrap_triangle_uv(std::array<Vec2, 3>& uv, bool poles = true, bool periodic_v = false);
 
 // One texture layer of a mesh: per-vertex (u,v), optional per-vertex weight, and the texture.
 struct TextureLayer {
@@ -92,6 +93,7 @@ struct TextureLayer {
   // A sparse layer (color-blend): the vertices that `uvs` and `weights` hold, one entry each,
   // ascending; the other vertices weigh 0. nullptr: one entry per vertex.
   const std::vector<int>* points = nullptr;
+  bool periodic_v = false;  // with periodic_u: v wraps too (torus supports)
 
   // Vertex v's (u,v), from `mesh_uvs` when `uvs` is nullptr; (0, 0) where a sparse layer has none.
   Vec2 uv(const std::vector<Vec2>& mesh_uvs, int v) const;

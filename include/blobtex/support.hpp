@@ -32,7 +32,20 @@ struct PlaneShape {
   Vec2 extent = Vec2::Ones();
 };
 
-using SupportShape = std::variant<SphereShape, CylinderShape, PlaneShape>;
+// Torus about an axis through `center`: the tube of radius `minor` around the circle of radius
+// `major` in the plane through `center` normal to `axis` (0 < minor < major). With ρ the
+// distance from the axis and z the height along it (in its frame, as the cylinder's):
+// u = atan2(y,x)/2π + 0.5 around the axis, v = atan2(z, ρ − major)/2π + 0.5 around the tube
+// (0.5 on the outer equator, the seam v = 0 ≡ 1 on the inner one). Not in the paper: the
+// support for ring-like (genus-1) surfaces, which a sphere or cylinder maps with a fault.
+struct TorusShape {
+  Vec3 center = Vec3::Zero();
+  Vec3 axis = Vec3::UnitZ();  // unit
+  double major = 1;
+  double minor = 0.25;
+};
+
+using SupportShape = std::variant<SphereShape, CylinderShape, PlaneShape, TorusShape>;
 
 // A support as written in the scene: a shape plus its own (possibly keyed) transform.
 struct SupportSpec {
@@ -50,9 +63,9 @@ Mat3 frame_for_axis(const Vec3& axis);
 // or a blended M_c). Inside the shape's canonical frame (origin at the centre, pole/axis along z)
 // g_T is a signed distance; in world it is that distance at the mapped-back point.
 //
-// Canonical frames: sphere — origin at `center`, the scene axes; cylinder — origin at `center`,
-// axes = columns of frame_for_axis(axis); plane — origin at `point`, z = normal, x = u_axis
-// (projected into the plane) or the frame's x, y = z × x.
+// Canonical frames: sphere — origin at `center`, the scene axes; cylinder and torus — origin at
+// `center`, axes = columns of frame_for_axis(axis); plane — origin at `point`, z = normal,
+// x = u_axis (projected into the plane) or the frame's x, y = z × x.
 // Units: implicit() is measured in the shape's own units, i.e. the placement's scale is divided
 // out, so implicit(placement·p) equals the unplaced shape's value at p. For a similarity with
 // scale s the world signed distance is s·implicit(x) (placement_scale() gives s).
@@ -64,12 +77,16 @@ class SupportSurface {
 
   double implicit(const Vec3& x) const;                  // g_T(x): < 0 inside, 0 on T, > 0 outside
   bool inside(const Vec3& x) const { return implicit(x) < 0; }
-  // The least t > 0 at which the line x + t·d crosses T (implicit() changes sign), or +∞.
+  // The least t > 0 at which the line x + t·d crosses T (implicit() changes sign), or +∞; a
+  // line that only touches T does not cross it. (The torus's: its quartic's monotone pieces,
+  // bisected to the last bit.)
   double line_crossing(const Vec3& x, const Vec3& d) const;
   // Nearest point of T (exact without shear/non-uniform scale). Degenerate cases: the sphere's
-  // centre gives the +z pole, a point on the cylinder's axis gives the +x side.
+  // centre gives the +z pole, a point on the cylinder's axis gives the +x side, a point on the
+  // torus's axis its +x side, a point on its core circle the tube's outer side.
   Vec3 closest_point(const Vec3& x) const;
-  // m of the electric model (paper §3.2): the centre (sphere), the nearest axis point (cylinder).
+  // m of the electric model (paper §3.2): the centre (sphere), the nearest axis point (cylinder),
+  // the nearest point of the core circle (torus).
   // A plane has no centre: m is the foot point of x pushed behind both the plane and x along
   // −normal (by max(extent) canonical units), so (x − m)/|x − m| is always the plane's normal.
   Vec3 center_point(const Vec3& x) const;
@@ -80,19 +97,21 @@ class SupportSurface {
   Vec2 uv(const Vec3& p) const;
   Vec3 to_canonical(const Vec3& x) const { return to_local_ * x; }    // world → canonical frame
   Vec3 from_canonical(const Vec3& x) const { return to_world_ * x; }  // canonical frame → world
-  double size() const { return size_; }  // radius (sphere, cylinder) or max extent (plane), in world units
+  double size() const { return size_; }  // radius (sphere, cylinder), max extent (plane) or major + minor (torus), in world units
   double placement_scale() const { return scale_; }  // largest singular value of the placement
   const SupportShape& shape() const { return shape_; }
   const Affine& canonical_to_world() const { return to_world_; }
 
  private:
-  enum class Kind : unsigned char { sphere, cylinder, plane };
+  enum class Kind : unsigned char { sphere, cylinder, plane, torus };
+  Vec3 torus_core(const Vec3& p) const;  // the core circle's point nearest p (canonical frame)
   SupportShape shape_;
   Affine to_world_;   // canonical frame → world
   Affine to_local_;   // world → canonical frame
   // The shape's parameters, cached so that the hot calls need no std::visit.
   Kind kind_ = Kind::sphere;
-  double radius_ = 1;       // sphere, cylinder
+  double radius_ = 1;       // sphere, cylinder; the torus's minor radius
+  double major_ = 1;        // torus
   double inv_height_ = 1;   // cylinder
   Vec2 inv_extent_ = Vec2::Ones();  // plane
   double behind_ = 1;       // plane: how far center_point() lies behind (max extent)

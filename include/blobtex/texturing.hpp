@@ -37,6 +37,7 @@ struct UvLayer {
   int primitive = -1;           // color-blend: whose support; −1 for single-layer methods
   bool periodic = true;         // u wraps (sphere, cylinder support)
   bool poles = true;            // sphere support: the pole rule applies
+  bool periodic_v = false;      // v wraps too (torus support)
   bool sparse = false;          // uvs and weights are per entry of `points`
   std::vector<int> points;      // sparse: the points held, ascending (color-blend: α_i ≠ 0 or traced)
   std::vector<Vec2> uvs;        // per point (sparse: per entry)
@@ -90,8 +91,10 @@ PointLayers point_layers(const TexturingResult& result, std::size_t points);
 // the scene has none.
 SupportSurface global_support(const Scene& scene, double time);
 
-// Whether the support's u is periodic (sphere, cylinder), for seam handling.
+// Whether the support's u is periodic (sphere, cylinder, torus), for seam handling.
 bool periodic_u(const SupportShape& shape);
+// Whether its v is periodic too (torus).
+bool periodic_v(const SupportShape& shape);
 
 // Where a primitive's texture comes from under color-blend (DESIGN §3): its own support and
 // texture, else its nearest ancestor's, else `texturing`'s (placed in the primitive's frame).
@@ -138,10 +141,10 @@ TextureSet textures_at(const TextureSet& textures, double time);
 bool has_texturing(const Scene& scene);
 
 // A mesh whose per-vertex uvs are made safe for export: vertices of triangles that straddle the
-// u seam or (with `poles`, for a sphere support) touch a pole are duplicated with the
-// triangle's unwrapped uvs (unwrap_triangle_uv). A cylinder's v runs past 0 and 1 and has no
-// poles: the pole rule there would leave seam triangles unsplit.
-TriangleMesh split_seams(const TriangleMesh& mesh, bool periodic, bool poles);
+// u seam (and with `periodic_v`, a torus's v seam) or (with `poles`, for a sphere support) touch
+// a pole are duplicated with the triangle's unwrapped uvs (unwrap_triangle_uv). A cylinder's v
+// runs past 0 and 1 and has no poles: the pole rule there would leave seam triangles unsplit.
+TriangleMesh split_seams(const TriangleMesh& mesh, bool periodic, bool poles, bool periodic_v = false);
 
 // Settings of refine_faults. Neighbouring particles can part to distant points of the support
 // (a fault of the mapping, where the field's flow splits); a triangle across such a fault
@@ -186,7 +189,7 @@ struct StretchMeasures {
   long long degenerate = 0;   // triangles with zero uv area (excluded)
 };
 // `mesh.uvs` per vertex; periodic: whether u wraps (seam triangles are unwrapped and counted);
-// poles: the sphere pole rule, as in split_seams.
-StretchMeasures measure_stretch(const TriangleMesh& mesh, bool periodic, bool poles);
+// poles: the sphere pole rule, as in split_seams; periodic_v: v wraps too (torus).
+StretchMeasures measure_stretch(const TriangleMesh& mesh, bool periodic, bool poles, bool periodic_v = false);
 
 }  // namespace blobtex

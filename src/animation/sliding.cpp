@@ -57,13 +57,14 @@ std::vector<PointUv> uvs_at(const Scene& scene, const Field& field, double time,
 
 // Texels between a layer's (u,v) a at the reference time and b at a later one: b − a plus, for a
 // texture with keys, the placement's own motion at a (P_now(a) − P_then(a), taken back to the
-// support's (u,v) through P_now), u wrapped when periodic and shortened to the length of its
+// support's (u,v) through P_now), u (and a torus's v) wrapped when periodic and u shortened to the length of its
 // parallel on a sphere, then the texture's scale and rotation now, then its size.
 struct TexelMetric {
   UvPlacement now, then;  // the texture's placement at the two times
   double width = 1, height = 1;
   bool periodic = true;
   bool poles = false;  // sphere: a parallel's length is sin(πv), and u means nothing at a pole
+  bool periodic_v = false;  // torus: v wraps too
 
   // P_now⁻¹'s linear part applied to a texture-space change x: rotated back, then unscaled.
   Vec2 unplace(const Vec2& x) const {
@@ -74,6 +75,7 @@ struct TexelMetric {
   double operator()(const Vec2& a, const Vec2& b) const {
     Vec2 d = b - a + unplace(now(a) - then(a));
     if (periodic) d.x() -= std::round(d.x());
+    if (periodic_v) d.y() -= std::round(d.y());
     if (poles) d.x() *= std::sin(std::numbers::pi * std::clamp(0.5 * (a.y() + b.y()), 0.0, 1.0));
     d = d.cwiseProduct(now.scale);
     const Vec2 r(now.cos * d.x() - now.sin * d.y(), now.sin * d.x() + now.cos * d.y());
@@ -90,6 +92,7 @@ std::vector<TexelMetric> metrics(const Scene& scene, const TexturingResult& resu
     TexelMetric m;
     m.periodic = layer.periodic;
     m.poles = layer.periodic && layer.poles;
+    m.periodic_v = layer.periodic_v;
     auto spec = scene.textures.find(layer.texture);
     auto tex = textures.find(layer.texture);
     if (spec != scene.textures.end() && tex != textures.end()) {

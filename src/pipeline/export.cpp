@@ -206,7 +206,7 @@ const TriangleMesh& turned(const TriangleMesh& mesh, const Eigen::Quaterniond* t
 // rotation, offset; not its wrap, which is the sampler's): after the split, so that each
 // triangle's uvs stay continuous. `scale` halves them for OBJ's mirrored tiles (mirror_tiles).
 TriangleMesh placed(const Scene& scene, const TexturedMesh& textured, double scale, const Eigen::Quaterniond* turn) {
-  TriangleMesh split = split_seams(textured.mesh, textured.periodic, textured.poles);
+  TriangleMesh split = split_seams(textured.mesh, textured.periodic, textured.poles, textured.periodic_v);
   const UvPlacement placement =
       placement_of(scene, texture_name(textured), textured.time);
   for (Vec2& uv : split.uvs) uv = scale * placement(uv);

@@ -61,6 +61,7 @@ TexturedMesh build_textured_mesh(const Scene& scene, const PipelineSettings& set
     out.mesh.uvs = out.texturing.layers[0].dense_uvs(out.mesh.positions.size());
     out.periodic = out.texturing.layers[0].periodic;
     out.poles = out.texturing.layers[0].poles;
+    out.periodic_v = out.texturing.layers[0].periodic_v;
   }
   return out;
 }
@@ -78,6 +79,7 @@ RasterInput raster_input(const Scene& scene, const TexturedMesh& mesh, const Tex
     layer.texture = &it->second;
     layer.periodic_u = l.periodic;
     layer.poles = l.poles;
+    layer.periodic_v = l.periodic_v;
     input.layers.push_back(layer);
   }
   return input;

@@ -216,6 +216,7 @@ double pixel_footprint(const Context& c, const Band& band, const UvLayer& l, int
     if (other < 0 || !(layer_weight(l, other) > c.epsilon)) return inf;
     Vec2 d = l.uv_at(size_t(other)) - uv;
     if (l.periodic) d.x() -= std::round(d.x());
+    if (l.periodic_v) d.y() -= std::round(d.y());
     return d.norm() / (c.sample_position(nx, ny, k) - at).norm();
   };
   const double dx = std::min(derivative(x - 1, y), derivative(x + 1, y));

@@ -46,7 +46,7 @@ void gather(const RasterInput& in, const std::vector<int>& ids, int t, const std
     LayerCorners& c = *out++;
     c.layer = &layer;
     c.uv = {layer.uv(mesh_uvs, tri[0]), layer.uv(mesh_uvs, tri[1]), layer.uv(mesh_uvs, tri[2])};
-    if (layer.periodic_u) unwrap_triangle_uv(c.uv, layer.poles);
+    if (layer.periodic_u) unwrap_triangle_uv(c.uv, layer.poles, layer.periodic_v);
     for (int k = 0; k < 3; ++k) c.weight[size_t(k)] = layer.weight(tri[k]);
     Eigen::Matrix2d change;
     change << c.uv[1] - c.uv[0], c.uv[2] - c.uv[0];

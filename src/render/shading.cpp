@@ -44,28 +44,40 @@ Color shade(const Color& albedo, const Vec3& normal, const Vec3& to_eye, std::sp
   return shade(albedo, normal, to_eye, shading_lights(lights), image, visibility);
 }
 
-void unwrap_triangle_uv(std::array<Vec2, 3>& uv, bool poles) {
+namespace {
+
+// Coordinate `c` of the uvs `at[0 … n)` as a circle of period 1: when they span more than half
+// a turn, cut the circle at the widest gap between them and add a turn below it, so that the
+// triangle spans the seam the short way.
+void unwrap_coordinate(std::array<Vec2, 3>& uv, int c, int* at, int n) {
+  for (int i = 1; i < n; ++i)  // insertion sort (at most three)
+    for (int j = i; j > 0 && uv[at[j]][c] < uv[at[j - 1]][c]; --j) std::swap(at[j], at[j - 1]);
+  if (n < 2) return;
+  const double lo = uv[at[0]][c], hi = uv[at[n - 1]][c];
+  if (!(hi - lo > 0.5)) return;
+  int cut = 0;
+  for (int i = 1; i + 1 < n; ++i)
+    if (uv[at[i + 1]][c] - uv[at[i]][c] > uv[at[cut + 1]][c] - uv[at[cut]][c]) cut = i;
+  const double widest = uv[at[cut + 1]][c] - uv[at[cut]][c];
+  if (widest > lo + 1 - hi)
+    for (int i = 0; i <= cut; ++i) uv[at[i]][c] += 1;
+}
+
+}  // namespace
+
+void unwrap_triangle_uv(std::array<Vec2, 3>& uv, bool poles, bool periodic_v) {
   constexpr double pole_eps = 1e-6;
   int regular[3], pole[3];
   int n_regular = 0, n_pole = 0;
   for (int k = 0; k < 3; ++k) {
     const double v = uv[k].y();
-    const bool at_pole = poles && (v < pole_eps || v > 1 - pole_eps);
+    const bool at_pole = poles && !periodic_v && (v < pole_eps || v > 1 - pole_eps);
     (at_pole ? pole[n_pole++] : regular[n_regular++]) = k;
   }
-  // Seam: treat u as a circle of period 1 and cut it at the widest gap between the u's.
-  for (int i = 1; i < n_regular; ++i)  // insertion sort by u (at most three)
-    for (int j = i; j > 0 && uv[regular[j]].x() < uv[regular[j - 1]].x(); --j) std::swap(regular[j], regular[j - 1]);
-  if (n_regular >= 2) {
-    const double lo = uv[regular[0]].x(), hi = uv[regular[n_regular - 1]].x();
-    if (hi - lo > 0.5) {
-      int cut = 0;
-      for (int i = 1; i + 1 < n_regular; ++i)
-        if (uv[regular[i + 1]].x() - uv[regular[i]].x() > uv[regular[cut + 1]].x() - uv[regular[cut]].x()) cut = i;
-      const double widest = uv[regular[cut + 1]].x() - uv[regular[cut]].x();
-      if (widest > lo + 1 - hi)
-        for (int i = 0; i <= cut; ++i) uv[regular[i]].x() += 1;
-    }
+  unwrap_coordinate(uv, 0, regular, n_regular);
+  if (periodic_v) {
+    int all[3] = {0, 1, 2};
+    unwrap_coordinate(uv, 1, all, 3);
   }
   // Poles: u is meaningless there; take the mean of the others so the cell is not smeared.
   if (n_pole == 0 || n_regular == 0) return;

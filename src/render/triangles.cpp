@@ -25,7 +25,7 @@ void gather_attributes(const Frame& f, int t, std::span<const int> ids, double* 
     const TextureLayer& layer = f.input->layers[size_t(ids[j])];
     const std::vector<Vec2>& mesh_uvs = f.mesh->uvs;
     std::array<Vec2, 3> uv{layer.uv(mesh_uvs, tri[0]), layer.uv(mesh_uvs, tri[1]), layer.uv(mesh_uvs, tri[2])};
-    if (layer.periodic_u) unwrap_triangle_uv(uv, layer.poles);
+    if (layer.periodic_u) unwrap_triangle_uv(uv, layer.poles, layer.periodic_v);
     for (int k = 0; k < 3; ++k) {
       double* a = out + k * m + 3 + 3 * j;
       a[0] = uv[k].x();

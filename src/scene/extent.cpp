@@ -72,6 +72,7 @@ double local_radius(const SupportShape& shape) {
         using S = std::decay_t<decltype(s)>;
         if constexpr (std::is_same_v<S, SphereShape>) return s.center.stableNorm() + s.radius;
         else if constexpr (std::is_same_v<S, CylinderShape>) return s.center.stableNorm() + s.radius;
+        else if constexpr (std::is_same_v<S, TorusShape>) return s.center.stableNorm() + s.major + s.minor;
         else return s.point.stableNorm() + 1;  // a plane: its point and a unit of its frame
       },
       shape);

@@ -153,12 +153,27 @@ PlaneShape read_plane(const Value& value) {
   return p;
 }
 
+// A torus's tube must not reach its axis: beyond it the surface overlaps itself, and neither
+// its inside nor its (u,v) would be one-to-one.
+TorusShape read_torus(const Value& value) {
+  const Object o = value.object({"center", "axis", "major", "minor"});
+  TorusShape t;
+  t.center = o.required("center").vec3();
+  t.axis = o.required("axis").direction();
+  t.major = o.required("major").positive();
+  const Value minor = o.required("minor");
+  t.minor = minor.positive();
+  if (!(t.minor < t.major))
+    minor.fail("must be less than \"major\" (" + describe(o.required("major").raw()) + "), got " + describe(minor.raw()));
+  return t;
+}
+
 }  // namespace
 
 SupportSpec read_support(const Value& value) {
-  const Object o = value.object({"sphere", "cylinder", "plane", "transform", "keys"});
-  const auto shapes = o.present({"sphere", "cylinder", "plane"});
-  if (shapes.empty()) o.fail("a support needs one of \"sphere\", \"cylinder\", \"plane\"");
+  const Object o = value.object({"sphere", "cylinder", "plane", "torus", "transform", "keys"});
+  const auto shapes = o.present({"sphere", "cylinder", "plane", "torus"});
+  if (shapes.empty()) o.fail("a support needs one of \"sphere\", \"cylinder\", \"plane\", \"torus\"");
   if (shapes.size() > 1)
     o.find(shapes[1])->fail("a support has one shape; \"" + std::string(shapes[1]) + "\" cannot be combined with \"" +
                             std::string(shapes[0]) + "\"");
@@ -166,6 +181,7 @@ SupportSpec read_support(const Value& value) {
   const Value shape = *o.find(shapes[0]);
   if (shapes[0] == "sphere") spec.shape = read_sphere(shape);
   else if (shapes[0] == "cylinder") spec.shape = read_cylinder(shape);
+  else if (shapes[0] == "torus") spec.shape = read_torus(shape);
   else spec.shape = read_plane(shape);
   spec.transform = read_placement(o);
   return spec;

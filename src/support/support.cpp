@@ -4,9 +4,11 @@
 #include <Eigen/Eigenvalues>
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <limits>
 #include <numbers>
+#include <vector>
 
 namespace blobtex {
 
@@ -35,6 +37,89 @@ Mat3 plane_frame(const PlaneShape& plane) {
   r.col(0) = x;
   r.col(1) = z.cross(x);
   return r;
+}
+
+// The torus's signed distance in its frame: the distance to its core circle, less the tube's radius.
+// (std::sqrt, not std::hypot: this is a tracer's hot call, and hypot's care for overflow is slow.)
+double torus_distance(const Vec3& p, double major, double minor) {
+  const double off = std::sqrt(p.x() * p.x() + p.y() * p.y()) - major;
+  return std::sqrt(off * off + p.z() * p.z()) - minor;
+}
+
+// p(t) = c[0] + c[1] t + … + c[n] tⁿ.
+template <std::size_t N>
+double polynomial(const std::array<double, N>& c, double t) {
+  double v = 0;
+  for (std::size_t k = N; k-- > 0;) v = v * t + c[k];
+  return v;
+}
+
+// The roots in (lo, hi) of a polynomial with sign changes there, ascending: between its
+// derivative's roots it is monotone, so each such interval holds at most one, found by bisection.
+template <std::size_t N>
+std::vector<double> sign_changes(const std::array<double, N>& c, double lo, double hi) {
+  std::vector<double> ends{lo};
+  if constexpr (N > 2) {
+    std::array<double, N - 1> d{};
+    for (std::size_t k = 1; k < N; ++k) d[k - 1] = double(k) * c[k];
+    for (double t : sign_changes(d, lo, hi)) ends.push_back(t);
+  }
+  ends.push_back(hi);
+  std::vector<double> roots;
+  for (std::size_t i = 0; i + 1 < ends.size(); ++i) {
+    double a = ends[i], b = ends[i + 1];
+    const bool below = polynomial(c, a) < 0;
+    if (below == (polynomial(c, b) < 0)) continue;
+    for (int k = 0; k < 200 && a < b; ++k) {
+      const double mid = 0.5 * (a + b);
+      if (mid <= a || mid >= b) break;
+      ((polynomial(c, mid) < 0) == below ? a : b) = mid;
+    }
+    roots.push_back(b);
+  }
+  return roots;
+}
+
+// The least t > 0 at which p + t·q crosses the torus, in its frame. Its implicit form
+// f = (|P|² + R² − r²)² − 4R²ρ² is a quartic in t with g_T's sign (its other factor,
+// (ρ + R)² + z² − r², is positive when r < R). Between f's critical points (the roots of its
+// cubic derivative) f is monotone: the first such interval whose ends g_T sees on two sides holds
+// the crossing, bisected on g_T itself (exact; the quartic's coefficients cancel). A line that
+// only touches T (a double root) changes no sign and is passed by. Only t within the ball that
+// holds the torus is searched.
+double torus_crossing(const Vec3& p, const Vec3& q, double major, double minor) {
+  constexpr double none = std::numeric_limits<double>::infinity();
+  const double a = q.squaredNorm(), reach = major + minor;
+  if (!(a > 0) || !p.allFinite() || !q.allFinite()) return none;
+  const double b = p.dot(q), c = p.squaredNorm();
+  const double disc = b * b - a * (c - reach * reach);
+  if (disc < 0) return none;
+  const double end = (-b + std::sqrt(disc)) / a;  // where the line leaves the ball
+  if (!(end > 0)) return none;
+  const double a2 = q.x() * q.x() + q.y() * q.y(), b2 = p.x() * q.x() + p.y() * q.y(),
+               c2 = p.x() * p.x() + p.y() * p.y();
+  const double k = c + major * major - minor * minor, m = 4 * major * major;
+  // (a t² + 2b t + k)² − m (a2 t² + 2 b2 t + c2)
+  const std::array<double, 5> f{k * k - m * c2, 4 * b * k - 2 * m * b2, 4 * b * b + 2 * a * k - m * a2, 4 * a * b,
+                                a * a};
+  const std::array<double, 4> df{f[1], 2 * f[2], 3 * f[3], 4 * f[4]};
+  std::vector<double> ends{0.0};
+  for (double t : sign_changes(df, 0.0, end)) ends.push_back(t);
+  ends.push_back(end);
+  const auto g = [&](double t) { return torus_distance(p + t * q, major, minor); };
+  const bool inside = g(0) < 0;
+  for (std::size_t i = 0; i + 1 < ends.size(); ++i) {
+    double lo = ends[i], hi = ends[i + 1];
+    if ((g(hi) < 0) == inside) continue;
+    if ((g(lo) < 0) != inside) return lo > 0 ? lo : none;  // crossed at an end already
+    for (int it = 0; it < 200; ++it) {
+      const double mid = 0.5 * (lo + hi);
+      if (mid <= lo || mid >= hi) break;
+      ((g(mid) < 0) == inside ? lo : hi) = mid;
+    }
+    return hi;
+  }
+  return none;
 }
 
 }  // namespace
@@ -72,6 +157,13 @@ SupportSurface::SupportSurface(const SupportShape& shape, const Affine& placemen
     radius_ = c->radius;
     inv_height_ = 1 / c->height;
     extent = c->radius;
+  } else if (const auto* t = std::get_if<TorusShape>(&shape)) {
+    kind_ = Kind::torus;
+    origin = t->center;
+    frame = frame_for_axis(t->axis);
+    radius_ = t->minor;
+    major_ = t->major;
+    extent = t->major + t->minor;
   } else {
     const auto& p = std::get<PlaneShape>(shape);
     kind_ = Kind::plane;
@@ -99,9 +191,15 @@ double SupportSurface::implicit(const Vec3& x) const {
   switch (kind_) {
     case Kind::sphere: return p.norm() - radius_;
     case Kind::cylinder: return std::sqrt(p.x() * p.x() + p.y() * p.y()) - radius_;
+    case Kind::torus: return torus_distance(p, major_, radius_);
     case Kind::plane: break;
   }
   return p.z();
+}
+
+Vec3 SupportSurface::torus_core(const Vec3& p) const {
+  const double rho = std::hypot(p.x(), p.y());
+  return rho > 0 ? Vec3(p.x() * (major_ / rho), p.y() * (major_ / rho), 0) : Vec3(major_, 0, 0);
 }
 
 Vec3 SupportSurface::closest_point(const Vec3& x) const {
@@ -123,16 +221,24 @@ Vec3 SupportSurface::closest_point(const Vec3& x) const {
       }
       break;
     }
+    case Kind::torus: {
+      const Vec3 core = torus_core(p), off = p - core;
+      const double n = off.norm();
+      p = core + (n > 0 ? Vec3(off * (radius_ / n)) : Vec3(core * (radius_ / major_)));
+      break;
+    }
     case Kind::plane: p.z() = 0; break;
   }
   return to_world_ * p;
 }
 
 // An affine map keeps a line's parameter, so the crossing is solved in the canonical frame:
-// a quadratic for the sphere and the (infinite) cylinder, a linear equation for the plane.
+// a quadratic for the sphere and the (infinite) cylinder, a linear equation for the plane,
+// sphere tracing for the torus.
 double SupportSurface::line_crossing(const Vec3& x, const Vec3& d) const {
   constexpr double none = std::numeric_limits<double>::infinity();
   Vec3 p = to_local_ * x, q = to_local_.linear() * d;
+  if (kind_ == Kind::torus) return torus_crossing(p, q, major_, radius_);
   if (kind_ == Kind::plane) {
     const double t = -p.z() / q.z();
     return t > 0 ? t : none;
@@ -151,6 +257,7 @@ Vec3 SupportSurface::center_point(const Vec3& x) const {
   switch (kind_) {
     case Kind::sphere: return to_world_.translation();
     case Kind::cylinder: return to_world_ * Vec3(0, 0, (to_local_ * x).z());
+    case Kind::torus: return to_world_ * torus_core(to_local_ * x);
     case Kind::plane: break;
   }
   const Vec3 p = to_local_ * x;
@@ -167,6 +274,9 @@ Vec2 SupportSurface::uv(const Vec3& x) const {
     }
     case Kind::cylinder:
       return {std::atan2(p.y(), p.x()) * inv_two_pi + 0.5, p.z() * inv_height_ + 0.5};
+    case Kind::torus:
+      return {std::atan2(p.y(), p.x()) * inv_two_pi + 0.5,
+              std::atan2(p.z(), std::hypot(p.x(), p.y()) - major_) * inv_two_pi + 0.5};
     case Kind::plane: break;
   }
   return {p.x() * inv_extent_.x(), p.y() * inv_extent_.y()};

@@ -14,14 +14,14 @@
 
 namespace blobtex {
 
-TriangleMesh split_seams(const TriangleMesh& mesh, bool periodic, bool poles) {
+TriangleMesh split_seams(const TriangleMesh& mesh, bool periodic, bool poles, bool periodic_v) {
   TriangleMesh out = mesh;
   if (!periodic || mesh.uvs.empty()) return out;
   // A vertex may need several uv copies (one per distinct unwrapped value around a seam).
   std::map<std::pair<int, std::pair<double, double>>, int> copies;
   for (auto& tri : out.triangles) {
     std::array<Vec2, 3> uv = {mesh.uvs[tri[0]], mesh.uvs[tri[1]], mesh.uvs[tri[2]]};
-    unwrap_triangle_uv(uv, poles);
+    unwrap_triangle_uv(uv, poles, periodic_v);
     for (int k = 0; k < 3; ++k) {
       const int v = tri[k];
       if (uv[k] == mesh.uvs[v]) continue;
@@ -40,7 +40,7 @@ TriangleMesh split_seams(const TriangleMesh& mesh, bool periodic, bool poles) {
   return out;
 }
 
-StretchMeasures measure_stretch(const TriangleMesh& mesh, bool periodic, bool poles) {
+StretchMeasures measure_stretch(const TriangleMesh& mesh, bool periodic, bool poles, bool periodic_v) {
   StretchMeasures m;
   if (mesh.uvs.empty()) return m;
   double area3 = 0, area_uv = 0, sum_l2 = 0, sum_conf = 0, max_gamma = 0;
@@ -54,7 +54,7 @@ StretchMeasures measure_stretch(const TriangleMesh& mesh, bool periodic, bool po
     std::array<Vec2, 3> uv = {mesh.uvs[t[0]], mesh.uvs[t[1]], mesh.uvs[t[2]]};
     if (periodic) {
       const std::array<Vec2, 3> before = uv;
-      unwrap_triangle_uv(uv, poles);
+      unwrap_triangle_uv(uv, poles, periodic_v);
       if (uv != before) { ++m.seam; continue; }
     }
     const Vec2 e1 = uv[1] - uv[0], e2 = uv[2] - uv[0];

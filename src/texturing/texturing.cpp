@@ -28,6 +28,7 @@ SupportSurface global_support(const Scene& scene, double time) {
 }
 
 bool periodic_u(const SupportShape& shape) { return !std::holds_alternative<PlaneShape>(shape); }
+bool periodic_v(const SupportShape& shape) { return std::holds_alternative<TorusShape>(shape); }
 
 bool has_texturing(const Scene& scene) {
   return scene.texturing.method == Method::color_blend || (scene.texturing.support && scene.texturing.texture);
@@ -175,6 +176,7 @@ UvLayer layer_for(const SupportShape& shape, std::string texture, int primitive,
   layer.primitive = primitive;
   layer.periodic = periodic_u(shape);
   layer.poles = std::holds_alternative<SphereShape>(shape);
+  layer.periodic_v = periodic_v(shape);
   layer.uvs.assign(points, Vec2::Zero());
   return layer;
 }
@@ -196,7 +198,7 @@ void texture_single(const Scene& scene, const Field& field, double time, std::sp
   if (scene.texturing.method == Method::solid) {
     // A solid texture made of the 2D one extruded along the support's local z axis: the point's
     // position in the support's frame, x and y scaled so the support's size spans [0,1].
-    layer.periodic = layer.poles = false;
+    layer.periodic = layer.poles = layer.periodic_v = false;
     const double r = support.size() / support.placement_scale();
     for (std::size_t i = 0; i < points.size(); ++i) {
       const Vec3 p = support.to_canonical(points[i]);
