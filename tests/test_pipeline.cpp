@@ -6,6 +6,7 @@
 #include "pipeline/gltf.hpp"
 
 #include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
 #include <tiny_gltf.h>
 
 #include <cstring>
@@ -227,6 +228,32 @@ TEST(Export, GlbHoldsTheMeshUvsAndTexture) {
     for (int c = 0; c < 3; ++c) ASSERT_EQ(index[3 * t + c], split.triangles[t][c]) << t;
   ASSERT_EQ(model.images.size(), 1u);
   EXPECT_EQ(model.images[0].width, Texture(scene.textures.at("c")).width());
+  // The container (written by us around tinygltf's JSON, glTF 2.0 §4.4): "glTF", version 2, the
+  // file's length; a JSON chunk padded to 4 bytes, whose buffer is the BIN chunk that follows.
+  std::ifstream file(path, std::ios::binary);
+  const std::string bytes((std::istreambuf_iterator<char>(file)), std::istreambuf_iterator<char>());
+  const auto word = [&](std::size_t at) {
+    std::uint32_t w = 0;
+    std::memcpy(&w, bytes.data() + at, 4);
+    return w;
+  };
+  ASSERT_GT(bytes.size(), 28u);
+  EXPECT_EQ(bytes.substr(0, 4), "glTF");
+  EXPECT_EQ(word(4), 2u);
+  EXPECT_EQ(word(8), bytes.size());
+  const std::uint32_t json_bytes = word(12);
+  EXPECT_EQ(json_bytes % 4, 0u);
+  EXPECT_EQ(word(16), 0x4E4F534Au);
+  const nlohmann::json json = nlohmann::json::parse(bytes.substr(20, json_bytes));
+  const std::size_t bin = 20 + std::size_t(json_bytes);
+  ASSERT_EQ(word(bin + 4), 0x004E4942u);
+  EXPECT_EQ(word(bin) % 4, 0u);
+  EXPECT_EQ(bin + 8 + word(bin), bytes.size());
+  const std::size_t length = json.at("buffers").at(0).at("byteLength");
+  EXPECT_LE(length, word(bin));
+  EXPECT_GT(length + 4, word(bin));
+  EXPECT_EQ(length, model.buffers[0].data.size());
+  EXPECT_FALSE(json["buffers"][0].contains("uri"));
   fs::remove(path);
 }
 

@@ -1,6 +1,7 @@
 // The scene loader: values land in the structs, every kind of bad input is refused with one
 // line naming the file and JSON pointer, and every bundled scene loads.
 #include "blobtex/scene.hpp"
+#include "blobtex/texture.hpp"
 
 #include "scratch_dir.hpp"
 
@@ -142,6 +143,20 @@ TEST(Scene, FullSceneFillsEveryField) {
   EXPECT_DOUBLE_EQ(checker.rotation_degrees, 30);
   const TextureSpec& label = s.textures.at("label");
   EXPECT_EQ(std::get<ImagePattern>(label.pattern).path, (kSource / "scenes/textures/label.png").lexically_normal());
+  {
+    // The loader decoded the file to check it, and hands those pixels to the first texture built
+    // from it (a copy of the spec shares them); later ones read the file, to the same pixels.
+    const ImagePattern& image = std::get<ImagePattern>(label.pattern);
+    ASSERT_TRUE(image.decoded);
+    const Image file = read_image(image.path);
+    const TextureSpec copy = label;
+    const Texture first(copy);
+    EXPECT_FALSE(image.decoded->take());  // taken by `first`
+    const Texture second(label);
+    EXPECT_EQ(first.level(0).rgb, file.rgb);
+    EXPECT_EQ(second.level(0).rgb, file.rgb);
+    EXPECT_EQ(first.width(), file.width);
+  }
   EXPECT_EQ(label.wrap, Wrap::clamp);
   EXPECT_EQ(label.scale, Vec2(-2, -2));
   EXPECT_EQ(label.offset, Vec2(0, 0));

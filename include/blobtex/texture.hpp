@@ -5,6 +5,8 @@
 
 #include <filesystem>
 #include <memory>
+#include <mutex>
+#include <optional>
 #include <string>
 #include <variant>
 #include <vector>
@@ -19,9 +21,15 @@ struct CheckerPattern {
   int cells_u = 8, cells_v = 8;
   Color a{0.94f, 0.94f, 0.94f}, b{0.75f, 0.19f, 0.16f};
 };
+class DecodedImage;
+
 // An image file (PNG/JPEG …), path as resolved against the scene file's folder.
 struct ImagePattern {
   std::filesystem::path path;
+  // The pixels the scene loader decoded to check the file (none: read the file). The first
+  // texture built from this pattern, or a copy of it, takes them; later ones read the file again.
+  // (stb decodes an 8192² PNG in ~3 s: the check and the texture decoded it twice.)
+  std::shared_ptr<DecodedImage> decoded = nullptr;
 };
 // A test pattern: numbered cells with a gradient, so orientation and stretch are visible.
 // Cell 0 is at (u,v) = (0,0), numbers grow along u, then v (k = j·cells_u + i). The hue grows
@@ -85,8 +93,22 @@ struct Image {
   static Image filled(int width, int height, const Color& c);  // a width × height image of one color
 };
 
+// An image decoded once and handed on once: take() gives it to its first caller, then nothing.
+// Safe from several threads.
+class DecodedImage {
+ public:
+  explicit DecodedImage(Image image) : image_(std::move(image)) {}
+  std::optional<Image> take();
+
+ private:
+  std::mutex mutex_;
+  std::optional<Image> image_;
+};
+
 // Loads a PNG/JPEG/… through stb; throws InputError naming the file when it cannot.
 Image read_image(const std::filesystem::path& path);
+// An image from stb's decoded 8-bit RGB pixels (w × h × 3 bytes).
+Image image_from_rgb(const unsigned char* rgb, int width, int height);
 // The PNG file of an image, in memory (what write_png writes); throws RunError on failure.
 std::vector<unsigned char> encode_png(const Image& image);
 // Writes a PNG to a temporary name beside `path`, then renames it; throws RunError on failure.

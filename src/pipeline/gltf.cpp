@@ -8,11 +8,13 @@
 #include "blobtex/output.hpp"
 
 #include <stb_image_write.h>
+#include <nlohmann/json.hpp>
 #include <tiny_gltf.h>
 
 #include <algorithm>
 #include <array>
 #include <cmath>
+#include <cstdint>
 #include <cstring>
 #include <functional>
 #include <type_traits>
@@ -20,6 +22,7 @@
 #include <limits>
 #include <map>
 #include <optional>
+#include <sstream>
 
 namespace blobtex {
 
@@ -306,11 +309,43 @@ tinygltf::Model new_model(bool quantize = false) {
   return model;
 }
 
+// Writes a GLB chunk: its length, its type, the bytes, padded to 4 bytes with `pad`.
+void write_chunk(std::ostream& out, std::uint32_t type, const void* data, std::size_t bytes, char pad) {
+  const std::size_t padding = (4 - bytes % 4) % 4;
+  const std::uint32_t head[2] = {static_cast<std::uint32_t>(bytes + padding), type};
+  out.write(reinterpret_cast<const char*>(head), sizeof head);
+  out.write(static_cast<const char*>(data), static_cast<std::streamsize>(bytes));
+  for (std::size_t k = 0; k < padding; ++k) out.put(pad);
+}
+
+// tinygltf's GLB writer copies the whole buffer into its binary chunk, a second copy of a
+// flipbook's hundreds of MB at the peak. So tinygltf serializes the JSON, with the buffer
+// moved out, and the container (glTF 2.0 §4.4: a 12-byte header, the JSON chunk padded with
+// spaces, the BIN chunk with zeros) is written here around the model's own bytes: the same file.
 void write_model(tinygltf::Model& model, const std::filesystem::path& path) {
   if (model.buffers[0].data.empty()) model.buffers.clear();  // glTF forbids an empty buffer
+  std::vector<unsigned char> bin;
+  if (!model.buffers.empty()) bin.swap(model.buffers[0].data);
+  std::ostringstream glb;
+  tinygltf::TinyGLTF writer;
+  const bool written = writer.WriteGltfSceneToStream(&model, glb, false, true);
+  if (!model.buffers.empty()) bin.swap(model.buffers[0].data);
+  const std::string head = glb.str();
+  std::uint32_t json_bytes = 0;
+  if (written && head.size() >= 20) std::memcpy(&json_bytes, head.data() + 12, 4);
+  if (!written || head.size() < 20 + std::size_t(json_bytes)) throw RunError(path.string() + ": cannot write glTF");
+  nlohmann::json json = nlohmann::json::parse(head.begin() + 20, head.begin() + 20 + json_bytes);
+  const std::vector<unsigned char>& data = model.buffers.empty() ? bin : model.buffers[0].data;
+  if (!data.empty()) json["buffers"][0]["byteLength"] = data.size();
+  const std::string text = json.dump();
+  const auto padded = [](std::size_t n) { return n + (4 - n % 4) % 4; };
+  const std::size_t total = 12 + 8 + padded(text.size()) + (data.empty() ? 0 : 8 + padded(data.size()));
+  if (total > std::numeric_limits<std::uint32_t>::max()) throw RunError(path.string() + ": more than 4 GiB, which GLB cannot hold");
   write_atomically(path, [&](std::ostream& out) {
-    tinygltf::TinyGLTF writer;
-    if (!writer.WriteGltfSceneToStream(&model, out, false, true)) throw RunError(path.string() + ": cannot write glTF");
+    const std::uint32_t header[3] = {0x46546C67, 2, static_cast<std::uint32_t>(total)};  // "glTF", version 2
+    out.write(reinterpret_cast<const char*>(header), sizeof header);
+    write_chunk(out, 0x4E4F534A, text.data(), text.size(), ' ');  // "JSON"
+    if (!data.empty()) write_chunk(out, 0x004E4942, data.data(), data.size(), '\0');  // "BIN"
   });
 }
 

@@ -71,7 +71,8 @@ std::uintmax_t uncompressed_bytes(const std::filesystem::path& path, int w, int 
 }
 
 // Resolves the path against the scene's folder and makes sure stb can decode it, so that a bad
-// file is reported here, with its pointer, rather than in the middle of a render.
+// file is reported here, with its pointer, rather than in the middle of a render. The pixels are
+// kept for the texture (ImagePattern::decoded).
 ImagePattern read_image_file(const Value& value) {
   const std::string& name = value.string();
   if (name.empty()) value.fail("must name an image file, got \"\"");
@@ -99,7 +100,7 @@ ImagePattern read_image_file(const Value& value) {
   std::unique_ptr<unsigned char, void (*)(void*)> pixels(stbi_load(shown.c_str(), &w, &h, &channels, 3), stbi_image_free);
   if (!pixels)
     value.fail("cannot decode image file " + shown + ": " + (stbi_failure_reason() ? stbi_failure_reason() : "corrupt data"));
-  return {path};
+  return {path, std::make_shared<DecodedImage>(image_from_rgb(pixels.get(), w, h))};
 }
 
 // `scale`: a number or [su, sv], with non-zero components, bounded like coordinates.

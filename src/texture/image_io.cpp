@@ -71,11 +71,22 @@ Image read_image(const fs::path& path) {
   std::unique_ptr<unsigned char, void (*)(void*)> data(stbi_load(name.c_str(), &w, &h, &n, 3), stbi_image_free);
   if (!data) throw InputError(name + ": cannot read image: " + stb_reason());
   if (w <= 0 || h <= 0) throw InputError(name + ": cannot read image: empty image");
+  return image_from_rgb(data.get(), w, h);
+}
+
+Image image_from_rgb(const unsigned char* rgb, int width, int height) {
   Image im;
-  im.width = w;
-  im.height = h;
-  im.rgb.assign(data.get(), data.get() + static_cast<size_t>(w) * h * 3);
+  im.width = width;
+  im.height = height;
+  im.rgb.assign(rgb, rgb + static_cast<size_t>(width) * height * 3);
   return im;
+}
+
+std::optional<Image> DecodedImage::take() {
+  const std::lock_guard<std::mutex> lock(mutex_);
+  std::optional<Image> out = std::move(image_);
+  image_.reset();
+  return out;
 }
 
 void write_png(const Image& image, const fs::path& path) {
