@@ -593,6 +593,31 @@ TEST(Flipbook, QuantizedFramesShowAtTheirGridsScale) {
   EXPECT_DOUBLE_EQ(step_scale(m, 1, 0.15), 0);
   EXPECT_DOUBLE_EQ(step_scale(m, 2, 0.05), 0);
   EXPECT_DOUBLE_EQ(step_scale(m, 2, 0.15), 3);  // b's half side: 3 × a's
+
+  // Textured frames whose uvs leave [0, 1] over different boxes: a material each, with its own
+  // KHR_texture_transform, all on one texture (one image, one sampler).
+  const Image image = Image::filled(2, 2, Color(0, 0, 1));
+  a.uvs = {Vec2(0, 0), Vec2(2, 0), Vec2(0, 1)};
+  b.uvs = {Vec2(-1, 0), Vec2(0, 0), Vec2(0, 3)};
+  const fs::path textured = scratch() / "quantized-textured-frames.glb";
+  GlbFlipbook uv_book(2, 10, Vec3::UnitY(), true);
+  uv_book.add(encode_glb_mesh(a, {borrowed(image), Wrap::repeat, true}), "a");
+  uv_book.add(encode_glb_mesh(b, {borrowed(image), Wrap::repeat, true}), "b");
+  uv_book.write(textured);
+  const tinygltf::Model t = load_glb(textured);
+  ASSERT_EQ(t.materials.size(), 2u);
+  EXPECT_EQ(t.textures.size(), 1u);
+  EXPECT_EQ(t.images.size(), 1u);
+  EXPECT_EQ(t.samplers.size(), 1u);
+  std::vector<std::vector<double>> scales;
+  for (const tinygltf::Material& material : t.materials) {
+    const tinygltf::TextureInfo& info = material.pbrMetallicRoughness.baseColorTexture;
+    EXPECT_EQ(info.index, 0);
+    ASSERT_EQ(info.extensions.count("KHR_texture_transform"), 1u);
+    const tinygltf::Value& scale = info.extensions.at("KHR_texture_transform").Get("scale");
+    scales.push_back({scale.Get(0).GetNumberAsDouble(), scale.Get(1).GetNumberAsDouble()});
+  }
+  EXPECT_EQ(scales, (std::vector<std::vector<double>>{{2, 1}, {1, 3}}));
 }
 
 TEST(AnimateCli, SliceMatchesTheFullRun) {

@@ -17,6 +17,7 @@
 #include <cstdint>
 #include <cstring>
 #include <functional>
+#include <tuple>
 #include <type_traits>
 #include <fstream>
 #include <limits>
@@ -164,9 +165,19 @@ class Materials {
     return tinygltf::Value(std::move(transform));
   }
 
+  // One texture (image and sampler) per distinct lasting (image, sampling): the materials of a
+  // quantized flipbook's frames differ only in their uv transforms, and share it.
   int texture(const GlbTexture& t) {
-    int source = 0;
     const bool lasting = t.image.use_count() == 0;
+    const TextureKey key{t.image.get(), int(t.wrap), t.mipmaps};
+    if (const auto it = textures_.find(key); lasting && it != textures_.end()) return it->second;
+    const int index = add_texture(t, lasting);
+    if (lasting) textures_[key] = index;
+    return index;
+  }
+
+  int add_texture(const GlbTexture& t, bool lasting) {
+    int source = 0;
     if (const auto it = images_.find(t.image.get()); lasting && it != images_.end()) source = it->second;
     else {
       const std::vector<unsigned char> png = encode_png(*t.image);
@@ -189,8 +200,10 @@ class Materials {
     return static_cast<int>(model_.textures.size()) - 1;
   }
 
+  using TextureKey = std::tuple<const Image*, int, bool>;
   tinygltf::Model& model_;
   std::map<Key, int> materials_;
+  std::map<TextureKey, int> textures_;
   std::map<const Image*, int> images_;
 };
 
