@@ -337,18 +337,16 @@ void write_chunk(std::ostream& out, std::uint32_t type, const void* data, std::s
 // spaces, the BIN chunk with zeros) is written here around the model's own bytes: the same file.
 void write_model(tinygltf::Model& model, const std::filesystem::path& path) {
   if (model.buffers[0].data.empty()) model.buffers.clear();  // glTF forbids an empty buffer
-  std::vector<unsigned char> bin;
-  if (!model.buffers.empty()) bin.swap(model.buffers[0].data);
+  std::vector<unsigned char> data;  // the BIN chunk, out of tinygltf's sight while it writes
+  if (!model.buffers.empty()) data.swap(model.buffers[0].data);
   std::ostringstream glb;
   tinygltf::TinyGLTF writer;
   const bool written = writer.WriteGltfSceneToStream(&model, glb, false, true);
-  if (!model.buffers.empty()) bin.swap(model.buffers[0].data);
   const std::string head = glb.str();
   std::uint32_t json_bytes = 0;
   if (written && head.size() >= 20) std::memcpy(&json_bytes, head.data() + 12, 4);
   if (!written || head.size() < 20 + std::size_t(json_bytes)) throw RunError(path.string() + ": cannot write glTF");
   nlohmann::json json = nlohmann::json::parse(head.begin() + 20, head.begin() + 20 + json_bytes);
-  const std::vector<unsigned char>& data = model.buffers.empty() ? bin : model.buffers[0].data;
   if (!data.empty()) json["buffers"][0]["byteLength"] = data.size();
   const std::string text = json.dump();
   const auto padded = [](std::size_t n) { return n + (4 - n % 4) % 4; };
@@ -360,6 +358,7 @@ void write_model(tinygltf::Model& model, const std::filesystem::path& path) {
     write_chunk(out, 0x4E4F534A, text.data(), text.size(), ' ');  // "JSON"
     if (!data.empty()) write_chunk(out, 0x004E4942, data.data(), data.size(), '\0');  // "BIN"
   });
+  if (!model.buffers.empty()) data.swap(model.buffers[0].data);  // the caller's model as it was
 }
 
 // The STEP scale keys that show frame k of n from k/fps to (k+1)/fps: scale 0 before (from time

@@ -198,7 +198,7 @@ double SupportSurface::implicit(const Vec3& x) const {
 }
 
 Vec3 SupportSurface::torus_core(const Vec3& p) const {
-  const double rho = std::hypot(p.x(), p.y());
+  const double rho = std::sqrt(p.x() * p.x() + p.y() * p.y());  // per stage in the electric model
   return rho > 0 ? Vec3(p.x() * (major_ / rho), p.y() * (major_ / rho), 0) : Vec3(major_, 0, 0);
 }
 
