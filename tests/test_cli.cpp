@@ -3,6 +3,8 @@
 #include "scratch_dir.hpp"
 
 #include <gtest/gtest.h>
+
+#include <algorithm>
 #include <nlohmann/json.hpp>
 
 #include <cstdlib>
@@ -258,6 +260,26 @@ TEST(Cli, ExportYUpTurnsTheCamerasUpToPlusY) {
 
 // A color-blend scene (Figure 5) to .glb: its layers baked into an atlas, and the line says what
 // the file holds (the charts' vertices, shared inside each chart, and the atlas's size).
+// Lost particles are reported by render and export alike, with the likely cause when the scene
+// shows one: ring.json is genus 1 on a sphere; on a torus (ring_torus.json) nothing is lost.
+TEST(Cli, LostParticlesAreReportedWithTheirLikelyCause) {
+  const fs::path scenes = fs::path(BLOBTEX_SOURCE_DIR) / "scenes/primitives";
+  for (const char* command : {"render", "export"}) {
+    const std::string out = (scratch() / (std::string("ring.") + (command[0] == 'r' ? "png" : "glb"))).string();
+    const CliRun sphere = run(std::string(command) + " " + (scenes / "ring.json").string() + " -o " + out + " -q");
+    ASSERT_EQ(sphere.code, 0) << sphere.err;
+    EXPECT_EQ(std::count(sphere.err.begin(), sphere.err.end(), '\n'), 1) << sphere.err;
+    EXPECT_NE(sphere.err.find("warning: 116 of 18200 particles did not reach the support"), std::string::npos) << sphere.err;
+    EXPECT_NE(sphere.err.find("the surface has 1 handle (genus 1), which a sphere support cannot map without faults; "
+                              "a torus support can"),
+              std::string::npos)
+        << sphere.err;
+    const CliRun torus = run(std::string(command) + " " + (scenes / "ring_torus.json").string() + " -o " + out + " -q");
+    ASSERT_EQ(torus.code, 0) << torus.err;
+    EXPECT_EQ(torus.err, "") << command;
+  }
+}
+
 TEST(Cli, ExportOfAColorBlendSceneToGlbReportsItsAtlas) {
   const fs::path fig05 = fs::path(BLOBTEX_SOURCE_DIR) / "scenes/paper/fig05.json";
   const fs::path glb = scratch() / "fig05.glb";

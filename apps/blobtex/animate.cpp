@@ -75,9 +75,7 @@ int run_flipbook(const Options& o) {
   s.progress = bar.callback();
   const MeshAnimationFile f = export_mesh_animation(scene, o.output, s);
   bar.done();
-  if (f.counts.lost > 0)
-    std::cerr << "blobtex: warning: " << f.counts.lost << " of " << f.counts.particles()
-              << " particles did not reach the support (given its closest point)\n";
+  warn_lost(f.counts);
   if (!o.quiet)
     std::cerr << "blobtex: wrote " << o.output << ": frames " << first << ".." << last - 1 << " (" << f.frames
               << (f.frames == 1 ? " frame, " : " frames, ") << f.triangles << " triangles, " << f.images << (f.images == 1 ? " image, " : " images, ")
@@ -118,9 +116,7 @@ int run_animate(const Options& o) {
   s.progress = bar.callback();
   const FramesResult r = render_frames(scene, s);
   bar.done();
-  if (r.counts.lost > 0)
-    std::cerr << "blobtex: warning: " << r.counts.lost << " of " << r.counts.particles()
-              << " particles did not reach the support (given its closest point)\n";
+  warn_lost(r.counts);
   if (!o.quiet)
     std::cerr << "blobtex: wrote " << (meshes ? "the meshes of frames " : "frames ") << first << ".." << last - 1
               << " to " << o.output << " ("

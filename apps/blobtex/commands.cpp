@@ -39,6 +39,13 @@ Scene load_scene_for(const Options& o) {
   return scene;
 }
 
+void warn_lost(const TraceCounts& counts, const std::string& hint) {
+  if (counts.lost == 0) return;
+  std::cerr << "blobtex: warning: " << counts.lost << " of " << counts.particles()
+            << " particles did not reach the support (given its closest point)" << (hint.empty() ? "" : "; " + hint)
+            << "\n";
+}
+
 int run_render(const Options& o) {
   const Scene scene = load_scene_for(o);
   const bool ray = o.renderer == "ray";
@@ -52,6 +59,7 @@ int run_render(const Options& o) {
   const int width = o.width.value_or(scene.image.width), height = o.height.value_or(scene.image.height);
   Image image;
   TraceCounts c;
+  std::string hint;
   if (ray) {
     RayImage r = render_ray_traced(scene, time, width, height, bar.callback());
     image = std::move(r.image);
@@ -65,12 +73,11 @@ int run_render(const Options& o) {
     const TexturedMesh mesh = build_textured_mesh(scene, settings);
     image = render_textured_mesh(scene, mesh, width, height, bar.callback());
     c = mesh.texturing.counts;
+    hint = lost_particles_hint(scene, mesh);
   }
   write_png(image, out);
   bar.done();
-  if (c.lost > 0)
-    std::cerr << "blobtex: warning: " << c.lost << " of " << c.particles()
-              << " particles did not reach the support (given its closest point)\n";
+  warn_lost(c, hint);
   if (!o.quiet) std::cerr << "blobtex: wrote " << out.string() << "\n";
   return 0;
 }
@@ -95,6 +102,7 @@ int run_export(const Options& o) {
   how.quantize = o.quantize;
   const MeshFile file = export_textured_mesh(scene, mesh, out, how);
   bar.done();
+  warn_lost(mesh.texturing.counts, lost_particles_hint(scene, mesh));
   if (o.quiet) return 0;
   std::cerr << "blobtex: wrote " << out.string() << " (" << file.vertices << " vertices, " << file.triangles
             << " triangles";

@@ -8,6 +8,7 @@
 
 namespace blobtex {
 struct Scene;
+struct TraceCounts;
 }
 
 namespace blobtex::cli {
@@ -49,6 +50,10 @@ int run_figures(const Options& o);
 // stats --sliding: sliding (and ghosting at `time`) of every comparison variant of the scene.
 nlohmann::json sliding_json(const Scene& scene, const Options& o, double time);
 void print_sliding(const nlohmann::json& sliding);
+
+// The warning line for lost particles (none when nothing was lost), with `hint`
+// (lost_particles_hint) after it when there is one.
+void warn_lost(const TraceCounts& counts, const std::string& hint = "");
 
 // Whether `path` names a .glb (any case).
 bool is_glb(const std::string& path);

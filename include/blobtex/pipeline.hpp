@@ -11,6 +11,7 @@
 
 #include <filesystem>
 #include <optional>
+#include <string>
 #include <vector>
 
 namespace blobtex {
@@ -49,6 +50,11 @@ struct TexturedMesh {
 // Polygonizes the scene's surface at `settings.time`, textures its vertices and refines the
 // triangles across faults of the mapping (refine_faults, mesh.refine levels).
 TexturedMesh build_textured_mesh(const Scene& scene, const PipelineSettings& settings);
+
+// Why particles of `mesh` were lost, when the scene shows a likely cause, else "": a surface with
+// handles (genus ≥ 1, from its Euler characteristic) on one sphere, cylinder or plane support
+// (single, transform-blend), which no flow maps without faults; a torus support can.
+std::string lost_particles_hint(const Scene& scene, const TexturedMesh& mesh);
 
 // The rasterizer's input for a textured mesh: one layer per uv set of mesh.texturing, with its
 // texture from `textures` (load_textures) placed as it is there (textures_at places keyed ones

@@ -108,4 +108,21 @@ Image render_textured_mesh(const Scene& scene, const TexturedMesh& mesh, const T
   return rasterize(input, settings, stats);
 }
 
+std::string lost_particles_hint(const Scene& scene, const TexturedMesh& mesh) {
+  const Method method = scene.texturing.method;
+  if (mesh.texturing.counts.lost == 0 || !scene.texturing.support ||
+      (method != Method::single && method != Method::transform_blend) ||
+      std::holds_alternative<TorusShape>(scene.texturing.support->shape))
+    return "";
+  const MeshMeasures m = measure(mesh.mesh);
+  const long long genus = (2 * m.components - m.euler_characteristic) / 2;  // Σ (2 − χ_i) / 2
+  if (m.boundary_edges > 0 || genus < 1) return "";
+  const char* kind = std::holds_alternative<SphereShape>(scene.texturing.support->shape)     ? "sphere"
+                     : std::holds_alternative<CylinderShape>(scene.texturing.support->shape) ? "cylinder"
+                                                                                              : "plane";
+  return "the surface has " + std::to_string(genus) + (genus == 1 ? " handle" : " handles") + " (genus " +
+         std::to_string(genus) + "), which a " + kind +
+         " support cannot map without faults; a torus support can (docs/method.md §2)";
+}
+
 }  // namespace blobtex
