@@ -278,6 +278,21 @@ TEST(Cli, LostParticlesAreReportedWithTheirLikelyCause) {
     ASSERT_EQ(torus.code, 0) << torus.err;
     EXPECT_EQ(torus.err, "") << command;
   }
+  // stats carries the same hint, in its particles section.
+  for (const char* name : {"ring.json", "ring_torus.json"}) {
+    const fs::path json_out = scratch() / "ring-stats.json";
+    const std::string cmd = std::string(BLOBTEX_CLI) + " stats " + (scenes / name).string() + " --json > " +
+                            json_out.string() + " 2>/dev/null";
+    ASSERT_EQ(std::system(cmd.c_str()), 0) << name;
+    std::ifstream in(json_out);
+    const nlohmann::json j = nlohmann::json::parse(in);
+    const bool sphere = std::string(name) == "ring.json";
+    EXPECT_EQ(j["particles"]["lost"].get<long long>(), sphere ? 116 : 0) << name;
+    EXPECT_EQ(j["particles"].contains("lost_hint"), sphere) << name;
+    if (sphere) {
+      EXPECT_NE(j["particles"]["lost_hint"].get<std::string>().find("genus 1"), std::string::npos);
+    }
+  }
 }
 
 TEST(Cli, ExportOfAColorBlendSceneToGlbReportsItsAtlas) {
