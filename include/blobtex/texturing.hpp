@@ -35,7 +35,7 @@ struct TexturingOptions {
 struct UvLayer {
   std::string texture;          // name in Scene::textures
   int primitive = -1;           // color-blend: whose support; −1 for single-layer methods
-  bool periodic = true;         // u wraps (sphere, cylinder support)
+  bool periodic = true;         // u wraps (sphere, cylinder, torus support)
   bool poles = true;            // sphere support: the pole rule applies
   bool periodic_v = false;      // v wraps too (torus support)
   bool sparse = false;          // uvs and weights are per entry of `points`

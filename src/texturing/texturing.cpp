@@ -206,7 +206,7 @@ void texture_single(const Scene& scene, const Field& field, double time, std::sp
     }
     result.counts.reached = static_cast<long long>(points.size());
   } else if (scene.texturing.method == Method::projection) {
-    // The support's parametrization is itself the radial (sphere, cylinder) or orthogonal
+    // The support's parametrization is itself the radial (sphere, cylinder, torus) or orthogonal
     // (plane) projection, so reading it at the point is the projection baseline.
     for (std::size_t i = 0; i < points.size(); ++i) layer.uvs[i] = support.uv(points[i]);
     result.counts.reached = static_cast<long long>(points.size());
