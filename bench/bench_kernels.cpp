@@ -130,7 +130,8 @@ void register_all() {
           ->Unit(benchmark::kMillisecond)
           ->MinTime(0.5);
     }
-  for (const char* file : {"kernel_wyvill.json", "kernel_metaball.json", "kernel_blinn.json", "ring.json", "polyline.json"})
+  for (const char* file : {"kernel_wyvill.json", "kernel_metaball.json", "kernel_blinn.json", "ring.json", "ring_torus.json",
+                           "polyline.json"})
     benchmark::RegisterBenchmark((std::string("trace/") + file).c_str(), [file](benchmark::State& s) { trace(s, file); })
         ->Unit(benchmark::kMillisecond)
         ->MinTime(1)
