@@ -97,7 +97,8 @@ class SupportSurface {
   Vec2 uv(const Vec3& p) const;
   Vec3 to_canonical(const Vec3& x) const { return to_local_ * x; }    // world → canonical frame
   Vec3 from_canonical(const Vec3& x) const { return to_world_ * x; }  // canonical frame → world
-  double size() const { return size_; }  // radius (sphere, cylinder), max extent (plane) or major + minor (torus), in world units
+  // Radius (sphere, cylinder), max extent (plane) or major + minor (torus), in world units.
+  double size() const { return size_; }
   double placement_scale() const { return scale_; }  // largest singular value of the placement
   const SupportShape& shape() const { return shape_; }
   const Affine& canonical_to_world() const { return to_world_; }

@@ -245,7 +245,10 @@ std::optional<UvBox> quantized_uvs(const GlbMesh& mesh) {
   UvBox box;
   for (int c = 0; c < 2; ++c) {
     double lo = std::numeric_limits<double>::infinity(), hi = -lo;
-    for (std::size_t k = std::size_t(c); k < t.size(); k += 2) lo = std::min(lo, double(t[k])), hi = std::max(hi, double(t[k]));
+    for (std::size_t k = std::size_t(c); k < t.size(); k += 2) {
+      lo = std::min(lo, double(t[k]));
+      hi = std::max(hi, double(t[k]));
+    }
     if (!std::isfinite(lo) || !std::isfinite(hi)) return std::nullopt;
     box.offset[c] = lo;
     box.scale[c] = hi > lo ? hi - lo : 1;
@@ -351,7 +354,8 @@ void write_model(tinygltf::Model& model, const std::filesystem::path& path) {
   const std::string text = json.dump();
   const auto padded = [](std::size_t n) { return n + (4 - n % 4) % 4; };
   const std::size_t total = 12 + 8 + padded(text.size()) + (data.empty() ? 0 : 8 + padded(data.size()));
-  if (total > std::numeric_limits<std::uint32_t>::max()) throw RunError(path.string() + ": more than 4 GiB, which GLB cannot hold");
+  if (total > std::numeric_limits<std::uint32_t>::max())
+    throw RunError(path.string() + ": more than 4 GiB, which GLB cannot hold");
   write_atomically(path, [&](std::ostream& out) {
     const std::uint32_t header[3] = {0x46546C67, 2, static_cast<std::uint32_t>(total)};  // "glTF", version 2
     out.write(reinterpret_cast<const char*>(header), sizeof header);
