@@ -620,6 +620,26 @@ TEST(Flipbook, QuantizedFramesShowAtTheirGridsScale) {
   EXPECT_EQ(scales, (std::vector<std::vector<double>>{{2, 1}, {1, 3}}));
 }
 
+// A ring on a sphere loses particles in every frame: each way of animating it says why, once.
+TEST(AnimateCli, LostParticlesNameTheirLikelyCause) {
+  const fs::path scene = scratch() / "ring-anim.json";
+  std::ofstream(scene) << R"({"blobtex": 1, "textures": {"c": {"checker": {}}},
+    "model": {"ring": {"center": [0, 0, 0], "normal": [0, 0, 1], "major": 1.5, "radius": 0.8}},
+    "texturing": {"support": {"sphere": {"center": [0, 0, 0], "radius": 2.5}}, "texture": "c"},
+    "mesh": {"resolution": 32}, "image": {"width": 40, "height": 30, "samples": 1},
+    "animation": {"frames": 2, "fps": 10}})";
+  const std::pair<const char*, const char*> runs[] = {{"ring-frames", ""}, {"ring-book.glb", ""}, {"ring-meshes", " --meshes ply"}};
+  for (const auto& [out, extra] : runs) {
+    std::string err;
+    ASSERT_EQ(run_cli("animate " + scene.string() + " -o " + (scratch() / out).string() + extra + " -q", &err), 0) << out;
+    EXPECT_EQ(std::count(err.begin(), err.end(), '\n'), 1) << err;
+    EXPECT_NE(err.find("particles did not reach the support"), std::string::npos) << err;
+    EXPECT_NE(err.find("the surface has 1 handle (genus 1), which a sphere support cannot map without faults"),
+              std::string::npos)
+        << out << ": " << err;
+  }
+}
+
 TEST(AnimateCli, SliceMatchesTheFullRun) {
   const fs::path scene = tiny_scene(), full = scratch() / "full", part = scratch() / "part";
   ASSERT_EQ(run_cli("animate " + scene.string() + " -o " + full.string() + " -q"), 0);

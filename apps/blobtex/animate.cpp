@@ -75,7 +75,7 @@ int run_flipbook(const Options& o) {
   s.progress = bar.callback();
   const MeshAnimationFile f = export_mesh_animation(scene, o.output, s);
   bar.done();
-  warn_lost(f.counts);
+  warn_lost(f.counts, f.lost_hint);
   if (!o.quiet)
     std::cerr << "blobtex: wrote " << o.output << ": frames " << first << ".." << last - 1 << " (" << f.frames
               << (f.frames == 1 ? " frame, " : " frames, ") << f.triangles << " triangles, " << f.images << (f.images == 1 ? " image, " : " images, ")
@@ -116,7 +116,7 @@ int run_animate(const Options& o) {
   s.progress = bar.callback();
   const FramesResult r = render_frames(scene, s);
   bar.done();
-  warn_lost(r.counts);
+  warn_lost(r.counts, r.lost_hint);
   if (!o.quiet)
     std::cerr << "blobtex: wrote " << (meshes ? "the meshes of frames " : "frames ") << first << ".." << last - 1
               << " to " << o.output << " ("

@@ -39,10 +39,12 @@ Scene with_animation_camera(const Scene& scene, double aspect);
 // One frame at `time`: the rasterized textured mesh, or the ray tracer's image.
 // `counts` (optional) receives the particle outcomes. `textures` (optional): the scene's
 // textures already built (load_textures), for the rasterizer; otherwise it builds them.
-// `resolution` (optional) overrides mesh.resolution.
+// `resolution` (optional) overrides mesh.resolution. `lost_hint` (optional, rasterizer only)
+// receives lost_particles_hint of the frame's mesh.
 Image render_frame(const Scene& scene, double time, Renderer renderer, int width, int height,
                    const Progress& progress = {}, TraceCounts* counts = nullptr,
-                   const TextureSet* textures = nullptr, std::optional<int> resolution = std::nullopt);
+                   const TextureSet* textures = nullptr, std::optional<int> resolution = std::nullopt,
+                   std::string* lost_hint = nullptr);
 
 struct FrameSettings {
   int first = 0;                    // first frame index rendered
@@ -63,6 +65,7 @@ struct FrameSettings {
 struct FramesResult {
   std::vector<std::filesystem::path> files;  // in frame order
   TraceCounts counts;                        // particles over all frames
+  std::string lost_hint;                     // the first frame's lost_particles_hint that has one
   double seconds = 0;
 };
 
@@ -94,6 +97,7 @@ struct MeshAnimationFile {
   int images = 0;                           // embedded images (one texture, or an atlas a frame)
   double duration = 0;                      // the clip's length in seconds: frames / fps
   TraceCounts counts;                       // particles over all frames
+  std::string lost_hint;                    // the first frame's lost_particles_hint that has one
   double seconds = 0;
 };
 

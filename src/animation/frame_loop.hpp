@@ -7,7 +7,9 @@
 
 #include <atomic>
 #include <functional>
+#include <mutex>
 #include <optional>
+#include <string>
 
 namespace blobtex {
 
@@ -24,5 +26,21 @@ void check_range(const Scene& scene, int first, int last, int frames);
 // progress.cancel) is raised.
 TraceCounts for_each_frame(int n, const Progress& progress, const std::atomic<bool>* cancel,
                            const std::function<TraceCounts(int, const Progress&)>& frame);
+
+// The lost_particles_hint of the lowest frame that has one, whatever order frames finish in.
+class FirstHint {
+ public:
+  void offer(int frame, const std::string& hint) {
+    if (hint.empty()) return;
+    const std::lock_guard<std::mutex> lock(mutex_);
+    if (frame_ < 0 || frame < frame_) frame_ = frame, text_ = hint;
+  }
+  std::string text() const { return text_; }
+
+ private:
+  std::mutex mutex_;
+  int frame_ = -1;
+  std::string text_;
+};
 
 }  // namespace blobtex
