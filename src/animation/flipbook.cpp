@@ -36,7 +36,7 @@ MeshAnimationFile export_mesh_animation(const Scene& scene, const fs::path& path
   FirstHint hint;
   file.counts = for_each_frame(n, s.progress, s.cancel, [&](int k, const Progress& p) {
     const TexturedMesh mesh = frame_mesh(scene, anim.time_of_frame(first + k), s.resolution, has_texturing(scene), p);
-    hint.offer(k, lost_particles_hint(scene, mesh));
+    if (hint.wanted(k)) hint.offer(k, lost_particles_hint(scene, mesh));
     GlbMesh g = glb_mesh(scene, mesh, textures, s.atlas, path, nullptr, s.y_up ? &turn : nullptr);
     char name[32];
     std::snprintf(name, sizeof name, "frame_%04d", first + k);  // the frame's index in the whole animation

@@ -28,8 +28,14 @@ TraceCounts for_each_frame(int n, const Progress& progress, const std::atomic<bo
                            const std::function<TraceCounts(int, const Progress&)>& frame);
 
 // The lost_particles_hint of the lowest frame that has one, whatever order frames finish in.
+// A hint measures the frame's mesh (~0.1 s at 256³): only frames below any hint so far ask for
+// one (wanted), and the lowest frame with losses always does, since none below it has a hint.
 class FirstHint {
  public:
+  bool wanted(int frame) {
+    const std::lock_guard<std::mutex> lock(mutex_);
+    return frame_ < 0 || frame < frame_;
+  }
   void offer(int frame, const std::string& hint) {
     if (hint.empty()) return;
     const std::lock_guard<std::mutex> lock(mutex_);

@@ -153,13 +153,14 @@ FramesResult render_frames(const Scene& input, const FrameSettings& s) {
       MeshExportSettings e = mesh_export;
       e.write_texture = !texture_claimed.exchange(true);
       export_textured_mesh(scene, mesh, textures, result.files[k], e);
-      hint.offer(k, lost_particles_hint(scene, mesh));
+      if (hint.wanted(k)) hint.offer(k, lost_particles_hint(scene, mesh));
       return mesh.texturing.counts;
     }
     TraceCounts counts;
     std::string lost;
     const Image image =
-        render_frame(scene, time, s.renderer, width, height, p, &counts, &textures, s.resolution, &lost);
+        render_frame(scene, time, s.renderer, width, height, p, &counts, &textures, s.resolution,
+                     hint.wanted(k) ? &lost : nullptr);
     hint.offer(k, lost);
     result.files[k] = frame_path(s.output_dir, first + k);
     write_png(image, result.files[k]);
