@@ -278,6 +278,22 @@ TEST(Cli, LostParticlesAreReportedWithTheirLikelyCause) {
     ASSERT_EQ(torus.code, 0) << torus.err;
     EXPECT_EQ(torus.err, "") << command;
   }
+  // The ray tracer has no mesh of its own: the hint meshes the surface for it. (ring.json's
+  // pixels miss the inner equator's stalling points; a cylinder about the ring's axis loses some.)
+  const fs::path cyl = scratch() / "ring-cylinder.json";
+  std::ofstream(cyl) << R"({"blobtex": 1, "textures": {"grid": {"uvgrid": {}}},
+      "model": {"ring": {"center": [0, 0, 0], "normal": [0, 0, 1], "major": 1.5, "radius": 0.8}},
+      "texturing": {"support": {"cylinder": {"center": [0, 0, 0], "axis": [0, 0, 1], "radius": 2.5, "height": 3}},
+                    "texture": "grid"},
+      "mesh": {"resolution": 48},
+      "camera": {"eye": [0, -5.5, 4], "target": [0, 0, 0], "up": [0, 0, 1], "fov": 40}})";
+  const CliRun ray = run("render " + cyl.string() + " --renderer ray --width 120 --height 90 -o " +
+                         (scratch() / "ring-cylinder.png").string() + " -q");
+  ASSERT_EQ(ray.code, 0) << ray.err;
+  EXPECT_NE(ray.err.find("particles did not reach the support (given its closest point); the surface has 1 handle "
+                         "(genus 1), which a cylinder support cannot map without faults; a torus support can"),
+            std::string::npos)
+      << ray.err;
   // stats carries the same hint, in its particles section.
   for (const char* name : {"ring.json", "ring_torus.json"}) {
     const fs::path json_out = scratch() / "ring-stats.json";

@@ -418,6 +418,41 @@ TEST(Seams, TorusSupportMapsARingExactlyAndWrapsBothWays) {
   for (const char* f : {"torus.obj", "torus.mtl", "torus_texture.png"}) fs::remove(temp(f));
 }
 
+// lost_particles_hint reads the genus from the surface's Euler characteristic: ring.json's ring on
+// its sphere has one handle and loses particles; on a torus (or with none lost) there is no hint;
+// two fused rings have two handles, which one torus cannot map either. The ray tracer's form
+// meshes the surface itself and gives the raster's words.
+TEST(Pipeline, LostParticlesHintNamesTheSurfacesHandles) {
+  const fs::path scenes = fs::path(BLOBTEX_SOURCE_DIR) / "scenes/primitives";
+  const Scene ring = load_scene(scenes / "ring.json");
+  TexturedMesh t = build_textured_mesh(ring, PipelineSettings{});  // its 64 cells (at 40 none is lost)
+  ASSERT_GT(t.texturing.counts.lost, 0);
+  const std::string one = lost_particles_hint(ring, t);
+  EXPECT_EQ(one, "the surface has 1 handle (genus 1), which a sphere support cannot map without faults; a torus "
+                 "support can (docs/method.md §2)");
+  EXPECT_EQ(lost_particles_hint(ring, 0.0, t.texturing.counts), one);
+  t.texturing.counts.lost = 0;
+  EXPECT_EQ(lost_particles_hint(ring, t), "");
+  EXPECT_EQ(lost_particles_hint(ring, 0.0, t.texturing.counts), "");
+  TraceCounts lost;
+  lost.lost = 1;
+  EXPECT_EQ(lost_particles_hint(load_scene(scenes / "ring_torus.json"), 0.0, lost), "");
+  EXPECT_EQ(lost_particles_hint(sphere_mapped_blob(), 0.0, lost), "");  // genus 0: no cause to name
+
+  Scene two = parse_scene(R"({"blobtex": 1, "textures": {"c": {"checker": {}}},
+      "model": {"blend": [{"ring": {"center": [-1.2, 0, 0], "normal": [0, 0, 1], "major": 1.5, "radius": 0.8}},
+                          {"ring": {"center": [1.2, 0, 0], "normal": [0, 0, 1], "major": 1.5, "radius": 0.8}}]},
+      "texturing": {"support": {"cylinder": {"center": [0, 0, 0], "axis": [0, 0, 1], "radius": 4, "height": 2}},
+                    "texture": "c"},
+      "mesh": {"resolution": 48}})",
+                          "two.json");
+  EXPECT_EQ(lost_particles_hint(two, 0.0, lost),
+            "the surface has 2 handles (genus 2), which a cylinder support cannot map without faults; color-blend "
+            "with a torus support on each ring can (docs/method.md §2)");
+  two.texturing.method = Method::color_blend;  // each primitive's own support: no one shape to blame
+  EXPECT_EQ(lost_particles_hint(two, 0.0, lost), "");
+}
+
 // A binary PLY's vertex element (float properties only, as blobtex writes them): one row of
 // values per vertex, and the property names.
 struct PlyVertices {

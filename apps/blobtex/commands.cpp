@@ -64,6 +64,7 @@ int run_render(const Options& o) {
     RayImage r = render_ray_traced(scene, time, width, height, bar.callback());
     image = std::move(r.image);
     c = r.stats.counts;
+    hint = lost_particles_hint(scene, time, c);
   } else {
     PipelineSettings settings;
     settings.time = time;

@@ -39,8 +39,8 @@ Scene with_animation_camera(const Scene& scene, double aspect);
 // One frame at `time`: the rasterized textured mesh, or the ray tracer's image.
 // `counts` (optional) receives the particle outcomes. `textures` (optional): the scene's
 // textures already built (load_textures), for the rasterizer; otherwise it builds them.
-// `resolution` (optional) overrides mesh.resolution. `lost_hint` (optional, rasterizer only)
-// receives lost_particles_hint of the frame's mesh.
+// `resolution` (optional) overrides mesh.resolution. `lost_hint` (optional) receives
+// lost_particles_hint of the frame's mesh (the ray tracer's: of its surface meshed for it).
 Image render_frame(const Scene& scene, double time, Renderer renderer, int width, int height,
                    const Progress& progress = {}, TraceCounts* counts = nullptr,
                    const TextureSet* textures = nullptr, std::optional<int> resolution = std::nullopt,

@@ -55,6 +55,10 @@ TexturedMesh build_textured_mesh(const Scene& scene, const PipelineSettings& set
 // handles (genus ≥ 1, from its Euler characteristic) on one sphere, cylinder or plane support
 // (single, transform-blend), which no flow maps without faults; a torus support can.
 std::string lost_particles_hint(const Scene& scene, const TexturedMesh& mesh);
+// The same for a surface rendered without a mesh (the ray tracer's, at `time`, whose particles
+// came out as `counts`): only when some were lost, it meshes the surface as build_textured_mesh
+// does (scene.mesh), so that both renderers name the same cause.
+std::string lost_particles_hint(const Scene& scene, double time, const TraceCounts& counts);
 
 // The rasterizer's input for a textured mesh: one layer per uv set of mesh.texturing, with its
 // texture from `textures` (load_textures) placed as it is there (textures_at places keyed ones

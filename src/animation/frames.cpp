@@ -60,6 +60,7 @@ Image render_frame(const Scene& scene, double time, Renderer renderer, int width
   if (renderer == Renderer::ray) {
     RayImage r = render_ray_traced(scene, time, width, height, progress);
     if (counts) *counts = r.stats.counts;
+    if (lost_hint) *lost_hint = lost_particles_hint(scene, time, r.stats.counts);
     return std::move(r.image);
   }
   Progress half = progress;  // meshing and texturing: the first half, rasterizing the second

@@ -108,21 +108,45 @@ Image render_textured_mesh(const Scene& scene, const TexturedMesh& mesh, const T
   return rasterize(input, settings, stats);
 }
 
-std::string lost_particles_hint(const Scene& scene, const TexturedMesh& mesh) {
+namespace {
+
+// The support kind a hint names, or nullptr when lost particles have no cause the scene shows:
+// only one sphere, cylinder or plane support (single, transform-blend) is read for handles.
+const char* handle_bound_support(const Scene& scene) {
   const Method method = scene.texturing.method;
-  if (mesh.texturing.counts.lost == 0 || !scene.texturing.support ||
-      (method != Method::single && method != Method::transform_blend) ||
-      std::holds_alternative<TorusShape>(scene.texturing.support->shape))
-    return "";
-  const MeshMeasures m = measure(mesh.mesh);
+  if (!scene.texturing.support || (method != Method::single && method != Method::transform_blend)) return nullptr;
+  const auto& shape = scene.texturing.support->shape;
+  if (std::holds_alternative<SphereShape>(shape)) return "sphere";
+  if (std::holds_alternative<CylinderShape>(shape)) return "cylinder";
+  if (std::holds_alternative<PlaneShape>(shape)) return "plane";
+  return nullptr;
+}
+
+std::string handle_hint(const char* kind, const TriangleMesh& surface) {
+  const MeshMeasures m = measure(surface);
   const long long genus = (2 * m.components - m.euler_characteristic) / 2;  // Σ (2 − χ_i) / 2
   if (m.boundary_edges > 0 || genus < 1) return "";
-  const char* kind = std::holds_alternative<SphereShape>(scene.texturing.support->shape)     ? "sphere"
-                     : std::holds_alternative<CylinderShape>(scene.texturing.support->shape) ? "cylinder"
-                                                                                              : "plane";
+  // One torus maps one handle; more want a torus on each ring under color-blend (chain.json).
+  const std::string remedy = genus == 1 ? "a torus support can" : "color-blend with a torus support on each ring can";
   return "the surface has " + std::to_string(genus) + (genus == 1 ? " handle" : " handles") + " (genus " +
-         std::to_string(genus) + "), which a " + kind +
-         " support cannot map without faults; a torus support can (docs/method.md §2)";
+         std::to_string(genus) + "), which a " + kind + " support cannot map without faults; " + remedy +
+         " (docs/method.md §2)";
+}
+
+}  // namespace
+
+std::string lost_particles_hint(const Scene& scene, const TexturedMesh& mesh) {
+  const char* kind = handle_bound_support(scene);
+  return mesh.texturing.counts.lost > 0 && kind ? handle_hint(kind, mesh.mesh) : "";
+}
+
+std::string lost_particles_hint(const Scene& scene, double time, const TraceCounts& counts) {
+  const char* kind = handle_bound_support(scene);
+  if (counts.lost == 0 || !kind) return "";
+  PolygonizeSettings poly;  // build_textured_mesh's mesh, so both renderers give the same hint
+  poly.resolution = scene.mesh.resolution;
+  poly.bounds = scene.mesh.bounds;
+  return handle_hint(kind, polygonize(Field(scene.model, scene.iso, time), poly));
 }
 
 }  // namespace blobtex
