@@ -118,6 +118,27 @@ TEST(Texturing, ASupportThatNoParticleCanReachIsAnInputError) {
   }
 }
 
+// A thin part's own cylinder inside it (a limb's, under color-blend) lies inside the object,
+// though a cylinder is infinite for crossings and its points nearest the rest of the surface
+// lie far outside: reachable, for both pipelines, at any mesh resolution.
+TEST(Texturing, AThinPartsOwnCylinderInsideItIsReachable) {
+  const Scene scene = parse_scene(R"({"blobtex": 1, "textures": {"c": {"checker": {}}}, "mesh": {"resolution": 24},
+      "model": {"blend": [
+        {"point": {"center": [0, 0, 0], "radius": 1}, "texture": "c", "support": {"sphere": {"center": [0, 0, 0], "radius": 0.3}}},
+        {"segment": {"a": [1.2, 0, 0], "b": [2.2, 0, 1], "radius": 0.2}, "texture": "c",
+         "support": {"cylinder": {"center": [1.7, 0, 0.5], "axis": [1, 0, 1], "radius": 0.02, "height": 1.6}}}]},
+      "texturing": {"method": "color-blend", "trace_field": "own"}})",
+                                  "limb.json");
+  for (const int resolution : {24, 32, 64}) {
+    PipelineSettings ps;
+    ps.resolution = resolution;
+    const TexturedMesh t = build_textured_mesh(scene, ps);
+    EXPECT_EQ(t.texturing.counts.lost, 0) << resolution;
+  }
+  const RayImage r = render_ray_traced(scene, 0, 32, 24);  // its check meshes the surface at 32 cells
+  EXPECT_GT(r.stats.hits, 0);
+}
+
 TEST(Seams, CylinderCapsAreSplitWithoutThePoleRule) {
   Scene scene = load_scene(fs::path(BLOBTEX_SOURCE_DIR) / "scenes/primitives/segment.json");
   PipelineSettings ps;

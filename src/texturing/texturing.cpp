@@ -101,12 +101,16 @@ void collect_supports(const Scene& scene, const Node& node, const Affine& parent
 
 // Throws unless one of `supports` holds a point of the surface or lies inside the object. A
 // support whose region holds no surface point lies either wholly inside the object (its point
-// nearest any surface point is inside too) or wholly outside it.
+// nearest any surface point is inside too) or wholly outside it. A cylinder is infinite for
+// crossings but only its middle need be inside (a thin limb's own support): T's point nearest
+// its own centre is tried as well.
 void require_reachable(const Scene& scene, const Field& field, double time, std::span<const SupportSurface> supports,
                        std::span<const Vec3> surface, const std::string& pointer) {
   if (surface.empty() || supports.empty()) return;
-  for (const SupportSurface& t : supports)
-    if (field.value(t.closest_point(surface[0])) > field.iso()) return;
+  for (const SupportSurface& t : supports) {
+    const Vec3 middle = t.closest_point(t.from_canonical(Vec3::Zero()));
+    if (field.value(t.closest_point(surface[0])) > field.iso() || field.value(middle) > field.iso()) return;
+  }
   std::atomic<bool> held{false};
   tbb::parallel_for(tbb::blocked_range<std::size_t>(0, surface.size(), 4096), [&](const tbb::blocked_range<std::size_t>& r) {
     for (std::size_t i = r.begin(); i != r.end() && !held.load(std::memory_order_relaxed); ++i)
