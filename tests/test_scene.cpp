@@ -77,7 +77,10 @@ TEST(Scene, FullSceneFillsEveryField) {
                 "wrap": "mirror", "scale": [2, 3], "offset": [0.1, 0.2], "rotation": 30},
     "label": {"image": "textures/label.png", "wrap": "clamp", "scale": -2},
     "grid": {"uvgrid": {"cells": 4}},
-    "plain": {"uvgrid": {}}
+    "plain": {"uvgrid": {}},
+    "skin": {"skin": {"cells": [24, 12], "colors": ["#ffffff", "#000080"], "gap": 0.2, "jitter": 0.5,
+                      "variation": 0, "seed": 4294967295}},
+    "hide": {"skin": {}}
   },
   "model": {
     "name": "root",
@@ -128,7 +131,7 @@ TEST(Scene, FullSceneFillsEveryField) {
   EXPECT_DOUBLE_EQ(s.iso, 0.6);
 
   // Textures.
-  ASSERT_EQ(s.textures.size(), 4u);
+  ASSERT_EQ(s.textures.size(), 6u);
   const TextureSpec& checker = s.textures.at("checker");
   const auto& cp = std::get<CheckerPattern>(checker.pattern);
   EXPECT_EQ(cp.cells_u, 16);
@@ -164,6 +167,21 @@ TEST(Scene, FullSceneFillsEveryField) {
   EXPECT_EQ(grid.cells_u, 4);
   EXPECT_EQ(grid.cells_v, 4);
   EXPECT_EQ(std::get<UvGridPattern>(s.textures.at("plain").pattern).cells_u, 8);
+  const auto& skin = std::get<SkinPattern>(s.textures.at("skin").pattern);
+  EXPECT_EQ(skin.cells_u, 24);
+  EXPECT_EQ(skin.cells_v, 12);
+  EXPECT_EQ(skin.ground, Color(1, 1, 1));
+  EXPECT_EQ(skin.patch, Color(0, 0, 128 / 255.0f));
+  EXPECT_EQ(skin.gap, 0.2);
+  EXPECT_EQ(skin.jitter, 0.5);
+  EXPECT_EQ(skin.variation, 0);
+  EXPECT_EQ(skin.seed, 4294967295u);
+  const auto& hide = std::get<SkinPattern>(s.textures.at("hide").pattern);  // SkinPattern's defaults
+  EXPECT_EQ(hide.cells_u, 16);
+  EXPECT_EQ(hide.cells_v, 8);
+  EXPECT_EQ(hide.gap, 0.12);
+  EXPECT_EQ(hide.jitter, 1);
+  EXPECT_EQ(hide.seed, 0u);
   EXPECT_TRUE(checker.keys.empty());
 
   // Model tree.
@@ -600,6 +618,18 @@ std::vector<BadCase> bad_cases() {
        "/textures/t/keys/0/scale/1", "non-zero"},
       {"TextureKeyUnknownKey", with_texture(R"({"checker": {}, "keys": [{"time": 0, "ofset": [1, 0]}]})"),
        "/textures/t/keys/0/ofset", "offset"},
+      {"SkinGapTooWide", with_texture(R"({"skin": {"gap": 0.6}})"), "/textures/t/skin/gap",
+       "must be a number from 0 to 0.5, got 0.6"},
+      {"SkinJitterNegative", with_texture(R"({"skin": {"jitter": -0.1}})"), "/textures/t/skin/jitter",
+       "must be a number from 0 to 1, got -0.1"},
+      {"SkinSeedNegative", with_texture(R"({"skin": {"seed": -1}})"), "/textures/t/skin/seed",
+       "must be an integer from 0 to 4294967295, got -1"},
+      {"SkinCellsZero", with_texture(R"({"skin": {"cells": [8, 0]}})"), "/textures/t/skin/cells/1", "from 1 to 4096"},
+      {"SkinOneColor", with_texture(R"({"skin": {"colors": ["#ffffff"]}})"), "/textures/t/skin/colors",
+       "an array of 2 colors"},
+      {"SkinUnknownKey", with_texture(R"({"skin": {"gaps": 0.1}})"), "/textures/t/skin/gaps", "gap"},
+      {"SkinWithChecker", with_texture(R"({"checker": {}, "skin": {}})"), "/textures/t/skin",
+       "cannot be combined with \"checker\""},
       {"EscapedTextureName", R"({"blobtex": 1, "textures": {"a/b~c": {"uvgrid": {}, "wrap": 3}}, "model": )" + kPoint + "}",
        "/textures/a~1b~0c/wrap", "must be one of"},
       {"BadKernel", scene(point_with("", R"(, "kernel": "wyvil")")), "/model/kernel",

@@ -9,6 +9,7 @@
 #include <fstream>
 #include <numbers>
 #include <random>
+#include <set>
 #include <string>
 #include <vector>
 #include <unistd.h>
@@ -248,6 +249,112 @@ TEST(UvGrid, CellsAreDistinctAndNumbered) {
       for (int x = x0; x < x0 + 64; ++x) ink += im.at(x, y).maxCoeff() < 0.08f;
     EXPECT_EQ(ink, 25 * bits[k]) << "cell " << k;
   }
+}
+
+// A skin texture's level 0.
+Image skin_image(const SkinPattern& pattern) {
+  TextureSpec spec;
+  spec.pattern = pattern;
+  return Texture(spec).level(0);
+}
+
+// With no jitter every point sits at its cell's centre, so the patches are the grid's squares and
+// a texel's distance to its patch's edge is its distance to the nearest grid line: the whole
+// image has a closed form (the band's edge ramps over one texel).
+TEST(Skin, WithoutJitterThePatchesAreTheGridsSquares) {
+  const SkinPattern p{.cells_u = 4, .cells_v = 2, .ground = Color(1, 1, 1), .patch = Color(0, 0.5f, 0),
+                      .gap = 0.25, .jitter = 0, .variation = 0};
+  const Image im = skin_image(p);
+  const int t = 64;
+  ASSERT_EQ(im.width, 4 * t);
+  ASSERT_EQ(im.height, 2 * t);
+  long ground = 0;
+  for (int y = 0; y < im.height; ++y)
+    for (int x = 0; x < im.width; ++x) {
+      const double fx = std::fmod((x + 0.5) / t, 1.0), fy = std::fmod((im.height - 1 - y + 0.5) / t, 1.0);
+      const double edge = std::min({fx, 1 - fx, fy, 1 - fy});
+      const double cover = std::clamp((edge - 0.125) * t + 0.5, 0.0, 1.0);
+      const Color want = p.ground + (p.patch - p.ground) * float(cover);
+      const Color got = im.at(x, y);
+      ASSERT_LE((got - want).cwiseAbs().maxCoeff(), byte_tol) << x << ", " << y;
+      ground += got == p.ground;
+    }
+  // The band holds 1 − (1 − gap)² of each cell, less the ramps' half texels.
+  EXPECT_NEAR(double(ground) / (im.width * im.height), 1 - 0.75 * 0.75, 4.0 / t);
+}
+
+// The texels of a skin that belong to patches (nearer the patch color than the ground), grouped
+// into 4-connected regions, with or without the image's edges joined (u and v wrapping).
+struct Regions {
+  int count = 0;
+  std::vector<int> label;  // per texel, −1 for the ground band
+};
+Regions patch_regions(const Image& im, const SkinPattern& p, bool wrap) {
+  const int w = im.width, h = im.height;
+  Regions r;
+  r.label.assign(std::size_t(w) * h, -1);
+  const float half = 0.5f * (p.patch - p.ground).norm();
+  std::vector<int> todo;
+  for (int start = 0; start < w * h; ++start) {
+    if (r.label[start] != -1 || (im.at(start % w, start / w) - p.ground).norm() < half) continue;
+    r.label[start] = r.count;
+    todo.assign(1, start);
+    while (!todo.empty()) {
+      const int k = todo.back();
+      todo.pop_back();
+      const int x = k % w, y = k / w;
+      for (auto [dx, dy] : {std::pair{1, 0}, {-1, 0}, {0, 1}, {0, -1}}) {
+        int nx = x + dx, ny = y + dy;
+        if (wrap) nx = (nx + w) % w, ny = (ny + h) % h;
+        if (nx < 0 || ny < 0 || nx >= w || ny >= h) continue;
+        const int n = ny * w + nx;
+        if (r.label[n] != -1 || (im.at(nx, ny) - p.ground).norm() < half) continue;
+        r.label[n] = r.count;
+        todo.push_back(n);
+      }
+    }
+    ++r.count;
+  }
+  return r;
+}
+
+// One patch per cell, and the pattern tiles: joined across the image's edges, the patches are
+// exactly cells_u × cells_v regions; cut there, the patches on the edges count twice. Each
+// patch has one color (its own brightness), and the seed decides the arrangement.
+TEST(Skin, OnePatchPerCellAndThePatternTilesBothWays) {
+  const SkinPattern p{.cells_u = 6, .cells_v = 3, .gap = 0.1, .jitter = 0.6, .variation = 0.5, .seed = 3};
+  const Image im = skin_image(p);
+  const Regions joined = patch_regions(im, p, true), cut = patch_regions(im, p, false);
+  EXPECT_EQ(joined.count, 18);
+  EXPECT_GT(cut.count, 18 + 3);
+  // A region's fully covered texels (no neighbour in the band) share one color.
+  std::vector<Color> color(18, Color::Constant(-1));
+  std::set<std::array<unsigned char, 3>> distinct;
+  const int w = im.width, h = im.height;
+  for (int y = 1; y + 1 < h; ++y)
+    for (int x = 1; x + 1 < w; ++x) {
+      const int l = joined.label[std::size_t(y) * w + x];
+      if (l < 0) continue;
+      bool inner = true;
+      for (int dy = -1; dy <= 1; ++dy)
+        for (int dx = -1; dx <= 1; ++dx) inner &= joined.label[std::size_t(y + dy) * w + x + dx] == l;
+      if (!inner) continue;
+      if (color[l].x() < 0) color[l] = im.at(x, y);
+      ASSERT_EQ(im.at(x, y), color[l]) << x << ", " << y;
+    }
+  for (const Color& c : color) {
+    ASSERT_GE(c.x(), 0);
+    distinct.insert({static_cast<unsigned char>(c.x() * 255 + 0.5f), static_cast<unsigned char>(c.y() * 255 + 0.5f),
+                     static_cast<unsigned char>(c.z() * 255 + 0.5f)});
+    const float ratio = c.x() / p.patch.x();  // patch × (1 + variation (r − 0.5)), r ∈ [0, 1)
+    EXPECT_GE(ratio, 0.75f - byte_tol * 4);
+    EXPECT_LE(ratio, 1.25f + byte_tol * 4);
+  }
+  EXPECT_GT(distinct.size(), 12u);
+  EXPECT_EQ(skin_image(p).rgb, im.rgb);  // the same seed, the same bytes
+  SkinPattern other = p;
+  other.seed = 4;
+  EXPECT_NE(skin_image(other).rgb, im.rgb);
 }
 
 TEST(Mipmap, OddSizesAndMean) {

@@ -3,6 +3,7 @@
 
 #include "blobtex/common.hpp"
 
+#include <cstdint>
 #include <filesystem>
 #include <memory>
 #include <mutex>
@@ -39,7 +40,21 @@ struct UvGridPattern {
   int cells_u = 8, cells_v = 8;
 };
 
-using TexturePattern = std::variant<CheckerPattern, ImagePattern, UvGridPattern>;
+// An animal skin, for the paper's closing "skin textures applied to articulated animals": a
+// cellular pattern of cells_u × cells_v patches, each the Voronoi cell of one point placed in its
+// grid cell, with a band of `ground` color between neighbouring patches. It tiles in u and v, so
+// it shows no join across the seams of the sphere, cylinder or torus maps. Patches are square
+// in texels (the checker's density), so round on a map that keeps the cells' aspect.
+struct SkinPattern {
+  int cells_u = 16, cells_v = 8;
+  Color ground{0xf2 / 255.0f, 0xe0 / 255.0f, 0xb8 / 255.0f}, patch{0x8c / 255.0f, 0x4f / 255.0f, 0x21 / 255.0f};  // "#f2e0b8", "#8c4f21"
+  double gap = 0.12;        // the band between two patches, in cells, 0 … 0.5
+  double jitter = 1;        // how far a patch's point strays from its cell's centre: 0 (square tiles) … 1
+  double variation = 0.3;   // a patch's brightness is patch × (1 + variation·(r − 0.5)), r ∈ [0,1) its own
+  std::uint32_t seed = 0;   // another seed, another arrangement of the points
+};
+
+using TexturePattern = std::variant<CheckerPattern, ImagePattern, UvGridPattern, SkinPattern>;
 
 // The texture's placement at one time: a key of TextureSpec::keys.
 struct TexturePlacementKey {

@@ -4,6 +4,7 @@
 
 #include "blobtex/mesh.hpp"
 #include "blobtex/texturing.hpp"
+#include "common/hash.hpp"
 
 #include <tbb/blocked_range2d.h>
 #include <tbb/parallel_for.h>
@@ -21,13 +22,8 @@ namespace {
 
 constexpr double inf = std::numeric_limits<double>::infinity();
 
-std::uint64_t mix64(std::uint64_t x) {  // splitmix64 finalizer: a stateless hash
-  x += 0x9e3779b97f4a7c15ULL;
-  x = (x ^ (x >> 30)) * 0xbf58476d1ce4e5b9ULL;
-  x = (x ^ (x >> 27)) * 0x94d049bb133111ebULL;
-  return x ^ (x >> 31);
-}
-double hash01(std::uint64_t key) { return double(mix64(key) >> 11) * 0x1.0p-53; }
+using detail::hash01;
+using detail::mix64;
 
 // Where sample k of a pixel lies in it: a jittered √n×√n grid when n is square, else n-rooks
 // (x stratum k, y stratum perm(k)); the pixel centre when n = 1.

@@ -32,15 +32,17 @@ std::pair<int, int> read_cells(const Value& value) {
   return {n, n};
 }
 
+// `colors`: [first, second].
+std::pair<Color, Color> read_colors(const Value& value) {
+  if (!value.is_array() || value.raw().size() != 2) value.fail("must be an array of 2 colors, got " + describe(value.raw()));
+  return {value.element(0).color(), value.element(1).color()};
+}
+
 CheckerPattern read_checker(const Value& value) {
   const Object o = value.object({"cells", "colors"});
   CheckerPattern p;
   if (auto v = o.find("cells")) std::tie(p.cells_u, p.cells_v) = read_cells(*v);
-  if (auto v = o.find("colors")) {
-    if (!v->is_array() || v->raw().size() != 2) v->fail("must be an array of 2 colors, got " + describe(v->raw()));
-    p.a = v->element(0).color();
-    p.b = v->element(1).color();
-  }
+  if (auto v = o.find("colors")) std::tie(p.a, p.b) = read_colors(*v);
   return p;
 }
 
@@ -48,6 +50,25 @@ UvGridPattern read_uvgrid(const Value& value) {
   const Object o = value.object({"cells"});
   UvGridPattern p;
   if (auto v = o.find("cells")) std::tie(p.cells_u, p.cells_v) = read_cells(*v);
+  return p;
+}
+
+// A number from 0 to `max`, both included.
+double read_fraction(const Value& value, double max) {
+  const double d = value.number();
+  if (!(d >= 0 && d <= max)) value.fail("must be a number from 0 to " + format_number(max) + ", got " + describe(value.raw()));
+  return d;
+}
+
+SkinPattern read_skin(const Value& value) {
+  const Object o = value.object({"cells", "colors", "gap", "jitter", "variation", "seed"});
+  SkinPattern p;
+  if (auto v = o.find("cells")) std::tie(p.cells_u, p.cells_v) = read_cells(*v);
+  if (auto v = o.find("colors")) std::tie(p.ground, p.patch) = read_colors(*v);
+  if (auto v = o.find("gap")) p.gap = read_fraction(*v, 0.5);
+  if (auto v = o.find("jitter")) p.jitter = read_fraction(*v, 1);
+  if (auto v = o.find("variation")) p.variation = read_fraction(*v, 1);
+  if (auto v = o.find("seed")) p.seed = static_cast<std::uint32_t>(v->integer(0, 0xffffffffLL));
   return p;
 }
 
@@ -134,9 +155,9 @@ std::vector<TexturePlacementKey> read_placement_keys(const Value& value, const T
 }
 
 TextureSpec read_texture(const Value& value) {
-  const Object o = value.object({"checker", "image", "uvgrid", "wrap", "scale", "offset", "rotation", "keys"});
-  const auto patterns = o.present({"checker", "image", "uvgrid"});
-  if (patterns.empty()) o.fail("a texture needs one of \"checker\", \"image\", \"uvgrid\"");
+  const Object o = value.object({"checker", "image", "uvgrid", "skin", "wrap", "scale", "offset", "rotation", "keys"});
+  const auto patterns = o.present({"checker", "image", "uvgrid", "skin"});
+  if (patterns.empty()) o.fail("a texture needs one of \"checker\", \"image\", \"uvgrid\", \"skin\"");
   if (patterns.size() > 1)
     o.find(patterns[1])->fail("a texture has one pattern; \"" + std::string(patterns[1]) +
                               "\" cannot be combined with \"" + std::string(patterns[0]) + "\"");
@@ -144,6 +165,7 @@ TextureSpec read_texture(const Value& value) {
   const Value pattern = *o.find(patterns[0]);
   if (patterns[0] == "checker") spec.pattern = read_checker(pattern);
   else if (patterns[0] == "uvgrid") spec.pattern = read_uvgrid(pattern);
+  else if (patterns[0] == "skin") spec.pattern = read_skin(pattern);
   else spec.pattern = read_image_file(pattern);
 
   if (auto v = o.find("wrap"))

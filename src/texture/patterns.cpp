@@ -1,10 +1,16 @@
-// Procedural patterns: checkerboard and the numbered uv test grid.
+// Procedural patterns: checkerboard, the numbered uv test grid and the animal skin.
 #include "patterns.hpp"
+
+#include "common/hash.hpp"
+
+#include <tbb/parallel_for.h>
 
 #include <algorithm>
 #include <cmath>
 #include <cstring>
+#include <limits>
 #include <string>
+#include <vector>
 
 namespace blobtex::detail {
 
@@ -127,6 +133,97 @@ Image render_uvgrid(const UvGridPattern& pattern) {
   for (int j = 0; j < cv; ++j)
     for (int i = 0; i < cu; ++i)
       draw_number(im, i * t, h - (j + 1) * t, t, static_cast<long long>(j) * cu + i, ink);
+  return im;
+}
+
+namespace {
+
+// A skin patch's point, in cell units, and its brightness factor.
+struct SkinPoint {
+  double x = 0, y = 0;
+  double shade = 1;
+};
+
+// Every grid cell's point, placed by a hash of the seed and the cell, so that the pattern is the
+// same on any thread; indices wrap, so that the pattern tiles.
+class SkinPoints {
+ public:
+  explicit SkinPoints(const SkinPattern& p) : cu_(p.cells_u), cv_(p.cells_v), points_(std::size_t(cu_) * cv_) {
+    for (int j = 0; j < cv_; ++j)
+      for (int i = 0; i < cu_; ++i) {
+        const std::uint64_t key = mix64(mix64(p.seed) ^ (std::uint64_t(j) << 32 | std::uint64_t(i))) * 4;
+        points_[std::size_t(j) * cu_ + i] = {i + 0.5 + p.jitter * (hash01(key) - 0.5),
+                                             j + 0.5 + p.jitter * (hash01(key + 1) - 0.5),
+                                             1 + p.variation * (hash01(key + 2) - 0.5)};
+      }
+  }
+  // The point of cell (ci, cj), which may lie outside the grid: its wrapped cell's point, moved
+  // by the whole grids between them.
+  SkinPoint at(int ci, int cj) const {
+    const int i = ((ci % cu_) + cu_) % cu_, j = ((cj % cv_) + cv_) % cv_;
+    SkinPoint s = points_[std::size_t(j) * cu_ + i];
+    s.x += ci - i, s.y += cj - j;
+    return s;
+  }
+
+ private:
+  int cu_, cv_;
+  std::vector<SkinPoint> points_;
+};
+
+// The 5 × 5 cells' points about one cell, and 1 / (2 |a − b|) for each pair of them.
+struct SkinNeighbourhood {
+  SkinPoint point[25];
+  double half_inverse[25][25];
+  SkinNeighbourhood(const SkinPoints& points, int ci, int cj) {
+    for (int k = 0; k < 25; ++k) point[k] = points.at(ci + k % 5 - 2, cj + k / 5 - 2);
+    for (int a = 0; a < 25; ++a)
+      for (int b = 0; b < 25; ++b) {
+        const double len = std::hypot(point[b].x - point[a].x, point[b].y - point[a].y);
+        half_inverse[a][b] = len > 0 ? 0.5 / len : std::numeric_limits<double>::infinity();
+      }
+  }
+};
+
+// The skin's color at (x, y) in cell units, from the points about its cell. Its patch is that of
+// the nearest point a; its distance to the patch's edge is the least distance to the bisector of
+// a and another point b, (|p − b|² − |p − a|²) / (2 |a − b|). Every point inside its own cell,
+// any point nearer than a cell's diagonal lies within two cells, so the neighbourhood holds both.
+// Coverage ramps over one texel (1/t cells) about the band's edge: an antialiased line.
+Color skin_color(const SkinPattern& p, const SkinNeighbourhood& n, double x, double y, double t) {
+  double d2[25];
+  int a = 0;
+  for (int k = 0; k < 25; ++k) {
+    d2[k] = (n.point[k].x - x) * (n.point[k].x - x) + (n.point[k].y - y) * (n.point[k].y - y);
+    if (d2[k] < d2[a]) a = k;
+  }
+  double edge = std::numeric_limits<double>::infinity();
+  for (int k = 0; k < 25; ++k)
+    if (k != a) edge = std::min(edge, (d2[k] - d2[a]) * n.half_inverse[a][k]);  // coincident points: +inf
+  const double cover = std::clamp((edge - 0.5 * p.gap) * t + 0.5, 0.0, 1.0);
+  const Color patch = (p.patch * static_cast<float>(n.point[a].shade)).cwiseMin(1.0f);
+  return p.ground + (patch - p.ground) * static_cast<float>(cover);
+}
+
+}  // namespace
+
+Image render_skin(const SkinPattern& pattern) {
+  const int t = texels_per_cell(pattern.cells_u, pattern.cells_v, "skin");
+  const int w = pattern.cells_u * t, h = pattern.cells_v * t;
+  Image im = Image::filled(w, h, Color::Zero());
+  const SkinPoints points(pattern);
+  // Cell by cell: the texels of one cell share its neighbourhood of points.
+  tbb::parallel_for(0, pattern.cells_u * pattern.cells_v, [&](int cell) {
+    const int ci = cell % pattern.cells_u, cj = cell / pattern.cells_u;
+    const SkinNeighbourhood near(points, ci, cj);
+    for (int ty = 0; ty < t; ++ty) {
+      const int yb = cj * t + ty;  // texel row from the bottom (v = 0)
+      for (int tx = 0; tx < t; ++tx) {
+        const int x = ci * t + tx;
+        im.set(x, h - 1 - yb, skin_color(pattern, near, (x + 0.5) / t, (yb + 0.5) / t, t));
+      }
+    }
+  });
   return im;
 }
 

@@ -11,5 +11,6 @@ int texels_per_cell(int cells_u, int cells_v, const char* what);
 
 Image render_checker(const CheckerPattern& pattern);
 Image render_uvgrid(const UvGridPattern& pattern);
+Image render_skin(const SkinPattern& pattern);
 
 }  // namespace blobtex::detail

@@ -145,6 +145,7 @@ std::vector<Image> build_pyramid(Image base) {
 Image load_level0(const TexturePattern& pattern) {
   if (const auto* c = std::get_if<CheckerPattern>(&pattern)) return detail::render_checker(*c);
   if (const auto* g = std::get_if<UvGridPattern>(&pattern)) return detail::render_uvgrid(*g);
+  if (const auto* k = std::get_if<SkinPattern>(&pattern)) return detail::render_skin(*k);
   const ImagePattern& image = std::get<ImagePattern>(pattern);
   if (image.decoded)
     if (std::optional<Image> decoded = image.decoded->take()) return std::move(*decoded);
