@@ -474,6 +474,33 @@ TEST(Pipeline, LostParticlesHintNamesTheSurfacesHandles) {
   EXPECT_EQ(lost_particles_hint(two, 0.0, lost), "");
 }
 
+// scenes/textures/giraffe.json: each part's own field runs its particles straight to its axis,
+// so along an untapered part (the body, the tail) every vertex the part dominates takes its own
+// cylinder's (u,v) of itself: the skin sits on the part like a sleeve. At the scene's 128 cells
+// no particle is lost. (At 96 one vertex lands on the body's axis at its back cap's tip, inside
+// its cylinder; its particle runs out along the axis and never meets it: docs/method.md §5.)
+TEST(Texturing, GiraffesPartsWearTheirSkinsAsSleeves) {
+  const Scene scene = load_scene(fs::path(BLOBTEX_SOURCE_DIR) / "scenes/textures/giraffe.json");
+  const TexturedMesh t = build_textured_mesh(scene, PipelineSettings{});
+  EXPECT_EQ(t.texturing.counts.lost, 0);
+  const std::vector<PrimitiveSupport> supports = primitive_supports(scene, 0);
+  int checked = 0;
+  for (const UvLayer& layer : t.texturing.layers) {
+    const double half = layer.texture == "body" ? 0.9 : layer.texture == "tail" ? 0.49 : 0;  // half the segment
+    if (half == 0) continue;
+    const SupportSurface cylinder(supports[layer.primitive].support->shape, supports[layer.primitive].placement);
+    for (std::size_t e = 0; e < layer.points.size(); ++e) {
+      const Vec3& x = t.mesh.positions[layer.points[e]];
+      if (layer.weights[e] < 0.5f || std::abs(cylinder.to_canonical(x).z()) > half - 0.1) continue;  // off its caps
+      Vec2 d = layer.uvs[e] - cylinder.uv(x);
+      d.x() -= std::round(d.x());  // the same angle either side of the seam
+      ASSERT_LT(d.cwiseAbs().maxCoeff(), 1e-6) << layer.texture << " " << x.transpose();
+      ++checked;
+    }
+  }
+  EXPECT_GT(checked, 1000);
+}
+
 // A binary PLY's vertex element (float properties only, as blobtex writes them): one row of
 // values per vertex, and the property names.
 struct PlyVertices {
