@@ -72,11 +72,12 @@ void rasterize_frame(benchmark::State& state, const std::string& file, int threa
 
 const std::string demo = BLOBTEX_SOURCE_DIR "/scenes/demo.json";
 
-// The demo's 16×8 checker: a 1024×512 level 0 and its 11-level pyramid.
-void texture_build(benchmark::State& state, int threads) {
+// A 16×8-cell pattern: a 1024×512 level 0 and its 11-level pyramid (the demo's checker, or a
+// skin's cells: its 5 × 5 points' distances a texel).
+void texture_build(benchmark::State& state, const TexturePattern& pattern, int threads) {
   tbb::global_control limit(tbb::global_control::max_allowed_parallelism, threads);
   TextureSpec spec;
-  spec.pattern = CheckerPattern{16, 8};
+  spec.pattern = pattern;
   double texels = 0;
   for (auto _ : state) {
     const Texture t(spec);
@@ -114,8 +115,10 @@ BENCHMARK_CAPTURE(rasterize_scene, demo_800x600_1thread, demo, 1)->Unit(benchmar
 BENCHMARK_CAPTURE(rasterize_scene, demo_800x600_2threads, demo, 2)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK_CAPTURE(rasterize_frame, demo_800x600_1thread, demo, 1)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK_CAPTURE(rasterize_frame, demo_800x600_2threads, demo, 2)->Unit(benchmark::kMillisecond)->UseRealTime();
-BENCHMARK_CAPTURE(texture_build, checker_16x8_1thread, 1)->Unit(benchmark::kMillisecond)->UseRealTime();
-BENCHMARK_CAPTURE(texture_build, checker_16x8_2threads, 2)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK_CAPTURE(texture_build, checker_16x8_1thread, CheckerPattern{16, 8}, 1)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK_CAPTURE(texture_build, checker_16x8_2threads, CheckerPattern{16, 8}, 2)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK_CAPTURE(texture_build, skin_16x8_1thread, SkinPattern{}, 1)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK_CAPTURE(texture_build, skin_16x8_2threads, SkinPattern{}, 2)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK_CAPTURE(atlas_bake, fig06_1thread, fig06, 1)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK_CAPTURE(atlas_bake, fig06_2threads, fig06, 2)->Unit(benchmark::kMillisecond)->UseRealTime();
 

@@ -240,6 +240,39 @@ TEST(Tracer, FlatSpaceCostsNoFieldEvaluations) {
     }
 }
 
+// A support thinner than a step is not stepped over: a particle that strides out through flat
+// space at steps of up to 0.5 meets a torus tube of radius 0.02 across its line where it
+// enters it, for every integrator; so does one that takes integration steps in a field, and
+// a path that only passes beside the tube is still lost.
+TEST(Tracer, AThinSupportIsNotSteppedOver) {
+  const Vec3 c(0, 0, 0);
+  Node blob = point_blob(c, 1.0);
+  const Field field(blob, 0.5);
+  const double r0 = wyvill_iso_radius(0.5);
+  const SupportSurface tube(TorusShape{Vec3(4, 0, 0), Vec3::UnitZ(), 1, 0.02});  // across +x at 2.98 … 3.02
+  for (Integrator i : {Integrator::euler, Integrator::rk4, Integrator::rk45}) {
+    TraceSettings s = settings_for(MotionModel::kinematic, i);
+    s.max_step = 0.5;
+    s.direction = Direction::outward;
+    const ParticleTracer tracer({&field, -1, {}}, tube, s);
+    const TraceResult r = tracer.trace(Vec3(r0, 0, 0));
+    EXPECT_NE(r.outcome, Outcome::lost) << int(i);
+    EXPECT_LT((r.hit - Vec3(2.98, 0, 0)).norm(), 1e-6) << int(i) << ": " << r.hit.transpose();
+    const TraceResult beside = tracer.trace(Vec3(0, r0, 0));  // out along +y: the tube is not there
+    EXPECT_EQ(beside.outcome, Outcome::lost) << int(i);
+  }
+  // Inside the blob's reach: a tube across the line at 0.6, steps of up to 0.5 in the field.
+  const SupportSurface inner(TorusShape{Vec3(1.6, 0, 0), Vec3::UnitZ(), 1, 0.005});
+  TraceSettings s = settings_for(MotionModel::kinematic, Integrator::rk45);
+  s.max_step = 0.5;
+  s.step = 0.5;
+  s.error_tolerance = 1e-3;
+  s.direction = Direction::outward;
+  const TraceResult r = ParticleTracer({&field, -1, {}}, inner, s).trace(Vec3(r0, 0, 0));
+  EXPECT_NE(r.outcome, Outcome::lost);  // (coasted: a long step's last stages lie beyond the reach)
+  EXPECT_LT((r.hit - Vec3(0.595, 0, 0)).norm(), 1e-6) << r.hit.transpose();
+}
+
 // Stage 0 of a step sits where the particle is. Its sample is not taken again where the
 // particle already has it: at the start, after a rejected rk45 step, on every step of a
 // fixed-step integrator's crossing bisection, and at the end of an accepted rk45 step, whose last

@@ -474,31 +474,76 @@ TEST(Pipeline, LostParticlesHintNamesTheSurfacesHandles) {
   EXPECT_EQ(lost_particles_hint(two, 0.0, lost), "");
 }
 
-// scenes/textures/giraffe.json: each part's own field runs its particles straight to its axis,
-// so along an untapered part (the body, the tail) every vertex the part dominates takes its own
-// cylinder's (u,v) of itself: the skin sits on the part like a sleeve. At the scene's 128 cells
-// no particle is lost. (At 96 one vertex lands on the body's axis at its back cap's tip, inside
-// its cylinder; its particle runs out along the axis and never meets it: docs/method.md §5.)
+// scenes/textures/giraffe.json: each part's own field runs its particles straight to its
+// skeleton, so on an untapered part (the body, the tail) every vertex the part dominates takes
+// its own capsule's (u,v) of itself, caps included: the skin sits on the part like a sleeve.
+// No particle is lost, at the scene's 128 cells nor at 96.
 TEST(Texturing, GiraffesPartsWearTheirSkinsAsSleeves) {
   const Scene scene = load_scene(fs::path(BLOBTEX_SOURCE_DIR) / "scenes/textures/giraffe.json");
+  PipelineSettings coarser;
+  coarser.resolution = 96;
+  EXPECT_EQ(build_textured_mesh(scene, coarser).texturing.counts.lost, 0);
   const TexturedMesh t = build_textured_mesh(scene, PipelineSettings{});
   EXPECT_EQ(t.texturing.counts.lost, 0);
   const std::vector<PrimitiveSupport> supports = primitive_supports(scene, 0);
-  int checked = 0;
+  int checked = 0, on_caps = 0;
   for (const UvLayer& layer : t.texturing.layers) {
-    const double half = layer.texture == "body" ? 0.9 : layer.texture == "tail" ? 0.49 : 0;  // half the segment
-    if (half == 0) continue;
-    const SupportSurface cylinder(supports[layer.primitive].support->shape, supports[layer.primitive].placement);
+    if (layer.texture != "body" && layer.texture != "tail") continue;
+    const SupportSurface capsule(supports[layer.primitive].support->shape, supports[layer.primitive].placement);
+    const double half = capsule.size() - std::get<CapsuleShape>(capsule.shape()).radius;
     for (std::size_t e = 0; e < layer.points.size(); ++e) {
       const Vec3& x = t.mesh.positions[layer.points[e]];
-      if (layer.weights[e] < 0.5f || std::abs(cylinder.to_canonical(x).z()) > half - 0.1) continue;  // off its caps
-      Vec2 d = layer.uvs[e] - cylinder.uv(x);
+      if (layer.weights[e] < 0.5f) continue;
+      Vec2 d = layer.uvs[e] - capsule.uv(x);
       d.x() -= std::round(d.x());  // the same angle either side of the seam
       ASSERT_LT(d.cwiseAbs().maxCoeff(), 1e-6) << layer.texture << " " << x.transpose();
       ++checked;
+      on_caps += std::abs(capsule.to_canonical(x).z()) > half;
     }
   }
   EXPECT_GT(checked, 1000);
+  EXPECT_GT(on_caps, 100);
+}
+
+// A segment on a capsule support about its own skeleton (scenes/primitives/segment_capsule.json):
+// the field depends only on the distance from the segment, so every particle runs straight out
+// from it and meets the capsule at the capsule's own (u,v) of its start, the caps included; the
+// cap tips are the map's poles. On segment.json's cylinder the caps' particles run far along
+// its axis instead: some never meet it.
+TEST(Seams, CapsuleSupportMapsASegmentExactlyCapsIncluded) {
+  const fs::path scenes = fs::path(BLOBTEX_SOURCE_DIR) / "scenes/primitives";
+  const Scene scene = load_scene(scenes / "segment_capsule.json");
+  const TexturedMesh t = build_textured_mesh(scene, PipelineSettings{});
+  ASSERT_TRUE(t.periodic);
+  ASSERT_TRUE(t.poles);
+  ASSERT_FALSE(t.periodic_v);
+  EXPECT_EQ(t.texturing.counts.lost, 0);
+  EXPECT_EQ(t.texturing.counts.coasted, 0);
+  const SupportSurface capsule = global_support(scene, 0);
+  double worst = 0, v_min = 1, v_max = 0;
+  int on_caps = 0;
+  for (std::size_t k = 0; k < t.mesh.positions.size(); ++k) {
+    const Vec3& x = t.mesh.positions[k];
+    Vec2 d = t.mesh.uvs[k] - capsule.uv(x);
+    d.x() -= std::round(d.x());
+    worst = std::max(worst, d.cwiseAbs().maxCoeff());
+    on_caps += std::abs(x.x()) > 1.5;
+    v_min = std::min(v_min, t.mesh.uvs[k].y()), v_max = std::max(v_max, t.mesh.uvs[k].y());
+  }
+  EXPECT_LT(worst, 1e-6);
+  EXPECT_GT(on_caps, 200);
+  EXPECT_LT(v_min, 0.02);  // the caps reach (nearly) to the poles
+  EXPECT_GT(v_max, 0.98);
+  // Exported and drawn triangles span no seam, and none near a pole smears u.
+  const TriangleMesh split = split_seams(t.mesh, t.periodic, t.poles);
+  EXPECT_EQ(split.triangles.size(), t.mesh.triangles.size());
+  for (const auto& tri : split.triangles) {
+    double lo = 1e9, hi = -1e9;
+    for (int c = 0; c < 3; ++c) lo = std::min(lo, split.uvs[tri[c]].x()), hi = std::max(hi, split.uvs[tri[c]].x());
+    ASSERT_LE(hi - lo, 0.5);
+  }
+  const TexturedMesh cylinder = build_textured_mesh(load_scene(scenes / "segment.json"), PipelineSettings{});
+  EXPECT_GT(cylinder.texturing.counts.coasted + cylinder.texturing.counts.lost, 1000);
 }
 
 // A binary PLY's vertex element (float properties only, as blobtex writes them): one row of

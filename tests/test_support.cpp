@@ -316,7 +316,8 @@ TEST(Support, LineCrossingIsTheFirstSignChange) {
     for (const SupportShape& shape :
          {SupportShape(SphereShape{Vec3(0.2, 0, -0.1), 1.3}), SupportShape(CylinderShape{Vec3::Zero(), Vec3(1, 1, 0).normalized(), 0.8, 2}),
           SupportShape(PlaneShape{Vec3(0, 0.5, 0), Vec3(0, 0, 1), std::nullopt, Vec2(1, 1)}),
-          SupportShape(TorusShape{Vec3(0.1, 0, 0.2), Vec3(1, 0, 1).normalized(), 1.5, 0.6})})
+          SupportShape(TorusShape{Vec3(0.1, 0, 0.2), Vec3(1, 0, 1).normalized(), 1.5, 0.6}),
+          SupportShape(CapsuleShape{Vec3(-0.8, 0.3, 0), Vec3(0.9, -0.2, 0.6), 0.7})})
       for (int k = 0; k < 200; ++k) {
         const SupportSurface t(shape, m);
         const Vec3 x = m * Vec3(3 * uni(rng), 3 * uni(rng), 3 * uni(rng)), d = random_unit(rng) * (0.5 + uni(rng) + 1);
@@ -333,8 +334,8 @@ TEST(Support, LineCrossingIsTheFirstSignChange) {
         EXPECT_NEAR(t.implicit(x + at * d), 0, 1e-9) << "line " << k;
         EXPECT_LT(g0 * t.implicit(x + (at * (1 + 1e-6) + 1e-6) * d), 0) << "line " << k << ": no sign change";
       }
-  EXPECT_GT(crossed, 400);
-  EXPECT_GT(missed, 150);
+  EXPECT_GT(crossed, 500);
+  EXPECT_GT(missed, 200);
 }
 
 // The torus (not in DESIGN §2; support.hpp): u around the axis, v around the tube, 0.5 on the
@@ -430,4 +431,99 @@ TEST(Torus, LineCrossings) {
   // From the far side of the hole's first tube: out of it, then across the hole to the next.
   EXPECT_NEAR(t.line_crossing(Vec3(1.6, 0, 0), Vec3(-1, 0, 0)), 0.1, 1e-12);
   EXPECT_NEAR(t.line_crossing(Vec3(1.4, 0, 0), Vec3(-1, 0, 0)), 1.4 + 1.5, 1e-12);
+}
+
+// The capsule (not in DESIGN §2; support.hpp): u around the axis as the cylinder's, v the arc
+// length along a meridian from the tip beyond a (0) to the tip beyond b (1); g_T the exact
+// signed distance from the segment less the radius.
+TEST(Capsule, UvIsTheMeridiansArcLengthAndImplicitIsSignedDistance) {
+  const double h = 1.5, r = 0.5, length = pi * r + 2 * h;  // a half length h, the meridian's length
+  const SupportSurface t(CapsuleShape{Vec3(0, 0, -h), Vec3(0, 0, h), r});
+  std::mt19937 rng(6);
+  std::uniform_real_distribution<double> angle(-pi + 1e-9, pi - 1e-9), dist(0.01, 2), along(-1, 1), polar(0, pi / 2);
+  for (int k = 0; k < 600; ++k) {
+    const double phi = angle(rng), d = dist(rng);
+    const Vec3 around(std::cos(phi), std::sin(phi), 0);
+    Vec3 x;
+    double s;  // the arc length of x's projection onto T, from the tip beyond a
+    switch (k % 3) {
+      case 0: {  // beside the side
+        const double z = h * along(rng);
+        x = d * around + Vec3(0, 0, z);
+        s = 0.5 * pi * r + h + z;
+        break;
+      }
+      case 1: {  // beyond a, at angle θ from the −z axis
+        const double theta = polar(rng);
+        x = Vec3(0, 0, -h) + d * (std::sin(theta) * around - std::cos(theta) * Vec3::UnitZ());
+        s = r * theta;
+        break;
+      }
+      default: {  // beyond b
+        const double theta = polar(rng);
+        x = Vec3(0, 0, h) + d * (std::sin(theta) * around + std::cos(theta) * Vec3::UnitZ());
+        s = length - r * theta;
+      }
+    }
+    EXPECT_NEAR(t.implicit(x), d - r, 1e-12) << k;
+    const Vec2 uv = t.uv(x);
+    EXPECT_NEAR(uv.x(), phi / (2 * pi) + 0.5, 1e-12) << k;
+    EXPECT_NEAR(uv.y(), s / length, 1e-12) << k;
+    // The closest point lies on T, |g_T| away, on the line from the segment's nearest point,
+    // which is the centre point; the closest point has the uv of x.
+    const Vec3 c = t.closest_point(x), m = t.center_point(x);
+    EXPECT_NEAR(t.implicit(c), 0, 1e-12) << k;
+    EXPECT_NEAR((x - c).norm(), std::abs(d - r), 1e-12) << k;
+    EXPECT_NEAR(m.x(), 0, 1e-15);
+    EXPECT_NEAR(m.y(), 0, 1e-15);
+    EXPECT_NEAR(m.z(), std::clamp(x.z(), -h, h), 1e-15) << k;
+    EXPECT_NEAR((t.uv(c) - uv).norm(), 0, 1e-12) << k;
+  }
+  EXPECT_NEAR(t.uv(Vec3(0, 0, -h - r)).y(), 0, 1e-15);  // the poles
+  EXPECT_NEAR(t.uv(Vec3(0, 0, h + r)).y(), 1, 1e-15);
+  EXPECT_NEAR(t.uv(Vec3(r, 0, -h)).y(), 0.5 * pi * r / length, 1e-15);  // where cap meets side
+  EXPECT_NEAR(t.uv(Vec3(0, -r, 0)).x(), 0.25, 1e-15);
+  EXPECT_NEAR(t.implicit(Vec3(0, 0, 0.3)), -r, 1e-15);  // on the segment
+  expect_near(t.closest_point(Vec3(0, 0, 0.3)), Vec3(r, 0, 0.3), 1e-15);  // its +x side
+  EXPECT_NEAR(t.size(), h + r, 1e-15);
+}
+
+// A capsule from a to b along another direction, placed by a similarity: the shape's values at
+// the mapped points; its axis runs from a to b (v grows towards b).
+TEST(Capsule, PlacedFromAToB) {
+  const CapsuleShape shape{Vec3(1, 0, 0), Vec3(1, 2, 0), 0.25};
+  const SupportSurface local(shape), placed(shape, similarity(3.0));
+  EXPECT_NEAR(local.uv(Vec3(1, -0.25, 0)).y(), 0, 1e-15);  // the tip beyond a
+  EXPECT_NEAR(local.uv(Vec3(1, 2.25, 0)).y(), 1, 1e-15);   // beyond b
+  EXPECT_NEAR(local.uv(Vec3(1.25, 1, 0)).y(), 0.5, 1e-15);  // the middle of the side
+  EXPECT_NEAR(local.implicit(Vec3(1, 1, 0.25)), 0, 1e-15);
+  std::mt19937 rng(8);
+  std::uniform_real_distribution<double> uni(-2, 3);
+  for (int k = 0; k < 100; ++k) {
+    const Vec3 x(uni(rng), uni(rng), uni(rng)), world = similarity(3.0) * x;
+    EXPECT_NEAR(placed.implicit(world), local.implicit(x), 1e-12);
+    EXPECT_NEAR((placed.uv(world) - local.uv(x)).norm(), 0, 1e-12);
+    expect_near(placed.closest_point(world), similarity(3.0) * local.closest_point(x), 1e-11);
+    expect_near(placed.center_point(world), similarity(3.0) * local.center_point(x), 1e-11);
+  }
+  EXPECT_NEAR(placed.size(), 3 * 1.25, 1e-12);
+}
+
+// Analytic crossings of the capsule: into the side, into a cap, along the axis, from inside,
+// passing by the side and by a cap.
+TEST(Capsule, LineCrossings) {
+  const SupportSurface t(CapsuleShape{Vec3(0, 0, -1), Vec3(0, 0, 1), 0.5});
+  constexpr double none = std::numeric_limits<double>::infinity();
+  EXPECT_NEAR(t.line_crossing(Vec3(3, 0, 0.2), Vec3(-1, 0, 0)), 2.5, 1e-15);       // the side
+  EXPECT_NEAR(t.line_crossing(Vec3(0, 0, 4), Vec3(0, 0, -2)), 1.25, 1e-15);        // down the axis onto b's tip
+  EXPECT_NEAR(t.line_crossing(Vec3(0, 0, 0), Vec3(0, 0, 1)), 1.5, 1e-15);          // inside: out through the tip
+  EXPECT_NEAR(t.line_crossing(Vec3(0, 0, 0.9), Vec3(1, 0, 0)), 0.5, 1e-15);        // inside: out of the side
+  // Into b's cap off the axis: |(x, 0, 1 + 3 − t) − (0, 0, 1)| = 0.5 with x = 0.3.
+  EXPECT_NEAR(t.line_crossing(Vec3(0.3, 0, 4), Vec3(0, 0, -1)), 3 - 0.4, 1e-12);
+  EXPECT_EQ(t.line_crossing(Vec3(0.6, 0, 4), Vec3(0, 0, -1)), none);               // beside it all
+  EXPECT_EQ(t.line_crossing(Vec3(3, 0, 1.6), Vec3(-1, 0, 0)), none);               // over b's tip
+  EXPECT_EQ(t.line_crossing(Vec3(3, 0, 0), Vec3(1, 0, 0)), none);                  // away
+  // Diagonally in through a's cap: from (1, 0, −2) towards the axis at 45° down-left, the
+  // line x = 1 − s, z = −2 + s meets |(x, z + 1)| = 0.5 at s = 1 − 0.5/√2 (…on the cap's sphere).
+  EXPECT_NEAR(t.line_crossing(Vec3(1, 0, -2), Vec3(-1, 0, 1)), 1 - 0.5 / std::sqrt(2), 1e-12);
 }

@@ -45,7 +45,20 @@ struct TorusShape {
   double minor = 0.25;
 };
 
-using SupportShape = std::variant<SphereShape, CylinderShape, PlaneShape, TorusShape>;
+// Capsule: the points within `radius` of the segment from `a` to `b` (a ≠ b), a cylinder with
+// hemispherical caps. In its frame (origin at the segment's middle, z along b − a, half its
+// length h), u = atan2(y,x)/2π + 0.5 around the axis as the cylinder's, and v is the arc length
+// along a meridian from the tip beyond a, over the side, to the tip beyond b, over its whole
+// length πr + 2h: 0 and 1 are poles, as the sphere's. g_T is its exact signed distance. Not in
+// the paper: the support for a segment's limb, which its own field maps onto it exactly, caps
+// included (a cylinder inside the limb sends a cap's particles far along its axis).
+struct CapsuleShape {
+  Vec3 a = Vec3(0, 0, -0.5);
+  Vec3 b = Vec3(0, 0, 0.5);
+  double radius = 0.25;
+};
+
+using SupportShape = std::variant<SphereShape, CylinderShape, PlaneShape, TorusShape, CapsuleShape>;
 
 // A support as written in the scene: a shape plus its own (possibly keyed) transform.
 struct SupportSpec {
@@ -83,10 +96,11 @@ class SupportSurface {
   double line_crossing(const Vec3& x, const Vec3& d) const;
   // Nearest point of T (exact without shear/non-uniform scale). Degenerate cases: the sphere's
   // centre gives the +z pole, a point on the cylinder's axis gives the +x side, a point on the
-  // torus's axis its +x side, a point on its core circle the tube's outer side.
+  // torus's axis its +x side, a point on its core circle the tube's outer side, a point on the
+  // capsule's segment the +x side.
   Vec3 closest_point(const Vec3& x) const;
   // m of the electric model (paper §3.2): the centre (sphere), the nearest axis point (cylinder),
-  // the nearest point of the core circle (torus).
+  // the nearest point of the core circle (torus) or of the segment (capsule).
   // A plane has no centre: m is the foot point of x pushed behind both the plane and x along
   // −normal (by max(extent) canonical units), so (x − m)/|x − m| is always the plane's normal.
   Vec3 center_point(const Vec3& x) const;
@@ -97,26 +111,33 @@ class SupportSurface {
   Vec2 uv(const Vec3& p) const;
   Vec3 to_canonical(const Vec3& x) const { return to_local_ * x; }    // world → canonical frame
   Vec3 from_canonical(const Vec3& x) const { return to_world_ * x; }  // canonical frame → world
-  // Radius (sphere, cylinder), max extent (plane) or major + minor (torus), in world units.
+  // Radius (sphere, cylinder), max extent (plane), major + minor (torus) or half length + radius
+  // (capsule), in world units.
   double size() const { return size_; }
   double placement_scale() const { return scale_; }  // largest singular value of the placement
+  // The smallest one: g_T is 1-Lipschitz in T's own units, so a point x lies at least
+  // smallest_scale()·|implicit(x)| from T in world units.
+  double smallest_scale() const { return smallest_scale_; }
   const SupportShape& shape() const { return shape_; }
   const Affine& canonical_to_world() const { return to_world_; }
 
  private:
-  enum class Kind : unsigned char { sphere, cylinder, plane, torus };
+  enum class Kind : unsigned char { sphere, cylinder, plane, torus, capsule };
   Vec3 torus_core(const Vec3& p) const;  // the core circle's point nearest p (canonical frame)
+  Vec3 capsule_core(const Vec3& p) const;  // the segment's point nearest p (canonical frame)
+  double capsule_v(const Vec3& p) const;   // v along the meridian (canonical frame)
   SupportShape shape_;
   Affine to_world_;   // canonical frame → world
   Affine to_local_;   // world → canonical frame
   // The shape's parameters, cached so that the hot calls need no std::visit.
   Kind kind_ = Kind::sphere;
   double radius_ = 1;       // sphere, cylinder; the torus's minor radius
-  double major_ = 1;        // torus
+  double major_ = 1;        // torus; the capsule's half length h
   double inv_height_ = 1;   // cylinder
   Vec2 inv_extent_ = Vec2::Ones();  // plane
   double behind_ = 1;       // plane: how far center_point() lies behind (max extent)
   double scale_ = 1;
+  double smallest_scale_ = 1;
   double size_ = 1;
 };
 

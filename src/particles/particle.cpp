@@ -308,6 +308,11 @@ void Particle::end_integration_step(const State& next, double error, double fact
     return;
   }
   const double g = job_.support->implicit(position(next));
+  if (side_ * g > 0 && passes_through_support(position(next), g)) {  // through T and out: retry shorter
+    h_ = 0.5 * h_used_;
+    plan_step();
+    return;
+  }
   if (side_ * g <= 0) {
     // Crossed T during this step. rk45 finds the crossing on its continuous extension, with no
     // field evaluations; otherwise the step's length is bisected, re-integrating from its start
@@ -371,6 +376,10 @@ void Particle::stride() {
     const Vec3 to = from + h * d;
     ++result_.steps;
     const double g = job_.support->implicit(to);
+    if (side_ * g > 0 && passes_through_support(to, g)) {  // through a thin T and out: stop where it enters
+      const double at = job_.support->line_crossing(from, d);
+      return bisect_line(d, at, job_.support->implicit(from + at * d));
+    }
     if (side_ * g <= 0) return bisect_line(d, h, g);
     result_.length += h;
     y_.head<3>() = to;
@@ -383,6 +392,16 @@ void Particle::stride() {
   window_start_ = position(y_);
   window_length_ = 0;
   plan_step();
+}
+
+// g_T is 1-Lipschitz in T's units: the chord can reach T only if it is at least as long as the
+// world distances of its ends from T together. Only then is the exact line test asked (most
+// steps are far from T, or short beside it).
+bool Particle::passes_through_support(const Vec3& to, double g_to) const {
+  const SupportSurface& T = *job_.support;
+  const Vec3 from = position(y_), chord = to - from;
+  if (chord.norm() < T.smallest_scale() * (std::abs(g_y_) + std::abs(g_to))) return false;
+  return T.line_crossing(from, chord) <= 1;
 }
 
 // The crossing of T on the line y + t·d, t in (0, h].

@@ -100,6 +100,9 @@ class Particle {
   void finish_lost();
   void plan_step();
   void stride();
+  // Whether the chord from y_ to `to` (g_T there `g_to`, on y_'s side) passes through T and out
+  // again: a step longer than a thin support would pass it by.
+  bool passes_through_support(const Vec3& to, double g_to) const;
   void bisect_line(const Vec3& d, double h, double g_end);
   void cross_dense(const State& next, double g_end);
   template <class PointAt>

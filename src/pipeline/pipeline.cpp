@@ -111,7 +111,7 @@ Image render_textured_mesh(const Scene& scene, const TexturedMesh& mesh, const T
 namespace {
 
 // The support kind a hint names, or nullptr when lost particles have no cause the scene shows:
-// only one sphere, cylinder or plane support (single, transform-blend) is read for handles.
+// only one sphere, cylinder, plane or capsule support (single, transform-blend) is read for handles.
 const char* handle_bound_support(const Scene& scene) {
   const Method method = scene.texturing.method;
   if (!scene.texturing.support || (method != Method::single && method != Method::transform_blend)) return nullptr;
@@ -119,6 +119,7 @@ const char* handle_bound_support(const Scene& scene) {
   if (std::holds_alternative<SphereShape>(shape)) return "sphere";
   if (std::holds_alternative<CylinderShape>(shape)) return "cylinder";
   if (std::holds_alternative<PlaneShape>(shape)) return "plane";
+  if (std::holds_alternative<CapsuleShape>(shape)) return "capsule";
   return nullptr;
 }
 

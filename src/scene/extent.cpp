@@ -73,6 +73,7 @@ double local_radius(const SupportShape& shape) {
         if constexpr (std::is_same_v<S, SphereShape>) return s.center.stableNorm() + s.radius;
         else if constexpr (std::is_same_v<S, CylinderShape>) return s.center.stableNorm() + s.radius;
         else if constexpr (std::is_same_v<S, TorusShape>) return s.center.stableNorm() + s.major + s.minor;
+        else if constexpr (std::is_same_v<S, CapsuleShape>) return std::max(s.a.stableNorm(), s.b.stableNorm()) + s.radius;
         else return s.point.stableNorm() + 1;  // a plane: its point and a unit of its frame
       },
       shape);

@@ -1,6 +1,7 @@
 // Transforms, keyframes and support surfaces of the scene file.
 #include "scene/readers.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <numbers>
 #include <sstream>
@@ -168,12 +169,26 @@ TorusShape read_torus(const Value& value) {
   return t;
 }
 
+// A capsule's ends must differ: its axis is their direction.
+CapsuleShape read_capsule(const Value& value) {
+  const Object o = value.object({"a", "b", "radius"});
+  CapsuleShape c;
+  c.a = o.required("a").vec3();
+  const Value b = o.required("b");
+  c.b = b.vec3();
+  if (!((c.b - c.a).norm() > 1e-12 * std::max(1.0, c.a.norm())))
+    b.fail("must differ from \"a\" (the axis runs from a to b; a sphere support is a capsule of no length), got " +
+           describe(b.raw()));
+  c.radius = o.required("radius").positive();
+  return c;
+}
+
 }  // namespace
 
 SupportSpec read_support(const Value& value) {
-  const Object o = value.object({"sphere", "cylinder", "plane", "torus", "transform", "keys"});
-  const auto shapes = o.present({"sphere", "cylinder", "plane", "torus"});
-  if (shapes.empty()) o.fail("a support needs one of \"sphere\", \"cylinder\", \"plane\", \"torus\"");
+  const Object o = value.object({"sphere", "cylinder", "plane", "torus", "capsule", "transform", "keys"});
+  const auto shapes = o.present({"sphere", "cylinder", "plane", "torus", "capsule"});
+  if (shapes.empty()) o.fail("a support needs one of \"sphere\", \"cylinder\", \"plane\", \"torus\", \"capsule\"");
   if (shapes.size() > 1)
     o.find(shapes[1])->fail("a support has one shape; \"" + std::string(shapes[1]) + "\" cannot be combined with \"" +
                             std::string(shapes[0]) + "\"");
@@ -182,6 +197,7 @@ SupportSpec read_support(const Value& value) {
   if (shapes[0] == "sphere") spec.shape = read_sphere(shape);
   else if (shapes[0] == "cylinder") spec.shape = read_cylinder(shape);
   else if (shapes[0] == "torus") spec.shape = read_torus(shape);
+  else if (shapes[0] == "capsule") spec.shape = read_capsule(shape);
   else spec.shape = read_plane(shape);
   spec.transform = read_placement(o);
   return spec;

@@ -5,9 +5,11 @@
 
 #include <algorithm>
 #include <array>
+#include <tuple>
 #include <cmath>
 #include <limits>
 #include <numbers>
+#include <utility>
 #include <vector>
 
 namespace blobtex {
@@ -17,11 +19,12 @@ namespace {
 constexpr double inv_two_pi = 0.5 / std::numbers::pi;
 constexpr double inv_pi = 1.0 / std::numbers::pi;
 
-// Largest singular value of the placement's linear part: √ of the largest eigenvalue of AᵀA.
-double largest_singular_value(const Mat3& a) {
+// The smallest and largest singular values of the placement's linear part: √ of the extreme
+// eigenvalues of AᵀA.
+std::pair<double, double> singular_value_range(const Mat3& a) {
   Eigen::SelfAdjointEigenSolver<Mat3> eig;
   eig.computeDirect(a.transpose() * a, Eigen::EigenvaluesOnly);
-  return std::sqrt(std::max(0.0, eig.eigenvalues().maxCoeff()));
+  return {std::sqrt(std::max(0.0, eig.eigenvalues().minCoeff())), std::sqrt(std::max(0.0, eig.eigenvalues().maxCoeff()))};
 }
 
 // Columns x, y, z of a plane's frame: z = normal, x = u_axis projected into the plane.
@@ -122,6 +125,56 @@ double torus_crossing(const Vec3& p, const Vec3& q, double major, double minor) 
   return none;
 }
 
+// The capsule's signed distance in its frame: the distance to its segment (z in [−h, h] on the
+// axis), less the radius.
+double capsule_distance(const Vec3& p, double half, double radius) {
+  const double dz = p.z() - std::clamp(p.z(), -half, half);
+  return std::sqrt(p.x() * p.x() + p.y() * p.y() + dz * dz) - radius;
+}
+
+// Where the line p + t·q is within a quadratic's interval a t² + 2b t + c ≤ 0 (a > 0), if anywhere.
+struct Interval {
+  double lo = std::numeric_limits<double>::infinity(), hi = -std::numeric_limits<double>::infinity();
+  bool empty() const { return !(lo <= hi); }
+};
+Interval quadratic_interval(double a, double b, double c) {
+  const double disc = b * b - a * c;
+  if (!(a > 0) || disc < 0) return {};
+  const double root = std::sqrt(disc);
+  return {(-b - root) / a, (-b + root) / a};
+}
+
+// The least t > 0 at which p + t·q crosses the capsule, in its frame. A capsule is convex, so the
+// line is inside it over one interval: the union of its intervals in the two end balls and in
+// the side (the infinite cylinder within the slab |z| ≤ h). From inside, the crossing is where
+// it leaves; from outside, where it enters, if ahead.
+double capsule_crossing(const Vec3& p, const Vec3& q, double half, double radius) {
+  constexpr double none = std::numeric_limits<double>::infinity();
+  const double a = q.squaredNorm();
+  if (!(a > 0) || !p.allFinite() || !q.allFinite()) return none;
+  Interval in;
+  const auto join = [&](const Interval& i) {
+    if (!i.empty()) in.lo = std::min(in.lo, i.lo), in.hi = std::max(in.hi, i.hi);
+  };
+  for (const double end : {-half, half}) {
+    const Vec3 d = p - Vec3(0, 0, end);
+    join(quadratic_interval(a, d.dot(q), d.squaredNorm() - radius * radius));
+  }
+  Interval side = quadratic_interval(q.x() * q.x() + q.y() * q.y(), p.x() * q.x() + p.y() * q.y(),
+                                     p.x() * p.x() + p.y() * p.y() - radius * radius);
+  if (q.z() != 0) {
+    const double t0 = (-half - p.z()) / q.z(), t1 = (half - p.z()) / q.z();
+    side.lo = std::max(side.lo, std::min(t0, t1));
+    side.hi = std::min(side.hi, std::max(t0, t1));
+  } else if (std::abs(p.z()) > half) {
+    side = {};  // level with neither cap nor side
+  }
+  join(side);  // a line along the axis has no side interval: the balls' hold it
+  if (in.empty()) return none;
+  if (capsule_distance(p, half, radius) < 0) return in.hi > 0 ? in.hi : none;
+  return in.lo > 0 ? in.lo : none;
+}
+
 }  // namespace
 
 Mat3 frame_for_axis(const Vec3& axis) {
@@ -164,6 +217,13 @@ SupportSurface::SupportSurface(const SupportShape& shape, const Affine& placemen
     radius_ = t->minor;
     major_ = t->major;
     extent = t->major + t->minor;
+  } else if (const auto* k = std::get_if<CapsuleShape>(&shape)) {
+    kind_ = Kind::capsule;
+    origin = 0.5 * (k->a + k->b);
+    frame = frame_for_axis(k->b - k->a);
+    radius_ = k->radius;
+    major_ = 0.5 * (k->b - k->a).norm();
+    extent = major_ + k->radius;
   } else {
     const auto& p = std::get<PlaneShape>(shape);
     kind_ = Kind::plane;
@@ -178,7 +238,7 @@ SupportSurface::SupportSurface(const SupportShape& shape, const Affine& placemen
   local.translation() = origin;
   to_world_ = placement * local;
   to_local_ = to_world_.inverse(Eigen::Affine);
-  scale_ = largest_singular_value(placement.linear());
+  std::tie(smallest_scale_, scale_) = singular_value_range(placement.linear());
   size_ = extent * scale_;
 }
 
@@ -192,6 +252,7 @@ double SupportSurface::implicit(const Vec3& x) const {
     case Kind::sphere: return p.norm() - radius_;
     case Kind::cylinder: return std::sqrt(p.x() * p.x() + p.y() * p.y()) - radius_;
     case Kind::torus: return torus_distance(p, major_, radius_);
+    case Kind::capsule: return capsule_distance(p, major_, radius_);
     case Kind::plane: break;
   }
   return p.z();
@@ -201,6 +262,8 @@ Vec3 SupportSurface::torus_core(const Vec3& p) const {
   const double rho = std::sqrt(p.x() * p.x() + p.y() * p.y());  // per stage in the electric model
   return rho > 0 ? Vec3(p.x() * (major_ / rho), p.y() * (major_ / rho), 0) : Vec3(major_, 0, 0);
 }
+
+Vec3 SupportSurface::capsule_core(const Vec3& p) const { return {0, 0, std::clamp(p.z(), -major_, major_)}; }
 
 Vec3 SupportSurface::closest_point(const Vec3& x) const {
   Vec3 p = to_local_ * x;
@@ -227,18 +290,25 @@ Vec3 SupportSurface::closest_point(const Vec3& x) const {
       p = core + (n > 0 ? Vec3(off * (radius_ / n)) : Vec3(core * (radius_ / major_)));
       break;
     }
+    case Kind::capsule: {
+      const Vec3 core = capsule_core(p), off = p - core;
+      const double n = off.norm();
+      p = core + (n > 0 ? Vec3(off * (radius_ / n)) : Vec3(radius_, 0, 0));
+      break;
+    }
     case Kind::plane: p.z() = 0; break;
   }
   return to_world_ * p;
 }
 
 // An affine map keeps a line's parameter, so the crossing is solved in the canonical frame:
-// a quadratic for the sphere and the (infinite) cylinder, a linear equation for the plane,
-// sphere tracing for the torus.
+// a quadratic for the sphere and the (infinite) cylinder, a linear equation for the plane, the
+// quartic's monotone pieces for the torus, three quadratics for the capsule.
 double SupportSurface::line_crossing(const Vec3& x, const Vec3& d) const {
   constexpr double none = std::numeric_limits<double>::infinity();
   Vec3 p = to_local_ * x, q = to_local_.linear() * d;
   if (kind_ == Kind::torus) return torus_crossing(p, q, major_, radius_);
+  if (kind_ == Kind::capsule) return capsule_crossing(p, q, major_, radius_);
   if (kind_ == Kind::plane) {
     const double t = -p.z() / q.z();
     return t > 0 ? t : none;
@@ -258,10 +328,23 @@ Vec3 SupportSurface::center_point(const Vec3& x) const {
     case Kind::sphere: return to_world_.translation();
     case Kind::cylinder: return to_world_ * Vec3(0, 0, (to_local_ * x).z());
     case Kind::torus: return to_world_ * torus_core(to_local_ * x);
+    case Kind::capsule: return to_world_ * capsule_core(to_local_ * x);
     case Kind::plane: break;
   }
   const Vec3 p = to_local_ * x;
   return to_world_ * Vec3(p.x(), p.y(), std::min(p.z(), 0.0) - behind_);
+}
+
+// The capsule's v: the arc length from the tip beyond −h along the meridian through p's
+// projection (a quarter circle over the cap, then the side, then the other cap), over the
+// meridian's length πr + 2h.
+double SupportSurface::capsule_v(const Vec3& p) const {
+  const double rho = std::sqrt(p.x() * p.x() + p.y() * p.y()), quarter = 0.5 * std::numbers::pi * radius_;
+  double s;
+  if (p.z() < -major_) s = radius_ * std::atan2(rho, -major_ - p.z());
+  else if (p.z() > major_) s = 2 * quarter + 2 * major_ - radius_ * std::atan2(rho, p.z() - major_);
+  else s = quarter + major_ + p.z();
+  return s / (2 * quarter + 2 * major_);
 }
 
 Vec2 SupportSurface::uv(const Vec3& x) const {
@@ -277,6 +360,7 @@ Vec2 SupportSurface::uv(const Vec3& x) const {
     case Kind::torus:
       return {std::atan2(p.y(), p.x()) * inv_two_pi + 0.5,
               std::atan2(p.z(), std::hypot(p.x(), p.y()) - major_) * inv_two_pi + 0.5};
+    case Kind::capsule: return {std::atan2(p.y(), p.x()) * inv_two_pi + 0.5, capsule_v(p)};
     case Kind::plane: break;
   }
   return {p.x() * inv_extent_.x(), p.y() * inv_extent_.y()};

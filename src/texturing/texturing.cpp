@@ -179,7 +179,7 @@ UvLayer layer_for(const SupportShape& shape, std::string texture, int primitive,
   layer.texture = std::move(texture);
   layer.primitive = primitive;
   layer.periodic = periodic_u(shape);
-  layer.poles = std::holds_alternative<SphereShape>(shape);
+  layer.poles = std::holds_alternative<SphereShape>(shape) || std::holds_alternative<CapsuleShape>(shape);
   layer.periodic_v = periodic_v(shape);
   layer.uvs.assign(points, Vec2::Zero());
   return layer;
