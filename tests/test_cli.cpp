@@ -12,6 +12,7 @@
 #include <fstream>
 #include <set>
 #include <sstream>
+#include <sys/stat.h>
 #include <sys/wait.h>
 
 namespace fs = std::filesystem;
@@ -132,6 +133,35 @@ TEST(Cli, FailedWriteExitsOneAndKeepsNoPartialFile) {
     EXPECT_EQ(std::count(f.err.begin(), f.err.end(), '\n'), 1) << f.err;
   }
   EXPECT_FALSE(fs::exists(scratch() / "f"));
+}
+
+// An output that exists and is not a regular file (a FIFO here; /dev/null for root) would be
+// replaced by the renamed temporary file: refused, before the work, and left as it was. A render
+// is a PNG: -o picture.jpg is refused rather than written as PNG bytes under that name.
+TEST(Cli, OutputsThatAreNotRegularFilesOrNotPngAreRefused) {
+  const fs::path scene = fs::path(BLOBTEX_SOURCE_DIR) / "scenes/primitives/point.json";
+  const fs::path fifo = scratch() / "pipe.png";
+  fs::remove(fifo);
+  ASSERT_EQ(::mkfifo(fifo.c_str(), 0600), 0);
+  for (const std::string& command : {"render " + scene.string() + " -o " + fifo.string() + " --width 16 --height 12",
+                                     "export " + scene.string() + " -o " + (scratch() / "pipe.png").string() +
+                                         ".obj --resolution 8"}) {
+    if (command.find(".obj") != std::string::npos) {
+      fs::remove(scratch() / "pipe.png.obj");
+      ASSERT_EQ(::mkfifo((scratch() / "pipe.png.obj").c_str(), 0600), 0);
+    }
+    const CliRun r = run(command);
+    EXPECT_EQ(r.code, 2) << command << ": " << r.err;
+    EXPECT_NE(r.err.find("not a regular file"), std::string::npos) << r.err;
+  }
+  EXPECT_TRUE(fs::is_fifo(fifo));
+  EXPECT_TRUE(fs::is_fifo(scratch() / "pipe.png.obj"));
+  const CliRun jpg = run("render " + scene.string() + " -o " + (scratch() / "picture.jpg").string() + " --width 16 --height 12");
+  EXPECT_EQ(jpg.code, 2) << jpg.err;
+  EXPECT_NE(jpg.err.find("name the output .png"), std::string::npos) << jpg.err;
+  EXPECT_FALSE(fs::exists(scratch() / "picture.jpg"));
+  fs::remove(fifo);
+  fs::remove(scratch() / "pipe.png.obj");
 }
 
 TEST(Cli, DemoRendersBothCheckerColorsOverAPlausibleAreaAndRepeatsExactly) {

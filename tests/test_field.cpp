@@ -221,6 +221,33 @@ TEST(Contributions, NestedTreesMultiplyAndEmptyBlendSplitsEvenly) {
   EXPECT_NEAR(far[1], 0.25, 1e-15);
 }
 
+// Ricci's sum is taken relative to its largest child, so large exponents neither overflow nor
+// give NaN gradients (a weight of 1e6 at n = 100 was inf, found by fuzzing): the field tends to
+// the largest child, and its gradient to that child's, with the closed form in between.
+TEST(Field, RicciWithLargeExponentsStaysFinite) {
+  Node a = primitive(PointSkeleton{Vec3(0, 0, 0), 1.0}), b = primitive(PointSkeleton{Vec3(0.5, 0, 0), 1.0});
+  a.primitive.weight = 1e6;
+  b.primitive.weight = 2e6;
+  const Vec3 x(0.2, 0.1, 0);
+  const Field fa(a, 0.5), fb(b, 0.5);
+  const FieldSample sa = fa.sample(x), sb = fb.sample(x);
+  for (const double n : {100.0, 5000.0}) {
+    const Field field(op(NodeKind::ricci, {a, b}, n), 0.5);
+    const FieldSample s = field.sample(x);
+    ASSERT_TRUE(std::isfinite(s.value) && s.gradient.allFinite()) << n;
+    const double big = std::max(sa.value, sb.value), small = std::min(sa.value, sb.value);
+    const double r = small / big, expected = big * std::pow(1 + std::pow(r, n), 1 / n);  // (Σ vⁿ)^(1/n), scaled
+    EXPECT_NEAR(s.value, expected, 1e-9 * expected) << n;
+    const Vec3 grad = std::pow(1 + std::pow(r, n), 1 / n - 1) *
+                      (sa.value > sb.value ? Vec3(sa.gradient + std::pow(r, n - 1) * sb.gradient)
+                                           : Vec3(sb.gradient + std::pow(r, n - 1) * sa.gradient));
+    EXPECT_LT((s.gradient - grad).norm(), 1e-9 * grad.norm()) << n;
+    const auto alpha = field.contributions(x);
+    EXPECT_TRUE(std::isfinite(alpha[0]) && std::isfinite(alpha[1])) << n;
+    EXPECT_NEAR(alpha[0] + alpha[1], 1, 1e-12) << n;
+  }
+}
+
 TEST(Contributions, RicciIsProportionalToPowers) {
   Node model = op(NodeKind::ricci, {primitive(PointSkeleton{Vec3(-0.3, 0, 0), 1}), primitive(PointSkeleton{Vec3(0.4, 0, 0), 1})}, 3);
   const Field field(model, 0.5);
@@ -283,6 +310,9 @@ TEST(Keyframes, KeyTimesReproduceKeysAndSlerpHalfway) {
   EXPECT_NEAR(Eigen::AngleAxisd(mid.rotation).angle(), M_PI / 4, 1e-12);
   EXPECT_LT((mid.translate - Vec3(1, 2, 0)).norm(), 1e-14);
   EXPECT_LT((mid.scale - Vec3(2, 2, 2)).norm(), 1e-14);
+  // A NaN time (an animation span that overflowed, before the scene refused it) holds the first
+  // key; it once read one past the keys (found by fuzzing, under ASan).
+  EXPECT_TRUE(t.at(std::nan("")).isApprox(k0.transform.to_affine(), 1e-14));
 }
 
 TEST(Keyframes, SlerpTakesTheShorterArc) {

@@ -13,6 +13,7 @@
 #include <filesystem>
 #include <fstream>
 #include <numbers>
+#include <set>
 #include <sstream>
 
 using namespace blobtex;
@@ -584,6 +585,38 @@ PlyVertices read_ply_vertices(const fs::path& path) {
 // Other tools know nothing of a scene's texture transform: exported uvs carry it (scale,
 // rotation, offset, applied after the seam split), and the wrap goes to the glTF sampler and the
 // MTL's -clamp option, so the exported files show the texture as blobtex renders it.
+// A large offset under a repeating wrap (found by fuzzing: 1e9 left every exported uv equal, the
+// floats' step there being 64): the files' uvs are moved by whole periods near 0, where they
+// keep their precision, and differ from the placed ones by whole periods only. Offsets within
+// ±64 stay as placed (the test above).
+TEST(Export, LargeOffsetsKeepTheExportedUvsApart) {
+  Scene scene = sphere_mapped_blob();
+  const TexturedMesh t = build_textured_mesh(scene, {});
+  const TriangleMesh split = split_seams(t.mesh, t.periodic, t.poles);
+  for (const Wrap wrap : {Wrap::repeat, Wrap::mirror}) {
+    TextureSpec& spec = scene.textures.at("c");
+    spec.wrap = wrap;
+    spec.offset = Vec2(1e9 + 0.25, -3e8);
+    const UvPlacement placement(spec);
+    const fs::path obj = temp("far.obj");
+    export_textured_mesh(scene, t, obj);
+    const std::vector<Vec2> vt = read_obj_uvs(obj);
+    ASSERT_EQ(vt.size(), split.uvs.size());
+    // The period is 1 either way: OBJ halves mirrored uvs onto a texture of two mirrored tiles.
+    const double halve = wrap == Wrap::mirror ? 0.5 : 1;
+    for (std::size_t k = 0; k < vt.size(); ++k) {
+      ASSERT_LT(vt[k].cwiseAbs().maxCoeff(), 64) << k;
+      const Vec2 apart = halve * placement(split.uvs[k]) - vt[k];
+      ASSERT_NEAR(apart.x(), std::round(apart.x()), 1e-5) << k;
+      ASSERT_NEAR(apart.y(), std::round(apart.y()), 1e-5) << k;
+    }
+    std::set<std::pair<float, float>> distinct;
+    for (const Vec2& uv : vt) distinct.insert({float(uv.x()), float(uv.y())});
+    EXPECT_GT(distinct.size(), vt.size() / 2);
+    for (const char* f : {"far.obj", "far.mtl", "far_texture.png"}) fs::remove(temp(f));
+  }
+}
+
 TEST(Export, TexturePlacementIsBakedIntoTheUvsAndWrapIntoTheSampler) {
   Scene scene = sphere_mapped_blob();
   TextureSpec& spec = scene.textures.at("c");

@@ -43,6 +43,24 @@ const fs::path& scratch() {
     bmp[22] = 0x00, bmp[23] = 0x10;    // height 4096
     bmp[26] = 1, bmp[28] = 24;         // planes, bits per pixel; compression 0 (none)
     std::ofstream(d / "short.bmp", std::ios::binary).write(reinterpret_cast<const char*>(bmp), sizeof bmp);
+    // The same header 2×2 and top-down (a negative height), with its 16 bytes of rows: a valid file.
+    bmp[18] = 2, bmp[19] = 0, bmp[22] = 0xfe, bmp[23] = 0xff, bmp[24] = 0xff, bmp[25] = 0xff;  // height −2
+    std::string topdown(reinterpret_cast<const char*>(bmp), sizeof bmp);
+    topdown += std::string("\x00\x00\xff\x00\xff\x00\x00\x00", 8);  // top row: red, green (BGR), padding
+    topdown += std::string("\xff\x00\x00\xff\xff\xff\x00\x00", 8);  // bottom row: blue, white
+    std::ofstream(d / "topdown.bmp", std::ios::binary) << topdown;
+    // TGA and PSD headers claiming 16384² pixels, with none (stb zero-fills both).
+    unsigned char tga[28] = {0, 0, 2};  // uncompressed true-colour
+    tga[12] = 0x00, tga[13] = 0x40, tga[14] = 0x00, tga[15] = 0x40, tga[16] = 24;
+    std::ofstream(d / "short.tga", std::ios::binary).write(reinterpret_cast<const char*>(tga), sizeof tga);
+    unsigned char psd[26] = {'8', 'B', 'P', 'S', 0, 1};
+    psd[13] = 3;                                   // channels
+    psd[14] = 0, psd[15] = 0, psd[16] = 0x40, psd[17] = 0;  // height 16384
+    psd[18] = 0, psd[19] = 0, psd[20] = 0x40, psd[21] = 0;  // width 16384
+    psd[23] = 8, psd[25] = 3;                      // depth 8, RGB
+    std::ofstream(d / "short.psd", std::ios::binary).write(reinterpret_cast<const char*>(psd), sizeof psd);
+    // A 16-bit greyscale PGM, 2×1: samples 0x1234 and 0xfedc (big-endian).
+    std::ofstream(d / "grey16.pgm", std::ios::binary) << "P5\n2 1\n65535\n" << std::string("\x12\x34\xfe\xdc", 4);
     return d;
   }();
   return dir;
@@ -380,10 +398,26 @@ TEST(Scene, CompleteUncompressedImageIsAccepted) {
   EXPECT_EQ(t.level(0).at(1, 0), Color(0, 1, 0));
 }
 
+// A top-down BMP (stbi_info gives its height negative) is accepted the right way up. (Found by
+// fuzzing; so was a 16-bit PGM, which stb 2.27 overran its buffer on, and whose samples it reads
+// byte-swapped: those are refused, see the malformed cases.)
+TEST(Scene, TopDownBmpDecodesTheRightWayUp) {
+  const fs::path file = scratch() / "topdown.json";
+  std::ofstream(file) << R"({"blobtex": 1, "textures": {"b": {"image": "topdown.bmp"}}, "model": )" + kPoint + "}";
+  const Scene s = load_scene(file);
+  const Texture bmp(s.textures.at("b"));
+  ASSERT_EQ(bmp.width(), 2);
+  ASSERT_EQ(bmp.height(), 2);
+  EXPECT_EQ(bmp.level(0).at(0, 0), Color(1, 0, 0));  // row 0 is the top
+  EXPECT_EQ(bmp.level(0).at(1, 0), Color(0, 1, 0));
+  EXPECT_EQ(bmp.level(0).at(0, 1), Color(0, 0, 1));
+  EXPECT_EQ(bmp.level(0).at(1, 1), Color(1, 1, 1));
+}
+
 // Texture keys: a key's missing scale, offset or rotation is the texture's own.
 TEST(Scene, TextureKeysTakeTheTexturesOwnPlacementWhereTheyAreSilent) {
   const Scene s = parse_scene(R"({"blobtex": 1, "textures": {"c": {"checker": {}, "scale": 2, "offset": [0.5, 0],
-      "rotation": 10, "keys": [{"time": 0}, {"time": 1.5, "offset": [1, 1]}, {"time": 2, "scale": [1, -3], "rotation": 90}]}},
+      "rotation": 10, "keys": [{"time": 0}, {"time": 1.5, "offset": [1, 1]}, {"time": 2, "scale": [1, 3], "rotation": 90}]}},
       "model": )" + kPoint + "}", "keys.json");
   const std::vector<TexturePlacementKey>& k = s.textures.at("c").keys;
   ASSERT_EQ(k.size(), 3u);
@@ -394,7 +428,7 @@ TEST(Scene, TextureKeysTakeTheTexturesOwnPlacementWhereTheyAreSilent) {
   EXPECT_EQ(k[1].time, 1.5);
   EXPECT_EQ(k[1].offset, Vec2(1, 1));
   EXPECT_EQ(k[1].scale, Vec2(2, 2));
-  EXPECT_EQ(k[2].scale, Vec2(1, -3));
+  EXPECT_EQ(k[2].scale, Vec2(1, 3));
   EXPECT_EQ(k[2].offset, Vec2(0.5, 0));
   EXPECT_EQ(k[2].rotation_degrees, 90);
 }
@@ -508,7 +542,22 @@ std::vector<BadCase> bad_cases() {
        "is truncated: its header claims 16384×16384 pixels, at least 805306368 bytes, and the file has 19"},
       {"TruncatedBmp", with_texture(R"({"image": "short.bmp"})"), "/textures/t/image",
        "is truncated: its header claims 4096×4096 pixels, at least 50331648 bytes, and the file has 54"},
+      {"SixteenBitPgm", with_texture(R"({"image": "grey16.pgm"})"), "/textures/t/image",
+       "is a 16-bit PNM (maxval above 255)"},
+      {"TruncatedTga", with_texture(R"({"image": "short.tga"})"), "/textures/t/image",
+       "is truncated: its header claims 16384×16384 pixels, at least 805306386 bytes, and the file has 28"},
+      {"TruncatedPsd", with_texture(R"({"image": "short.psd"})"), "/textures/t/image",
+       "is truncated: its header claims 16384×16384 pixels, at least 98304 bytes, and the file has 26"},
       {"ImageIsAFolder", with_texture(R"({"image": "."})"), "/textures/t/image", "not a regular file"},
+      {"RicciNTooSmall", scene(R"({"ricci": {"n": 0.01, "children": [)" + kPoint + "]}}"), "/model/ricci/n",
+       "must be at least 0.05, got 0.01"},
+      {"AnimationSpanOverflows", scene(kPoint, R"("animation": {"start": -1e308, "end": 1e308, "frames": 3})"),
+       "/animation/end", "must be a finite number"},
+      {"FpsTooSmall", scene(kPoint, R"("animation": {"fps": 1e-40})"), "/animation/fps",
+       "must be a frame rate from 0.001 to 1000, got 1e-40"},
+      {"FpsTooLarge", scene(kPoint, R"("animation": {"fps": 1e50})"), "/animation/fps", "from 0.001 to 1000"},
+      {"TinyDirection", scene(kPoint, R"("lights": [{"direction": [0, 0, 1e-13]}])"), "/lights/0/direction",
+       "must be a non-zero vector (of length at least 1e-12)"},
       {"EmptyModel", scene("{}"), "/model", "a node needs one of"},
       {"ModelMissing", R"({"blobtex": 1})", "/", "missing required key \"model\""},
       {"BlendWithoutChildren", scene(R"({"blend": []})"), "/model/blend", "at least 1 element"},
@@ -627,6 +676,8 @@ std::vector<BadCase> bad_cases() {
        "strictly increasing, got 1 after 1"},
       {"TextureKeyScaleZero", with_texture(R"({"checker": {}, "keys": [{"time": 0, "scale": [1, 0]}]})"),
        "/textures/t/keys/0/scale/1", "non-zero"},
+      {"TextureKeyScaleChangesSign", with_texture(R"({"checker": {}, "keys": [{"time": 0, "scale": 1}, {"time": 1, "scale": [1, -1]}]})"),
+       "/textures/t/keys/1/scale", "changes sign from the previous key (1 to -1), so it would pass through 0"},
       {"TextureKeyUnknownKey", with_texture(R"({"checker": {}, "keys": [{"time": 0, "ofset": [1, 0]}]})"),
        "/textures/t/keys/0/ofset", "offset"},
       {"SkinGapTooWide", with_texture(R"({"skin": {"gap": 0.6}})"), "/textures/t/skin/gap",

@@ -54,6 +54,7 @@ int run_render(const Options& o) {
   require_texturing(scene);
   const fs::path out = o.output.empty() ? fs::path(o.scene).filename().replace_extension(".png") : fs::path(o.output);
   check_destination(out);  // before the work
+  check_image_format(out);
   ProgressBar bar("render", o.quiet);
   const double time = scene_time(scene, o);
   const int width = o.width.value_or(scene.image.width), height = o.height.value_or(scene.image.height);

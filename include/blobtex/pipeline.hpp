@@ -128,6 +128,9 @@ Eigen::Quaterniond turn_up_to_y(const Scene& scene);
 // other than .obj, .ply and .glb): checked before meshing, so that no one waits for a mesh
 // that cannot be written.
 void check_mesh_format(const std::filesystem::path& path);
+// Throws InputError unless `path` names a .png file (any case): renders are written as PNG, and a
+// picture.jpg holding PNG data would mislead whatever opens it.
+void check_image_format(const std::filesystem::path& path);
 
 // Writes recorded trajectories as polylines: .obj (`l` elements) or .ply (edges).
 // `turn` (optional) rotates the points, as MeshExportSettings::y_up does a mesh's (turn_up_to_y).

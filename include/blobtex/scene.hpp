@@ -6,6 +6,7 @@
 #include "blobtex/support.hpp"
 #include "blobtex/texture.hpp"
 
+#include <cmath>
 #include <filesystem>
 #include <map>
 #include <optional>
@@ -90,7 +91,9 @@ struct AnimationSettings {
   double start = 0, end = 1;
   int frames = 48;
   double fps = 24;
-  double time_of_frame(int i) const { return frames <= 1 ? start : start + (end - start) * i / (frames - 1); }
+  double time_of_frame(int i) const {
+    return frames <= 1 ? start : std::lerp(start, end, static_cast<double>(i) / (frames - 1));  // no inf·0
+  }
 };
 
 // A whole scene, validated.

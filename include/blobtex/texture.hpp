@@ -120,10 +120,18 @@ class DecodedImage {
   std::optional<Image> image_;
 };
 
+// stb's reason for its last failed decode (else `fallback`), bytes outside printable ASCII as
+// \xNN: a corrupt PNG chunk's name may hold any byte, and a message is one line of text.
+std::string image_failure_reason(const char* fallback);
 // Loads a PNG/JPEG/… through stb; throws InputError naming the file when it cannot.
 Image read_image(const std::filesystem::path& path);
 // An image from stb's decoded 8-bit RGB pixels (w × h × 3 bytes).
 Image image_from_rgb(const unsigned char* rgb, int width, int height);
+// An image from stb's decoded 8-bit pixels with `channels` per pixel (1 grey, 2 grey + alpha,
+// 3 RGB, 4 RGBA; alpha is dropped). Decoding with req_comp = 0 and expanding here avoids
+// stb 2.27's 16-bit PNM path, which converts 16-bit samples with its 8-bit routine when
+// req_comp differs from the file's channels (a heap overflow: a 16-bit PGM crashed the loader).
+Image image_from_pixels(const unsigned char* pixels, int width, int height, int channels);
 // The PNG file of an image, in memory (what write_png writes); throws RunError on failure.
 std::vector<unsigned char> encode_png(const Image& image);
 // Writes a PNG to a temporary name beside `path`, then renames it; throws RunError on failure.

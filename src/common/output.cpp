@@ -19,6 +19,9 @@ fs::path temporary_name(const fs::path& path) {
 }  // namespace
 
 void write_atomically_by_name(const fs::path& path, const std::function<void(const fs::path&)>& write) {
+  std::error_code existing;
+  if (fs::exists(path, existing) && !fs::is_regular_file(path, existing))  // side files too (.mtl, _texture.png)
+    throw InputError(path.string() + ": cannot write: not a regular file (the output replaces its file)");
   const fs::path tmp = temporary_name(path);
   try {
     write(tmp);
@@ -38,6 +41,10 @@ void check_destination(const fs::path& path) {
   if (!fs::exists(folder, ec)) throw RunError(path.string() + ": cannot write: the folder " + folder.string() + " does not exist");
   if (!fs::is_directory(folder, ec)) throw RunError(path.string() + ": cannot write: " + folder.string() + " is not a folder");
   if (fs::is_directory(path, ec)) throw RunError(path.string() + ": cannot write: it is a folder");
+  // The file is written beside it and renamed over it: that would replace a device (/dev/null)
+  // or a FIFO by a regular file. Refuse anything but a regular file (or a symlink to one).
+  if (fs::exists(path, ec) && !fs::is_regular_file(path, ec))
+    throw InputError(path.string() + ": cannot write: not a regular file (the output replaces its file)");
 }
 
 void write_atomically(const fs::path& path, const std::function<void(std::ostream&)>& write) {

@@ -448,6 +448,37 @@ struct CompiledNode {
   double n = 2;                  // ricci exponent
 };
 
+// (Σ vₖⁿ)^(1/n) and its gradient, accumulated relative to the largest vₖ so far (m): the sum
+// s = Σ (vₖ/m)ⁿ stays in [1, count], so neither a large n (vⁿ overflowing for v > 1) nor a small one
+// (vⁿ⁻¹ overflowing for v < 1) gives inf/NaN: F = m·s^(1/n), ∇F = s^(1/n − 1)·Σ (vₖ/m)ⁿ⁻¹ ∇vₖ.
+struct RicciSum {
+  double n = 2, m = 0, s = 0;
+  Vec3 w = Vec3::Zero();
+  void add(double v) {
+    if (!(v > 0)) return;
+    if (v > m) {
+      s = (m > 0 ? s * std::pow(m / v, n) : 0) + 1;
+      m = v;
+    } else {
+      s += std::pow(v / m, n);
+    }
+  }
+  void add(double v, const Vec3& g) {
+    if (!(v > 0)) return;
+    if (v > m) {
+      const double r = m > 0 ? m / v : 0;
+      s = (m > 0 ? s * std::pow(r, n) : 0) + 1;
+      w = (m > 0 ? Vec3(w * std::pow(r, n - 1)) : Vec3::Zero()) + g;
+      m = v;
+    } else {
+      s += std::pow(v / m, n);
+      w += std::pow(v / m, n - 1) * g;
+    }
+  }
+  double value() const { return m > 0 ? m * std::pow(s, 1 / n) : 0; }
+  Vec3 gradient() const { return m > 0 ? Vec3(std::pow(s, 1 / n - 1) * w) : Vec3::Zero(); }
+};
+
 // Builds the primitive from a node and its accumulated local→world transform.
 CompiledPrimitive compile_primitive(const Node& node, const Affine& to_world);
 

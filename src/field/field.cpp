@@ -263,16 +263,13 @@ FieldSample Field::Impl::sample_held(int index, const Vec3& x, std::span<const i
       return s;
     }
     case NodeKind::ricci: {
-      double sum = 0;
-      Vec3 weighted = Vec3::Zero();
+      detail::RicciSum sum{n.n};
       for (int c : n.children) {
         const FieldSample cs = sample_held(c, x, choices);
-        if (cs.value <= 0) continue;
-        sum += std::pow(cs.value, n.n);
-        weighted += std::pow(cs.value, n.n - 1) * cs.gradient;
+        sum.add(cs.value, cs.gradient);
       }
-      if (sum <= 0) return {};
-      return {std::pow(sum, 1 / n.n), std::pow(sum, 1 / n.n - 1) * weighted};
+      if (!(sum.m > 0)) return {};
+      return {sum.value(), sum.gradient()};
     }
     case NodeKind::primitive: return prims[n.primitive].sample_piece(x, choices[index]);  // a polyline
   }
@@ -294,9 +291,11 @@ void Field::Impl::contribute(int index, const Vec3& x, double share, std::span<d
     case NodeKind::blend:
     case NodeKind::ricci: {
       std::vector<double> w(count);
-      double total = 0;
+      double total = 0, top = 0;  // ricci: the weights vₖⁿ relative to the largest vₖ (no overflow)
+      if (n.kind == NodeKind::ricci)
+        for (std::size_t k = 0; k < count; ++k) top = std::max(top, v[k]);
       for (std::size_t k = 0; k < count; ++k) {
-        w[k] = n.kind == NodeKind::blend ? v[k] : (v[k] > 0 ? std::pow(v[k], n.n) : 0.0);
+        w[k] = n.kind == NodeKind::blend ? v[k] : (v[k] > 0 ? std::pow(v[k] / top, n.n) : 0.0);
         total += w[k];
       }
       for (std::size_t k = 0; k < count; ++k)

@@ -129,12 +129,9 @@ struct Field::Impl {
         return std::min(fa, 2 * iso - fb);
       }
       case NodeKind::ricci: {
-        double sum = 0;
-        for (int c : n.children) {
-          const double v = child(c);
-          if (v > 0) sum += std::pow(v, n.n);
-        }
-        return sum > 0 ? std::pow(sum, 1 / n.n) : 0;
+        detail::RicciSum sum{n.n};
+        for (int c : n.children) sum.add(child(c));
+        return sum.value();
       }
     }
     return 0;
@@ -175,16 +172,13 @@ struct Field::Impl {
         return {2 * iso - b.value, -b.gradient};
       }
       case NodeKind::ricci: {
-        double sum = 0;
-        Vec3 weighted = Vec3::Zero();
+        detail::RicciSum sum{n.n};
         for (int c : n.children) {
           const FieldSample cs = child(c);
-          if (cs.value <= 0) continue;
-          sum += std::pow(cs.value, n.n);
-          weighted += std::pow(cs.value, n.n - 1) * cs.gradient;
+          sum.add(cs.value, cs.gradient);
         }
-        if (sum <= 0) return {};
-        return {std::pow(sum, 1 / n.n), std::pow(sum, 1 / n.n - 1) * weighted};
+        if (!(sum.m > 0)) return {};
+        return {sum.value(), sum.gradient()};
       }
     }
     return {};
@@ -284,12 +278,12 @@ ValueRange Field::Impl::range(int index, PrimRange&& prim_range, const std::vect
     }
     case NodeKind::ricci: {  // (Σ max(F, 0)^n)^(1/n) grows with every child
       if (!(n.n > 0)) return {-std::numeric_limits<double>::infinity(), std::numeric_limits<double>::infinity()};
-      double s_lo = 0, s_hi = 0;
+      detail::RicciSum s_lo{n.n}, s_hi{n.n};
       for (const ValueRange& c : r) {
-        if (c.lo > 0) s_lo += std::pow(c.lo, n.n);
-        if (c.hi > 0) s_hi += std::pow(c.hi, n.n);
+        s_lo.add(c.lo);
+        s_hi.add(c.hi);
       }
-      lo = s_lo > 0 ? std::pow(s_lo, 1 / n.n) : 0, hi = s_hi > 0 ? std::pow(s_hi, 1 / n.n) : 0;
+      lo = s_lo.value(), hi = s_hi.value();
       break;
     }
     case NodeKind::primitive: break;

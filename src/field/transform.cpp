@@ -29,7 +29,7 @@ TransformSpec interpolate(const TransformSpec& a, const TransformSpec& b, double
 
 TransformSpec AnimatedTransform::spec_at(double t) const {
   if (keys.empty()) return fixed;
-  if (t <= keys.front().time) return keys.front().transform;
+  if (!(t > keys.front().time)) return keys.front().transform;  // also NaN: upper_bound would give end()
   if (t >= keys.back().time) return keys.back().transform;
   auto next = std::upper_bound(keys.begin(), keys.end(), t,
                                [](double time, const Keyframe& k) { return time < k.time; });

@@ -207,9 +207,25 @@ const TriangleMesh& turned(const TriangleMesh& mesh, const Eigen::Quaterniond* t
 // triangle's uvs stay continuous. `scale` halves them for OBJ's mirrored tiles (mirror_tiles).
 TriangleMesh placed(const Scene& scene, const TexturedMesh& textured, double scale, const Eigen::Quaterniond* turn) {
   TriangleMesh split = split_seams(textured.mesh, textured.periodic, textured.poles, textured.periodic_v);
-  const UvPlacement placement =
-      placement_of(scene, texture_name(textured), textured.time);
+  const std::string* name = texture_name(textured);
+  const UvPlacement placement = placement_of(scene, name, textured.time);
   for (Vec2& uv : split.uvs) uv = scale * placement(uv);
+  // The file's uvs are floats: a large offset (1e9) would leave them all equal. A repeating
+  // sampler (repeat: period 1; mirror: 2, or 1 on OBJ's halved tiles) samples the same under a
+  // whole number of periods, so uvs whose mean lies beyond ±64 (where a float's step passes
+  // 7.6e-6, an eighth of a texel of a 16384-texel image) are moved by whole periods to about
+  // their mean's cell. Nearer 0 they stay as placed.
+  const auto spec = name ? scene.textures.find(*name) : scene.textures.end();
+  if (spec != scene.textures.end() && spec->second.wrap != Wrap::clamp && !split.uvs.empty()) {
+    const double period = spec->second.wrap == Wrap::mirror ? 2 * scale : 1;
+    Vec2 mean = Vec2::Zero();
+    for (const Vec2& uv : split.uvs) mean += uv / double(split.uvs.size());
+    Vec2 shift = (mean / period).array().floor() * period;
+    for (int c = 0; c < 2; ++c)
+      if (std::abs(mean[c]) <= 64) shift[c] = 0;
+    if (shift.allFinite() && !shift.isZero())
+      for (Vec2& uv : split.uvs) uv -= shift;
+  }
   turn_mesh(split, turn);
   return split;
 }
@@ -324,6 +340,11 @@ fs::path texture_image_path(const fs::path& mesh) {
 Vec3 scene_up(const Scene& scene) { return scene.camera ? scene.camera->up : Camera{}.up; }
 
 void check_mesh_format(const fs::path& path) { check_extension(path, lower_extension(path)); }
+
+void check_image_format(const fs::path& path) {
+  if (lower_extension(path) != ".png")
+    throw InputError(path.string() + ": renders are written as PNG images: name the output .png");
+}
 
 MeshFile export_textured_mesh(const Scene& scene, const TexturedMesh& textured, const fs::path& path,
                               const MeshExportSettings& settings) {

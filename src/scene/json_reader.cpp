@@ -334,8 +334,9 @@ Vec3 Value::vec3() const {
 
 Vec3 Value::direction() const {
   const Vec3 v = vec3();
-  const double n = v.norm();
-  if (!(n > 1e-12) || !std::isfinite(n)) fail("must be a non-zero vector, got " + describe(*value_));
+  const double n = v.stableNorm();  // a plain norm overflows to inf for components above 1e154
+  if (!(n > 1e-12) || !std::isfinite(n))
+    fail("must be a non-zero vector (of length at least 1e-12), got " + describe(*value_));
   return v / n;
 }
 

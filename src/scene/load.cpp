@@ -2,6 +2,7 @@
 #include "scene/readers.hpp"
 
 #include <cerrno>
+#include <cmath>
 #include <cstring>
 #include <fstream>
 #include <sstream>
@@ -162,9 +163,17 @@ AnimationSettings read_animation(const Value& value) {
   if (auto v = o.find("start")) a.start = v->number();
   if (auto v = o.find("end")) a.end = v->number();
   if (auto v = o.find("frames")) a.frames = static_cast<int>(v->integer(1, SceneLimits::max_frames));
-  if (auto v = o.find("fps")) a.fps = v->positive();
+  if (auto v = o.find("fps")) {
+    a.fps = v->positive();
+    // Frame k is shown from k/fps (as a float in a .glb flipbook, and ffmpeg's -framerate): keep
+    // those finite and distinct.
+    if (!(a.fps >= 1e-3 && a.fps <= 1000)) v->fail("must be a frame rate from 0.001 to 1000, got " + describe(v->raw()));
+  }
   if (a.end < a.start)
     (o.find("end") ? *o.find("end") : o.value()).fail("\"end\" must not be before \"start\"");
+  if (!std::isfinite(a.end - a.start))
+    (o.find("end") ? *o.find("end") : o.value())
+        .fail("\"end\" − \"start\" must be a finite number, got " + format_number(a.end) + " − " + format_number(a.start));
   return a;
 }
 

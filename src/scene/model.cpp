@@ -131,7 +131,11 @@ class ModelReader {
     Value list = body;
     if (node.kind == NodeKind::ricci) {
       const Object r = body.object({"n", "children"});
-      if (auto n = r.find("n")) node.ricci_n = n->positive();
+      if (auto n = r.find("n")) {
+        node.ricci_n = n->positive();
+        // (Σ Fₖⁿ)^(1/n) reaches count^(1/n) times the largest Fₖ: for n → 0 that overflows.
+        if (node.ricci_n < 0.05) n->fail("must be at least 0.05, got " + describe(n->raw()));
+      }
       list = r.required("children");
     }
     const std::vector<Value> children = list.elements(1);

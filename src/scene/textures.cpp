@@ -3,10 +3,14 @@
 
 #include <stb_image.h>
 
+#include <cctype>
 #include <cstdlib>
+#include <cstring>
 #include <fstream>
 #include <memory>
+#include <string>
 #include <system_error>
+#include <vector>
 
 namespace blobtex::scene_detail {
 
@@ -72,23 +76,67 @@ SkinPattern read_skin(const Value& value) {
   return p;
 }
 
-// The least a file of an uncompressed format must hold for the w × h pixels its header claims
-// (binary PNM, BMP without compression), read from its header; 0 for other formats. stb fills a
-// short file's missing pixels with zeros, and a 19-byte header claiming 16384² pixels took 22 s
-// and 2 GB to be accepted.
+// Bytes a sample of a binary PNM whose header starts `head` (`got` bytes): 2 when its maxval (the
+// third number after the magic; '#' starts a comment) is above 255, else 1.
+std::uintmax_t pnm_sample_bytes(const unsigned char* head, std::size_t got) {
+  std::vector<long> numbers;
+  for (std::size_t i = 2; i < got && numbers.size() < 3;) {
+    if (head[i] == '#') {
+      while (i < got && head[i] != '\n') ++i;
+    } else if (std::isdigit(head[i])) {
+      long n = 0;
+      for (; i < got && std::isdigit(head[i]) && n < 1000000; ++i) n = 10 * n + (head[i] - '0');
+      numbers.push_back(n);
+    } else {
+      ++i;
+    }
+  }
+  return numbers.size() == 3 && numbers[2] > 255 ? 2 : 1;
+}
+
+// The least a file must hold for the w × h pixels its header claims, for the formats that stb
+// fills with zeros when the file is short: binary PNM (2 bytes a sample when its maxval is above
+// 255), BMP without compression, TGA (uncompressed, or RLE: at least a packet header and one
+// pixel per 128 pixels) and PSD (raw, or RLE: at least its row-length table); 0 for others.
+// A 19-byte PNM header claiming 16384² pixels took 22 s and 2 GB to be accepted; so did a
+// 28-byte TGA and a 26-byte PSD.
 std::uintmax_t uncompressed_bytes(const std::filesystem::path& path, int w, int h) {
-  unsigned char head[34] = {};
+  unsigned char head[64] = {};
   std::ifstream in(path, std::ios::binary);
   in.read(reinterpret_cast<char*>(head), sizeof head);
-  const std::uintmax_t pixels = std::uintmax_t(w) * std::uintmax_t(h);
-  if (head[0] == 'P' && (head[1] == '5' || head[1] == '6')) return pixels * (head[1] == '6' ? 3 : 1);
-  if (in.gcount() == sizeof head && head[0] == 'B' && head[1] == 'M') {
+  const std::size_t got = static_cast<std::size_t>(in.gcount());
+  const std::uintmax_t uw = std::uintmax_t(w < 0 ? -std::intmax_t(w) : w), uh = std::uintmax_t(h < 0 ? -std::intmax_t(h) : h);
+  const std::uintmax_t pixels = uw * uh;
+  if (head[0] == 'P' && (head[1] == '5' || head[1] == '6'))
+    return pixels * (head[1] == '6' ? 3 : 1) * pnm_sample_bytes(head, got);
+  if (got >= 34 && head[0] == 'B' && head[1] == 'M') {
     const unsigned bits = head[28] | head[29] << 8;
     const unsigned compression = head[30] | head[31] << 8 | head[32] << 16 | unsigned(head[33]) << 24;
     if (compression != 0 && compression != 3) return 0;  // RLE: no fixed size
-    return (std::uintmax_t(w) * bits + 31) / 32 * 4 * std::uintmax_t(h);
+    return (uw * bits + 31) / 32 * 4 * uh;  // a top-down BMP has a negative height
+  }
+  if (got >= 26 && std::memcmp(head, "8BPS", 4) == 0) {  // PSD: channels, depth; raw ≥ all samples
+    const std::uintmax_t channels = std::uintmax_t(head[12]) << 8 | head[13];
+    return 2 * uh * channels;  // RLE's row-length table (raw needs more; the table is the least of both)
+  }
+  std::string ext = path.extension().string();
+  for (char& c : ext) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+  if (got >= 18 && ext == ".tga") {  // TGA has no magic number; stb guesses it from the header
+    const unsigned type = head[2], bpp = head[16];
+    const std::uintmax_t per = (bpp + 7) / 8;
+    if (type == 1 || type == 2 || type == 3) return 18 + head[0] + pixels * per;
+    if (type == 9 || type == 10 || type == 11) return 18 + head[0] + (pixels + 127) / 128 * (1 + per);
   }
   return 0;
+}
+
+// A binary PNM (P5, P6) with 2 bytes a sample.
+bool sixteen_bit_pnm(const std::filesystem::path& path) {
+  unsigned char head[64] = {};
+  std::ifstream in(path, std::ios::binary);
+  in.read(reinterpret_cast<char*>(head), sizeof head);
+  return head[0] == 'P' && (head[1] == '5' || head[1] == '6') &&
+         pnm_sample_bytes(head, static_cast<std::size_t>(in.gcount())) == 2;
 }
 
 // Resolves the path against the scene's folder and makes sure stb can decode it, so that a bad
@@ -106,7 +154,9 @@ ImagePattern read_image_file(const Value& value) {
   if (!std::filesystem::is_regular_file(path, ec)) value.fail("not a regular file: " + shown);
   int w = 0, h = 0, channels = 0;
   if (!stbi_info(shown.c_str(), &w, &h, &channels))
-    value.fail("cannot decode image file " + shown + ": " + (stbi_failure_reason() ? stbi_failure_reason() : "unknown format"));
+    value.fail("cannot decode image file " + shown + ": " + image_failure_reason("unknown format"));
+  if (w < 0) w = -w;  // stbi_info reports a top-down BMP's height as negative
+  if (h < 0) h = -h;
   if (w > SceneLimits::max_texture_side || h > SceneLimits::max_texture_side)
     value.fail("image " + shown + " is " + std::to_string(w) + "×" + std::to_string(h) + " pixels; at most " +
                std::to_string(SceneLimits::max_texture_side) + " per side are allowed");
@@ -117,11 +167,14 @@ ImagePattern read_image_file(const Value& value) {
                  std::to_string(h) + " pixels, at least " + std::to_string(least) + " bytes, and the file has " +
                  std::to_string(size));
   }
+  if (sixteen_bit_pnm(path))
+    value.fail("image file " + shown + " is a 16-bit PNM (maxval above 255), whose samples this build's image "
+               "decoder (stb 2.27) reads byte-swapped: save it as PNG, which is read right at 16 bits");
   // The header is fine; a truncated or corrupt body only shows when decoding.
-  std::unique_ptr<unsigned char, void (*)(void*)> pixels(stbi_load(shown.c_str(), &w, &h, &channels, 3), stbi_image_free);
-  if (!pixels)
-    value.fail("cannot decode image file " + shown + ": " + (stbi_failure_reason() ? stbi_failure_reason() : "corrupt data"));
-  return {path, std::make_shared<DecodedImage>(image_from_rgb(pixels.get(), w, h))};
+  std::unique_ptr<unsigned char, void (*)(void*)> pixels(stbi_load(shown.c_str(), &w, &h, &channels, 0), stbi_image_free);
+  if (!pixels || channels < 1 || channels > 4)
+    value.fail("cannot decode image file " + shown + ": " + image_failure_reason("corrupt data"));
+  return {path, std::make_shared<DecodedImage>(image_from_pixels(pixels.get(), w, h, channels))};
 }
 
 // `scale`: a number or [su, sv], with non-zero components, bounded like coordinates.
@@ -147,6 +200,14 @@ std::vector<TexturePlacementKey> read_placement_keys(const Value& value, const T
       time->fail("key times must be strictly increasing, got " + format_number(key.time) + " after " +
                  format_number(keys.back().time));
     if (auto v = k.find("scale")) key.scale = read_scale(*v);
+    // Interpolated linearly, a component that changes sign passes through 0 between the keys:
+    // (u,v) placed on a single texel, and the sliding measure's unscaling divides by it.
+    if (!keys.empty())
+      for (int c = 0; c < 2; ++c)
+        if (keys.back().scale[c] * key.scale[c] < 0)
+          (k.find("scale") ? *k.find("scale") : item)
+              .fail("a scale component changes sign from the previous key (" + format_number(keys.back().scale[c]) +
+                    " to " + format_number(key.scale[c]) + "), so it would pass through 0 in between");
     if (auto v = k.find("offset")) within_extent(*v, key.offset = v->vec2());
     if (auto v = k.find("rotation")) key.rotation_degrees = v->number();
     keys.push_back(key);

@@ -25,11 +25,25 @@ unsigned char to_byte(float v) {
   return static_cast<unsigned char>(v * 255.0f + 0.5f);
 }
 
-std::string stb_reason() {
-  const char* r = stbi_failure_reason();
-  return r ? r : "unknown error";
-}
+std::string stb_reason() { return image_failure_reason("unknown error"); }
 }  // namespace
+
+std::string image_failure_reason(const char* fallback) {
+  const char* r = stbi_failure_reason();
+  std::string out;
+  for (const char* c = r ? r : fallback; *c; ++c) {
+    const auto b = static_cast<unsigned char>(*c);
+    if (b >= 0x20 && b < 0x7f) {
+      out += *c;
+    } else {
+      static const char hex[] = "0123456789abcdef";
+      out += "\\x";
+      out += hex[b >> 4];
+      out += hex[b & 15];
+    }
+  }
+  return out;
+}
 
 void Image::set(int x, int y, const Color& c) {
   assert(x >= 0 && x < width && y >= 0 && y < height);
@@ -68,10 +82,25 @@ Image read_image(const fs::path& path) {
     throw InputError(name + ": image is " + std::to_string(w) + "x" + std::to_string(h) +
                      ", larger than the limit of " + std::to_string(limit) + " texels a side");
   }
-  std::unique_ptr<unsigned char, void (*)(void*)> data(stbi_load(name.c_str(), &w, &h, &n, 3), stbi_image_free);
+  std::unique_ptr<unsigned char, void (*)(void*)> data(stbi_load(name.c_str(), &w, &h, &n, 0), stbi_image_free);
   if (!data) throw InputError(name + ": cannot read image: " + stb_reason());
-  if (w <= 0 || h <= 0) throw InputError(name + ": cannot read image: empty image");
-  return image_from_rgb(data.get(), w, h);
+  if (w <= 0 || h <= 0 || n < 1 || n > 4) throw InputError(name + ": cannot read image: empty image");
+  return image_from_pixels(data.get(), w, h, n);
+}
+
+Image image_from_pixels(const unsigned char* pixels, int width, int height, int channels) {
+  if (channels == 3) return image_from_rgb(pixels, width, height);
+  Image im;
+  im.width = width;
+  im.height = height;
+  const std::size_t count = static_cast<std::size_t>(width) * height;
+  im.rgb.resize(count * 3);
+  for (std::size_t i = 0; i < count; ++i) {
+    const unsigned char* p = pixels + i * std::size_t(channels);
+    const bool grey = channels < 3;
+    for (int c = 0; c < 3; ++c) im.rgb[i * 3 + std::size_t(c)] = grey ? p[0] : p[c];
+  }
+  return im;
 }
 
 Image image_from_rgb(const unsigned char* rgb, int width, int height) {
