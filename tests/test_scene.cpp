@@ -704,6 +704,8 @@ std::vector<BadCase> bad_cases() {
        "/texturing/integrator", "\"euler\", \"rk4\", \"rk45\""},
       {"BadCrossing", scene(kPoint, R"("texturing": {"method": "color-blend", "crossing": "bisect"})"),
        "/texturing/crossing", "\"continuous\", \"reintegrate\""},
+      {"ToleranceBelowRounding", scene(kPoint, R"("texturing": {"method": "color-blend", "tolerance": 1e-300})"),
+       "/texturing/tolerance", "must be at least 1e-15, got 1e-300"},
       {"StepZero", scene(kPoint, R"("texturing": {"method": "color-blend", "step": 0})"), "/texturing/step",
        "positive"},
       {"MaxStepsTooLarge", scene(kPoint, R"("texturing": {"method": "color-blend", "max_steps": 1e9})"),

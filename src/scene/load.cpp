@@ -55,7 +55,12 @@ Texturing read_texturing(const Value& value, const std::map<std::string, Texture
   if (auto v = o.find("crossing"))
     s.crossing = v->choice<Crossing>({{"continuous", Crossing::continuous}, {"reintegrate", Crossing::reintegrate}});
   if (auto v = o.find("step")) s.step = v->positive();
-  if (auto v = o.find("tolerance")) s.tolerance = v->positive();
+  if (auto v = o.find("tolerance")) {
+    // Below the doubles' own resolution of a position (~1e-16 relative) no step can meet it: steps
+    // shrink to their floor and every particle runs out of them (1e-300 lost them all, 180× slower).
+    s.tolerance = v->positive();
+    if (s.tolerance < 1e-15) v->fail("must be at least 1e-15, got " + describe(v->raw()));
+  }
   if (auto v = o.find("max_steps")) s.max_steps = static_cast<int>(v->integer(1, 100'000'000));
   if (auto v = o.find("max_length")) s.max_length = v->positive();
   if (auto v = o.find("follow")) {
