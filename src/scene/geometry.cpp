@@ -177,7 +177,7 @@ CapsuleShape read_capsule(const Value& value) {
   const Value b = o.required("b");
   c.b = b.vec3();
   if (!((c.b - c.a).norm() > 1e-12 * std::max(1.0, c.a.norm())))
-    b.fail("must differ from \"a\" (the axis runs from a to b; a sphere support is a capsule of no length), got " +
+    b.fail("must differ from \"a\" (the axis runs from a to b; for a capsule of no length use a sphere), got " +
            describe(b.raw()));
   c.radius = o.required("radius").positive();
   return c;
