@@ -96,7 +96,9 @@ class ExtentCheck {
 
   void check(const std::string& pointer, double reach, const char* what) const {
     if (reach <= SceneLimits::max_extent) return;  // also refuses inf and NaN
-    const std::string distance = std::isfinite(reach) ? format_number(reach) : "an overflowing number of";
+    std::string distance = std::isfinite(reach) ? format_number(reach) : "an overflowing number of";
+    // Six digits print a reach just past the limit as the limit ("reaches 1e+12 … at most 1e+12").
+    if (distance == format_number(SceneLimits::max_extent)) distance = "more than " + distance;
     Value(root_.source(), root_.raw(), pointer)
         .fail(std::string(what) + " reaches " + distance + " scene units from the origin (its transforms and its " +
               "ancestors' included); at most " + format_number(SceneLimits::max_extent) + " are supported");
