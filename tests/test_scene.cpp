@@ -387,12 +387,18 @@ TEST(Scene, IntegersWrittenAsFloatsAndSingleCellCounts) {
   EXPECT_EQ(c.cells_u, 8);  // defaults
 }
 
+namespace {
+// The texture of a scene whose one texture is the image file `name` of the scratch folder.
+Texture scratch_image_texture(const std::string& name) {
+  const fs::path file = scratch() / (name + ".json");
+  std::ofstream(file) << R"({"blobtex": 1, "textures": {"t": {"image": ")" + name + R"("}}, "model": )" + kPoint + "}";
+  return Texture(load_scene(file).textures.at("t"));
+}
+}  // namespace
+
 // A complete uncompressed image passes the size check that refuses truncated ones.
 TEST(Scene, CompleteUncompressedImageIsAccepted) {
-  const fs::path file = scratch() / "small-ppm.json";
-  std::ofstream(file) << R"({"blobtex": 1, "textures": {"t": {"image": "small.ppm"}}, "model": )" + kPoint + "}";
-  const Scene s = load_scene(file);
-  const Texture t(s.textures.at("t"));
+  const Texture t = scratch_image_texture("small.ppm");
   EXPECT_EQ(t.width(), 2);
   EXPECT_EQ(t.level(0).at(0, 0), Color(1, 0, 0));
   EXPECT_EQ(t.level(0).at(1, 0), Color(0, 1, 0));
@@ -402,10 +408,7 @@ TEST(Scene, CompleteUncompressedImageIsAccepted) {
 // fuzzing; so was a 16-bit PGM, which stb 2.27 overran its buffer on, and whose samples it reads
 // byte-swapped: those are refused, see the malformed cases.)
 TEST(Scene, TopDownBmpDecodesTheRightWayUp) {
-  const fs::path file = scratch() / "topdown.json";
-  std::ofstream(file) << R"({"blobtex": 1, "textures": {"b": {"image": "topdown.bmp"}}, "model": )" + kPoint + "}";
-  const Scene s = load_scene(file);
-  const Texture bmp(s.textures.at("b"));
+  const Texture bmp = scratch_image_texture("topdown.bmp");
   ASSERT_EQ(bmp.width(), 2);
   ASSERT_EQ(bmp.height(), 2);
   EXPECT_EQ(bmp.level(0).at(0, 0), Color(1, 0, 0));  // row 0 is the top
