@@ -26,9 +26,10 @@ struct CliRun {
 
 const fs::path& scratch() { return blobtex::test::scratch_dir("blobtex-cli-"); }
 
-CliRun run(const std::string& args) {
+// `shell_prefix` runs first in the same shell (e.g. a ulimit).
+CliRun run(const std::string& args, const std::string& shell_prefix = "") {
   const fs::path err = scratch() / "stderr.txt";
-  const std::string cmd = std::string(BLOBTEX_CLI) + " " + args + " 2>" + err.string() + " >/dev/null";
+  const std::string cmd = shell_prefix + std::string(BLOBTEX_CLI) + " " + args + " 2>" + err.string() + " >/dev/null";
   const int status = std::system(cmd.c_str());
   CliRun r;
   r.code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
@@ -115,24 +116,56 @@ TEST(Cli, BadUsageExitsTwo) {
   }
 }
 
-TEST(Cli, FailedWriteExitsOneAndKeepsNoPartialFile) {
+// An output with nowhere to go is bad usage (exit 2), found before the work, with what is wrong.
+TEST(Cli, OutputWithNowhereToGoIsBadUsageFoundBeforeTheWork) {
   const fs::path scene = fs::path(BLOBTEX_SOURCE_DIR) / "scenes/primitives/point.json";
   const CliRun r = run("export " + scene.string() + " -o /nonexistent-dir/out.ply --resolution 16");
-  EXPECT_EQ(r.code, 1) << r.err;
+  EXPECT_EQ(r.code, 2) << r.err;
   EXPECT_EQ(r.err.rfind("blobtex: ", 0), 0u);
-  // Found before the work (check_destination), with what is wrong.
-  fs::create_directories(scratch() / "folder.obj");
   EXPECT_NE(r.err.find("the folder /nonexistent-dir does not exist"), std::string::npos) << r.err;
+  fs::create_directories(scratch() / "folder.obj");
   for (const std::string& command : {"render " + scene.string() + " -o " + scratch().string(),
                                      "trace " + scene.string() + " -o " + (scratch() / "folder.obj").string(),
                                      "animate " + scene.string() + " -o " + (scratch() / "f").string() + " --video " +
                                          scratch().string() + "/none/v.gif"}) {
     const CliRun f = run(command);
-    EXPECT_EQ(f.code, 1) << command << ": " << f.err;
+    EXPECT_EQ(f.code, 2) << command << ": " << f.err;
     EXPECT_NE(f.err.find("cannot write"), std::string::npos) << f.err;
     EXPECT_EQ(std::count(f.err.begin(), f.err.end(), '\n'), 1) << f.err;
   }
   EXPECT_FALSE(fs::exists(scratch() / "f"));
+}
+
+// A write that fails while running (here: a file-size limit, as a full disk would) exits 1 and
+// leaves the files that were there as they were: the mesh and the image beside it land together
+// or not at all, so an old mesh is never left beside a new image. No temporary stays behind.
+TEST(Cli, FailedWriteExitsOneAndLeavesEveryFileAsItWas) {
+  const fs::path scene = fs::path(BLOBTEX_SOURCE_DIR) / "scenes/primitives/point.json";
+  const fs::path dir = scratch() / "limited";
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  const auto read = [](const fs::path& p) {
+    std::ifstream in(p, std::ios::binary);
+    return std::string((std::istreambuf_iterator<char>(in)), {});
+  };
+  for (const std::string ext : {".ply", ".obj"}) {
+    const fs::path mesh = dir / ("out" + ext), png = dir / "out_texture.png", mtl = dir / "out.mtl";
+    for (const fs::path& p : {mesh, png, mtl}) std::ofstream(p) << "the user's good file";
+    // 4 KiB (dash counts 512-byte blocks, bash 1 KiB ones): the image (< 1 KiB) fits, the mesh does not.
+    const CliRun r = run("export " + scene.string() + " -o " + mesh.string() + " --resolution 24",
+                         "trap '' XFSZ; ulimit -f 8; ");
+    EXPECT_EQ(r.code, 1) << ext << ": " << r.err;
+    EXPECT_NE(r.err.find(mesh.string() + ": write failed"), std::string::npos) << r.err;
+    for (const fs::path& p : {mesh, png, mtl}) EXPECT_TRUE(read(p) == "the user's good file") << p;
+    std::size_t files = 0;
+    for ([[maybe_unused]] const auto& e : fs::directory_iterator(dir)) ++files;
+    EXPECT_EQ(files, 3u) << ext;  // no temporaries
+    for (const fs::path& p : {mesh, png, mtl}) fs::remove(p);
+  }
+  // Without the limit the same command writes all of them.
+  ASSERT_EQ(run("export " + scene.string() + " -o " + (dir / "out.obj").string() + " --resolution 24").code, 0);
+  EXPECT_EQ(read(dir / "out_texture.png").substr(1, 3), "PNG");
+  EXPECT_NE(read(dir / "out.mtl").find("map_Kd out_texture.png"), std::string::npos);
 }
 
 // An output that exists and is not a regular file (a FIFO here; /dev/null for root) would be

@@ -1,6 +1,7 @@
 // Polygonizer, mesh measures and OBJ/PLY export.
 #include "model_builders.hpp"
 #include "blobtex/mesh.hpp"
+#include "blobtex/output.hpp"
 #include "mesh/cube_table.hpp"
 #include "mesh/fans.hpp"
 #include "scratch_dir.hpp"
@@ -684,4 +685,43 @@ TEST(MeshIo, MissingDirectoryThrowsAndLeavesNothing) {
   bad.triangles.push_back({0, 1, 1 << 30});
   EXPECT_THROW(write_obj(bad, good), std::invalid_argument);
   EXPECT_EQ(read_all(good), before);
+}
+
+// Files written inside write_together appear when it returns, all of them; if it throws, none
+// does and no temporary stays; a call inside another lands with the outer one.
+TEST(MeshIo, FilesWrittenTogetherLandTogetherOrNotAtAll) {
+  const fs::path dir = temp_dir() / "group";
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  const auto put = [](const fs::path& p, const std::string& text) {
+    write_atomically(p, [&](std::ostream& out) { out << text; });
+  };
+  const auto count = [&] { return std::distance(fs::directory_iterator(dir), fs::directory_iterator{}); };
+  put(dir / "a.txt", "old a");
+  write_together([&] {
+    put(dir / "a.txt", "new a");
+    put(dir / "b.txt", "new b");
+    EXPECT_EQ(read_all(dir / "a.txt"), "old a");  // staged, not yet in place
+    EXPECT_FALSE(fs::exists(dir / "b.txt"));
+  });
+  EXPECT_EQ(read_all(dir / "a.txt"), "new a");
+  EXPECT_EQ(read_all(dir / "b.txt"), "new b");
+  EXPECT_EQ(count(), 2);
+  EXPECT_THROW(write_together([&] {
+                 put(dir / "a.txt", "newer a");
+                 write_atomically(dir / "b.txt", [](std::ostream&) { throw RunError("b failed"); });
+               }),
+               RunError);
+  EXPECT_EQ(read_all(dir / "a.txt"), "new a");  // neither landed
+  EXPECT_EQ(count(), 2);                         // no temporaries
+  EXPECT_THROW(write_together([&] {
+                 write_together([&] { put(dir / "c.txt", "c"); });
+                 EXPECT_FALSE(fs::exists(dir / "c.txt"));  // waits for the outer call
+                 throw RunError("later failure");
+               }),
+               RunError);
+  EXPECT_FALSE(fs::exists(dir / "c.txt"));
+  EXPECT_EQ(count(), 2);
+  put(dir / "d.txt", "d");  // outside: written at once
+  EXPECT_EQ(read_all(dir / "d.txt"), "d");
 }

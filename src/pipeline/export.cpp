@@ -145,14 +145,17 @@ const Texture* mesh_texture(const TexturedMesh& t, const TextureSet& textures) {
 }
 
 // The OBJ with its material and texture image `png` (written here unless `write_image` is false:
-// another call writes it); the OBJ goes last so a complete OBJ never points at a missing material.
+// another call writes it). The three land together, or none does; the OBJ is renamed last, so a
+// complete OBJ never points at a missing material.
 void write_textured_obj(const TriangleMesh& mesh, const Image& image, bool clamp, const fs::path& path,
                         const fs::path& png, bool write_image = true) {
   fs::path mtl = path;
   mtl.replace_extension(".mtl");
-  if (write_image) write_png(image, png);
-  write_material(mtl, png, clamp);
-  write_obj(mesh, path, mtl);
+  write_together([&] {
+    if (write_image) write_png(image, png);
+    write_material(mtl, png, clamp);
+    write_obj(mesh, path, mtl);
+  });
 }
 
 // Where a one-uv-set mesh's texture image goes (MeshExportSettings::texture_file, else beside it).
@@ -302,8 +305,10 @@ MeshFile write_ply_file(const Scene& scene, const TexturedMesh& textured, const 
     return without_image(scene, textured, turn, [&](const TriangleMesh& m) { write_ply(m, path); });
   const ImageBeside b = with_image(scene, textured, *texture, turn);
   const fs::path png = image_path(path, settings);
-  if (settings.write_texture) write_png(*b.image, png);  // first: a complete PLY never names a missing image
-  write_ply(b.mesh, path, png);
+  write_together([&] {  // both or neither; the image first, so a complete PLY never names a missing one
+    if (settings.write_texture) write_png(*b.image, png);
+    write_ply(b.mesh, path, png);
+  });
   return written(b.mesh, b.image, false, &png);
 }
 
