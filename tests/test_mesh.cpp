@@ -19,6 +19,7 @@
 #include <fstream>
 #include <numbers>
 #include <random>
+#include <set>
 #include <sstream>
 #include <string>
 #include <vector>
@@ -724,4 +725,105 @@ TEST(MeshIo, FilesWrittenTogetherLandTogetherOrNotAtAll) {
   EXPECT_EQ(count(), 2);
   put(dir / "d.txt", "d");  // outside: written at once
   EXPECT_EQ(read_all(dir / "d.txt"), "d");
+}
+
+// Triangles whose winding disagrees with the normals they are shaded with (corner_normal).
+std::size_t folded_triangles(const TriangleMesh& mesh) {
+  std::size_t folded = 0;
+  for (const Eigen::Vector3i& t : mesh.triangles) {
+    const auto& p = mesh.positions;
+    const Vec3 n = (p[t[1]] - p[t[0]]).cross(p[t[2]] - p[t[0]]);
+    folded += !(n.dot(corner_normal(mesh, t, 0, n) + corner_normal(mesh, t, 1, n) + corner_normal(mesh, t, 2, n)) > 0);
+  }
+  return folded;
+}
+
+// A ball with a bite taken out (difference of two wyvill points): the rim is the circle where
+// the two spheres meet. Crease refinement puts a vertex on that circle in every edge that crossed
+// it, so no edge joins the two sheets any more, the rim vertices join up into closed loops (each
+// has exactly two rim neighbours), the volume comes nearer the exact one, and the mesh stays
+// closed with its Euler characteristic and folds no triangle that marching cubes had not folded.
+TEST(Creases, ABitesRimBecomesALoopOfVerticesOnBothSpheres) {
+  const Vec3 c(1.0, -0.4, 0.3);
+  const double ra = 2.4 * wyvill_half_q(), rb = 1.6 * wyvill_half_q(), d = c.norm();
+  const double lens = kPi * std::pow(ra + rb - d, 2) * (d * d + 2 * d * rb - 3 * rb * rb + 2 * d * ra + 6 * ra * rb - 3 * ra * ra) / (12 * d);
+  const double exact_volume = 4.0 / 3 * kPi * ra * ra * ra - lens;
+  const Field field(op(NodeKind::difference, {point(Vec3::Zero(), 2.4), point(c, 1.6)}), 0.5);
+  for (const int resolution : {32, 64, 96}) {
+    TriangleMesh mesh = mesh_of(field, resolution);
+    const MeshMeasures before = measure(mesh);
+    const std::size_t n0 = mesh.positions.size(), folded_before = folded_triangles(mesh);
+    const CreaseStats stats = refine_creases(field, mesh);
+    EXPECT_GT(stats.edges_split, 2 * resolution) << resolution;
+    EXPECT_EQ(static_cast<std::size_t>(stats.edges_split), mesh.positions.size() - n0);
+    EXPECT_LE(stats.held_back, stats.edges_split / 20) << resolution;
+    ASSERT_EQ(mesh.sheet_normals.size(), mesh.positions.size());
+    const MeshMeasures after = measure(mesh);
+    expect_closed(after);
+    EXPECT_EQ(after.euler_characteristic, before.euler_characteristic);
+    EXPECT_LT(std::abs(after.volume - exact_volume), 0.7 * std::abs(before.volume - exact_volume)) << resolution;
+    EXPECT_LE(folded_triangles(mesh), folded_before) << resolution;
+    long long on_rim = 0;
+    for (std::size_t v = n0; v < mesh.positions.size(); ++v) {
+      const double off = std::max(std::abs(mesh.positions[v].norm() - ra), std::abs((mesh.positions[v] - c).norm() - rb));
+      EXPECT_LT(off, 4.8 / resolution) << v;  // a held-back vertex stays within a cell
+      if (off >= 1e-6) continue;
+      ++on_rim;
+      // Its two normals are the spheres' own there: the ball's outward, the bite's inward.
+      const std::array<Vec3, 2>& s = mesh.sheet_normals[v];
+      const Vec3 ball = mesh.positions[v].normalized(), bite = (c - mesh.positions[v]).normalized();
+      EXPECT_LT(std::min((s[0] - ball).norm() + (s[1] - bite).norm(), (s[1] - ball).norm() + (s[0] - bite).norm()), 1e-5);
+      EXPECT_NEAR(mesh.normals[v].dot((ball + bite).normalized()), 1, 1e-9);
+    }
+    EXPECT_GE(on_rim, stats.edges_split - stats.held_back) << resolution;
+    std::vector<int> rim_degree(mesh.positions.size(), 0);
+    std::set<std::pair<int, int>> seen;
+    for (const Eigen::Vector3i& t : mesh.triangles)
+      for (int k = 0; k < 3; ++k) {
+        const int a = std::min(t[k], t[(k + 1) % 3]), b = std::max(t[k], t[(k + 1) % 3]);
+        if (!seen.insert({a, b}).second) continue;
+        const bool rim_a = a >= int(n0), rim_b = b >= int(n0);
+        if (rim_a && rim_b) {
+          ++rim_degree[a], ++rim_degree[b];
+        } else if (!rim_a && !rim_b) {
+          EXPECT_EQ(field.sheet(mesh.positions[a]), field.sheet(mesh.positions[b])) << a << " " << b;
+        }
+      }
+    for (std::size_t v = n0; v < mesh.positions.size(); ++v) ASSERT_EQ(rim_degree[v], 2) << resolution << " " << v;
+
+    // For files: each rim vertex becomes one per sheet, and every corner keeps the normal it was
+    // shaded with, now as its vertex's own; positions are as they were.
+    TriangleMesh file = mesh;
+    split_creases(file);
+    EXPECT_TRUE(file.sheet_normals.empty());
+    // (a held-back vertex off the rim may be used by one sheet only, and keep one copy)
+    const std::size_t rim = mesh.positions.size() - n0;
+    EXPECT_LE(file.positions.size(), mesh.positions.size() + rim);
+    EXPECT_GE(file.positions.size(), mesh.positions.size() + rim - static_cast<std::size_t>(stats.held_back));
+    ASSERT_EQ(file.triangles.size(), mesh.triangles.size());
+    for (std::size_t f = 0; f < mesh.triangles.size(); ++f)
+      for (int k = 0; k < 3; ++k) {
+        const Eigen::Vector3i& t = mesh.triangles[f];
+        const auto& p = mesh.positions;
+        Vec3 face = (p[t[1]] - p[t[0]]).cross(p[t[2]] - p[t[0]]);
+        if (face.dot(mesh.normals[t[0]] + mesh.normals[t[1]] + mesh.normals[t[2]]) < 0) face = -face;
+        ASSERT_EQ(file.positions[file.triangles[f][k]], p[t[k]]);
+        ASSERT_EQ(file.normals[file.triangles[f][k]], corner_normal(mesh, t, k, face)) << f << " " << k;
+      }
+    // Cut along the rim's loops, whose edges are as many as their vertices: each gives a boundary
+    // edge on either side. A sliver at the rim that takes the other sheet's normal adds a few.
+    const long long cut = measure(file).boundary_edges, loop = 2 * static_cast<long long>(rim);
+    EXPECT_GE(cut, loop - 2 * stats.held_back);
+    EXPECT_LE(cut, loop + loop / 20);
+  }
+}
+
+// Without one-hot operators there is no crease: the mesh is left as it was.
+TEST(Creases, ABlendHasNoCrease) {
+  const Field field(op(NodeKind::blend, {point(Vec3::Zero(), 1), point(Vec3(0.8, 0, 0), 1)}), 0.5);
+  TriangleMesh mesh = mesh_of(field, 32);
+  const TriangleMesh before = mesh;
+  EXPECT_EQ(refine_creases(field, mesh).edges_split, 0);
+  EXPECT_EQ(mesh.positions.size(), before.positions.size());
+  EXPECT_EQ(mesh.triangles.size(), before.triangles.size());
 }

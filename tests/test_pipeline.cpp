@@ -440,6 +440,38 @@ TEST(Seams, TorusSupportMapsARingExactlyAndWrapsBothWays) {
   for (const char* f : {"torus.obj", "torus.mtl", "torus_texture.png"}) fs::remove(temp(f));
 }
 
+// The drilled ball's rim is a crease: by default build_textured_mesh puts it on the mesh (and the
+// files split its vertices per sheet); "creases": false leaves marching cubes' mesh, whose exported
+// vertices are then exactly its own. Both textured meshes are closed and have the handle.
+TEST(Pipeline, CreasesAreOnTheMeshUnlessTurnedOff) {
+  Scene scene = load_scene(fs::path(BLOBTEX_SOURCE_DIR) / "scenes/operators/drilled.json");
+  PipelineSettings settings;
+  settings.resolution = 48;
+  const TexturedMesh on = build_textured_mesh(scene, settings);
+  scene.mesh.creases = false;
+  const TexturedMesh off = build_textured_mesh(scene, settings);
+  EXPECT_GT(on.creases.edges_split, 100);
+  EXPECT_EQ(off.creases.edges_split, 0);
+  EXPECT_TRUE(off.mesh.sheet_normals.empty());
+  EXPECT_EQ(on.mesh.positions.size(), off.mesh.positions.size() + on.creases.edges_split);
+  EXPECT_EQ(on.mesh.uvs.size(), on.mesh.positions.size());
+  for (const TexturedMesh* t : {&on, &off}) {
+    const MeshMeasures m = measure(t->mesh);
+    EXPECT_EQ(m.boundary_edges, 0);
+    EXPECT_EQ(m.euler_characteristic, 0);  // one handle
+  }
+  // The exported file's vertices: the mesh's, with each rim vertex once more for its second sheet
+  // (the projection's seam copies aside, as in both files).
+  const MeshFile file_on = export_textured_mesh(scene, on, temp("drilled_on.ply"));
+  const MeshFile file_off = export_textured_mesh(scene, off, temp("drilled_off.ply"));
+  const long long extra_on = static_cast<long long>(file_on.vertices) - static_cast<long long>(on.mesh.positions.size());
+  const long long extra_off = static_cast<long long>(file_off.vertices) - static_cast<long long>(off.mesh.positions.size());
+  EXPECT_GE(extra_on - extra_off, on.creases.edges_split - on.creases.held_back);
+  EXPECT_LE(extra_on - extra_off, on.creases.edges_split + 8);  // seam copies of rim vertices
+  for (const char* f : {"drilled_on.ply", "drilled_on_texture.png", "drilled_off.ply", "drilled_off_texture.png"})
+    fs::remove(temp(f));
+}
+
 // lost_particles_hint reads the genus from the surface's Euler characteristic: ring.json's ring on
 // its sphere has one handle and loses particles; on a torus (or with none lost) there is no hint;
 // two fused rings have two handles, which one torus cannot map either. The ray tracer's form

@@ -759,6 +759,7 @@ std::vector<BadCase> bad_cases() {
       {"IsoZero", scene(kPoint, R"("iso": 0)"), "/iso", "must be a positive number, got 0"},
       {"RefineNegative", scene(kPoint, R"("mesh": {"refine": -1})"), "/mesh/refine", "from 0 to 8"},
       {"RefineTooDeep", scene(kPoint, R"("mesh": {"refine": 9})"), "/mesh/refine", "from 0 to 8"},
+      {"CreasesNotABoolean", scene(kPoint, R"("mesh": {"creases": 1})"), "/mesh/creases", "must be true or false"},
       {"WeightNegative", scene(point_with("", R"(, "weight": -2)")), "/model/weight", "positive"},
       {"DeepNesting100000", "{\"blobtex\": 1, \"model\": " + repeat("[", 100000) + repeat("]", 100000) + "}", ":1:",
        "nested deeper than"},

@@ -32,8 +32,9 @@ nlohmann::json collect(const Scene& scene, const TexturedMesh& m, double time) {
                {"area", mm.area}, {"volume", mm.volume}};
   j["polygonizer"] = {{"cells_total", m.polygonize.cells_total}, {"cells_visited", m.polygonize.cells_visited},
                       {"field_evaluations", m.polygonize.field_evaluations}};
-  j["seconds"] = {{"field", m.times.field}, {"polygonize", m.times.polygonize}, {"texture", m.times.texture},
-                  {"refine", m.times.refine}};
+  j["seconds"] = {{"field", m.times.field}, {"polygonize", m.times.polygonize}, {"creases", m.times.creases},
+                  {"texture", m.times.texture}, {"refine", m.times.refine}};
+  j["creases"] = {{"edges_split", m.creases.edges_split}, {"held_back", m.creases.held_back}};
   if (m.textured)
     j["faults"] = {{"levels", m.faults.levels}, {"edges_tested", m.faults.tested}, {"edges_split", m.faults.split},
                    {"vertices_added", m.faults.vertices_added}};
@@ -79,7 +80,7 @@ void print_text(const nlohmann::json& j) {
   std::printf("bounds      [%.4g %.4g %.4g] .. [%.4g %.4g %.4g]\n", b["min"][0].get<double>(), b["min"][1].get<double>(),
               b["min"][2].get<double>(), b["max"][0].get<double>(), b["max"][1].get<double>(), b["max"][2].get<double>());
   if (j.contains("ghosting")) std::printf("ghosting    %s\n", num(j["ghosting"]).c_str());
-  for (const char* section : {"mesh", "polygonizer", "seconds", "faults", "particles", "blend", "stretch", "rays"}) {
+  for (const char* section : {"mesh", "polygonizer", "creases", "seconds", "faults", "particles", "blend", "stretch", "rays"}) {
     if (!j.contains(section)) continue;
     std::printf("%s\n", section);
     for (const auto& [key, value] : j[section].items()) {

@@ -4,6 +4,7 @@
 #include "blobtex/common.hpp"
 #include "blobtex/model.hpp"
 
+#include <cstdint>
 #include <memory>
 #include <span>
 #include <vector>
@@ -92,6 +93,10 @@ class Field {
   // on its own side of a crease instead of chattering across the gradient's jump there (as α
   // is held, DESIGN §2).
   std::vector<int> crease_choices(const Vec3& x) const;
+  // Which sheet of S the point x is on, as a hash of the deciding child of each one-hot operator
+  // (union, intersection, difference) on the path that decides F_c at x: two points whose
+  // sheets differ lie on either side of a sharp crease. 0 for a model without such operators.
+  std::uint64_t sheet(const Vec3& x) const;
   // F_c and ∇F_c with the one-hot operators' choices held as given by crease_choices.
   FieldSample sample(const Vec3& x, std::span<const int> choices) const;
 

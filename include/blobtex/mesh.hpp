@@ -4,6 +4,7 @@
 #include "blobtex/common.hpp"
 #include "blobtex/field.hpp"
 
+#include <array>
 #include <filesystem>
 #include <optional>
 #include <vector>
@@ -16,7 +17,20 @@ struct TriangleMesh {
   std::vector<Vec3> normals;            // unit, outward (−∇F_c direction), per vertex
   std::vector<Eigen::Vector3i> triangles;
   std::vector<Vec2> uvs;                // per vertex texture coordinates, or empty
+  // Empty, or per vertex: at a vertex on a sharp crease (refine_creases) the normals of its two
+  // sheets, of which a renderer shades each triangle with the one nearer its own facing (normals
+  // holds their mean, for files); zero elsewhere.
+  std::vector<std::array<Vec3, 2>> sheet_normals;
 };
+
+// The normal to shade corner k of triangle t with: normals[t[k]], or at a crease vertex the
+// sheet normal nearer `face` (the triangle's normal, pointing out of the surface).
+inline Vec3 corner_normal(const TriangleMesh& mesh, const Eigen::Vector3i& t, int k, const Vec3& face) {
+  const int v = t[k];
+  if (mesh.sheet_normals.empty() || mesh.sheet_normals[v][0].isZero()) return mesh.normals[v];
+  const auto& s = mesh.sheet_normals[v];
+  return s[0].dot(face) >= s[1].dot(face) ? s[0] : s[1];
+}
 
 // Settings of the polygonizer.
 struct PolygonizeSettings {
@@ -36,6 +50,34 @@ struct PolygonizeStats {
 
 // Extracts the surface F_c = iso as a watertight, welded, outward-oriented triangle mesh.
 TriangleMesh polygonize(const Field& field, const PolygonizeSettings& settings, PolygonizeStats* stats = nullptr);
+
+// Settings of refine_creases.
+struct CreaseRefinement {
+  int bisections = 24;                  // halvings of the bracket about an edge's crease point
+  Progress progress;                    // cancel only
+};
+
+// What refine_creases did (for `stats`).
+struct CreaseStats {
+  long long edges_split = 0;            // edges across a crease, split at it
+  long long held_back = 0;              // of their vertices, kept off the crease not to fold a triangle
+  double seconds = 0;
+};
+
+// Puts the sharp creases of union, intersection and difference on the mesh. Marching cubes cuts
+// across a crease and leaves it as a sawtooth; here each edge whose ends lie on different sheets
+// (Field::sheet) gets a vertex at the crease, found by bisecting the edge with every trial point
+// projected onto S, and its triangles are split there, so consecutive crease points are joined
+// by edges and the crease becomes a clean polyline. The new vertices' normals are the two
+// sheets' mean, and each keeps both in sheet_normals, so that shading stays sharp. Keeps the mesh watertight and oriented; call it before texturing (it adds
+// positions and normals only). Does nothing for a model without one-hot operators.
+CreaseStats refine_creases(const Field& field, TriangleMesh& mesh, const CreaseRefinement& settings = {});
+
+// For files, which hold one normal per vertex: each crease vertex (sheet_normals) is split into
+// one vertex per sheet, at the same place, with that sheet's normal (and the same uv), and each
+// triangle takes the copy its corner_normal picks; sheet_normals is then emptied. The mesh stays
+// closed in its positions but is no longer welded along the creases.
+void split_creases(TriangleMesh& mesh);
 
 // Topological and geometric measures of a mesh.
 struct MeshMeasures {

@@ -29,7 +29,7 @@ struct PipelineSettings {
 
 // Wall-clock seconds per stage.
 struct StageTimes {
-  double field = 0, polygonize = 0, texture = 0, refine = 0, render = 0, write = 0;
+  double field = 0, polygonize = 0, creases = 0, texture = 0, refine = 0, render = 0, write = 0;
 };
 
 // A polygonized, textured surface at one time.
@@ -42,13 +42,15 @@ struct TexturedMesh {
   bool periodic_v = false;           // the support's v wraps too (torus)
   TexturingResult texturing;         // outcomes, counts, paths (refinement's particles included)
   FaultStats faults;                 // what fault refinement added
+  CreaseStats creases;               // what crease refinement added (mesh.creases)
   PolygonizeStats polygonize;
   StageTimes times;
   Aabb bounds;                       // of the polygonizer's box
 };
 
-// Polygonizes the scene's surface at `settings.time`, textures its vertices and refines the
-// triangles across faults of the mapping (refine_faults, mesh.refine levels).
+// Polygonizes the scene's surface at `settings.time`, puts its sharp creases on the mesh
+// (refine_creases, mesh.creases), textures its vertices and refines the triangles across faults
+// of the mapping (refine_faults, mesh.refine levels).
 TexturedMesh build_textured_mesh(const Scene& scene, const PipelineSettings& settings);
 
 // Why particles of `mesh` were lost, when the scene shows a likely cause, else "": a surface with

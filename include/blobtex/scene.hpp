@@ -58,6 +58,7 @@ struct MeshSettings {
   int resolution = 128;           // cells along the longest side of the bounds
   std::optional<Aabb> bounds;     // unset: from the primitives' supports
   int refine = 4;                 // fault refinement levels (FaultRefinement::levels); 0: off
+  bool creases = true;            // split edges at the sharp creases of union/intersection/difference
 };
 
 // `camera`: perspective, vertical field of view in degrees.

@@ -3,6 +3,7 @@
 #pragma GCC optimize("fp-contract=off")
 
 #include "field_impl.hpp"
+#include "common/hash.hpp"
 
 #include <algorithm>
 #include <array>
@@ -197,9 +198,10 @@ void Field::Impl::finish() {
   const auto polyline = [&](const CompiledNode& n) {
     return n.kind == NodeKind::primitive && prims[n.primitive].form == detail::CompiledPrimitive::Form::polyline;
   };
-  for (const CompiledNode& n : nodes)
-    has_creases |= n.kind == NodeKind::union_ || n.kind == NodeKind::intersection || n.kind == NodeKind::difference ||
-                   polyline(n);
+  for (const CompiledNode& n : nodes) {
+    has_creases |= one_hot(n.kind) || polyline(n);
+    has_one_hot |= one_hot(n.kind);
+  }
   prim_node.assign(prims.size(), -1);
   for (std::size_t i = 0; i < nodes.size(); ++i)
     if (nodes[i].kind == NodeKind::primitive) prim_node[nodes[i].primitive] = static_cast<int>(i);
@@ -214,7 +216,7 @@ void Field::Impl::finish() {
       continue;
     }
     zero_value[i] = combine(n, [&](int c) { return zero_value[c]; });
-    crease_below[i] = n.kind == NodeKind::union_ || n.kind == NodeKind::intersection || n.kind == NodeKind::difference;
+    crease_below[i] = one_hot(n.kind);
     for (int c : n.children) reach[i].extend(reach[c]), crease_below[i] |= crease_below[c];
   }
   build_grid();
@@ -229,16 +231,31 @@ void Field::Impl::choose(int index, const Vec3& x, std::vector<int>& out) const 
     return;
   }
   for (int c : n.children) choose(c, x, out);
-  if (n.kind != NodeKind::union_ && n.kind != NodeKind::intersection && n.kind != NodeKind::difference) return;
+  if (one_hot(n.kind)) out[index] = deciding_child(index, x);
+}
+
+int Field::Impl::deciding_child(int index, const Vec3& x) const {
+  const CompiledNode& n = nodes[index];
   std::vector<double> v;
   for (int c : n.children) v.push_back(value(c, x));
-  if (n.kind == NodeKind::union_) out[index] = static_cast<int>(std::max_element(v.begin(), v.end()) - v.begin());
-  else if (n.kind == NodeKind::intersection) out[index] = static_cast<int>(std::min_element(v.begin(), v.end()) - v.begin());
-  else if (v.size() == 1) out[index] = 0;
-  else {
-    const auto b = std::max_element(v.begin() + 1, v.end()) - v.begin();
-    out[index] = v[0] <= 2 * iso - v[b] ? 0 : static_cast<int>(b);
+  if (n.kind == NodeKind::union_) return static_cast<int>(std::max_element(v.begin(), v.end()) - v.begin());
+  if (n.kind == NodeKind::intersection) return static_cast<int>(std::min_element(v.begin(), v.end()) - v.begin());
+  if (v.size() == 1) return 0;
+  const auto b = std::max_element(v.begin() + 1, v.end()) - v.begin();
+  return v[0] <= 2 * iso - v[b] ? 0 : static_cast<int>(b);
+}
+
+// Down the deciding path only: a one-hot operator's other children do not shape S at x.
+std::uint64_t Field::Impl::sheet(int index, const Vec3& x, std::uint64_t h) const {
+  const CompiledNode& n = nodes[index];
+  if (n.kind == NodeKind::primitive || !crease_below[index]) return h;
+  if (!one_hot(n.kind)) {
+    for (int c : n.children) h = sheet(c, x, h);
+    return h;
   }
+  const int d = deciding_child(index, x);
+  h = detail::mix64(h ^ (static_cast<std::uint64_t>(index) << 20) ^ static_cast<std::uint64_t>(d));
+  return sheet(n.children[d], x, h);
 }
 
 FieldSample Field::Impl::sample_held(int index, const Vec3& x, std::span<const int> choices) const {
@@ -384,6 +401,8 @@ std::vector<int> Field::crease_choices(const Vec3& x) const {
   impl_->choose(impl_->root, x, out);
   return out;
 }
+
+std::uint64_t Field::sheet(const Vec3& x) const { return impl_->has_one_hot ? impl_->sheet(impl_->root, x, 0) : 0; }
 
 FieldSample Field::sample(const Vec3& x, std::span<const int> choices) const {
   if (choices.empty()) return sample(x);

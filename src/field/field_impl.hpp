@@ -35,6 +35,11 @@ struct PrimitiveGrid {
   }
 };
 
+// The operators whose value is one child's (DESIGN §2: α is one-hot there).
+inline bool one_hot(NodeKind k) {
+  return k == NodeKind::union_ || k == NodeKind::intersection || k == NodeKind::difference;
+}
+
 struct Field::Impl {
   std::vector<detail::CompiledPrimitive> prims;
   std::vector<detail::CompiledNode> nodes;  // children before parents
@@ -42,6 +47,7 @@ struct Field::Impl {
   double iso = 0.5;
   bool flat_blend = false;  // root is a blend of primitives (or one primitive)
   bool has_creases = false;
+  bool has_one_hot = false;  // a union, intersection or difference: S may have sharp creases
   PrimitiveGrid grid;
   Aabb bounds;
   std::vector<int> prim_node;      // per primitive, its node
@@ -241,6 +247,8 @@ struct Field::Impl {
 
   FieldSample sample_held(int index, const Vec3& x, std::span<const int> choices) const;
   void choose(int index, const Vec3& x, std::vector<int>& out) const;
+  int deciding_child(int index, const Vec3& x) const;  // of a one-hot operator node
+  std::uint64_t sheet(int index, const Vec3& x, std::uint64_t h) const;
   void contribute(int index, const Vec3& x, double share, std::span<double> alpha) const;
 };
 

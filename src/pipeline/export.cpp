@@ -189,19 +189,21 @@ BakedAtlas baked(const Scene& scene, const TexturedMesh& t, const TextureSet& te
 
 bool layered(const TexturedMesh& t) { return t.textured && t.texturing.layers.size() > 1; }
 
-// Rotates the mesh's positions and normals by `turn` (MeshExportSettings::y_up; none: unchanged).
-void turn_mesh(TriangleMesh& m, const Eigen::Quaterniond* turn) {
+// The mesh as a file holds it: rotated by `turn` (MeshExportSettings::y_up; none: unchanged),
+// its crease vertices split per sheet so that other tools shade the creases sharp (split_creases).
+void finish_for_file(TriangleMesh& m, const Eigen::Quaterniond* turn) {
+  split_creases(m);
   if (!turn) return;
   const Eigen::Matrix3d r = turn->toRotationMatrix();
   for (Vec3& p : m.positions) p = r * p;
   for (Vec3& n : m.normals) n = r * n;
 }
 
-// `mesh` itself, or its turned copy, kept in `copy`.
-const TriangleMesh& turned(const TriangleMesh& mesh, const Eigen::Quaterniond* turn, std::optional<TriangleMesh>& copy) {
-  if (!turn) return mesh;
+// `mesh` itself, or its copy finished for a file (finish_for_file), kept in `copy`.
+const TriangleMesh& for_file(const TriangleMesh& mesh, const Eigen::Quaterniond* turn, std::optional<TriangleMesh>& copy) {
+  if (!turn && mesh.sheet_normals.empty()) return mesh;
   copy = mesh;
-  turn_mesh(*copy, turn);
+  finish_for_file(*copy, turn);
   return *copy;
 }
 
@@ -229,7 +231,7 @@ TriangleMesh placed(const Scene& scene, const TexturedMesh& textured, double sca
     if (shift.allFinite() && !shift.isZero())
       for (Vec2& uv : split.uvs) uv -= shift;
   }
-  turn_mesh(split, turn);
+  finish_for_file(split, turn);
   return split;
 }
 
@@ -274,7 +276,7 @@ MeshFile without_image(const Scene& scene, const TexturedMesh& textured, const E
                        const Write& write) {
   std::optional<TriangleMesh> copy;
   if (textured.textured) copy = placed(scene, textured, 1.0, turn);
-  const TriangleMesh& mesh = copy ? *copy : turned(textured.mesh, turn, copy);
+  const TriangleMesh& mesh = copy ? *copy : for_file(textured.mesh, turn, copy);
   write(mesh);
   return written(mesh);
 }
@@ -283,7 +285,7 @@ MeshFile write_obj_file(const Scene& scene, const TexturedMesh& textured, const 
                         const fs::path& path, const MeshExportSettings& settings, const Eigen::Quaterniond* turn) {
   if (layered(textured)) {  // a frame's own atlas: always beside it
     BakedAtlas atlas = baked(scene, textured, textures, path, settings.atlas);
-    turn_mesh(atlas.mesh, turn);
+    finish_for_file(atlas.mesh, turn);
     const fs::path png = texture_image_path(path);
     write_textured_obj(atlas.mesh, atlas.image, true, path, png);
     return written(atlas.mesh, &atlas.image, true, &png);
@@ -324,14 +326,14 @@ GlbMesh glb_mesh(const Scene& scene, const TexturedMesh& textured, const Texture
   if (is_atlas) *is_atlas = layered(textured);
   if (layered(textured)) {
     BakedAtlas a = baked(scene, textured, textures, path, atlas);
-    turn_mesh(a.mesh, turn);
+    finish_for_file(a.mesh, turn);
     GlbMesh g = encode_glb_mesh(a.mesh, {});
     g.texture = {std::make_shared<const Image>(std::move(a.image)), Wrap::clamp, true};
     return g;
   }
   if (!textured.textured) {
     std::optional<TriangleMesh> copy;
-    return encode_glb_mesh(turned(textured.mesh, turn, copy), {});
+    return encode_glb_mesh(for_file(textured.mesh, turn, copy), {});
   }
   const Texture* texture = mesh_texture(textured, textures);
   const GlbTexture t = texture ? GlbTexture{borrowed(texture->level(0)), texture->wrap(), true} : GlbTexture{};

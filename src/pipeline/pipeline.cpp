@@ -39,6 +39,12 @@ TexturedMesh build_textured_mesh(const Scene& scene, const PipelineSettings& set
   t0 = std::chrono::steady_clock::now();
   out.mesh = polygonize(field, poly, &out.polygonize);
   out.times.polygonize = seconds_since(t0);
+  if (scene.mesh.creases) {
+    CreaseRefinement creases;
+    creases.progress.cancel = settings.progress.cancel;
+    out.creases = refine_creases(field, out.mesh, creases);
+    out.times.creases = out.creases.seconds;
+  }
   out.bounds = poly.bounds ? *poly.bounds : field.bounds();
 
   if (!settings.texture) return out;

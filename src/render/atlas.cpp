@@ -309,6 +309,7 @@ BakedAtlas bake_atlas(const RasterInput& in, const AtlasSettings& settings) {
           const Vec3& p = src.positions[size_t(v)];
           m.positions.push_back(p);
           if (!src.normals.empty()) m.normals.push_back(src.normals[size_t(v)]);
+          if (!src.sheet_normals.empty()) m.sheet_normals.push_back(src.sheet_normals[size_t(v)]);
           const Vec2 at = pack.at[c].origin + (chart.project(p) - chart.min) * pack.density;
           m.uvs.emplace_back(at.x() / W, at.y() / H);
         }

@@ -54,6 +54,7 @@ void check_input(const RasterInput& in, const char* caller) {
   const TriangleMesh& mesh = *in.mesh;
   const size_t nv = mesh.positions.size();
   if (!mesh.normals.empty()) check_size(caller, mesh.normals.size(), nv, "mesh normals");
+  if (!mesh.sheet_normals.empty()) check_size(caller, mesh.sheet_normals.size(), nv, "mesh sheet normals");
   for (const TextureLayer& layer : in.layers) {
     if (!layer.texture) throw std::invalid_argument(who + ": texture layer without a texture");
     const size_t entries = layer.points ? layer.points->size() : nv;

@@ -17,8 +17,16 @@ double orient(double ax, double ay, double bx, double by, double px, double py) 
 void gather_attributes(const Frame& f, int t, std::span<const int> ids, double* out) {
   const Eigen::Vector3i& tri = f.mesh->triangles[t];
   const int m = 3 + 3 * int(ids.size());
+  const auto& sheets = f.mesh->sheet_normals;
+  Vec3 face = Vec3::Zero();  // oriented by the vertex normals, as facing() does
+  if (!sheets.empty()) {
+    const auto& p = f.mesh->positions;
+    face = (p[tri[1]] - p[tri[0]]).cross(p[tri[2]] - p[tri[0]]);
+    if (f.has_normals && face.dot(f.mesh->normals[tri[0]] + f.mesh->normals[tri[1]] + f.mesh->normals[tri[2]]) < 0)
+      face = -face;
+  }
   for (int k = 0; k < 3; ++k) {
-    const Vec3 n = f.has_normals ? f.mesh->normals[tri[k]] : Vec3::Zero();
+    const Vec3 n = f.has_normals ? corner_normal(*f.mesh, tri, k, face) : Vec3::Zero();
     for (int d = 0; d < 3; ++d) out[k * m + d] = n[d];
   }
   for (size_t j = 0; j < ids.size(); ++j) {

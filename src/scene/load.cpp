@@ -94,10 +94,11 @@ Vec3 within_extent(const Value& value) {
 }
 
 MeshSettings read_mesh(const Value& value) {
-  const Object o = value.object({"resolution", "bounds", "refine"});
+  const Object o = value.object({"resolution", "bounds", "refine", "creases"});
   MeshSettings m;
   if (auto v = o.find("resolution")) m.resolution = static_cast<int>(v->integer(1, SceneLimits::max_resolution));
   if (auto v = o.find("refine")) m.refine = static_cast<int>(v->integer(0, SceneLimits::max_refine));
+  if (auto v = o.find("creases")) m.creases = v->boolean();
   if (auto v = o.find("bounds")) {
     const Object b = v->object({"min", "max"});
     Aabb box;

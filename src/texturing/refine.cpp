@@ -1,5 +1,6 @@
 // Fault refinement: halving the edges across which neighbouring particles part (texturing.hpp).
 #include "blobtex/texturing.hpp"
+#include "mesh/edge_split.hpp"
 
 #include <tbb/parallel_for.h>
 
@@ -13,12 +14,10 @@ namespace blobtex {
 
 namespace {
 
-std::uint64_t edge_key(int a, int b) {
-  if (a > b) std::swap(a, b);
-  return (static_cast<std::uint64_t>(a) << 32) | static_cast<std::uint32_t>(b);
-}
-int key_first(std::uint64_t k) { return static_cast<int>(k >> 32); }
-int key_second(std::uint64_t k) { return static_cast<int>(k & 0xffffffffu); }
+using mesh_detail::edge_key;
+using mesh_detail::key_first;
+using mesh_detail::key_second;
+using mesh_detail::split_triangles;
 
 // Support distance per unit length along an edge: how far the mapping stretches it.
 double spread(const TriangleMesh& mesh, const std::vector<Vec3>& hits, std::uint64_t k) {
@@ -63,66 +62,6 @@ void midpoint_vertex(const Field& field, const TriangleMesh& mesh, std::uint64_t
   else normal = (mesh.normals[a] + mesh.normals[b]).normalized();
 }
 
-// Replaces each active triangle that has split edges by the 2, 3 or 4 triangles that use the
-// edges' midpoints, in the same winding (the first in its slot, the others appended); `mid`
-// maps an edge key to its new vertex. Returns the triangles made, the next level's active ones.
-std::vector<int> split_triangles(TriangleMesh& mesh, const std::vector<int>& active,
-                                 const std::unordered_map<std::uint64_t, int>& mid) {
-  std::vector<int> made;
-  const auto& p = mesh.positions;
-  auto& tris = mesh.triangles;
-  const auto put = [&](int slot, int a, int b, int c) {
-    if (slot >= 0) tris[slot] = Eigen::Vector3i(a, b, c);
-    else tris.emplace_back(a, b, c);
-    made.push_back(slot >= 0 ? slot : static_cast<int>(tris.size()) - 1);
-  };
-  // Only a triangle with two ends of split edges can hold one: the others are passed by cheaply.
-  std::vector<char> end(mesh.positions.size(), 0);
-  for (const auto& [k, v] : mid) end[key_first(k)] = end[key_second(k)] = 1;
-  for (int f : active) {
-    const Eigen::Vector3i t = tris[f];
-    if (end[t[0]] + end[t[1]] + end[t[2]] < 2) continue;
-    std::array<int, 3> m{-1, -1, -1};  // m[c]: midpoint of edge (t[c], t[c+1])
-    int count = 0;
-    for (int c = 0; c < 3; ++c) {
-      auto it = mid.find(edge_key(t[c], t[(c + 1) % 3]));
-      if (it != mid.end()) m[c] = it->second, ++count;
-    }
-    if (count == 0) continue;
-    if (count == 3) {
-      put(f, t[0], m[0], m[2]);
-      put(-1, m[0], t[1], m[1]);
-      put(-1, m[2], m[1], t[2]);
-      put(-1, m[0], m[1], m[2]);
-      continue;
-    }
-    // Rotate so that edge (v0, v1) is split and, with two splits, (v1, v2) is the other one.
-    int r = 0;
-    if (count == 1) {
-      while (m[r] < 0) ++r;
-    } else {
-      while (!(m[r] >= 0 && m[(r + 1) % 3] >= 0)) ++r;
-    }
-    const int v0 = t[r], v1 = t[(r + 1) % 3], v2 = t[(r + 2) % 3];
-    const int m0 = m[r], m1 = m[(r + 1) % 3];
-    if (count == 1) {
-      put(f, v0, m0, v2);
-      put(-1, m0, v1, v2);
-      continue;
-    }
-    put(f, m0, v1, m1);
-    // The quad v0, m0, m1, v2 is cut along its shorter diagonal.
-    if ((p[v0] - p[m1]).squaredNorm() <= (p[m0] - p[v2]).squaredNorm()) {
-      put(-1, v0, m0, m1);
-      put(-1, v0, m1, v2);
-    } else {
-      put(-1, v0, m0, v2);
-      put(-1, m0, m1, v2);
-    }
-  }
-  return made;
-}
-
 // A level's candidates: the active triangles' edges with a new end (index ≥ fresh), no lost end
 // and a spread above the threshold, each once, in key order.
 std::vector<std::uint64_t> fault_candidates(const TriangleMesh& mesh, const TexturingResult& texturing,
@@ -160,6 +99,7 @@ std::unordered_map<std::uint64_t, int> keep_nonlinear(const std::vector<std::uin
     mid.emplace(candidates[c], static_cast<int>(mesh.positions.size()));
     mesh.positions.push_back(points[c]);
     mesh.normals.push_back(normals[c]);
+    if (!mesh.sheet_normals.empty()) mesh.sheet_normals.push_back({Vec3::Zero(), Vec3::Zero()});
     layer.uvs.push_back(got.uvs[c]);
     if (!mesh.uvs.empty()) mesh.uvs.push_back(got.uvs[c]);
     layer.hits.push_back(got.hits[c]);

@@ -31,6 +31,7 @@ TriangleMesh split_seams(const TriangleMesh& mesh, bool periodic, bool poles, bo
         const int copy = static_cast<int>(out.positions.size());
         out.positions.push_back(mesh.positions[v]);
         if (!mesh.normals.empty()) out.normals.push_back(mesh.normals[v]);
+        if (!mesh.sheet_normals.empty()) out.sheet_normals.push_back(mesh.sheet_normals[v]);
         out.uvs.push_back(uv[k]);
         it = copies.emplace(key, copy).first;
       }
