@@ -97,6 +97,7 @@ class Field {
   // (union, intersection, difference) on the path that decides F_c at x: two points whose
   // sheets differ lie on either side of a sharp crease. 0 for a model without such operators.
   std::uint64_t sheet(const Vec3& x) const;
+  bool has_sheets() const;  // whether the model has such an operator (else sheet() is always 0)
   // F_c and ∇F_c with the one-hot operators' choices held as given by crease_choices.
   FieldSample sample(const Vec3& x, std::span<const int> choices) const;
 

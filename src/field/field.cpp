@@ -402,6 +402,8 @@ std::vector<int> Field::crease_choices(const Vec3& x) const {
   return out;
 }
 
+bool Field::has_sheets() const { return impl_->has_one_hot; }
+
 std::uint64_t Field::sheet(const Vec3& x) const { return impl_->has_one_hot ? impl_->sheet(impl_->root, x, 0) : 0; }
 
 FieldSample Field::sample(const Vec3& x, std::span<const int> choices) const {

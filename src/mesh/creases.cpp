@@ -118,6 +118,7 @@ long long unfold(TriangleMesh& mesh, const std::vector<int>& made, std::size_t f
 CreaseStats refine_creases(const Field& field, TriangleMesh& mesh, const CreaseRefinement& settings) {
   const auto start = std::chrono::steady_clock::now();
   CreaseStats stats;
+  if (!field.has_sheets()) return stats;
   const std::size_t n = mesh.positions.size();
   std::vector<std::uint64_t> sheet(n);
   tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n), [&](const tbb::blocked_range<std::size_t>& r) {
