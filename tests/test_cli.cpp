@@ -116,6 +116,41 @@ TEST(Cli, BadUsageExitsTwo) {
   }
 }
 
+// A scene with an animation and no camera: a still at time T is framed over the whole animation,
+// as `animate` frames it, so render --time T gives the very picture of that frame; without the
+// animation section a still is framed on its own surface, which here (two blobs that move apart)
+// is smaller in the picture at t = 0.
+TEST(Cli, AStillOfAnAnimatedSceneIsFramedAsItsFrame) {
+  const std::string model = R"("blobtex": 1, "textures": {"g": {"checker": {}}},
+    "model": {"blend": [
+      {"point": {"center": [0, 0, 0], "radius": 1.2}, "keys": [{"time": 0, "translate": [-0.2, 0, 0]}, {"time": 1, "translate": [-1.6, 0, 0]}]},
+      {"point": {"center": [0, 0, 0], "radius": 1.2}, "keys": [{"time": 0, "translate": [0.2, 0, 0]}, {"time": 1, "translate": [1.6, 0, 0]}]}]},
+    "texturing": {"method": "transform-blend", "texture": "g", "support": {"sphere": {"center": [0, 0, 0], "radius": 0.5}}},
+    "mesh": {"resolution": 32}, "image": {"width": 64, "height": 48, "samples": 1})";
+  const fs::path animated = write_scene("still-animated.json", "{" + model + R"(, "animation": {"frames": 3}})");
+  const fs::path still = write_scene("still-only.json", "{" + model + "}");
+  const fs::path dir = scratch() / "still-frames";
+  fs::remove_all(dir);
+  ASSERT_EQ(run("animate " + animated.string() + " -o " + dir.string() + " --frames 1:2 --quiet").code, 0);
+  ASSERT_EQ(run("render " + animated.string() + " -o " + (scratch() / "still-1.png").string() + " --time " +
+                "0.5 --quiet").code, 0);
+  const auto bytes = [](const fs::path& p) {
+    std::ifstream in(p, std::ios::binary);
+    return std::string((std::istreambuf_iterator<char>(in)), {});
+  };
+  EXPECT_TRUE(bytes(scratch() / "still-1.png") == bytes(dir / "frame_0001.png"));
+  // Covered pixels (not the background) at t = 0: fewer when framed over the animation.
+  const auto covered = [](const fs::path& p) {
+    const blobtex::Image im = blobtex::read_image(p);
+    long long n = 0;
+    for (std::size_t i = 0; i < im.rgb.size(); i += 3) n += im.rgb[i] != im.rgb[0] || im.rgb[i + 1] != im.rgb[1];
+    return n;
+  };
+  ASSERT_EQ(run("render " + animated.string() + " -o " + (scratch() / "still-a0.png").string() + " --quiet").code, 0);
+  ASSERT_EQ(run("render " + still.string() + " -o " + (scratch() / "still-s0.png").string() + " --quiet").code, 0);
+  EXPECT_LT(covered(scratch() / "still-a0.png"), 0.8 * covered(scratch() / "still-s0.png"));
+}
+
 // An output with nowhere to go is bad usage (exit 2), found before the work, with what is wrong.
 TEST(Cli, OutputWithNowhereToGoIsBadUsageFoundBeforeTheWork) {
   const fs::path scene = fs::path(BLOBTEX_SOURCE_DIR) / "scenes/primitives/point.json";

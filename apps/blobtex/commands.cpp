@@ -2,6 +2,7 @@
 
 #include "progress.hpp"
 
+#include "blobtex/animation.hpp"
 #include "blobtex/output.hpp"
 #include "blobtex/pipeline.hpp"
 #include "blobtex/raytrace.hpp"
@@ -47,7 +48,9 @@ void warn_lost(const TraceCounts& counts, const std::string& hint) {
 }
 
 int run_render(const Options& o) {
-  const Scene scene = load_scene_for(o);
+  const Scene loaded = load_scene_for(o);
+  const int width = o.width.value_or(loaded.image.width), height = o.height.value_or(loaded.image.height);
+  const Scene scene = with_still_camera(loaded, double(width) / height);  // a still frames as animate does
   const bool ray = o.renderer == "ray";
   if (ray && o.trajectories)
     throw InputError("--trajectories: only the raster renderer draws trajectories (use --renderer raster)");
@@ -57,7 +60,6 @@ int run_render(const Options& o) {
   check_image_format(out);
   ProgressBar bar("render", o.quiet);
   const double time = scene_time(scene, o);
-  const int width = o.width.value_or(scene.image.width), height = o.height.value_or(scene.image.height);
   Image image;
   TraceCounts c;
   std::string hint;

@@ -35,6 +35,9 @@ std::filesystem::path frame_path(const std::filesystem::path& dir, int frame, st
 // camera, else a camera framing the surface's extent over every frame (sampled at up to 16
 // frames of the full animation), so that frames of any slice agree.
 Scene with_animation_camera(const Scene& scene, double aspect);
+// The scene as a still at any time is framed: with_animation_camera for a scene with an
+// `animation` and no camera, so that `render --time T` frames T as `animate` does; else itself.
+Scene with_still_camera(const Scene& scene, double aspect);
 
 // One frame at `time`: the rasterized textured mesh, or the ray tracer's image.
 // `counts` (optional) receives the particle outcomes. `textures` (optional): the scene's

@@ -44,6 +44,10 @@ Scene with_animation_camera(const Scene& scene, double aspect) {
   return out;
 }
 
+Scene with_still_camera(const Scene& scene, double aspect) {
+  return scene.animation && !scene.camera ? with_animation_camera(scene, aspect) : scene;
+}
+
 TexturedMesh frame_mesh(const Scene& scene, double time, std::optional<int> resolution, bool texture,
                         const Progress& progress) {
   PipelineSettings settings;
