@@ -547,6 +547,25 @@ TEST(Seams, CapsuleSupportMapsASegmentExactlyCapsIncluded) {
   EXPECT_GT(cylinder.texturing.counts.coasted + cylinder.texturing.counts.lost, 1000);
 }
 
+// The review's arm (two segments on one capsule, transform-blend rigid, 96 cells): marching cubes
+// closes each tip with flat triangles whose vertices share one v. Their uv area is rounding
+// error; counted as degenerate, they no longer send conformal_max to 1e17 and l2 to 1e13.
+TEST(Seams, CapsuleTipsFlatCapsAreDegenerateNotHugeStretch) {
+  const Scene scene = parse_scene(R"({"blobtex": 1, "textures": {"grid": {"checker": {"cells": [16, 12]}}},
+      "model": {"blend": [{"segment": {"a": [0, 0, 0], "b": [2, 0, 0], "radius": 1.2}},
+                          {"segment": {"a": [2, 0, 0], "b": [4, 0, 0], "radius": 1.0}}]},
+      "texturing": {"method": "transform-blend", "blend": "rigid", "texture": "grid",
+                    "support": {"capsule": {"a": [0, 0, 0], "b": [4, 0, 0], "radius": 0.25}}},
+      "mesh": {"resolution": 96}})", "arm.json");
+  const TexturedMesh t = build_textured_mesh(scene, PipelineSettings{});
+  const StretchMeasures s = measure_stretch(t.mesh, t.periodic, t.poles, t.periodic_v);
+  EXPECT_GE(s.degenerate, 1);
+  EXPECT_LT(s.conformal_max, 1e3);
+  EXPECT_LT(s.conformal_mean, 10);
+  EXPECT_LT(s.l2, 10);
+  EXPECT_LT(s.linf, 100);
+}
+
 // A binary PLY's vertex element (float properties only, as blobtex writes them): one row of
 // values per vertex, and the property names.
 struct PlyVertices {

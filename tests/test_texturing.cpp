@@ -329,3 +329,26 @@ TEST(Stretch, SliversWhoseJacobianOverflowsCountAsDegenerate) {
   EXPECT_NEAR(s.l2, 1, 1e-12);
   EXPECT_NEAR(s.linf, 1, 1e-12);
 }
+
+// Marching cubes' flat cap at a capsule's tip: three vertices of one v, up to rounding (one ulp
+// here), so the uv area is ~1e-19, not 0. Its Γ/γ reached 1e17; negligible against its 3D area
+// (below StretchMeasures::kNegligibleArea of the mean ratio), it is degenerate and left out.
+TEST(Stretch, TrianglesOfNegligibleUvAreaCountAsDegenerate) {
+  TriangleMesh m;
+  const double v = 0.004064975;
+  m.positions = {{0, 0, 0}, {1, 0, 0}, {0, 1, 0}, {0, 0, 1}, {1, 0, 1}, {0, 1, 1}};
+  m.uvs = {{0, 0}, {1, 0}, {0, 1}, {0.375, v}, {0.625, v}, {0.875, std::nextafter(v, 1.0)}};
+  m.triangles = {{0, 1, 2}, {3, 4, 5}};
+  const StretchMeasures s = measure_stretch(m, false, false);
+  EXPECT_EQ(s.degenerate, 1);
+  EXPECT_EQ(s.flipped, 0);
+  EXPECT_NEAR(s.conformal_max, 1, 1e-12);
+  EXPECT_NEAR(s.l2, 1, 1e-12);
+  EXPECT_NEAR(s.linf, 1, 1e-12);
+  // The test is scale-free: the same mesh in other units, and its uvs scaled, agree.
+  for (Vec3& p : m.positions) p *= 1e-4;
+  for (Vec2& uv : m.uvs) uv *= 1e3;
+  const StretchMeasures scaled = measure_stretch(m, false, false);
+  EXPECT_EQ(scaled.degenerate, 1);
+  EXPECT_NEAR(scaled.l2, 1, 1e-9);
+}

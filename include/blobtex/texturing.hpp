@@ -186,10 +186,14 @@ struct StretchMeasures {
   long long flipped = 0;      // folded triangles: uv orientation opposite to the map's dominant one
   bool mirrored = false;      // the dominant uv orientation is opposite to the outward winding
   long long seam = 0;         // triangles straddling the seam (unwrapped, counted apart)
-  long long degenerate = 0;   // triangles with zero uv area (excluded)
+  long long degenerate = 0;   // triangles with zero or negligible uv area (excluded; see measure_stretch)
+  // A triangle's uv area is negligible below this fraction of its 3D area times the mesh's mean
+  // uv/3D area ratio (so the test is free of the scene's and the texture's scales).
+  static constexpr double kNegligibleArea = 1e-6;
 };
 // `mesh.uvs` per vertex; periodic: whether u wraps (seam triangles are unwrapped and counted);
-// poles: the sphere pole rule, as in split_seams; periodic_v: v wraps too (torus).
+// poles: the sphere pole rule, as in split_seams; periodic_v: v wraps too (torus). Triangles of zero
+// or negligible uv area (StretchMeasures::kNegligibleArea) are counted as degenerate and left out.
 StretchMeasures measure_stretch(const TriangleMesh& mesh, bool periodic, bool poles, bool periodic_v = false);
 
 }  // namespace blobtex

@@ -40,14 +40,18 @@ TriangleMesh split_seams(const TriangleMesh& mesh, bool periodic, bool poles, bo
   return out;
 }
 
-StretchMeasures measure_stretch(const TriangleMesh& mesh, bool periodic, bool poles, bool periodic_v) {
-  StretchMeasures m;
-  if (mesh.uvs.empty()) return m;
-  double area3 = 0, area_uv = 0, sum_l2 = 0, sum_conf = 0, max_gamma = 0;
-  long long positive = 0, negative = 0;
-  double area_positive = 0, area_negative = 0;
-  struct Tri { double a3, l2sq, gamma_max, conformal; };
-  std::vector<Tri> tris;
+namespace {
+
+// One triangle's contribution to the stretch measures, before the degeneracy test that needs the
+// whole mesh's area ratio.
+struct StretchTriangle {
+  double a3, a_uv, l2sq, gamma_max, conformal;
+};
+
+// The triangles' stretch terms; seam and plainly degenerate ones are counted in `m` instead.
+std::vector<StretchTriangle> stretch_triangles(const TriangleMesh& mesh, bool periodic, bool poles, bool periodic_v,
+                                               StretchMeasures& m) {
+  std::vector<StretchTriangle> tris;
   tris.reserve(mesh.triangles.size());
   for (const auto& t : mesh.triangles) {
     const Vec3 p0 = mesh.positions[t[0]], p1 = mesh.positions[t[1]], p2 = mesh.positions[t[2]];
@@ -73,26 +77,46 @@ StretchMeasures measure_stretch(const TriangleMesh& mesh, bool periodic, bool po
     const Eigen::Vector2d sv = Eigen::JacobiSVD<Eigen::Matrix<double, 3, 2>>(J).singularValues();
     const double G = sv[0], g = sv[1];
     if (!(g > 0)) { ++m.degenerate; continue; }
-    // Orientation: counted per sign; the minority (by area) are the folded-over triangles.
-    (a_uv < 0 ? negative : positive) += 1;
-    (a_uv < 0 ? area_negative : area_positive) += a3;
-    tris.push_back({a3, 0.5 * (G * G + g * g), G, G / g});
-    area3 += a3;
-    area_uv += std::abs(a_uv);
+    tris.push_back({a3, a_uv, 0.5 * (G * G + g * g), G, G / g});
   }
-  // Some supports' parametrizations are mirror images of the outward winding (the sphere's v runs
-  // from the north pole down); that is a property of the map, not a fold.
-  m.mirrored = area_negative > area_positive;
-  m.flipped = m.mirrored ? positive : negative;
-  if (tris.empty() || area3 <= 0) return m;
-  // Normalize so that a map of uniform scale (area ratio) scores 1.
-  const double norm = std::sqrt(area_uv / area3);
-  for (const Tri& t : tris) {
+  return tris;
+}
+
+}  // namespace
+
+StretchMeasures measure_stretch(const TriangleMesh& mesh, bool periodic, bool poles, bool periodic_v) {
+  StretchMeasures m;
+  if (mesh.uvs.empty()) return m;
+  const std::vector<StretchTriangle> all = stretch_triangles(mesh, periodic, poles, periodic_v, m);
+  // A uv triangle flattened to a line (marching cubes' flat cap at a capsule's tip: three vertices
+  // of one v) keeps a uv area of rounding error, which stretch_triangles' absolute test lets through, and
+  // whose Γ/γ then reaches 1e17. Scale-free: a triangle is degenerate when its uv/3D area ratio is
+  // below StretchMeasures::kNegligibleArea times the mesh's mean ratio.
+  double total3 = 0, total_uv = 0;
+  for (const StretchTriangle& t : all) total3 += t.a3, total_uv += std::abs(t.a_uv);
+  const double least = StretchMeasures::kNegligibleArea * (total3 > 0 ? total_uv / total3 : 0);
+  double area3 = 0, area_uv = 0, sum_l2 = 0, sum_conf = 0, max_gamma = 0;
+  long long positive = 0, negative = 0;
+  double area_positive = 0, area_negative = 0;
+  for (const StretchTriangle& t : all) {
+    if (std::abs(t.a_uv) < least * t.a3) { ++m.degenerate; continue; }
+    // Orientation: counted per sign; the minority (by area) are the folded-over triangles.
+    (t.a_uv < 0 ? negative : positive) += 1;
+    (t.a_uv < 0 ? area_negative : area_positive) += t.a3;
+    area3 += t.a3;
+    area_uv += std::abs(t.a_uv);
     sum_l2 += t.a3 * t.l2sq;
     sum_conf += t.a3 * t.conformal;
     max_gamma = std::max(max_gamma, t.gamma_max);
     m.conformal_max = std::max(m.conformal_max, t.conformal);
   }
+  // Some supports' parametrizations are mirror images of the outward winding (the sphere's v runs
+  // from the north pole down); that is a property of the map, not a fold.
+  m.mirrored = area_negative > area_positive;
+  m.flipped = m.mirrored ? positive : negative;
+  if (area3 <= 0) return m;
+  // Normalize so that a map of uniform scale (area ratio) scores 1.
+  const double norm = std::sqrt(area_uv / area3);
   m.l2 = std::sqrt(sum_l2 / area3) * norm;
   m.linf = max_gamma * norm;
   m.conformal_mean = sum_conf / area3;
