@@ -374,6 +374,36 @@ TEST(Cli, LostParticlesAreReportedWithTheirLikelyCause) {
   }
 }
 
+// An iso above the field's peak meshes nothing: a blank picture and a 0-triangle file, which may
+// be meant (one empty frame of an animation), so exit 0, but said, with the scene and the iso.
+TEST(Cli, AnEmptySurfaceIsWarnedAboutNamingTheIso) {
+  const fs::path scene = write_scene("empty.json", scene_with(R"("iso": 5, "textures": {"c": {"checker": {}}},
+      "model": {"point": {"center": [0, 0, 0], "radius": 1}},
+      "texturing": {"support": {"sphere": {"center": [0, 0, 0], "radius": 0.2}}, "texture": "c"},
+      "mesh": {"resolution": 16}, "animation": {"frames": 2})"));
+  const std::string warning = "blobtex: warning: " + scene.string() +
+                              ": the surface is empty at t = 0: the field does not reach iso 5 at any point of the "
+                              "mesh grid (/iso)\n";
+  const std::string out = scratch().string() + "/empty";
+  for (const std::string& command :
+       {"render " + scene.string() + " -o " + out + ".png --width 32 --height 24",
+        "render " + scene.string() + " -o " + out + ".png --renderer ray --width 32 --height 24",
+        "export " + scene.string() + " -o " + out + ".glb", "animate " + scene.string() + " -o " + out + "-anim.glb",
+        "animate " + scene.string() + " -o " + out + "-frames --width 32 --height 24",
+        "animate " + scene.string() + " -o " + out + "-meshes --meshes ply"}) {
+    const CliRun r = run(command + " -q");
+    EXPECT_EQ(r.code, 0) << command << ": " << r.err;
+    EXPECT_EQ(r.err, warning) << command;
+  }
+  // Bounds that miss the surface: they are named too.
+  const fs::path bounded = write_scene("empty-bounded.json", scene_with(std::string(kValidModel) +
+      R"(, "mesh": {"resolution": 16, "bounds": {"min": [2, 2, 2], "max": [3, 3, 3]}})"));
+  const CliRun r = run("export " + bounded.string() + " -o " + out + ".ply -q");
+  EXPECT_EQ(r.code, 0) << r.err;
+  EXPECT_EQ(r.err, "blobtex: warning: " + bounded.string() + ": the surface is empty at t = 0: the field does not "
+                   "reach iso 0.5 inside the mesh bounds (/iso, /mesh/bounds)\n");
+}
+
 TEST(Cli, ExportOfAColorBlendSceneToGlbReportsItsAtlas) {
   const fs::path fig05 = fs::path(BLOBTEX_SOURCE_DIR) / "scenes/paper/fig05.json";
   const fs::path glb = scratch() / "fig05.glb";

@@ -75,6 +75,7 @@ int run_flipbook(const Options& o) {
   s.progress = bar.callback();
   const MeshAnimationFile f = export_mesh_animation(scene, o.output, s);
   bar.done();
+  warn(f.surface_warning);
   warn_lost(f.counts, f.lost_hint);
   if (!o.quiet)
     std::cerr << "blobtex: wrote " << o.output << ": frames " << first << ".." << last - 1 << " (" << f.frames
@@ -116,6 +117,7 @@ int run_animate(const Options& o) {
   s.progress = bar.callback();
   const FramesResult r = render_frames(scene, s);
   bar.done();
+  warn(r.surface_warning);
   warn_lost(r.counts, r.lost_hint);
   if (!o.quiet)
     std::cerr << "blobtex: wrote " << (meshes ? "the meshes of frames " : "frames ") << first << ".." << last - 1

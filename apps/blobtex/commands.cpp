@@ -39,6 +39,10 @@ Scene load_scene_for(const Options& o) {
   return scene;
 }
 
+void warn(const std::string& text) {
+  if (!text.empty()) std::cerr << "blobtex: warning: " << text << "\n";
+}
+
 void warn_lost(const TraceCounts& counts, const std::string& hint) {
   if (counts.lost == 0) return;
   std::cerr << "blobtex: warning: " << counts.lost << " of " << counts.particles()
@@ -60,12 +64,13 @@ int run_render(const Options& o) {
   const int width = o.width.value_or(scene.image.width), height = o.height.value_or(scene.image.height);
   Image image;
   TraceCounts c;
-  std::string hint;
+  std::string hint, surface;
   if (ray) {
     RayImage r = render_ray_traced(scene, time, width, height, bar.callback());
     image = std::move(r.image);
     c = r.stats.counts;
     hint = lost_particles_hint(scene, time, c);
+    surface = surface_warning(scene, time, r.stats.hits);
   } else {
     PipelineSettings settings;
     settings.time = time;
@@ -76,9 +81,11 @@ int run_render(const Options& o) {
     image = render_textured_mesh(scene, mesh, width, height, bar.callback());
     c = mesh.texturing.counts;
     hint = lost_particles_hint(scene, mesh);
+    surface = surface_warning(scene, mesh);
   }
   write_png(image, out);
   bar.done();
+  warn(surface);
   warn_lost(c, hint);
   if (!o.quiet) std::cerr << "blobtex: wrote " << out.string() << "\n";
   return 0;
@@ -104,6 +111,7 @@ int run_export(const Options& o) {
   how.quantize = o.quantize;
   const MeshFile file = export_textured_mesh(scene, mesh, out, how);
   bar.done();
+  warn(surface_warning(scene, mesh));
   warn_lost(mesh.texturing.counts, lost_particles_hint(scene, mesh));
   if (o.quiet) return 0;
   std::cerr << "blobtex: wrote " << out.string() << " (" << file.vertices << " vertices, " << file.triangles

@@ -51,6 +51,9 @@ int run_figures(const Options& o);
 nlohmann::json sliding_json(const Scene& scene, const Options& o, double time);
 void print_sliding(const nlohmann::json& sliding);
 
+// `text` (surface_warning, …) as a warning line, when there is one.
+void warn(const std::string& text);
+
 // The warning line for lost particles (none when nothing was lost), with `hint`
 // (lost_particles_hint) after it when there is one.
 void warn_lost(const TraceCounts& counts, const std::string& hint = "");

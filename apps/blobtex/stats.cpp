@@ -30,6 +30,7 @@ nlohmann::json collect(const Scene& scene, const TexturedMesh& m, double time) {
                {"boundary_edges", mm.boundary_edges}, {"nonmanifold_edges", mm.nonmanifold_edges},
                {"components", mm.components}, {"euler_characteristic", mm.euler_characteristic},
                {"area", mm.area}, {"volume", mm.volume}};
+  if (const std::string w = surface_warning(scene, m); !w.empty()) j["mesh"]["warning"] = w;
   j["polygonizer"] = {{"cells_total", m.polygonize.cells_total}, {"cells_visited", m.polygonize.cells_visited},
                       {"field_evaluations", m.polygonize.field_evaluations}};
   j["seconds"] = {{"field", m.times.field}, {"polygonize", m.times.polygonize}, {"texture", m.times.texture},

@@ -40,11 +40,12 @@ Scene with_animation_camera(const Scene& scene, double aspect);
 // `counts` (optional) receives the particle outcomes. `textures` (optional): the scene's
 // textures already built (load_textures), for the rasterizer; otherwise it builds them.
 // `resolution` (optional) overrides mesh.resolution. `lost_hint` (optional) receives
-// lost_particles_hint of the frame's mesh (the ray tracer's: of its surface meshed for it).
+// lost_particles_hint of the frame's mesh (the ray tracer's: of its surface meshed for it), and
+// `surface` (optional) its surface_warning.
 Image render_frame(const Scene& scene, double time, Renderer renderer, int width, int height,
                    const Progress& progress = {}, TraceCounts* counts = nullptr,
                    const TextureSet* textures = nullptr, std::optional<int> resolution = std::nullopt,
-                   std::string* lost_hint = nullptr);
+                   std::string* lost_hint = nullptr, std::string* surface = nullptr);
 
 struct FrameSettings {
   int first = 0;                    // first frame index rendered
@@ -66,6 +67,7 @@ struct FramesResult {
   std::vector<std::filesystem::path> files;  // in frame order
   TraceCounts counts;                        // particles over all frames
   std::string lost_hint;                     // the first frame's lost_particles_hint that has one
+  std::string surface_warning;               // the first frame's surface_warning that has one
   double seconds = 0;
 };
 
@@ -98,6 +100,7 @@ struct MeshAnimationFile {
   double duration = 0;                      // the clip's length in seconds: frames / fps
   TraceCounts counts;                       // particles over all frames
   std::string lost_hint;                    // the first frame's lost_particles_hint that has one
+  std::string surface_warning;              // the first frame's surface_warning that has one
   double seconds = 0;
 };
 

@@ -60,6 +60,13 @@ std::string lost_particles_hint(const Scene& scene, const TexturedMesh& mesh);
 // does (scene.mesh), so that both renderers name the same cause.
 std::string lost_particles_hint(const Scene& scene, double time, const TraceCounts& counts);
 
+// A warning about `mesh`'s surface, without the "warning:" prefix, else "": it is empty (the field
+// does not reach iso inside the mesh grid).
+std::string surface_warning(const Scene& scene, const TexturedMesh& mesh);
+// The same for the ray tracer's image at `time`, which shows the surface whole (past any bounds):
+// only when no ray hit the surface (`hits`), it meshes the surface to tell an empty one.
+std::string surface_warning(const Scene& scene, double time, long long hits);
+
 // The rasterizer's input for a textured mesh: one layer per uv set of mesh.texturing, with its
 // texture from `textures` (load_textures) placed as it is there (textures_at places keyed ones
 // at mesh.time, as render_textured_mesh and the exports do); no overlays. Throws InputError for

@@ -33,10 +33,11 @@ MeshAnimationFile export_mesh_animation(const Scene& scene, const fs::path& path
   std::mutex order;
   std::map<int, GlbMesh> waiting;
   int next = 0;
-  FirstHint hint;
+  FirstHint hint, warning;
   file.counts = for_each_frame(n, s.progress, s.cancel, [&](int k, const Progress& p) {
     const TexturedMesh mesh = frame_mesh(scene, anim.time_of_frame(first + k), s.resolution, has_texturing(scene), p);
     if (hint.wanted(k)) hint.offer(k, lost_particles_hint(scene, mesh));
+    if (warning.wanted(k)) warning.offer(k, surface_warning(scene, mesh));
     GlbMesh g = glb_mesh(scene, mesh, textures, s.atlas, path, nullptr, s.y_up ? &turn : nullptr);
     char name[32];
     std::snprintf(name, sizeof name, "frame_%04d", first + k);  // the frame's index in the whole animation
@@ -54,6 +55,7 @@ MeshAnimationFile export_mesh_animation(const Scene& scene, const fs::path& path
   });
   book.write(path);
   file.lost_hint = hint.text();
+  file.surface_warning = warning.text();
   file.frames = n;
   file.images = book.images();
   file.duration = n / anim.fps;

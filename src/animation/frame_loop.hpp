@@ -27,9 +27,10 @@ void check_range(const Scene& scene, int first, int last, int frames);
 TraceCounts for_each_frame(int n, const Progress& progress, const std::atomic<bool>* cancel,
                            const std::function<TraceCounts(int, const Progress&)>& frame);
 
-// The lost_particles_hint of the lowest frame that has one, whatever order frames finish in.
-// A hint measures the frame's mesh (~0.1 s at 256³): only frames below any hint so far ask for
-// one (wanted), and the lowest frame with losses always does, since none below it has a hint.
+// The lost_particles_hint (or surface_warning) of the lowest frame that has one, whatever order
+// frames finish in. A hint measures the frame's mesh (~0.1 s at 256³): only frames below any hint
+// so far ask for one (wanted), and the lowest frame with losses always does, since none below it
+// has a hint.
 class FirstHint {
  public:
   bool wanted(int frame) {

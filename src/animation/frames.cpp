@@ -56,11 +56,12 @@ TexturedMesh frame_mesh(const Scene& scene, double time, std::optional<int> reso
 
 Image render_frame(const Scene& scene, double time, Renderer renderer, int width, int height,
                    const Progress& progress, TraceCounts* counts, const TextureSet* textures,
-                   std::optional<int> resolution, std::string* lost_hint) {
+                   std::optional<int> resolution, std::string* lost_hint, std::string* surface) {
   if (renderer == Renderer::ray) {
     RayImage r = render_ray_traced(scene, time, width, height, progress);
     if (counts) *counts = r.stats.counts;
     if (lost_hint) *lost_hint = lost_particles_hint(scene, time, r.stats.counts);
+    if (surface) *surface = surface_warning(scene, time, r.stats.hits);
     return std::move(r.image);
   }
   Progress half = progress;  // meshing and texturing: the first half, rasterizing the second
@@ -70,6 +71,7 @@ Image render_frame(const Scene& scene, double time, Renderer renderer, int width
   if (progress.report) second.report = [&progress](double f) { progress(0.5 + 0.5 * f); };
   if (counts) *counts = mesh.texturing.counts;
   if (lost_hint) *lost_hint = lost_particles_hint(scene, mesh);
+  if (surface) *surface = surface_warning(scene, mesh);
   if (textures) return render_textured_mesh(scene, mesh, *textures, width, height, second);
   return render_textured_mesh(scene, mesh, width, height, second);
 }
@@ -145,7 +147,7 @@ FramesResult render_frames(const Scene& input, const FrameSettings& s) {
   MeshExportSettings mesh_export = s.mesh_export;
   if (meshes && s.mesh_format != ".glb") mesh_export.texture_file = s.output_dir / "frames_texture.png";
   std::atomic<bool> texture_claimed{false};
-  FirstHint hint;
+  FirstHint hint, warning;
   result.counts = for_each_frame(n, s.progress, s.cancel, [&](int k, const Progress& p) {
     const double time = anim.time_of_frame(first + k);
     if (meshes) {
@@ -155,19 +157,22 @@ FramesResult render_frames(const Scene& input, const FrameSettings& s) {
       e.write_texture = !texture_claimed.exchange(true);
       export_textured_mesh(scene, mesh, textures, result.files[k], e);
       if (hint.wanted(k)) hint.offer(k, lost_particles_hint(scene, mesh));
+      if (warning.wanted(k)) warning.offer(k, surface_warning(scene, mesh));
       return mesh.texturing.counts;
     }
     TraceCounts counts;
-    std::string lost;
+    std::string lost, surface;
     const Image image =
         render_frame(scene, time, s.renderer, width, height, p, &counts, &textures, s.resolution,
-                     hint.wanted(k) ? &lost : nullptr);
+                     hint.wanted(k) ? &lost : nullptr, warning.wanted(k) ? &surface : nullptr);
     hint.offer(k, lost);
+    warning.offer(k, surface);
     result.files[k] = frame_path(s.output_dir, first + k);
     write_png(image, result.files[k]);
     return counts;
   });
   result.lost_hint = hint.text();
+  result.surface_warning = warning.text();
   result.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   return result;
 }
