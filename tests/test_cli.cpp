@@ -404,6 +404,44 @@ TEST(Cli, AnEmptySurfaceIsWarnedAboutNamingTheIso) {
                    "reach iso 0.5 inside the mesh bounds (/iso, /mesh/bounds)\n");
 }
 
+// mesh.bounds that cut the surface leave the mesh open there: the meshes' commands say so (the
+// ray tracer shows the surface whole); bounds that hold it whole say nothing.
+TEST(Cli, BoundsThatCutTheSurfaceAreWarnedAboutWithTheOpenEdges) {
+  const std::string model = std::string(kValidModel) + R"(, "textures": {"c": {"checker": {}}},
+      "texturing": {"support": {"sphere": {"center": [0, 0, 0], "radius": 0.3}}, "texture": "c"})";
+  const fs::path cut = write_scene("cut.json", scene_with(model + R"(, "mesh": {"resolution": 24,
+      "bounds": {"min": [-2, -2, -2], "max": [2, 2, 0.3]}})"));
+  const fs::path whole = write_scene("whole.json", scene_with(model + R"(, "mesh": {"resolution": 24,
+      "bounds": {"min": [-2, -2, -2], "max": [2, 2, 2]}})"));
+  const std::string out = scratch().string() + "/cut";
+  const std::string size = " --width 32 --height 24 -q";
+  for (const std::string& command : {"render %s -o " + out + ".png" + size, "export %s -o " + out + ".obj -q",
+                                     "animate %s -o " + out + ".glb -q", "animate %s -o " + out + "-frames" + size}) {
+    const auto with = [&](const fs::path& scene) {
+      std::string c = command;
+      return c.replace(c.find("%s"), 2, scene.string());
+    };
+    const CliRun r = run(with(cut));
+    EXPECT_EQ(r.code, 0) << command << ": " << r.err;
+    EXPECT_EQ(r.err.rfind("blobtex: warning: " + cut.string() + ": the surface reaches the mesh bounds at t = 0 "
+                          "(/mesh/bounds): the mesh is open there (", 0), 0u) << r.err;
+    EXPECT_NE(r.err.find(" boundary edges); widen the bounds, or remove them to take them from the primitives\n"),
+              std::string::npos) << r.err;
+    EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
+    EXPECT_EQ(run(with(whole)).err, "") << command;
+  }
+  EXPECT_EQ(run("render " + cut.string() + " -o " + out + ".png --renderer ray" + size).err, "");
+  // stats shows it in its mesh section, beside the edge count.
+  const std::string cmd = std::string(BLOBTEX_CLI) + " stats " + cut.string() + " --json > " + out + "-stats.json 2>/dev/null";
+  ASSERT_EQ(std::system(cmd.c_str()), 0);
+  std::ifstream in(out + "-stats.json");
+  const nlohmann::json j = nlohmann::json::parse(in);
+  const long long open = j["mesh"]["boundary_edges"].get<long long>();
+  EXPECT_GT(open, 0);
+  EXPECT_NE(j["mesh"]["warning"].get<std::string>().find("(" + std::to_string(open) + " boundary edges)"),
+            std::string::npos);
+}
+
 TEST(Cli, ExportOfAColorBlendSceneToGlbReportsItsAtlas) {
   const fs::path fig05 = fs::path(BLOBTEX_SOURCE_DIR) / "scenes/paper/fig05.json";
   const fs::path glb = scratch() / "fig05.glb";

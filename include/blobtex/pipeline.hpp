@@ -61,7 +61,7 @@ std::string lost_particles_hint(const Scene& scene, const TexturedMesh& mesh);
 std::string lost_particles_hint(const Scene& scene, double time, const TraceCounts& counts);
 
 // A warning about `mesh`'s surface, without the "warning:" prefix, else "": it is empty (the field
-// does not reach iso inside the mesh grid).
+// does not reach iso inside the mesh grid), or open where it reaches the scene's mesh.bounds.
 std::string surface_warning(const Scene& scene, const TexturedMesh& mesh);
 // The same for the ray tracer's image at `time`, which shows the surface whole (past any bounds):
 // only when no ray hit the surface (`hits`), it meshes the surface to tell an empty one.

@@ -26,7 +26,14 @@ std::string empty_surface(const Scene& scene, double time, bool within_bounds) {
 
 std::string surface_warning(const Scene& scene, const TexturedMesh& mesh) {
   if (mesh.mesh.triangles.empty()) return empty_surface(scene, mesh.time, scene.mesh.bounds.has_value());
-  return "";
+  // Only given bounds can cut the surface: the primitives' own bounds hold it whole (the field is 0
+  // at their faces), so the edge count (~5 ms at the demo's 128 cells) is skipped without them.
+  if (!scene.mesh.bounds) return "";
+  const long long open = measure(mesh.mesh).boundary_edges;
+  if (open == 0) return "";
+  return scene.file.string() + ": the surface reaches the mesh bounds at t = " + number(mesh.time) +
+         " (/mesh/bounds): the mesh is open there (" + std::to_string(open) +
+         " boundary edges); widen the bounds, or remove them to take them from the primitives";
 }
 
 std::string surface_warning(const Scene& scene, double time, long long hits) {
