@@ -475,6 +475,44 @@ TEST(Pipeline, LostParticlesHintNamesTheSurfacesHandles) {
   EXPECT_EQ(lost_particles_hint(two, 0.0, lost), "");
 }
 
+// A plane through a lens (the review's lens_plane.json): auto sends the particles that start
+// behind the plane outward, away from it (its inside is the half-space behind it), and half are
+// lost; the hint proposes "direction": "inward", with which none is. A plane beside the surface,
+// or inward already, has no such cause to name.
+TEST(Pipeline, LostParticlesHintProposesInwardForAPlaneThroughTheSurface) {
+  const auto lens = [](const std::string& texturing) {
+    return parse_scene(R"({"blobtex": 1, "textures": {"c": {"checker": {}}},
+        "model": {"intersection": [{"point": {"center": [0, 0, -1.2], "radius": 4}},
+                                   {"point": {"center": [0, 0, 1.2], "radius": 4}}]},
+        "texturing": {"texture": "c", )" + texturing + R"(},
+        "mesh": {"resolution": 32}})", "lens.json");
+  };
+  const std::string plane = R"("support": {"plane": {"point": [0, 0, 0], "normal": [0, 0, 1], "extent": [3, 1.5]}})";
+  const std::string advice = "\"direction\": \"inward\" (/texturing/direction) sends every particle in towards the plane";
+  const Scene automatic = lens(plane);
+  const TexturedMesh t = build_textured_mesh(automatic, PipelineSettings{});
+  EXPECT_GT(t.texturing.counts.lost, t.texturing.counts.particles() / 3);
+  const std::string hint = lost_particles_hint(automatic, t);
+  EXPECT_EQ(hint, "the surface lies on both sides of the plane support, and \"direction\": \"auto\" sends the "
+                  "particles that start behind it away from it (auto moves a particle outward where it starts inside "
+                  "the support, and a plane's inside is the half-space behind its normal); " + advice);
+  EXPECT_EQ(lost_particles_hint(automatic, 0.0, t.texturing.counts), hint);  // the ray tracer's form
+  const Scene outward = lens(plane + R"(, "direction": "outward")");
+  EXPECT_NE(lost_particles_hint(outward, build_textured_mesh(outward, PipelineSettings{})).find(
+                "\"direction\": \"outward\" sends the particles away from it; " + advice),
+            std::string::npos);
+  const Scene inward = lens(plane + R"(, "direction": "inward")");
+  EXPECT_EQ(build_textured_mesh(inward, PipelineSettings{}).texturing.counts.lost, 0);
+  TraceCounts lost;
+  lost.lost = 1;
+  EXPECT_EQ(lost_particles_hint(inward, 0.0, lost), "");
+  const Scene beside = lens(R"("support": {"plane": {"point": [0, 0, -5], "normal": [0, 0, 1], "extent": [3, 1.5]}})");
+  EXPECT_EQ(lost_particles_hint(beside, 0.0, lost), "");
+  // transform-blend: the plane as each primitive carries it.
+  const Scene blended = lens(plane + R"(, "method": "transform-blend")");
+  EXPECT_EQ(lost_particles_hint(blended, 0.0, lost), hint);
+}
+
 // scenes/textures/giraffe.json: each part's own field runs its particles straight to its
 // skeleton, so on an untapered part (the body, the tail) every vertex the part dominates takes
 // its own capsule's (u,v) of itself, caps included: the skin sits on the part like a sleeve.

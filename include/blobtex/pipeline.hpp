@@ -51,9 +51,11 @@ struct TexturedMesh {
 // triangles across faults of the mapping (refine_faults, mesh.refine levels).
 TexturedMesh build_textured_mesh(const Scene& scene, const PipelineSettings& settings);
 
-// Why particles of `mesh` were lost, when the scene shows a likely cause, else "": a surface with
-// handles (genus ≥ 1, from its Euler characteristic) on one sphere, cylinder or plane support
-// (single, transform-blend), which no flow maps without faults; a torus support can.
+// Why particles of `mesh` were lost, when the scene shows a likely cause, else "" (single,
+// transform-blend): a plane support with the surface on both sides of it and a direction other
+// than inward (auto sends the particles behind it away); else a surface with handles (genus ≥ 1,
+// from its Euler characteristic) on one sphere, cylinder or plane support, which no flow maps
+// without faults; a torus support can.
 std::string lost_particles_hint(const Scene& scene, const TexturedMesh& mesh);
 // The same for a surface rendered without a mesh (the ray tracer's, at `time`, whose particles
 // came out as `counts`): only when some were lost, it meshes the surface as build_textured_mesh

@@ -106,6 +106,9 @@ struct PrimitiveSupport {
 };
 // One entry per primitive (depth-first); throws InputError naming a primitive left without.
 std::vector<PrimitiveSupport> primitive_supports(const Scene& scene, double time);
+// transform-blend's one support as each primitive carries it (its copy moved by M_i at `time`),
+// one per primitive of `field`; throws InputError when the scene has no texturing.support.
+std::vector<SupportSurface> carried_supports(const Scene& scene, const Field& field, double time);
 
 // DESIGN §5: throws InputError, naming the scene file and the support's pointer, when a support
 // of the particle methods (single, color-blend, transform-blend) could be reached by no

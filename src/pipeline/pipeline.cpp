@@ -1,6 +1,7 @@
 #include "blobtex/pipeline.hpp"
 
 #include <chrono>
+#include <string_view>
 
 namespace blobtex {
 
@@ -134,11 +135,52 @@ std::string handle_hint(const char* kind, const TriangleMesh& surface) {
          " (docs/method.md §2)";
 }
 
+// The plane support as the particles meet it: the one plane (single), or each primitive's copy
+// of it (transform-blend).
+std::vector<SupportSurface> placed_planes(const Scene& scene, double time) {
+  if (scene.texturing.method == Method::single) return {global_support(scene, time)};
+  return carried_supports(scene, Field(scene.model, scene.iso, time), time);
+}
+
+// Whether the surface has vertices strictly on both sides of some placed plane.
+bool straddles_plane(const Scene& scene, double time, const TriangleMesh& surface) {
+  for (const SupportSurface& plane : placed_planes(scene, time)) {
+    bool behind = false, in_front = false;
+    for (const Vec3& x : surface.positions) {
+      const double g = plane.implicit(x);
+      behind |= g < 0, in_front |= g > 0;
+      if (behind && in_front) return true;
+    }
+  }
+  return false;
+}
+
+// A plane through the object: auto sends a particle outward where it starts inside T (DESIGN §2),
+// and a plane's inside is the half-space behind it, so those particles run away from it; inward
+// sends every particle towards the plane.
+std::string plane_direction_hint(const Scene& scene) {
+  const std::string sent = scene.texturing.direction == Direction::outward
+                               ? "\"direction\": \"outward\" sends the particles away from it"
+                               : "\"direction\": \"auto\" sends the particles that start behind it away from it "
+                                 "(auto moves a particle outward where it starts inside the support, and a plane's "
+                                 "inside is the half-space behind its normal)";
+  return "the surface lies on both sides of the plane support, and " + sent +
+         "; \"direction\": \"inward\" (/texturing/direction) sends every particle in towards the plane";
+}
+
+// The likely cause of lost particles on a `kind` support, for the surface at `time`, or "".
+std::string surface_hint(const Scene& scene, const char* kind, double time, const TriangleMesh& surface) {
+  if (std::string_view(kind) == "plane" && scene.texturing.direction != Direction::inward &&
+      straddles_plane(scene, time, surface))
+    return plane_direction_hint(scene);
+  return handle_hint(kind, surface);
+}
+
 }  // namespace
 
 std::string lost_particles_hint(const Scene& scene, const TexturedMesh& mesh) {
   const char* kind = handle_bound_support(scene);
-  return mesh.texturing.counts.lost > 0 && kind ? handle_hint(kind, mesh.mesh) : "";
+  return mesh.texturing.counts.lost > 0 && kind ? surface_hint(scene, kind, mesh.time, mesh.mesh) : "";
 }
 
 std::string lost_particles_hint(const Scene& scene, double time, const TraceCounts& counts) {
@@ -147,7 +189,7 @@ std::string lost_particles_hint(const Scene& scene, double time, const TraceCoun
   PolygonizeSettings poly;  // build_textured_mesh's mesh, so both renderers give the same hint
   poly.resolution = scene.mesh.resolution;
   poly.bounds = scene.mesh.bounds;
-  return handle_hint(kind, polygonize(Field(scene.model, scene.iso, time), poly));
+  return surface_hint(scene, kind, time, polygonize(Field(scene.model, scene.iso, time), poly));
 }
 
 }  // namespace blobtex

@@ -376,18 +376,21 @@ void require_reachable_supports(const Scene& scene, const Field& field, double t
         require_reachable(scene, field, time, std::span(&t, 1), surface, p.pointer);
       }
       break;
-    case Method::transform_blend: {  // the support as each primitive carries it
-      if (!scene.texturing.support) global_support(scene, time);  // throws the clear error
-      const SupportSpec& spec = *scene.texturing.support;
-      std::vector<SupportSurface> copies;
-      for (int i = 0; i < field.primitive_count(); ++i)
-        copies.emplace_back(spec.shape, field.primitive_to_world(i) * spec.transform.at(time));
-      require_reachable(scene, field, time, copies, surface, "/texturing/support");
+    case Method::transform_blend:
+      require_reachable(scene, field, time, carried_supports(scene, field, time), surface, "/texturing/support");
       break;
-    }
     case Method::projection:
     case Method::solid: break;  // no particles: any support gives a mapping
   }
+}
+
+std::vector<SupportSurface> carried_supports(const Scene& scene, const Field& field, double time) {
+  if (!scene.texturing.support) global_support(scene, time);  // throws the clear error
+  const SupportSpec& spec = *scene.texturing.support;
+  std::vector<SupportSurface> copies;
+  for (int i = 0; i < field.primitive_count(); ++i)
+    copies.emplace_back(spec.shape, field.primitive_to_world(i) * spec.transform.at(time));
+  return copies;
 }
 
 std::vector<PrimitiveSupport> primitive_supports(const Scene& scene, double time) {
