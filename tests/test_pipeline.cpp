@@ -461,18 +461,39 @@ TEST(Pipeline, LostParticlesHintNamesTheSurfacesHandles) {
   EXPECT_EQ(lost_particles_hint(load_scene(scenes / "ring_torus.json"), 0.0, lost), "");
   EXPECT_EQ(lost_particles_hint(sphere_mapped_blob(), 0.0, lost), "");  // genus 0: no cause to name
 
-  Scene two = parse_scene(R"({"blobtex": 1, "textures": {"c": {"checker": {}}},
-      "model": {"blend": [{"ring": {"center": [-1.2, 0, 0], "normal": [0, 0, 1], "major": 1.5, "radius": 0.8}},
-                          {"ring": {"center": [1.2, 0, 0], "normal": [0, 0, 1], "major": 1.5, "radius": 0.8}}]},
-      "texturing": {"support": {"cylinder": {"center": [0, 0, 0], "axis": [0, 0, 1], "radius": 4, "height": 2}},
-                    "texture": "c"},
-      "mesh": {"resolution": 48}})",
-                          "two.json");
+  // A checker-textured blend of `parts` on one `support`, at 48 cells.
+  const auto blend_on = [](const std::string& parts, const std::string& support, const char* file) {
+    return parse_scene(R"({"blobtex": 1, "textures": {"c": {"checker": {}}}, "model": {"blend": [)" + parts +
+                           R"(]}, "texturing": {"support": )" + support + R"(, "texture": "c"},
+                           "mesh": {"resolution": 48}})",
+                       file);
+  };
+  Scene two = blend_on(R"({"ring": {"center": [-1.2, 0, 0], "normal": [0, 0, 1], "major": 1.5, "radius": 0.8}},
+                          {"ring": {"center": [1.2, 0, 0], "normal": [0, 0, 1], "major": 1.5, "radius": 0.8}})",
+                       R"({"cylinder": {"center": [0, 0, 0], "axis": [0, 0, 1], "radius": 4, "height": 2}})", "two.json");
   EXPECT_EQ(lost_particles_hint(two, 0.0, lost),
             "the surface has 2 handles (genus 2), which a cylinder support cannot map without faults; color-blend "
             "with a torus support on each ring can (docs/method.md §2)");
   two.texturing.method = Method::color_blend;  // each primitive's own support: no one shape to blame
   EXPECT_EQ(lost_particles_hint(two, 0.0, lost), "");
+
+  // One handle from a ring on a body (the review's mug): one torus cannot map the body too, so
+  // the ring gets its own under color-blend. A loop of segments is still one torus's.
+  const Scene mug = blend_on(R"({"segment": {"a": [0, 0, 0], "b": [0, 0, 2], "radius": 2}},
+                          {"ring": {"center": [1.3, 0, 1], "normal": [0, 1, 0], "major": 0.7, "radius": 0.5}})",
+                             R"({"cylinder": {"center": [0, 0, 1], "axis": [0, 0, 1], "radius": 0.5, "height": 2}})",
+                             "mug.json");
+  EXPECT_EQ(lost_particles_hint(mug, 0.0, lost),
+            "the surface has 1 handle (genus 1), which a cylinder support cannot map without faults; color-blend "
+            "with a torus support on the ring (and the other primitives' own supports) can (docs/method.md §2)");
+  const Scene loop = blend_on(R"({"segment": {"a": [-2, -2, 0], "b": [2, -2, 0], "radius": 0.8}},
+                          {"segment": {"a": [2, -2, 0], "b": [2, 2, 0], "radius": 0.8}},
+                          {"segment": {"a": [2, 2, 0], "b": [-2, 2, 0], "radius": 0.8}},
+                          {"segment": {"a": [-2, 2, 0], "b": [-2, -2, 0], "radius": 0.8}})",
+                              R"({"sphere": {"center": [0, 0, 0], "radius": 4}})", "loop.json");
+  EXPECT_EQ(lost_particles_hint(loop, 0.0, lost),
+            "the surface has 1 handle (genus 1), which a sphere support cannot map without faults; a torus support "
+            "can (docs/method.md §2)");
 }
 
 // A plane through a lens (the review's lens_plane.json): auto sends the particles that start

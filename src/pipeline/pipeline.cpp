@@ -1,5 +1,6 @@
 #include "blobtex/pipeline.hpp"
 
+#include <algorithm>
 #include <chrono>
 #include <string_view>
 
@@ -124,12 +125,26 @@ const char* handle_bound_support(const Scene& scene) {
   return nullptr;
 }
 
-std::string handle_hint(const char* kind, const TriangleMesh& surface) {
+// What maps a surface of `genus` handles. One torus maps one handle; a ring among other
+// primitives (a mug's handle on its body) wants a torus on the ring under color-blend, the others
+// keeping supports of their own, as more handles want one on each ring (chain.json). A handle
+// of other primitives (a loop of segments) is still one torus's.
+std::string handle_remedy(const Scene& scene, long long genus) {
+  if (genus > 1) return "color-blend with a torus support on each ring can";
+  const std::vector<const Node*> primitives = primitives_depth_first(scene.model);
+  const bool ring = std::any_of(primitives.begin(), primitives.end(), [](const Node* p) {
+    return std::holds_alternative<RingSkeleton>(p->primitive.skeleton);
+  });
+  if (ring && primitives.size() > 1)
+    return "color-blend with a torus support on the ring (and the other primitives' own supports) can";
+  return "a torus support can";
+}
+
+std::string handle_hint(const Scene& scene, const char* kind, const TriangleMesh& surface) {
   const MeshMeasures m = measure(surface);
   const long long genus = (2 * m.components - m.euler_characteristic) / 2;  // Σ (2 − χ_i) / 2
   if (m.boundary_edges > 0 || genus < 1) return "";
-  // One torus maps one handle; more want a torus on each ring under color-blend (chain.json).
-  const std::string remedy = genus == 1 ? "a torus support can" : "color-blend with a torus support on each ring can";
+  const std::string remedy = handle_remedy(scene, genus);
   return "the surface has " + std::to_string(genus) + (genus == 1 ? " handle" : " handles") + " (genus " +
          std::to_string(genus) + "), which a " + kind + " support cannot map without faults; " + remedy +
          " (docs/method.md §2)";
@@ -173,7 +188,7 @@ std::string surface_hint(const Scene& scene, const char* kind, double time, cons
   if (std::string_view(kind) == "plane" && scene.texturing.direction != Direction::inward &&
       straddles_plane(scene, time, surface))
     return plane_direction_hint(scene);
-  return handle_hint(kind, surface);
+  return handle_hint(scene, kind, surface);
 }
 
 }  // namespace
