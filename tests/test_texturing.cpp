@@ -352,3 +352,23 @@ TEST(Stretch, TrianglesOfNegligibleUvAreaCountAsDegenerate) {
   EXPECT_EQ(scaled.degenerate, 1);
   EXPECT_NEAR(scaled.l2, 1, 1e-9);
 }
+
+// A scene without texturing whose primitives carry their own supports most likely meant
+// color-blend: rendering's refusal asks. Without such supports it does not.
+TEST(Texturing, RequireTexturingAsksForColorBlendWhenThePrimitivesCarrySupports) {
+  const auto message = [](const std::string& extra) {
+    const Scene scene = parse_scene(R"({"blobtex": 1, "textures": {"c": {"checker": {}}},
+        "model": {"point": {"center": [0, 0, 0], "radius": 1})" + extra + "}}", "own.json");
+    try {
+      require_texturing(scene);
+    } catch (const InputError& e) {
+      return std::string(e.what());
+    }
+    return std::string("accepted");
+  };
+  const std::string refused = "own.json: /texturing: rendering needs a texturing with a support and a texture";
+  EXPECT_EQ(message(R"(, "texture": "c", "support": {"sphere": {"center": [0, 0, 0], "radius": 0.5}})"),
+            refused + " (the primitives carry their own supports: did you mean \"texturing\": {\"method\": "
+                      "\"color-blend\"}?)");
+  EXPECT_EQ(message(""), refused);
+}

@@ -96,8 +96,7 @@ int run_animate(const Options& o) {
     throw InputError("--quantize: needs --meshes glb or -o FILE.glb (only glTF holds quantized meshes)");
   const Scene scene = load_scene_for(o);
   const bool meshes = !o.meshes.empty();  // an untextured mesh sequence is still a mesh sequence
-  if (!meshes && !scene.texturing.support && scene.texturing.method != Method::color_blend)
-    throw InputError(scene.file.string() + ": /texturing: rendering needs a texturing with a support and a texture");
+  if (!meshes) require_texturing(scene);
   const AnimationSettings anim = animation_of(scene);
   const auto [first, last] = parse_frames(o.frames, anim.frames);
   check_video(o.video);

@@ -20,11 +20,6 @@ double scene_time(const Scene& scene, const Options& o) {
   return scene.animation ? scene.animation->start : 0.0;
 }
 
-void require_texturing(const Scene& scene) {
-  if (!has_texturing(scene))
-    throw InputError(scene.file.string() + ": /texturing: rendering needs a texturing with a support and a texture");
-}
-
 }  // namespace
 
 bool is_glb(const std::string& path) {

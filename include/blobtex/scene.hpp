@@ -129,4 +129,9 @@ Scene load_scene(const std::filesystem::path& file);
 // The same from text; `file` names it in messages and anchors relative paths.
 Scene parse_scene(std::string_view text, const std::filesystem::path& file);
 
+// " (the primitives carry their own supports: did you mean <meant>?)" when a node of `model` has a
+// support of its own, else "": for messages of a method that finds no support (`meant`:
+// "method": "color-blend" or, without a texturing section, the section with it).
+std::string own_supports_note(const Node& model, std::string_view meant);
+
 }  // namespace blobtex

@@ -142,6 +142,9 @@ TextureSet textures_at(const TextureSet& textures, double time);
 // Whether the scene has what texturing a mesh needs: color-blend (the primitives' own supports
 // and textures, checked by the loader), or a global support and texture.
 bool has_texturing(const Scene& scene);
+// Throws InputError naming /texturing unless has_texturing(scene) (rendering needs it), asking
+// whether color-blend was meant when the primitives carry supports of their own.
+void require_texturing(const Scene& scene);
 
 // A mesh whose per-vertex uvs are made safe for export: vertices of triangles that straddle the
 // u seam (and with `periodic_v`, a torus's v seam) or (with `poles`, for a sphere support) touch

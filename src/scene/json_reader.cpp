@@ -264,6 +264,11 @@ std::string_view closest(std::string_view word, const std::vector<std::string_vi
   return best;
 }
 
+std::string did_you_mean(std::string_view word, const std::vector<std::string_view>& words) {
+  const std::string_view near = closest(word, words);
+  return near.empty() ? "" : " (did you mean \"" + std::string(near) + "\"?)";
+}
+
 // ---- Value ----
 
 void Value::fail(const std::string& message) const { fail_pointer(*source_, pointer_, message); }
@@ -359,8 +364,7 @@ const std::string& Value::checked_choice(const std::vector<std::string_view>& na
     const std::string& s = value_->get_ref<const std::string&>();
     if (std::find(names.begin(), names.end(), s) != names.end()) return s;
     std::string message = "must be one of " + quoted_list(names) + ", got " + describe(*value_);
-    if (auto near = closest(s, names); !near.empty()) message += " (did you mean \"" + std::string(near) + "\"?)";
-    fail(message);
+    fail(message + did_you_mean(s, names));
   }
   fail("must be one of " + quoted_list(names) + ", got " + describe(*value_));
 }
@@ -388,10 +392,9 @@ Object::Object(const Value& value, std::vector<std::string_view> allowed) : valu
   if (!value.is_object()) value.fail("must be an object, got " + describe(value.raw()));
   for (const auto& [key, item] : value.raw().items()) {
     if (std::find(allowed.begin(), allowed.end(), key) != allowed.end()) continue;
-    std::string message = "unknown key";
-    if (auto near = closest(key, allowed); !near.empty())
-      message += " (did you mean \"" + std::string(near) + "\"?)";
-    else if (!allowed.empty())
+    const std::string near = did_you_mean(key, allowed);
+    std::string message = "unknown key" + near;
+    if (near.empty() && !allowed.empty())
       message += " (allowed here: " + quoted_list(allowed) + ")";
     fail_pointer(value.source(), value.pointer() + "/" + pointer_token(key), message);
   }

@@ -35,6 +35,8 @@ std::string format_number(double d);                     // as a stream prints i
 std::string quoted_list(const std::vector<std::string_view>& words);  // "\"a\", \"b\""
 // The closest word to `word` (small edit distance), or empty when none is close.
 std::string_view closest(std::string_view word, const std::vector<std::string_view>& words);
+// " (did you mean \"w\"?)" for the closest word to `word`, or empty when none is close.
+std::string did_you_mean(std::string_view word, const std::vector<std::string_view>& words);
 
 class Object;
 

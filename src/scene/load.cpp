@@ -20,6 +20,8 @@ struct Texturing {
   TexturingSettings settings;
   const json* support_json = nullptr;  // as written, for transform-blend's comparison
   std::optional<Value> follow;         // `follow`, checked against the model's names
+  std::optional<Value> value;          // the section, for the checks that wait for the model
+  std::string method = "single";       // as written
 };
 
 Texturing read_texturing(const Value& value, const std::map<std::string, TextureSpec>& textures) {
@@ -73,13 +75,44 @@ Texturing read_texturing(const Value& value, const std::map<std::string, Texture
     s.contribution_epsilon = e;
   }
 
-  // single / projection / solid read everything from here; transform-blend shares these.
-  if (s.method != Method::color_blend) {
-    const std::string method = o.find("method") ? o.find("method")->string() : "single";
-    if (!s.support) o.fail("method \"" + method + "\" needs a \"support\" here");
-    if (!s.texture) o.fail("method \"" + method + "\" needs a \"texture\" here");
-  }
+  if (auto v = o.find("method")) t.method = v->string();
+  t.value = value;
   return t;
+}
+
+constexpr std::string_view kColorBlend = R"("method": "color-blend")";
+
+// single / projection / solid read everything from `texturing`; transform-blend shares these.
+// Checked once the model is read, to say when its primitives carry supports of their own.
+void check_texturing_sources(const Texturing& t, const Node& model) {
+  const TexturingSettings& s = t.settings;
+  if (s.method == Method::color_blend) return;
+  if (!s.support) t.value->fail("method \"" + t.method + "\" needs a \"support\" here" + own_supports_note(model, kColorBlend));
+  if (!s.texture) t.value->fail("method \"" + t.method + "\" needs a \"texture\" here" + own_supports_note(model, kColorBlend));
+}
+
+bool has_own_support(const Node& node) {
+  if (node.support) return true;
+  for (const Node& child : node.children)
+    if (has_own_support(child)) return true;
+  return false;
+}
+
+void node_names(const Node& node, std::vector<std::string_view>& out) {
+  if (!node.name.empty()) out.push_back(node.name);
+  for (const Node& child : node.children) node_names(child, out);
+}
+
+// `follow` names no node: the closest name, as for texture names, else the names there are.
+[[noreturn]] void no_such_node(const Value& follow, const Node& model) {
+  std::vector<std::string_view> names;
+  node_names(model, names);
+  const std::string near = did_you_mean(follow.string(), names);
+  std::string message = "no node is named " + describe(follow.raw());
+  if (names.empty()) message += " (no node of the model has a \"name\")";
+  else if (!near.empty()) message += near;
+  else if (names.size() <= 8) message += " (named: " + quoted_list(names) + ")";
+  follow.fail(message);
 }
 
 // A point within SceneLimits::max_extent of the origin (see check_extent).
@@ -208,11 +241,11 @@ Scene read_scene(const Value& root, const std::filesystem::path& file) {
   context.common_support = texturing.support_json;
   context.common_texture = scene.texturing.texture;
   scene.model = read_model(o.required("model"), context);
+  if (texturing.value) check_texturing_sources(texturing, scene.model);
   if (texturing.follow) {
     if (scene.texturing.method == Method::color_blend || scene.texturing.method == Method::transform_blend)
       texturing.follow->fail("only a global support (single, projection, solid) can follow a node");
-    if (!find_node(scene.model, *scene.texturing.follow))
-      texturing.follow->fail("no node is named \"" + *scene.texturing.follow + "\"");
+    if (!find_node(scene.model, *scene.texturing.follow)) no_such_node(*texturing.follow, scene.model);
   }
 
   check_extent(scene, root);
@@ -227,6 +260,12 @@ Scene read_scene(const Value& root, const std::filesystem::path& file) {
 
 }  // namespace
 }  // namespace scene_detail
+
+std::string own_supports_note(const Node& model, std::string_view meant) {
+  return scene_detail::has_own_support(model)
+             ? " (the primitives carry their own supports: did you mean " + std::string(meant) + "?)"
+             : "";
+}
 
 Scene parse_scene(std::string_view text, const std::filesystem::path& file) {
   using namespace scene_detail;

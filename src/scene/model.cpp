@@ -130,6 +130,9 @@ class ModelReader {
     const Value body = *o.find(kind);
     Value list = body;
     if (node.kind == NodeKind::ricci) {
+      if (!body.is_object())  // unlike the other operators' lists: say the form
+        body.fail("must be an object {\"n\": …, \"children\": [...]} (n, the exponent, defaults to 2), got " +
+                  describe(body.raw()));
       const Object r = body.object({"n", "children"});
       if (auto n = r.find("n")) {
         node.ricci_n = n->positive();

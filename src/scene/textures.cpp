@@ -257,8 +257,9 @@ std::string read_texture_name(const Value& value, const std::map<std::string, Te
   std::vector<std::string_view> names;
   for (const auto& [n, spec] : textures) names.push_back(n);
   std::string message = "undefined texture " + describe(value.raw());
+  const std::string near = did_you_mean(name, names);
   if (names.empty()) message += " (the scene defines no \"textures\")";
-  else if (auto near = closest(name, names); !near.empty()) message += " (did you mean \"" + std::string(near) + "\"?)";
+  else if (!near.empty()) message += near;
   else if (names.size() <= 8) message += " (defined: " + quoted_list(names) + ")";
   value.fail(message);
 }

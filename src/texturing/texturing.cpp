@@ -34,6 +34,13 @@ bool has_texturing(const Scene& scene) {
   return scene.texturing.method == Method::color_blend || (scene.texturing.support && scene.texturing.texture);
 }
 
+void require_texturing(const Scene& scene) {
+  // The loader refuses a texturing section of another method without both: here there is none.
+  if (!has_texturing(scene))
+    throw InputError(scene.file.string() + ": /texturing: rendering needs a texturing with a support and a texture" +
+                     own_supports_note(scene.model, R"("texturing": {"method": "color-blend"})"));
+}
+
 namespace {
 void used_textures(const Node& node, std::set<std::string>& out) {
   if (node.texture) out.insert(*node.texture);
