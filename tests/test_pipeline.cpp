@@ -493,18 +493,77 @@ TEST(Pipeline, LostParticlesHintNamesTheSurfacesHandles) {
   EXPECT_EQ(lost_particles_hint(load_scene(scenes / "ring_torus.json"), 0.0, lost), "");
   EXPECT_EQ(lost_particles_hint(sphere_mapped_blob(), 0.0, lost), "");  // genus 0: no cause to name
 
-  Scene two = parse_scene(R"({"blobtex": 1, "textures": {"c": {"checker": {}}},
-      "model": {"blend": [{"ring": {"center": [-1.2, 0, 0], "normal": [0, 0, 1], "major": 1.5, "radius": 0.8}},
-                          {"ring": {"center": [1.2, 0, 0], "normal": [0, 0, 1], "major": 1.5, "radius": 0.8}}]},
-      "texturing": {"support": {"cylinder": {"center": [0, 0, 0], "axis": [0, 0, 1], "radius": 4, "height": 2}},
-                    "texture": "c"},
-      "mesh": {"resolution": 48}})",
-                          "two.json");
+  // A checker-textured blend of `parts` on one `support`, at 48 cells.
+  const auto blend_on = [](const std::string& parts, const std::string& support, const char* file) {
+    return parse_scene(R"({"blobtex": 1, "textures": {"c": {"checker": {}}}, "model": {"blend": [)" + parts +
+                           R"(]}, "texturing": {"support": )" + support + R"(, "texture": "c"},
+                           "mesh": {"resolution": 48}})",
+                       file);
+  };
+  Scene two = blend_on(R"({"ring": {"center": [-1.2, 0, 0], "normal": [0, 0, 1], "major": 1.5, "radius": 0.8}},
+                          {"ring": {"center": [1.2, 0, 0], "normal": [0, 0, 1], "major": 1.5, "radius": 0.8}})",
+                       R"({"cylinder": {"center": [0, 0, 0], "axis": [0, 0, 1], "radius": 4, "height": 2}})", "two.json");
   EXPECT_EQ(lost_particles_hint(two, 0.0, lost),
             "the surface has 2 handles (genus 2), which a cylinder support cannot map without faults; color-blend "
             "with a torus support on each ring can (docs/method.md §2)");
   two.texturing.method = Method::color_blend;  // each primitive's own support: no one shape to blame
   EXPECT_EQ(lost_particles_hint(two, 0.0, lost), "");
+
+  // One handle from a ring on a body (the review's mug): one torus cannot map the body too, so
+  // the ring gets its own under color-blend. A loop of segments is still one torus's.
+  const Scene mug = blend_on(R"({"segment": {"a": [0, 0, 0], "b": [0, 0, 2], "radius": 2}},
+                          {"ring": {"center": [1.3, 0, 1], "normal": [0, 1, 0], "major": 0.7, "radius": 0.5}})",
+                             R"({"cylinder": {"center": [0, 0, 1], "axis": [0, 0, 1], "radius": 0.5, "height": 2}})",
+                             "mug.json");
+  EXPECT_EQ(lost_particles_hint(mug, 0.0, lost),
+            "the surface has 1 handle (genus 1), which a cylinder support cannot map without faults; color-blend "
+            "with a torus support on the ring (and the other primitives' own supports) can (docs/method.md §2)");
+  const Scene loop = blend_on(R"({"segment": {"a": [-2, -2, 0], "b": [2, -2, 0], "radius": 0.8}},
+                          {"segment": {"a": [2, -2, 0], "b": [2, 2, 0], "radius": 0.8}},
+                          {"segment": {"a": [2, 2, 0], "b": [-2, 2, 0], "radius": 0.8}},
+                          {"segment": {"a": [-2, 2, 0], "b": [-2, -2, 0], "radius": 0.8}})",
+                              R"({"sphere": {"center": [0, 0, 0], "radius": 4}})", "loop.json");
+  EXPECT_EQ(lost_particles_hint(loop, 0.0, lost),
+            "the surface has 1 handle (genus 1), which a sphere support cannot map without faults; a torus support "
+            "can (docs/method.md §2)");
+}
+
+// A plane through a lens (the review's lens_plane.json): auto sends the particles that start
+// behind the plane outward, away from it (its inside is the half-space behind it), and half are
+// lost; the hint proposes "direction": "inward", with which none is. A plane beside the surface,
+// or inward already, has no such cause to name.
+TEST(Pipeline, LostParticlesHintProposesInwardForAPlaneThroughTheSurface) {
+  const auto lens = [](const std::string& texturing) {
+    return parse_scene(R"({"blobtex": 1, "textures": {"c": {"checker": {}}},
+        "model": {"intersection": [{"point": {"center": [0, 0, -1.2], "radius": 4}},
+                                   {"point": {"center": [0, 0, 1.2], "radius": 4}}]},
+        "texturing": {"texture": "c", )" + texturing + R"(},
+        "mesh": {"resolution": 32}})", "lens.json");
+  };
+  const std::string plane = R"("support": {"plane": {"point": [0, 0, 0], "normal": [0, 0, 1], "extent": [3, 1.5]}})";
+  const std::string advice = "\"direction\": \"inward\" (/texturing/direction) sends every particle in towards the plane";
+  const Scene automatic = lens(plane);
+  const TexturedMesh t = build_textured_mesh(automatic, PipelineSettings{});
+  EXPECT_GT(t.texturing.counts.lost, t.texturing.counts.particles() / 3);
+  const std::string hint = lost_particles_hint(automatic, t);
+  EXPECT_EQ(hint, "the surface lies on both sides of the plane support, and \"direction\": \"auto\" sends the "
+                  "particles that start behind it away from it (auto moves a particle outward where it starts inside "
+                  "the support, and a plane's inside is the half-space behind its normal); " + advice);
+  EXPECT_EQ(lost_particles_hint(automatic, 0.0, t.texturing.counts), hint);  // the ray tracer's form
+  const Scene outward = lens(plane + R"(, "direction": "outward")");
+  EXPECT_NE(lost_particles_hint(outward, build_textured_mesh(outward, PipelineSettings{})).find(
+                "\"direction\": \"outward\" sends the particles away from it; " + advice),
+            std::string::npos);
+  const Scene inward = lens(plane + R"(, "direction": "inward")");
+  EXPECT_EQ(build_textured_mesh(inward, PipelineSettings{}).texturing.counts.lost, 0);
+  TraceCounts lost;
+  lost.lost = 1;
+  EXPECT_EQ(lost_particles_hint(inward, 0.0, lost), "");
+  const Scene beside = lens(R"("support": {"plane": {"point": [0, 0, -5], "normal": [0, 0, 1], "extent": [3, 1.5]}})");
+  EXPECT_EQ(lost_particles_hint(beside, 0.0, lost), "");
+  // transform-blend: the plane as each primitive carries it.
+  const Scene blended = lens(plane + R"(, "method": "transform-blend")");
+  EXPECT_EQ(lost_particles_hint(blended, 0.0, lost), hint);
 }
 
 // scenes/textures/giraffe.json: each part's own field runs its particles straight to its
@@ -577,6 +636,25 @@ TEST(Seams, CapsuleSupportMapsASegmentExactlyCapsIncluded) {
   }
   const TexturedMesh cylinder = build_textured_mesh(load_scene(scenes / "segment.json"), PipelineSettings{});
   EXPECT_GT(cylinder.texturing.counts.coasted + cylinder.texturing.counts.lost, 1000);
+}
+
+// The review's arm (two segments on one capsule, transform-blend rigid, 96 cells): marching cubes
+// closes each tip with flat triangles whose vertices share one v. Their uv area is rounding
+// error; counted as degenerate, they no longer send conformal_max to 1e17 and l2 to 1e13.
+TEST(Seams, CapsuleTipsFlatCapsAreDegenerateNotHugeStretch) {
+  const Scene scene = parse_scene(R"({"blobtex": 1, "textures": {"grid": {"checker": {"cells": [16, 12]}}},
+      "model": {"blend": [{"segment": {"a": [0, 0, 0], "b": [2, 0, 0], "radius": 1.2}},
+                          {"segment": {"a": [2, 0, 0], "b": [4, 0, 0], "radius": 1.0}}]},
+      "texturing": {"method": "transform-blend", "blend": "rigid", "texture": "grid",
+                    "support": {"capsule": {"a": [0, 0, 0], "b": [4, 0, 0], "radius": 0.25}}},
+      "mesh": {"resolution": 96}})", "arm.json");
+  const TexturedMesh t = build_textured_mesh(scene, PipelineSettings{});
+  const StretchMeasures s = measure_stretch(t.mesh, t.periodic, t.poles, t.periodic_v);
+  EXPECT_GE(s.degenerate, 1);
+  EXPECT_LT(s.conformal_max, 1e3);
+  EXPECT_LT(s.conformal_mean, 10);
+  EXPECT_LT(s.l2, 10);
+  EXPECT_LT(s.linf, 100);
 }
 
 // A binary PLY's vertex element (float properties only, as blobtex writes them): one row of

@@ -75,6 +75,7 @@ int run_flipbook(const Options& o) {
   s.progress = bar.callback();
   const MeshAnimationFile f = export_mesh_animation(scene, o.output, s);
   bar.done();
+  warn(f.surface_warning);
   warn_lost(f.counts, f.lost_hint);
   if (!o.quiet)
     std::cerr << "blobtex: wrote " << o.output << ": frames " << first << ".." << last - 1 << " (" << f.frames
@@ -95,8 +96,7 @@ int run_animate(const Options& o) {
     throw InputError("--quantize: needs --meshes glb or -o FILE.glb (only glTF holds quantized meshes)");
   const Scene scene = load_scene_for(o);
   const bool meshes = !o.meshes.empty();  // an untextured mesh sequence is still a mesh sequence
-  if (!meshes && !scene.texturing.support && scene.texturing.method != Method::color_blend)
-    throw InputError(scene.file.string() + ": /texturing: rendering needs a texturing with a support and a texture");
+  if (!meshes) require_texturing(scene);
   const AnimationSettings anim = animation_of(scene);
   const auto [first, last] = parse_frames(o.frames, anim.frames);
   check_video(o.video);
@@ -116,6 +116,7 @@ int run_animate(const Options& o) {
   s.progress = bar.callback();
   const FramesResult r = render_frames(scene, s);
   bar.done();
+  warn(r.surface_warning);
   warn_lost(r.counts, r.lost_hint);
   if (!o.quiet)
     std::cerr << "blobtex: wrote " << (meshes ? "the meshes of frames " : "frames ") << first << ".." << last - 1

@@ -21,11 +21,6 @@ double scene_time(const Scene& scene, const Options& o) {
   return scene.animation ? scene.animation->start : 0.0;
 }
 
-void require_texturing(const Scene& scene) {
-  if (!has_texturing(scene))
-    throw InputError(scene.file.string() + ": /texturing: rendering needs a texturing with a support and a texture");
-}
-
 }  // namespace
 
 bool is_glb(const std::string& path) {
@@ -38,6 +33,10 @@ Scene load_scene_for(const Options& o) {
   Scene scene = load_scene(o.scene);
   if (o.refine) scene.mesh.refine = *o.refine;
   return scene;
+}
+
+void warn(const std::string& text) {
+  if (!text.empty()) std::cerr << "blobtex: warning: " << text << "\n";
 }
 
 void warn_lost(const TraceCounts& counts, const std::string& hint) {
@@ -62,12 +61,13 @@ int run_render(const Options& o) {
   const double time = scene_time(scene, o);
   Image image;
   TraceCounts c;
-  std::string hint;
+  std::string hint, surface;
   if (ray) {
     RayImage r = render_ray_traced(scene, time, width, height, bar.callback());
     image = std::move(r.image);
     c = r.stats.counts;
     hint = lost_particles_hint(scene, time, c);
+    surface = surface_warning(scene, time, r.stats.hits);
   } else {
     PipelineSettings settings;
     settings.time = time;
@@ -78,9 +78,11 @@ int run_render(const Options& o) {
     image = render_textured_mesh(scene, mesh, width, height, bar.callback());
     c = mesh.texturing.counts;
     hint = lost_particles_hint(scene, mesh);
+    surface = surface_warning(scene, mesh);
   }
   write_png(image, out);
   bar.done();
+  warn(surface);
   warn_lost(c, hint);
   if (!o.quiet) std::cerr << "blobtex: wrote " << out.string() << "\n";
   return 0;
@@ -106,6 +108,7 @@ int run_export(const Options& o) {
   how.quantize = o.quantize;
   const MeshFile file = export_textured_mesh(scene, mesh, out, how);
   bar.done();
+  warn(surface_warning(scene, mesh));
   warn_lost(mesh.texturing.counts, lost_particles_hint(scene, mesh));
   if (o.quiet) return 0;
   std::cerr << "blobtex: wrote " << out.string() << " (" << file.vertices << " vertices, " << file.triangles

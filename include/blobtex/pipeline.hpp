@@ -53,14 +53,24 @@ struct TexturedMesh {
 // of the mapping (refine_faults, mesh.refine levels).
 TexturedMesh build_textured_mesh(const Scene& scene, const PipelineSettings& settings);
 
-// Why particles of `mesh` were lost, when the scene shows a likely cause, else "": a surface with
-// handles (genus ≥ 1, from its Euler characteristic) on one sphere, cylinder or plane support
-// (single, transform-blend), which no flow maps without faults; a torus support can.
+// Why particles of `mesh` were lost, when the scene shows a likely cause, else "" (single,
+// transform-blend): a plane support with the surface on both sides of it and a direction other
+// than inward (auto sends the particles behind it away); else a surface with handles (genus ≥ 1,
+// from its Euler characteristic) on one sphere, cylinder or plane support, which no flow maps
+// without faults; a torus support can (for several handles, or a ring among other primitives:
+// color-blend with a torus on each ring).
 std::string lost_particles_hint(const Scene& scene, const TexturedMesh& mesh);
 // The same for a surface rendered without a mesh (the ray tracer's, at `time`, whose particles
 // came out as `counts`): only when some were lost, it meshes the surface as build_textured_mesh
 // does (scene.mesh), so that both renderers name the same cause.
 std::string lost_particles_hint(const Scene& scene, double time, const TraceCounts& counts);
+
+// A warning about `mesh`'s surface, without the "warning:" prefix, else "": it is empty (the field
+// does not reach iso inside the mesh grid), or open where it reaches the scene's mesh.bounds.
+std::string surface_warning(const Scene& scene, const TexturedMesh& mesh);
+// The same for the ray tracer's image at `time`, which shows the surface whole (past any bounds):
+// only when no ray hit the surface (`hits`), it meshes the surface to tell an empty one.
+std::string surface_warning(const Scene& scene, double time, long long hits);
 
 // The rasterizer's input for a textured mesh: one layer per uv set of mesh.texturing, with its
 // texture from `textures` (load_textures) placed as it is there (textures_at places keyed ones

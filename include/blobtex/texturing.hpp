@@ -106,6 +106,9 @@ struct PrimitiveSupport {
 };
 // One entry per primitive (depth-first); throws InputError naming a primitive left without.
 std::vector<PrimitiveSupport> primitive_supports(const Scene& scene, double time);
+// transform-blend's one support as each primitive carries it (its copy moved by M_i at `time`),
+// one per primitive of `field`; throws InputError when the scene has no texturing.support.
+std::vector<SupportSurface> carried_supports(const Scene& scene, const Field& field, double time);
 
 // DESIGN §5: throws InputError, naming the scene file and the support's pointer, when a support
 // of the particle methods (single, color-blend, transform-blend) could be reached by no
@@ -139,6 +142,9 @@ TextureSet textures_at(const TextureSet& textures, double time);
 // Whether the scene has what texturing a mesh needs: color-blend (the primitives' own supports
 // and textures, checked by the loader), or a global support and texture.
 bool has_texturing(const Scene& scene);
+// Throws InputError naming /texturing unless has_texturing(scene) (rendering needs it), asking
+// whether color-blend was meant when the primitives carry supports of their own.
+void require_texturing(const Scene& scene);
 
 // A mesh whose per-vertex uvs are made safe for export: vertices of triangles that straddle the
 // u seam (and with `periodic_v`, a torus's v seam) or (with `poles`, for a sphere support) touch
@@ -186,10 +192,14 @@ struct StretchMeasures {
   long long flipped = 0;      // folded triangles: uv orientation opposite to the map's dominant one
   bool mirrored = false;      // the dominant uv orientation is opposite to the outward winding
   long long seam = 0;         // triangles straddling the seam (unwrapped, counted apart)
-  long long degenerate = 0;   // triangles with zero uv area (excluded)
+  long long degenerate = 0;   // triangles with zero or negligible uv area (excluded; see measure_stretch)
+  // A triangle's uv area is negligible below this fraction of its 3D area times the mesh's mean
+  // uv/3D area ratio (so the test is free of the scene's and the texture's scales).
+  static constexpr double kNegligibleArea = 1e-6;
 };
 // `mesh.uvs` per vertex; periodic: whether u wraps (seam triangles are unwrapped and counted);
-// poles: the sphere pole rule, as in split_seams; periodic_v: v wraps too (torus).
+// poles: the sphere pole rule, as in split_seams; periodic_v: v wraps too (torus). Triangles of zero
+// or negligible uv area (StretchMeasures::kNegligibleArea) are counted as degenerate and left out.
 StretchMeasures measure_stretch(const TriangleMesh& mesh, bool periodic, bool poles, bool periodic_v = false);
 
 }  // namespace blobtex

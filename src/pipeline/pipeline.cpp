@@ -1,6 +1,8 @@
 #include "blobtex/pipeline.hpp"
 
+#include <algorithm>
 #include <chrono>
+#include <string_view>
 
 namespace blobtex {
 
@@ -129,22 +131,77 @@ const char* handle_bound_support(const Scene& scene) {
   return nullptr;
 }
 
-std::string handle_hint(const char* kind, const TriangleMesh& surface) {
+// What maps a surface of `genus` handles. One torus maps one handle; a ring among other
+// primitives (a mug's handle on its body) wants a torus on the ring under color-blend, the others
+// keeping supports of their own, as more handles want one on each ring (chain.json). A handle
+// of other primitives (a loop of segments) is still one torus's.
+std::string handle_remedy(const Scene& scene, long long genus) {
+  if (genus > 1) return "color-blend with a torus support on each ring can";
+  const std::vector<const Node*> primitives = primitives_depth_first(scene.model);
+  const bool ring = std::any_of(primitives.begin(), primitives.end(), [](const Node* p) {
+    return std::holds_alternative<RingSkeleton>(p->primitive.skeleton);
+  });
+  if (ring && primitives.size() > 1)
+    return "color-blend with a torus support on the ring (and the other primitives' own supports) can";
+  return "a torus support can";
+}
+
+std::string handle_hint(const Scene& scene, const char* kind, const TriangleMesh& surface) {
   const MeshMeasures m = measure(surface);
   const long long genus = (2 * m.components - m.euler_characteristic) / 2;  // Σ (2 − χ_i) / 2
   if (m.boundary_edges > 0 || genus < 1) return "";
-  // One torus maps one handle; more want a torus on each ring under color-blend (chain.json).
-  const std::string remedy = genus == 1 ? "a torus support can" : "color-blend with a torus support on each ring can";
+  const std::string remedy = handle_remedy(scene, genus);
   return "the surface has " + std::to_string(genus) + (genus == 1 ? " handle" : " handles") + " (genus " +
          std::to_string(genus) + "), which a " + kind + " support cannot map without faults; " + remedy +
          " (docs/method.md §2)";
+}
+
+// The plane support as the particles meet it: the one plane (single), or each primitive's copy
+// of it (transform-blend).
+std::vector<SupportSurface> placed_planes(const Scene& scene, double time) {
+  if (scene.texturing.method == Method::single) return {global_support(scene, time)};
+  return carried_supports(scene, Field(scene.model, scene.iso, time), time);
+}
+
+// Whether the surface has vertices strictly on both sides of some placed plane.
+bool straddles_plane(const Scene& scene, double time, const TriangleMesh& surface) {
+  for (const SupportSurface& plane : placed_planes(scene, time)) {
+    bool behind = false, in_front = false;
+    for (const Vec3& x : surface.positions) {
+      const double g = plane.implicit(x);
+      behind |= g < 0, in_front |= g > 0;
+      if (behind && in_front) return true;
+    }
+  }
+  return false;
+}
+
+// A plane through the object: auto sends a particle outward where it starts inside T (DESIGN §2),
+// and a plane's inside is the half-space behind it, so those particles run away from it; inward
+// sends every particle towards the plane.
+std::string plane_direction_hint(const Scene& scene) {
+  const std::string sent = scene.texturing.direction == Direction::outward
+                               ? "\"direction\": \"outward\" sends the particles away from it"
+                               : "\"direction\": \"auto\" sends the particles that start behind it away from it "
+                                 "(auto moves a particle outward where it starts inside the support, and a plane's "
+                                 "inside is the half-space behind its normal)";
+  return "the surface lies on both sides of the plane support, and " + sent +
+         "; \"direction\": \"inward\" (/texturing/direction) sends every particle in towards the plane";
+}
+
+// The likely cause of lost particles on a `kind` support, for the surface at `time`, or "".
+std::string surface_hint(const Scene& scene, const char* kind, double time, const TriangleMesh& surface) {
+  if (std::string_view(kind) == "plane" && scene.texturing.direction != Direction::inward &&
+      straddles_plane(scene, time, surface))
+    return plane_direction_hint(scene);
+  return handle_hint(scene, kind, surface);
 }
 
 }  // namespace
 
 std::string lost_particles_hint(const Scene& scene, const TexturedMesh& mesh) {
   const char* kind = handle_bound_support(scene);
-  return mesh.texturing.counts.lost > 0 && kind ? handle_hint(kind, mesh.mesh) : "";
+  return mesh.texturing.counts.lost > 0 && kind ? surface_hint(scene, kind, mesh.time, mesh.mesh) : "";
 }
 
 std::string lost_particles_hint(const Scene& scene, double time, const TraceCounts& counts) {
@@ -153,7 +210,7 @@ std::string lost_particles_hint(const Scene& scene, double time, const TraceCoun
   PolygonizeSettings poly;  // build_textured_mesh's mesh, so both renderers give the same hint
   poly.resolution = scene.mesh.resolution;
   poly.bounds = scene.mesh.bounds;
-  return handle_hint(kind, polygonize(Field(scene.model, scene.iso, time), poly));
+  return surface_hint(scene, kind, time, polygonize(Field(scene.model, scene.iso, time), poly));
 }
 
 }  // namespace blobtex
