@@ -472,6 +472,29 @@ TEST(Pipeline, CreasesAreOnTheMeshUnlessTurnedOff) {
     fs::remove(temp(f));
 }
 
+// Under color-blend each part traces to its own support, and the hint names the parts that lost
+// particles, with their pointers and counts: here a bent tail on a straight capsule that misses
+// its bend loses some, the body on its own capsule none.
+TEST(Pipeline, LostParticlesHintNamesTheColorBlendPartsThatLostThem) {
+  const Scene scene = parse_scene(R"({"blobtex": 1, "textures": {"c": {"checker": {}}},
+      "model": {"blend": [
+        {"name": "body", "segment": {"a": [-1.5, 0, 0], "b": [1.5, 0, 0], "radius": 1.4}, "texture": "c",
+         "support": {"capsule": {"a": [-1.5, 0, 0], "b": [1.5, 0, 0], "radius": 0.2}}},
+        {"name": "tail", "polyline": {"points": [[-1.5, 0, 0], [-2.8, 0.4, 0], [-3.8, -0.2, 0]], "radii": [1.0, 0.6, 0.35]},
+         "texture": "c", "support": {"capsule": {"a": [-1.6, 0, 0], "b": [-3.7, 0, 0], "radius": 0.1}}}]},
+      "texturing": {"method": "color-blend", "trace_field": "own"}, "mesh": {"resolution": 48}})",
+                                  "lizard.json");
+  const TexturedMesh t = build_textured_mesh(scene, PipelineSettings{});
+  ASSERT_EQ(t.texturing.primitive_lost.size(), 2u);
+  EXPECT_EQ(t.texturing.primitive_lost[0], 0);
+  ASSERT_GT(t.texturing.primitive_lost[1], 0);
+  EXPECT_EQ(t.texturing.primitive_lost[1], t.texturing.counts.lost);
+  EXPECT_EQ(lost_particles_hint(scene, t),
+            "lost by 'tail' (/model/blend/1): " + std::to_string(t.texturing.primitive_lost[1]) + " of its " +
+                std::to_string(t.texturing.primitive_particles[1]) +
+                "; a part loses particles where its own support does not fit it (docs/method.md §5)");
+}
+
 // lost_particles_hint reads the genus from the surface's Euler characteristic: ring.json's ring on
 // its sphere has one handle and loses particles; on a torus (or with none lost) there is no hint;
 // two fused rings have two handles, which one torus cannot map either. The ray tracer's form

@@ -47,7 +47,10 @@ nlohmann::json collect(const Scene& scene, const TexturedMesh& m, double time) {
                       {"field_evaluations_per_particle", c.field_evaluations / n},
                       {"seconds", m.texturing.seconds},
                       {"particles_per_second", m.texturing.seconds > 0 ? c.particles() / m.texturing.seconds : 0.0}};
-    if (!m.texturing.primitive_particles.empty()) j["particles"]["per_primitive"] = m.texturing.primitive_particles;
+    if (!m.texturing.primitive_particles.empty()) {
+      j["particles"]["per_primitive"] = m.texturing.primitive_particles;
+      j["particles"]["lost_per_primitive"] = m.texturing.primitive_lost;
+    }
     if (const std::string hint = lost_particles_hint(scene, m); !hint.empty()) j["particles"]["lost_hint"] = hint;
     if (scene.texturing.method == Method::transform_blend) {
       // Without particles (an empty surface) the range is empty: null, not ±inf.

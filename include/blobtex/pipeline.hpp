@@ -58,7 +58,7 @@ TexturedMesh build_textured_mesh(const Scene& scene, const PipelineSettings& set
 // than inward (auto sends the particles behind it away); else a surface with handles (genus ≥ 1,
 // from its Euler characteristic) on one sphere, cylinder or plane support, which no flow maps
 // without faults; a torus support can (for several handles, or a ring among other primitives:
-// color-blend with a torus on each ring).
+// color-blend with a torus on each ring). Under color-blend: the parts that lost them, most first.
 std::string lost_particles_hint(const Scene& scene, const TexturedMesh& mesh);
 // The same for a surface rendered without a mesh (the ray tracer's, at `time`, whose particles
 // came out as `counts`): only when some were lost, it meshes the surface as build_textured_mesh

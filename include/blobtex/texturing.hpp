@@ -74,6 +74,7 @@ struct TexturingResult {
   std::vector<Trajectory> trajectories;
   TraceCounts counts;
   std::vector<long long> primitive_particles;  // particles traced per primitive (color-blend)
+  std::vector<long long> primitive_lost;       // of those, lost (color-blend)
   BlendStats blend;
   double seconds = 0;
 };

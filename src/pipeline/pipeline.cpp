@@ -197,11 +197,33 @@ std::string surface_hint(const Scene& scene, const char* kind, double time, cons
   return handle_hint(scene, kind, surface);
 }
 
+// Under color-blend each part traces to its own support: the parts that lost particles, most
+// first (up to three), named as in the file, or "".
+std::string parts_that_lost(const Scene& scene, const TexturingResult& texturing) {
+  const std::vector<long long>& lost = texturing.primitive_lost;
+  std::vector<int> order;
+  for (std::size_t i = 0; i < lost.size(); ++i)
+    if (lost[i] > 0) order.push_back(static_cast<int>(i));
+  if (order.empty()) return "";
+  std::stable_sort(order.begin(), order.end(), [&](int a, int b) { return lost[a] > lost[b]; });
+  const std::vector<const Node*> nodes = primitives_depth_first(scene.model);
+  std::string out = "lost by ";
+  for (std::size_t k = 0; k < order.size() && k < 3; ++k) {
+    const int i = order[k];
+    const Node& n = *nodes[static_cast<std::size_t>(i)];
+    out += (k ? ", " : "") + (n.name.empty() ? "primitive " + std::to_string(i) : "'" + n.name + "'") + " (" +
+           n.pointer + "): " + std::to_string(lost[i]) + " of its " + std::to_string(texturing.primitive_particles[i]);
+  }
+  if (order.size() > 3) out += ", and " + std::to_string(order.size() - 3) + " more";
+  return out + "; a part loses particles where its own support does not fit it (docs/method.md §5)";
+}
+
 }  // namespace
 
 std::string lost_particles_hint(const Scene& scene, const TexturedMesh& mesh) {
-  const char* kind = handle_bound_support(scene);
-  return mesh.texturing.counts.lost > 0 && kind ? surface_hint(scene, kind, mesh.time, mesh.mesh) : "";
+  if (mesh.texturing.counts.lost == 0) return "";
+  if (const char* kind = handle_bound_support(scene)) return surface_hint(scene, kind, mesh.time, mesh.mesh);
+  return scene.texturing.method == Method::color_blend ? parts_that_lost(scene, mesh.texturing) : "";
 }
 
 std::string lost_particles_hint(const Scene& scene, double time, const TraceCounts& counts) {

@@ -323,9 +323,11 @@ void texture_color_blend(const Scene& scene, const Field& field, double time, st
     if (records(options, k)) paths[j] = std::move(t.path);
   });
   result.primitive_particles.assign(count, 0);
+  result.primitive_lost.assign(count, 0);
   for (std::size_t j = 0; j < jobs.size(); ++j) {
     const auto [k, i, e] = jobs[j];
     ++result.primitive_particles[i];
+    result.primitive_lost[i] += outcome[j] == Outcome::lost;
     result.outcomes[k] = worse(result.outcomes[k], outcome[j]);
     if (!paths.empty() && !paths[j].empty()) result.trajectories.push_back({k, i, std::move(paths[j])});
   }
