@@ -727,13 +727,16 @@ TEST(MeshIo, FilesWrittenTogetherLandTogetherOrNotAtAll) {
   EXPECT_EQ(read_all(dir / "d.txt"), "d");
 }
 
-// Triangles whose winding disagrees with the normals they are shaded with (corner_normal).
-std::size_t folded_triangles(const TriangleMesh& mesh) {
-  std::size_t folded = 0;
+// The area of the triangles whose winding disagrees with the normals they are shaded with
+// (corner_normal). An area, not a count: a triangle that marching cubes folded stays folded when
+// it is split in two.
+double folded_area(const TriangleMesh& mesh) {
+  double folded = 0;
   for (const Eigen::Vector3i& t : mesh.triangles) {
     const auto& p = mesh.positions;
     const Vec3 n = (p[t[1]] - p[t[0]]).cross(p[t[2]] - p[t[0]]);
-    folded += !(n.dot(corner_normal(mesh, t, 0, n) + corner_normal(mesh, t, 1, n) + corner_normal(mesh, t, 2, n)) > 0);
+    if (!(n.dot(corner_normal(mesh, t, 0, n) + corner_normal(mesh, t, 1, n) + corner_normal(mesh, t, 2, n)) > 0))
+      folded += 0.5 * n.norm();
   }
   return folded;
 }
@@ -742,7 +745,7 @@ std::size_t folded_triangles(const TriangleMesh& mesh) {
 // the two spheres meet. Crease refinement puts a vertex on that circle in every edge that crossed
 // it, so no edge joins the two sheets any more, the rim vertices join up into closed loops (each
 // has exactly two rim neighbours), the volume comes nearer the exact one, and the mesh stays
-// closed with its Euler characteristic and folds no triangle that marching cubes had not folded.
+// closed with its Euler characteristic and folds no area that marching cubes had not folded.
 TEST(Creases, ABitesRimBecomesALoopOfVerticesOnBothSpheres) {
   const Vec3 c(1.0, -0.4, 0.3);
   const double ra = 2.4 * wyvill_half_q(), rb = 1.6 * wyvill_half_q(), d = c.norm();
@@ -752,7 +755,8 @@ TEST(Creases, ABitesRimBecomesALoopOfVerticesOnBothSpheres) {
   for (const int resolution : {32, 64, 96}) {
     TriangleMesh mesh = mesh_of(field, resolution);
     const MeshMeasures before = measure(mesh);
-    const std::size_t n0 = mesh.positions.size(), folded_before = folded_triangles(mesh);
+    const std::size_t n0 = mesh.positions.size();
+    const double folded_before = folded_area(mesh);
     const CreaseStats stats = refine_creases(field, mesh);
     EXPECT_GT(stats.edges_split, 2 * resolution) << resolution;
     EXPECT_EQ(static_cast<std::size_t>(stats.edges_split), mesh.positions.size() - n0);
@@ -762,7 +766,7 @@ TEST(Creases, ABitesRimBecomesALoopOfVerticesOnBothSpheres) {
     expect_closed(after);
     EXPECT_EQ(after.euler_characteristic, before.euler_characteristic);
     EXPECT_LT(std::abs(after.volume - exact_volume), 0.7 * std::abs(before.volume - exact_volume)) << resolution;
-    EXPECT_LE(folded_triangles(mesh), folded_before) << resolution;
+    EXPECT_LE(folded_area(mesh), folded_before * (1 + 1e-9)) << resolution;
     long long on_rim = 0;
     for (std::size_t v = n0; v < mesh.positions.size(); ++v) {
       const double off = std::max(std::abs(mesh.positions[v].norm() - ra), std::abs((mesh.positions[v] - c).norm() - rb));
@@ -826,4 +830,39 @@ TEST(Creases, ABlendHasNoCrease) {
   EXPECT_EQ(refine_creases(field, mesh).edges_split, 0);
   EXPECT_EQ(mesh.positions.size(), before.positions.size());
   EXPECT_EQ(mesh.triangles.size(), before.triangles.size());
+}
+
+// Random trees of unions, intersections, differences and blends over points and segments: crease
+// refinement keeps every mesh closed with its Euler characteristic and its volume (within the
+// grid's error), finite, and folds no more area than marching cubes had folded.
+TEST(Creases, RandomCsgTreesStayClosedAndUnfolded) {
+  Rng rng(20261221);
+  const NodeKind kinds[] = {NodeKind::union_, NodeKind::intersection, NodeKind::difference, NodeKind::blend};
+  const auto leaf = [&] {
+    if (rng.pick(2) == 0) return point(rng.vec(0.6), rng(0.8, 1.4));
+    const Vec3 a = rng.vec(0.7);
+    return primitive(SegmentSkeleton{a, a + rng.vec(0.8), rng(0.5, 0.9), rng(0.5, 0.9)});
+  };
+  long long split = 0;
+  for (int trial = 0; trial < 24; ++trial) {
+    Node inner = op(kinds[rng.pick(4)], {leaf(), leaf()});
+    const Field field(op(kinds[rng.pick(3)], {inner, leaf()}), 0.5);
+    TriangleMesh mesh = mesh_of(field, 40);
+    if (mesh.triangles.empty()) continue;
+    const MeshMeasures before = measure(mesh);
+    const double folded_before = folded_area(mesh);
+    const CreaseStats stats = refine_creases(field, mesh);
+    split += stats.edges_split;
+    const MeshMeasures after = measure(mesh);
+    EXPECT_EQ(after.boundary_edges, before.boundary_edges) << trial;
+    EXPECT_EQ(after.nonmanifold_edges, before.nonmanifold_edges) << trial;
+    EXPECT_EQ(after.euler_characteristic, before.euler_characteristic) << trial;
+    EXPECT_NEAR(after.volume, before.volume, 0.02 * std::abs(before.volume) + 1e-3) << trial;
+    EXPECT_LE(folded_area(mesh), folded_before * (1 + 1e-9) + 1e-12) << trial;
+    for (std::size_t v = 0; v < mesh.positions.size(); ++v) {
+      ASSERT_TRUE(mesh.positions[v].allFinite()) << trial;
+      ASSERT_NEAR(mesh.normals[v].norm(), 1, 1e-9) << trial;
+    }
+  }
+  EXPECT_GT(split, 1000);  // the trees do have creases
 }
