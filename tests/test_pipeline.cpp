@@ -495,6 +495,53 @@ TEST(Pipeline, LostParticlesHintNamesTheColorBlendPartsThatLostThem) {
                 "; a part loses particles where its own support does not fit it (docs/method.md §5)");
 }
 
+// Across the crease where two bars meet (a union, transform-blend: each side moves with its own
+// bar) the mapping jumps. Each crease vertex gets each side's own uv (sheet_uvs), so a triangle
+// next to the crease no longer stretches over the other side's: the uv spread of those triangles
+// (the largest distance between their corners' uvs) falls well below what one uv per vertex gives.
+TEST(Pipeline, CreaseVerticesTakeEachSidesOwnUv) {
+  const Scene scene = load_scene(fs::path(BLOBTEX_SOURCE_DIR) / "scenes/operators/union.json");
+  PipelineSettings settings;
+  settings.time = 0.6;
+  const TexturedMesh t = build_textured_mesh(scene, settings);
+  const TriangleMesh& m = t.mesh;
+  ASSERT_EQ(m.sheet_uvs.size(), m.positions.size());
+  double with_sides = 0, without = 0;
+  int triangles = 0;
+  for (const Eigen::Vector3i& tri : m.triangles) {
+    const auto& p = m.positions;
+    Vec3 face = (p[tri[1]] - p[tri[0]]).cross(p[tri[2]] - p[tri[0]]);
+    if (face.dot(m.normals[tri[0]] + m.normals[tri[1]] + m.normals[tri[2]]) < 0) face = -face;
+    std::array<Vec2, 3> own{m.uvs[tri[0]], m.uvs[tri[1]], m.uvs[tri[2]]}, picked = own;
+    bool crease = false;
+    for (int k = 0; k < 3; ++k)
+      if (const int s = corner_sheet(m, tri, k, face); s >= 0) picked[k] = m.sheet_uvs[tri[k]][s], crease = true;
+    if (!crease) continue;
+    ++triangles;
+    const auto spread = [](std::array<Vec2, 3> uv) {
+      unwrap_triangle_uv(uv, true, false);
+      return std::max({(uv[0] - uv[1]).norm(), (uv[1] - uv[2]).norm(), (uv[2] - uv[0]).norm()});
+    };
+    with_sides += spread(picked);
+    without += spread(own);
+  }
+  ASSERT_GT(triangles, 200);
+  EXPECT_LT(with_sides, 0.5 * without) << with_sides << " against " << without << " over " << triangles;
+  // Files get them too: each side's copy of a crease vertex holds that side's uv.
+  TriangleMesh file = m;
+  split_creases(file);
+  for (std::size_t f = 0; f < m.triangles.size(); ++f) {
+    const Eigen::Vector3i& tri = m.triangles[f];
+    const auto& p = m.positions;
+    Vec3 face = (p[tri[1]] - p[tri[0]]).cross(p[tri[2]] - p[tri[0]]);
+    if (face.dot(m.normals[tri[0]] + m.normals[tri[1]] + m.normals[tri[2]]) < 0) face = -face;
+    for (int k = 0; k < 3; ++k) {
+      const int s = corner_sheet(m, tri, k, face);
+      ASSERT_EQ(file.uvs[file.triangles[f][k]], s < 0 ? m.uvs[tri[k]] : m.sheet_uvs[tri[k]][s]) << f << " " << k;
+    }
+  }
+}
+
 // lost_particles_hint reads the genus from the surface's Euler characteristic: ring.json's ring on
 // its sphere has one handle and loses particles; on a torus (or with none lost) there is no hint;
 // two fused rings have two handles, which one torus cannot map either. The ray tracer's form

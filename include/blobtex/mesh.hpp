@@ -21,15 +21,24 @@ struct TriangleMesh {
   // sheets, of which a renderer shades each triangle with the one nearer its own facing (normals
   // holds their mean, for files); zero elsewhere.
   std::vector<std::array<Vec3, 2>> sheet_normals;
+  // Empty, or per vertex with sheet_normals: at a crease vertex each sheet's own texture
+  // coordinates (the mapping may jump across a crease), picked per triangle as the normals are.
+  std::vector<std::array<Vec2, 2>> sheet_uvs;
 };
 
-// The normal to shade corner k of triangle t with: normals[t[k]], or at a crease vertex the
-// sheet normal nearer `face` (the triangle's normal, pointing out of the surface).
-inline Vec3 corner_normal(const TriangleMesh& mesh, const Eigen::Vector3i& t, int k, const Vec3& face) {
+// Which sheet corner k of triangle t lies on: −1 for a vertex off the creases, else the index (0,
+// 1) of the sheet normal nearer `face` (the triangle's normal, pointing out of the surface).
+inline int corner_sheet(const TriangleMesh& mesh, const Eigen::Vector3i& t, int k, const Vec3& face) {
   const int v = t[k];
-  if (mesh.sheet_normals.empty() || mesh.sheet_normals[v][0].isZero()) return mesh.normals[v];
+  if (mesh.sheet_normals.empty() || mesh.sheet_normals[v][0].isZero()) return -1;
   const auto& s = mesh.sheet_normals[v];
-  return s[0].dot(face) >= s[1].dot(face) ? s[0] : s[1];
+  return s[0].dot(face) >= s[1].dot(face) ? 0 : 1;
+}
+// The normal to shade corner k of triangle t with: normals[t[k]], or at a crease vertex its
+// sheet's (corner_sheet).
+inline Vec3 corner_normal(const TriangleMesh& mesh, const Eigen::Vector3i& t, int k, const Vec3& face) {
+  const int s = corner_sheet(mesh, t, k, face);
+  return s < 0 ? mesh.normals[t[k]] : mesh.sheet_normals[t[k]][s];
 }
 
 // Settings of the polygonizer.
@@ -74,8 +83,9 @@ struct CreaseStats {
 CreaseStats refine_creases(const Field& field, TriangleMesh& mesh, const CreaseRefinement& settings = {});
 
 // For files, which hold one normal per vertex: each crease vertex (sheet_normals) is split into
-// one vertex per sheet, at the same place, with that sheet's normal (and the same uv), and each
-// triangle takes the copy its corner_normal picks; sheet_normals is then emptied. The mesh stays
+// one vertex per sheet, at the same place, with that sheet's normal (and uv: sheet_uvs when set),
+// and each
+// triangle takes the copy its corner_sheet picks; sheet_normals and sheet_uvs are then emptied. The mesh stays
 // closed in its positions but is no longer welded along the creases.
 void split_creases(TriangleMesh& mesh);
 

@@ -94,6 +94,9 @@ struct TextureLayer {
   // ascending; the other vertices weigh 0. nullptr: one entry per vertex.
   const std::vector<int>* points = nullptr;
   bool periodic_v = false;  // with periodic_u: v wraps too (torus supports)
+  // A one-layer mesh's crease vertices' uvs per side (TriangleMesh::sheet_uvs), picked per
+  // triangle by corner_sheet; nullptr: none.
+  const std::vector<std::array<Vec2, 2>>* sheet_uvs = nullptr;
 
   // Vertex v's (u,v), from `mesh_uvs` when `uvs` is nullptr; (0, 0) where a sparse layer has none.
   Vec2 uv(const std::vector<Vec2>& mesh_uvs, int v) const;

@@ -184,6 +184,16 @@ struct FaultStats {
 FaultStats refine_faults(const Scene& scene, const Field& field, double time, TriangleMesh& mesh,
                          TexturingResult& texturing, const FaultRefinement& settings);
 
+// Each side's own texture coordinates at the crease vertices of a one-layer textured mesh
+// (refine_creases): the mapping may jump across a crease (the sheets' fields differ, and so do
+// transform-blend's one-hot transforms), and one uv per vertex would smear the other side's over
+// the triangles next to it. One particle per side starts just inside a triangle of that side
+// (a thousandth of the way to its centroid, projected onto S); the results go to
+// mesh.sheet_uvs and their counts into `texturing`. Does nothing without crease vertices, or
+// for several layers (color-blend).
+void trace_sheet_uvs(const Scene& scene, const Field& field, double time, TriangleMesh& mesh,
+                     TexturingResult& texturing, const Progress& progress = {});
+
 // Stretch of the texture map (Sander et al. 2001), DESIGN §2 "Quality measures".
 struct StretchMeasures {
   double l2 = 0;              // area-weighted RMS of √((Γ²+γ²)/2), normalized so 1 is ideal

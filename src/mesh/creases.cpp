@@ -167,27 +167,37 @@ CreaseStats refine_creases(const Field& field, TriangleMesh& mesh, const CreaseR
 void split_creases(TriangleMesh& mesh) {
   if (mesh.sheet_normals.empty()) return;
   const std::size_t n = mesh.positions.size();
+  const bool uvs = !mesh.uvs.empty(), sheet_uvs = uvs && mesh.sheet_uvs.size() == n;
   std::vector<int> second(n, -1);  // each crease vertex's copy for its second sheet
+  std::vector<char> first(n, 0);   // whether a triangle keeps the vertex itself, for sheet 0
   for (Eigen::Vector3i& t : mesh.triangles) {
     const auto& p = mesh.positions;
     Vec3 face = (p[t[1]] - p[t[0]]).cross(p[t[2]] - p[t[0]]);  // oriented as the renderer does
     if (face.dot(mesh.normals[t[0]] + mesh.normals[t[1]] + mesh.normals[t[2]]) < 0) face = -face;
     for (int k = 0; k < 3; ++k) {
       const int v = t[k];
-      if (v >= static_cast<int>(n) || mesh.sheet_normals[v][0].isZero()) continue;
-      if (corner_normal(mesh, t, k, face) == mesh.sheet_normals[v][0]) continue;  // the vertex keeps sheet 0
+      if (v >= static_cast<int>(n)) continue;
+      const int sheet = corner_sheet(mesh, t, k, face);
+      if (sheet <= 0) {
+        first[v] = 1;
+        continue;
+      }
       if (second[v] < 0) {
         second[v] = static_cast<int>(mesh.positions.size());
         mesh.positions.push_back(mesh.positions[v]);
         mesh.normals.push_back(mesh.sheet_normals[v][1]);
-        if (!mesh.uvs.empty()) mesh.uvs.push_back(mesh.uvs[v]);
+        if (uvs) mesh.uvs.push_back(sheet_uvs ? mesh.sheet_uvs[v][1] : mesh.uvs[v]);
       }
       t[k] = second[v];
     }
   }
-  for (std::size_t v = 0; v < n; ++v)
-    if (!mesh.sheet_normals[v][0].isZero()) mesh.normals[v] = mesh.sheet_normals[v][0];
+  for (std::size_t v = 0; v < n; ++v) {
+    if (mesh.sheet_normals[v][0].isZero()) continue;
+    mesh.normals[v] = mesh.sheet_normals[v][0];
+    if (sheet_uvs && first[v]) mesh.uvs[v] = mesh.sheet_uvs[v][0];
+  }
   mesh.sheet_normals.clear();
+  mesh.sheet_uvs.clear();
 }
 
 }  // namespace blobtex

@@ -211,7 +211,10 @@ const TriangleMesh& for_file(const TriangleMesh& mesh, const Eigen::Quaterniond*
 // rotation, offset; not its wrap, which is the sampler's): after the split, so that each
 // triangle's uvs stay continuous. `scale` halves them for OBJ's mirrored tiles (mirror_tiles).
 TriangleMesh placed(const Scene& scene, const TexturedMesh& textured, double scale, const Eigen::Quaterniond* turn) {
-  TriangleMesh split = split_seams(textured.mesh, textured.periodic, textured.poles, textured.periodic_v);
+  // Creases first: their per-side copies carry each side's uv (sheet_uvs), which the seams then split by.
+  std::optional<TriangleMesh> creased;
+  if (!textured.mesh.sheet_normals.empty()) split_creases(creased.emplace(textured.mesh));
+  TriangleMesh split = split_seams(creased ? *creased : textured.mesh, textured.periodic, textured.poles, textured.periodic_v);
   const std::string* name = texture_name(textured);
   const UvPlacement placement = placement_of(scene, name, textured.time);
   for (Vec2& uv : split.uvs) uv = scale * placement(uv);

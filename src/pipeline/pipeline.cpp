@@ -63,6 +63,7 @@ TexturedMesh build_textured_mesh(const Scene& scene, const PipelineSettings& set
   refine.levels = settings.refine.value_or(scene.mesh.refine);
   refine.progress.cancel = settings.progress.cancel;
   out.faults = refine_faults(scene, field, settings.time, out.mesh, out.texturing, refine);
+  trace_sheet_uvs(scene, field, settings.time, out.mesh, out.texturing, settings.progress);
   out.times.refine = out.faults.seconds;
   out.textured = true;
   if (out.texturing.layers.size() == 1) {  // one uv set: it is the mesh's own
@@ -88,6 +89,8 @@ RasterInput raster_input(const Scene& scene, const TexturedMesh& mesh, const Tex
     layer.periodic_u = l.periodic;
     layer.poles = l.poles;
     layer.periodic_v = l.periodic_v;
+    if (mesh.texturing.layers.size() == 1 && mesh.mesh.sheet_uvs.size() == mesh.mesh.positions.size())
+      layer.sheet_uvs = &mesh.mesh.sheet_uvs;
     input.layers.push_back(layer);
   }
   return input;

@@ -19,11 +19,13 @@ void gather_attributes(const Frame& f, int t, std::span<const int> ids, double* 
   const int m = 3 + 3 * int(ids.size());
   const auto& sheets = f.mesh->sheet_normals;
   Vec3 face = Vec3::Zero();  // oriented by the vertex normals, as facing() does
+  int side[3] = {-1, -1, -1};
   if (!sheets.empty()) {
     const auto& p = f.mesh->positions;
     face = (p[tri[1]] - p[tri[0]]).cross(p[tri[2]] - p[tri[0]]);
     if (f.has_normals && face.dot(f.mesh->normals[tri[0]] + f.mesh->normals[tri[1]] + f.mesh->normals[tri[2]]) < 0)
       face = -face;
+    for (int k = 0; k < 3; ++k) side[k] = corner_sheet(*f.mesh, tri, k, face);
   }
   for (int k = 0; k < 3; ++k) {
     const Vec3 n = f.has_normals ? corner_normal(*f.mesh, tri, k, face) : Vec3::Zero();
@@ -33,6 +35,9 @@ void gather_attributes(const Frame& f, int t, std::span<const int> ids, double* 
     const TextureLayer& layer = f.input->layers[size_t(ids[j])];
     const std::vector<Vec2>& mesh_uvs = f.mesh->uvs;
     std::array<Vec2, 3> uv{layer.uv(mesh_uvs, tri[0]), layer.uv(mesh_uvs, tri[1]), layer.uv(mesh_uvs, tri[2])};
+    if (layer.sheet_uvs)
+      for (int k = 0; k < 3; ++k)
+        if (side[k] >= 0) uv[k] = (*layer.sheet_uvs)[size_t(tri[k])][size_t(side[k])];
     if (layer.periodic_u) unwrap_triangle_uv(uv, layer.poles, layer.periodic_v);
     for (int k = 0; k < 3; ++k) {
       double* a = out + k * m + 3 + 3 * j;
