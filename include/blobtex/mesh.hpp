@@ -62,7 +62,7 @@ TriangleMesh polygonize(const Field& field, const PolygonizeSettings& settings, 
 
 // Settings of refine_creases.
 struct CreaseRefinement {
-  int bisections = 24;                  // halvings of the bracket about an edge's crease point
+  int bisections = 24;                  // halvings of the bracket about where an edge changes sheet
   Progress progress;                    // cancel only
 };
 
@@ -75,11 +75,13 @@ struct CreaseStats {
 
 // Puts the sharp creases of union, intersection and difference on the mesh. Marching cubes cuts
 // across a crease and leaves it as a sawtooth; here each edge whose ends lie on different sheets
-// (Field::sheet) gets a vertex at the crease, found by bisecting the edge with every trial point
-// projected onto S, and its triangles are split there, so consecutive crease points are joined
-// by edges and the crease becomes a clean polyline. The new vertices' normals are the two
-// sheets' mean, and each keeps both in sheet_normals, so that shading stays sharp. Keeps the mesh watertight and oriented; call it before texturing (it adds
-// positions and normals only). Does nothing for a model without one-hot operators.
+// (Field::sheet) gets a vertex at the crease, where both sheets' own fields (the one-hot choices
+// held as at either end) equal iso, found by Gauss–Newton from where the edge changes sheet, and
+// its triangles are split there, so consecutive crease points are joined by edges and the crease
+// becomes a clean polyline. A new vertex's normal is the two sheets' mean and it keeps both in
+// sheet_normals, so that shading stays sharp; one that would fold a triangle is held back towards
+// its edge. Keeps the mesh watertight and oriented; call it before texturing (it adds positions
+// and normals only). Does nothing for a model without one-hot operators.
 CreaseStats refine_creases(const Field& field, TriangleMesh& mesh, const CreaseRefinement& settings = {});
 
 // For files, which hold one normal per vertex: each crease vertex (sheet_normals) is split into

@@ -63,7 +63,7 @@ CreasePoint crease_point(const Field& field, const Vec3& a, const Vec3& b, std::
   const double along = std::clamp((x - a).dot(b - a) / (length * length), 0.0, 1.0);
   if (!x.allFinite() || !on_sheet(fa) || !on_sheet(fb) || !on_sheet(f) || (x - (a + along * (b - a))).norm() > length)
     return {};
-  // The two sheets' normals meet at the crease: each shades its own side, their mean goes to files.
+  // The two sheets' normals meet at the crease: each shades its own side; their mean is the vertex's.
   const Vec3 na = -fa.gradient.normalized(), nb = -fb.gradient.normalized(), n = na + nb;
   if (!(n.norm() > 1e-9)) return {};  // sheets facing apart: a knife edge
   CreasePoint p;
