@@ -727,6 +727,46 @@ TEST(Seams, CapsuleTipsFlatCapsAreDegenerateNotHugeStretch) {
   EXPECT_LT(s.linf, 100);
 }
 
+// Figure 3's fault: refinement halves the triangles across it four times, which multiplied the
+// flipped count (222 to 1 787) though the folds shrank. Now the triangles still across the fault
+// are counted apart, and the folded share of the area falls (0.014 to 0.002 at this writing).
+TEST(Stretch, RefinementShrinksTheFoldsAndSetsTheFaultApart) {
+  const Scene scene = load_scene(std::string(BLOBTEX_SOURCE_DIR) + "/scenes/paper/fig03.json");
+  const auto stretch = [&](int levels) {
+    PipelineSettings settings;
+    settings.refine = levels;
+    const TexturedMesh t = build_textured_mesh(scene, settings);
+    const std::vector<StretchMeasures> s = texture_stretch(t);
+    EXPECT_EQ(s.size(), 1u);
+    EXPECT_EQ(s[0].measured + s[0].fault + s[0].seam + s[0].degenerate, static_cast<long long>(t.mesh.triangles.size()));
+    EXPECT_EQ(s[0].fault, static_cast<long long>(t.faults.straddling.size()));
+    return s[0];
+  };
+  const StretchMeasures plain = stretch(0), refined = stretch(4);
+  EXPECT_EQ(plain.fault, 0);
+  EXPECT_GT(refined.fault, 100);
+  EXPECT_GT(plain.flipped_area, 0.005);
+  EXPECT_LT(refined.flipped_area, 0.5 * plain.flipped_area);
+}
+
+// Color-blend's stats: a stretch per part, named as in the file.
+TEST(Stretch, ColorBlendIsMeasuredPerPart) {
+  const Scene scene = load_scene(std::string(BLOBTEX_SOURCE_DIR) + "/scenes/paper/fig05.json");
+  const TexturedMesh t = build_textured_mesh(scene, PipelineSettings{});
+  const std::vector<StretchMeasures> s = texture_stretch(t);
+  ASSERT_EQ(s.size(), t.texturing.layers.size());
+  ASSERT_EQ(s.size(), 2u);
+  long long measured = 0;
+  for (const StretchMeasures& part : s) {
+    EXPECT_GT(part.measured, 100);
+    EXPECT_GT(part.l2, 1);
+    EXPECT_LT(part.l2, 10);
+    measured += part.measured + part.seam + part.degenerate;
+  }
+  // Each triangle has one dominating part at most (two at α = ½ exactly).
+  EXPECT_LE(measured, static_cast<long long>(t.mesh.triangles.size()));
+}
+
 // A binary PLY's vertex element (float properties only, as blobtex writes them): one row of
 // values per vertex, and the property names.
 struct PlyVertices {

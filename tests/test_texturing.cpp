@@ -353,6 +353,75 @@ TEST(Stretch, TrianglesOfNegligibleUvAreaCountAsDegenerate) {
   EXPECT_NEAR(scaled.l2, 1, 1e-9);
 }
 
+// Triangles that fault refinement left across a fault (FaultStats::straddling) are counted apart,
+// as seam triangles are: their uvs interpolate over a jump, which no map's stretch should include.
+TEST(Stretch, TrianglesLeftAcrossAFaultAreCountedApart) {
+  TriangleMesh m;
+  m.positions = {{0, 0, 0}, {1, 0, 0}, {0, 1, 0}, {0, 0, 1}, {1, 0, 1}, {0, 1, 1}};
+  m.uvs = {{0, 0}, {1, 0}, {0, 1}, {0, 0}, {40, 0}, {0, -1}};  // the second: stretched 40×, folded
+  m.triangles = {{0, 1, 2}, {3, 4, 5}};
+  const StretchMeasures all = measure_stretch(m, false, false);
+  EXPECT_EQ(all.measured, 2);
+  EXPECT_EQ(all.flipped, 1);
+  EXPECT_NEAR(all.conformal_max, 40, 1e-9);
+  const std::vector<int> fault = {1};
+  const StretchMeasures s = measure_stretch(m, false, false, false, fault);
+  EXPECT_EQ(s.fault, 1);
+  EXPECT_EQ(s.measured, 1);
+  EXPECT_EQ(s.flipped, 0);
+  EXPECT_DOUBLE_EQ(s.flipped_area, 0);
+  EXPECT_DOUBLE_EQ(s.area, 0.5);
+  EXPECT_NEAR(s.l2, 1, 1e-12);
+  EXPECT_NEAR(s.conformal_max, 1, 1e-12);
+}
+
+// A fold's share of the area does not depend on how finely it is cut: 1 of 4 equal triangles
+// folded is a quarter, as one of the two halves of that quarter would be.
+TEST(Stretch, FlippedAreaIsTheFoldedShareOfTheMeasuredArea) {
+  TriangleMesh m;
+  for (int i = 0; i < 4; ++i) {
+    const double z = i;
+    const int b = static_cast<int>(m.positions.size());
+    m.positions.insert(m.positions.end(), {{0, 0, z}, {1, 0, z}, {0, 1, z}});
+    m.uvs.insert(m.uvs.end(), {{0, 0}, {1, 0}, {0, i == 3 ? -1.0 : 1.0}});
+    m.triangles.push_back({b, b + 1, b + 2});
+  }
+  const StretchMeasures s = measure_stretch(m, false, false);
+  EXPECT_EQ(s.flipped, 1);
+  EXPECT_FALSE(s.mirrored);
+  EXPECT_DOUBLE_EQ(s.flipped_area, 0.25);
+  EXPECT_DOUBLE_EQ(s.area, 2);
+}
+
+// Color-blend: each layer is measured where it dominates (mean α ≥ ½ over a triangle whose
+// corners it all holds), with its own uvs. Layer 1 maps its triangle stretched 2× along u:
+// Γ = 1, γ = ½ (uv → 3D), so Γ/γ = 2.
+TEST(Stretch, EachLayerIsMeasuredWhereItDominates) {
+  TriangleMesh m;
+  m.positions = {{0, 0, 0}, {1, 0, 0}, {0, 1, 0}, {0, 0, 1}, {1, 0, 1}, {0, 1, 1}};
+  m.triangles = {{0, 1, 2}, {3, 4, 5}};
+  TexturingResult t;
+  UvLayer dense;
+  dense.periodic = false;
+  dense.uvs = {{0, 0}, {1, 0}, {0, 1}, {0, 0}, {1, 0}, {0, 1}};
+  dense.weights = {1, 1, 1, 0.2f, 0.2f, 0.2f};
+  UvLayer sparse;
+  sparse.periodic = false;
+  sparse.sparse = true;
+  sparse.points = {2, 3, 4, 5};  // corner 2 of the first triangle too, at weight 0
+  sparse.uvs = {{9, 9}, {0, 0}, {2, 0}, {0, 1}};
+  sparse.weights = {0, 0.8f, 0.8f, 0.8f};
+  t.layers = {dense, sparse};
+  const std::vector<StretchMeasures> s = measure_layer_stretch(m, t);
+  ASSERT_EQ(s.size(), 2u);
+  EXPECT_EQ(s[0].measured, 1);
+  EXPECT_NEAR(s[0].conformal_mean, 1, 1e-12);
+  EXPECT_EQ(s[1].measured, 1);
+  EXPECT_NEAR(s[1].conformal_mean, 2, 1e-12);
+  EXPECT_NEAR(s[1].conformal_max, 2, 1e-12);
+  EXPECT_DOUBLE_EQ(s[1].area, 0.5);
+}
+
 // A scene without texturing whose primitives carry their own supports most likely meant
 // color-blend: rendering's refusal asks. Without such supports it does not.
 TEST(Texturing, RequireTexturingAsksForColorBlendWhenThePrimitivesCarrySupports) {

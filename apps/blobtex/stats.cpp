@@ -18,6 +18,12 @@ namespace {
 
 nlohmann::json vec(const Vec3& v) { return {v.x(), v.y(), v.z()}; }
 
+nlohmann::json stretch_json(const StretchMeasures& s) {
+  return {{"l2", s.l2}, {"linf", s.linf}, {"conformal_mean", s.conformal_mean}, {"conformal_max", s.conformal_max},
+          {"flipped", s.flipped}, {"flipped_area", s.flipped_area}, {"mirrored", s.mirrored}, {"seam_triangles", s.seam}, {"fault_triangles", s.fault},
+          {"degenerate", s.degenerate}, {"measured", s.measured}, {"area", s.area}};
+}
+
 nlohmann::json collect(const Scene& scene, const TexturedMesh& m, double time) {
   using nlohmann::json;
   const MeshMeasures mm = measure(m.mesh);
@@ -61,12 +67,37 @@ nlohmann::json collect(const Scene& scene, const TexturedMesh& m, double time) {
                     {"collapsed", b.collapsed}};
     }
     j["ghosting"] = ghosting(m.mesh, m.texturing, load_textures(scene));
-    const StretchMeasures s = measure_stretch(m.mesh, m.periodic, m.poles, m.periodic_v);
-    if (m.texturing.layers.size() == 1) j["stretch"] = {{"l2", s.l2}, {"linf", s.linf}, {"conformal_mean", s.conformal_mean},
-                    {"conformal_max", s.conformal_max}, {"flipped", s.flipped}, {"mirrored", s.mirrored},
-                    {"seam_triangles", s.seam}, {"degenerate", s.degenerate}};
+    const std::vector<StretchMeasures> stretch = texture_stretch(m);
+    if (m.texturing.layers.size() == 1) {
+      j["stretch"] = stretch_json(stretch[0]);
+    } else {
+      const std::vector<const Node*> nodes = primitives_depth_first(scene.model);
+      for (std::size_t l = 0; l < stretch.size(); ++l) {
+        json part = stretch_json(stretch[l]);
+        const int i = m.texturing.layers[l].primitive;
+        part["primitive"] = i;
+        if (i >= 0 && i < static_cast<int>(nodes.size()))
+          part["name"] = nodes[i]->name, part["pointer"] = nodes[i]->pointer;
+        j["stretch_per_part"].push_back(part);
+      }
+    }
   }
   return j;
+}
+
+// A color blend's stretch, a line per part.
+void print_parts_stretch(const nlohmann::json& parts) {
+  std::printf("stretch per part%22s %8s %8s %9s %9s %8s %8s %9s\n", "", "l2", "linf", "conf_mean", "conf_max", "flipped",
+              "seam", "measured");
+  for (const auto& p : parts) {
+    std::string who = p.contains("name") && !p["name"].get<std::string>().empty()
+                          ? "'" + p["name"].get<std::string>() + "'"
+                          : "primitive " + std::to_string(p["primitive"].get<int>());
+    if (p.contains("pointer")) who += " (" + p["pointer"].get<std::string>() + ")";
+    std::printf("  %-36.36s %8.4g %8.4g %9.4g %9.4g %8lld %8lld %9lld\n", who.c_str(), p["l2"].get<double>(),
+                p["linf"].get<double>(), p["conformal_mean"].get<double>(), p["conformal_max"].get<double>(),
+                p["flipped"].get<long long>(), p["seam_triangles"].get<long long>(), p["measured"].get<long long>());
+  }
 }
 
 void print_text(const nlohmann::json& j) {
@@ -99,6 +130,7 @@ void print_text(const nlohmann::json& j) {
       }
     }
   }
+  if (j.contains("stretch_per_part")) print_parts_stretch(j["stretch_per_part"]);
 }
 
 }  // namespace

@@ -86,9 +86,9 @@ CreaseStats refine_creases(const Field& field, TriangleMesh& mesh, const CreaseR
 
 // For files, which hold one normal per vertex: each crease vertex (sheet_normals) is split into
 // one vertex per sheet, at the same place, with that sheet's normal (and uv: sheet_uvs when set),
-// and each
-// triangle takes the copy its corner_sheet picks; sheet_normals and sheet_uvs are then emptied. The mesh stays
-// closed in its positions but is no longer welded along the creases.
+// and each triangle takes the copy its corner_sheet picks (triangles keep their order);
+// sheet_normals and sheet_uvs are then emptied. The mesh stays closed in its positions but is no
+// longer welded along the creases.
 void split_creases(TriangleMesh& mesh);
 
 // Topological and geometric measures of a mesh.

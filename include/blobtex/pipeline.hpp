@@ -53,6 +53,12 @@ struct TexturedMesh {
 // of the mapping (refine_faults, mesh.refine levels).
 TexturedMesh build_textured_mesh(const Scene& scene, const PipelineSettings& settings);
 
+// The stretch of a textured mesh's map as its renders and files show it: for one uv set, over the
+// mesh with its crease vertices split per side (each side's own uv; split_creases) and the
+// triangles fault refinement left across a fault counted apart; for a color blend, one entry per
+// layer (measure_layer_stretch). Empty when the mesh is not textured.
+std::vector<StretchMeasures> texture_stretch(const TexturedMesh& mesh);
+
 // Why particles of `mesh` were lost, when the scene shows a likely cause, else "" (single,
 // transform-blend): a plane support with the surface on both sides of it and a direction other
 // than inward (auto sends the particles behind it away); else a surface with handles (genus ≥ 1,

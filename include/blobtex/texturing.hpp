@@ -173,6 +173,10 @@ struct FaultStats {
   long long tested = 0;           // edges whose midpoint got a particle
   long long split = 0;            // edges halved
   long long vertices_added = 0;
+  // Triangles left across a fault when the levels or the budget ran out (an edge the next level
+  // would test: a new end, no lost end, its spread above the screen), ascending. Their uvs
+  // interpolate over the jump however small they are; the stretch measures count them apart.
+  std::vector<int> straddling;
   double seconds = 0;
 };
 
@@ -201,8 +205,13 @@ struct StretchMeasures {
   double conformal_mean = 0;  // area-weighted mean of Γ/γ
   double conformal_max = 0;
   long long flipped = 0;      // folded triangles: uv orientation opposite to the map's dominant one
+  double flipped_area = 0;    // their share of the measured area (a count grows as refinement
+                              // halves the triangles along a fold; the share does not)
   bool mirrored = false;      // the dominant uv orientation is opposite to the outward winding
   long long seam = 0;         // triangles straddling the seam (unwrapped, counted apart)
+  long long fault = 0;        // triangles left across a fault of the mapping (counted apart)
+  long long measured = 0;     // triangles that went into the measures
+  double area = 0;            // their 3D area
   long long degenerate = 0;   // triangles with zero or negligible uv area (excluded; see measure_stretch)
   // A triangle's uv area is negligible below this fraction of its 3D area times the mesh's mean
   // uv/3D area ratio (so the test is free of the scene's and the texture's scales).
@@ -210,7 +219,13 @@ struct StretchMeasures {
 };
 // `mesh.uvs` per vertex; periodic: whether u wraps (seam triangles are unwrapped and counted);
 // poles: the sphere pole rule, as in split_seams; periodic_v: v wraps too (torus). Triangles of zero
-// or negligible uv area (StretchMeasures::kNegligibleArea) are counted as degenerate and left out.
-StretchMeasures measure_stretch(const TriangleMesh& mesh, bool periodic, bool poles, bool periodic_v = false);
+// or negligible uv area (StretchMeasures::kNegligibleArea) are counted as degenerate and left out;
+// so are those listed in `fault` (ascending triangle indices: FaultStats::straddling).
+StretchMeasures measure_stretch(const TriangleMesh& mesh, bool periodic, bool poles, bool periodic_v = false,
+                                std::span<const int> fault = {});
+// The stretch of each layer of a color blend (texturing.layers, over mesh's positions), measured
+// over the triangles where the layer holds every corner and dominates (its weights' mean ≥ ½):
+// where the part shows its own texture. One entry per layer, in order.
+std::vector<StretchMeasures> measure_layer_stretch(const TriangleMesh& mesh, const TexturingResult& texturing);
 
 }  // namespace blobtex

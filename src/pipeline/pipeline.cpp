@@ -75,6 +75,14 @@ TexturedMesh build_textured_mesh(const Scene& scene, const PipelineSettings& set
   return out;
 }
 
+std::vector<StretchMeasures> texture_stretch(const TexturedMesh& mesh) {
+  if (!mesh.textured) return {};
+  if (mesh.texturing.layers.size() != 1) return measure_layer_stretch(mesh.mesh, mesh.texturing);
+  TriangleMesh sides = mesh.mesh;  // split_creases keeps the triangles' order, so `straddling` holds
+  split_creases(sides);
+  return {measure_stretch(sides, mesh.periodic, mesh.poles, mesh.periodic_v, mesh.faults.straddling)};
+}
+
 RasterInput raster_input(const Scene& scene, const TexturedMesh& mesh, const TextureSet& textures) {
   RasterInput input;
   input.mesh = &mesh.mesh;

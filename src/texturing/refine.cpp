@@ -108,6 +108,23 @@ std::unordered_map<std::uint64_t, int> keep_nonlinear(const std::vector<std::uin
   return mid;
 }
 
+// The active triangles with an edge the next level would test, ascending.
+std::vector<int> straddling(const TriangleMesh& mesh, const TexturingResult& texturing, const std::vector<int>& active,
+                            int fresh, double threshold) {
+  const std::vector<std::uint64_t> across = fault_candidates(mesh, texturing, active, fresh, threshold);
+  std::vector<int> out;
+  for (int f : active) {
+    const auto& t = mesh.triangles[f];
+    for (int c = 0; c < 3; ++c)
+      if (std::binary_search(across.begin(), across.end(), edge_key(t[c], t[(c + 1) % 3]))) {
+        out.push_back(f);
+        break;
+      }
+  }
+  std::sort(out.begin(), out.end());
+  return out;
+}
+
 }  // namespace
 
 FaultStats refine_faults(const Scene& scene, const Field& field, double time, TriangleMesh& mesh,
@@ -126,11 +143,13 @@ FaultStats refine_faults(const Scene& scene, const Field& field, double time, Tr
   for (std::size_t f = 0; f < active.size(); ++f) active[f] = static_cast<int>(f);
   int fresh = 0;  // vertices from this index on were added by the previous level
   const double budget = settings.budget * static_cast<double>(mesh.positions.size());
-  for (int level = 0; level < settings.levels && threshold > 0; ++level) {
+  bool settled = threshold <= 0;  // whether the last level found no edge still across a fault
+  for (int level = 0; level < settings.levels && !settled; ++level) {
     if (static_cast<double>(stats.vertices_added) > budget) break;
     settings.progress.check();
     const std::vector<std::uint64_t> candidates = fault_candidates(mesh, texturing, active, fresh, threshold);
-    if (candidates.empty()) break;
+    settled = candidates.empty();
+    if (settled) break;
 
     std::vector<Vec3> points(candidates.size()), normals(candidates.size());
     tbb::parallel_for(std::size_t(0), candidates.size(),
@@ -143,13 +162,15 @@ FaultStats refine_faults(const Scene& scene, const Field& field, double time, Tr
 
     const std::unordered_map<std::uint64_t, int> mid =
         keep_nonlinear(candidates, points, normals, traced, settings, mesh, texturing);
-    if (mid.empty()) break;
+    settled = mid.empty();
+    if (settled) break;
     fresh = static_cast<int>(mesh.positions.size() - mid.size());
     active = split_triangles(mesh, active, mid);
     stats.split += static_cast<long long>(mid.size());
     stats.vertices_added += static_cast<long long>(mid.size());
     ++stats.levels;
   }
+  if (!settled && stats.levels > 0) stats.straddling = straddling(mesh, texturing, active, fresh, threshold);
   stats.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   return stats;
 }
