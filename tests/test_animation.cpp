@@ -166,6 +166,40 @@ TEST(Sliding, RigidMotionOfALonePrimitiveIsZero) {
   EXPECT_GT(fixed.mean, 10);
 }
 
+// A support that follows a node away from the identity at the start (here the whole model, keyed
+// from x = −2): the blend methods carry it with each primitive, whose motion already holds the
+// node's, so the comparison must not place it by the node as well (it did: at x = −4, where no
+// particle reached it, and the three blend rows were "unavailable"). Rigid motion: nothing slides.
+TEST(Sliding, BlendMethodsCompareOnASupportThatFollowsAMovedNode) {
+  const Scene scene = parse_scene(R"({"blobtex": 1, "textures": {"c": {"checker": {}}},
+    "model": {"name": "bottle", "keys": [{"time": 0, "translate": [-2, 0, 0]},
+                                         {"time": 1, "translate": [2, 0, 0], "rotate": {"axis": [0, 0, 1], "degrees": 60}}],
+              "blend": [{"segment": {"a": [0, 0, -1], "b": [0, 0, 1], "radius": 1.5}},
+                        {"point": {"center": [0, 0, 1.6], "radius": 1.2}}]},
+    "texturing": {"follow": "bottle", "support": {"cylinder": {"center": [0, 0, 0], "axis": [0, 0, 1], "radius": 0.4, "height": 3}},
+                  "texture": "c"},
+    "animation": {"frames": 3}})",
+                                  "follow.json");
+  SlidingSettings s;
+  s.resolution = 24;
+  s.max_points = 200;
+  const std::vector<MethodReport> r = compare_methods(scene, comparison_variants(scene), s);
+  int blends = 0;
+  for (const MethodReport& m : r) {
+    SCOPED_TRACE(m.variant.label);
+    ASSERT_TRUE(m.available) << m.error;
+    EXPECT_GT(m.sliding.samples, 100);
+    if (m.variant.fixed_support && m.variant.method == Method::single) {
+      EXPECT_GT(m.sliding.mean, 10);  // held still while the bottle moves 4 units
+      continue;
+    }
+    blends += m.variant.method == Method::color_blend || m.variant.method == Method::transform_blend;
+    if (m.variant.method == Method::projection || m.variant.method == Method::solid) continue;  // no follow there
+    EXPECT_LT(m.sliding.max, 0.05);  // texels: the carried points' projection onto S(t), 0.008 here
+  }
+  EXPECT_EQ(blends, 3);
+}
+
 // Texture keys move the texture itself over the surface, and the sliding measure counts it: a
 // lone blob in a concentric sphere (a still mapping) under a texture whose offset runs u from 0
 // to 0.25 over the animation slides by 0.25·t·sin(πv)·width texels at a point of latitude v.

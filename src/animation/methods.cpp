@@ -55,7 +55,11 @@ Scene with_method(const Scene& scene, const MethodVariant& v) {
   if (v.fixed_support && s.texturing.support) {
     const double t0 = animation_of(s).start;
     SupportSpec& spec = *s.texturing.support;
-    const Affine carrier = s.texturing.follow
+    // A global method holds the support where it is at t0 in the world (carried by the followed
+    // node then). The blend methods read it in the scene's rest coordinates and carry it with each
+    // primitive, whose motion already holds the followed node's: only its own keys are held.
+    const bool blends = v.method == Method::color_blend || v.method == Method::transform_blend;
+    const Affine carrier = s.texturing.follow && !blends
                                ? node_to_world(s.model, find_node(s.model, *s.texturing.follow), t0)
                                : Affine::Identity();
     TransformSpec held;
