@@ -200,6 +200,47 @@ TEST(Sliding, BlendMethodsCompareOnASupportThatFollowsAMovedNode) {
   EXPECT_EQ(blends, 3);
 }
 
+// A drop that comes out of a blob is sampled from the first frame where it dominates (it used
+// to be left out: only the first frame with any dominated point was sampled, so a method that
+// smeared the drop could score best). A blob buried inside the other dominates nowhere: named.
+TEST(Sliding, APartIsSampledFromTheFrameItFirstDominates) {
+  const Scene scene = parse_scene(R"({"blobtex": 1, "textures": {"c": {"checker": {}}},
+    "model": {"blend": [{"name": "top", "point": {"center": [0, 0, 0], "radius": 2}},
+                        {"name": "drop", "point": {"center": [0, 0, -0.3], "radius": 1},
+                         "keys": [{"time": 0}, {"time": 1, "translate": [0, 0, -3.2]}]},
+                        {"name": "core", "point": {"center": [0, 0, 0.2], "radius": 0.3}}]},
+    "texturing": {"method": "transform-blend", "support": {"sphere": {"center": [0, 0, 0], "radius": 0.5}}, "texture": "c"},
+    "mesh": {"bounds": {"min": [-3, -3, -6], "max": [3, 3, 3]}},
+    "animation": {"frames": 6}})",
+                                  "drop.json");
+  SlidingSettings s;
+  s.resolution = 32;
+  s.max_points = 300;
+  const SlidingSamples samples = sliding_samples(scene, s);
+  ASSERT_FALSE(samples.points.empty());
+  EXPECT_EQ(samples.first_frame, 0);
+  EXPECT_TRUE(std::is_sorted(samples.frame.begin(), samples.frame.end()));
+  int drop_frame = -1;
+  for (std::size_t k = 0; k < samples.points.size(); ++k) {
+    if (samples.primitive[k] == 1 && drop_frame < 0) drop_frame = samples.frame[k];
+    if (samples.primitive[k] == 1) {
+      EXPECT_EQ(samples.frame[k], drop_frame);  // one reference frame a part
+    }
+  }
+  EXPECT_GT(drop_frame, 0);
+  EXPECT_LT(drop_frame, 5);
+  EXPECT_EQ(samples.unsampled, std::vector<int>{2});
+  const SlidingMeasure m = measure_sliding(scene, samples, s);
+  ASSERT_EQ(m.reference_frames.size(), 2u);
+  EXPECT_EQ(m.reference_frames[1].first, drop_frame);
+  EXPECT_EQ(m.reference_frames[0].second + m.reference_frames[1].second, m.points);
+  EXPECT_EQ(m.unsampled, std::vector<int>{2});
+  // Every point counts once per frame after its own.
+  long long pairs = 0;
+  for (const auto& [frame, points] : m.reference_frames) pairs += static_cast<long long>(points) * (5 - frame);
+  EXPECT_EQ(m.samples + m.skipped, pairs);
+}
+
 // Texture keys move the texture itself over the surface, and the sliding measure counts it: a
 // lone blob in a concentric sphere (a still mapping) under a texture whose offset runs u from 0
 // to 0.25 over the animation slides by 0.25·t·sin(πv)·width texels at a point of latitude v.

@@ -155,6 +155,15 @@ nlohmann::json sliding_json(const Scene& scene, const Options& o, double time) {
     j["first_time"] = x.first_time;
     j["points"] = x.points;
     j["frames"] = x.frames;
+    j["reference_frames"] = nlohmann::json::array();
+    for (const auto& [frame, points] : x.reference_frames)
+      j["reference_frames"].push_back({{"frame", frame}, {"points", points}});
+    j["unsampled"] = nlohmann::json::array();
+    const std::vector<const Node*> nodes = primitives_depth_first(scene.model);
+    for (int i : x.unsampled) {
+      const Node& n = *nodes.at(static_cast<std::size_t>(i));
+      j["unsampled"].push_back({{"primitive", i}, {"name", n.name}, {"pointer", n.pointer}});
+    }
   }
   j["units"] = "texels";
   j["ghosting_time"] = time;
@@ -162,10 +171,26 @@ nlohmann::json sliding_json(const Scene& scene, const Options& o, double time) {
   return j;
 }
 
+// "1400 from frame 0, 100 from frame 7": where the sliding's points were taken.
+std::string reference_frames_text(const nlohmann::json& j) {
+  std::string out;
+  for (const auto& r : j.value("reference_frames", nlohmann::json::array()))
+    out += (out.empty() ? "" : ", ") + std::to_string(r["points"].get<int>()) + " from frame " +
+           std::to_string(r["frame"].get<int>());
+  return out.empty() ? "none" : out;
+}
+
 void print_sliding(const nlohmann::json& j) {
-  std::printf("sliding (texels; points dominated by one primitive from frame %d, %d frames after it; "
+  std::printf("sliding (texels; points dominated by one primitive: %s, each against the frames after it; "
               "ghosting at t = %g)\n",
-              j.value("first_frame", -1), j.value("frames", 0), j["ghosting_time"].get<double>());
+              reference_frames_text(j).c_str(), j["ghosting_time"].get<double>());
+  for (const auto& u : j.value("unsampled", nlohmann::json::array())) {
+    const std::string name = u["name"].get<std::string>();
+    std::printf("  not measured: %s (%s) dominates no point (α > 0.99) at any frame\n",
+                name.empty() ? ("primitive " + std::to_string(u["primitive"].get<int>())).c_str()
+                             : ("'" + name + "'").c_str(),
+                u["pointer"].get<std::string>().c_str());
+  }
   std::printf("  %-26s %10s %10s %10s %10s\n", "method", "mean", "p95", "max", "ghosting");
   for (const auto& m : j["methods"]) {
     const std::string label = m["label"].get<std::string>();

@@ -157,13 +157,19 @@ struct SlidingSettings {
   Progress progress;
 };
 
-// Surface points where one primitive dominates, at the first frame that has any.
+// Surface points where one primitive dominates, each primitive's from the first frame where it
+// dominates any (a part that grows in, or comes apart from a blend, is sampled when it does).
 struct SlidingSamples {
-  std::vector<Vec3> points;      // on S at first_time
+  std::vector<Vec3> points;      // on S at their frame's time
   std::vector<int> primitive;    // the dominant primitive of each
-  int first_frame = -1;          // -1: no frame has a dominated point
+  std::vector<int> frame;        // the frame each was taken at (ascending): its reference
+  int first_frame = -1;          // the earliest of those; -1: no frame has a dominated point
   double first_time = 0;
+  std::vector<int> unsampled;    // primitives that dominate no point at any frame
 };
+// Polygonizes frame after frame until every primitive has dominated somewhere (or the frames run
+// out); the first frame's points are thinned to settings.max_points by an even stride, later
+// frames' newcomers by the same stride.
 SlidingSamples sliding_samples(const Scene& scene, const SlidingSettings& settings);
 
 struct SlidingMeasure {
@@ -173,13 +179,15 @@ struct SlidingMeasure {
   int points = 0, frames = 0;          // frames compared with the first
   int first_frame = -1;
   double first_time = 0;
+  std::vector<std::pair<int, int>> reference_frames;  // (frame, points taken there), ascending
+  std::vector<int> unsampled;          // SlidingSamples::unsampled
   TraceCounts counts;                  // particles traced over all frames
 };
 
-// Carries each sample with its primitive's motion M_i(t)·M_i(t0)⁻¹, projects it onto S(t), maps
-// it by the scene's method (color-blend: the dominant primitive's layer) and measures how far its
-// (u,v) moved from t0, in texels (the texture's scale and rotation applied). InputError when the
-// scene has no animation.
+// Carries each sample with its primitive's motion M_i(t)·M_i(t0)⁻¹ from its own frame's time t0,
+// projects it onto S(t), maps it by the scene's method (color-blend: the dominant primitive's
+// layer) and measures how far its (u,v) moved from t0, in texels (the texture's scale and rotation
+// applied), over the frames after t0. InputError when the scene has no animation.
 SlidingMeasure measure_sliding(const Scene& scene, const SlidingSamples& samples, const SlidingSettings& settings);
 SlidingMeasure measure_sliding(const Scene& scene, const SlidingSettings& settings);
 

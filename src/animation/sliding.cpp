@@ -115,74 +115,103 @@ double percentile(std::vector<double> v, double q) {
 
 }  // namespace
 
+namespace {
+
+// The surface points of `mesh` that one primitive dominates (α > dominance), with that primitive.
+void dominated_points(const Field& field, const TriangleMesh& mesh, double dominance, std::vector<Vec3>& points,
+                      std::vector<int>& primitive) {
+  std::vector<double> alpha(field.primitive_count());
+  for (const Vec3& p : mesh.positions) {
+    field.contributions(p, alpha);
+    const auto best = std::max_element(alpha.begin(), alpha.end());
+    if (best != alpha.end() && *best > dominance) {
+      points.push_back(p);
+      primitive.push_back(static_cast<int>(best - alpha.begin()));
+    }
+  }
+}
+
+// Frame f's points of the primitives not yet sampled, thinned by `stride` (an even stride, so
+// every part is represented by its area), appended to `out`.
+void take_newcomers(const std::vector<Vec3>& points, const std::vector<int>& primitive, std::vector<char>& sampled,
+                    double stride, int f, SlidingSamples& out) {
+  std::vector<std::size_t> fresh;
+  for (std::size_t k = 0; k < points.size(); ++k)
+    if (!sampled[static_cast<std::size_t>(primitive[k])]) fresh.push_back(k);
+  const std::size_t keep = std::max<std::size_t>(1, static_cast<std::size_t>(std::ceil(double(fresh.size()) / stride)));
+  for (std::size_t j = 0; j < keep && j < fresh.size(); ++j) {
+    const std::size_t k = fresh[j * fresh.size() / keep];
+    out.points.push_back(points[k]);
+    out.primitive.push_back(primitive[k]);
+    out.frame.push_back(f);
+  }
+  for (std::size_t k : fresh) sampled[static_cast<std::size_t>(primitive[k])] = 1;
+}
+
+}  // namespace
+
 SlidingSamples sliding_samples(const Scene& scene, const SlidingSettings& settings) {
   const AnimationSettings& anim = require_animation(scene);
   SlidingSamples out;
   PolygonizeSettings poly;
   poly.resolution = settings.resolution.value_or(std::min(scene.mesh.resolution, 64));
   poly.bounds = scene.mesh.bounds;
-  for (int f = 0; f < anim.frames; ++f) {
+  std::vector<char> sampled;
+  int left = -1;      // primitives not yet sampled
+  double stride = 0;  // candidates per kept point, set by the first frame with any
+  for (int f = 0; f < anim.frames && left != 0; ++f) {
     settings.progress.check();
     const double t = anim.time_of_frame(f);
     const Field field(scene.model, scene.iso, t);
-    const TriangleMesh mesh = polygonize(field, poly);
-    std::vector<double> alpha(field.primitive_count());
+    if (left < 0) sampled.assign(static_cast<std::size_t>(field.primitive_count()), 0), left = field.primitive_count();
     std::vector<Vec3> points;
     std::vector<int> primitive;
-    for (const Vec3& p : mesh.positions) {
-      field.contributions(p, alpha);
-      const auto best = std::max_element(alpha.begin(), alpha.end());
-      if (best != alpha.end() && *best > settings.dominance) {
-        points.push_back(p);
-        primitive.push_back(static_cast<int>(best - alpha.begin()));
-      }
-    }
+    dominated_points(field, polygonize(field, poly), settings.dominance, points, primitive);
     if (points.empty()) continue;
-    const std::size_t keep = std::min<std::size_t>(points.size(), std::max(1, settings.max_points));
-    for (std::size_t k = 0; k < keep; ++k) {  // an even stride, so every part is represented
-      const std::size_t i = k * points.size() / keep;
-      out.points.push_back(points[i]);
-      out.primitive.push_back(primitive[i]);
+    if (out.first_frame < 0) {
+      out.first_frame = f;
+      out.first_time = t;
+      stride = std::max(1.0, double(points.size()) / std::max(1, settings.max_points));
     }
-    out.first_frame = f;
-    out.first_time = t;
-    return out;
+    take_newcomers(points, primitive, sampled, stride, f, out);
+    left = static_cast<int>(std::count(sampled.begin(), sampled.end(), 0));
   }
+  for (std::size_t i = 0; i < sampled.size(); ++i)
+    if (!sampled[i]) out.unsampled.push_back(static_cast<int>(i));
   return out;
 }
 
-SlidingMeasure measure_sliding(const Scene& scene, const SlidingSamples& samples, const SlidingSettings& settings) {
-  const AnimationSettings& anim = require_animation(scene);
-  SlidingMeasure m;
-  m.first_frame = samples.first_frame;
-  m.first_time = samples.first_time;
-  m.points = static_cast<int>(samples.points.size());
-  if (samples.first_frame < 0 || samples.points.empty()) return m;
+namespace {
 
-  const Field field0(scene.model, scene.iso, samples.first_time);
+// The samples [begin, end) of one reference frame, measured against every later frame compared.
+void measure_group(const Scene& scene, const SlidingSamples& samples, std::size_t begin, std::size_t end,
+                   const SlidingSettings& settings, const TextureSet& textures, SlidingMeasure& m,
+                   std::vector<double>& distances) {
+  const AnimationSettings& anim = *scene.animation;
+  const int first = samples.frame[begin];
+  const double t0 = anim.time_of_frame(first);
+  const std::span<const Vec3> points(samples.points.data() + begin, end - begin);
+  const std::span<const int> primitive(samples.primitive.data() + begin, end - begin);
+  const Field field0(scene.model, scene.iso, t0);
   TexturingResult result;
-  const std::vector<PointUv> reference =
-      uvs_at(scene, field0, samples.first_time, samples.points, samples.primitive, result);
+  const std::vector<PointUv> reference = uvs_at(scene, field0, t0, points, primitive, result);
   m.counts.add(result.counts);
-  const TextureSet textures = load_textures(scene);  // for their sizes
-
-  const std::vector<int> frames = compared_frames(samples.first_frame, anim.frames, settings.max_frames);
-  m.frames = static_cast<int>(frames.size());
-  std::vector<double> distances;
-  std::vector<Vec3> carried(samples.points.size());
+  const std::vector<int> frames = compared_frames(first, anim.frames, settings.max_frames);
+  if (first == samples.first_frame) m.frames = static_cast<int>(frames.size());
+  std::vector<Vec3> carried(points.size());
   for (std::size_t f = 0; f < frames.size(); ++f) {
     settings.progress.check();
     const double t = anim.time_of_frame(frames[f]);
     const Field field(scene.model, scene.iso, t);
     for (std::size_t k = 0; k < carried.size(); ++k) {
-      const int i = samples.primitive[k];
+      const int i = primitive[k];
       const Affine motion = field.primitive_to_world(i) * field0.primitive_to_world(i).inverse();
-      carried[k] = project_to_surface(field, motion * samples.points[k]);
+      carried[k] = project_to_surface(field, motion * points[k]);
     }
-    const std::vector<PointUv> now = uvs_at(scene, field, t, carried, samples.primitive, result);
+    const std::vector<PointUv> now = uvs_at(scene, field, t, carried, primitive, result);
     m.counts.add(result.counts);
     // The frame's layers name the same textures as the reference's, in the same order.
-    const std::vector<TexelMetric> metric = metrics(scene, result, textures, samples.first_time, t);
+    const std::vector<TexelMetric> metric = metrics(scene, result, textures, t0, t);
     for (std::size_t k = 0; k < now.size(); ++k) {
       if (!reference[k].valid || !now[k].valid) {
         ++m.skipped;
@@ -190,7 +219,29 @@ SlidingMeasure measure_sliding(const Scene& scene, const SlidingSamples& samples
       }
       distances.push_back(metric[now[k].layer](reference[k].uv, now[k].uv));
     }
-    settings.progress(double(f + 1) / double(frames.size()));
+    const double n = double(samples.points.size());
+    settings.progress((double(begin) + double(end - begin) * double(f + 1) / double(frames.size())) / n);
+  }
+}
+
+}  // namespace
+
+SlidingMeasure measure_sliding(const Scene& scene, const SlidingSamples& samples, const SlidingSettings& settings) {
+  require_animation(scene);
+  SlidingMeasure m;
+  m.first_frame = samples.first_frame;
+  m.first_time = samples.first_time;
+  m.points = static_cast<int>(samples.points.size());
+  m.unsampled = samples.unsampled;
+  if (samples.first_frame < 0 || samples.points.empty()) return m;
+  const TextureSet textures = load_textures(scene);  // for their sizes
+  std::vector<double> distances;
+  const std::size_t n = samples.points.size();
+  for (std::size_t begin = 0, end = 0; begin < n; begin = end) {
+    end = begin;
+    while (end < n && samples.frame[end] == samples.frame[begin]) ++end;
+    m.reference_frames.emplace_back(samples.frame[begin], static_cast<int>(end - begin));
+    measure_group(scene, samples, begin, end, settings, textures, m, distances);
   }
   m.samples = static_cast<long long>(distances.size());
   if (distances.empty()) return m;
