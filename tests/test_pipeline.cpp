@@ -1363,3 +1363,61 @@ TEST(Export, BakedAtlasRendersAsTheLayeredMesh) {
   EXPECT_LT(small.far, 2e-3);
   fs::remove(png);
 }
+
+// A texture shows no seam on a support whose u wraps only when its placement steps that seam by
+// whole periods of its wrap (the review's label, keyed to turn 5°, broke along the cylinder's
+// seam: half the band 0.35 of a period above the other).
+TEST(Warnings, ATextureThatCannotWrapItsSupportsSeamIsNamed) {
+  const auto warnings = [](const std::string& texture, const std::string& support) {
+    return texture_seam_warnings(parse_scene(R"({"blobtex": 1, "textures": {"t": {"checker": {}, )" + texture + R"(}},
+        "model": {"point": {"center": [0, 0, 0], "radius": 1}},
+        "texturing": {"support": )" + support + R"(, "texture": "t"}, "animation": {"frames": 2}})", "seam.json"));
+  };
+  const std::string cylinder = R"({"cylinder": {"center": [0, 0, 0], "axis": [0, 0, 1], "radius": 0.5, "height": 2}})";
+  const std::string torus = R"({"torus": {"center": [0, 0, 0], "axis": [0, 0, 1], "major": 0.5, "minor": 0.2}})";
+  const std::string plane = R"({"plane": {"point": [0, 0, 0], "normal": [0, 0, 1], "extent": 1}})";
+  EXPECT_TRUE(warnings(R"("scale": [4, 1.5], "offset": [0.3, 0.1])", cylinder).empty());
+  EXPECT_TRUE(warnings(R"("rotation": 90, "scale": 2)", cylinder).empty());
+  EXPECT_TRUE(warnings(R"("wrap": "clamp", "scale": [2.5, 1])", cylinder).empty());
+  EXPECT_TRUE(warnings(R"("scale": [2.5, 1], "rotation": 5)", plane).empty());
+  EXPECT_TRUE(warnings(R"("wrap": "mirror", "scale": [4, 1])", cylinder).empty());
+
+  const std::vector<std::string> turned = warnings(R"("scale": [4, 1], "rotation": 5)", cylinder);
+  ASSERT_EQ(turned.size(), 1u);
+  EXPECT_NE(turned[0].find("seam.json: /textures/t on the support at /texturing/support: its placement moves the "
+                           "texture by (3.98478, 0.348623) across the support's u seam"),
+            std::string::npos)
+      << turned[0];
+  EXPECT_NE(turned[0].find("a rotation other than a multiple of 90° never wraps"), std::string::npos);
+  const std::vector<std::string> scaled = warnings(R"("scale": [2.5, 1])", cylinder);
+  ASSERT_EQ(scaled.size(), 1u);
+  EXPECT_NE(scaled[0].find("by (2.5, 0)"), std::string::npos) << scaled[0];
+  EXPECT_NE(scaled[0].find("use a whole-number scale along u"), std::string::npos) << scaled[0];
+  const std::vector<std::string> mirrored = warnings(R"("wrap": "mirror", "scale": [3, 1])", cylinder);
+  ASSERT_EQ(mirrored.size(), 1u);
+  EXPECT_NE(mirrored[0].find("not whole pairs of periods (mirror)"), std::string::npos) << mirrored[0];
+  // A torus's v wraps too.
+  const std::vector<std::string> tube = warnings(R"("scale": [2, 1.5])", torus);
+  ASSERT_EQ(tube.size(), 1u);
+  EXPECT_NE(tube[0].find("across the support's v seam"), std::string::npos) << tube[0];
+  // Keys that turn the texture by 90° pass through 45° between them.
+  const std::vector<std::string> keyed =
+      warnings(R"("keys": [{"time": 0, "rotation": 0}, {"time": 1, "rotation": 90}])", cylinder);
+  ASSERT_EQ(keyed.size(), 1u);
+  EXPECT_NE(keyed[0].find("its placement at t = 0.5 moves"), std::string::npos) << keyed[0];
+  EXPECT_TRUE(warnings(R"("keys": [{"time": 0, "offset": [0, 0]}, {"time": 1, "offset": [-1, 0.5]}])", cylinder).empty());
+}
+
+// Under color-blend each part's support and texture are checked, named by the part's support.
+TEST(Warnings, EachPartsTextureIsCheckedOnItsOwnSupport) {
+  const Scene scene = parse_scene(R"({"blobtex": 1, "textures": {"a": {"checker": {}}, "b": {"checker": {}, "scale": [1.5, 1]}},
+      "model": {"blend": [
+        {"point": {"center": [0, 0, 0], "radius": 1}, "texture": "a",
+         "support": {"sphere": {"center": [0, 0, 0], "radius": 0.3}}},
+        {"point": {"center": [1, 0, 0], "radius": 1}, "texture": "b",
+         "support": {"sphere": {"center": [1, 0, 0], "radius": 0.3}}}]},
+      "texturing": {"method": "color-blend"}})", "parts.json");
+  const std::vector<std::string> w = texture_seam_warnings(scene);
+  ASSERT_EQ(w.size(), 1u);
+  EXPECT_NE(w[0].find("/textures/b on the support at /model/blend/1/support"), std::string::npos) << w[0];
+}

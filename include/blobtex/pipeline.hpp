@@ -74,6 +74,14 @@ std::string lost_particles_hint(const Scene& scene, double time, const TraceCoun
 // A warning about `mesh`'s surface, without the "warning:" prefix, else "": it is empty (the field
 // does not reach iso inside the mesh grid), or open where it reaches the scene's mesh.bounds.
 std::string surface_warning(const Scene& scene, const TexturedMesh& mesh);
+// Warnings, without the "warning:" prefix, about textures that cannot wrap their support's seam:
+// on a support whose u wraps (sphere, cylinder, capsule, torus; a torus's v too), a texture
+// under `repeat` (`mirror`) shows no seam only when its placement steps the seam by whole
+// periods (even ones), which takes a whole-number scale along u and a rotation that is a multiple
+// of 90°. One per support and texture pair (color-blend: each part's), checked at the placement
+// and, for keyed textures, at each key and between keys. `clamp` and `solid` are not checked.
+std::vector<std::string> texture_seam_warnings(const Scene& scene);
+
 // The same for the ray tracer's image at `time`, which shows the surface whole (past any bounds):
 // only when no ray hit the surface (`hits`), it meshes the surface to tell an empty one.
 std::string surface_warning(const Scene& scene, double time, long long hits);

@@ -2,7 +2,10 @@
 #include "blobtex/pipeline.hpp"
 #include "common/hash.hpp"
 
+#include <algorithm>
+#include <cmath>
 #include <cstdint>
+#include <optional>
 #include <sstream>
 
 namespace blobtex {
@@ -39,7 +42,92 @@ bool maybe_open(const TriangleMesh& m) {
   return forward != backward;
 }
 
+// A support and a texture that is put on it, with where the support is written.
+struct Wrapped {
+  const SupportShape* shape;
+  std::string pointer;
+  std::string texture;
+};
+
+std::vector<Wrapped> wrapped_textures(const Scene& scene) {
+  std::vector<Wrapped> out;
+  const TexturingSettings& t = scene.texturing;
+  if (t.method == Method::solid) return out;  // no (u, v): the texture is extruded
+  if (t.method != Method::color_blend) {
+    if (t.support && t.texture) out.push_back({&t.support->shape, "/texturing/support", *t.texture});
+    return out;
+  }
+  for (const PrimitiveSupport& p : primitive_supports(scene, scene.animation ? scene.animation->start : 0.0)) {
+    const bool seen = std::any_of(out.begin(), out.end(), [&](const Wrapped& w) {
+      return w.pointer == p.pointer && w.texture == p.texture;
+    });
+    if (!seen) out.push_back({&p.support->shape, p.pointer, p.texture});
+  }
+  return out;
+}
+
+// The times at which a keyed placement is checked: each key, and half-way to the next (a rotation
+// or scale that changes between keys passes through values that do not wrap).
+std::vector<double> placement_times(const TextureSpec& spec) {
+  std::vector<double> out;
+  for (std::size_t k = 0; k < spec.keys.size(); ++k) {
+    out.push_back(spec.keys[k].time);
+    if (k + 1 < spec.keys.size()) out.push_back(0.5 * (spec.keys[k].time + spec.keys[k + 1].time));
+  }
+  return out;
+}
+
+// How far the placement moves the texture across a seam whose step in (u, v) is `step`, when
+// that is not whole periods of the wrap, else nothing.
+std::optional<Vec2> seam_jump(const TextureSpec& placed, const Vec2& step) {
+  const UvPlacement p(placed);
+  const Vec2 jump = p(step) - p(Vec2::Zero());
+  const double period = placed.wrap == Wrap::mirror ? 2 : 1;
+  for (double c : {jump.x(), jump.y()})
+    if (std::abs(c / period - std::round(c / period)) > 1e-6) return jump;
+  return std::nullopt;
+}
+
+std::string seam_message(const Scene& scene, const Wrapped& w, const TextureSpec& placed, std::optional<double> time,
+                         bool v_seam, const Vec2& jump) {
+  const bool turned = std::abs(std::remainder(placed.rotation_degrees, 90.0)) > 1e-9;
+  std::string m = scene.file.string() + ": /textures/" + w.texture + " on the support at " + w.pointer + ": its placement" +
+                  (time ? " at t = " + number(*time) : "") + " moves the texture by (" + number(jump.x()) + ", " +
+                  number(jump.y()) + ") across the support's " + (v_seam ? "v" : "u") + " seam, not whole " +
+                  (placed.wrap == Wrap::mirror ? "pairs of periods (mirror)" : "periods") +
+                  ", so the texture jumps there; ";
+  if (turned)
+    return m + "a rotation other than a multiple of 90° never wraps (it turns the seam's step into the other axis)";
+  return m + "use a whole-number scale along " + (v_seam ? "v" : "u") + (placed.wrap == Wrap::mirror ? " (even, under mirror)" : "");
+}
+
 }  // namespace
+
+std::vector<std::string> texture_seam_warnings(const Scene& scene) {
+  std::vector<std::string> out;
+  for (const Wrapped& w : wrapped_textures(scene)) {
+    const auto tex = scene.textures.find(w.texture);
+    if (tex == scene.textures.end() || tex->second.wrap == Wrap::clamp || !periodic_u(*w.shape)) continue;
+    const TextureSpec& spec = tex->second;
+    std::vector<std::optional<double>> times;
+    if (spec.keys.empty()) times.push_back(std::nullopt);
+    for (double t : placement_times(spec)) times.push_back(t);
+    const bool torus = periodic_v(*w.shape);
+    [&] {
+      for (const std::optional<double>& t : times) {
+        const TextureSpec placed = t ? spec.at(*t) : spec;
+        for (bool v_seam : {false, true}) {
+          if (v_seam && !torus) continue;
+          if (const auto jump = seam_jump(placed, v_seam ? Vec2(0, 1) : Vec2(1, 0))) {
+            out.push_back(seam_message(scene, w, placed, t, v_seam, *jump));
+            return;  // one warning a pair
+          }
+        }
+      }
+    }();
+  }
+  return out;
+}
 
 std::string surface_warning(const Scene& scene, const TexturedMesh& mesh) {
   if (mesh.mesh.triangles.empty()) return empty_surface(scene, mesh.time, scene.mesh.bounds.has_value());
