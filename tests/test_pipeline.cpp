@@ -1421,3 +1421,27 @@ TEST(Warnings, EachPartsTextureIsCheckedOnItsOwnSupport) {
   ASSERT_EQ(w.size(), 1u);
   EXPECT_NE(w[0].find("/textures/b on the support at /model/blend/1/support"), std::string::npos) << w[0];
 }
+
+// Slerp takes the shorter arc (DESIGN §2): keys written 360° apart do not turn, 270° apart turn
+// 90° back. Said, with both keys' pointers; keys under 180° apart are not.
+TEST(Warnings, KeysThatTurnTheShortWayRoundAreNamed) {
+  const auto warnings = [](const std::string& a, const std::string& b) {
+    return keyframe_warnings(parse_scene(R"({"blobtex": 1, "model": {"blend": [
+        {"point": {"center": [0, 0, 0], "radius": 1}},
+        {"point": {"center": [1, 0, 0], "radius": 1}, "keys": [
+          {"time": 0, "rotate": {"axis": [0, 0, 1], "degrees": )" + a + R"(}},
+          {"time": 1, "rotate": {"axis": [0, 0, 1], "degrees": )" + b + R"(}}]}]}})", "turn.json"));
+  };
+  EXPECT_TRUE(warnings("0", "170").empty());
+  EXPECT_TRUE(warnings("-80", "90").empty());
+  EXPECT_TRUE(warnings("30", "30").empty());
+  const std::vector<std::string> full = warnings("0", "360");
+  ASSERT_EQ(full.size(), 1u);
+  EXPECT_EQ(full[0], "turn.json: /model/blend/1/keys/0 to /model/blend/1/keys/1: the rotations are 180° or more apart "
+                     "as written; keys turn by the shorter arc (no turn at all), so put keys less than 180° apart "
+                     "along the turn you mean");
+  const std::vector<std::string> back = warnings("0", "270");
+  ASSERT_EQ(back.size(), 1u);
+  EXPECT_NE(back[0].find("(90°)"), std::string::npos) << back[0];
+  EXPECT_EQ(warnings("0", "180").size(), 1u);
+}

@@ -32,6 +32,7 @@ bool is_glb(const std::string& path) {
 Scene load_scene_for(const Options& o) {
   Scene scene = load_scene(o.scene);
   if (o.refine) scene.mesh.refine = *o.refine;
+  for (const std::string& w : keyframe_warnings(scene)) warn(w);
   for (const std::string& w : texture_seam_warnings(scene)) warn(w);
   return scene;
 }

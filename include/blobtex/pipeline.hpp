@@ -82,6 +82,11 @@ std::string surface_warning(const Scene& scene, const TexturedMesh& mesh);
 // and, for keyed textures, at each key and between keys. `clamp` and `solid` are not checked.
 std::vector<std::string> texture_seam_warnings(const Scene& scene);
 
+// Warnings about consecutive keys (of a node, or a support) whose rotations lie 180° or more
+// apart as written (their quaternions' dot product ≤ 0): slerp takes the shorter arc (DESIGN §2),
+// so 0° to 360° does not turn at all and 0° to 270° turns 90° back. Names both keys' pointers.
+std::vector<std::string> keyframe_warnings(const Scene& scene);
+
 // The same for the ray tracer's image at `time`, which shows the surface whole (past any bounds):
 // only when no ray hit the surface (`hits`), it meshes the surface to tell an empty one.
 std::string surface_warning(const Scene& scene, double time, long long hits);

@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
+#include <numbers>
 #include <optional>
 #include <sstream>
 
@@ -101,7 +102,36 @@ std::string seam_message(const Scene& scene, const Wrapped& w, const TextureSpec
   return m + "use a whole-number scale along " + (v_seam ? "v" : "u") + (placed.wrap == Wrap::mirror ? " (even, under mirror)" : "");
 }
 
+// One warning for each pair of keys of `transform` (written at `pointer`/keys) that slerp turns
+// the short way round.
+void long_turns(const Scene& scene, const AnimatedTransform& transform, const std::string& pointer,
+                std::vector<std::string>& out) {
+  for (std::size_t k = 0; k + 1 < transform.keys.size(); ++k) {
+    const Eigen::Quaterniond& a = transform.keys[k].transform.rotation;
+    const Eigen::Quaterniond& b = transform.keys[k + 1].transform.rotation;
+    if (a.dot(b) > 1e-9) continue;  // 180° exactly: either way round, which slerp picks by rounding
+    const double degrees = a.angularDistance(b) * 180 / std::numbers::pi;
+    out.push_back(scene.file.string() + ": " + pointer + "/keys/" + std::to_string(k) + " to " + pointer + "/keys/" +
+                  std::to_string(k + 1) + ": the rotations are 180° or more apart as written; keys turn by the " +
+                  "shorter arc (" + (degrees < 1e-6 ? std::string("no turn at all") : number(degrees) + "°") +
+                  "), so put keys less than 180° apart along the turn you mean");
+  }
+}
+
+void long_turns(const Scene& scene, const Node& node, std::vector<std::string>& out) {
+  long_turns(scene, node.transform, node.pointer, out);
+  if (node.support) long_turns(scene, node.support->transform, node.pointer + "/support", out);
+  for (const Node& child : node.children) long_turns(scene, child, out);
+}
+
 }  // namespace
+
+std::vector<std::string> keyframe_warnings(const Scene& scene) {
+  std::vector<std::string> out;
+  long_turns(scene, scene.model, out);
+  if (scene.texturing.support) long_turns(scene, scene.texturing.support->transform, "/texturing/support", out);
+  return out;
+}
 
 std::vector<std::string> texture_seam_warnings(const Scene& scene) {
   std::vector<std::string> out;
