@@ -347,7 +347,7 @@ TEST(AnimateCli, MeshesWriteGlbFramesAndRefuseImageOptions) {
   }
   const fs::path none = scratch() / "glbs-refused";
   for (const char* extra : {"--meshes fbx", "--meshes glb --video a.gif", "--meshes glb --renderer ray",
-                            "--meshes glb --width 20", "--meshes glb --resolution 1"}) {
+                            "--meshes glb --width 20", "--meshes glb --resolution 0"}) {
     std::string err;
     EXPECT_EQ(run_cli("animate " + scene.string() + " -o " + none.string() + " " + extra + " -q", &err), 2) << extra;
     EXPECT_EQ(std::count(err.begin(), err.end(), '\n'), 1) << err;

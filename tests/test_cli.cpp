@@ -1,4 +1,6 @@
 // The command line: exit codes, one-line errors, no partial outputs, and the demo render.
+#include "blobtex/animation.hpp"
+#include "blobtex/scene.hpp"
 #include "blobtex/texture.hpp"
 #include "scratch_dir.hpp"
 
@@ -539,4 +541,201 @@ TEST(Cli, RefineOverridesTheSceneAndStatsReportsTheFaults) {
   EXPECT_EQ(refined2, plain + two["vertices_added"].get<long long>());
   EXPECT_GT(dflt["vertices_added"].get<long long>(), two["vertices_added"].get<long long>());
   EXPECT_EQ(refined4, plain + dflt["vertices_added"].get<long long>());
+}
+
+namespace {
+
+// A small animation: a point moving along x past a still one, 5 frames of 41×31 pixels (odd
+// sides, for the video's padding) on a green background, times 0 … 2.
+fs::path moving_scene(const std::string& name, const std::string& animation = R"({"end": 2, "frames": 5, "fps": 10})") {
+  return write_scene(name, scene_with(R"("textures": {"c": {"checker": {}}},
+      "model": {"blend": [{"point": {"center": [0, 0, 0], "radius": 1.5}},
+                          {"point": {"center": [0, 0, 0], "radius": 1},
+                           "keys": [{"time": 0, "translate": [-1, 0, 0]}, {"time": 2, "translate": [1, 0, 0]}]}]},
+      "texturing": {"support": {"sphere": {"center": [0, 0, 0], "radius": 3}}, "texture": "c"},
+      "mesh": {"resolution": 16}, "image": {"width": 41, "height": 31, "samples": 1, "background": "#40c060"},
+      "animation": )" + animation));
+}
+
+int lines(const std::string& text) { return static_cast<int>(std::count(text.begin(), text.end(), '\n')); }
+
+}  // namespace
+
+// -o names the frames' folder: one named like a file (-o x.mp4) is a file meant, and had been
+// made a folder of PNGs by that name. Refused before any work, saying what writes that file.
+TEST(Cli, AnimateRefusesAFramesFolderNamedLikeAFile) {
+  const fs::path scene = moving_scene("named.json");
+  const std::string d = scratch().string();
+  const std::pair<std::string, std::string> cases[] = {
+      {"-o " + d + "/x.mp4", "named like a video file; for a video, use -o " + d + "/x --video " + d + "/x.mp4\n"},
+      {"-o " + d + "/x.gif", "named like a video file; for a video, use -o " + d + "/x --video " + d + "/x.gif\n"},
+      {"-o " + d + "/x.gltf", "named like a mesh file; for one animated mesh (a flipbook), use -o " + d +
+                                  "/x.glb; for a mesh file a frame, -o " + d + "/x --meshes glb\n"},
+      {"-o " + d + "/q.glb --meshes glb", "named like a mesh file; for one animated mesh (a flipbook), use -o " + d +
+                                              "/q.glb without --meshes; for a mesh file a frame, -o " + d +
+                                              "/q --meshes glb\n"},
+      {"-o " + d + "/m.obj --meshes obj", "for a mesh file a frame, -o " + d + "/m --meshes obj\n"},
+      {"-o " + d + "/f.PNG", "named like an image file; the frames go to " + d + "/f/frame_0000.png …: use -o " + d +
+                                 "/f (one still: render --time T -o " + d + "/f.PNG)\n"}};
+  for (const auto& [args, says] : cases) {
+    const CliRun r = run("animate " + scene.string() + " " + args + " -q");
+    EXPECT_EQ(r.code, 2) << args << ": " << r.err;
+    EXPECT_EQ(r.err.rfind("blobtex: -o " + d + "/", 0), 0u) << r.err;
+    EXPECT_NE(r.err.find(": animate writes its frames into a folder, and this is "), std::string::npos) << r.err;
+    EXPECT_NE(r.err.find(says), std::string::npos) << r.err;
+    EXPECT_EQ(lines(r.err), 1) << r.err;
+  }
+  for (const char* name : {"x.mp4", "x.gif", "x.gltf", "q.glb", "m.obj", "f.PNG"}) EXPECT_FALSE(fs::exists(scratch() / name));
+  // A trailing / says a folder is meant.
+  ASSERT_EQ(run("animate " + scene.string() + " -o " + d + "/v.mp4/ --frames 0 -q").code, 0);
+  EXPECT_TRUE(fs::exists(scratch() / "v.mp4" / "frame_0000.png"));
+  // The library refuses such a folder too.
+  blobtex::FrameSettings s;
+  s.output_dir = scratch() / "y.mp4";
+  EXPECT_THROW(blobtex::render_frames(blobtex::load_scene(scene), s), blobtex::InputError);
+  EXPECT_FALSE(fs::exists(scratch() / "y.mp4"));
+}
+
+// A frames' folder that exists as a file (or under one) has nowhere to go: exit 2, before the
+// work, where making the folder had failed with exit 1.
+TEST(Cli, AnimateIntoAnExistingFileIsBadUsageFoundBeforeTheWork) {
+  const fs::path scene = moving_scene("into-file.json"), file = scratch() / "frames-file";
+  std::ofstream(file) << "the user's file";
+  const CliRun r = run("animate " + scene.string() + " -o " + file.string() + " -q");
+  EXPECT_EQ(r.code, 2) << r.err;
+  EXPECT_EQ(r.err, "blobtex: " + file.string() + ": cannot write the frames: it exists and is not a folder\n");
+  const CliRun under = run("animate " + scene.string() + " -o " + file.string() + "/sub/frames -q");
+  EXPECT_EQ(under.code, 2) << under.err;
+  EXPECT_EQ(under.err, "blobtex: " + file.string() + "/sub/frames: cannot write the frames: " + file.string() +
+                           " is not a folder\n");
+  std::ifstream in(file);
+  EXPECT_EQ(std::string((std::istreambuf_iterator<char>(in)), {}), "the user's file");
+}
+
+// --frames "" names no frames (it had rendered them all); a range outside the animation is
+// refused in one shape whatever the form typed (a lone index had been checked by the library,
+// in other words).
+TEST(Cli, AnimateFramesThatNameNoFrameAreRefusedInOneShape) {
+  const fs::path scene = moving_scene("ranges.json"), dir = scratch() / "ranges";
+  const CliRun empty = run("animate " + scene.string() + " -o " + dir.string() + " --frames '' -q");
+  EXPECT_EQ(empty.code, 2) << empty.err;
+  EXPECT_EQ(empty.err, "blobtex: " + scene.string() + ": --frames '': names no frames; give A:B (half-open), A:, :B "
+                       "or A within the animation's 0:5 (frames 0 … 4)\n");
+  for (const char* range : {"30", "5", "-1", "3:9", "4:2", "2:2", "99999999999"}) {
+    const CliRun r = run("animate " + scene.string() + " -o " + dir.string() + " --frames " + range + " -q");
+    EXPECT_EQ(r.code, 2) << range << ": " << r.err;
+    EXPECT_EQ(r.err, "blobtex: " + scene.string() + ": --frames " + range +
+                         ": not a non-empty range within the animation's 0:5 (frames 0 … 4)\n");
+  }
+  EXPECT_FALSE(fs::exists(dir));
+  ASSERT_EQ(run("animate " + scene.string() + " -o " + dir.string() + " --frames 4 -q").code, 0);
+  EXPECT_TRUE(fs::exists(dir / "frame_0004.png"));
+}
+
+// animate renders frames: --time there had been CLI11's "arguments were not expected".
+TEST(Cli, AnimateTimeSaysWhatAnimateTakes) {
+  const fs::path scene = moving_scene("animate-time.json");
+  const CliRun r = run("animate " + scene.string() + " -o " + (scratch() / "at").string() + " --time 0.5");
+  EXPECT_EQ(r.code, 2) << r.err;
+  EXPECT_EQ(r.err, "blobtex: --time: animate renders the animation's frames, not one time; choose them with "
+                   "--frames A:B (frame indices, half-open), or make a still with render --time T\n");
+  EXPECT_FALSE(fs::exists(scratch() / "at"));
+}
+
+// A --time outside the animation still works (keys hold their ends) but is said, once, with what
+// the scene does there; a time inside, or a scene without an animation, says nothing.
+TEST(Cli, ATimeOutsideTheAnimationIsWarnedAbout) {
+  const fs::path scene = moving_scene("outside.json");
+  const std::string out = scratch().string() + "/outside";
+  const std::string warning = "blobtex: warning: " + scene.string() + ": --time %t is outside the animation (0 … 2); ";
+  const auto with = [](std::string text, const std::string& time) { return text.replace(text.find("%t"), 2, time); };
+  for (const std::string& command : {"render %s -o " + out + ".png", "export %s -o " + out + ".ply",
+                                     "trace %s -o " + out + "-paths.obj --every 9", std::string("stats %s --json")}) {
+    const auto run_at = [&](const fs::path& s, const std::string& time) {
+      std::string c = command;
+      return run(c.replace(c.find("%s"), 2, s.string()) + " --time " + time + " -q");
+    };
+    const CliRun after = run_at(scene, "7"), before = run_at(scene, "-3"), inside = run_at(scene, "1.5");
+    EXPECT_EQ(after.code, 0) << command << ": " << after.err;
+    EXPECT_EQ(after.err, with(warning, "7") + "keys hold their last values there, so the scene is as at t = 2\n")
+        << command;
+    EXPECT_EQ(before.code, 0) << command << ": " << before.err;
+    EXPECT_EQ(before.err, with(warning, "-3") + "keys hold their first values there, so the scene is as at t = 0\n")
+        << command;
+    EXPECT_EQ(inside.err, "") << command;
+  }
+  // Keys that run on past the animation: the scene still changes there.
+  const fs::path short_clip = moving_scene("short-clip.json", R"({"end": 1, "frames": 3})");
+  const CliRun on = run("export " + short_clip.string() + " -o " + out + ".ply --time 1.5 -q");
+  EXPECT_EQ(on.code, 0) << on.err;
+  EXPECT_EQ(on.err, "blobtex: warning: " + short_clip.string() + ": --time 1.5 is outside the animation (0 … 1); "
+                    "its keys run on to t = 2, so the scene still changes there\n");
+  const fs::path still = write_scene("no-animation.json", scene_with(std::string(kValidModel) + R"(, "mesh": {"resolution": 8})"));
+  EXPECT_EQ(run("export " + still.string() + " -o " + out + ".ply --time 7 -q").err, "");
+}
+
+// The lost-particle warning of an animation names the frames that lost the most (the earlier of
+// equal ones first), so that the user knows which to look at; a single frame needs no such note.
+TEST(Cli, AnimateNamesTheFramesThatLostParticles) {
+  const fs::path scene = write_scene("ring-frames.json", scene_with(R"("textures": {"c": {"checker": {}}},
+      "model": {"ring": {"center": [0, 0, 0], "normal": [0, 0, 1], "major": 1.5, "radius": 0.8},
+                "keys": [{"time": 0}, {"time": 1, "rotate": {"axis": [1, 0, 0], "degrees": 40}}]},
+      "texturing": {"support": {"sphere": {"center": [0, 0, 0], "radius": 2.5}}, "texture": "c"},
+      "mesh": {"resolution": 24}, "image": {"width": 40, "height": 30, "samples": 1},
+      "animation": {"frames": 5})"));
+  const std::string hint = "; the surface has 1 handle (genus 1), which a sphere support cannot map without faults; "
+                           "a torus support can (docs/method.md §2)\n";
+  for (const std::string out : {"ring-frames", "ring-frames.glb"}) {
+    const CliRun r = run("animate " + scene.string() + " -o " + (scratch() / out).string() + " -q");
+    ASSERT_EQ(r.code, 0) << r.err;
+    EXPECT_EQ(r.err, "blobtex: warning: 50 of 5036 particles did not reach the support (given its closest point), "
+                     "most in frames 0 (44), 1 (2), 3 (2)" + hint) << out;
+  }
+  const CliRun two = run("animate " + scene.string() + " -o " + (scratch() / "ring-two").string() + " --frames 0:2 -q");
+  EXPECT_EQ(two.err, "blobtex: warning: 46 of 2264 particles did not reach the support (given its closest point), "
+                     "in frames 0 (44), 1 (2)" + hint);
+  const CliRun one = run("animate " + scene.string() + " -o " + (scratch() / "ring-one").string() + " --frames 0 -q");
+  EXPECT_EQ(one.err, "blobtex: warning: 44 of 1040 particles did not reach the support (given its closest point)" + hint);
+}
+
+// An odd-sized frame is padded to even sides for H.264 in the scene's background, not in black.
+TEST(Cli, AnimateVideoPadsOddSidesWithTheBackground) {
+  if (!blobtex::find_ffmpeg()) GTEST_SKIP() << "ffmpeg not installed";
+  const fs::path scene = moving_scene("padded.json"), video = scratch() / "padded.mp4";
+  ASSERT_EQ(run("animate " + scene.string() + " -o " + (scratch() / "padded").string() + " --frames 0:2 --video " +
+                video.string() + " -q").code, 0);
+  const fs::path raw = scratch() / "padded.rgb";
+  const std::string decode = "ffmpeg -loglevel error -y -i " + video.string() +
+                             " -frames:v 1 -f rawvideo -pix_fmt rgb24 " + raw.string() + " </dev/null";
+  ASSERT_EQ(std::system(decode.c_str()), 0);
+  std::ifstream in(raw, std::ios::binary);
+  const std::string rgb((std::istreambuf_iterator<char>(in)), {});
+  ASSERT_EQ(rgb.size(), 42u * 32 * 3);
+  const auto near_background = [&](int x, int y) {
+    const unsigned char* p = reinterpret_cast<const unsigned char*>(rgb.data()) + 3 * (y * 42 + x);
+    return std::abs(p[0] - 0x40) < 16 && std::abs(p[1] - 0xc0) < 16 && std::abs(p[2] - 0x60) < 16;
+  };
+  for (const auto& [x, y] : {std::pair{41, 0}, std::pair{41, 31}, std::pair{0, 31}, std::pair{20, 31}})
+    EXPECT_TRUE(near_background(x, y)) << x << ", " << y;
+}
+
+// --resolution takes what mesh.resolution takes, 1 … 4096: the polygonizer runs at one cell (here
+// bounds that cut the surface in it: a triangle, textured and written).
+TEST(Cli, ResolutionOneIsTakenAlikeByTheSceneAndTheCommandLine) {
+  const std::string cut = std::string(kValidModel) + R"(, "textures": {"c": {"checker": {}}},
+      "texturing": {"support": {"sphere": {"center": [0, 0, 0], "radius": 0.3}}, "texture": "c"},
+      "mesh": {"bounds": {"min": [0, 0, 0], "max": [1, 1, 1]}, "resolution": )";
+  const fs::path cli = write_scene("res-cli.json", scene_with(cut + "64}"));
+  const fs::path file = write_scene("res-file.json", scene_with(cut + "1}"));
+  const std::string out = (scratch() / "res.ply").string();
+  for (const std::string& command : {"export " + cli.string() + " -o " + out + " --resolution 1",
+                                     "export " + file.string() + " -o " + out}) {
+    const CliRun r = run(command);
+    EXPECT_EQ(r.code, 0) << command << ": " << r.err;
+    EXPECT_NE(r.err.find("(4 vertices, 1 triangles, textured"), std::string::npos) << command << ": " << r.err;
+  }
+  EXPECT_EQ(run("export " + cli.string() + " -o " + out + " --resolution 0 -q").code, 2);
+  const fs::path zero = write_scene("res-zero.json", scene_with(cut + "0}"));
+  EXPECT_EQ(run("export " + zero.string() + " -o " + out + " -q").code, 2);
+  EXPECT_EQ(run("export " + cli.string() + " -o " + out + " --resolution 4097 -q").code, 2);
 }

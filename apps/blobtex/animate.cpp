@@ -8,6 +8,8 @@
 
 #include <nlohmann/json.hpp>
 
+#include <algorithm>
+#include <cctype>
 #include <charconv>
 #include <cstdio>
 #include <iostream>
@@ -17,29 +19,73 @@ namespace fs = std::filesystem;
 
 namespace {
 
-int parse_int(std::string_view text, const std::string& what) {
-  int value = 0;
+long long parse_int(std::string_view text, const std::string& what) {
+  long long value = 0;
   const auto [end, ec] = std::from_chars(text.data(), text.data() + text.size(), value);
   if (ec != std::errc() || end != text.data() + text.size())
     throw InputError("--frames: '" + what + "': expected A:B with integer frame indices");
   return value;
 }
 
-// "A:B" (half-open), "A:" (to the end), ":B", or "A" (one frame).
-std::pair<int, int> parse_frames(const std::string& text, int frames) {
-  if (text.empty()) return {0, frames};
+// "A:B" (half-open), "A:" (to the end), ":B", or "A" (one frame); unset: all. Every form is
+// checked here, so that any range the user typed is refused in one shape, naming it.
+std::pair<int, int> parse_frames(const std::optional<std::string>& given, const Scene& scene, int frames) {
+  if (!given) return {0, frames};
+  const std::string& text = *given;
+  const std::string within = "the animation's 0:" + std::to_string(frames) + " (frames 0 … " +
+                             std::to_string(frames - 1) + ")";
+  if (text.empty())
+    throw InputError(scene.file.string() + ": --frames '': names no frames; give A:B (half-open), A:, :B or A within " +
+                     within);
   const auto colon = text.find(':');
-  if (colon == std::string::npos) {
-    const int a = parse_int(text, text);
-    return {a, a + 1};
-  }
-  const std::string a = text.substr(0, colon), b = text.substr(colon + 1);
-  const int first = a.empty() ? 0 : parse_int(a, text);
-  const int last = b.empty() ? frames : parse_int(b, text);
+  const std::string a = text.substr(0, colon), b = colon == std::string::npos ? "" : text.substr(colon + 1);
+  const long long first = a.empty() ? 0 : parse_int(a, text);
+  // A lone index is [A, A + 1), held below frames + 1 so that a huge A cannot overflow.
+  const long long last = colon == std::string::npos ? std::min<long long>(first, frames) + 1
+                         : b.empty()                 ? frames
+                                                     : parse_int(b, text);
   if (first < 0 || last > frames || first >= last)
-    throw InputError("--frames " + text + ": not a non-empty range within 0:" + std::to_string(frames) +
-                     " (the animation has " + std::to_string(frames) + " frames)");
-  return {first, last};
+    throw InputError(scene.file.string() + ": --frames " + text + ": not a non-empty range within " + within);
+  return {static_cast<int>(first), static_cast<int>(last)};
+}
+
+// What the user may have meant by a frames' folder named like a file (-o x.mp4 and the like).
+std::string instead_of_file_name(const Options& o) {
+  std::string ext = fs::path(o.output).extension().string();
+  for (char& c : ext) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+  const std::string folder = fs::path(o.output).replace_extension().string();
+  const std::string_view kind = file_kind(o.output);
+  if (kind == "a video") return "for a video, use -o " + folder + " --video " + o.output;
+  if (kind == "an image")
+    return "the frames go to " + folder + "/frame_0000.png …: use -o " + folder + " (one still: render --time T -o " +
+           o.output + ")";
+  const std::string flipbook = ext == ".glb" ? o.output + " without --meshes" : folder + ".glb";
+  const std::string format = ext == ".ply" || ext == ".obj" ? ext.substr(1) : "glb";
+  return "for one animated mesh (a flipbook), use -o " + flipbook + "; for a mesh file a frame, -o " + folder +
+         " --meshes " + format;
+}
+
+// The frames' folder, before any work: one named like a file is a file meant (say which
+// option writes it), and one with nowhere to go is refused (check_frames_folder).
+void check_frames_output(const Options& o) {
+  if (const std::string_view kind = file_kind(o.output); !kind.empty())
+    throw InputError("-o " + o.output + ": animate writes its frames into a folder, and this is named like " +
+                     std::string(kind) + " file; " + instead_of_file_name(o));
+  check_frames_folder(o.output);
+}
+
+// ", in frames 12 (40), 13 (31)" (", most in frames …" when more lost some): where an animation
+// of more than one frame lost particles, so that the user knows which frames to look at.
+std::string lost_frames_note(std::span<const TraceCounts> frames, int first) {
+  if (frames.size() < 2) return {};
+  const auto most = frames_losing_most(frames, first);
+  if (most.empty()) return {};
+  const auto losing = std::count_if(frames.begin(), frames.end(), [](const TraceCounts& c) { return c.lost > 0; });
+  std::string note = std::string(losing > static_cast<long>(most.size()) ? ", most" : ",") + " in frame" +
+                     (most.size() > 1 ? "s" : "");
+  for (std::size_t i = 0; i < most.size(); ++i)
+    note += (i ? ", " : " ") + std::to_string(most[i].first) + " (" + std::to_string(most[i].second) + ")";
+  return note;
 }
 
 void check_video(const std::string& video) {
@@ -63,7 +109,7 @@ int run_flipbook(const Options& o) {
     throw InputError(std::string(image_only) + ": -o " + o.output + " writes an animated mesh, not images");
   const Scene scene = load_scene_for(o);
   const AnimationSettings anim = animation_of(scene);
-  const auto [first, last] = parse_frames(o.frames, anim.frames);
+  const auto [first, last] = parse_frames(o.frames, scene, anim.frames);
   ProgressBar bar("animate", o.quiet);
   MeshAnimationSettings s;
   s.first = first;
@@ -76,7 +122,7 @@ int run_flipbook(const Options& o) {
   const MeshAnimationFile f = export_mesh_animation(scene, o.output, s);
   bar.done();
   warn(f.surface_warning);
-  warn_lost(f.counts, f.lost_hint);
+  warn_lost(f.counts, f.lost_hint, lost_frames_note(f.frame_counts, first));
   if (!o.quiet)
     std::cerr << "blobtex: wrote " << o.output << ": frames " << first << ".." << last - 1 << " (" << f.frames
               << (f.frames == 1 ? " frame, " : " frames, ") << f.triangles << " triangles, " << f.images << (f.images == 1 ? " image, " : " images, ")
@@ -94,11 +140,12 @@ int run_animate(const Options& o) {
     throw InputError("--y-up: needs --meshes glb|ply|obj or -o FILE.glb (it turns exported meshes)");
   if (o.quantize && o.meshes != "glb")
     throw InputError("--quantize: needs --meshes glb or -o FILE.glb (only glTF holds quantized meshes)");
+  check_frames_output(o);
   const Scene scene = load_scene_for(o);
   const bool meshes = !o.meshes.empty();  // an untextured mesh sequence is still a mesh sequence
   if (!meshes) require_texturing(scene);
   const AnimationSettings anim = animation_of(scene);
-  const auto [first, last] = parse_frames(o.frames, anim.frames);
+  const auto [first, last] = parse_frames(o.frames, scene, anim.frames);
   check_video(o.video);
   ProgressBar bar("animate", o.quiet);
   FrameSettings s;
@@ -117,13 +164,13 @@ int run_animate(const Options& o) {
   const FramesResult r = render_frames(scene, s);
   bar.done();
   warn(r.surface_warning);
-  warn_lost(r.counts, r.lost_hint);
+  warn_lost(r.counts, r.lost_hint, lost_frames_note(r.frame_counts, first));
   if (!o.quiet)
     std::cerr << "blobtex: wrote " << (meshes ? "the meshes of frames " : "frames ") << first << ".." << last - 1
               << " to " << o.output << " ("
               << r.seconds / (last - first) << " s per frame)\n";
   if (!o.video.empty()) {
-    assemble_video(o.output, first, last - first, anim.fps, o.video);
+    assemble_video(o.output, first, last - first, anim.fps, o.video, scene.image.background);
     if (!o.quiet) std::cerr << "blobtex: wrote " << o.video << "\n";
   }
   return 0;

@@ -10,6 +10,7 @@
 
 #include <filesystem>
 #include <iostream>
+#include <sstream>
 
 namespace blobtex::cli {
 namespace fs = std::filesystem;
@@ -39,11 +40,18 @@ void warn(const std::string& text) {
   if (!text.empty()) std::cerr << "blobtex: warning: " << text << "\n";
 }
 
-void warn_lost(const TraceCounts& counts, const std::string& hint) {
+void warn_lost(const TraceCounts& counts, const std::string& hint, const std::string& where) {
   if (counts.lost == 0) return;
   std::cerr << "blobtex: warning: " << counts.lost << " of " << counts.particles()
-            << " particles did not reach the support (given its closest point)" << (hint.empty() ? "" : "; " + hint)
-            << "\n";
+            << " particles did not reach the support (given its closest point)" << where
+            << (hint.empty() ? "" : "; " + hint) << "\n";
+}
+
+void warn_time(const Scene& scene, const Options& o) {
+  if (!o.time) return;
+  std::ostringstream label;
+  label << "--time " << *o.time;
+  warn(outside_animation_warning(scene, *o.time, label.str()));
 }
 
 int run_render(const Options& o) {
@@ -57,6 +65,7 @@ int run_render(const Options& o) {
   const fs::path out = o.output.empty() ? fs::path(o.scene).filename().replace_extension(".png") : fs::path(o.output);
   check_destination(out);  // before the work
   check_image_format(out);
+  warn_time(scene, o);  // before the work too: a mistyped time is soon fixed
   ProgressBar bar("render", o.quiet);
   const double time = scene_time(scene, o);
   Image image;
@@ -95,6 +104,7 @@ int run_export(const Options& o) {
   if (o.quantize && !is_glb(out.string()))
     throw InputError("--quantize: " + out.string() + " is not a .glb (only glTF holds quantized meshes)");
   check_destination(out);
+  warn_time(scene, o);
   ProgressBar bar("export", o.quiet);
   PipelineSettings settings;
   settings.time = scene_time(scene, o);
@@ -129,6 +139,7 @@ int run_trace(const Options& o) {
   require_texturing(scene);
   check_trajectory_format(o.output);  // before the work
   check_destination(o.output);
+  warn_time(scene, o);
   ProgressBar bar("trace", o.quiet);
   PipelineSettings settings;
   settings.time = scene_time(scene, o);

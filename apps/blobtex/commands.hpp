@@ -28,7 +28,7 @@ struct Options {
   bool json = false;
   bool sliding = false;
   bool quiet = false;
-  std::string frames;  // animate --frames A:B (half-open)
+  std::optional<std::string> frames;  // animate --frames A:B (half-open); unset: all
   std::string video;   // animate --video out.mp4|out.gif
   std::string meshes;  // animate --meshes glb|ply|obj (a mesh a frame instead of an image)
   bool y_up = false;  // export / animate --meshes: vertex data with the camera's up as +Y
@@ -54,9 +54,12 @@ void print_sliding(const nlohmann::json& sliding);
 // `text` (surface_warning, …) as a warning line, when there is one.
 void warn(const std::string& text);
 
-// The warning line for lost particles (none when nothing was lost), with `hint`
-// (lost_particles_hint) after it when there is one.
-void warn_lost(const TraceCounts& counts, const std::string& hint = "");
+// The warning line for lost particles (none when nothing was lost), with `where` (the frames
+// that lost them, animate) and `hint` (lost_particles_hint) after it when there are.
+void warn_lost(const TraceCounts& counts, const std::string& hint = "", const std::string& where = "");
+
+// The warning line for a --time outside the scene's animation (outside_animation_warning).
+void warn_time(const Scene& scene, const Options& o);
 
 // Whether `path` names a .glb (any case).
 bool is_glb(const std::string& path);

@@ -27,6 +27,9 @@ const CLI::Validator finite_number(
     },
     "FINITE");
 
+// --resolution takes what mesh.resolution takes (the polygonizer runs at one cell too).
+const CLI::Range resolution_range(1, blobtex::SceneLimits::max_resolution);
+
 void add_time(CLI::App* sub, Options& o) {
   sub->add_option("--time", o.time, "scene time t (default: animation start, else 0)")->check(finite_number);
 }
@@ -75,7 +78,7 @@ int main(int argc, char** argv) {
   add_scene(exp, o);
   exp->add_option("-o,--output", o.output, "output mesh: .obj, .ply or .glb")->required();
   add_time(exp, o);
-  exp->add_option("--resolution", o.resolution, "grid cells along the longest side")->check(CLI::Range(2, 4096));
+  exp->add_option("--resolution", o.resolution, "grid cells along the longest side")->check(resolution_range);
   add_refine(exp, o);
   add_atlas(exp, o);
   add_y_up(exp, o);
@@ -86,13 +89,13 @@ int main(int argc, char** argv) {
   trace->add_option("-o,--output", o.output, "output: .obj (l elements) or .ply (edges)")->required();
   add_time(trace, o);
   trace->add_option("--every", o.every, "trace every K-th mesh vertex")->check(CLI::Range(1, 1 << 30));
-  trace->add_option("--resolution", o.resolution, "grid cells along the longest side")->check(CLI::Range(2, 4096));
+  trace->add_option("--resolution", o.resolution, "grid cells along the longest side")->check(resolution_range);
   add_y_up(trace, o);
 
   auto* stats = app.add_subcommand("stats", "print model, mesh, particle and texture statistics");
   add_scene(stats, o);
   add_time(stats, o);
-  stats->add_option("--resolution", o.resolution, "grid cells along the longest side")->check(CLI::Range(2, 4096));
+  stats->add_option("--resolution", o.resolution, "grid cells along the longest side")->check(resolution_range);
   add_refine(stats, o);
   stats->add_flag("--json", o.json, "machine-readable output");
   stats->add_flag("--sliding", o.sliding, "texture sliding over the animation");
@@ -107,13 +110,15 @@ int main(int argc, char** argv) {
   add_scene(animate, o);
   animate->add_option("-o,--output", o.output, "output folder for the frames, or FILE.glb: one animated mesh (a flipbook)")
       ->required();
-  animate->add_option("--frames", o.frames, "frames A:B to render (half-open; default: all)");
+  // Through a function: an optional<string> would take --frames "" as not given (all frames).
+  animate->add_option_function<std::string>(
+      "--frames", [&o](const std::string& text) { o.frames = text; }, "frames A:B to render (half-open; default: all)");
   animate->add_option("--renderer", o.renderer, "raster | ray")->check(CLI::IsMember({"raster", "ray"}));
   animate->add_option("--video", o.video, "also assemble out.mp4 or out.gif with ffmpeg");
   add_refine(animate, o);
   auto* animate_width = animate->add_option("--width", o.width, "image width (pixels)")->check(CLI::Range(1, 16384));
   auto* animate_height = animate->add_option("--height", o.height, "image height (pixels)")->check(CLI::Range(1, 16384));
-  animate->add_option("--resolution", o.resolution, "grid cells along the longest side")->check(CLI::Range(2, 4096));
+  animate->add_option("--resolution", o.resolution, "grid cells along the longest side")->check(resolution_range);
   animate
       ->add_option("--meshes", o.meshes,
                    "write each frame's textured mesh (DIR/frame_0000.glb ...) instead of an image: glb | ply | obj")
@@ -125,6 +130,8 @@ int main(int argc, char** argv) {
   add_atlas(animate, o);  // with --meshes or -o FILE.glb (checked by run_animate)
   add_y_up(animate, o);   // with --meshes (checked by run_animate)
   add_quantize(animate, o);  // with --meshes glb or -o FILE.glb
+  std::string stray_time;  // hidden: animate takes frames, and says so (rather than CLI11's "not expected")
+  auto* animate_time = animate->add_option("--time", stray_time)->group("");
 
   auto* figures = app.add_subcommand("figures", "regenerate the paper's figures 2-11 from scenes/paper/");
   figures->add_option("-o,--output", o.output, "output folder")->required();
@@ -149,6 +156,9 @@ int main(int argc, char** argv) {
     if (trace->parsed()) return blobtex::cli::run_trace(o);
     if (stats->parsed()) return blobtex::cli::run_stats(o);
     if (animate->parsed()) {
+      if (animate_time->count() > 0)
+        throw blobtex::InputError("--time: animate renders the animation's frames, not one time; choose them with "
+                                  "--frames A:B (frame indices, half-open), or make a still with render --time T");
       o.renderer_given = animate->get_option("--renderer")->count() > 0;
       return blobtex::cli::run_animate(o);
     }

@@ -137,6 +137,7 @@ void print_text(const nlohmann::json& j) {
 
 int run_stats(const Options& o) {
   const Scene scene = load_scene_for(o);
+  warn_time(scene, o);
   ProgressBar bar("stats", o.quiet);
   PipelineSettings settings;
   settings.time = o.time ? *o.time : (scene.animation ? scene.animation->start : 0.0);

@@ -16,6 +16,7 @@
 #include <span>
 #include <string>
 #include <string_view>
+#include <utility>
 #include <vector>
 
 namespace blobtex {
@@ -69,18 +70,28 @@ struct FrameSettings {
 struct FramesResult {
   std::vector<std::filesystem::path> files;  // in frame order
   TraceCounts counts;                        // particles over all frames
+  std::vector<TraceCounts> frame_counts;     // each frame's, in frame order
   std::string lost_hint;                     // the first frame's lost_particles_hint that has one
   std::string surface_warning;               // the first frame's surface_warning that has one
   double seconds = 0;
 };
+
+// What kind of file `path` is named like, by its extension (any case): "an image" (.png .jpg
+// .jpeg), "a video" (.mp4 .gif .webm .mov .mkv .avi) or "a mesh" (.glb .gltf .obj .ply .mtl
+// .stl .fbx); empty for none. A folder so named is nearly always a file meant.
+std::string_view file_kind(const std::filesystem::path& path);
+
+// InputError (before any frame) unless `dir` can hold a frame sequence: not named like a file
+// (file_kind), not an existing file, and its nearest existing ancestor a folder.
+void check_frames_folder(const std::filesystem::path& dir);
 
 // Renders frames [first, last) at AnimationSettings::time_of_frame(i) to DIR/frame_NNNN.png
 // (or writes their meshes to DIR/frame_NNNN.glb …, see FrameSettings::mesh_format),
 // frames in parallel, one per thread (each frame's meshing, texturing and rendering are parallel
 // too and help out once frames run short); the bytes of a frame depend neither on the slice nor
 // on the thread count. Each PNG is written to a temporary
-// name and renamed. InputError for a bad range or a mesh format the scene's meshes cannot take
-// (before any frame); RunError when the folder cannot be made.
+// name and renamed. InputError for a bad range, a mesh format the scene's meshes cannot take or
+// a folder check_frames_folder refuses (before any frame); RunError when the folder cannot be made.
 FramesResult render_frames(const Scene& scene, const FrameSettings& settings);
 
 // Settings of export_mesh_animation.
@@ -102,6 +113,7 @@ struct MeshAnimationFile {
   int images = 0;                           // embedded images (one texture, or an atlas a frame)
   double duration = 0;                      // the clip's length in seconds: frames / fps
   TraceCounts counts;                       // particles over all frames
+  std::vector<TraceCounts> frame_counts;    // each frame's, in frame order
   std::string lost_hint;                    // the first frame's lost_particles_hint that has one
   std::string surface_warning;              // the first frame's surface_warning that has one
   double seconds = 0;
@@ -120,11 +132,32 @@ MeshAnimationFile export_mesh_animation(const Scene& scene, const std::filesyste
 std::optional<std::filesystem::path> find_ffmpeg();
 
 // Assembles DIR/frame_NNNN.png for frames [first, first + count) into `out` (.mp4: H.264,
-// yuv420p; .gif: a palette generated from the frames, then applied). Written to a temporary
-// name beside `out`, then renamed. InputError: unknown extension or a missing frame;
-// RunError: ffmpeg missing or failing (its last message quoted).
+// yuv420p, odd sides padded to even with `pad`, the scene's background; .gif: a palette
+// generated from the frames, then applied). Written to a temporary name beside `out`, then
+// renamed. InputError: unknown extension or a missing frame; RunError: ffmpeg missing or
+// failing (its last message quoted).
 void assemble_video(const std::filesystem::path& dir, int first, int count, double fps,
-                    const std::filesystem::path& out);
+                    const std::filesystem::path& out, const Color& pad = Color(0, 0, 0));
+
+// The frames that lost the most particles, (frame index in the animation, particles lost), most
+// first (ties: the earlier frame), at most `count`, none that lost nothing. `frames` are the
+// counts of frames first, first + 1, … (FramesResult::frame_counts).
+std::vector<std::pair<int, long long>> frames_losing_most(std::span<const TraceCounts> frames, int first,
+                                                          int count = 3);
+
+// ---- Times outside the animation -----------------------------------------------------------------
+
+// The times over which the scene's keys change: the earliest first key and the latest last key
+// of every keyed transform (nodes, their supports, texturing.support) and texture placement;
+// unset when nothing is keyed, so that the scene is the same at every time.
+std::optional<std::pair<double, double>> key_span(const Scene& scene);
+
+// A warning, empty when none, for a still at `time` outside the scene's `animation` (none for a
+// scene without one, or without keys): "<file>: <label> is outside the animation (a … b); " and
+// what the keys do there (each holds its first or last key's values outside its own keys, so
+// past every key the scene is as at the nearest key's time). `label` names the time, as the user
+// gave it (e.g. "--time 7").
+std::string outside_animation_warning(const Scene& scene, double time, std::string_view label);
 
 // ---- Methods compared on one scene ------------------------------------------------------------
 

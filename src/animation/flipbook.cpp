@@ -52,7 +52,7 @@ MeshAnimationFile export_mesh_animation(const Scene& scene, const fs::path& path
       ++next;
     }
     return mesh.texturing.counts;
-  });
+  }, &file.frame_counts);
   book.write(path);
   file.lost_hint = hint.text();
   file.surface_warning = warning.text();

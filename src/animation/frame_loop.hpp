@@ -10,6 +10,7 @@
 #include <mutex>
 #include <optional>
 #include <string>
+#include <vector>
 
 namespace blobtex {
 
@@ -22,10 +23,11 @@ void check_range(const Scene& scene, int first, int last, int frames);
 
 // Runs frame(k, progress) for k in [0, n), frames in parallel, one per thread (each isolated, so
 // that frames finish in about the order they started), and reports the mean of their progress.
-// Returns the sum of the frames' particle counts. Throws Cancelled when `cancel` (else
-// progress.cancel) is raised.
+// Returns the sum of the frames' particle counts; `per_frame` (optional) receives each frame's.
+// Throws Cancelled when `cancel` (else progress.cancel) is raised.
 TraceCounts for_each_frame(int n, const Progress& progress, const std::atomic<bool>* cancel,
-                           const std::function<TraceCounts(int, const Progress&)>& frame);
+                           const std::function<TraceCounts(int, const Progress&)>& frame,
+                           std::vector<TraceCounts>* per_frame = nullptr);
 
 // The lost_particles_hint (or surface_warning) of the lowest frame that has one, whatever order
 // frames finish in. A hint measures the frame's mesh (~0.1 s at 256³): only frames below any hint

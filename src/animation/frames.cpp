@@ -87,8 +87,10 @@ void check_range(const Scene& scene, int first, int last, int frames) {
 }
 
 TraceCounts for_each_frame(int n, const Progress& progress, const std::atomic<bool>* cancel,
-                           const std::function<TraceCounts(int, const Progress&)>& frame) {
+                           const std::function<TraceCounts(int, const Progress&)>& frame,
+                           std::vector<TraceCounts>* per_frame) {
   std::vector<double> fraction(n, 0.0);  // progress of each frame, under `mutex`
+  if (per_frame) per_frame->assign(n, TraceCounts{});
   std::mutex mutex;
   TraceCounts total;
   Progress frame_progress;
@@ -111,6 +113,7 @@ TraceCounts for_each_frame(int n, const Progress& progress, const std::atomic<bo
         const TraceCounts counts = frame(k, p);
         std::lock_guard lock(mutex);
         total.add(counts);
+        if (per_frame) (*per_frame)[k] = counts;
       });
       report(k, 1.0);
     }
@@ -137,6 +140,7 @@ FramesResult render_frames(const Scene& input, const FrameSettings& s) {
   if (width < 1 || height < 1) throw InputError("frame size must be positive");
   const bool meshes = !s.mesh_format.empty();
   if (meshes) check_mesh_format(frame_path(s.output_dir, first, s.mesh_format));
+  check_frames_folder(s.output_dir);
   make_folder(s.output_dir);
   // A mesh needs no camera (framing the whole animation polygonizes up to 16 frames).
   const Scene scene = meshes ? input : with_animation_camera(input, double(width) / height);
@@ -174,7 +178,7 @@ FramesResult render_frames(const Scene& input, const FrameSettings& s) {
     result.files[k] = frame_path(s.output_dir, first + k);
     write_png(image, result.files[k]);
     return counts;
-  });
+  }, &result.frame_counts);
   result.lost_hint = hint.text();
   result.surface_warning = warning.text();
   result.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();

@@ -9,6 +9,8 @@
 #include <algorithm>
 #include <cctype>
 #include <cerrno>
+#include <cmath>
+#include <cstdio>
 #include <cstdlib>
 #include <fstream>
 #include <sstream>
@@ -77,6 +79,14 @@ std::string input_pattern(const fs::path& dir) {
   return (fs::path(out) / "frame_%04d.png").string();
 }
 
+// 0xRRGGBB, as ffmpeg's colour options take it; components as the PNG frames store them.
+std::string hex_color(const Color& c) {
+  char text[16];
+  const auto byte = [](float x) { return static_cast<int>(std::lround(std::clamp(x, 0.0f, 1.0f) * 255.0f)); };
+  std::snprintf(text, sizeof text, "0x%02X%02X%02X", byte(c.x()), byte(c.y()), byte(c.z()));
+  return text;
+}
+
 std::string fps_text(double fps) {
   std::ostringstream s;
   s.precision(10);
@@ -86,7 +96,7 @@ std::string fps_text(double fps) {
 
 }  // namespace
 
-void assemble_video(const fs::path& dir, int first, int count, double fps, const fs::path& out) {
+void assemble_video(const fs::path& dir, int first, int count, double fps, const fs::path& out, const Color& pad) {
   const std::string ext = lower(out.extension().string());
   if (ext != ".mp4" && ext != ".gif")
     throw InputError(out.string() + ": unknown video format '" + out.extension().string() + "' (use .mp4 or .gif)");
@@ -108,9 +118,11 @@ void assemble_video(const fs::path& dir, int first, int count, double fps, const
                                    "-framerate", fps_text(fps), "-start_number", std::to_string(first),
                                    "-i", input_pattern(dir), "-frames:v", std::to_string(count)};
   if (ext == ".mp4") {
-    // H.264 in yuv420p needs even sides; faststart puts the index first for streaming.
-    for (const char* a : {"-vf", "pad=ceil(iw/2)*2:ceil(ih/2)*2", "-c:v", "libx264", "-pix_fmt", "yuv420p",
-                          "-crf", "20", "-movflags", "+faststart", "-f", "mp4"})
+    // H.264 in yuv420p needs even sides (padded in `pad`, so that the strip reads as background);
+    // faststart puts the index first for streaming.
+    args.emplace_back("-vf");
+    args.push_back("pad=ceil(iw/2)*2:ceil(ih/2)*2:color=" + hex_color(pad));
+    for (const char* a : {"-c:v", "libx264", "-pix_fmt", "yuv420p", "-crf", "20", "-movflags", "+faststart", "-f", "mp4"})
       args.emplace_back(a);
   } else {
     // One palette for the whole clip (from what changes), applied with light ordered dithering.
