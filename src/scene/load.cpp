@@ -103,6 +103,24 @@ void node_names(const Node& node, std::vector<std::string_view>& out) {
   for (const Node& child : node.children) node_names(child, out);
 }
 
+// The nodes of the tree named `name`, depth-first.
+void nodes_named(const Node& node, const std::string& name, std::vector<const Node*>& out) {
+  if (node.name == name) out.push_back(&node);
+  for (const Node& child : node.children) nodes_named(child, name, out);
+}
+
+// `follow` must say which node: a copied limb whose name was kept would otherwise be followed
+// or not by its place in the file.
+void require_one_node_named(const Value& follow, const Node& model) {
+  std::vector<const Node*> named;
+  nodes_named(model, follow.string(), named);
+  if (named.size() < 2) return;
+  std::string where;
+  for (const Node* n : named) where += (where.empty() ? "" : ", ") + n->pointer;
+  follow.fail(std::to_string(named.size()) + " nodes are named " + describe(follow.raw()) + " (" + where +
+              "): give the one to follow a name of its own");
+}
+
 // `follow` names no node: the closest name, as for texture names, else the names there are.
 [[noreturn]] void no_such_node(const Value& follow, const Node& model) {
   std::vector<std::string_view> names;
@@ -247,6 +265,7 @@ Scene read_scene(const Value& root, const std::filesystem::path& file) {
     if (scene.texturing.method == Method::color_blend || scene.texturing.method == Method::transform_blend)
       texturing.follow->fail("only a global support (single, projection, solid) can follow a node");
     if (!find_node(scene.model, *scene.texturing.follow)) no_such_node(*texturing.follow, scene.model);
+    require_one_node_named(*texturing.follow, scene.model);
   }
 
   check_extent(scene, root);
