@@ -144,6 +144,27 @@ TEST(Field, LonePointIsRadialAndBoundsHoldSupport) {
   EXPECT_EQ(field.value(Vec3(3.01, 2, 3)), 0.0);
 }
 
+// A `weight` in a primitive's keys: linear between them, held outside, the primitive's own
+// where a key gives none (here 2 at t = 2), so a part can fade in from 0.
+TEST(Field, KeyedWeightIsInterpolatedAndHeld) {
+  const Scene scene = parse_scene(R"({"blobtex": 1, "model": {"point": {"center": [0, 0, 0], "radius": 2},
+      "weight": 2, "keys": [{"time": 0, "weight": 0}, {"time": 1, "weight": 0.5}, {"time": 2}]}})", "fade.json");
+  const Vec3 x(0.6, 0.8, 0);  // q = 0.5
+  const double k = kernel_value(Kernel::wyvill, 0.5);
+  for (const auto& [t, w] : std::vector<std::pair<double, double>>{
+           {-1, 0}, {0, 0}, {0.5, 0.25}, {1, 0.5}, {1.5, 1.25}, {2, 2}, {9, 2}}) {
+    SCOPED_TRACE(t);
+    const Field field(scene.model, 0.5, t);
+    EXPECT_NEAR(field.value(x), w * k, 1e-14);
+    EXPECT_NEAR(field.sample(x).gradient.norm(), w * Field(scene.model, 0.5, 2).sample(x).gradient.norm() / 2, 1e-12);
+  }
+  // Without a weight in any key the primitive keeps its own, and no keyed weights are made.
+  const Scene plain = parse_scene(R"({"blobtex": 1, "model": {"point": {"center": [0, 0, 0], "radius": 2},
+      "weight": 2, "keys": [{"time": 0}, {"time": 1, "translate": [1, 0, 0]}]}})", "plain.json");
+  EXPECT_TRUE(plain.model.primitive.weight_keys.empty());
+  EXPECT_NEAR(Field(plain.model, 0.5, 0).value(x), 2 * k, 1e-14);
+}
+
 TEST(Field, ScaledPointIsEllipsoid) {
   Node n = primitive(PointSkeleton{Vec3::Zero(), 1.0});
   n.transform.fixed.scale = Vec3(2, 1, 0.5);

@@ -38,12 +38,23 @@ struct RingSkeleton {
 
 using Skeleton = std::variant<PointSkeleton, SegmentSkeleton, PolylineSkeleton, RingSkeleton>;
 
+// A primitive's weight at a time (a `weight` in its node's keys).
+struct WeightKey {
+  double time = 0, weight = 1;
+};
+
 // A skeletal primitive: density weight · k(d(x)/R) in its local frame.
 struct Primitive {
   Skeleton skeleton;
   Kernel kernel = Kernel::wyvill;
   double blobbiness = 3;  // b of the blinn kernel
   double weight = 1;
+  // The weight over time instead (empty: `weight`), times strictly increasing: linear between
+  // keys, the first and last held outside, so a part can fade in from 0 or out to 0.
+  std::vector<WeightKey> weight_keys;
+
+  // The weight at time t.
+  double weight_at(double t) const;
 };
 
 enum class NodeKind { primitive, blend, union_, intersection, difference, ricci };

@@ -479,7 +479,7 @@ struct RicciSum {
   Vec3 gradient() const { return m > 0 ? Vec3(std::pow(s, 1 / n - 1) * w) : Vec3::Zero(); }
 };
 
-// Builds the primitive from a node and its accumulated local→world transform.
-CompiledPrimitive compile_primitive(const Node& node, const Affine& to_world);
+// Builds the primitive from a node and its accumulated local→world transform, its weight at `time`.
+CompiledPrimitive compile_primitive(const Node& node, const Affine& to_world, double time);
 
 }  // namespace blobtex::detail

@@ -22,7 +22,7 @@ int Field::Impl::compile(const Node& node, const Affine& parent, double time) {
   out.n = node.ricci_n;
   if (node.kind == NodeKind::primitive) {
     out.primitive = static_cast<int>(prims.size());
-    prims.push_back(detail::compile_primitive(node, to_world));
+    prims.push_back(detail::compile_primitive(node, to_world, time));
   } else {
     for (const Node& child : node.children) out.children.push_back(compile(child, to_world, time));
   }

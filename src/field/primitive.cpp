@@ -153,12 +153,12 @@ struct SkeletonLoader {
 
 }  // namespace
 
-CompiledPrimitive compile_primitive(const Node& node, const Affine& to_world) {
+CompiledPrimitive compile_primitive(const Node& node, const Affine& to_world, double time) {
   CompiledPrimitive c;
   c.node = &node;
   c.kernel = node.primitive.kernel;
   c.blobbiness = node.primitive.blobbiness;
-  c.weight = node.primitive.weight;
+  c.weight = node.primitive.weight_at(time);
   std::visit(SkeletonLoader{c}, node.primitive.skeleton);
   if (c.kind == SkeletonKind::polyline && c.points.size() == 1) {  // degenerate: a point
     c.kind = SkeletonKind::point; c.a = c.points[0]; c.r = c.rb = c.radii[0];

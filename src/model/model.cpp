@@ -1,5 +1,7 @@
 #include "blobtex/model.hpp"
 
+#include <algorithm>
+
 namespace blobtex {
 
 namespace {
@@ -16,6 +18,18 @@ std::vector<const Node*> primitives_depth_first(const Node& root) {
   std::vector<const Node*> out;
   collect(root, out);
   return out;
+}
+
+double Primitive::weight_at(double t) const {
+  if (weight_keys.empty()) return weight;
+  if (t <= weight_keys.front().time) return weight_keys.front().weight;
+  if (t >= weight_keys.back().time) return weight_keys.back().weight;
+  const auto next = std::upper_bound(weight_keys.begin(), weight_keys.end(), t,
+                                     [](double x, const WeightKey& k) { return x < k.time; });
+  const WeightKey& a = *(next - 1);
+  const WeightKey& b = *next;
+  const double s = (t - a.time) / (b.time - a.time);
+  return a.weight + s * (b.weight - a.weight);
 }
 
 const Node* find_node(const Node& root, const std::string& name) {

@@ -34,12 +34,13 @@ void check_regular(const Value& where, double det) {
 
 }  // namespace
 
-TransformSpec read_transform(const Value& value, bool keyframe, double* time) {
+TransformSpec read_transform(const Value& value, bool keyframe, double* time, bool weighted) {
   if (keyframe && value.is_object() && value.raw().contains("matrix"))
     Value(value.source(), value.raw().at("matrix"), value.pointer() + "/matrix")
         .fail("a matrix cannot be keyed; use translate, rotate or quaternion, scale and pivot");
   std::vector<std::string_view> allowed = {"translate", "rotate", "quaternion", "scale", "pivot"};
   if (keyframe) allowed.push_back("time");
+  if (keyframe && weighted) allowed.push_back("weight");  // read by read_placement
   else allowed.push_back("matrix");
   const Object o = value.object(allowed);
   o.exclusive("matrix", {"translate", "rotate", "quaternion", "scale", "pivot"});
@@ -80,7 +81,7 @@ TransformSpec read_transform(const Value& value, bool keyframe, double* time) {
   return spec;
 }
 
-AnimatedTransform read_placement(const Object& owner) {
+AnimatedTransform read_placement(const Object& owner, std::vector<std::optional<double>>* weights) {
   owner.exclusive("keys", {"transform"});
   AnimatedTransform placement;
   if (auto v = owner.find("transform")) placement.fixed = read_transform(*v);
@@ -88,7 +89,11 @@ AnimatedTransform read_placement(const Object& owner) {
     std::vector<Value> keys = v->elements(1);
     for (const Value& k : keys) {
       Keyframe key;
-      key.transform = read_transform(k, true, &key.time);
+      key.transform = read_transform(k, true, &key.time, weights != nullptr);
+      if (weights) {
+        std::optional<double>& w = weights->emplace_back();
+        if (k.raw().contains("weight")) w = Value(k.source(), k.raw().at("weight"), k.pointer() + "/weight").non_negative();
+      }
       if (!placement.keys.empty() && !(key.time > placement.keys.back().time))
         Value(k.source(), k.raw().at("time"), k.pointer() + "/time")
             .fail("key times must be strictly increasing, got " + format_number(key.time) + " after " +

@@ -73,6 +73,16 @@ NodeKind operator_kind(std::string_view kind) {
   return NodeKind::ricci;
 }
 
+// A primitive's keyed weights: none unless some key gives one; a key without takes the
+// primitive's own `weight`.
+std::vector<WeightKey> weight_keys(const Node& node, const std::vector<std::optional<double>>& given) {
+  std::vector<WeightKey> out;
+  if (std::none_of(given.begin(), given.end(), [](const auto& w) { return w.has_value(); })) return out;
+  for (std::size_t k = 0; k < given.size(); ++k)
+    out.push_back({node.transform.keys[k].time, given[k].value_or(node.primitive.weight)});
+  return out;
+}
+
 class ModelReader {
  public:
   explicit ModelReader(const ModelContext& context) : context_(context) {}
@@ -98,7 +108,8 @@ class ModelReader {
     Node node;
     node.pointer = value.pointer();
     if (auto v = o.find("name")) node.name = v->string();
-    node.transform = read_placement(o);
+    std::vector<std::optional<double>> key_weights;
+    node.transform = read_placement(o, primitive ? &key_weights : nullptr);
     if (auto v = o.find("support")) {
       node.support = read_support(*v);
       check_common_support(node, *v);
@@ -118,6 +129,7 @@ class ModelReader {
         node.primitive.kernel =
             v->choice<Kernel>({{"wyvill", Kernel::wyvill}, {"metaball", Kernel::metaball}, {"blinn", Kernel::blinn}});
       if (auto v = o.find("weight")) node.primitive.weight = v->positive();
+      node.primitive.weight_keys = weight_keys(node, key_weights);
       if (auto v = o.find("blobbiness")) node.primitive.blobbiness = v->positive();
       check_color_blend(o, has_support, has_texture);
       return node;

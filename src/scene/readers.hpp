@@ -10,10 +10,12 @@
 
 namespace blobtex::scene_detail {
 
-// `transform` / `keys` of a node or support object (one or the other).
-AnimatedTransform read_placement(const Object& owner);
-// A transform object; `keyframe`: a key of `keys` (then `time` is read into *time, `matrix` refused).
-TransformSpec read_transform(const Value& value, bool keyframe = false, double* time = nullptr);
+// `transform` / `keys` of a node or support object (one or the other). With `weights` (a
+// primitive's), a key may also give a `weight` (≥ 0): one entry per key, empty where it gives none.
+AnimatedTransform read_placement(const Object& owner, std::vector<std::optional<double>>* weights = nullptr);
+// A transform object; `keyframe`: a key of `keys` (then `time` is read into *time, `matrix` refused;
+// `weighted`: it may hold a `weight`, left to read_placement).
+TransformSpec read_transform(const Value& value, bool keyframe = false, double* time = nullptr, bool weighted = false);
 // `{"sphere" | "cylinder" | "plane": {…}, "transform"?, "keys"?}`.
 SupportSpec read_support(const Value& value);
 
