@@ -369,7 +369,7 @@ TEST(Cli, LostParticlesAreReportedWithTheirLikelyCause) {
     const CliRun sphere = run(std::string(command) + " " + (scenes / "ring.json").string() + " -o " + out + " -q");
     ASSERT_EQ(sphere.code, 0) << sphere.err;
     EXPECT_EQ(std::count(sphere.err.begin(), sphere.err.end(), '\n'), 1) << sphere.err;
-    EXPECT_NE(sphere.err.find("warning: 116 of 18200 particles did not reach the support"), std::string::npos) << sphere.err;
+    EXPECT_NE(sphere.err.find("warning: " + (scenes / "ring.json").string() + ": 116 of 18200 particles did not reach the support"), std::string::npos) << sphere.err;
     EXPECT_NE(sphere.err.find("the surface has 1 handle (genus 1), which a sphere support cannot map without faults; "
                               "a torus support can"),
               std::string::npos)
@@ -688,14 +688,14 @@ TEST(Cli, AnimateNamesTheFramesThatLostParticles) {
   for (const std::string out : {"ring-frames", "ring-frames.glb"}) {
     const CliRun r = run("animate " + scene.string() + " -o " + (scratch() / out).string() + " -q");
     ASSERT_EQ(r.code, 0) << r.err;
-    EXPECT_EQ(r.err, "blobtex: warning: 50 of 5036 particles did not reach the support (given its closest point), "
+    EXPECT_EQ(r.err, "blobtex: warning: " + scene.string() + ": 50 of 5036 particles did not reach the support (given its closest point), "
                      "most in frames 0 (44), 1 (2), 3 (2)" + hint) << out;
   }
   const CliRun two = run("animate " + scene.string() + " -o " + (scratch() / "ring-two").string() + " --frames 0:2 -q");
-  EXPECT_EQ(two.err, "blobtex: warning: 46 of 2264 particles did not reach the support (given its closest point), "
+  EXPECT_EQ(two.err, "blobtex: warning: " + scene.string() + ": 46 of 2264 particles did not reach the support (given its closest point), "
                      "in frames 0 (44), 1 (2)" + hint);
   const CliRun one = run("animate " + scene.string() + " -o " + (scratch() / "ring-one").string() + " --frames 0 -q");
-  EXPECT_EQ(one.err, "blobtex: warning: 44 of 1040 particles did not reach the support (given its closest point)" + hint);
+  EXPECT_EQ(one.err, "blobtex: warning: " + scene.string() + ": 44 of 1040 particles did not reach the support (given its closest point)" + hint);
 }
 
 // An odd-sized frame is padded to even sides for H.264 in the scene's background, not in black.

@@ -122,7 +122,7 @@ int run_flipbook(const Options& o) {
   const MeshAnimationFile f = export_mesh_animation(scene, o.output, s);
   bar.done();
   warn(f.surface_warning);
-  warn_lost(f.counts, f.lost_hint, lost_frames_note(f.frame_counts, first));
+  warn_lost(scene, f.counts, f.lost_hint, lost_frames_note(f.frame_counts, first));
   if (!o.quiet)
     std::cerr << "blobtex: wrote " << o.output << ": frames " << first << ".." << last - 1 << " (" << f.frames
               << (f.frames == 1 ? " frame, " : " frames, ") << f.triangles << " triangles, " << f.images << (f.images == 1 ? " image, " : " images, ")
@@ -164,7 +164,7 @@ int run_animate(const Options& o) {
   const FramesResult r = render_frames(scene, s);
   bar.done();
   warn(r.surface_warning);
-  warn_lost(r.counts, r.lost_hint, lost_frames_note(r.frame_counts, first));
+  warn_lost(scene, r.counts, r.lost_hint, lost_frames_note(r.frame_counts, first));
   if (!o.quiet)
     std::cerr << "blobtex: wrote " << (meshes ? "the meshes of frames " : "frames ") << first << ".." << last - 1
               << " to " << o.output << " ("

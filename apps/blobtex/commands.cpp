@@ -42,9 +42,9 @@ void warn(const std::string& text) {
   if (!text.empty()) std::cerr << "blobtex: warning: " << text << "\n";
 }
 
-void warn_lost(const TraceCounts& counts, const std::string& hint, const std::string& where) {
+void warn_lost(const Scene& scene, const TraceCounts& counts, const std::string& hint, const std::string& where) {
   if (counts.lost == 0) return;
-  std::cerr << "blobtex: warning: " << counts.lost << " of " << counts.particles()
+  std::cerr << "blobtex: warning: " << scene.file.string() << ": " << counts.lost << " of " << counts.particles()
             << " particles did not reach the support (given its closest point)" << where
             << (hint.empty() ? "" : "; " + hint) << "\n";
 }
@@ -94,7 +94,7 @@ int run_render(const Options& o) {
   write_png(image, out);
   bar.done();
   warn(surface);
-  warn_lost(c, hint);
+  warn_lost(scene, c, hint);
   if (!o.quiet) std::cerr << "blobtex: wrote " << out.string() << "\n";
   return 0;
 }
@@ -121,7 +121,7 @@ int run_export(const Options& o) {
   const MeshFile file = export_textured_mesh(scene, mesh, out, how);
   bar.done();
   warn(surface_warning(scene, mesh));
-  warn_lost(mesh.texturing.counts, lost_particles_hint(scene, mesh));
+  warn_lost(scene, mesh.texturing.counts, lost_particles_hint(scene, mesh));
   if (o.quiet) return 0;
   std::cerr << "blobtex: wrote " << out.string() << " (" << file.vertices << " vertices, " << file.triangles
             << " triangles";

@@ -56,7 +56,7 @@ void warn(const std::string& text);
 
 // The warning line for lost particles (none when nothing was lost), with `where` (the frames
 // that lost them, animate) and `hint` (lost_particles_hint) after it when there are.
-void warn_lost(const TraceCounts& counts, const std::string& hint = "", const std::string& where = "");
+void warn_lost(const Scene& scene, const TraceCounts& counts, const std::string& hint = "", const std::string& where = "");
 
 // The warning line for a --time outside the scene's animation (outside_animation_warning).
 void warn_time(const Scene& scene, const Options& o);
