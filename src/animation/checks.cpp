@@ -1,6 +1,7 @@
 // What the animation commands check before any frame: the frames' folder, times outside the
 // animation; and which frames lost particles.
 #include "blobtex/animation.hpp"
+#include "common/text.hpp"
 
 #include <algorithm>
 #include <array>
@@ -12,17 +13,8 @@ namespace fs = std::filesystem;
 
 namespace {
 
-std::string lower_extension(const fs::path& path) {
-  std::string ext = path.extension().string();
-  for (char& c : ext) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
-  return ext;
-}
-
-std::string number(double x) {
-  std::ostringstream s;
-  s << x;
-  return s.str();
-}
+using detail::lower_extension;
+using detail::short_number;
 
 // Widens `span` to the first and last key times of `keys` (any type with a `time`).
 template <class Keys>
@@ -93,11 +85,11 @@ std::string outside_animation_warning(const Scene& scene, double time, std::stri
   const bool after = time > a.end;
   const double edge = after ? span->second : span->first;  // the last (first) key of all
   std::string text = scene.file.string() + ": " + std::string(label) + " is outside the animation (" +
-                     number(a.start) + " … " + number(a.end) + "); ";
+                     short_number(a.start) + " … " + short_number(a.end) + "); ";
   if (after ? time >= edge : time <= edge)
     return text + "keys hold their " + (after ? "last" : "first") + " values there, so the scene is as at t = " +
-           number(edge);
-  return text + "its keys " + (after ? "run on to" : "start at") + " t = " + number(edge) +
+           short_number(edge);
+  return text + "its keys " + (after ? "run on to" : "start at") + " t = " + short_number(edge) +
          ", so the scene still changes there";
 }
 

@@ -4,6 +4,7 @@
 
 #include "blobtex/output.hpp"
 #include "blobtex/pipeline.hpp"
+#include "common/text.hpp"
 
 #include <charconv>
 #include <optional>
@@ -15,11 +16,7 @@ namespace fs = std::filesystem;
 
 namespace {
 
-std::string lower_extension(const fs::path& p) {
-  std::string e = p.extension().string();
-  for (char& c : e) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
-  return e;
-}
+using detail::lower_extension;
 
 void append_number(std::string& s, double v) {
   char buf[32];

@@ -1,6 +1,8 @@
-// Warnings about the extracted surface: things the user should hear about though nothing failed.
+// Warnings: things the user should hear about though nothing failed (an empty or cut surface,
+// a texture that cannot wrap its support, keys that turn the short way round).
 #include "blobtex/pipeline.hpp"
 #include "common/hash.hpp"
+#include "common/text.hpp"
 
 #include <algorithm>
 #include <cmath>
@@ -13,19 +15,15 @@ namespace blobtex {
 
 namespace {
 
-std::string number(double x) {
-  std::ostringstream s;
-  s << x;
-  return s.str();
-}
+using detail::short_number;
 
 // The field stays below iso wherever the polygonizer looked: inside the scene's bounds when it
 // gives them, else inside the primitives' own (outside which the field is 0).
 std::string empty_surface(const Scene& scene, double time, bool within_bounds) {
   const std::string where = within_bounds ? "inside the mesh bounds (/iso, /mesh/bounds)"
                                           : "at any point of the mesh grid (/iso)";
-  return scene.file.string() + ": the surface is empty at t = " + number(time) + ": the field does not reach iso " +
-         number(scene.iso) + " " + where;
+  return scene.file.string() + ": the surface is empty at t = " + short_number(time) + ": the field does not reach iso " +
+         short_number(scene.iso) + " " + where;
 }
 
 // False when every directed edge a → b has a twin b → a, as on a closed, consistently oriented
@@ -93,8 +91,8 @@ std::string seam_message(const Scene& scene, const Wrapped& w, const TextureSpec
                          bool v_seam, const Vec2& jump) {
   const bool turned = std::abs(std::remainder(placed.rotation_degrees, 90.0)) > 1e-9;
   std::string m = scene.file.string() + ": /textures/" + w.texture + " on the support at " + w.pointer + ": its placement" +
-                  (time ? " at t = " + number(*time) : "") + " moves the texture by (" + number(jump.x()) + ", " +
-                  number(jump.y()) + ") across the support's " + (v_seam ? "v" : "u") + " seam, not whole " +
+                  (time ? " at t = " + short_number(*time) : "") + " moves the texture by (" + short_number(jump.x()) + ", " +
+                  short_number(jump.y()) + ") across the support's " + (v_seam ? "v" : "u") + " seam, not whole " +
                   (placed.wrap == Wrap::mirror ? "pairs of periods (mirror)" : "periods") +
                   ", so the texture jumps there; ";
   if (turned)
@@ -113,7 +111,7 @@ void long_turns(const Scene& scene, const AnimatedTransform& transform, const st
     const double degrees = a.angularDistance(b) * 180 / std::numbers::pi;
     out.push_back(scene.file.string() + ": " + pointer + "/keys/" + std::to_string(k) + " to " + pointer + "/keys/" +
                   std::to_string(k + 1) + ": the rotations are 180° or more apart as written; keys turn by the " +
-                  "shorter arc (" + (degrees < 1e-6 ? std::string("no turn at all") : number(degrees) + "°") +
+                  "shorter arc (" + (degrees < 1e-6 ? std::string("no turn at all") : short_number(degrees) + "°") +
                   "), so put keys less than 180° apart along the turn you mean");
   }
 }
@@ -166,7 +164,7 @@ std::string surface_warning(const Scene& scene, const TexturedMesh& mesh) {
   if (!scene.mesh.bounds || !maybe_open(mesh.mesh)) return "";
   const long long open = measure(mesh.mesh).boundary_edges;
   if (open == 0) return "";
-  return scene.file.string() + ": the surface reaches the mesh bounds at t = " + number(mesh.time) +
+  return scene.file.string() + ": the surface reaches the mesh bounds at t = " + short_number(mesh.time) +
          " (/mesh/bounds): the mesh is open there (" + std::to_string(open) +
          " boundary edges); widen the bounds, or remove them to take them from the primitives";
 }
