@@ -289,6 +289,20 @@ TEST(Polygonize, LoneWyvillPointIsAnAccurateSphere) {
   EXPECT_GE(stats.seconds, 0);
 }
 
+// The default bounds scale with the model: a point 1e-10 across (found by fuzzing) is meshed as
+// finely as one of radius 1, not as the octahedron of a grid one cell across it, which an
+// absolute pad on its bounds made it.
+TEST(Polygonize, ATinyPointIsMeshedAsFinelyAsALargeOne) {
+  const TriangleMesh large = mesh_of(Field(point(Vec3(0.3, 0, 0), 1.0), 0.5), 24);
+  const double s = 1e-10;
+  const TriangleMesh tiny = mesh_of(Field(point(Vec3(0.3 * s, 0, 0), s), 0.5), 24);
+  EXPECT_EQ(tiny.positions.size(), large.positions.size());
+  const MeshMeasures m = measure(tiny);
+  expect_closed(m);
+  const double r = wyvill_half_q() * s;
+  EXPECT_NEAR(m.volume / (4.0 / 3 * kPi * r * r * r), 1, 0.05);
+}
+
 TEST(Polygonize, RingIsATorus) {
   const Node node = primitive(RingSkeleton{Vec3::Zero(), Vec3(0, 0.6, 0.8), 1.0, 0.5});
   const Field field(node, 0.5);

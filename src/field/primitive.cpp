@@ -134,8 +134,13 @@ Aabb transformed(const Aabb& box, const Affine& m) {
                  (corner & 4) ? box.max.z() : box.min.z());
     out.extend(m * p);
   }
-  // A hair of slack so that points on the support's edge (where f = 0 anyway) are never cut off by rounding.
-  const Vec3 pad = Vec3::Constant(1e-9 * (out.diagonal() + 1));
+  // A hair of slack so that points on the support's edge (where f = 0 anyway) are never cut off by
+  // rounding. At least a unit's 1e-9 in a scene of unit size or more; in a smaller one, relative
+  // to its box and to the magnitudes rounded in m·p, as a fixed 1e-9 would dwarf a tiny box.
+  const double magnitude = m.linear().cwiseAbs().rowwise().sum().maxCoeff() *
+                               std::max(box.min.cwiseAbs().maxCoeff(), box.max.cwiseAbs().maxCoeff()) +
+                           m.translation().cwiseAbs().maxCoeff();
+  const Vec3 pad = Vec3::Constant(1e-9 * (out.diagonal() + std::min(1.0, std::max(out.diagonal(), magnitude))));
   return {out.min - pad, out.max + pad};
 }
 
