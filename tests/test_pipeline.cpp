@@ -119,6 +119,28 @@ TEST(Texturing, ASupportThatNoParticleCanReachIsAnInputError) {
   }
 }
 
+// Nothing in the pipeline has an absolute length (found by fuzzing): a point 1e-20 across is
+// meshed and textured as one of radius 1 is, none lost, where an absolute pad on its bounds left
+// the grid one cell across it and rk45's fixed 1e-12 floor on its steps lost its particles.
+TEST(Texturing, ATinySceneIsTexturedAsALargeOne) {
+  const auto scene = [](double size) {
+    const auto text = [](double x) {
+      std::ostringstream out;
+      out << x;
+      return out.str();
+    };
+    const std::string r = text(size), c = text(0.3 * size), s = text(0.1 * size);
+    return parse_scene(R"({"blobtex": 1, "textures": {"c": {"checker": {}}}, "mesh": {"resolution": 24},
+        "model": {"point": {"center": [)" + c + R"(, 0, 0], "radius": )" + r + R"(}},
+        "texturing": {"support": {"sphere": {"center": [)" + c + R"(, 0, 0], "radius": )" + s + R"(}}, "texture": "c"}})",
+                       "tiny.json");
+  };
+  const TexturedMesh large = build_textured_mesh(scene(1), PipelineSettings{});
+  const TexturedMesh tiny = build_textured_mesh(scene(1e-20), PipelineSettings{});
+  EXPECT_EQ(tiny.mesh.positions.size(), large.mesh.positions.size());
+  EXPECT_EQ(tiny.texturing.counts.lost, 0);
+}
+
 // A thin part's own cylinder inside it (a limb's, under color-blend) lies inside the object,
 // though a cylinder is infinite for crossings and its points nearest the rest of the surface
 // lie far outside: reachable, for both pipelines, at any mesh resolution.

@@ -292,7 +292,9 @@ void Particle::end_integration_step(const State& next, double error, double fact
   const bool adaptive = s.integrator == Integrator::rk45;
   ++result_.steps;
   if (adaptive) {
-    if (error > s.error_tolerance && h_ > 1e-12) {  // reject and retry smaller
+    // Reject and retry smaller, down to a floor that shrinks with the scene (a fixed 1e-12 let
+    // a scene 1e-13 across take steps wider than itself and lose its particles).
+    if (error > s.error_tolerance && h_ > std::min(1e-12, 1e-5 * s.error_tolerance)) {
       h_ *= factor;
       plan_step();
       return;
