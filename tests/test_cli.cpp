@@ -203,6 +203,19 @@ TEST(Cli, FailedWriteExitsOneAndLeavesEveryFileAsItWas) {
   EXPECT_NE(read(dir / "out.mtl").find("map_Kd out_texture.png"), std::string::npos);
 }
 
+// Memory that runs out while meshing (here a 1 GB address-space limit against the arenas that a
+// grid of 2048 cells reserves) is a failure while running: exit 1 and one line, where a thread's
+// arena whose reservation threw was handed back unset and crashed (found by fuzzing).
+TEST(Cli, RunningOutOfMemoryWhileMeshingExitsOne) {
+  const fs::path scene = write_scene("oom.json", scene_with(R"("model": {"ring": {"center": [0, 0, 0],
+      "normal": [0, 0, 1], "major": 1.5, "radius": 0.8}}, "mesh": {"resolution": 2048})"));
+  const fs::path out = scratch() / "oom.obj";
+  const CliRun r = run("export " + scene.string() + " -o " + out.string(), "ulimit -v 1000000; ");
+  EXPECT_EQ(r.code, 1) << r.err;
+  EXPECT_EQ(r.err, "blobtex: out of memory\n");
+  EXPECT_FALSE(fs::exists(out));
+}
+
 // An output that exists and is not a regular file (a FIFO here; /dev/null for root) would be
 // replaced by the renamed temporary file: refused, before the work, and left as it was. A render
 // is a PNG: -o picture.jpg is refused rather than written as PNG bytes under that name.

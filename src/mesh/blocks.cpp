@@ -9,6 +9,7 @@
 #include <algorithm>
 #include <climits>
 #include <memory>
+#include <new>
 #include <mutex>
 #include <stdexcept>
 
@@ -24,10 +25,14 @@ class ArenaPool {
     free_.pop_back();
     return a;
   }
-  void give(std::unique_ptr<Arena> a) {
+  // Called while unwinding too: when the list cannot grow, the arena is freed instead.
+  void give(std::unique_ptr<Arena> a) noexcept {
     a->clear();
     std::lock_guard<std::mutex> lock(mutex_);
-    free_.push_back(std::move(a));
+    try {
+      free_.push_back(std::move(a));
+    } catch (const std::bad_alloc&) {
+    }
   }
 
  private:

@@ -490,21 +490,29 @@ TriangleMesh polygonize(const Field& field, const PolygonizeSettings& settings, 
     // Arenas from the pool, one per thread that takes part; back to the pool however this ends.
     // Each reserves room for a generous share up front (blocks make some 200 vertices): growing
     // by copies would touch the pages twice, and reserved pages cost nothing until touched.
+    // A thread's slot starts empty and holds its arena before the reservation, which may throw
+    // bad_alloc: an initializer that threw would leave a slot that was never set, and handing
+    // that back crashed.
     const size_t share = 3 * ids.size() / (2 * std::max(1, tbb::this_task_arena::max_concurrency())) + 1;
-    tbb::enumerable_thread_specific<Arena*> arenas([share] {
-      Arena* a = take_arena();
-      a->reserve(256 * share, 512 * share);
-      return a;
-    });
+    tbb::enumerable_thread_specific<Arena*> arenas(nullptr);
     struct GiveBack {
       tbb::enumerable_thread_specific<Arena*>& arenas;
       ~GiveBack() {
-        for (Arena* a : arenas) give_arena(a);
+        for (Arena* a : arenas)
+          if (a) give_arena(a);
       }
     } give_back{arenas};
+    const auto local_arena = [&]() -> Arena& {
+      Arena*& slot = arenas.local();
+      if (!slot) {
+        slot = take_arena();
+        slot->reserve(256 * share, 512 * share);
+      }
+      return *slot;
+    };
     tbb::parallel_for(tbb::blocked_range<size_t>(0, ids.size(), 1), [&](const tbb::blocked_range<size_t>& range) {
       Scratch& scratch = thread_scratch();
-      Arena& arena = *arenas.local();
+      Arena& arena = local_arena();
       for (size_t b = range.begin(); b != range.end(); ++b) {
         settings.progress.check();
         scratch.out.clear();
