@@ -9,6 +9,8 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <random>
 
@@ -348,6 +350,32 @@ TEST(Field, HeldCreaseChoicesFollowTheStartSide) {
   EXPECT_NEAR(field.sample(right, held).value, field.primitive_sample(0, right).value, 1e-15);
   EXPECT_LT(field.sample(right, held).value, field.sample(right).value);
   EXPECT_TRUE(Field(op(NodeKind::blend, {primitive(PointSkeleton{Vec3::Zero(), 1})}), 0.5).crease_choices(left).empty());
+}
+
+// A walk down nested one-hot operators (sheet, crease_choices) evaluates each subtree once: at
+// the depth limit it costs at most a few evaluations of the field, where evaluating each operator's
+// children afresh made it quadratic in the depth (found by fuzzing: renders of one primitive
+// under 256 unions took half a minute). Here they cost 0.1-0.3 evaluations; 30 without the memo.
+TEST(Field, SheetsOfDeeplyNestedOperatorsCostAFewEvaluations) {
+  Node model = primitive(PointSkeleton{Vec3::Zero(), 1});
+  for (int level = 1; level < SceneLimits::max_depth; ++level)
+    model = op(level % 2 ? NodeKind::union_ : NodeKind::difference, {model, primitive(PointSkeleton{Vec3(0.1 * level, 2, 0), 0.5})});
+  const Field field(model, 0.5);
+  const Vec3 x(0.45, 0.1, 0);
+  const auto seconds = [&](const auto& f) {  // the fastest of 5 rounds of 50 calls
+    double best = 1e9;
+    for (int round = 0; round < 5; ++round) {
+      const auto start = std::chrono::steady_clock::now();
+      double sink = 0;
+      for (int k = 0; k < 50; ++k) sink += f();
+      best = std::min(best, std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count());
+      EXPECT_TRUE(std::isfinite(sink));
+    }
+    return best;
+  };
+  const double value = seconds([&] { return field.value(x); });
+  EXPECT_LT(seconds([&] { return double(field.sheet(x) & 1); }), 5 * value);
+  EXPECT_LT(seconds([&] { return double(field.crease_choices(x).size()); }), 5 * value);
 }
 
 TEST(Field, APolylineHoldsTheNearestPieceOfTheStart) {

@@ -224,20 +224,20 @@ void Field::Impl::finish() {
 
 // The deciding child of every one-hot operator and the nearest piece of every polyline (−1 for
 // the other nodes).
-void Field::Impl::choose(int index, const Vec3& x, std::vector<int>& out) const {
+void Field::Impl::choose(int index, const Vec3& x, std::vector<int>& out, std::vector<double>& memo) const {
   const CompiledNode& n = nodes[index];
   if (n.kind == NodeKind::primitive) {
     if (crease_below[index]) out[index] = prims[n.primitive].nearest_piece_index(x);
     return;
   }
-  for (int c : n.children) choose(c, x, out);
-  if (one_hot(n.kind)) out[index] = deciding_child(index, x);
+  for (int c : n.children) choose(c, x, out, memo);
+  if (one_hot(n.kind)) out[index] = deciding_child(index, x, memo);
 }
 
-int Field::Impl::deciding_child(int index, const Vec3& x) const {
+int Field::Impl::deciding_child(int index, const Vec3& x, std::vector<double>& memo) const {
   const CompiledNode& n = nodes[index];
   std::vector<double> v;
-  for (int c : n.children) v.push_back(value(c, x));
+  for (int c : n.children) v.push_back(value_memo(c, x, memo));
   if (n.kind == NodeKind::union_) return static_cast<int>(std::max_element(v.begin(), v.end()) - v.begin());
   if (n.kind == NodeKind::intersection) return static_cast<int>(std::min_element(v.begin(), v.end()) - v.begin());
   if (v.size() == 1) return 0;
@@ -246,16 +246,16 @@ int Field::Impl::deciding_child(int index, const Vec3& x) const {
 }
 
 // Down the deciding path only: a one-hot operator's other children do not shape S at x.
-std::uint64_t Field::Impl::sheet(int index, const Vec3& x, std::uint64_t h) const {
+std::uint64_t Field::Impl::sheet(int index, const Vec3& x, std::uint64_t h, std::vector<double>& memo) const {
   const CompiledNode& n = nodes[index];
   if (n.kind == NodeKind::primitive || !crease_below[index]) return h;
   if (!one_hot(n.kind)) {
-    for (int c : n.children) h = sheet(c, x, h);
+    for (int c : n.children) h = sheet(c, x, h, memo);
     return h;
   }
-  const int d = deciding_child(index, x);
+  const int d = deciding_child(index, x, memo);
   h = detail::mix64(h ^ (static_cast<std::uint64_t>(index) << 20) ^ static_cast<std::uint64_t>(d));
-  return sheet(n.children[d], x, h);
+  return sheet(n.children[d], x, h, memo);
 }
 
 FieldSample Field::Impl::sample_held(int index, const Vec3& x, std::span<const int> choices) const {
@@ -398,13 +398,18 @@ FieldSample Field::sample(const Vec3& x) const {
 std::vector<int> Field::crease_choices(const Vec3& x) const {
   if (!impl_->has_creases) return {};
   std::vector<int> out(impl_->nodes.size(), -1);
-  impl_->choose(impl_->root, x, out);
+  std::vector<double> memo = impl_->empty_memo();
+  impl_->choose(impl_->root, x, out, memo);
   return out;
 }
 
 bool Field::has_sheets() const { return impl_->has_one_hot; }
 
-std::uint64_t Field::sheet(const Vec3& x) const { return impl_->has_one_hot ? impl_->sheet(impl_->root, x, 0) : 0; }
+std::uint64_t Field::sheet(const Vec3& x) const {
+  if (!impl_->has_one_hot) return 0;
+  std::vector<double> memo = impl_->empty_memo();
+  return impl_->sheet(impl_->root, x, 0, memo);
+}
 
 FieldSample Field::sample(const Vec3& x, std::span<const int> choices) const {
   if (choices.empty()) return sample(x);

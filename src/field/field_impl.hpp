@@ -245,10 +245,31 @@ struct Field::Impl {
   template <class PrimRange>
   ValueRange range(int index, PrimRange&& prim_range, const std::vector<char>* live = nullptr) const;
 
+  // value(index, x) with every node's value kept in `memo` (NaN: not yet), so that a walk down
+  // nested one-hot operators evaluates each subtree once, not once per operator above it (which
+  // was quadratic in the depth: seconds for a chain of 256 unions).
+  double value_memo(int index, const Vec3& x, std::vector<double>& memo) const {
+    double& m = memo[index];
+    if (!std::isnan(m)) return m;
+    const detail::CompiledNode& n = nodes[index];
+    if (n.kind == NodeKind::primitive) m = prims[n.primitive].value(x);
+    else if (!reach[index].contains(x)) m = zero_value[index];
+    else if (const PrimitiveGrid* g = blend_grid(index)) {
+      double sum = 0;
+      const int c = g->cell_of(x);
+      for (int k = g->offsets[c]; k < g->offsets[c + 1]; ++k) sum += value_memo(n.children[g->items[k]], x, memo);
+      m = sum;
+    } else {
+      m = combine(n, [&](int c) { return value_memo(c, x, memo); });
+    }
+    return m;
+  }
+  std::vector<double> empty_memo() const { return std::vector<double>(nodes.size(), std::nan("")); }
+
   FieldSample sample_held(int index, const Vec3& x, std::span<const int> choices) const;
-  void choose(int index, const Vec3& x, std::vector<int>& out) const;
-  int deciding_child(int index, const Vec3& x) const;  // of a one-hot operator node
-  std::uint64_t sheet(int index, const Vec3& x, std::uint64_t h) const;
+  void choose(int index, const Vec3& x, std::vector<int>& out, std::vector<double>& memo) const;
+  int deciding_child(int index, const Vec3& x, std::vector<double>& memo) const;  // of a one-hot operator node
+  std::uint64_t sheet(int index, const Vec3& x, std::uint64_t h, std::vector<double>& memo) const;
   void contribute(int index, const Vec3& x, double share, std::span<double> alpha) const;
 };
 
