@@ -141,6 +141,25 @@ TEST(Texturing, ATinySceneIsTexturedAsALargeOne) {
   EXPECT_EQ(tiny.texturing.counts.lost, 0);
 }
 
+// A particle coasting from 1e10 away towards a small part's capsule meets it on a stride's chord
+// (found by fuzzing: the giraffe with a leg's radius 1e11): where its entry point was asked again
+// along the unit direction, rounding missed the capsule and put the hit, and the exported (u,v)
+// of that part, at infinity.
+TEST(Texturing, ACoastingParticleFarFromASmallSupportHitsItAtAFinitePoint) {
+  const Scene scene = parse_scene(R"({"blobtex": 1, "textures": {"a": {"skin": {}}, "b": {"skin": {}}},
+      "model": {"blend": [
+        {"segment": {"a": [-0.75, -0.28, -0.1], "b": [-0.75, -0.28, -2], "radius": 1e11, "radius_b": 0.16}, "texture": "a",
+         "support": {"capsule": {"a": [-0.75, -0.28, -0.1], "b": [-0.75, -0.28, -2], "radius": 0.048}}},
+        {"segment": {"a": [-0.95, 0, 0.1], "b": [-1.35, 0, -0.8], "radius": 0.08}, "texture": "b",
+         "support": {"capsule": {"a": [-0.95, 0, 0.1], "b": [-1.35, 0, -0.8], "radius": 0.024}}}]},
+      "texturing": {"method": "color-blend"}, "mesh": {"resolution": 24}})",
+                                  "far-leg.json");
+  const TexturedMesh t = build_textured_mesh(scene, PipelineSettings{});
+  ASSERT_EQ(t.texturing.layers.size(), 2u);
+  for (const UvLayer& layer : t.texturing.layers)
+    for (const Vec2& uv : layer.uvs) ASSERT_TRUE(uv.allFinite()) << layer.texture;
+}
+
 // A thin part's own cylinder inside it (a limb's, under color-blend) lies inside the object,
 // though a cylinder is infinite for crossings and its points nearest the rest of the surface
 // lie far outside: reachable, for both pipelines, at any mesh resolution.

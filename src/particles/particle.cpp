@@ -379,7 +379,9 @@ void Particle::stride() {
     ++result_.steps;
     const double g = job_.support->implicit(to);
     if (side_ * g > 0 && passes_through_support(to, g)) {  // through a thin T and out: stop where it enters
-      const double at = job_.support->line_crossing(from, d);
+      // On the chord, as passes_through_support found it: asked along the unit d instead, far
+      // from a small T, rounding could miss it (infinity) and put the hit at infinity.
+      const double at = h * job_.support->line_crossing(from, to - from);
       return bisect_line(d, at, job_.support->implicit(from + at * d));
     }
     if (side_ * g <= 0) return bisect_line(d, h, g);
