@@ -813,6 +813,10 @@ std::vector<BadCase> bad_cases() {
       {"PlaneExtentTiny",
        scene(kPoint, single(R"({"plane": {"point": [0, 0, 0], "normal": [0, 0, 1], "extent": [1, 1e-13]}})")),
        "/texturing/support/plane/extent/1", "must be at least 1e-12"},
+      // solid divides coordinates by the support's size (found by fuzzing: inf in an .obj's vt).
+      {"SolidSupportTiny",
+       scene(kPoint, R"("texturing": {"method": "solid", "texture": "t", "support": {"sphere": {"center": [0, 0, 0], "radius": 1e-300}}})"),
+       "/texturing/support", "method \"solid\" divides coordinates by this support's size, 1e-300: it must be at least 1e-12"},
       // Scales are interpolated linearly: a sign change passes through a singular transform.
       {"KeyedScaleThroughZero",
        scene(point_with("", R"(, "keys": [{"time": 0, "scale": 1}, {"time": 1, "scale": [1, -1, 1]}])")),

@@ -1,6 +1,8 @@
 // load_scene / parse_scene: the top level of the scene file and the settings sections.
 #include "scene/readers.hpp"
 
+#include "blobtex/support.hpp"
+
 #include <cerrno>
 #include <cmath>
 #include <cstring>
@@ -24,6 +26,15 @@ struct Texturing {
   std::string method = "single";       // as written
 };
 
+// The solid method divides coordinates (within SceneLimits::max_extent) by the support's own
+// size into (u,v): as for a cylinder's height, at least its reciprocal keeps them finite as floats.
+void check_solid_size(const Value& support, const SupportShape& shape) {
+  const double size = SupportSurface(shape, Affine::Identity()).size();
+  if (!(size >= 1 / SceneLimits::max_extent))
+    support.fail("method \"solid\" divides coordinates by this support's size, " + format_number(size) +
+                 ": it must be at least 1e-12");
+}
+
 Texturing read_texturing(const Value& value, const std::map<std::string, TextureSpec>& textures) {
   const Object o = value.object({"method", "blend", "support", "texture", "motion", "viscosity", "direction",
                                  "trace_field", "integrator", "crossing", "step", "tolerance", "max_steps", "max_length",
@@ -40,6 +51,7 @@ Texturing read_texturing(const Value& value, const std::map<std::string, Texture
   if (auto v = o.find("support")) {
     s.support = read_support(*v);
     t.support_json = &v->raw();
+    if (s.method == Method::solid) check_solid_size(*v, s.support->shape);
   }
   if (auto v = o.find("texture")) s.texture = read_texture_name(*v, textures);
   if (auto v = o.find("motion"))
