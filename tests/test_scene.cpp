@@ -813,6 +813,8 @@ std::vector<BadCase> bad_cases() {
       {"PlaneExtentTiny",
        scene(kPoint, single(R"({"plane": {"point": [0, 0, 0], "normal": [0, 0, 1], "extent": [1, 1e-13]}})")),
        "/texturing/support/plane/extent/1", "must be at least 1e-12"},
+      // The gradient scales with the weight (found by fuzzing: 1e200 lost every particle, exit 0).
+      {"WeightBeyondLimit", scene(point_with("", R"(, "weight": 1e200)")), "/model/weight", "must be at most 1e+12, got 1e+200"},
       // solid divides coordinates by the support's size (found by fuzzing: inf in an .obj's vt).
       {"SolidSupportTiny",
        scene(kPoint, R"("texturing": {"method": "solid", "texture": "t", "support": {"sphere": {"center": [0, 0, 0], "radius": 1e-300}}})"),

@@ -117,7 +117,13 @@ class ModelReader {
       if (auto v = o.find("kernel"))
         node.primitive.kernel =
             v->choice<Kernel>({{"wyvill", Kernel::wyvill}, {"metaball", Kernel::metaball}, {"blinn", Kernel::blinn}});
-      if (auto v = o.find("weight")) node.primitive.weight = v->positive();
+      if (auto v = o.find("weight")) {
+        // The gradient scales with the weight and the tracer squares it: from ~1e150 that
+        // overflowed and every particle was lost, with exit 0; 1e12 leaves room for small radii.
+        node.primitive.weight = v->positive();
+        if (node.primitive.weight > SceneLimits::max_extent)
+          v->fail("must be at most 1e+12, got " + describe(v->raw()));
+      }
       if (auto v = o.find("blobbiness")) node.primitive.blobbiness = v->positive();
       check_color_blend(o, has_support, has_texture);
       return node;
