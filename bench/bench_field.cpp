@@ -161,6 +161,40 @@ void range(benchmark::State& state, const std::string& file, bool indexed) {
   state.counters["ranges/s"] = benchmark::Counter(double(corners.size()) * state.iterations(), benchmark::Counter::kIsRate);
 }
 
+// One point under SceneLimits::max_depth − 1 alternating unions and differences, each with a small
+// point off the surface: the walk down the one-hot operators that sheet() and crease_choices()
+// take (each subtree's value kept for the call), against one plain evaluation.
+Node nested_chain() {
+  const auto point = [](const Vec3& c, double r) {
+    Node n;
+    n.primitive.skeleton = PointSkeleton{c, r};
+    return n;
+  };
+  Node model = point(Vec3::Zero(), 1);
+  for (int level = 1; level < SceneLimits::max_depth; ++level) {
+    Node up;
+    up.kind = level % 2 ? NodeKind::union_ : NodeKind::difference;
+    up.children = {std::move(model), point(Vec3(0.1 * level, 2, 0), 0.5)};
+    model = std::move(up);
+  }
+  return model;
+}
+
+void nested(benchmark::State& state, int what) {
+  const Node model = nested_chain();
+  const Field field(model, 0.5);
+  const Vec3 x(0.45, 0.1, 0);
+  for (auto _ : state) {
+    if (what == 0) benchmark::DoNotOptimize(field.value(x));
+    if (what == 1) benchmark::DoNotOptimize(field.sheet(x));
+    if (what == 2) benchmark::DoNotOptimize(field.crease_choices(x));
+  }
+  state.counters["calls/s"] = benchmark::Counter(double(state.iterations()), benchmark::Counter::kIsRate);
+}
+BENCHMARK_CAPTURE(nested, value, 0);
+BENCHMARK_CAPTURE(nested, sheet, 1);
+BENCHMARK_CAPTURE(nested, crease_choices, 2);
+
 const std::string kBlobs = BLOBTEX_SOURCE_DIR "/../shared/bench/bench_blobs_64.json";
 const std::string kDemo = BLOBTEX_SOURCE_DIR "/scenes/demo.json";
 

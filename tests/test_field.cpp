@@ -9,6 +9,7 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <random>
 
@@ -369,6 +370,37 @@ TEST(Field, HeldCreaseChoicesFollowTheStartSide) {
   EXPECT_NEAR(field.sample(right, held).value, field.primitive_sample(0, right).value, 1e-15);
   EXPECT_LT(field.sample(right, held).value, field.sample(right).value);
   EXPECT_TRUE(Field(op(NodeKind::blend, {primitive(PointSkeleton{Vec3::Zero(), 1})}), 0.5).crease_choices(left).empty());
+}
+
+// A walk down nested one-hot operators (sheet, crease_choices) keeps each subtree's value for the
+// call (found by fuzzing: evaluating each operator's children afresh made it quadratic in the depth,
+// and renders of one primitive under 256 unions took half a minute; the cost is measured by
+// bench_field's sheet/nested). At the depth limit the kept values decide as the field does: the
+// small points off the surface add nothing at x, so every operator takes the chain (child 0), and
+// next to a small point the difference takes it (child 1) and the sheet changes.
+TEST(Field, SheetsOfDeeplyNestedOperatorsDecideAsTheFieldDoes) {
+  Node model = primitive(PointSkeleton{Vec3::Zero(), 1});
+  for (int level = 1; level < SceneLimits::max_depth; ++level)
+    model = op(level % 2 ? NodeKind::union_ : NodeKind::difference, {model, primitive(PointSkeleton{Vec3(0.1 * level, 2, 0), 0.5})});
+  const Field field(model, 0.5);
+  const Vec3 x(0.45, 0.1, 0), y(0.1, 0.45, 0);
+  const std::vector<int> choices = field.crease_choices(x);
+  int one_hot = 0;
+  for (int c : choices) {
+    EXPECT_LE(c, 0);
+    one_hot += c == 0;
+  }
+  EXPECT_EQ(one_hot, SceneLimits::max_depth - 1);
+  EXPECT_EQ(field.sheet(x), field.sheet(y));
+  // The top operator (level max_depth − 1, odd: a union) sits over a difference whose small point
+  // is at (0.1·(max_depth − 2), 2, 0): inside the chain's reach there the difference decides by it.
+  Node bitten = op(NodeKind::difference, {primitive(PointSkeleton{Vec3::Zero(), 1}), primitive(PointSkeleton{Vec3(0.45, 0, 0), 0.3})});
+  for (int level = 2; level < SceneLimits::max_depth; ++level)
+    bitten = op(NodeKind::union_, {bitten, primitive(PointSkeleton{Vec3(0.1 * level, 2, 0), 0.5})});
+  const Field deep(bitten, 0.5);
+  const Vec3 bite(0.42, 0.05, 0), away(-0.45, 0, 0);
+  EXPECT_NE(deep.sheet(bite), deep.sheet(away));
+  EXPECT_EQ(deep.crease_choices(bite).size(), deep.crease_choices(away).size());
 }
 
 TEST(Field, APolylineHoldsTheNearestPieceOfTheStart) {

@@ -119,6 +119,47 @@ TEST(Texturing, ASupportThatNoParticleCanReachIsAnInputError) {
   }
 }
 
+// Nothing in the pipeline has an absolute length (found by fuzzing): a point 1e-20 across is
+// meshed and textured as one of radius 1 is, none lost, where an absolute pad on its bounds left
+// the grid one cell across it and rk45's fixed 1e-12 floor on its steps lost its particles.
+TEST(Texturing, ATinySceneIsTexturedAsALargeOne) {
+  const auto scene = [](double size) {
+    const auto text = [](double x) {
+      std::ostringstream out;
+      out << x;
+      return out.str();
+    };
+    const std::string r = text(size), c = text(0.3 * size), s = text(0.1 * size);
+    return parse_scene(R"({"blobtex": 1, "textures": {"c": {"checker": {}}}, "mesh": {"resolution": 24},
+        "model": {"point": {"center": [)" + c + R"(, 0, 0], "radius": )" + r + R"(}},
+        "texturing": {"support": {"sphere": {"center": [)" + c + R"(, 0, 0], "radius": )" + s + R"(}}, "texture": "c"}})",
+                       "tiny.json");
+  };
+  const TexturedMesh large = build_textured_mesh(scene(1), PipelineSettings{});
+  const TexturedMesh tiny = build_textured_mesh(scene(1e-20), PipelineSettings{});
+  EXPECT_EQ(tiny.mesh.positions.size(), large.mesh.positions.size());
+  EXPECT_EQ(tiny.texturing.counts.lost, 0);
+}
+
+// A particle coasting from 1e10 away towards a small part's capsule meets it on a stride's chord
+// (found by fuzzing: the giraffe with a leg's radius 1e11): where its entry point was asked again
+// along the unit direction, rounding missed the capsule and put the hit, and the exported (u,v)
+// of that part, at infinity.
+TEST(Texturing, ACoastingParticleFarFromASmallSupportHitsItAtAFinitePoint) {
+  const Scene scene = parse_scene(R"({"blobtex": 1, "textures": {"a": {"skin": {}}, "b": {"skin": {}}},
+      "model": {"blend": [
+        {"segment": {"a": [-0.75, -0.28, -0.1], "b": [-0.75, -0.28, -2], "radius": 1e11, "radius_b": 0.16}, "texture": "a",
+         "support": {"capsule": {"a": [-0.75, -0.28, -0.1], "b": [-0.75, -0.28, -2], "radius": 0.048}}},
+        {"segment": {"a": [-0.95, 0, 0.1], "b": [-1.35, 0, -0.8], "radius": 0.08}, "texture": "b",
+         "support": {"capsule": {"a": [-0.95, 0, 0.1], "b": [-1.35, 0, -0.8], "radius": 0.024}}}]},
+      "texturing": {"method": "color-blend"}, "mesh": {"resolution": 24}})",
+                                  "far-leg.json");
+  const TexturedMesh t = build_textured_mesh(scene, PipelineSettings{});
+  ASSERT_EQ(t.texturing.layers.size(), 2u);
+  for (const UvLayer& layer : t.texturing.layers)
+    for (const Vec2& uv : layer.uvs) ASSERT_TRUE(uv.allFinite()) << layer.texture;
+}
+
 // A thin part's own cylinder inside it (a limb's, under color-blend) lies inside the object,
 // though a cylinder is infinite for crossings and its points nearest the rest of the surface
 // lie far outside: reachable, for both pipelines, at any mesh resolution.

@@ -638,6 +638,8 @@ std::vector<BadCase> bad_cases() {
        "/model/keys/2/time", "strictly increasing, got 1 after 1"},
       {"KeyedWeightNegative", scene(point_with("", R"(, "keys": [{"time": 0, "weight": 0}, {"time": 1, "weight": -1}])")),
        "/model/keys/1/weight", "non-negative"},
+      {"KeyedWeightBeyondLimit", scene(point_with("", R"(, "keys": [{"time": 0, "weight": 1e13}])")),
+       "/model/keys/0/weight", "must be at most 1e+12, got 1e+13"},
       {"KeyedWeightOnAnOperator",
        scene(R"({"blend": [)" + kPoint + R"(], "keys": [{"time": 0, "weight": 0}]})"), "/model/keys/0/weight",
        "unknown key"},
@@ -823,6 +825,12 @@ std::vector<BadCase> bad_cases() {
       {"PlaneExtentTiny",
        scene(kPoint, single(R"({"plane": {"point": [0, 0, 0], "normal": [0, 0, 1], "extent": [1, 1e-13]}})")),
        "/texturing/support/plane/extent/1", "must be at least 1e-12"},
+      // The gradient scales with the weight (found by fuzzing: 1e200 lost every particle, exit 0).
+      {"WeightBeyondLimit", scene(point_with("", R"(, "weight": 1e200)")), "/model/weight", "must be at most 1e+12, got 1e+200"},
+      // solid divides coordinates by the support's size (found by fuzzing: inf in an .obj's vt).
+      {"SolidSupportTiny",
+       scene(kPoint, R"("texturing": {"method": "solid", "texture": "t", "support": {"sphere": {"center": [0, 0, 0], "radius": 1e-300}}})"),
+       "/texturing/support", "method \"solid\" divides coordinates by this support's size, 1e-300: it must be at least 1e-12"},
       // Scales are interpolated linearly: a sign change passes through a singular transform.
       {"KeyedScaleThroughZero",
        scene(point_with("", R"(, "keys": [{"time": 0, "scale": 1}, {"time": 1, "scale": [1, -1, 1]}])")),

@@ -292,7 +292,9 @@ void Particle::end_integration_step(const State& next, double error, double fact
   const bool adaptive = s.integrator == Integrator::rk45;
   ++result_.steps;
   if (adaptive) {
-    if (error > s.error_tolerance && h_ > 1e-12) {  // reject and retry smaller
+    // Reject and retry smaller, down to a floor that shrinks with the scene (a fixed 1e-12 let
+    // a scene 1e-13 across take steps wider than itself and lose its particles).
+    if (error > s.error_tolerance && h_ > std::min(1e-12, 1e-5 * s.error_tolerance)) {
       h_ *= factor;
       plan_step();
       return;
@@ -377,7 +379,9 @@ void Particle::stride() {
     ++result_.steps;
     const double g = job_.support->implicit(to);
     if (side_ * g > 0 && passes_through_support(to, g)) {  // through a thin T and out: stop where it enters
-      const double at = job_.support->line_crossing(from, d);
+      // On the chord, as passes_through_support found it: asked along the unit d instead, far
+      // from a small T, rounding could miss it (infinity) and put the hit at infinity.
+      const double at = h * job_.support->line_crossing(from, to - from);
       return bisect_line(d, at, job_.support->implicit(from + at * d));
     }
     if (side_ * g <= 0) return bisect_line(d, h, g);

@@ -92,7 +92,11 @@ AnimatedTransform read_placement(const Object& owner, std::vector<std::optional<
       key.transform = read_transform(k, true, &key.time, weights != nullptr);
       if (weights) {
         std::optional<double>& w = weights->emplace_back();
-        if (k.raw().contains("weight")) w = Value(k.source(), k.raw().at("weight"), k.pointer() + "/weight").non_negative();
+        if (k.raw().contains("weight")) {
+          const Value weight(k.source(), k.raw().at("weight"), k.pointer() + "/weight");
+          w = weight.non_negative();
+          if (*w > SceneLimits::max_extent) weight.fail("must be at most 1e+12, got " + format_number(*w));
+        }
       }
       if (!placement.keys.empty() && !(key.time > placement.keys.back().time))
         Value(k.source(), k.raw().at("time"), k.pointer() + "/time")
