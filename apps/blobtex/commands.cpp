@@ -131,6 +131,8 @@ int run_export(const Options& o) {
     std::cerr << ", textured";
   if (file.image_width > 0)
     std::cerr << ", " << file.image_width << "x" << file.image_height << (file.atlas ? " baked atlas" : " texture");
+  else if (!file.image_file.empty())
+    std::cerr << ", texture";  // an empty mesh counts no image size, but its image file is written
   if (!file.image_file.empty()) std::cerr << " in " << file.image_file.filename().string();
   std::cerr << ")\n";
   return 0;
