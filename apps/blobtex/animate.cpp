@@ -176,10 +176,15 @@ int run_animate(const Options& o) {
   return 0;
 }
 
+// The frames `stats --sliding` compares at most, evenly spaced: a long animation is measured in
+// seconds, not hours (100 000 frames took minutes a method).
+constexpr int kSlidingFrames = 240;
+
 nlohmann::json sliding_json(const Scene& scene, const Options& o, double time) {
   ProgressBar bar("sliding", o.quiet);
   SlidingSettings s;
   s.resolution = o.resolution;
+  s.max_frames = kSlidingFrames;
   s.progress = bar.callback();
   const std::vector<MethodVariant> variants = comparison_variants(scene);
   const std::vector<MethodReport> reports = compare_methods(scene, variants, s, time);
@@ -213,6 +218,8 @@ nlohmann::json sliding_json(const Scene& scene, const Options& o, double time) {
     }
   }
   j["units"] = "texels";
+  j["animation_frames"] = scene.animation ? scene.animation->frames : 0;
+  j["max_frames"] = kSlidingFrames;
   j["ghosting_time"] = time;
   j["methods"] = methods;
   return j;
@@ -228,9 +235,12 @@ std::string reference_frames_text(const nlohmann::json& j) {
 }
 
 void print_sliding(const nlohmann::json& j) {
-  std::printf("sliding (texels; points dominated by one primitive: %s, each against the frames after it; "
+  const bool thinned = j.value("animation_frames", 0) > j.value("max_frames", 0) + 1;
+  std::printf("sliding (texels; points dominated by one primitive: %s, each against the frames after it%s; "
               "ghosting at t = %g)\n",
-              reference_frames_text(j).c_str(), j["ghosting_time"].get<double>());
+              reference_frames_text(j).c_str(),
+              thinned ? (" (at most " + std::to_string(j["max_frames"].get<int>()) + ", evenly spaced)").c_str() : "",
+              j["ghosting_time"].get<double>());
   for (const auto& u : j.value("unsampled", nlohmann::json::array())) {
     const std::string name = u["name"].get<std::string>();
     std::printf("  not measured: %s (%s) dominates no point (α > 0.99) at any frame\n",

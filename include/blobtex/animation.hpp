@@ -186,6 +186,7 @@ struct SlidingSettings {
   std::optional<int> resolution;  // polygonizer grid for the start points; unset: min(mesh.resolution, 64)
   int max_points = 1500;          // start points kept (an even stride through the candidates)
   int max_frames = 0;             // 0: every frame after the first; else at most this many, evenly spaced
+                                  // (also the frames looked at for each primitive's first)
   double dominance = 0.99;        // α_i above which primitive i dominates a point
   Progress progress;
 };

@@ -159,7 +159,12 @@ SlidingSamples sliding_samples(const Scene& scene, const SlidingSettings& settin
   std::vector<char> sampled;
   int left = -1;      // primitives not yet sampled
   double stride = 0;  // candidates per kept point, set by the first frame with any
-  for (int f = 0; f < anim.frames && left != 0; ++f) {
+  // With max_frames, the frames looked at are as many, evenly spaced (a part that first dominates
+  // between two of them is taken at the next).
+  std::vector<int> scanned = {0};
+  for (int f : compared_frames(0, anim.frames, settings.max_frames)) scanned.push_back(f);
+  for (int f : scanned) {
+    if (left == 0) break;
     settings.progress.check();
     const double t = anim.time_of_frame(f);
     const Field field(scene.model, scene.iso, t);
