@@ -5,8 +5,6 @@
 
 #include <algorithm>
 #include <array>
-#include <cctype>
-#include <sstream>
 
 namespace blobtex {
 namespace fs = std::filesystem;
