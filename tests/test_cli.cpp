@@ -12,6 +12,7 @@
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <regex>
 #include <set>
 #include <sstream>
 #include <sys/stat.h>
@@ -209,6 +210,9 @@ TEST(Cli, FailedWriteExitsOneAndLeavesEveryFileAsItWas) {
 // grid of 2048 cells reserves) is a failure while running: exit 1 and one line, where a thread's
 // arena whose reservation threw was handed back unset and crashed (found by fuzzing).
 TEST(Cli, RunningOutOfMemoryWhileMeshingExitsOne) {
+#ifdef __SANITIZE_ADDRESS__
+  GTEST_SKIP() << "AddressSanitizer reserves terabytes of shadow memory, which no address-space limit allows";
+#endif
   const fs::path scene = write_scene("oom.json", scene_with(R"("model": {"ring": {"center": [0, 0, 0],
       "normal": [0, 0, 1], "major": 1.5, "radius": 0.8}}, "mesh": {"resolution": 2048})"));
   const fs::path out = scratch() / "oom.obj";
@@ -689,6 +693,13 @@ TEST(Cli, ATimeOutsideTheAnimationIsWarnedAbout) {
 
 // The lost-particle warning of an animation names the frames that lost the most (the earlier of
 // equal ones first), so that the user knows which to look at; a single frame needs no such note.
+// What animate's lost-particle warning says: the counts, and the frames it lists with theirs.
+struct LostNote {
+  long long lost = -1;
+  bool most = false;  // "most in frames": more frames lost some than are listed
+  std::vector<std::pair<int, long long>> frames;
+};
+
 TEST(Cli, AnimateNamesTheFramesThatLostParticles) {
   const fs::path scene = write_scene("ring-frames.json", scene_with(R"("textures": {"c": {"checker": {}}},
       "model": {"ring": {"center": [0, 0, 0], "normal": [0, 0, 1], "major": 1.5, "radius": 0.8},
@@ -696,19 +707,73 @@ TEST(Cli, AnimateNamesTheFramesThatLostParticles) {
       "texturing": {"support": {"sphere": {"center": [0, 0, 0], "radius": 2.5}}, "texture": "c"},
       "mesh": {"resolution": 24}, "image": {"width": 40, "height": 30, "samples": 1},
       "animation": {"frames": 5})"));
+  // The counts depend on the build's floating point (a sanitizer build loses 48 of 5086 where
+  // Release loses 50 of 5036), so the note is read back and checked against itself.
   const std::string hint = "; the surface has 1 handle (genus 1), which a sphere support cannot map without faults; "
-                           "a torus support can (docs/method.md §2)\n";
+                           "a torus support can (docs/method.md §2)";
+  const auto note = [&](const std::string& err) {
+    LostNote n;
+    static const std::regex line(R"(blobtex: warning: (.*): (\d+) of (\d+) particles did not reach the support \(given its closest point\)(, (most in|in) frames ([^;]+))?(;.*)\n)");
+    std::smatch m;
+    EXPECT_TRUE(std::regex_match(err, m, line)) << err;
+    if (m.empty()) return n;
+    EXPECT_EQ(m[1].str(), scene.string());
+    EXPECT_EQ(m[7].str(), hint);
+    n.lost = std::stoll(m[2].str());
+    n.most = m[5].str() == "most in";
+    static const std::regex entry(R"((\d+) \((\d+)\))");
+    const std::string list = m[6].str();
+    for (auto it = std::sregex_iterator(list.begin(), list.end(), entry); it != std::sregex_iterator(); ++it)
+      n.frames.emplace_back(std::stoi((*it)[1].str()), std::stoll((*it)[2].str()));
+    return n;
+  };
+  const auto listed = [](const LostNote& n) {
+    long long sum = 0;
+    for (std::size_t k = 0; k < n.frames.size(); ++k) {
+      sum += n.frames[k].second;
+      if (k > 0) {
+        EXPECT_GE(n.frames[k - 1].second, n.frames[k].second);  // most first
+      }
+    }
+    return sum;
+  };
+  std::vector<LostNote> all;
   for (const std::string out : {"ring-frames", "ring-frames.glb"}) {
     const CliRun r = run("animate " + scene.string() + " -o " + (scratch() / out).string() + " -q");
     ASSERT_EQ(r.code, 0) << r.err;
-    EXPECT_EQ(r.err, "blobtex: warning: " + scene.string() + ": 50 of 5036 particles did not reach the support (given its closest point), "
-                     "most in frames 0 (44), 1 (2), 3 (2)" + hint) << out;
+    all.push_back(note(r.err));
   }
-  const CliRun two = run("animate " + scene.string() + " -o " + (scratch() / "ring-two").string() + " --frames 0:2 -q");
-  EXPECT_EQ(two.err, "blobtex: warning: " + scene.string() + ": 46 of 2264 particles did not reach the support (given its closest point), "
-                     "in frames 0 (44), 1 (2)" + hint);
-  const CliRun one = run("animate " + scene.string() + " -o " + (scratch() / "ring-one").string() + " --frames 0 -q");
-  EXPECT_EQ(one.err, "blobtex: warning: " + scene.string() + ": 44 of 1040 particles did not reach the support (given its closest point)" + hint);
+  const LostNote& full = all[0];
+  ASSERT_GE(full.frames.size(), 2u);
+  EXPECT_LE(full.frames.size(), 3u);
+  EXPECT_EQ(all[1].lost, full.lost);  // the flipbook traces the same frames
+  EXPECT_EQ(all[1].frames, full.frames);
+  // "most in" lists three and leaves some out; "in" lists every frame that lost any.
+  if (full.most) {
+    EXPECT_EQ(full.frames.size(), 3u);
+    EXPECT_LT(listed(full), full.lost);
+  } else {
+    EXPECT_EQ(listed(full), full.lost);
+  }
+  // Frames 0 and 1 alone: their own counts, as the whole run counted them.
+  const LostNote two = note(run("animate " + scene.string() + " -o " + (scratch() / "ring-two").string() + " --frames 0:2 -q").err);
+  EXPECT_FALSE(two.most);
+  EXPECT_EQ(listed(two), two.lost);
+  for (const auto& [frame, lost] : two.frames) {
+    EXPECT_LE(frame, 1);
+    for (const auto& [f, l] : full.frames)
+      if (f == frame) {
+        EXPECT_EQ(l, lost);
+      }
+  }
+  // One frame: no list.
+  const LostNote one = note(run("animate " + scene.string() + " -o " + (scratch() / "ring-one").string() + " --frames 0 -q").err);
+  EXPECT_TRUE(one.frames.empty());
+  EXPECT_GT(one.lost, 0);
+  for (const auto& [f, l] : full.frames)
+    if (f == 0) {
+      EXPECT_EQ(l, one.lost);
+    }
 }
 
 // An odd-sized frame is padded to even sides for H.264 in the scene's background, not in black.
