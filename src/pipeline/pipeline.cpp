@@ -78,9 +78,13 @@ TexturedMesh build_textured_mesh(const Scene& scene, const PipelineSettings& set
 std::vector<StretchMeasures> texture_stretch(const TexturedMesh& mesh) {
   if (!mesh.textured) return {};
   if (mesh.texturing.layers.size() != 1) return measure_layer_stretch(mesh.mesh, mesh.texturing);
+  const auto measure = [&](const TriangleMesh& m) {
+    return std::vector{measure_stretch(m, mesh.periodic, mesh.poles, mesh.periodic_v, mesh.faults.straddling)};
+  };
+  if (mesh.mesh.sheet_normals.empty()) return measure(mesh.mesh);  // no creases: no copy
   TriangleMesh sides = mesh.mesh;  // split_creases keeps the triangles' order, so `straddling` holds
   split_creases(sides);
-  return {measure_stretch(sides, mesh.periodic, mesh.poles, mesh.periodic_v, mesh.faults.straddling)};
+  return measure(sides);
 }
 
 RasterInput raster_input(const Scene& scene, const TexturedMesh& mesh, const TextureSet& textures) {
