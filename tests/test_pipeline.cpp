@@ -972,6 +972,68 @@ TEST(Export, MirroredTextureOfAnObjIsTiledAndSamplesTheSame) {
     fs::remove(temp(f));
 }
 
+// glTF, MTL and PLY have no border wrap: a border-wrapped texture goes out as its image inside a
+// ring of the border color, at uvs moved into the ring's inside, clamped; that samples what
+// blobtex renders, on the label and around it.
+TEST(Export, BorderedTextureIsItsImageInARingSampledClamped) {
+  Scene scene = sphere_mapped_blob();
+  TextureSpec& spec = scene.textures.at("c");
+  spec.pattern = UvGridPattern{5, 3};
+  spec.scale = Vec2(2.5, 1.5);
+  spec.offset = Vec2(-0.7, -0.2);  // placed u in [-0.7, 1.8]: the label and the border
+  spec.wrap = Wrap::border;
+  spec.border = Color(0.2f, 0.4f, 0.6f);
+  const TexturedMesh t = build_textured_mesh(scene, {});
+  const TriangleMesh split = split_seams(t.mesh, t.periodic, t.poles);
+  const UvPlacement placement(spec);
+  const Texture label(spec);
+  const BorderedImage& ring = label.bordered();
+  const int rx = (ring.image.width - label.width()) / 2, ry = (ring.image.height - label.height()) / 2;
+  EXPECT_EQ(rx, std::max(2, (label.width() + 15) / 16));
+  EXPECT_EQ(ry, std::max(2, (label.height() + 15) / 16));
+  const fs::path obj = temp("border.obj"), glb = temp("border.glb"), ply = temp("border-ply.ply");
+  export_textured_mesh(scene, t, obj);
+  const std::vector<Vec2> vt = read_obj_uvs(obj);
+  ASSERT_EQ(vt.size(), split.uvs.size());
+  const auto in_ring = [&](const Vec2& uv) -> Vec2 { return ring.scale.cwiseProduct(placement(uv)) + ring.offset; };
+  for (std::size_t k = 0; k < vt.size(); ++k) ASSERT_NEAR((vt[k] - in_ring(split.uvs[k])).norm(), 0, 1e-6) << k;
+  EXPECT_NE(text_of(temp("border.mtl")).find("map_Kd -clamp on " + texture_image_path(obj).filename().string() + "\n"),
+            std::string::npos);
+  TextureSpec file_spec;
+  file_spec.pattern = ImagePattern{texture_image_path(obj)};
+  file_spec.wrap = Wrap::clamp;
+  const Texture file(file_spec);
+  ASSERT_EQ(file.level(0).rgb, ring.image.rgb);
+  // The vertices, and a grid over the support's (u,v) that reaches well beyond the label.
+  std::vector<Vec2> uvs(split.uvs.begin(), split.uvs.end());
+  for (double u = 0; u <= 1; u += 0.0173)
+    for (double v = 0; v <= 1; v += 0.0311) uvs.emplace_back(u, v);
+  int border = 0;
+  for (const Vec2& uv : uvs) {
+    const Color want = label.sample(uv), got = file.sample(in_ring(uv));
+    ASSERT_LT((want - got).cwiseAbs().maxCoeff(), 2e-3f) << uv.transpose();
+    border += (want - *spec.border).cwiseAbs().maxCoeff() < 1e-6f;
+  }
+  EXPECT_GT(border, int(uvs.size()) / 5);  // the border is really sampled
+  export_textured_mesh(scene, t, glb);
+  const GlbUvs g = read_glb_uvs(glb);
+  EXPECT_EQ(g.wrap_s, TINYGLTF_TEXTURE_WRAP_CLAMP_TO_EDGE);
+  EXPECT_EQ(g.wrap_t, TINYGLTF_TEXTURE_WRAP_CLAMP_TO_EDGE);
+  ASSERT_EQ(g.st.size(), vt.size());
+  for (std::size_t k = 0; k < vt.size(); ++k) {
+    ASSERT_NEAR(g.st[k].x(), vt[k].x(), 1e-6) << k;
+    ASSERT_NEAR(g.st[k].y(), 1 - vt[k].y(), 1e-6) << k;
+  }
+  tinygltf::Model model;
+  ASSERT_TRUE(load_glb(glb, model));
+  ASSERT_EQ(model.images.size(), 1u);
+  EXPECT_EQ(model.images[0].width, ring.image.width);
+  EXPECT_EQ(model.images[0].height, ring.image.height);
+  export_textured_mesh(scene, t, ply);
+  EXPECT_EQ(read_image(texture_image_path(ply)).rgb, ring.image.rgb);
+  for (const fs::path& f : {obj, temp("border.mtl"), texture_image_path(obj), glb, ply, texture_image_path(ply)}) fs::remove(f);
+}
+
 // A color-blend PLY is not seam-split: its layers keep their supports' (u,v), whose u has
 // period 1 for a reader's per-triangle unwrap, and each layer's comment gives its placement.
 TEST(Export, LayeredPlyKeepsSupportUvsAndNamesEachLayersPlacement) {
@@ -1002,6 +1064,12 @@ TEST(Export, LayeredPlyKeepsSupportUvsAndNamesEachLayersPlacement) {
     ASSERT_EQ(row[11], l1.weight_at(v)) << v;
     ASSERT_TRUE(row[9] >= 0 && row[9] <= 1) << v;  // a support's u, not a placed one
   }
+  in.close();
+  // A border wrap names its color, as the scene writes it.
+  scene.textures.at("c").wrap = Wrap::border;
+  scene.textures.at("c").border = Color(0x33 / 255.0f, 0x66 / 255.0f, 0x99 / 255.0f);
+  export_textured_mesh(scene, t, ply);
+  EXPECT_NE(text_of(ply).find("texture c scale 1 1 rotation 0 offset 0 0 wrap border border #336699\n"), std::string::npos);
   fs::remove(ply);
 }
 
@@ -1420,6 +1488,7 @@ TEST(Warnings, ATextureThatCannotWrapItsSupportsSeamIsNamed) {
   EXPECT_TRUE(warnings(R"("scale": [4, 1.5], "offset": [0.3, 0.1])", cylinder).empty());
   EXPECT_TRUE(warnings(R"("rotation": 90, "scale": 2)", cylinder).empty());
   EXPECT_TRUE(warnings(R"("wrap": "clamp", "scale": [2.5, 1])", cylinder).empty());
+  EXPECT_TRUE(warnings(R"("wrap": "border", "scale": [2.5, 1], "rotation": 5)", cylinder).empty());
   EXPECT_TRUE(warnings(R"("scale": [2.5, 1], "rotation": 5)", plane).empty());
   EXPECT_TRUE(warnings(R"("wrap": "mirror", "scale": [4, 1])", cylinder).empty());
 

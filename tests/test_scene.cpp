@@ -6,6 +6,7 @@
 #include "scratch_dir.hpp"
 
 #include <gtest/gtest.h>
+#include <stb_image_write.h>
 
 #include <cmath>
 #include <fstream>
@@ -417,6 +418,35 @@ TEST(Scene, TopDownBmpDecodesTheRightWayUp) {
   EXPECT_EQ(bmp.level(0).at(1, 1), Color(1, 1, 1));
 }
 
+// A label with transparent texels: wrap "border" with a border color, which shows around the
+// image and under its alpha, both when the loader decodes it and when a texture reads it again.
+TEST(Scene, BorderColorIsTheMatteOfAnImagesAlpha) {
+  const unsigned char rgba[] = {255, 0, 0, 255, 0, 255, 0, 0};  // opaque red, transparent green
+  ASSERT_TRUE(stbi_write_png((scratch() / "decal.png").c_str(), 2, 1, 4, rgba, 8));
+  const auto texture = [](const std::string& keys) {
+    std::ofstream(scratch() / "decal.json") << R"({"blobtex": 1, "textures": {"t": {"image": "decal.png", )" + keys +
+                                                R"(}}, "model": )" + kPoint + "}";
+    return load_scene(scratch() / "decal.json").textures.at("t");
+  };
+  const TextureSpec spec = texture(R"("wrap": "border", "border": "#3366cc")");
+  EXPECT_EQ(spec.wrap, Wrap::border);
+  EXPECT_EQ(*spec.border, Color(0x33 / 255.0f, 0x66 / 255.0f, 0xcc / 255.0f));
+  const Texture first(spec), again(spec);  // the loader's pixels, then the file read again
+  const auto near = [](const Color& a, const Color& b) { return (a - b).cwiseAbs().maxCoeff() < 1e-6f; };
+  for (const Texture* t : {&first, &again}) {
+    EXPECT_EQ(t->level(0).at(0, 0), Color(1, 0, 0));
+    EXPECT_TRUE(near(t->level(0).at(1, 0), *spec.border)) << t->level(0).at(1, 0).transpose();
+    EXPECT_TRUE(near(t->sample({-0.5, 0.5}), *spec.border));
+  }
+  // Under repeat, the border color is the matte alone; without it, alpha is dropped.
+  EXPECT_EQ(Texture(texture(R"("border": "#ffffff")")).level(0).at(1, 0), Color(1, 1, 1));
+  EXPECT_EQ(Texture(texture(R"("wrap": "repeat")")).level(0).at(1, 0), Color(0, 1, 0));
+  // Wrap border without a color: white around, and under the alpha.
+  const TextureSpec white = texture(R"("wrap": "border")");
+  EXPECT_FALSE(white.border);
+  EXPECT_EQ(Texture(white).level(0).at(1, 0), Color(1, 1, 1));
+}
+
 // Texture keys: a key's missing scale, offset or rotation is the texture's own.
 TEST(Scene, TextureKeysTakeTheTexturesOwnPlacementWhereTheyAreSilent) {
   const Scene s = parse_scene(R"({"blobtex": 1, "textures": {"c": {"checker": {}, "scale": 2, "offset": [0.5, 0],
@@ -677,7 +707,15 @@ std::vector<BadCase> bad_cases() {
       {"CheckerCellsFraction", with_texture(R"({"checker": {"cells": 2.5}})"), "/textures/t/checker/cells",
        "must be an integer"},
       {"BadWrap", with_texture(R"({"checker": {}, "wrap": "repaet"})"), "/textures/t/wrap",
-       "must be one of \"repeat\", \"clamp\", \"mirror\", got \"repaet\" (did you mean \"repeat\"?)"},
+       "must be one of \"repeat\", \"clamp\", \"mirror\", \"border\", got \"repaet\" (did you mean \"repeat\"?)"},
+      {"BorderShowingNowhere", with_texture(R"({"checker": {}, "border": "#ffffff"})"), "/textures/t/border",
+       "the border color shows around the texture under \"wrap\": \"border\", and under an image's transparent "
+       "texels; this texture has no image and wraps by \"repeat\""},
+      {"BorderOfAnOpaqueImage",
+       with_texture(R"({"image": ")" + (kSource / "scenes/textures/label.png").string() + R"(", "wrap": "clamp", "border": "#ffffff"})"),
+       "/textures/t/border", "this texture has an image without alpha and wraps by \"clamp\""},
+      {"BorderNotAColor", with_texture(R"({"checker": {}, "wrap": "border", "border": [1, 1, 1]})"), "/textures/t/border",
+       "#rrggbb"},
       {"TextureScaleZero", with_texture(R"({"checker": {}, "scale": [0, 1]})"), "/textures/t/scale/0", "non-zero"},
       {"TextureWithoutPattern", with_texture(R"({"wrap": "clamp"})"), "/textures/t", "needs one of"},
       {"TextureKeysEmpty", with_texture(R"({"checker": {}, "keys": []})"), "/textures/t/keys", "at least 1"},

@@ -420,6 +420,59 @@ TEST(Sampling, BilinearAndWraps) {
   expect_color(cla.sample(top), im.at(3, 0), 1e-6f);
 }
 
+// wrap border: beyond the image, the border color; half a texel inside the edge, the bilinear
+// mean of the edge texel and the border; at every mip level the same border.
+TEST(Sampling, BorderShowsTheBorderColorBeyondTheImage) {
+  TempDir dir;
+  const Image im = random_image(8, 4, 5);
+  write_png(im, dir.path / "a.png");
+  TextureSpec spec;
+  spec.pattern = ImagePattern{dir.path / "a.png"};
+  spec.wrap = Wrap::border;
+  spec.border = Color(0.2f, 0.4f, 0.6f);
+  const Texture t(spec);
+  const Color border = *spec.border;
+  for (int y = 0; y < 4; ++y)
+    for (int x = 0; x < 8; ++x) expect_color(t.sample(texel_center(x, y, 8, 4)), im.at(x, y), 1e-6f);
+  for (const Vec2& uv : {Vec2(-0.3, 0.5), Vec2(1.7, 0.2), Vec2(0.5, -0.01 - 0.5 / 4), Vec2(0.4, 1.2), Vec2(1e9, -1e300)})
+    expect_color(t.sample(uv), border, 1e-6f);
+  // The left edge u = 0 at row 2's centre: half the edge texel, half the border.
+  expect_color(t.sample({0.0, 1 - 2.5 / 4}), 0.5f * (im.at(0, 2) + border), 1e-6f);
+  // The corner (1, 1): a quarter of the corner texel, three quarters border.
+  expect_color(t.sample({1.0, 1.0}), 0.25f * im.at(7, 0) + 0.75f * border, 1e-6f);
+  // The coarsest level (1 × 1, the image's mean) is bordered too.
+  expect_color(t.sample_level({1.5, 0.5}, 10), border, 1e-6f);
+  expect_color(t.sample_level({0.5, 0.5}, 10), t.level(t.level_count() - 1).at(0, 0), 1e-6f);
+  // map_uv keeps the coordinate, limited to [−1, 2]; a non-finite one maps to 0.
+  expect_uv(t.map_uv({-0.25, 1.5}), -0.25, 1.5);
+  expect_uv(t.map_uv({-7, 1e20}), -1, 2);
+  expect_uv(t.map_uv({std::nan(""), INFINITY}), 0, 0);
+  // Without a color given, the border is white.
+  spec.border.reset();
+  expect_color(Texture(spec).sample({-0.5, 0.5}), Color::Ones(), 1e-6f);
+}
+
+// An image's alpha is composited over the texture's border color (its matte), in the stored
+// values: c·a + m·(1 − a), to the nearest byte; without a matte it is dropped.
+TEST(ImageIo, AlphaIsCompositedOverTheMatte) {
+  const unsigned char rgba[] = {255, 0, 0, 128, 10, 20, 30, 255, 200, 100, 50, 0};
+  const Image dropped = image_from_pixels(rgba, 3, 1, 4);
+  EXPECT_EQ(dropped.rgb, (std::vector<unsigned char>{255, 0, 0, 10, 20, 30, 200, 100, 50}));
+  const Image over = image_from_pixels(rgba, 3, 1, 4, Color(0, 0, 1));
+  // 255·128/255 = 128; 255·(1 − 128/255) = 127.
+  EXPECT_EQ(over.rgb, (std::vector<unsigned char>{128, 0, 127, 10, 20, 30, 0, 0, 255}));
+  const unsigned char grey_alpha[] = {100, 51};  // grey 100 at alpha 0.2 over white
+  EXPECT_EQ(image_from_pixels(grey_alpha, 1, 1, 2, Color::Ones()).rgb, (std::vector<unsigned char>{224, 224, 224}));
+  TextureSpec spec;
+  spec.pattern = CheckerPattern{};
+  EXPECT_FALSE(spec.matte());
+  spec.wrap = Wrap::border;
+  EXPECT_EQ(*spec.matte(), Color::Ones());
+  spec.wrap = Wrap::repeat;
+  spec.border = Color(0, 1, 0);
+  EXPECT_EQ(*spec.matte(), Color(0, 1, 0));
+}
+
 TEST(Sampling, TrilinearLevelChoice) {
   TempDir dir;
   const Image im = random_image(64, 32, 3);

@@ -14,7 +14,10 @@
 
 namespace blobtex {
 
-enum class Wrap { repeat, clamp, mirror };
+// What a texture shows beyond its unit square: itself again (repeat), its edge texels (clamp),
+// itself mirrored (mirror), or the texture's border color (border: a label or decal on a plain
+// surface).
+enum class Wrap { repeat, clamp, mirror, border };
 
 // A checkerboard of cells_u × cells_v cells over the unit (u,v) square. The cell at (u,v) = (0,0)
 // has color a. Rendered at min(64, 4096 / max(cells)) texels per cell (at least 1), square cells.
@@ -75,9 +78,16 @@ struct TextureSpec {
   // rotation interpolate linearly between keys and hold outside their range. The paper's
   // "variation of these parameters in time" that animates a texture on a moving surface.
   std::vector<TexturePlacementKey> keys{};
+  // The color around the image under wrap `border`, and under an image's transparent texels (its
+  // alpha is composited over it). None: white for `border`, and an image's alpha is dropped.
+  std::optional<Color> border{};
 
   // This texture with its placement at `time` and no keys (itself when it has none).
   TextureSpec at(double time) const;
+  // The color an image's alpha is composited over, if any (see `border`).
+  std::optional<Color> matte() const;
+  // The color shown beyond the unit square under wrap `border`.
+  Color border_color() const { return border.value_or(Color::Ones()); }
 };
 
 // The texture's placement of (u,v), before its wrap: uv' = Rot(rotation)·(uv ⊙ scale) + offset.
@@ -123,19 +133,30 @@ class DecodedImage {
 // stb's reason for its last failed decode (else `fallback`), bytes outside printable ASCII as
 // \xNN: a corrupt PNG chunk's name may hold any byte, and a message is one line of text.
 std::string image_failure_reason(const char* fallback);
-// Loads a PNG/JPEG/… through stb; throws InputError naming the file when it cannot.
-Image read_image(const std::filesystem::path& path);
+// Loads a PNG/JPEG/… through stb; throws InputError naming the file when it cannot. With a
+// `matte`, an alpha channel is composited over it; without, alpha is dropped.
+Image read_image(const std::filesystem::path& path, const std::optional<Color>& matte = std::nullopt);
 // An image from stb's decoded 8-bit RGB pixels (w × h × 3 bytes).
 Image image_from_rgb(const unsigned char* rgb, int width, int height);
 // An image from stb's decoded 8-bit pixels with `channels` per pixel (1 grey, 2 grey + alpha,
-// 3 RGB, 4 RGBA; alpha is dropped). Decoding with req_comp = 0 and expanding here avoids
+// 3 RGB, 4 RGBA; alpha is composited over `matte`, or dropped without one). Decoding with req_comp = 0 and expanding here avoids
 // stb 2.27's 16-bit PNM path, which converts 16-bit samples with its 8-bit routine when
 // req_comp differs from the file's channels (a heap overflow: a 16-bit PGM crashed the loader).
-Image image_from_pixels(const unsigned char* pixels, int width, int height, int channels);
+Image image_from_pixels(const unsigned char* pixels, int width, int height, int channels,
+                        const std::optional<Color>& matte = std::nullopt);
 // The PNG file of an image, in memory (what write_png writes); throws RunError on failure.
 std::vector<unsigned char> encode_png(const Image& image);
 // Writes a PNG to a temporary name beside `path`, then renames it; throws RunError on failure.
 void write_png(const Image& image, const std::filesystem::path& path);
+
+// A border-wrapped texture as a file's clamping sampler takes it: the finest level whose ring
+// fits within an image file's largest side, inside a ring of the border color, `ring` texels
+// wide on each side (a sixteenth of the side, at least 2, so that a viewer's mip levels keep the
+// border clean for the first few). Texture-space st maps to scale ⊙ st + offset in it.
+struct BorderedImage {
+  Image image;
+  Vec2 scale = Vec2::Ones(), offset = Vec2::Zero();
+};
 
 // A texture ready for lookup: the pattern as a mip pyramid plus the (u,v) transform and wrap.
 class Texture {
@@ -147,13 +168,15 @@ class Texture {
   const TextureSpec& spec() const { return spec_; }
 
   // Applies the (u,v) transform and wrap mode: result in [0,1]² (texture space). repeat gives
-  // [0,1) (fractional part), clamp [0,1], mirror a triangle wave (mirror(1.5) = 0.5). A
+  // [0,1) (fractional part), clamp [0,1], mirror a triangle wave (mirror(1.5) = 0.5); border
+  // keeps the coordinate, limited to [-1, 2] (beyond a texel outside, all is border). A
   // non-finite coordinate maps to 0.
   Vec2 map_uv(const Vec2& uv) const;
   // Bilinear lookup, trilinear across mip levels. `footprint` is the width of the sample's
   // footprint in input (u,v) units (0: finest level): level = log2(footprint · max(|scale.u|·width,
   // |scale.v|·height)). Texel centres at (i + 0.5)/width; v = 0 is the bottom image row;
-  // neighbour texels wrap with the texture's wrap mode.
+  // neighbour texels wrap with the texture's wrap mode (border: texels outside the image are
+  // the border color, at every level).
   Color sample(const Vec2& uv, double footprint = 0) const;
   // Bilinear lookup at a (fractional) mip level of texture-space st (already mapped).
   Color sample_level(const Vec2& st, double level) const;
@@ -163,15 +186,20 @@ class Texture {
   int height() const;  // texels along v
   const Image& level(int i) const { return (*levels_)[i]; }
   int level_count() const { return static_cast<int>(levels_->size()); }
+  // The image inside its border ring (wrap border only), made on the first call and shared by
+  // placed copies; safe from several threads.
+  const BorderedImage& bordered() const;
 
  private:
   Color bilinear(const Image& im, const Vec2& st) const;
+  struct Bordered;
 
   TextureSpec spec_;
   // (*levels_)[k] is ceil(width/2^k) × ceil(height/2^k), down to 1×1; shared by placed copies.
   std::shared_ptr<const std::vector<Image>> levels_;
   UvPlacement placement_;
   double texels_per_uv_ = 1;   // max(|scale.u|·width, |scale.v|·height), for the level choice
+  std::shared_ptr<Bordered> bordered_;  // shared by placed copies
 };
 
 }  // namespace blobtex

@@ -7,6 +7,7 @@
 #include "common/text.hpp"
 
 #include <charconv>
+#include <cstdio>
 #include <optional>
 #include <stdexcept>
 #include <string>
@@ -62,6 +63,24 @@ const Image& mirror_source(const Texture& texture) {
   return texture.level(level);
 }
 
+const char* wrap_name(Wrap wrap) {
+  switch (wrap) {
+    case Wrap::clamp: return "clamp";
+    case Wrap::mirror: return "mirror";
+    case Wrap::border: return "border";
+    case Wrap::repeat: break;
+  }
+  return "repeat";
+}
+
+// "#rrggbb", as the scene writes colors.
+std::string hex_color(const Color& c) {
+  Image one = Image::filled(1, 1, c);
+  char buf[8];
+  std::snprintf(buf, sizeof buf, "#%02x%02x%02x", one.rgb[0], one.rgb[1], one.rgb[2]);
+  return buf;
+}
+
 // The placement of the scene's texture `name` at `time` (identity when there is none).
 UvPlacement placement_of(const Scene& scene, const std::string* name, double time) {
   if (!name) return {};
@@ -86,9 +105,9 @@ void write_layered_ply(const Scene& scene, const TexturedMesh& t, const fs::path
       out << "comment layer " << l.primitive << " texture " << l.texture;
       if (const auto it = scene.textures.find(l.texture); it != scene.textures.end()) {
         const TextureSpec spec = it->second.at(t.time);
-        const char* wrap = spec.wrap == Wrap::clamp ? "clamp" : spec.wrap == Wrap::mirror ? "mirror" : "repeat";
         out << " scale " << spec.scale.x() << " " << spec.scale.y() << " rotation " << spec.rotation_degrees
-            << " offset " << spec.offset.x() << " " << spec.offset.y() << " wrap " << wrap;
+            << " offset " << spec.offset.x() << " " << spec.offset.y() << " wrap " << wrap_name(spec.wrap);
+        if (spec.wrap == Wrap::border) out << " border " << hex_color(spec.border_color());
       }
       out << "\n";
     }
@@ -204,25 +223,33 @@ const TriangleMesh& for_file(const TriangleMesh& mesh, const Eigen::Quaterniond*
   return *copy;
 }
 
+// How a file's uvs and image stand for the texture's wrap: st = scale ⊙ uv' + offset over the
+// placed uv'. Identity, but for OBJ's mirrored tiles (halved, mirror_tiles) and a border's ring
+// (Texture::bordered).
+struct FileUv {
+  Vec2 scale = Vec2::Ones(), offset = Vec2::Zero();
+};
+
 // A one-layer textured mesh with its seams split and its uvs in the texture's placement (scale,
-// rotation, offset; not its wrap, which is the sampler's): after the split, so that each
-// triangle's uvs stay continuous. `scale` halves them for OBJ's mirrored tiles (mirror_tiles).
-TriangleMesh placed(const Scene& scene, const TexturedMesh& textured, double scale, const Eigen::Quaterniond* turn) {
+// rotation, offset; not its wrap, which is the sampler's), then through `file`: after the split,
+// so that each triangle's uvs stay continuous.
+TriangleMesh placed(const Scene& scene, const TexturedMesh& textured, const FileUv& file, const Eigen::Quaterniond* turn) {
   // Creases first: their per-side copies carry each side's uv (sheet_uvs), which the seams then split by.
   std::optional<TriangleMesh> creased;
   if (!textured.mesh.sheet_normals.empty()) split_creases(creased.emplace(textured.mesh));
   TriangleMesh split = split_seams(creased ? *creased : textured.mesh, textured.periodic, textured.poles, textured.periodic_v);
   const std::string* name = texture_name(textured);
   const UvPlacement placement = placement_of(scene, name, textured.time);
-  for (Vec2& uv : split.uvs) uv = scale * placement(uv);
+  for (Vec2& uv : split.uvs) uv = file.scale.cwiseProduct(placement(uv)) + file.offset;
   // The file's uvs are floats: a large offset (1e9) would leave them all equal. A repeating
   // sampler (repeat: period 1; mirror: 2, or 1 on OBJ's halved tiles) samples the same under a
   // whole number of periods, so uvs whose mean lies beyond ±64 (where a float's step passes
   // 7.6e-6, an eighth of a texel of a 16384-texel image) are moved by whole periods to about
   // their mean's cell. Nearer 0 they stay as placed.
   const auto spec = name ? scene.textures.find(*name) : scene.textures.end();
-  if (spec != scene.textures.end() && spec->second.wrap != Wrap::clamp && !split.uvs.empty()) {
-    const double period = spec->second.wrap == Wrap::mirror ? 2 * scale : 1;
+  const bool periodic = spec != scene.textures.end() && spec->second.wrap != Wrap::clamp && spec->second.wrap != Wrap::border;
+  if (periodic && !split.uvs.empty()) {
+    const double period = spec->second.wrap == Wrap::mirror ? 2 * file.scale.x() : 1;
     Vec2 mean = Vec2::Zero();
     for (const Vec2& uv : split.uvs) mean += uv / double(split.uvs.size());
     Vec2 shift = (mean / period).array().floor() * period;
@@ -258,12 +285,17 @@ ImageBeside with_image(const Scene& scene, const TexturedMesh& textured, const T
                        const Eigen::Quaterniond* turn) {
   ImageBeside b;
   const Wrap wrap = texture.wrap();
-  b.mesh = placed(scene, textured, wrap == Wrap::mirror ? 0.5 : 1.0, turn);
-  b.clamp = wrap == Wrap::clamp;
+  b.clamp = wrap == Wrap::clamp || wrap == Wrap::border;
   if (wrap == Wrap::mirror) {
+    b.mesh = placed(scene, textured, {Vec2::Constant(0.5), Vec2::Zero()}, turn);
     b.tiles = mirror_tiles(mirror_source(texture));
     b.image = &b.tiles;
+  } else if (wrap == Wrap::border) {
+    const BorderedImage& bordered = texture.bordered();
+    b.mesh = placed(scene, textured, {bordered.scale, bordered.offset}, turn);
+    b.image = &bordered.image;
   } else {
+    b.mesh = placed(scene, textured, {}, turn);
     b.image = &texture.level(0);
   }
   return b;
@@ -275,7 +307,7 @@ template <class Write>
 MeshFile without_image(const Scene& scene, const TexturedMesh& textured, const Eigen::Quaterniond* turn,
                        const Write& write) {
   std::optional<TriangleMesh> copy;
-  if (textured.textured) copy = placed(scene, textured, 1.0, turn);
+  if (textured.textured) copy = placed(scene, textured, {}, turn);
   const TriangleMesh& mesh = copy ? *copy : for_file(textured.mesh, turn, copy);
   write(mesh);
   return written(mesh);
@@ -336,8 +368,12 @@ GlbMesh glb_mesh(const Scene& scene, const TexturedMesh& textured, const Texture
     return encode_glb_mesh(for_file(textured.mesh, turn, copy), {});
   }
   const Texture* texture = mesh_texture(textured, textures);
+  if (texture && texture->wrap() == Wrap::border) {  // glTF has no border: a ring of it, clamped to
+    const BorderedImage& b = texture->bordered();
+    return encode_glb_mesh(placed(scene, textured, {b.scale, b.offset}, turn), {borrowed(b.image), Wrap::clamp, true});
+  }
   const GlbTexture t = texture ? GlbTexture{borrowed(texture->level(0)), texture->wrap(), true} : GlbTexture{};
-  return encode_glb_mesh(placed(scene, textured, 1.0, turn), t);
+  return encode_glb_mesh(placed(scene, textured, {}, turn), t);
 }
 
 fs::path texture_image_path(const fs::path& mesh) {

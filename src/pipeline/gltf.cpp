@@ -94,7 +94,8 @@ int add_normalized(tinygltf::Model& model, const std::vector<float>& values, int
 
 int gltf_wrap(Wrap wrap) {
   switch (wrap) {
-    case Wrap::clamp: return TINYGLTF_TEXTURE_WRAP_CLAMP_TO_EDGE;
+    case Wrap::clamp:
+    case Wrap::border: return TINYGLTF_TEXTURE_WRAP_CLAMP_TO_EDGE;  // a border comes as a ring of it
     case Wrap::mirror: return TINYGLTF_TEXTURE_WRAP_MIRRORED_REPEAT;
     case Wrap::repeat: break;
   }

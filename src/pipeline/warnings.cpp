@@ -135,7 +135,8 @@ std::vector<std::string> texture_seam_warnings(const Scene& scene) {
   std::vector<std::string> out;
   for (const Wrapped& w : wrapped_textures(scene)) {
     const auto tex = scene.textures.find(w.texture);
-    if (tex == scene.textures.end() || tex->second.wrap == Wrap::clamp || !periodic_u(*w.shape)) continue;
+    if (tex == scene.textures.end() || !periodic_u(*w.shape)) continue;
+    if (tex->second.wrap == Wrap::clamp || tex->second.wrap == Wrap::border) continue;  // not periodic
     const TextureSpec& spec = tex->second;
     std::vector<std::optional<double>> times;
     if (spec.keys.empty()) times.push_back(std::nullopt);

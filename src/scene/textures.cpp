@@ -141,8 +141,9 @@ bool sixteen_bit_pnm(const std::filesystem::path& path) {
 
 // Resolves the path against the scene's folder and makes sure stb can decode it, so that a bad
 // file is reported here, with its pointer, rather than in the middle of a render. The pixels are
-// kept for the texture (ImagePattern::decoded).
-ImagePattern read_image_file(const Value& value) {
+// kept for the texture (ImagePattern::decoded), their alpha composited over `matte` if given.
+// `alpha` says whether the file has an alpha channel.
+ImagePattern read_image_file(const Value& value, const std::optional<Color>& matte, bool& alpha) {
   const std::string& name = value.string();
   if (name.empty()) value.fail("must name an image file, got \"\"");
   std::filesystem::path path(name);
@@ -174,7 +175,8 @@ ImagePattern read_image_file(const Value& value) {
   std::unique_ptr<unsigned char, void (*)(void*)> pixels(stbi_load(shown.c_str(), &w, &h, &channels, 0), stbi_image_free);
   if (!pixels || channels < 1 || channels > 4)
     value.fail("cannot decode image file " + shown + ": " + image_failure_reason("corrupt data"));
-  return {path, std::make_shared<DecodedImage>(image_from_pixels(pixels.get(), w, h, channels))};
+  alpha = channels == 2 || channels == 4;
+  return {path, std::make_shared<DecodedImage>(image_from_pixels(pixels.get(), w, h, channels, matte))};
 }
 
 // `scale`: a number or [su, sv], with non-zero components, bounded like coordinates.
@@ -216,21 +218,31 @@ std::vector<TexturePlacementKey> read_placement_keys(const Value& value, const T
 }
 
 TextureSpec read_texture(const Value& value) {
-  const Object o = value.object({"checker", "image", "uvgrid", "skin", "wrap", "scale", "offset", "rotation", "keys"});
+  const Object o =
+      value.object({"checker", "image", "uvgrid", "skin", "wrap", "border", "scale", "offset", "rotation", "keys"});
   const auto patterns = o.present({"checker", "image", "uvgrid", "skin"});
   if (patterns.empty()) o.fail("a texture needs one of \"checker\", \"image\", \"uvgrid\", \"skin\"");
   if (patterns.size() > 1)
     o.find(patterns[1])->fail("a texture has one pattern; \"" + std::string(patterns[1]) +
                               "\" cannot be combined with \"" + std::string(patterns[0]) + "\"");
   TextureSpec spec;
+  // The wrap and border first: an image's alpha is composited over the border as it is decoded.
+  if (auto v = o.find("wrap"))
+    spec.wrap = v->choice<Wrap>(
+        {{"repeat", Wrap::repeat}, {"clamp", Wrap::clamp}, {"mirror", Wrap::mirror}, {"border", Wrap::border}});
+  if (auto v = o.find("border")) spec.border = v->color();
   const Value pattern = *o.find(patterns[0]);
+  bool alpha = false;
   if (patterns[0] == "checker") spec.pattern = read_checker(pattern);
   else if (patterns[0] == "uvgrid") spec.pattern = read_uvgrid(pattern);
   else if (patterns[0] == "skin") spec.pattern = read_skin(pattern);
-  else spec.pattern = read_image_file(pattern);
-
-  if (auto v = o.find("wrap"))
-    spec.wrap = v->choice<Wrap>({{"repeat", Wrap::repeat}, {"clamp", Wrap::clamp}, {"mirror", Wrap::mirror}});
+  else spec.pattern = read_image_file(pattern, spec.matte(), alpha);
+  // A border that shows nowhere is a mistake (a wrap left at its default, a flattened image).
+  if (auto v = o.find("border"); v && spec.wrap != Wrap::border && !alpha)
+    v->fail(std::string("the border color shows around the texture under \"wrap\": \"border\", and under an image's "
+                        "transparent texels; this texture has ") +
+            (patterns[0] == "image" ? "an image without alpha" : "no image") + " and wraps by " +
+            describe(o.find("wrap") ? o.find("wrap")->raw() : nlohmann::json("repeat")));
   if (auto v = o.find("scale")) spec.scale = read_scale(*v);
   if (auto v = o.find("offset")) within_extent(*v, spec.offset = v->vec2());
   if (auto v = o.find("rotation")) spec.rotation_degrees = v->number();

@@ -68,7 +68,7 @@ Image Image::filled(int width, int height, const Color& c) {
   return im;
 }
 
-Image read_image(const fs::path& path) {
+Image read_image(const fs::path& path, const std::optional<Color>& matte) {
   const std::string name = path.string();
   std::error_code ec;
   if (!fs::is_regular_file(path, ec)) {
@@ -85,10 +85,11 @@ Image read_image(const fs::path& path) {
   std::unique_ptr<unsigned char, void (*)(void*)> data(stbi_load(name.c_str(), &w, &h, &n, 0), stbi_image_free);
   if (!data) throw InputError(name + ": cannot read image: " + stb_reason());
   if (w <= 0 || h <= 0 || n < 1 || n > 4) throw InputError(name + ": cannot read image: empty image");
-  return image_from_pixels(data.get(), w, h, n);
+  return image_from_pixels(data.get(), w, h, n, matte);
 }
 
-Image image_from_pixels(const unsigned char* pixels, int width, int height, int channels) {
+Image image_from_pixels(const unsigned char* pixels, int width, int height, int channels,
+                        const std::optional<Color>& matte) {
   if (channels == 3) return image_from_rgb(pixels, width, height);
   Image im;
   im.width = width;
@@ -99,6 +100,17 @@ Image image_from_pixels(const unsigned char* pixels, int width, int height, int 
     const unsigned char* p = pixels + i * std::size_t(channels);
     const bool grey = channels < 3;
     for (int c = 0; c < 3; ++c) im.rgb[i * 3 + std::size_t(c)] = grey ? p[0] : p[c];
+  }
+  if (matte && (channels == 2 || channels == 4)) {
+    // Over the matte, in the stored (sRGB-encoded) values, as the renders blend: c·a + m·(1 − a).
+    const float back[3] = {matte->x() * 255.0f, matte->y() * 255.0f, matte->z() * 255.0f};
+    for (std::size_t i = 0; i < count; ++i) {
+      const float a = pixels[i * std::size_t(channels) + std::size_t(channels - 1)] / 255.0f;
+      for (int c = 0; c < 3; ++c) {
+        unsigned char& v = im.rgb[i * 3 + std::size_t(c)];
+        v = to_byte((v * a + back[c] * (1 - a)) / 255.0f);
+      }
+    }
   }
   return im;
 }

@@ -1,6 +1,8 @@
 // Texture: level-0 image, mip pyramid, (u,v) transform + wrap, bilinear/trilinear lookup.
 #include "patterns.hpp"
 
+#include "blobtex/scene.hpp"
+
 #include <tbb/blocked_range.h>
 #include <tbb/parallel_for.h>
 
@@ -8,6 +10,7 @@
 #include <array>
 #include <cmath>
 #include <memory>
+#include <mutex>
 #include <numbers>
 
 namespace blobtex {
@@ -27,11 +30,12 @@ double wrap_coordinate(double x, Wrap mode) {
       const double f = x - 2 * std::floor(0.5 * x);  // in [0, 2]
       return f <= 1 ? f : std::max(0.0, 2 - f);
     }
+    case Wrap::border: return std::clamp(x, -1.0, 2.0);  // keeps texel indices well inside int
   }
   return x;
 }
 
-// Wraps a texel index into [0, n).
+// Wraps a texel index into [0, n); −1 for a texel of the border (wrap border).
 int wrap_index(int i, int n, Wrap mode) {
   if (i >= 0 && i < n) return i;
   switch (mode) {
@@ -45,6 +49,7 @@ int wrap_index(int i, int n, Wrap mode) {
       if (m < 0) m += 2 * n;
       return m < n ? m : 2 * n - 1 - m;
     }
+    case Wrap::border: return -1;
   }
   return 0;
 }
@@ -142,14 +147,15 @@ std::vector<Image> build_pyramid(Image base) {
   return levels;
 }
 
-Image load_level0(const TexturePattern& pattern) {
+Image load_level0(const TextureSpec& spec) {
+  const TexturePattern& pattern = spec.pattern;
   if (const auto* c = std::get_if<CheckerPattern>(&pattern)) return detail::render_checker(*c);
   if (const auto* g = std::get_if<UvGridPattern>(&pattern)) return detail::render_uvgrid(*g);
   if (const auto* k = std::get_if<SkinPattern>(&pattern)) return detail::render_skin(*k);
   const ImagePattern& image = std::get<ImagePattern>(pattern);
   if (image.decoded)
     if (std::optional<Image> decoded = image.decoded->take()) return std::move(*decoded);
-  return read_image(image.path);
+  return read_image(image.path, spec.matte());
 }
 
 }  // namespace
@@ -158,6 +164,11 @@ UvPlacement::UvPlacement(const TextureSpec& spec) : scale(spec.scale), offset(sp
   const double a = spec.rotation_degrees * (std::numbers::pi / 180);
   cos = std::cos(a);
   sin = std::sin(a);
+}
+
+std::optional<Color> TextureSpec::matte() const {
+  if (border || wrap == Wrap::border) return border_color();
+  return std::nullopt;
 }
 
 TextureSpec TextureSpec::at(double time) const {
@@ -184,10 +195,16 @@ TextureSpec TextureSpec::at(double time) const {
   return out;
 }
 
+struct Texture::Bordered {
+  std::once_flag once;
+  BorderedImage image;
+};
+
 Texture::Texture(const TextureSpec& spec)
     : spec_(spec),
-      levels_(std::make_shared<const std::vector<Image>>(build_pyramid(load_level0(spec.pattern)))),
-      placement_(spec) {
+      levels_(std::make_shared<const std::vector<Image>>(build_pyramid(load_level0(spec)))),
+      placement_(spec),
+      bordered_(std::make_shared<Bordered>()) {
   texels_per_uv_ = std::max(std::abs(spec.scale.x()) * width(), std::abs(spec.scale.y()) * height());
 }
 
@@ -200,6 +217,26 @@ Texture Texture::placed(const TextureSpec& spec) const {
   t.placement_ = UvPlacement(spec);
   t.texels_per_uv_ = std::max(std::abs(spec.scale.x()) * width(), std::abs(spec.scale.y()) * height());
   return t;
+}
+
+const BorderedImage& Texture::bordered() const {
+  std::call_once(bordered_->once, [this] {
+    const auto ring = [](int side) { return std::max(2, (side + 15) / 16); };
+    int l = 0;
+    while (l + 1 < level_count() && std::max(level(l).width + 2 * ring(level(l).width),
+                                             level(l).height + 2 * ring(level(l).height)) > SceneLimits::max_texture_side)
+      ++l;
+    const Image& im = level(l);
+    const int rx = ring(im.width), ry = ring(im.height);
+    BorderedImage& b = bordered_->image;
+    b.image = Image::filled(im.width + 2 * rx, im.height + 2 * ry, spec_.border_color());
+    for (int y = 0; y < im.height; ++y)
+      std::copy_n(&im.rgb[static_cast<std::size_t>(y) * im.width * 3], static_cast<std::size_t>(im.width) * 3,
+                  &b.image.rgb[(static_cast<std::size_t>(y + ry) * b.image.width + rx) * 3]);
+    b.scale = {double(im.width) / b.image.width, double(im.height) / b.image.height};
+    b.offset = {double(rx) / b.image.width, double(ry) / b.image.height};
+  });
+  return bordered_->image;
 }
 
 int Texture::width() const { return levels_->front().width; }
@@ -219,6 +256,13 @@ Color Texture::bilinear(const Image& im, const Vec2& st) const {
   const Wrap m = spec_.wrap;
   const int xa = wrap_index(x0, im.width, m), xb = wrap_index(x0 + 1, im.width, m);
   const int ya = wrap_index(y0, im.height, m), yb = wrap_index(y0 + 1, im.height, m);
+  if (m == Wrap::border && (xa < 0 || xb < 0 || ya < 0 || yb < 0)) {
+    const Color border = spec_.border_color();
+    const auto at = [&](int x, int y) { return x < 0 || y < 0 ? border : im.at(x, y); };
+    const Color top = (1 - fx) * at(xa, ya) + fx * at(xb, ya);
+    const Color bottom = (1 - fx) * at(xa, yb) + fx * at(xb, yb);
+    return (1 - fy) * top + fy * bottom;
+  }
   const Color top = (1 - fx) * im.at(xa, ya) + fx * im.at(xb, ya);
   const Color bottom = (1 - fx) * im.at(xa, yb) + fx * im.at(xb, yb);
   return (1 - fy) * top + fy * bottom;
