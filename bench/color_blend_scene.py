@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Writes a color-blend scene of N point primitives, each with its own small sphere support and
 the one checker texture, scattered over a slab (seeded, so the same N gives the same file):
-the many-layer case of the rasterizer and the texturing (docs/performance.md, sixteenth session).
+the many-layer case of the rasterizer and the texturing (docs/performance-history.md, sixteenth session).
 
     bench/color_blend_scene.py N OUT.json [--resolution R] [--size W H]
 """
