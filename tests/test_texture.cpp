@@ -452,6 +452,42 @@ TEST(Sampling, BorderShowsTheBorderColorBeyondTheImage) {
   expect_color(Texture(spec).sample({-0.5, 0.5}), Color::Ones(), 1e-6f);
 }
 
+// The image a clamping sampler takes for a border: the image inside a ring of the border color a
+// sixteenth of its side wide (at least 2 texels), and for an image whose ring would pass an
+// image file's largest side, the finest level that fits.
+TEST(Sampling, BorderedImageIsTheImageInARingOfTheBorderColor) {
+  TempDir dir;
+  const Image im = random_image(40, 3, 6);
+  write_png(im, dir.path / "a.png");
+  TextureSpec spec;
+  spec.pattern = ImagePattern{dir.path / "a.png"};
+  spec.wrap = Wrap::border;
+  spec.border = Color(1, 0, 0);
+  const Texture t(spec);
+  const BorderedImage& b = t.bordered();
+  EXPECT_EQ(&b, &t.placed(spec).bordered());  // made once, shared by placed copies
+  ASSERT_EQ(b.image.width, 40 + 2 * 3);       // ceil(40 / 16) = 3
+  ASSERT_EQ(b.image.height, 3 + 2 * 2);       // at least 2
+  for (int y = 0; y < b.image.height; ++y)
+    for (int x = 0; x < b.image.width; ++x) {
+      const bool inside = x >= 3 && x < 43 && y >= 2 && y < 5;
+      ASSERT_EQ(b.image.at(x, y), inside ? im.at(x - 3, y - 2) : Color(1, 0, 0)) << x << " " << y;
+    }
+  // st maps onto the same texel centres: those of the image's first and last texels.
+  const Vec2 first = b.scale.cwiseProduct(texel_center(0, 0, 40, 3)) + b.offset;
+  EXPECT_NEAR(first.x(), texel_center(3, 2, 46, 7).x(), 1e-12);
+  EXPECT_NEAR(first.y(), texel_center(3, 2, 46, 7).y(), 1e-12);
+  const Vec2 last = b.scale.cwiseProduct(texel_center(39, 2, 40, 3)) + b.offset;
+  EXPECT_NEAR(last.x(), texel_center(42, 4, 46, 7).x(), 1e-12);
+  EXPECT_NEAR(last.y(), texel_center(42, 4, 46, 7).y(), 1e-12);
+  // 15 000 texels wide: 15 000 + 2 · 938 passes 16 384, so level 1 (7 500) is ringed.
+  write_png(random_image(15000, 2, 7), dir.path / "wide.png");
+  spec.pattern = ImagePattern{dir.path / "wide.png"};
+  const Texture wide(spec);
+  EXPECT_EQ(wide.bordered().image.width, 7500 + 2 * 469);
+  EXPECT_EQ(wide.bordered().image.height, 1 + 2 * 2);
+}
+
 // An image's alpha is composited over the texture's border color (its matte), in the stored
 // values: c·a + m·(1 − a), to the nearest byte; without a matte it is dropped.
 TEST(ImageIo, AlphaIsCompositedOverTheMatte) {
