@@ -1414,16 +1414,22 @@ TEST(Export, ColorBlendGoesToGlbAndObjThroughABakedAtlas) {
   EXPECT_FALSE(fs::exists(none));
 }
 
-// The baked mesh, rendered with its atlas as its one texture, shows what the layered mesh
-// shows: the same colors up to the atlas's resampling, close up and minified (where the
-// renderer reads the atlas's coarser mip levels).
-TEST(Export, BakedAtlasRendersAsTheLayeredMesh) {
-  Scene scene = two_layer_blob();
+namespace {
+
+// How far a render of the baked mesh, with its atlas as its one texture, is from a render of the
+// layered mesh: close up (480 × 360) and minified (120 × 90, where the renderer reads the atlas's
+// coarser mip levels).
+struct AtlasDifference {
+  struct Pixels {
+    double mean = 0, far = 0;  // largest channel difference over the surface; share beyond 64
+    long surface = 0;
+  } close, small;
+  int width = 0, height = 0;  // the atlas's
+};
+AtlasDifference atlas_difference(const Scene& scene, const AtlasSettings& s) {
   const TexturedMesh t = build_textured_mesh(scene, {});
   const TextureSet textures = load_textures(scene);
   const RasterInput layered = raster_input(scene, t, textures);
-  AtlasSettings s;
-  s.max_edge_texels = 32;  // denser than the render: its coarser mip levels are read too
   const BakedAtlas atlas = bake_atlas(layered, s);
   const fs::path png = temp("atlas.png");
   write_png(atlas.image, png);
@@ -1431,21 +1437,18 @@ TEST(Export, BakedAtlasRendersAsTheLayeredMesh) {
   spec.pattern = ImagePattern{png};
   spec.wrap = Wrap::clamp;
   const Texture texture(spec);
+  fs::remove(png);
   RasterInput baked;
   baked.mesh = &atlas.mesh;
   baked.layers = {TextureLayer{nullptr, nullptr, &texture, false, false}};
   Aabb box;
   for (const Vec3& p : t.mesh.positions) box.extend(p);
-  struct Difference {
-    double mean = 0, far = 0;  // largest channel difference over the surface; share beyond 64
-    long surface = 0;
-  };
   const auto compare = [&](int width, int height) {
     RenderSettings view = render_settings(scene, box);
     view.image.width = width, view.image.height = height;
     view.camera = frame_bounds(box, double(width) / height);
     const Image a = rasterize(layered, view), b = rasterize(baked, view);
-    Difference out;
+    AtlasDifference::Pixels out;
     long far = 0;
     for (std::size_t i = 0; i < a.rgb.size(); i += 3) {
       int d = 0;
@@ -1460,17 +1463,51 @@ TEST(Export, BakedAtlasRendersAsTheLayeredMesh) {
     out.far = double(far) / double(std::max(1L, out.surface));
     return out;
   };
+  return {compare(480, 360), compare(120, 90), atlas.image.width, atlas.image.height};
+}
+
+}  // namespace
+
+// The baked mesh, rendered with its atlas as its one texture, shows what the layered mesh
+// shows: the same colors up to the atlas's resampling, close up and minified.
+TEST(Export, BakedAtlasRendersAsTheLayeredMesh) {
+  AtlasSettings s;
+  s.max_edge_texels = 32;  // denser than the render: its coarser mip levels are read too
   // Measured (a 1152 × 1204 atlas of 6 charts): 480 × 360 0.83 and no pixel beyond 64 (the
   // per-triangle cells of the atlas before this one: 1.58 and 7 of 42 880); 120 × 90, where the
   // atlas is minified ~10×, 2.93 and none.
-  const Difference close = compare(480, 360), small = compare(120, 90);
-  ASSERT_GT(close.surface, 40000);
-  ASSERT_GT(small.surface, 2500);
-  EXPECT_LT(close.mean, 1.2) << "mean largest channel difference, of 255";
-  EXPECT_LT(close.far, 1e-4) << "share of pixels that differ by more than a quarter";
-  EXPECT_LT(small.mean, 3.5);
-  EXPECT_LT(small.far, 2e-3);
-  fs::remove(png);
+  const AtlasDifference d = atlas_difference(two_layer_blob(), s);
+  ASSERT_GT(d.close.surface, 40000);
+  ASSERT_GT(d.small.surface, 2500);
+  EXPECT_LT(d.close.mean, 1.2) << "mean largest channel difference, of 255";
+  EXPECT_LT(d.close.far, 1e-4) << "share of pixels that differ by more than a quarter";
+  EXPECT_LT(d.small.mean, 3.5);
+  EXPECT_LT(d.small.far, 2e-3);
+}
+
+// An atlas holds no more texels than its textures have detail for: with coarse textures (a 2 × 1
+// checker, 128 × 64 texels, and a 4 × 4 one, 256²) the default bound of twice their density
+// makes a far smaller atlas than the mesh's median edge asks for, which renders as close to the
+// layered mesh as the edge's.
+TEST(Export, CoarseTexturesBakeIntoASmallerAtlasThatRendersAlike) {
+  Scene scene = two_layer_blob();
+  std::get<CheckerPattern>(scene.textures.at("c").pattern).cells_u = 2;
+  std::get<CheckerPattern>(scene.textures.at("c").pattern).cells_v = 1;
+  AtlasSettings edge_only;
+  edge_only.texture_texels = 0;
+  const AtlasDifference by_edge = atlas_difference(scene, edge_only), by_texture = atlas_difference(scene, {});
+  const double texels_edge = double(by_edge.width) * by_edge.height, texels = double(by_texture.width) * by_texture.height;
+  EXPECT_LT(texels, 0.25 * texels_edge) << by_texture.width << "x" << by_texture.height << " against " << by_edge.width
+                                        << "x" << by_edge.height;
+  // Measured: 1968 × 2048 by the edge, 648 × 680 by the textures; mean differences 0.29 and 0.31
+  // close up, 0.81 and 1.08 minified, no pixel beyond 64 in either.
+  for (const AtlasDifference* d : {&by_edge, &by_texture}) {
+    EXPECT_LT(d->close.mean, 0.6) << d->width;
+    EXPECT_LT(d->close.far, 1e-4) << d->width;
+    EXPECT_LT(d->small.mean, 2.0) << d->width;
+    EXPECT_LT(d->small.far, 1e-3) << d->width;
+  }
+  EXPECT_LT(by_texture.close.mean, by_edge.close.mean + 0.2);
 }
 
 // A texture shows no seam on a support whose u wraps only when its placement steps that seam by

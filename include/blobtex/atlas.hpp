@@ -17,6 +17,11 @@ struct AtlasSettings {
   double max_edge_texels = 64;   // texels along the mesh's median edge, at most (small meshes
                                  // get small atlases)
   double min_edge_texels = 2;    // and at least
+  // And at most this many times the layers' own texel density (texels of their textures per
+  // scene unit, where the map stretches most, at the median triangle by area), so that an
+  // atlas holds no more texels than the textures have detail for (a coarse mesh's median edge
+  // alone asked for 64 texels each); min_edge_texels still holds. 0: no such bound.
+  double texture_texels = 2;
   int gutter = 4;                // texels around every chart holding its edge's colors (1…64)
   Progress progress;             // reported per chart; cancel to stop (throws Cancelled)
 };

@@ -7,6 +7,8 @@
 
 #include <tbb/parallel_for.h>
 
+#include <Eigen/SVD>
+
 #include <algorithm>
 #include <atomic>
 #include <cmath>
@@ -279,13 +281,67 @@ void fill_background(Image& image, const std::vector<char>& filled, const Color&
   });
 }
 
+// The linear part of a texture's placement in texels: diag(W, H) · Rot · diag(scale).
+Eigen::Matrix2d texel_map(const Texture& texture) {
+  const UvPlacement& p = texture.placement();
+  Eigen::Matrix2d rot;
+  rot << p.cos, -p.sin, p.sin, p.cos;
+  return Eigen::Vector2d(texture.width(), texture.height()).asDiagonal() * rot * p.scale.asDiagonal();
+}
+
+// The layers' texel density: texels of their textures per scene unit along the surface, in the
+// direction the map stretches most (the largest singular value; the densest layer of a
+// triangle), at the median triangle by area, over up to ~20 000 triangles. 0 when no layer maps
+// a triangle.
+double texture_density(const RasterInput& in) {
+  const TriangleMesh& m = *in.mesh;
+  const std::size_t n = m.triangles.size(), stride = std::max<std::size_t>(1, n / 20000);
+  std::vector<Eigen::Matrix2d> maps;
+  for (const TextureLayer& l : in.layers) maps.push_back(texel_map(*l.texture));
+  std::vector<std::pair<double, double>> at;  // (density, area)
+  for (std::size_t t = 0; t < n; t += stride) {
+    const Eigen::Vector3i& tri = m.triangles[t];
+    const Vec3 e1 = m.positions[size_t(tri[1])] - m.positions[size_t(tri[0])];
+    const Vec3 e2 = m.positions[size_t(tri[2])] - m.positions[size_t(tri[0])];
+    const Vec3 normal = e1.cross(e2);
+    const double length = e1.norm(), area = 0.5 * normal.norm();
+    if (!(length > 0) || !(area > 0)) continue;
+    const Vec3 x = e1 / length, y = normal.normalized().cross(x);
+    Eigen::Matrix2d local;  // the edges in the triangle's own frame
+    local << length, e2.dot(x), 0, e2.dot(y);
+    const Eigen::Matrix2d to_uv = local.inverse();
+    double densest = 0;
+    for (std::size_t l = 0; l < in.layers.size(); ++l) {
+      const TextureLayer& layer = in.layers[l];
+      if (layer.weight(tri[0]) <= 0 && layer.weight(tri[1]) <= 0 && layer.weight(tri[2]) <= 0) continue;
+      std::array<Vec2, 3> uv{layer.uv(m.uvs, tri[0]), layer.uv(m.uvs, tri[1]), layer.uv(m.uvs, tri[2])};
+      if (layer.periodic_u) unwrap_triangle_uv(uv, layer.poles, layer.periodic_v);
+      Eigen::Matrix2d change;
+      change << uv[1] - uv[0], uv[2] - uv[0];
+      const Eigen::Matrix2d j = maps[l] * change * to_uv;
+      const double stretch = Eigen::JacobiSVD<Eigen::Matrix2d>(j).singularValues()(0);
+      if (std::isfinite(stretch)) densest = std::max(densest, stretch);
+    }
+    if (densest > 0) at.emplace_back(densest, area);
+  }
+  if (at.empty()) return 0;
+  std::sort(at.begin(), at.end());
+  double total = 0;
+  for (const auto& [d, a] : at) total += a;
+  double below = 0;
+  for (const auto& [d, a] : at)
+    if ((below += a) >= 0.5 * total) return d;
+  return at.back().first;
+}
+
 }  // namespace
 
 BakedAtlas bake_atlas(const RasterInput& in, const AtlasSettings& settings) {
   render_detail::check_input(in, "bake_atlas");
   const TriangleMesh& src = *in.mesh;
   std::vector<Chart> charts = atlas_detail::make_charts(src);
-  const Packing pack = atlas_detail::pack_charts(src, charts, settings);
+  const double bound = settings.texture_texels > 0 ? settings.texture_texels * texture_density(in) : 0;
+  const Packing pack = atlas_detail::pack_charts(src, charts, settings, bound);
   BakedAtlas out;
   out.charts = int(charts.size());
   out.density = pack.density;

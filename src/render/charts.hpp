@@ -45,6 +45,9 @@ struct Packing {
 // texels, so that a viewer's first two coarser mip levels never mix two of them in one texel.
 // Throws std::invalid_argument when the settings are out of range or the charts do not fit the
 // largest image.
-Packing pack_charts(const TriangleMesh& mesh, std::vector<Chart>& charts, const AtlasSettings& settings);
+// `most`: a further bound on the density, texels per scene unit (0: none; see
+// AtlasSettings::texture_texels).
+Packing pack_charts(const TriangleMesh& mesh, std::vector<Chart>& charts, const AtlasSettings& settings,
+                    double most = 0);
 
 }  // namespace blobtex::atlas_detail

@@ -132,19 +132,23 @@ double median_edge(const TriangleMesh& m) {
 
 }  // namespace
 
-Packing pack_charts(const TriangleMesh& m, std::vector<Chart>& charts, const AtlasSettings& s) {
+Packing pack_charts(const TriangleMesh& m, std::vector<Chart>& charts, const AtlasSettings& s, double bound) {
   const int largest = SceneLimits::max_texture_side;
   if (s.max_side < 16 || s.max_side > largest || s.gutter < 1 || s.gutter > 64 || !(s.min_edge_texels > 0) ||
-      !(s.max_edge_texels >= s.min_edge_texels) || !(s.max_edge_texels <= largest))
+      !(s.max_edge_texels >= s.min_edge_texels) || !(s.max_edge_texels <= largest) || !(s.texture_texels >= 0) ||
+      !(s.texture_texels <= largest))
     throw std::invalid_argument("bake_atlas: settings need max_side 16…" + std::to_string(largest) +
-                                ", gutter 1…64 and 0 < min_edge_texels ≤ max_edge_texels ≤ " + std::to_string(largest));
+                                ", gutter 1…64, 0 < min_edge_texels ≤ max_edge_texels ≤ " + std::to_string(largest) +
+                                " and 0 ≤ texture_texels ≤ " + std::to_string(largest));
   Packing out;
   if (charts.empty()) {  // nothing to bake: the smallest image the gutter's alignment allows
     out.width = out.height = 4;
     return out;
   }
   const double edge = median_edge(m);
-  const double most = s.max_edge_texels / edge, least = s.min_edge_texels / edge;
+  const double least = s.min_edge_texels / edge;
+  double most = s.max_edge_texels / edge;
+  if (bound > 0 && std::isfinite(bound)) most = std::max(least, std::min(most, bound));
   // Whether the charts fit a square of max_side at this density.
   const auto fits = [&](double density) {
     const Layout l = skyline(rectangles(charts, density, s.gutter), s.max_side);
