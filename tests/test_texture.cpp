@@ -80,6 +80,16 @@ Texture image_texture(const fs::path& file, Wrap wrap = Wrap::repeat) {
   return Texture(spec);
 }
 
+// A border-wrapped texture of `im`, written to `file`.
+TextureSpec bordered_image(const Image& im, const fs::path& file, const Color& border) {
+  write_png(im, file);
+  TextureSpec spec;
+  spec.pattern = ImagePattern{file};
+  spec.wrap = Wrap::border;
+  spec.border = border;
+  return spec;
+}
+
 }  // namespace
 
 TEST(MapUv, Repeat) {
@@ -425,11 +435,7 @@ TEST(Sampling, BilinearAndWraps) {
 TEST(Sampling, BorderShowsTheBorderColorBeyondTheImage) {
   TempDir dir;
   const Image im = random_image(8, 4, 5);
-  write_png(im, dir.path / "a.png");
-  TextureSpec spec;
-  spec.pattern = ImagePattern{dir.path / "a.png"};
-  spec.wrap = Wrap::border;
-  spec.border = Color(0.2f, 0.4f, 0.6f);
+  TextureSpec spec = bordered_image(im, dir.path / "a.png", Color(0.2f, 0.4f, 0.6f));
   const Texture t(spec);
   const Color border = *spec.border;
   for (int y = 0; y < 4; ++y)
@@ -458,11 +464,7 @@ TEST(Sampling, BorderShowsTheBorderColorBeyondTheImage) {
 TEST(Sampling, BorderedImageIsTheImageInARingOfTheBorderColor) {
   TempDir dir;
   const Image im = random_image(40, 3, 6);
-  write_png(im, dir.path / "a.png");
-  TextureSpec spec;
-  spec.pattern = ImagePattern{dir.path / "a.png"};
-  spec.wrap = Wrap::border;
-  spec.border = Color(1, 0, 0);
+  TextureSpec spec = bordered_image(im, dir.path / "a.png", Color(1, 0, 0));
   const Texture t(spec);
   const BorderedImage& b = t.bordered();
   EXPECT_EQ(&b, &t.placed(spec).bordered());  // made once, shared by placed copies
