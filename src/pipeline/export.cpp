@@ -368,7 +368,7 @@ GlbMesh glb_mesh(const Scene& scene, const TexturedMesh& textured, const Texture
     return encode_glb_mesh(for_file(textured.mesh, turn, copy), {});
   }
   const Texture* texture = mesh_texture(textured, textures);
-  if (texture && texture->wrap() == Wrap::border) {  // glTF has no border: a ring of it, clamped to
+  if (texture && texture->wrap() == Wrap::border) {  // glTF has no border wrap: the image in a ring of it, clamped
     const BorderedImage& b = texture->bordered();
     return encode_glb_mesh(placed(scene, textured, {b.scale, b.offset}, turn), {borrowed(b.image), Wrap::clamp, true});
   }
