@@ -40,6 +40,14 @@ Scene two_layer_blob() {
 
 fs::path temp(const std::string& name) { return fs::temp_directory_path() / ("blobtex-pipeline-" + name); }
 
+// The mesh as an export splits it for a texture that ends (clamp, border) on a sphere: each
+// vertex's (u,v) at its copy nearest the texture's centre, then the seams split.
+TriangleMesh split_at_nearest_copies(const TexturedMesh& t, const UvPlacement& placement) {
+  TriangleMesh m = t.mesh;
+  for (Vec2& uv : m.uvs) uv = nearest_copy(uv, placement_centre(placement), true, false);
+  return split_seams(m, t.periodic, t.poles);
+}
+
 // Reads a .glb back with tinygltf; false (and the loader's message as a test failure) when it cannot.
 bool load_glb(const fs::path& path, tinygltf::Model& model) {
   tinygltf::TinyGLTF loader;
@@ -886,8 +894,8 @@ TEST(Export, TexturePlacementIsBakedIntoTheUvsAndWrapIntoTheSampler) {
   spec.offset = Vec2(0.1, 0.25);
   spec.wrap = Wrap::clamp;
   const TexturedMesh t = build_textured_mesh(scene, {});
-  const TriangleMesh split = split_seams(t.mesh, t.periodic, t.poles);
   const UvPlacement placement(spec);
+  const TriangleMesh split = split_at_nearest_copies(t, placement);
   ASSERT_NEAR(placement(Vec2(1, 0)).x(), 2 * std::cos(std::numbers::pi / 6) + 0.1, 1e-15);
   const fs::path glb = temp("placed.glb"), obj = temp("placed.obj");
   export_textured_mesh(scene, t, glb);
@@ -917,7 +925,9 @@ TEST(Export, TexturePlacementIsBakedIntoTheUvsAndWrapIntoTheSampler) {
     ASSERT_EQ(p.rows[k][8], p.rows[k][6]) << k;
     ASSERT_EQ(p.rows[k][9], p.rows[k][7]) << k;
   }
-  EXPECT_NE(text_of(ply).find("\ncomment TextureFile " + texture_image_path(ply).filename().string() + "\n"), std::string::npos);
+  EXPECT_NE(text_of(ply).find("\ncomment TextureFile " + texture_image_path(ply).filename().string() +
+                              "\ncomment TextureWrap clamp\n"),
+            std::string::npos);  // PLY has no sampler: our comment says how to read the image
   EXPECT_EQ(read_image(temp("placed_texture.png")).rgb, Texture(spec).level(0).rgb);
   spec.wrap = Wrap::repeat;
   export_textured_mesh(scene, t, glb);
@@ -984,8 +994,8 @@ TEST(Export, BorderedTextureIsItsImageInARingSampledClamped) {
   spec.wrap = Wrap::border;
   spec.border = Color(0.2f, 0.4f, 0.6f);
   const TexturedMesh t = build_textured_mesh(scene, {});
-  const TriangleMesh split = split_seams(t.mesh, t.periodic, t.poles);
   const UvPlacement placement(spec);
+  const TriangleMesh split = split_at_nearest_copies(t, placement);
   const Texture label(spec);
   const BorderedImage& ring = label.bordered();
   const int rx = (ring.image.width - label.width()) / 2, ry = (ring.image.height - label.height()) / 2;
@@ -1031,7 +1041,92 @@ TEST(Export, BorderedTextureIsItsImageInARingSampledClamped) {
   EXPECT_EQ(model.images[0].height, ring.image.height);
   export_textured_mesh(scene, t, ply);
   EXPECT_EQ(read_image(texture_image_path(ply)).rgb, ring.image.rgb);
+  EXPECT_NE(text_of(ply).find("\ncomment TextureWrap clamp\n"), std::string::npos);
   for (const fs::path& f : {obj, temp("border.mtl"), texture_image_path(obj), glb, ply, texture_image_path(ply)}) fs::remove(f);
+}
+
+namespace {
+
+// An OBJ read back: positions, uvs and triangles (the writer gives each vertex its own uv).
+struct ObjMesh {
+  std::vector<Vec3> positions;
+  std::vector<Vec2> uvs;
+  std::vector<Eigen::Vector3i> triangles;
+};
+ObjMesh read_obj(const fs::path& path) {
+  std::ifstream in(path);
+  ObjMesh m;
+  std::string line;
+  while (std::getline(in, line)) {
+    std::istringstream s(line.substr(std::min<std::size_t>(line.size(), 2)));
+    if (line.rfind("v ", 0) == 0) {
+      Vec3 p;
+      s >> p.x() >> p.y() >> p.z();
+      m.positions.push_back(p);
+    } else if (line.rfind("vt ", 0) == 0) {
+      s.str(line.substr(3));
+      Vec2 uv;
+      s >> uv.x() >> uv.y();
+      m.uvs.push_back(uv);
+    } else if (line.rfind("f ", 0) == 0) {
+      Eigen::Vector3i t;
+      for (int k = 0; k < 3; ++k) {
+        std::string corner;
+        s >> corner;
+        t[k] = std::stoi(corner) - 1;
+      }
+      m.triangles.push_back(t);
+    }
+  }
+  return m;
+}
+
+}  // namespace
+
+// A texture that ends (border, clamp) is read, on a support whose u wraps, at each point's copy
+// of u nearest the texture's centre: a label placed across the support's seam shows whole, in
+// blobtex's lookup and in the exported file, as it does away from the seam. (It showed half.)
+TEST(Export, ATextureThatEndsIsWholeAcrossTheSupportsSeam) {
+  Scene scene = parse_scene(R"({"blobtex": 1,
+    "textures": {"label": {"checker": {"cells": 1, "colors": ["#ff0000", "#ff0000"]}, "wrap": "border",
+                           "border": "#0000ff", "scale": [4, 2]}},
+    "model": {"point": {"center": [0, 0, 0], "radius": 1}},
+    "texturing": {"support": {"sphere": {"center": [0, 0, 0], "radius": 1.2}}, "texture": "label"},
+    "mesh": {"resolution": 40}})", "seam.json");
+  const TexturedMesh t = build_textured_mesh(scene, {});
+  const fs::path obj = temp("seam-label.obj");
+  // The label's area: in blobtex's lookup over the mesh, and in the OBJ with its image, clamped.
+  const auto label_area = [&](double centre_u) {
+    TextureSpec& spec = scene.textures.at("label");
+    spec.offset = Vec2(0.5 - 4 * centre_u, -0.5);  // the label's centre at (centre_u, ½)
+    const Texture label(spec);
+    const auto red = [](const Color& c) { return c.x() > 0.5f && c.z() < 0.5f; };
+    std::pair<double, double> area{0, 0};
+    for (const Eigen::Vector3i& tri : t.mesh.triangles) {
+      std::array<Vec2, 3> uv{t.mesh.uvs[tri[0]], t.mesh.uvs[tri[1]], t.mesh.uvs[tri[2]]};
+      unwrap_triangle_uv(uv, t.poles);
+      const Vec3 &a = t.mesh.positions[tri[0]], &b = t.mesh.positions[tri[1]], &c = t.mesh.positions[tri[2]];
+      if (red(label.sample((uv[0] + uv[1] + uv[2]) / 3, 0, true, false))) area.first += 0.5 * (b - a).cross(c - a).norm();
+    }
+    export_textured_mesh(scene, t, obj);
+    const ObjMesh m = read_obj(obj);
+    TextureSpec file_spec;
+    file_spec.pattern = ImagePattern{texture_image_path(obj)};
+    file_spec.wrap = Wrap::clamp;
+    const Texture file(file_spec);
+    for (const Eigen::Vector3i& tri : m.triangles) {
+      const Vec3 &a = m.positions[tri[0]], &b = m.positions[tri[1]], &c = m.positions[tri[2]];
+      if (red(file.sample((m.uvs[tri[0]] + m.uvs[tri[1]] + m.uvs[tri[2]]) / 3)))
+        area.second += 0.5 * (b - a).cross(c - a).norm();
+    }
+    return area;
+  };
+  const auto across = label_area(0.0), away = label_area(0.5);  // on the seam, and opposite it
+  ASSERT_GT(away.first, 0.1);
+  EXPECT_NEAR(across.first, away.first, 0.03 * away.first);
+  EXPECT_NEAR(across.second, away.second, 0.03 * away.second);
+  EXPECT_NEAR(away.second, away.first, 0.03 * away.first);
+  for (const fs::path& f : {obj, temp("seam-label.mtl"), texture_image_path(obj)}) fs::remove(f);
 }
 
 // A color-blend PLY is not seam-split: its layers keep their supports' (u,v), whose u has

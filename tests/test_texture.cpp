@@ -134,6 +134,32 @@ TEST(MapUv, ScaleOffsetRotation) {
 }
 
 // Texture keys: scale, offset and rotation linear between keys, held outside them.
+// The texture's centre is the (u,v) its placement puts at (½, ½); a texture that ends (clamp,
+// border) on a periodic support is read at the copy of (u,v) within half a period of it.
+TEST(MapUv, TexturesThatEndAreReadAtTheCopyNearestTheirCentre) {
+  TextureSpec spec;
+  spec.pattern = CheckerPattern{1, 1};
+  spec.scale = Vec2(4, 2);
+  spec.offset = Vec2(0.5, -0.5);
+  expect_uv(placement_centre(UvPlacement(spec)), 0, 0.5);
+  spec.rotation_degrees = 90;  // uv' = (−2v, 4u) + offset = (½, ½) at u = ¼, v = 0
+  expect_uv(placement_centre(UvPlacement(spec)), 0.25, 0);
+  expect_uv(UvPlacement(spec)(placement_centre(UvPlacement(spec))), 0.5, 0.5);
+  spec.rotation_degrees = 0;
+  for (const Wrap w : {Wrap::clamp, Wrap::border}) {
+    spec.wrap = w;
+    const Texture t(spec);
+    expect_uv(t.nearest_copy({0.9, 0.3}, true, false), -0.1, 0.3);
+    expect_uv(t.nearest_copy({-1.7, 1.9}, true, true), 0.3, 0.9);
+    expect_uv(t.nearest_copy({0.4, 1.9}, false, false), 0.4, 1.9);
+    expect_color(t.sample({0.9, 0.5}, 0, true, false), t.sample({-0.1, 0.5}));
+  }
+  for (const Wrap w : {Wrap::repeat, Wrap::mirror}) {
+    spec.wrap = w;
+    expect_uv(Texture(spec).nearest_copy({0.9, 0.3}, true, true), 0.9, 0.3);
+  }
+}
+
 TEST(PlacementKeys, InterpolateLinearlyAndHoldOutsideTheirRange) {
   TextureSpec spec;
   spec.scale = Vec2(7, 7);  // unused once there are keys

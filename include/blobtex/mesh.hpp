@@ -109,8 +109,10 @@ void write_obj(const TriangleMesh& mesh, const std::filesystem::path& path,
                const std::optional<std::filesystem::path>& material = std::nullopt);
 // Writes binary little-endian PLY (x y z nx ny nz [u v s t]) to a temp name, then renames it.
 // The uvs are written twice, as u v and as s t, since readers differ in the names they know.
-// `texture`: when set, a `comment TextureFile` line names that image (written separately).
+// `texture`: when set, a `comment TextureFile` line names that image (written separately), and a
+// `comment TextureWrap repeat` or `clamp` line says how to sample it beyond [0, 1] (our own
+// convention: PLY has none; `clamp_texture`).
 void write_ply(const TriangleMesh& mesh, const std::filesystem::path& path,
-               const std::optional<std::filesystem::path>& texture = std::nullopt);
+               const std::optional<std::filesystem::path>& texture = std::nullopt, bool clamp_texture = false);
 
 }  // namespace blobtex

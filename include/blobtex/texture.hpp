@@ -104,6 +104,13 @@ struct UvPlacement {
   double cos = 1, sin = 0;  // of the rotation
 };
 
+// The (u,v) that `placement` puts at (½, ½), the centre of the texture: S⁻¹ R⁻¹ ((½, ½) − offset).
+Vec2 placement_centre(const UvPlacement& placement);
+// The copy uv + (i, j) nearest `centre` along the periodic axes (period 1), the one in
+// [centre − ½, centre + ½]: where a texture that does not repeat is read on a support whose u
+// (and v) wraps, so that it shows whole and the support's seam moves opposite its centre.
+Vec2 nearest_copy(const Vec2& uv, const Vec2& centre, bool periodic_u, bool periodic_v);
+
 // RGB8 image, rows top to bottom (row 0 is v = 1).
 struct Image {
   int width = 0, height = 0;
@@ -178,6 +185,16 @@ class Texture {
   // neighbour texels wrap with the texture's wrap mode (border: texels outside the image are
   // the border color, at every level).
   Color sample(const Vec2& uv, double footprint = 0) const;
+  // The same on a support whose u (and, with `periodic_v`, v) has period 1: a texture that does
+  // not repeat (clamp, border) is read at the copy of (u,v) nearest its centre (nearest_copy).
+  Color sample(const Vec2& uv, double footprint, bool periodic_u, bool periodic_v) const {
+    return sample(nearest_copy(uv, periodic_u, periodic_v), footprint);
+  }
+  // On a support whose u (and v) has period 1, the copy of uv nearest the texture's centre
+  // (blobtex::nearest_copy) for a texture that does not repeat (clamp, border); uv otherwise.
+  Vec2 nearest_copy(const Vec2& uv, bool periodic_u, bool periodic_v) const;
+  // Whether the texture repeats (repeat, mirror) rather than ends (clamp, border).
+  bool repeats() const { return spec_.wrap == Wrap::repeat || spec_.wrap == Wrap::mirror; }
   // Bilinear lookup at a (fractional) mip level of texture-space st (already mapped).
   Color sample_level(const Vec2& st, double level) const;
   const UvPlacement& placement() const { return placement_; }
@@ -199,6 +216,7 @@ class Texture {
   std::shared_ptr<const std::vector<Image>> levels_;
   UvPlacement placement_;
   double texels_per_uv_ = 1;   // max(|scale.u|·width, |scale.v|·height), for the level choice
+  Vec2 centre_ = Vec2::Constant(0.5);  // the (u,v) the placement puts at (½, ½)
   std::shared_ptr<Bordered> bordered_;  // shared by placed copies
 };
 

@@ -43,10 +43,12 @@ def attach_ply_texture(path):
     names = [l.split()[2] for l in header.splitlines() if l.startswith("comment TextureFile ")]
     if not names:
         return
+    clamp = "comment TextureWrap clamp" in header.splitlines()
     mat = bpy.data.materials.new("TextureFile")
     mat.use_nodes = True
     tex = mat.node_tree.nodes.new("ShaderNodeTexImage")
     tex.image = bpy.data.images.load(os.path.join(os.path.dirname(path), names[0]))
+    tex.extension = "EXTEND" if clamp else "REPEAT"  # blobtex's TextureWrap comment
     bsdf = mat.node_tree.nodes["Principled BSDF"]
     mat.node_tree.links.new(tex.outputs["Color"], bsdf.inputs["Base Color"])
     for o in bpy.context.selected_objects:

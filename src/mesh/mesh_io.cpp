@@ -194,12 +194,15 @@ void write_obj(const TriangleMesh& mesh, const std::filesystem::path& path,
 }
 
 void write_ply(const TriangleMesh& mesh, const std::filesystem::path& path,
-               const std::optional<std::filesystem::path>& texture) {
+               const std::optional<std::filesystem::path>& texture, bool clamp_texture) {
   const Attributes at = attributes(mesh);
   write_atomically(path, [&](std::ostream& out) {
     Buffer b(out);
     b.text("ply\nformat binary_little_endian 1.0\ncomment written by blobtex\n");
-    if (texture) b.text("comment TextureFile ").text(texture->filename().string()).text("\n");
+    if (texture) {
+      b.text("comment TextureFile ").text(texture->filename().string()).text("\n");
+      b.text(clamp_texture ? "comment TextureWrap clamp\n" : "comment TextureWrap repeat\n");
+    }
     b.text("element vertex ").number(static_cast<long long>(mesh.positions.size())).text("\n");
     b.text("property float x\nproperty float y\nproperty float z\n");
     if (at.normals) b.text("property float nx\nproperty float ny\nproperty float nz\n");

@@ -100,14 +100,15 @@ void write_layered_ply(const Scene& scene, const TexturedMesh& t, const fs::path
   write_atomically(path, [&](std::ostream& out) {
     out << "ply\nformat binary_little_endian 1.0\ncomment blobtex color-blend: per primitive i, u<i> v<i> "
            "are its support's (u,v) and w<i> its weight alpha_i; its texture maps (u,v) as "
-           "Rot(rotation)(uv * scale) + offset, then wraps\n";
+           "Rot(rotation)(uv * scale) + offset, then wraps (clamp and border: at the copy of (u,v) nearest the "
+           "texture's centre, the (u,v) it maps to (1/2, 1/2)); border: the color beyond the image and under its alpha\n";
     for (const auto& l : layers) {
       out << "comment layer " << l.primitive << " texture " << l.texture;
       if (const auto it = scene.textures.find(l.texture); it != scene.textures.end()) {
         const TextureSpec spec = it->second.at(t.time);
         out << " scale " << spec.scale.x() << " " << spec.scale.y() << " rotation " << spec.rotation_degrees
             << " offset " << spec.offset.x() << " " << spec.offset.y() << " wrap " << wrap_name(spec.wrap);
-        if (spec.wrap == Wrap::border) out << " border " << hex_color(spec.border_color());
+        if (const std::optional<Color> matte = spec.matte()) out << " border " << hex_color(*matte);
       }
       out << "\n";
     }
@@ -237,17 +238,24 @@ TriangleMesh placed(const Scene& scene, const TexturedMesh& textured, const File
   // Creases first: their per-side copies carry each side's uv (sheet_uvs), which the seams then split by.
   std::optional<TriangleMesh> creased;
   if (!textured.mesh.sheet_normals.empty()) split_creases(creased.emplace(textured.mesh));
-  TriangleMesh split = split_seams(creased ? *creased : textured.mesh, textured.periodic, textured.poles, textured.periodic_v);
   const std::string* name = texture_name(textured);
   const UvPlacement placement = placement_of(scene, name, textured.time);
+  const auto spec = name ? scene.textures.find(*name) : scene.textures.end();
+  const bool periodic = spec != scene.textures.end() && spec->second.wrap != Wrap::clamp && spec->second.wrap != Wrap::border;
+  // A texture that ends (clamp, border) is read at each (u,v)'s copy nearest its centre, as the
+  // renderers read it (Texture::nearest_copy): the seam is then split opposite the texture.
+  if (!periodic && spec != scene.textures.end() && textured.periodic && !textured.mesh.uvs.empty()) {
+    if (!creased) creased.emplace(textured.mesh);
+    const Vec2 centre = placement_centre(placement);
+    for (Vec2& uv : creased->uvs) uv = nearest_copy(uv, centre, true, textured.periodic_v);
+  }
+  TriangleMesh split = split_seams(creased ? *creased : textured.mesh, textured.periodic, textured.poles, textured.periodic_v);
   for (Vec2& uv : split.uvs) uv = file.scale.cwiseProduct(placement(uv)) + file.offset;
   // The file's uvs are floats: a large offset (1e9) would leave them all equal. A repeating
   // sampler (repeat: period 1; mirror: 2, or 1 on OBJ's halved tiles) samples the same under a
   // whole number of periods, so uvs whose mean lies beyond ±64 (where a float's step passes
   // 7.6e-6, an eighth of a texel of a 16384-texel image) are moved by whole periods to about
   // their mean's cell. Nearer 0 they stay as placed.
-  const auto spec = name ? scene.textures.find(*name) : scene.textures.end();
-  const bool periodic = spec != scene.textures.end() && spec->second.wrap != Wrap::clamp && spec->second.wrap != Wrap::border;
   if (periodic && !split.uvs.empty()) {
     const double period = spec->second.wrap == Wrap::mirror ? 2 * file.scale.x() : 1;
     Vec2 mean = Vec2::Zero();
@@ -341,7 +349,7 @@ MeshFile write_ply_file(const Scene& scene, const TexturedMesh& textured, const 
   const fs::path png = image_path(path, settings);
   write_together([&] {  // both or neither; the image first, so a complete PLY never names a missing one
     if (settings.write_texture) write_png(*b.image, png);
-    write_ply(b.mesh, path, png);
+    write_ply(b.mesh, path, png, b.clamp);
   });
   return written(b.mesh, b.image, false, &png);
 }

@@ -234,7 +234,7 @@ Color albedo(const Context& c, const Band& band, int x, int y, int k, int point)
     const double w = l.weights.empty() ? 1.0 : double(l.weights[e]);
     if (!(w > c.epsilon) && !l.weights.empty()) continue;  // not traced
     const double footprint = pixel_footprint(c, band, l, x, y, k) * per_sample;
-    sum += w * band.layer_textures[i]->sample(l.uvs[e], footprint).cast<double>();
+    sum += w * band.layer_textures[i]->sample(l.uvs[e], footprint, l.periodic, l.periodic && l.periodic_v).cast<double>();
     total += w;
   }
   return total > 0 ? Color((sum / total).cast<float>()) : c.settings->base_color;

@@ -68,7 +68,8 @@ Color blend(const RasterInput& in, const LayerCorners* c, const LayerCorners* en
     if (!(weight > 1e-12)) continue;
     const auto& uv = c->uv;
     const Vec2 at = b[0] * uv[0] + b[1] * uv[1] + b[2] * uv[2];
-    sum += weight * c->layer->texture->sample(at, c->footprint).cast<double>();
+    const TextureLayer& l = *c->layer;
+    sum += weight * l.texture->sample(at, c->footprint, l.periodic_u, l.periodic_u && l.periodic_v).cast<double>();
     total += weight;
   }
   if (!(total > 0)) return in.base_color;

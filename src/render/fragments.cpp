@@ -34,7 +34,8 @@ Color albedo(const Frame& f, const Tile& tile, const ScreenTriangle& s, const do
     const double dudy = (combine(s.b, A, m, o) - u * s.dqdy) * inv_q;
     const double dvdy = (combine(s.b, A, m, o + 1) - v * s.dqdy) * inv_q;
     const double footprint = std::sqrt(std::max(dudx * dudx + dvdx * dvdx, dudy * dudy + dvdy * dvdy)) / f.grid;
-    sum += w * layers[l].texture->sample(Vec2(u, v), footprint).cast<double>();
+    const TextureLayer& layer = layers[l];
+    sum += w * layer.texture->sample(Vec2(u, v), footprint, layer.periodic_u, layer.periodic_u && layer.periodic_v).cast<double>();
     total += w;
   }
   if (!(total > 0)) return f.input->base_color;

@@ -200,12 +200,19 @@ struct Texture::Bordered {
   BorderedImage image;
 };
 
+Vec2 placement_centre(const UvPlacement& p) {
+  const Vec2 d = Vec2::Constant(0.5) - p.offset;
+  const Vec2 turned(p.cos * d.x() + p.sin * d.y(), -p.sin * d.x() + p.cos * d.y());
+  return turned.cwiseQuotient(p.scale);
+}
+
 Texture::Texture(const TextureSpec& spec)
     : spec_(spec),
       levels_(std::make_shared<const std::vector<Image>>(build_pyramid(load_level0(spec)))),
       placement_(spec),
       bordered_(std::make_shared<Bordered>()) {
   texels_per_uv_ = std::max(std::abs(spec.scale.x()) * width(), std::abs(spec.scale.y()) * height());
+  centre_ = placement_centre(placement_);
 }
 
 Texture Texture::placed(const TextureSpec& spec) const {
@@ -216,7 +223,22 @@ Texture Texture::placed(const TextureSpec& spec) const {
   t.spec_.keys = spec.keys;
   t.placement_ = UvPlacement(spec);
   t.texels_per_uv_ = std::max(std::abs(spec.scale.x()) * width(), std::abs(spec.scale.y()) * height());
+  t.centre_ = placement_centre(t.placement_);
   return t;
+}
+
+Vec2 nearest_copy(const Vec2& uv, const Vec2& centre, bool periodic_u, bool periodic_v) {
+  Vec2 out = uv;
+  for (int c = 0; c < 2; ++c) {
+    const double off = out[c] - centre[c];
+    // Only finite offsets are moved: NaN stays NaN (map_uv sends it to 0), and beyond 2⁵² no copy is nearer.
+    if ((c == 0 ? periodic_u : periodic_v) && std::abs(off) > 0.5 && std::abs(off) < 0x1p52) out[c] -= std::round(off);
+  }
+  return out;
+}
+
+Vec2 Texture::nearest_copy(const Vec2& uv, bool periodic_u, bool periodic_v) const {
+  return repeats() ? uv : blobtex::nearest_copy(uv, centre_, periodic_u, periodic_v);
 }
 
 const BorderedImage& Texture::bordered() const {

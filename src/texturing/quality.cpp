@@ -30,7 +30,8 @@ double ghosting(const TriangleMesh& mesh, const TexturingResult& result, const s
       const std::size_t l = std::size_t(held.layer[j]);
       const float w = weight(j);
       if (w <= 0 || !tex[l]) continue;
-      colors[l] = tex[l]->sample(result.layers[l].uvs[held.entry[j]]);
+      const UvLayer& layer = result.layers[l];
+      colors[l] = tex[l]->sample(layer.uvs[held.entry[j]], 0, layer.periodic, layer.periodic && layer.periodic_v);
       mean += w * colors[l];
       wsum += w;
     }
