@@ -1610,49 +1610,64 @@ TEST(Export, CoarseTexturesBakeIntoASmallerAtlasThatRendersAlike) {
 // seam: half the band 0.35 of a period above the other).
 TEST(Warnings, ATextureThatCannotWrapItsSupportsSeamIsNamed) {
   const auto warnings = [](const std::string& texture, const std::string& support) {
-    return texture_seam_warnings(parse_scene(R"({"blobtex": 1, "textures": {"t": {"checker": {}, )" + texture + R"(}},
+    return texture_seam_warnings(parse_scene(R"({"blobtex": 1, "textures": {"t": {)" + texture + R"(}},
         "model": {"point": {"center": [0, 0, 0], "radius": 1}},
         "texturing": {"support": )" + support + R"(, "texture": "t"}, "animation": {"frames": 2}})", "seam.json"));
   };
   const std::string cylinder = R"({"cylinder": {"center": [0, 0, 0], "axis": [0, 0, 1], "radius": 0.5, "height": 2}})";
   const std::string torus = R"({"torus": {"center": [0, 0, 0], "axis": [0, 0, 1], "major": 0.5, "minor": 0.2}})";
   const std::string plane = R"({"plane": {"point": [0, 0, 0], "normal": [0, 0, 1], "extent": 1}})";
-  EXPECT_TRUE(warnings(R"("scale": [4, 1.5], "offset": [0.3, 0.1])", cylinder).empty());
-  EXPECT_TRUE(warnings(R"("rotation": 90, "scale": 2)", cylinder).empty());
-  EXPECT_TRUE(warnings(R"("wrap": "clamp", "scale": [2.5, 1])", cylinder).empty());
-  EXPECT_TRUE(warnings(R"("wrap": "border", "scale": [2.5, 1], "rotation": 5)", cylinder).empty());
-  EXPECT_TRUE(warnings(R"("scale": [2.5, 1], "rotation": 5)", plane).empty());
-  EXPECT_TRUE(warnings(R"("wrap": "mirror", "scale": [4, 1])", cylinder).empty());
+  EXPECT_TRUE(warnings(R"("uvgrid": {}, "scale": [4, 1.5], "offset": [0.3, 0.1])", cylinder).empty());
+  EXPECT_TRUE(warnings(R"("uvgrid": {}, "rotation": 90, "scale": 2)", cylinder).empty());
+  EXPECT_TRUE(warnings(R"("uvgrid": {}, "wrap": "clamp", "scale": [2.5, 1])", cylinder).empty());
+  EXPECT_TRUE(warnings(R"("uvgrid": {}, "wrap": "border", "scale": [2.5, 1], "rotation": 5)", cylinder).empty());
+  EXPECT_TRUE(warnings(R"("uvgrid": {}, "scale": [2.5, 1], "rotation": 5)", plane).empty());
+  EXPECT_TRUE(warnings(R"("uvgrid": {}, "wrap": "mirror", "scale": [4, 1])", cylinder).empty());
 
-  const std::vector<std::string> turned = warnings(R"("scale": [4, 1], "rotation": 5)", cylinder);
+  const std::vector<std::string> turned = warnings(R"("uvgrid": {}, "scale": [4, 1], "rotation": 5)", cylinder);
   ASSERT_EQ(turned.size(), 1u);
   EXPECT_NE(turned[0].find("seam.json: /textures/t on the support at /texturing/support: its placement moves the "
                            "texture by (3.98478, 0.348623) across the support's u seam"),
             std::string::npos)
       << turned[0];
   EXPECT_NE(turned[0].find("a rotation other than a multiple of 90° never wraps"), std::string::npos);
-  const std::vector<std::string> scaled = warnings(R"("scale": [2.5, 1])", cylinder);
+  const std::vector<std::string> scaled = warnings(R"("uvgrid": {}, "scale": [2.5, 1])", cylinder);
   ASSERT_EQ(scaled.size(), 1u);
   EXPECT_NE(scaled[0].find("by (2.5, 0)"), std::string::npos) << scaled[0];
   EXPECT_NE(scaled[0].find("use a whole-number scale along u"), std::string::npos) << scaled[0];
-  const std::vector<std::string> mirrored = warnings(R"("wrap": "mirror", "scale": [3, 1])", cylinder);
+  const std::vector<std::string> mirrored = warnings(R"("uvgrid": {}, "wrap": "mirror", "scale": [3, 1])", cylinder);
   ASSERT_EQ(mirrored.size(), 1u);
   EXPECT_NE(mirrored[0].find("not whole pairs of periods (mirror)"), std::string::npos) << mirrored[0];
   // A torus's v wraps too.
-  const std::vector<std::string> tube = warnings(R"("scale": [2, 1.5])", torus);
+  const std::vector<std::string> tube = warnings(R"("uvgrid": {}, "scale": [2, 1.5])", torus);
   ASSERT_EQ(tube.size(), 1u);
   EXPECT_NE(tube[0].find("across the support's v seam"), std::string::npos) << tube[0];
-  // Keys that turn the texture by 90° pass through 45° between them.
+  // Keys that turn the texture by 90° pass through 22.5° a quarter of the way.
   const std::vector<std::string> keyed =
-      warnings(R"("keys": [{"time": 0, "rotation": 0}, {"time": 1, "rotation": 90}])", cylinder);
+      warnings(R"("uvgrid": {}, "keys": [{"time": 0, "rotation": 0}, {"time": 1, "rotation": 90}])", cylinder);
   ASSERT_EQ(keyed.size(), 1u);
-  EXPECT_NE(keyed[0].find("its placement at t = 0.5 moves"), std::string::npos) << keyed[0];
-  EXPECT_TRUE(warnings(R"("keys": [{"time": 0, "offset": [0, 0]}, {"time": 1, "offset": [-1, 0.5]}])", cylinder).empty());
+  EXPECT_NE(keyed[0].find("its placement at t = 0.25 moves"), std::string::npos) << keyed[0];
+  EXPECT_TRUE(warnings(R"("uvgrid": {}, "keys": [{"time": 0, "offset": [0, 0]}, {"time": 1, "offset": [-1, 0.5]}])", cylinder).empty());
+  // Whole periods at every time checked, fractions between them: a scale keyed from 2 to 6 is 3,
+  // 4 and 5 at the quarter points, and 2.1 at t = 0.025; a whole turn is a quarter turn at each.
+  for (const char* keys : {R"([{"time": 0, "scale": 2}, {"time": 1, "scale": 6}])",
+                           R"([{"time": 0, "rotation": 0}, {"time": 2, "rotation": 360}])"}) {
+    const std::vector<std::string> w = warnings(std::string(R"("uvgrid": {}, "keys": )") + keys, cylinder);
+    ASSERT_EQ(w.size(), 1u) << keys;
+    EXPECT_NE(w[0].find("whole periods at both but fractions in between"), std::string::npos) << w[0];
+  }
+  const std::vector<std::string> changing = warnings(R"("uvgrid": {}, "keys": [{"time": 0, "scale": 2}, {"time": 1, "scale": 6}])", cylinder);
+  EXPECT_NE(changing[0].find("seam by (2, 0) at t = 0 and (3, 0) at t = 0.25"), std::string::npos) << changing[0];
+  // A checker looks the same two cells on: 8 cells at scale 1.5 step by 12 cells (the review's
+  // false alarm), 7 cells at 1.5 by 10.5.
+  EXPECT_TRUE(warnings(R"("checker": {"cells": 8}, "scale": [1.5, 1])", cylinder).empty());
+  EXPECT_EQ(warnings(R"("checker": {"cells": 7}, "scale": [1.5, 1])", cylinder).size(), 1u);
+  EXPECT_EQ(warnings(R"("checker": {"cells": 8}, "scale": [1.5, 1], "wrap": "mirror")", cylinder).size(), 1u);
 }
 
 // Under color-blend each part's support and texture are checked, named by the part's support.
 TEST(Warnings, EachPartsTextureIsCheckedOnItsOwnSupport) {
-  const Scene scene = parse_scene(R"({"blobtex": 1, "textures": {"a": {"checker": {}}, "b": {"checker": {}, "scale": [1.5, 1]}},
+  const Scene scene = parse_scene(R"({"blobtex": 1, "textures": {"a": {"checker": {}}, "b": {"uvgrid": {}, "scale": [1.5, 1]}},
       "model": {"blend": [
         {"point": {"center": [0, 0, 0], "radius": 1}, "texture": "a",
          "support": {"sphere": {"center": [0, 0, 0], "radius": 0.3}}},

@@ -65,26 +65,43 @@ std::vector<Wrapped> wrapped_textures(const Scene& scene) {
   return out;
 }
 
-// The times at which a keyed placement is checked: each key, and half-way to the next (a rotation
-// or scale that changes between keys passes through values that do not wrap).
+// The times at which a keyed placement is checked: each key, and a quarter, half and three
+// quarters of the way to the next.
 std::vector<double> placement_times(const TextureSpec& spec) {
   std::vector<double> out;
   for (std::size_t k = 0; k < spec.keys.size(); ++k) {
     out.push_back(spec.keys[k].time);
-    if (k + 1 < spec.keys.size()) out.push_back(0.5 * (spec.keys[k].time + spec.keys[k + 1].time));
+    if (k + 1 < spec.keys.size())
+      for (double f : {0.25, 0.5, 0.75}) out.push_back(spec.keys[k].time + f * (spec.keys[k + 1].time - spec.keys[k].time));
   }
   return out;
 }
 
-// How far the placement moves the texture across a seam whose step in (u, v) is `step`, when
-// that is not whole periods of the wrap, else nothing.
-std::optional<Vec2> seam_jump(const TextureSpec& placed, const Vec2& step) {
+// The texture's own period along texture axis c: 1 under repeat (2 under mirror), or for a
+// checker of an even number of cells along c under repeat, two cells (a shift by two cells shows
+// the same checker).
+double pattern_period(const TextureSpec& spec, int c) {
+  if (spec.wrap == Wrap::mirror) return 2;
+  if (const auto* checker = std::get_if<CheckerPattern>(&spec.pattern)) {
+    const int cells = c == 0 ? checker->cells_u : checker->cells_v;
+    if (cells % 2 == 0) return 2.0 / cells;
+  }
+  return 1;
+}
+
+// How far the placement moves the texture across a seam whose step in (u, v) is `step`.
+Vec2 seam_step(const TextureSpec& placed, const Vec2& step) {
   const UvPlacement p(placed);
-  const Vec2 jump = p(step) - p(Vec2::Zero());
-  const double period = placed.wrap == Wrap::mirror ? 2 : 1;
-  for (double c : {jump.x(), jump.y()})
-    if (std::abs(c / period - std::round(c / period)) > 1e-6) return jump;
-  return std::nullopt;
+  return p(step) - p(Vec2::Zero());
+}
+
+// Whether a step across the seam shows as a jump: not whole periods of the pattern.
+bool jumps(const TextureSpec& placed, const Vec2& step) {
+  for (int c = 0; c < 2; ++c) {
+    const double periods = step[c] / pattern_period(placed, c);
+    if (std::abs(periods - std::round(periods)) > 1e-6) return true;
+  }
+  return false;
 }
 
 std::string seam_message(const Scene& scene, const Wrapped& w, const TextureSpec& placed, std::optional<double> time,
@@ -98,6 +115,17 @@ std::string seam_message(const Scene& scene, const Wrapped& w, const TextureSpec
   if (turned)
     return m + "a rotation other than a multiple of 90° never wraps (it turns the seam's step into the other axis)";
   return m + "use a whole-number scale along " + (v_seam ? "v" : "u") + (placed.wrap == Wrap::mirror ? " (even, under mirror)" : "");
+}
+
+std::string step_change_message(const Scene& scene, const Wrapped& w, double t0, const Vec2& s0, double t1,
+                                const Vec2& s1, bool v_seam) {
+  const auto pair = [](const Vec2& s) { return "(" + short_number(s.x()) + ", " + short_number(s.y()) + ")"; };
+  return scene.file.string() + ": /textures/" + w.texture + " on the support at " + w.pointer +
+         ": its placement moves the texture across the support's " + (v_seam ? "v" : "u") + " seam by " + pair(s0) +
+         " at t = " + short_number(t0) + " and " + pair(s1) + " at t = " + short_number(t1) +
+         ", whole periods at both but fractions in between, so the texture jumps along the seam while its keys " +
+         "change it; keep the step the same from key to key (the scale along " + (v_seam ? "v" : "u") +
+         ", and the rotation but for whole turns)";
 }
 
 // One warning for each pair of keys of `transform` (written at `pointer`/keys) that slerp turns
@@ -143,15 +171,27 @@ std::vector<std::string> texture_seam_warnings(const Scene& scene) {
     for (double t : placement_times(spec)) times.push_back(t);
     const bool torus = periodic_v(*w.shape);
     [&] {
+      std::optional<Vec2> before[2];  // each seam's step at the time checked before
+      std::optional<double> before_time;
       for (const std::optional<double>& t : times) {
         const TextureSpec placed = t ? spec.at(*t) : spec;
         for (bool v_seam : {false, true}) {
           if (v_seam && !torus) continue;
-          if (const auto jump = seam_jump(placed, v_seam ? Vec2(0, 1) : Vec2(1, 0))) {
-            out.push_back(seam_message(scene, w, placed, t, v_seam, *jump));
+          const Vec2 step = seam_step(placed, v_seam ? Vec2(0, 1) : Vec2(1, 0));
+          if (jumps(placed, step)) {
+            out.push_back(seam_message(scene, w, placed, t, v_seam, step));
             return;  // one warning a pair
           }
+          // The step is continuous in time: whole periods at two times, and different, it passes
+          // through fractions in between (a scale keyed from 2 to 4 is 2.5 on the way).
+          std::optional<Vec2>& last = before[v_seam];
+          if (t && before_time && last && (step - *last).cwiseAbs().maxCoeff() > 1e-6) {
+            out.push_back(step_change_message(scene, w, *before_time, *last, *t, step, v_seam));
+            return;
+          }
+          last = step;
         }
+        before_time = t;
       }
     }();
   }
