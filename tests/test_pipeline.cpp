@@ -1492,7 +1492,8 @@ TEST(Export, ColorBlendGoesToGlbAndObjThroughABakedAtlas) {
   EXPECT_EQ(f, t.mesh.triangles.size());
   std::ifstream m(mtl);
   const std::string material((std::istreambuf_iterator<char>(m)), {});
-  EXPECT_NE(material.find("map_Kd -clamp on " + png.filename().string()), std::string::npos) << material;
+  // No option: the uvs lie inside the charts, and three.js reads any other option as the file name.
+  EXPECT_NE(material.find("map_Kd " + png.filename().string() + "\n"), std::string::npos) << material;
   EXPECT_EQ(read_image(png).rgb, atlas.image.rgb);
   for (const fs::path& p : {glb, obj, mtl, png}) fs::remove(p);
   // An atlas that cannot be made (here: no gutter) is a RunError naming the file, with nothing

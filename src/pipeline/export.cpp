@@ -327,7 +327,9 @@ MeshFile write_obj_file(const Scene& scene, const TexturedMesh& textured, const 
     BakedAtlas atlas = baked(scene, textured, textures, path, settings.atlas);
     finish_for_file(atlas.mesh, turn);
     const fs::path png = texture_image_path(path);
-    write_textured_obj(atlas.mesh, atlas.image, true, path, png);
+    // No -clamp: the atlas's uvs stay inside its charts' gutters, and three.js's MTLLoader takes
+    // an option it does not know for part of the file name (it reads only -bm, -s and -o).
+    write_textured_obj(atlas.mesh, atlas.image, false, path, png);
     return written(atlas.mesh, &atlas.image, true, &png);
   }
   const Texture* texture = mesh_texture(textured, textures);
