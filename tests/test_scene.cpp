@@ -1,5 +1,6 @@
 // The scene loader: values land in the structs, every kind of bad input is refused with one
 // line naming the file and JSON pointer, and every bundled scene loads.
+#include "blobtex/pipeline.hpp"
 #include "blobtex/scene.hpp"
 #include "blobtex/texture.hpp"
 
@@ -445,6 +446,21 @@ TEST(Scene, BorderColorIsTheMatteOfAnImagesAlpha) {
   const TextureSpec white = texture(R"("wrap": "border")");
   EXPECT_FALSE(white.border);
   EXPECT_EQ(Texture(white).level(0).at(1, 0), Color(1, 1, 1));
+  // An alpha that is dropped (no border to composite it over) is named when the scene loads.
+  const auto alpha_warnings = [](const std::string& keys) {
+    std::ofstream(scratch() / "decal2.json") << R"({"blobtex": 1, "textures": {"t": {"image": "decal.png", )" + keys +
+                                                 R"(}}, "model": )" + kPoint + R"(, "texturing": {"support": )" +
+                                                 R"({"sphere": {"center": [0, 0, 0], "radius": 2}}, "texture": "t"}})";
+    return texture_alpha_warnings(load_scene(scratch() / "decal2.json"));
+  };
+  const std::vector<std::string> dropped = alpha_warnings(R"("wrap": "repeat")");
+  ASSERT_EQ(dropped.size(), 1u);
+  EXPECT_NE(dropped[0].find("decal2.json: /textures/t: " + (scratch() / "decal.png").string() +
+                            " has an alpha channel, which is dropped"),
+            std::string::npos)
+      << dropped[0];
+  EXPECT_TRUE(alpha_warnings(R"("wrap": "border")").empty());
+  EXPECT_TRUE(alpha_warnings(R"("border": "#000000")").empty());
 }
 
 // Texture keys: a key's missing scale, offset or rotation is the texture's own.
@@ -710,7 +726,7 @@ std::vector<BadCase> bad_cases() {
        "must be one of \"repeat\", \"clamp\", \"mirror\", \"border\", got \"repaet\" (did you mean \"repeat\"?)"},
       {"BorderShowingNowhere", with_texture(R"({"checker": {}, "border": "#ffffff"})"), "/textures/t/border",
        "the border color shows around the texture under \"wrap\": \"border\", and under an image's transparent "
-       "texels; this texture has no image and wraps by \"repeat\""},
+       "texels; this texture has no image and wraps by \"repeat\": add \"wrap\": \"border\", or remove \"border\""},
       {"BorderOfAnOpaqueImage",
        with_texture(R"({"image": ")" + (kSource / "scenes/textures/label.png").string() + R"(", "wrap": "clamp", "border": "#ffffff"})"),
        "/textures/t/border", "this texture has an image without alpha and wraps by \"clamp\""},

@@ -35,6 +35,7 @@ Scene load_scene_for(const Options& o) {
   if (o.refine) scene.mesh.refine = *o.refine;
   for (const std::string& w : keyframe_warnings(scene)) warn(w);
   for (const std::string& w : texture_seam_warnings(scene)) warn(w);
+  for (const std::string& w : texture_alpha_warnings(scene)) warn(w);
   return scene;
 }
 

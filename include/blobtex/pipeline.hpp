@@ -82,6 +82,10 @@ std::string surface_warning(const Scene& scene, const TexturedMesh& mesh);
 // and, for keyed textures, at each key and between keys. `clamp` and `solid` are not checked.
 std::vector<std::string> texture_seam_warnings(const Scene& scene);
 
+// Warnings about used image textures whose file has an alpha channel that is dropped (no
+// `border` color to composite it over): their transparent texels show whatever color they store.
+std::vector<std::string> texture_alpha_warnings(const Scene& scene);
+
 // Warnings about consecutive keys (of a node, or a support) whose rotations lie 180° or more
 // apart as written (their quaternions' dot product ≤ 0): slerp takes the shorter arc (DESIGN §2),
 // so 0° to 360° does not turn at all and 0° to 270° turns 90° back. Names both keys' pointers.

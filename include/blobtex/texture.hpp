@@ -34,6 +34,7 @@ struct ImagePattern {
   // texture built from this pattern, or a copy of it, takes them; later ones read the file again.
   // (stb decodes an 8192² PNG in ~3 s: the check and the texture decoded it twice.)
   std::shared_ptr<DecodedImage> decoded = nullptr;
+  bool alpha = false;  // the file has an alpha channel (as the loader found it)
 };
 // A test pattern: numbered cells with a gradient, so orientation and stretch are visible.
 // Cell 0 is at (u,v) = (0,0), numbers grow along u, then v (k = j·cells_u + i). The hue grows

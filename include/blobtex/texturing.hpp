@@ -11,6 +11,7 @@
 #include "blobtex/texture.hpp"
 
 #include <map>
+#include <set>
 #include <span>
 #include <string>
 #include <vector>
@@ -137,6 +138,8 @@ using TextureSet = std::map<std::string, Texture>;
 // The scene's textures that something uses (texturing's, or a node's), loaded and ready for
 // lookup. A texture defined and used nowhere is not built: each costs its image and mip levels.
 TextureSet load_textures(const Scene& scene);
+// The names of the textures something uses: texturing's and the nodes'.
+std::set<std::string> used_texture_names(const Scene& scene);
 // The textures with their placement at `time` (TextureSpec::keys; Texture::placed): cheap copies
 // that share the built pyramids. Textures without keys come back as they are.
 TextureSet textures_at(const TextureSet& textures, double time);

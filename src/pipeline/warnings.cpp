@@ -1,6 +1,7 @@
 // Warnings: things the user should hear about though nothing failed (an empty or cut surface,
 // a texture that cannot wrap its support, keys that turn the short way round).
 #include "blobtex/pipeline.hpp"
+#include "blobtex/texturing.hpp"
 #include "common/hash.hpp"
 #include "common/text.hpp"
 
@@ -156,6 +157,19 @@ std::vector<std::string> keyframe_warnings(const Scene& scene) {
   std::vector<std::string> out;
   long_turns(scene, scene.model, out);
   if (scene.texturing.support) long_turns(scene, scene.texturing.support->transform, "/texturing/support", out);
+  return out;
+}
+
+std::vector<std::string> texture_alpha_warnings(const Scene& scene) {
+  std::vector<std::string> out;
+  for (const std::string& name : used_texture_names(scene)) {
+    const auto it = scene.textures.find(name);
+    if (it == scene.textures.end() || it->second.matte()) continue;
+    if (const auto* image = std::get_if<ImagePattern>(&it->second.pattern); image && image->alpha)
+      out.push_back(scene.file.string() + ": /textures/" + name + ": " + image->path.string() +
+                    " has an alpha channel, which is dropped: its transparent texels show the colors they store; " +
+                    "give the texture a \"border\" color to composite them over");
+  }
   return out;
 }
 

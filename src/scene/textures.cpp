@@ -176,7 +176,7 @@ ImagePattern read_image_file(const Value& value, const std::optional<Color>& mat
   if (!pixels || channels < 1 || channels > 4)
     value.fail("cannot decode image file " + shown + ": " + image_failure_reason("corrupt data"));
   alpha = channels == 2 || channels == 4;
-  return {path, std::make_shared<DecodedImage>(image_from_pixels(pixels.get(), w, h, channels, matte))};
+  return {path, std::make_shared<DecodedImage>(image_from_pixels(pixels.get(), w, h, channels, matte)), alpha};
 }
 
 // `scale`: a number or [su, sv], with non-zero components, bounded like coordinates.
@@ -242,7 +242,8 @@ TextureSpec read_texture(const Value& value) {
     v->fail(std::string("the border color shows around the texture under \"wrap\": \"border\", and under an image's "
                         "transparent texels; this texture has ") +
             (patterns[0] == "image" ? "an image without alpha" : "no image") + " and wraps by " +
-            describe(o.find("wrap") ? o.find("wrap")->raw() : nlohmann::json("repeat")));
+            describe(o.find("wrap") ? o.find("wrap")->raw() : nlohmann::json("repeat")) +
+            ": add \"wrap\": \"border\", or remove \"border\"");
   if (auto v = o.find("scale")) spec.scale = read_scale(*v);
   if (auto v = o.find("offset")) within_extent(*v, spec.offset = v->vec2());
   if (auto v = o.find("rotation")) spec.rotation_degrees = v->number();

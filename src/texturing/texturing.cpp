@@ -48,10 +48,15 @@ void used_textures(const Node& node, std::set<std::string>& out) {
 }
 }  // namespace
 
-TextureSet load_textures(const Scene& scene) {
+std::set<std::string> used_texture_names(const Scene& scene) {
   std::set<std::string> used;
   if (scene.texturing.texture) used.insert(*scene.texturing.texture);
   used_textures(scene.model, used);
+  return used;
+}
+
+TextureSet load_textures(const Scene& scene) {
+  const std::set<std::string> used = used_texture_names(scene);
   TextureSet out;
   for (const auto& [name, spec] : scene.textures)
     if (used.count(name)) out.emplace(name, Texture(spec));
