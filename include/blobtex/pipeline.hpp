@@ -78,8 +78,11 @@ std::string surface_warning(const Scene& scene, const TexturedMesh& mesh);
 // on a support whose u wraps (sphere, cylinder, capsule, torus; a torus's v too), a texture
 // under `repeat` (`mirror`) shows no seam only when its placement steps the seam by whole
 // periods (even ones), which takes a whole-number scale along u and a rotation that is a multiple
-// of 90°. One per support and texture pair (color-blend: each part's), checked at the placement
-// and, for keyed textures, at each key and between keys. `clamp` and `solid` are not checked.
+// of 90° (a checker of an even number of cells passes by whole pairs of cells). One per support
+// and texture pair (color-blend: each part's), checked at the placement and, for keyed textures,
+// at each key and a quarter, half and three quarters of the way to the next; a step that is
+// whole periods at two of those times but changes between them (it passes through fractions)
+// is named too. `clamp`, `border` (which do not repeat) and `solid` are not checked.
 std::vector<std::string> texture_seam_warnings(const Scene& scene);
 
 // Warnings about used image textures whose file has an alpha channel that is dropped (no
