@@ -1129,6 +1129,67 @@ TEST(Export, ATextureThatEndsIsWholeAcrossTheSupportsSeam) {
   for (const fs::path& f : {obj, temp("seam-label.mtl"), texture_image_path(obj)}) fs::remove(f);
 }
 
+// A wrap per axis: a label all the way round a cylinder, repeating along u (its ends meet with no
+// seam) and bordered along v. glTF takes a sampler per axis; OBJ and PLY, whose sampler clamps or
+// repeats both, get the ringed image tiled along u over the mesh's range of u, clamped. Each file
+// samples what blobtex does at every vertex and triangle centre.
+TEST(Export, AWrapPerAxisGoesToEveryFormat) {
+  for (const char* wrap : {R"(["repeat", "border"])", R"(["mirror", "border"])", R"(["border", "repeat"])",
+                           R"(["clamp", "mirror"])"}) {
+    SCOPED_TRACE(wrap);
+    Scene scene = parse_scene(R"({"blobtex": 1,
+      "textures": {"label": {"uvgrid": {"cells": [6, 2]}, "wrap": )" + std::string(wrap) +
+                              (std::string(wrap).find("border") != std::string::npos ? R"(, "border": "#204060")" : "") + R"(,
+                             "scale": [2, 3], "offset": [0.25, -1]}},
+      "model": {"segment": {"a": [0, 0, -1], "b": [0, 0, 1], "radius": 1}},
+      "texturing": {"support": {"cylinder": {"center": [0, 0, 0], "axis": [0, 0, 1], "radius": 1.2, "height": 3}},
+                    "texture": "label"},
+      "mesh": {"resolution": 32}})", "axes.json");
+    const TextureSpec& spec = scene.textures.at("label");
+    const TexturedMesh t = build_textured_mesh(scene, {});
+    const Texture label(spec);
+    const UvPlacement placement(spec);
+    // Where u ends, the seam is split opposite the texture's centre.
+    const TriangleMesh split = ends_along(placement, spec.wrap, 0) ? split_at_nearest_copies(t, placement)
+                                                                    : split_seams(t.mesh, t.periodic, t.poles);
+    const auto same = [&](const std::vector<Vec2>& file_uvs, const Texture& file, const char* what) {
+      ASSERT_EQ(file_uvs.size(), split.uvs.size()) << what;
+      for (std::size_t k = 0; k < split.uvs.size(); ++k)
+        ASSERT_LT((label.sample(split.uvs[k]) - file.sample(file_uvs[k])).cwiseAbs().maxCoeff(), 2e-3f)
+            << what << " vertex " << k;
+      for (const Eigen::Vector3i& tri : split.triangles) {
+        const Vec2 at = (split.uvs[tri[0]] + split.uvs[tri[1]] + split.uvs[tri[2]]) / 3;
+        const Vec2 in_file = (file_uvs[tri[0]] + file_uvs[tri[1]] + file_uvs[tri[2]]) / 3;
+        ASSERT_LT((label.sample(at) - file.sample(in_file)).cwiseAbs().maxCoeff(), 2e-3f) << what << " " << at.transpose();
+      }
+    };
+    const fs::path obj = temp("axes.obj"), glb = temp("axes.glb");
+    export_textured_mesh(scene, t, obj);
+    EXPECT_NE(text_of(temp("axes.mtl")).find("map_Kd -clamp on "), std::string::npos);
+    TextureSpec file_spec;
+    file_spec.pattern = ImagePattern{texture_image_path(obj)};
+    file_spec.wrap = Wrap::clamp;
+    same(read_obj_uvs(obj), Texture(file_spec), "obj");
+    export_textured_mesh(scene, t, glb);
+    const GlbUvs g = read_glb_uvs(glb);
+    const auto sampled = [](Wrap w) { return w == Wrap::border ? Wrap::clamp : w; };
+    const auto gl = [](Wrap w) {
+      return w == Wrap::repeat ? TINYGLTF_TEXTURE_WRAP_REPEAT
+                               : w == Wrap::mirror ? TINYGLTF_TEXTURE_WRAP_MIRRORED_REPEAT : TINYGLTF_TEXTURE_WRAP_CLAMP_TO_EDGE;
+    };
+    EXPECT_EQ(g.wrap_s, gl(spec.wrap.u));
+    EXPECT_EQ(g.wrap_t, gl(spec.wrap.v));
+    TextureSpec glb_spec;
+    write_png(spec.wrap.any(Wrap::border) ? label.bordered().image : label.level(0), temp("axes-ring.png"));
+    glb_spec.pattern = ImagePattern{temp("axes-ring.png")};
+    glb_spec.wrap = WrapModes(sampled(spec.wrap.u), sampled(spec.wrap.v));
+    std::vector<Vec2> st;
+    for (const Vec2& p : g.st) st.emplace_back(p.x(), 1 - p.y());  // glTF's t runs down the image
+    same(st, Texture(glb_spec), "glb");
+    for (const fs::path& f : {obj, temp("axes.mtl"), texture_image_path(obj), glb, temp("axes-ring.png")}) fs::remove(f);
+  }
+}
+
 // A color-blend PLY is not seam-split: its layers keep their supports' (u,v), whose u has
 // period 1 for a reader's per-triangle unwrap, and each layer's comment gives its placement.
 TEST(Export, LayeredPlyKeepsSupportUvsAndNamesEachLayersPlacement) {

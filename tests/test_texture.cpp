@@ -482,6 +482,13 @@ TEST(Sampling, BorderShowsTheBorderColorBeyondTheImage) {
   // Without a color given, the border is white.
   spec.border.reset();
   expect_color(Texture(spec).sample({-0.5, 0.5}), Color::Ones(), 1e-6f);
+  // A wrap per axis: repeating along u, bordered along v.
+  spec.wrap = WrapModes(Wrap::repeat, Wrap::border);
+  const Texture mixed(spec);
+  expect_color(mixed.sample({1.0 + 2.5 / 8, 1 - 1.5 / 4}), im.at(2, 1), 1e-6f);  // u repeats
+  expect_color(mixed.sample({0.0, 1 - 2.5 / 4}), 0.5f * (im.at(0, 2) + im.at(7, 2)), 1e-6f);
+  expect_color(mixed.sample({0.3, 1.4}), Color::Ones(), 1e-6f);                  // v ends
+  expect_uv(mixed.map_uv({1.25, -0.5}), 0.25, -0.5);
 }
 
 // The image a clamping sampler takes for a border: the image inside a ring of the border color a

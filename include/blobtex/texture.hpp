@@ -19,6 +19,22 @@ namespace blobtex {
 // surface).
 enum class Wrap { repeat, clamp, mirror, border };
 
+// Whether a wrap repeats the texture (repeat, mirror) rather than ends it (clamp, border).
+inline bool repeats(Wrap w) { return w == Wrap::repeat || w == Wrap::mirror; }
+
+// A texture's wrap along u and along v (one Wrap converts to both: `"wrap": "border"`).
+struct WrapModes {
+  Wrap u = Wrap::repeat, v = Wrap::repeat;
+  WrapModes() = default;
+  WrapModes(Wrap both) : u(both), v(both) {}  // NOLINT(google-explicit-constructor): "wrap": "x" is both
+  WrapModes(Wrap u_, Wrap v_) : u(u_), v(v_) {}
+  Wrap operator[](int axis) const { return axis == 0 ? u : v; }
+  bool operator==(const WrapModes&) const = default;
+  bool any(Wrap w) const { return u == w || v == w; }
+  bool repeats() const { return blobtex::repeats(u) && blobtex::repeats(v); }  // along both axes
+  bool ends() const { return !blobtex::repeats(u) && !blobtex::repeats(v); }   // along neither
+};
+
 // A checkerboard of cells_u × cells_v cells over the unit (u,v) square. The cell at (u,v) = (0,0)
 // has color a. Rendered at min(64, 4096 / max(cells)) texels per cell (at least 1), square cells.
 struct CheckerPattern {
@@ -71,7 +87,7 @@ struct TexturePlacementKey {
 // A texture as written in the scene.
 struct TextureSpec {
   TexturePattern pattern;
-  Wrap wrap = Wrap::repeat;
+  WrapModes wrap{};  // along u and v
   Vec2 scale = Vec2::Ones();
   Vec2 offset = Vec2::Zero();
   double rotation_degrees = 0;  // uv' = Rot(rotation)·(uv ⊙ scale) + offset, then wrap
@@ -111,6 +127,10 @@ Vec2 placement_centre(const UvPlacement& placement);
 // [centre − ½, centre + ½]: where a texture that does not repeat is read on a support whose u
 // (and v) wraps, so that it shows whole and the support's seam moves opposite its centre.
 Vec2 nearest_copy(const Vec2& uv, const Vec2& centre, bool periodic_u, bool periodic_v);
+// Whether a step of one period along the support's axis `axis` (0: u, 1: v) moves the texture
+// along a texture axis whose wrap ends (clamp, border): there the support's (u,v) is read at its
+// copy nearest the texture's centre (nearest_copy), not as it comes.
+bool ends_along(const UvPlacement& placement, const WrapModes& wrap, int axis);
 
 // RGB8 image, rows top to bottom (row 0 is v = 1).
 struct Image {
@@ -158,9 +178,10 @@ std::vector<unsigned char> encode_png(const Image& image);
 void write_png(const Image& image, const std::filesystem::path& path);
 
 // A border-wrapped texture as a file's clamping sampler takes it: the finest level whose ring
-// fits within an image file's largest side, inside a ring of the border color, `ring` texels
-// wide on each side (a sixteenth of the side, at least 2, so that a viewer's mip levels keep the
-// border clean for the first few). Texture-space st maps to scale ⊙ st + offset in it.
+// fits within an image file's largest side, inside a ring of the border color along each axis
+// that wraps by `border` (a sixteenth of the side wide on each side, at least 2 texels, so that a
+// viewer's mip levels keep the border clean for the first few; none along an axis that does not).
+// Texture-space st maps to scale ⊙ st + offset in it.
 struct BorderedImage {
   Image image;
   Vec2 scale = Vec2::Ones(), offset = Vec2::Zero();
@@ -195,17 +216,17 @@ class Texture {
   // (blobtex::nearest_copy) for a texture that does not repeat (clamp, border); uv otherwise.
   Vec2 nearest_copy(const Vec2& uv, bool periodic_u, bool periodic_v) const;
   // Whether the texture repeats (repeat, mirror) rather than ends (clamp, border).
-  bool repeats() const { return spec_.wrap == Wrap::repeat || spec_.wrap == Wrap::mirror; }
+  bool repeats() const { return spec_.wrap.repeats(); }
   // Bilinear lookup at a (fractional) mip level of texture-space st (already mapped).
   Color sample_level(const Vec2& st, double level) const;
   const UvPlacement& placement() const { return placement_; }
-  Wrap wrap() const { return spec_.wrap; }
+  WrapModes wrap() const { return spec_.wrap; }
   int width() const;   // texels along u at the finest level
   int height() const;  // texels along v
   const Image& level(int i) const { return (*levels_)[i]; }
   int level_count() const { return static_cast<int>(levels_->size()); }
-  // The image inside its border ring (wrap border only), made on the first call and shared by
-  // placed copies; safe from several threads.
+  // The image inside its border ring (for a wrap with `border` along some axis), made on the
+  // first call and shared by placed copies; safe from several threads.
   const BorderedImage& bordered() const;
 
  private:
@@ -218,6 +239,7 @@ class Texture {
   UvPlacement placement_;
   double texels_per_uv_ = 1;   // max(|scale.u|·width, |scale.v|·height), for the level choice
   Vec2 centre_ = Vec2::Constant(0.5);  // the (u,v) the placement puts at (½, ½)
+  bool ends_[2] = {false, false};      // ends_along each support axis
   std::shared_ptr<Bordered> bordered_;  // shared by placed copies
 };
 

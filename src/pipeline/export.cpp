@@ -34,32 +34,42 @@ void write_material(const fs::path& mtl, const fs::path& png, bool clamp) {
   });
 }
 
-// A mirror-wrapped texture as a plain repeating one: the image beside its mirror images, 2 × 2,
-// for texture coordinates halved. Column j ≥ W holds column 2W − 1 − j, row r < H (the top
-// half: t > 1/2) holds row H − 1 − r and row r ≥ H holds row r − H, so that repeat at period 1
-// over uv/2 samples what mirror at period 2 over uv does, neighbouring texels included.
-Image mirror_tiles(const Image& im) {
+// `n` copies of the image side by side along texture axis `axis` (0: u, the columns; 1: v, the
+// rows, tile 0 at the bottom), copy k being tile `first + k` of the texture's coordinate along
+// that axis: under `mirror`, odd tiles are the image mirrored, as the mirror wrap reads them
+// (mirror(x) = x − ⌊x⌋ on even tiles, 1 − that on odd ones). Over st' = (st − first) / n a
+// repeating (or clamping) sampler then reads what the wrap reads over st, neighbouring texels
+// included.
+Image tiles_along(const Image& im, int axis, int n, bool mirror, long long first) {
   const int w = im.width, h = im.height;
   Image out;
-  out.width = 2 * w;
-  out.height = 2 * h;
+  out.width = axis == 0 ? n * w : w;
+  out.height = axis == 1 ? n * h : h;
   out.rgb.resize(static_cast<std::size_t>(out.width) * out.height * 3);
   for (int r = 0; r < out.height; ++r)
     for (int j = 0; j < out.width; ++j) {
-      const int x = j < w ? j : 2 * w - 1 - j, y = r < h ? h - 1 - r : r - h;
+      int x = j, y = r;
+      if (axis == 0) {
+        const int k = j / w;
+        x = j % w;
+        if (mirror && ((first + k) & 1)) x = w - 1 - x;
+      } else {
+        const int k = n - 1 - r / h;  // row 0 is the top: the last tile
+        y = r % h;
+        if (mirror && ((first + k) & 1)) y = h - 1 - y;
+      }
       const unsigned char* from = &im.rgb[(static_cast<std::size_t>(y) * w + x) * 3];
       std::copy_n(from, 3, &out.rgb[(static_cast<std::size_t>(r) * out.width + j) * 3]);
     }
   return out;
 }
 
-// The finest pyramid level whose 2 × 2 tiling stays within an image file's largest side (a
-// 16384² texture would tile to 3 GiB): level 0 for textures up to 8192 texels a side.
-const Image& mirror_source(const Texture& texture) {
+// The finest pyramid level whose side along `axis` times `n` stays within an image file's
+// largest side (a 16384² texture would tile to GiBs).
+const Image& tile_source(const Texture& texture, int axis, long long n) {
   int level = 0;
-  while (level + 1 < texture.level_count() &&
-         2 * std::max(texture.level(level).width, texture.level(level).height) > SceneLimits::max_texture_side)
-    ++level;
+  const auto side = [&](int l) { return axis == 0 ? texture.level(l).width : texture.level(l).height; };
+  while (level + 1 < texture.level_count() && n * side(level) > SceneLimits::max_texture_side) ++level;
   return texture.level(level);
 }
 
@@ -107,7 +117,8 @@ void write_layered_ply(const Scene& scene, const TexturedMesh& t, const fs::path
       if (const auto it = scene.textures.find(l.texture); it != scene.textures.end()) {
         const TextureSpec spec = it->second.at(t.time);
         out << " scale " << spec.scale.x() << " " << spec.scale.y() << " rotation " << spec.rotation_degrees
-            << " offset " << spec.offset.x() << " " << spec.offset.y() << " wrap " << wrap_name(spec.wrap);
+            << " offset " << spec.offset.x() << " " << spec.offset.y() << " wrap " << wrap_name(spec.wrap.u);
+        if (spec.wrap.v != spec.wrap.u) out << " " << wrap_name(spec.wrap.v);
         if (const std::optional<Color> matte = spec.matte()) out << " border " << hex_color(*matte);
       }
       out << "\n";
@@ -241,31 +252,36 @@ TriangleMesh placed(const Scene& scene, const TexturedMesh& textured, const File
   const std::string* name = texture_name(textured);
   const UvPlacement placement = placement_of(scene, name, textured.time);
   const auto spec = name ? scene.textures.find(*name) : scene.textures.end();
-  const bool periodic = spec != scene.textures.end() && spec->second.wrap != Wrap::clamp && spec->second.wrap != Wrap::border;
-  // A texture that ends (clamp, border) is read at each (u,v)'s copy nearest its centre, as the
-  // renderers read it (Texture::nearest_copy): the seam is then split opposite the texture.
-  if (!periodic && spec != scene.textures.end() && textured.periodic && !textured.mesh.uvs.empty()) {
+  const WrapModes wrap = spec != scene.textures.end() ? spec->second.wrap : WrapModes{};
+  // Along a support axis where the texture ends (clamp, border), each (u,v) is read at its copy
+  // nearest the texture's centre, as the renderers read it (Texture::nearest_copy): the seam is
+  // then split opposite the texture.
+  const bool ends_u = textured.periodic && ends_along(placement, wrap, 0);
+  const bool ends_v = textured.periodic && textured.periodic_v && ends_along(placement, wrap, 1);
+  if (spec != scene.textures.end() && (ends_u || ends_v) && !textured.mesh.uvs.empty()) {
     if (!creased) creased.emplace(textured.mesh);
     const Vec2 centre = placement_centre(placement);
-    for (Vec2& uv : creased->uvs) uv = nearest_copy(uv, centre, true, textured.periodic_v);
+    for (Vec2& uv : creased->uvs) uv = nearest_copy(uv, centre, ends_u, ends_v);
   }
   TriangleMesh split = split_seams(creased ? *creased : textured.mesh, textured.periodic, textured.poles, textured.periodic_v);
-  for (Vec2& uv : split.uvs) uv = file.scale.cwiseProduct(placement(uv)) + file.offset;
+  for (Vec2& uv : split.uvs) uv = placement(uv);
   // The file's uvs are floats: a large offset (1e9) would leave them all equal. A repeating
-  // sampler (repeat: period 1; mirror: 2, or 1 on OBJ's halved tiles) samples the same under a
-  // whole number of periods, so uvs whose mean lies beyond ±64 (where a float's step passes
-  // 7.6e-6, an eighth of a texel of a 16384-texel image) are moved by whole periods to about
-  // their mean's cell. Nearer 0 they stay as placed.
-  if (periodic && !split.uvs.empty()) {
-    const double period = spec->second.wrap == Wrap::mirror ? 2 * file.scale.x() : 1;
+  // sampler (repeat: period 1; mirror: 2) samples the same under a whole number of periods, so
+  // along an axis where the texture repeats, uvs whose mean lies beyond ±64 (where a float's step
+  // passes 7.6e-6, an eighth of a texel of a 16384-texel image) are moved by whole periods to
+  // about their mean's cell. Nearer 0 they stay as placed.
+  if (spec != scene.textures.end() && !split.uvs.empty()) {
     Vec2 mean = Vec2::Zero();
     for (const Vec2& uv : split.uvs) mean += uv / double(split.uvs.size());
-    Vec2 shift = (mean / period).array().floor() * period;
-    for (int c = 0; c < 2; ++c)
-      if (std::abs(mean[c]) <= 64) shift[c] = 0;
+    Vec2 shift = Vec2::Zero();
+    for (int c = 0; c < 2; ++c) {
+      const double period = wrap[c] == Wrap::mirror ? 2 : 1;
+      if (repeats(wrap[c]) && std::abs(mean[c]) > 64) shift[c] = std::floor(mean[c] / period) * period;
+    }
     if (shift.allFinite() && !shift.isZero())
       for (Vec2& uv : split.uvs) uv -= shift;
   }
+  for (Vec2& uv : split.uvs) uv = file.scale.cwiseProduct(uv) + file.offset;
   finish_for_file(split, turn);
   return split;
 }
@@ -281,31 +297,71 @@ MeshFile written(const GlbMesh& g, bool atlas) {
 }
 
 // A one-layer textured mesh as the formats that keep the texture image beside them (OBJ, PLY)
-// take it: placed (see `placed`), with the texture's level 0, or for a mirror wrap its 2 × 2
-// tiles at half the coordinates (neither format can say "mirrored repeat"; mirror_tiles).
+// take it: placed (see `placed`), with an image that a sampler set for one wrap on both axes (MTL's
+// `-clamp on` or not) reads as the texture's wrap along each axis reads it. Neither format can say
+// "mirrored repeat", "border" or a wrap per axis:
+// - a border is a ring of the border color (Texture::bordered);
+// - repeating along both axes, a mirrored axis is the image beside its mirror image, at half
+//   the coordinates (tiles_along);
+// - repeating along one axis only, the other clamped: the image is tiled along the repeating
+//   axis over the mesh's whole range of it, so that the sampler can clamp.
 struct ImageBeside {
   TriangleMesh mesh;
-  Image tiles;                  // mirror wrap only
+  Image tiles;                  // when tiled
   const Image* image = nullptr;
   bool clamp = false;           // the texture clamps to its edges
 };
+
+// The tiling of the mixed case along axis `r`: tiles over the mesh's range of st[r], st[r]
+// remapped onto them. A range too wide for an image file even at the coarsest level is cut to
+// what fits (st clamped to it: exact only inside).
+void tile_over_range(ImageBeside& b, const Texture& texture, const Image& base, int r) {
+  double lo = HUGE_VAL, hi = -HUGE_VAL;
+  for (const Vec2& uv : b.mesh.uvs) lo = std::min(lo, uv[r]), hi = std::max(hi, uv[r]);
+  if (!(lo <= hi)) lo = 0, hi = 1;
+  const bool mirror = texture.wrap()[r] == Wrap::mirror;
+  long long first = static_cast<long long>(std::floor(lo));
+  long long n = std::max(1LL, static_cast<long long>(std::ceil(hi)) - first);
+  const long long most = SceneLimits::max_texture_side;
+  if (n > most) n = most;
+  const Image* source = &base;
+  if (&base == &texture.level(0)) source = &tile_source(texture, r, n);
+  else if (n * (r == 0 ? base.width : base.height) > most)  // a ringed image: as many tiles as fit
+    n = std::max(1LL, most / (r == 0 ? base.width : base.height));
+  b.tiles = tiles_along(*source, r, int(n), mirror, first);
+  b.image = &b.tiles;
+  for (Vec2& uv : b.mesh.uvs) uv[r] = (std::clamp(uv[r], double(first), double(first + n)) - double(first)) / double(n);
+}
+
 ImageBeside with_image(const Scene& scene, const TexturedMesh& textured, const Texture& texture,
                        const Eigen::Quaterniond* turn) {
   ImageBeside b;
-  const Wrap wrap = texture.wrap();
-  b.clamp = wrap == Wrap::clamp || wrap == Wrap::border;
-  if (wrap == Wrap::mirror) {
-    b.mesh = placed(scene, textured, {Vec2::Constant(0.5), Vec2::Zero()}, turn);
-    b.tiles = mirror_tiles(mirror_source(texture));
+  const WrapModes wrap = texture.wrap();
+  const bool bordered = wrap.any(Wrap::border);
+  const BorderedImage* ring = bordered ? &texture.bordered() : nullptr;
+  const Image& base = ring ? ring->image : texture.level(0);
+  const FileUv to_ring = ring ? FileUv{ring->scale, ring->offset} : FileUv{};
+  if (wrap.repeats()) {  // repeat or mirror along both: the sampler repeats
+    FileUv halved;
+    for (int c = 0; c < 2; ++c)
+      if (wrap[c] == Wrap::mirror) halved.scale[c] = 0.5;
+    b.mesh = placed(scene, textured, halved, turn);
+    if (!wrap.any(Wrap::mirror)) {
+      b.image = &texture.level(0);
+      return b;
+    }
+    const Image& source = tile_source(texture, wrap.u == Wrap::mirror ? 0 : 1, 2);
+    b.tiles = source;
+    for (int c = 0; c < 2; ++c)
+      if (wrap[c] == Wrap::mirror) b.tiles = tiles_along(b.tiles, c, 2, true, 0);
     b.image = &b.tiles;
-  } else if (wrap == Wrap::border) {
-    const BorderedImage& bordered = texture.bordered();
-    b.mesh = placed(scene, textured, {bordered.scale, bordered.offset}, turn);
-    b.image = &bordered.image;
-  } else {
-    b.mesh = placed(scene, textured, {}, turn);
-    b.image = &texture.level(0);
+    return b;
   }
+  b.clamp = true;
+  b.mesh = placed(scene, textured, to_ring, turn);
+  b.image = &base;
+  for (int r = 0; r < 2; ++r)
+    if (repeats(wrap[r])) tile_over_range(b, texture, base, r);  // the other axis ends
   return b;
 }
 
@@ -378,9 +434,11 @@ GlbMesh glb_mesh(const Scene& scene, const TexturedMesh& textured, const Texture
     return encode_glb_mesh(for_file(textured.mesh, turn, copy), {});
   }
   const Texture* texture = mesh_texture(textured, textures);
-  if (texture && texture->wrap() == Wrap::border) {  // glTF has no border wrap: the image in a ring of it, clamped
+  if (texture && texture->wrap().any(Wrap::border)) {  // glTF has no border wrap: the image in a ring of it, clamped
     const BorderedImage& b = texture->bordered();
-    return encode_glb_mesh(placed(scene, textured, {b.scale, b.offset}, turn), {borrowed(b.image), Wrap::clamp, true});
+    const auto sampled = [](Wrap w) { return w == Wrap::border ? Wrap::clamp : w; };
+    const WrapModes wrap(sampled(texture->wrap().u), sampled(texture->wrap().v));
+    return encode_glb_mesh(placed(scene, textured, {b.scale, b.offset}, turn), {borrowed(b.image), wrap, true});
   }
   const GlbTexture t = texture ? GlbTexture{borrowed(texture->level(0)), texture->wrap(), true} : GlbTexture{};
   return encode_glb_mesh(placed(scene, textured, {}, turn), t);

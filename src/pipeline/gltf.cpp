@@ -92,6 +92,9 @@ int add_normalized(tinygltf::Model& model, const std::vector<float>& values, int
                       bounds ? hi : std::vector<double>{}, true);
 }
 
+// One number for a pair of wraps, for the keys of shared materials and textures.
+int wrap_key(const WrapModes& w) { return 8 * int(w.u) + int(w.v); }
+
 int gltf_wrap(Wrap wrap) {
   switch (wrap) {
     case Wrap::clamp:
@@ -126,7 +129,7 @@ class Materials {
     const bool textured = t.image && !mesh.uvs.empty();
     const bool lasting = !textured || t.image.use_count() == 0;
     const UvBox box = textured && uv_box ? *uv_box : UvBox{};
-    const Key key{textured ? t.image.get() : nullptr, textured ? int(t.wrap) : 0, textured && t.mipmaps,
+    const Key key{textured ? t.image.get() : nullptr, textured ? wrap_key(t.wrap) : 0, textured && t.mipmaps,
                   {box.offset[0], box.offset[1], box.scale[0], box.scale[1]}};
     if (!lasting) return add_material(&t, box);
     if (const auto it = materials_.find(key); it != materials_.end()) return it->second;
@@ -170,7 +173,7 @@ class Materials {
   // quantized flipbook's frames differ only in their uv transforms, and share it.
   int texture(const GlbTexture& t) {
     const bool lasting = t.image.use_count() == 0;
-    const TextureKey key{t.image.get(), int(t.wrap), t.mipmaps};
+    const TextureKey key{t.image.get(), wrap_key(t.wrap), t.mipmaps};
     if (const auto it = textures_.find(key); lasting && it != textures_.end()) return it->second;
     const int index = add_texture(t, lasting);
     if (lasting) textures_[key] = index;
@@ -192,7 +195,8 @@ class Materials {
     tinygltf::Sampler sampler;
     sampler.magFilter = TINYGLTF_TEXTURE_FILTER_LINEAR;
     sampler.minFilter = t.mipmaps ? TINYGLTF_TEXTURE_FILTER_LINEAR_MIPMAP_LINEAR : TINYGLTF_TEXTURE_FILTER_LINEAR;
-    sampler.wrapS = sampler.wrapT = gltf_wrap(t.wrap);
+    sampler.wrapS = gltf_wrap(t.wrap.u);
+    sampler.wrapT = gltf_wrap(t.wrap.v);
     model_.samplers.push_back(sampler);
     tinygltf::Texture texture;
     texture.sampler = static_cast<int>(model_.samplers.size()) - 1;

@@ -18,7 +18,7 @@ namespace blobtex {
 // image (the frames of a single-support animation) share it in the file too.
 struct GlbTexture {
   std::shared_ptr<const Image> image;  // none: an untextured material
-  Wrap wrap = Wrap::repeat;            // glTF's REPEAT, CLAMP_TO_EDGE or MIRRORED_REPEAT
+  WrapModes wrap = Wrap::repeat;       // glTF's REPEAT, CLAMP_TO_EDGE or MIRRORED_REPEAT, per axis
   bool mipmaps = true;                 // minFilter LINEAR_MIPMAP_LINEAR, else LINEAR
 };
 

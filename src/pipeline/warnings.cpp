@@ -82,7 +82,7 @@ std::vector<double> placement_times(const TextureSpec& spec) {
 // checker of an even number of cells along c under repeat, two cells (a shift by two cells shows
 // the same checker).
 double pattern_period(const TextureSpec& spec, int c) {
-  if (spec.wrap == Wrap::mirror) return 2;
+  if (spec.wrap[c] == Wrap::mirror) return 2;
   if (const auto* checker = std::get_if<CheckerPattern>(&spec.pattern)) {
     const int cells = c == 0 ? checker->cells_u : checker->cells_v;
     if (cells % 2 == 0) return 2.0 / cells;
@@ -96,9 +96,11 @@ Vec2 seam_step(const TextureSpec& placed, const Vec2& step) {
   return p(step) - p(Vec2::Zero());
 }
 
-// Whether a step across the seam shows as a jump: not whole periods of the pattern.
+// Whether a step across the seam shows as a jump: not whole periods of the pattern along an axis
+// where it repeats (where it ends, the seam is read opposite the texture: Texture::nearest_copy).
 bool jumps(const TextureSpec& placed, const Vec2& step) {
   for (int c = 0; c < 2; ++c) {
+    if (!repeats(placed.wrap[c])) continue;
     const double periods = step[c] / pattern_period(placed, c);
     if (std::abs(periods - std::round(periods)) > 1e-6) return true;
   }
@@ -111,11 +113,11 @@ std::string seam_message(const Scene& scene, const Wrapped& w, const TextureSpec
   std::string m = scene.file.string() + ": /textures/" + w.texture + " on the support at " + w.pointer + ": its placement" +
                   (time ? " at t = " + short_number(*time) : "") + " moves the texture by (" + short_number(jump.x()) + ", " +
                   short_number(jump.y()) + ") across the support's " + (v_seam ? "v" : "u") + " seam, not whole " +
-                  (placed.wrap == Wrap::mirror ? "pairs of periods (mirror)" : "periods") +
+                  (placed.wrap.any(Wrap::mirror) ? "pairs of periods (mirror)" : "periods") +
                   ", so the texture jumps there; ";
   if (turned)
     return m + "a rotation other than a multiple of 90° never wraps (it turns the seam's step into the other axis)";
-  return m + "use a whole-number scale along " + (v_seam ? "v" : "u") + (placed.wrap == Wrap::mirror ? " (even, under mirror)" : "");
+  return m + "use a whole-number scale along " + (v_seam ? "v" : "u") + (placed.wrap.any(Wrap::mirror) ? " (even, under mirror)" : "");
 }
 
 std::string step_change_message(const Scene& scene, const Wrapped& w, double t0, const Vec2& s0, double t1,
@@ -178,7 +180,7 @@ std::vector<std::string> texture_seam_warnings(const Scene& scene) {
   for (const Wrapped& w : wrapped_textures(scene)) {
     const auto tex = scene.textures.find(w.texture);
     if (tex == scene.textures.end() || !periodic_u(*w.shape)) continue;
-    if (tex->second.wrap == Wrap::clamp || tex->second.wrap == Wrap::border) continue;  // not periodic
+    if (tex->second.wrap.ends()) continue;  // repeats along neither axis
     const TextureSpec& spec = tex->second;
     std::vector<std::optional<double>> times;
     if (spec.keys.empty()) times.push_back(std::nullopt);
@@ -199,7 +201,12 @@ std::vector<std::string> texture_seam_warnings(const Scene& scene) {
           // The step is continuous in time: whole periods at two times, and different, it passes
           // through fractions in between (a scale keyed from 2 to 4 is 2.5 on the way).
           std::optional<Vec2>& last = before[v_seam];
-          if (t && before_time && last && (step - *last).cwiseAbs().maxCoeff() > 1e-6) {
+          const auto changed = [&](const Vec2& a) {
+            for (int c = 0; c < 2; ++c)
+              if (repeats(placed.wrap[c]) && std::abs(step[c] - a[c]) > 1e-6) return true;
+            return false;
+          };
+          if (t && before_time && last && changed(*last)) {
             out.push_back(step_change_message(scene, w, *before_time, *last, *t, step, v_seam));
             return;
           }

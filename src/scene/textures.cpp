@@ -179,6 +179,18 @@ ImagePattern read_image_file(const Value& value, const std::optional<Color>& mat
   return {path, std::make_shared<DecodedImage>(image_from_pixels(pixels.get(), w, h, channels, matte)), alpha};
 }
 
+// `wrap`: one mode for both axes, or [along u, along v].
+WrapModes read_wrap(const Value& v) {
+  const auto mode = [](const Value& m) {
+    return m.choice<Wrap>({{"repeat", Wrap::repeat}, {"clamp", Wrap::clamp}, {"mirror", Wrap::mirror}, {"border", Wrap::border}});
+  };
+  if (v.is_array()) {
+    if (v.raw().size() != 2) v.fail("must be a wrap mode or an array of 2 (along u, along v), got " + describe(v.raw()));
+    return {mode(v.element(0)), mode(v.element(1))};
+  }
+  return mode(v);
+}
+
 // `scale`: a number or [su, sv], with non-zero components, bounded like coordinates.
 Vec2 read_scale(const Value& v) {
   Vec2 scale;
@@ -227,9 +239,7 @@ TextureSpec read_texture(const Value& value) {
                               "\" cannot be combined with \"" + std::string(patterns[0]) + "\"");
   TextureSpec spec;
   // The wrap and border first: an image's alpha is composited over the border as it is decoded.
-  if (auto v = o.find("wrap"))
-    spec.wrap = v->choice<Wrap>(
-        {{"repeat", Wrap::repeat}, {"clamp", Wrap::clamp}, {"mirror", Wrap::mirror}, {"border", Wrap::border}});
+  if (auto v = o.find("wrap")) spec.wrap = read_wrap(*v);
   if (auto v = o.find("border")) spec.border = v->color();
   const Value pattern = *o.find(patterns[0]);
   bool alpha = false;
@@ -238,7 +248,7 @@ TextureSpec read_texture(const Value& value) {
   else if (patterns[0] == "skin") spec.pattern = read_skin(pattern);
   else spec.pattern = read_image_file(pattern, spec.matte(), alpha);
   // A border that shows nowhere is a mistake (a wrap left at its default, a flattened image).
-  if (auto v = o.find("border"); v && spec.wrap != Wrap::border && !alpha)
+  if (auto v = o.find("border"); v && !spec.wrap.any(Wrap::border) && !alpha)
     v->fail(std::string("the border color shows around the texture under \"wrap\": \"border\", and under an image's "
                         "transparent texels; this texture has ") +
             (patterns[0] == "image" ? "an image without alpha" : "no image") + " and wraps by " +

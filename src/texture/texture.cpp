@@ -167,7 +167,7 @@ UvPlacement::UvPlacement(const TextureSpec& spec) : scale(spec.scale), offset(sp
 }
 
 std::optional<Color> TextureSpec::matte() const {
-  if (border || wrap == Wrap::border) return border_color();
+  if (border || wrap.any(Wrap::border)) return border_color();
   return std::nullopt;
 }
 
@@ -213,6 +213,7 @@ Texture::Texture(const TextureSpec& spec)
       bordered_(std::make_shared<Bordered>()) {
   texels_per_uv_ = std::max(std::abs(spec.scale.x()) * width(), std::abs(spec.scale.y()) * height());
   centre_ = placement_centre(placement_);
+  for (int a = 0; a < 2; ++a) ends_[a] = ends_along(placement_, spec_.wrap, a);
 }
 
 Texture Texture::placed(const TextureSpec& spec) const {
@@ -224,6 +225,7 @@ Texture Texture::placed(const TextureSpec& spec) const {
   t.placement_ = UvPlacement(spec);
   t.texels_per_uv_ = std::max(std::abs(spec.scale.x()) * width(), std::abs(spec.scale.y()) * height());
   t.centre_ = placement_centre(t.placement_);
+  for (int a = 0; a < 2; ++a) t.ends_[a] = ends_along(t.placement_, t.spec_.wrap, a);
   return t;
 }
 
@@ -237,19 +239,28 @@ Vec2 nearest_copy(const Vec2& uv, const Vec2& centre, bool periodic_u, bool peri
   return out;
 }
 
+bool ends_along(const UvPlacement& p, const WrapModes& wrap, int axis) {
+  const Vec2 step = p(axis == 0 ? Vec2(1, 0) : Vec2(0, 1)) - p(Vec2::Zero());
+  const double size = step.cwiseAbs().maxCoeff();
+  for (int c = 0; c < 2; ++c)
+    if (!repeats(wrap[c]) && std::abs(step[c]) > 1e-9 * size) return true;
+  return false;
+}
+
 Vec2 Texture::nearest_copy(const Vec2& uv, bool periodic_u, bool periodic_v) const {
-  return repeats() ? uv : blobtex::nearest_copy(uv, centre_, periodic_u, periodic_v);
+  return blobtex::nearest_copy(uv, centre_, periodic_u && ends_[0], periodic_v && ends_[1]);
 }
 
 const BorderedImage& Texture::bordered() const {
   std::call_once(bordered_->once, [this] {
-    const auto ring = [](int side) { return std::max(2, (side + 15) / 16); };
+    const WrapModes w = spec_.wrap;
+    const auto ring = [](int side, Wrap along) { return along == Wrap::border ? std::max(2, (side + 15) / 16) : 0; };
     int l = 0;
-    while (l + 1 < level_count() && std::max(level(l).width + 2 * ring(level(l).width),
-                                             level(l).height + 2 * ring(level(l).height)) > SceneLimits::max_texture_side)
+    while (l + 1 < level_count() && std::max(level(l).width + 2 * ring(level(l).width, w.u),
+                                             level(l).height + 2 * ring(level(l).height, w.v)) > SceneLimits::max_texture_side)
       ++l;
     const Image& im = level(l);
-    const int rx = ring(im.width), ry = ring(im.height);
+    const int rx = ring(im.width, w.u), ry = ring(im.height, w.v);
     BorderedImage& b = bordered_->image;
     b.image = Image::filled(im.width + 2 * rx, im.height + 2 * ry, spec_.border_color());
     for (int y = 0; y < im.height; ++y)
@@ -266,7 +277,7 @@ int Texture::height() const { return levels_->front().height; }
 
 Vec2 Texture::map_uv(const Vec2& uv) const {
   const Vec2 placed = placement_(uv);
-  return {wrap_coordinate(placed.x(), spec_.wrap), wrap_coordinate(placed.y(), spec_.wrap)};
+  return {wrap_coordinate(placed.x(), spec_.wrap.u), wrap_coordinate(placed.y(), spec_.wrap.v)};
 }
 
 Color Texture::bilinear(const Image& im, const Vec2& st) const {
@@ -275,10 +286,10 @@ Color Texture::bilinear(const Image& im, const Vec2& st) const {
   const double fx0 = std::floor(cx), fy0 = std::floor(cy);
   const auto fx = static_cast<float>(cx - fx0), fy = static_cast<float>(cy - fy0);
   const int x0 = static_cast<int>(fx0), y0 = static_cast<int>(fy0);
-  const Wrap m = spec_.wrap;
-  const int xa = wrap_index(x0, im.width, m), xb = wrap_index(x0 + 1, im.width, m);
-  const int ya = wrap_index(y0, im.height, m), yb = wrap_index(y0 + 1, im.height, m);
-  if (m == Wrap::border && (xa < 0 || xb < 0 || ya < 0 || yb < 0)) {
+  const WrapModes m = spec_.wrap;
+  const int xa = wrap_index(x0, im.width, m.u), xb = wrap_index(x0 + 1, im.width, m.u);
+  const int ya = wrap_index(y0, im.height, m.v), yb = wrap_index(y0 + 1, im.height, m.v);
+  if (xa < 0 || xb < 0 || ya < 0 || yb < 0) {  // a texel of the border
     const Color border = spec_.border_color();
     const auto at = [&](int x, int y) { return x < 0 || y < 0 ? border : im.at(x, y); };
     const Color top = (1 - fx) * at(xa, ya) + fx * at(xb, ya);
