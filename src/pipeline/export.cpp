@@ -64,12 +64,15 @@ Image tiles_along(const Image& im, int axis, int n, bool mirror, long long first
   return out;
 }
 
-// The finest pyramid level whose side along `axis` times `n` stays within an image file's
-// largest side (a 16384² texture would tile to GiBs).
-const Image& tile_source(const Texture& texture, int axis, long long n) {
+// The finest pyramid level whose width times `nu` and height times `nv` stay within an image
+// file's largest side (a 16384² texture would tile to GiBs).
+const Image& tile_source(const Texture& texture, long long nu, long long nv) {
   int level = 0;
-  const auto side = [&](int l) { return axis == 0 ? texture.level(l).width : texture.level(l).height; };
-  while (level + 1 < texture.level_count() && n * side(level) > SceneLimits::max_texture_side) ++level;
+  const auto fits = [&](int l) {
+    return nu * texture.level(l).width <= SceneLimits::max_texture_side &&
+           nv * texture.level(l).height <= SceneLimits::max_texture_side;
+  };
+  while (level + 1 < texture.level_count() && !fits(level)) ++level;
   return texture.level(level);
 }
 
@@ -325,7 +328,7 @@ void tile_over_range(ImageBeside& b, const Texture& texture, const Image& base, 
   const long long most = SceneLimits::max_texture_side;
   if (n > most) n = most;
   const Image* source = &base;
-  if (&base == &texture.level(0)) source = &tile_source(texture, r, n);
+  if (&base == &texture.level(0)) source = &tile_source(texture, r == 0 ? n : 1, r == 1 ? n : 1);
   else if (n * (r == 0 ? base.width : base.height) > most)  // a ringed image: as many tiles as fit
     n = std::max(1LL, most / (r == 0 ? base.width : base.height));
   b.tiles = tiles_along(*source, r, int(n), mirror, first);
@@ -350,7 +353,7 @@ ImageBeside with_image(const Scene& scene, const TexturedMesh& textured, const T
       b.image = &texture.level(0);
       return b;
     }
-    const Image& source = tile_source(texture, wrap.u == Wrap::mirror ? 0 : 1, 2);
+    const Image& source = tile_source(texture, wrap.u == Wrap::mirror ? 2 : 1, wrap.v == Wrap::mirror ? 2 : 1);
     b.tiles = source;
     for (int c = 0; c < 2; ++c)
       if (wrap[c] == Wrap::mirror) b.tiles = tiles_along(b.tiles, c, 2, true, 0);
