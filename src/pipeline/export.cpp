@@ -26,7 +26,7 @@ void append_number(std::string& s, double v) {
 }
 
 // The MTL beside an OBJ: one material whose diffuse map is the texture PNG (clamped to its
-// edges for a clamp-wrapped texture; MTL has no mirrored repeat, see mirror_tiles).
+// edges for a texture that ends; MTL has no mirrored repeat or border, see with_image).
 void write_material(const fs::path& mtl, const fs::path& png, bool clamp) {
   write_atomically(mtl, [&](std::ostream& out) {
     out << "# blobtex material\nnewmtl blobtex\nKa 1 1 1\nKd 1 1 1\nKs 0 0 0\nd 1\nillum 1\nmap_Kd "
@@ -239,7 +239,7 @@ const TriangleMesh& for_file(const TriangleMesh& mesh, const Eigen::Quaterniond*
 }
 
 // How a file's uvs and image stand for the texture's wrap: st = scale ⊙ uv' + offset over the
-// placed uv'. Identity, but for OBJ's mirrored tiles (halved, mirror_tiles) and a border's ring
+// placed uv'. Identity, but for OBJ's mirrored tiles (halved, tiles_along) and a border's ring
 // (Texture::bordered).
 struct FileUv {
   Vec2 scale = Vec2::Ones(), offset = Vec2::Zero();
