@@ -3,7 +3,10 @@
 //   build-anim/bench/bench_animation [--benchmark_filter=fig10]
 // `frame/…` renders one frame at a time (the parallelism inside a frame only); `frames/…` calls
 // render_frames on 4 frames (frames in parallel too) and reports seconds per frame. Wall-clock
-// time (UseRealTime): the work runs on TBB worker threads.
+// time (UseRealTime): the work runs on TBB worker threads. Each benchmark first renders untimed
+// (one frame; one 4-frame call): a process's first frame pays for its first touch of memory
+// (~25 ms of page faults on fig10, and on 2 threads the faults queue on the process's memory
+// map), which an animation pays once, not per frame.
 #include "blobtex/animation.hpp"
 
 #include <benchmark/benchmark.h>
@@ -39,6 +42,7 @@ void per_frame(benchmark::State& state, const std::string& name, Renderer render
   tbb::global_control limit(tbb::global_control::max_allowed_parallelism, threads);
   const AnimationSettings anim = animation_of(*s);
   int frame = anim.frames / 2;
+  benchmark::DoNotOptimize(render_frame(*s, anim.time_of_frame(0), renderer, kWidth, kHeight).rgb.data());
   for (auto _ : state) {
     const Image image = render_frame(*s, anim.time_of_frame(frame), renderer, kWidth, kHeight);
     benchmark::DoNotOptimize(image.rgb.data());
@@ -60,6 +64,9 @@ void frames(benchmark::State& state, const std::string& name, Renderer renderer,
   settings.width = kWidth;
   settings.height = kHeight;
   settings.output_dir = dir;
+  FrameSettings warm = settings;
+  warm.first = 0, warm.last = 4;
+  benchmark::DoNotOptimize(render_frames(*s, warm).files.data());
   for (auto _ : state) benchmark::DoNotOptimize(render_frames(*s, settings).files.data());
   fs::remove_all(dir);
   const double count = double(state.iterations()) * (settings.last - settings.first);

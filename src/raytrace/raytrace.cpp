@@ -175,17 +175,37 @@ Progress sub_progress(const Progress& p, double from, double to) {
   return s;
 }
 
+// Numbers the band's hits in sample order and lists their points, rows in parallel (a band's
+// 2^18 samples are ~23 MB to walk).
+void gather_points(Band& band) {
+  const int rows = band.y1 - band.y0;
+  const size_t row_samples = size_t(band.width) * size_t(band.n);
+  std::vector<int> first(size_t(rows) + 1, 0);  // first[r]: the number of hits before row r
+  tbb::parallel_for(0, rows, [&](int r) {
+    int hits = 0;
+    for (size_t i = size_t(r) * row_samples; i < size_t(r + 1) * row_samples; ++i) hits += band.samples[i].point_index >= 0;
+    first[size_t(r) + 1] = hits;
+  });
+  std::partial_sum(first.begin(), first.end(), first.begin());
+  band.points.resize(size_t(first.back()));
+  tbb::parallel_for(0, rows, [&](int r) {
+    int at = first[size_t(r)];
+    for (size_t i = size_t(r) * row_samples; i < size_t(r + 1) * row_samples; ++i)
+      if (Sample& s = band.samples[i]; s.point_index >= 0) {
+        s.point_index = at;
+        band.points[size_t(at++)] = s.point;
+      }
+  });
+}
+
 void texture_band(const Context& c, Band& band, const std::map<std::string, Texture>& textures, const Progress& progress) {
-  band.points.clear();
-  for (Sample& s : band.samples)
-    if (s.point_index >= 0) {
-      s.point_index = int(band.points.size());
-      band.points.push_back(s.point);
-    }
   band.texturing = TexturingResult{};
   band.held = PointLayers{};
   band.layer_textures.clear();
-  if (!c.settings->texture || band.points.empty()) return;
+  band.points.clear();
+  if (!c.settings->texture) return;  // untextured: a hit's point_index only says it hit
+  gather_points(band);
+  if (band.points.empty()) return;
   TexturingOptions options;
   options.progress = progress;
   band.texturing = compute_texture_coordinates(*c.scene, *c.field, c.settings->time, band.points, options);
@@ -370,7 +390,7 @@ RayImage ray_trace(const Scene& scene, const Field& field, const RaySettings& se
   for (int b = 0; b < bands; ++b) {
     band.y0 = b * rows;
     band.y1 = std::min(im.height, band.y0 + rows);
-    band.samples.assign(size_t(band.y1 - band.y0) * size_t(im.width) * size_t(n), Sample{});
+    band.samples.resize(size_t(band.y1 - band.y0) * size_t(im.width) * size_t(n));  // queue_primary resets each
     trace_primary(c, band, counters);
     progress((b + 0.25) / bands);
     texture_band(c, band, textures, sub_progress(progress, (b + 0.25) / bands, (b + 0.85) / bands));
