@@ -53,6 +53,7 @@ file(GLOB BLOBTEX_APP_SOURCES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/apps/blobt
 target_sources(blobtex_cli PRIVATE ${BLOBTEX_APP_SOURCES})
 set_target_properties(blobtex_cli PROPERTIES OUTPUT_NAME blobtex)
 target_link_libraries(blobtex_cli PRIVATE blobtex CLI11::CLI11 nlohmann_json::nlohmann_json)
+target_include_directories(blobtex_cli PRIVATE ${PROJECT_SOURCE_DIR}/src)  # common/malloc_tuning.hpp
 
 option(BLOBTEX_TESTS "Build the tests" ON)
 if(BLOBTEX_TESTS)

@@ -2,6 +2,7 @@
 #include "blobtex/animation.hpp"
 #include "blobtex/scene.hpp"
 #include "blobtex/texture.hpp"
+#include "common/malloc_tuning.hpp"
 #include "scratch_dir.hpp"
 
 #include <gtest/gtest.h>
@@ -816,4 +817,26 @@ TEST(Cli, ResolutionOneIsTakenAlikeByTheSceneAndTheCommandLine) {
   const fs::path zero = write_scene("res-zero.json", scene_with(cut + "0}"));
   EXPECT_EQ(run("export " + zero.string() + " -o " + out + " -q").code, 2);
   EXPECT_EQ(run("export " + cli.string() + " -o " + out + " --resolution 4097 -q").code, 2);
+}
+
+// The CLI re-executes itself once with glibc's malloc tunables (every test above runs through
+// that), unless the user set GLIBC_TUNABLES, even to nothing, or preloads something.
+TEST(Cli, MallocTunablesAreAskedForOnlyWhenNothingElseIsSet) {
+  using blobtex::detail::kMallocTunables;
+  using blobtex::detail::malloc_tunables_wanted;
+  EXPECT_EQ(malloc_tunables_wanted(nullptr, nullptr), kMallocTunables);
+  EXPECT_EQ(malloc_tunables_wanted(nullptr, ""), kMallocTunables);
+  EXPECT_EQ(malloc_tunables_wanted("", nullptr), "");
+  EXPECT_EQ(malloc_tunables_wanted("glibc.malloc.check=3", nullptr), "");
+  EXPECT_EQ(malloc_tunables_wanted(nullptr, "/usr/libexec/valgrind/vgpreload_core-amd64-linux.so"), "");
+  EXPECT_NE(std::string(kMallocTunables).find("glibc.malloc.hugetlb=1"), std::string::npos);
+  // Either way the command runs: with the user's own tunables and no re-execution as well.
+  const blobtex::Scene demo = blobtex::load_scene(fs::path(BLOBTEX_SOURCE_DIR) / "scenes/demo.json");
+  const fs::path out = scratch() / "tunables.png";
+  for (const char* prefix : {"", "GLIBC_TUNABLES=glibc.malloc.check=0 "}) {
+    fs::remove(out);
+    const CliRun r = run("render " + demo.file.string() + " -o " + out.string() + " --width 64 --height 48 --quiet", prefix);
+    EXPECT_EQ(r.code, 0) << prefix << r.err;
+    EXPECT_TRUE(fs::exists(out)) << prefix;
+  }
 }

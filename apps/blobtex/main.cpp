@@ -2,6 +2,7 @@
 #include "commands.hpp"
 
 #include "blobtex/common.hpp"
+#include "common/malloc_tuning.hpp"
 #include "blobtex/scene.hpp"
 
 #include <CLI/CLI.hpp>
@@ -59,6 +60,8 @@ void add_y_up(CLI::App* sub, Options& o) {
 }  // namespace
 
 int main(int argc, char** argv) {
+  // Huge pages and reused blocks for malloc: 10–20% off a fresh run (docs/performance.md).
+  blobtex::detail::reexec_with_malloc_tunables(argv);
   CLI::App app{"blobtex: 2D textures on composite, animated implicit surfaces (particle method)"};
   app.require_subcommand(1);
   Options o;
