@@ -7,6 +7,7 @@
 #include <tbb/global_control.h>
 
 #include <cmath>
+#include <random>
 #include <numbers>
 
 using namespace blobtex;
@@ -120,6 +121,42 @@ RasterInput textured(const TriangleMesh& mesh, const Texture& tex) {
 }
 
 }  // namespace
+
+// The tile shader's batch (its specular power vectorized) against shade() sample by sample:
+// two lights, samples lit, unlit and exactly at the highlight's edge, shininess from 0 to 1e4.
+TEST(RenderShading, SamplesInABatchShadeAsOneByOne) {
+  std::mt19937 rng(7);
+  std::uniform_real_distribution<double> u(-1, 1);
+  const auto unit = [&] { return Vec3(u(rng), u(rng), u(rng)).normalized(); };
+  std::vector<Light> lights(2);
+  lights[1].direction = Vec3(1, 0.5, 0.2);
+  lights[1].color = Color(1, 0.8f, 0.6f);
+  const std::vector<ShadingLight> prepared = shading_lights(lights);
+  std::vector<ShadingSample> samples(500);
+  for (ShadingSample& s : samples) {
+    s.albedo = Color(float(0.5 + 0.5 * u(rng)), float(0.5 + 0.5 * u(rng)), float(0.5 + 0.5 * u(rng)));
+    s.normal = unit();
+    s.to_eye = unit();
+  }
+  samples[0].normal = prepared[0].to_light, samples[0].to_eye = prepared[0].to_light;  // cos_h = 1
+  samples[1].normal = Vec3(0, 0, 1), samples[1].to_eye = Vec3(0, 0, -1);               // half ⟂ normal
+  for (double shininess : {0.0, 1.0, 32.0, 40.0, 1e4}) {
+    ImageSettings im;
+    im.specular = 0.5;
+    im.shininess = shininess;
+    std::vector<Color> batch(samples.size());
+    shade_samples(samples, prepared, im, batch);
+    double worst = 0;
+    int lit = 0;
+    for (size_t k = 0; k < samples.size(); ++k) {
+      const Color one = shade(samples[k].albedo, samples[k].normal, samples[k].to_eye, prepared, im);
+      worst = std::max(worst, double((batch[k] - one).cwiseAbs().maxCoeff()));
+      lit += one.maxCoeff() > 0.2f * float(samples[k].albedo.maxCoeff()) + 1e-3f;
+    }
+    EXPECT_LE(worst, 2e-7) << "shininess " << shininess;  // a float ulp or so at 1
+    EXPECT_GT(lit, 100) << shininess;                      // the lights reach most samples
+  }
+}
 
 TEST(RenderCamera, AxisPointAtCentreAndFovTopEdgeAtRowZero) {
   Camera cam;

@@ -74,6 +74,16 @@ std::vector<ShadingLight> shading_lights(std::span<const Light> lights);
 // shade() on prepared lights: the same bits.
 Color shade(const Color& albedo, const Vec3& normal, const Vec3& to_eye, std::span<const ShadingLight> lights,
             const ImageSettings& image, std::span<const float> visibility = {});
+// One sample for shade_samples: what shade() takes of it.
+struct ShadingSample {
+  Color albedo = Color::Zero();
+  Vec3 normal = Vec3::UnitZ(), to_eye = Vec3::UnitZ();
+};
+// shade() of every sample, all lit (no visibility), into out[0 … samples.size()): the same but
+// for the specular power, taken eight samples to a vector as exp(shininess · log cos) (within
+// ~1e-14 of std::pow, which was 13% of a Figure 10 frame).
+void shade_samples(std::span<const ShadingSample> samples, std::span<const ShadingLight> lights,
+                   const ImageSettings& image, std::span<Color> out);
 
 // Per-triangle (u,v) fix-up for periodic u (sphere, cylinder, torus supports):
 // - seam: when the u's span more than 0.5, whole turns are added to some of them so that the

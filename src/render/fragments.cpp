@@ -42,8 +42,8 @@ Color albedo(const Frame& f, const Tile& tile, const ScreenTriangle& s, const do
   return total == 1 ? Color(sum.cast<float>()) : Color((sum / total).cast<float>());  // x / 1 = x
 }
 
-// Sample (sx, sy) of the tile, which lies in triangle s.
-Color fragment(const Frame& f, const Tile& tile, const ScreenTriangle& s, int sx, int sy, double* attr) {
+// Sample (sx, sy) of the tile, which lies in triangle s, as shading takes it.
+ShadingSample fragment(const Frame& f, const Tile& tile, const ScreenTriangle& s, int sx, int sy, double* attr) {
   const double px = tile.sample_x(sx), py = tile.sample_y(sy);
   double l[3];
   for (int k = 0; k < 3; ++k) l[k] = s.a[k] * px + s.b[k] * py + s.c[k];
@@ -59,7 +59,7 @@ Color fragment(const Frame& f, const Tile& tile, const ScreenTriangle& s, int sx
     if (len > 0 && std::isfinite(len)) normal = n / len;
   }
   const Vec3 to_eye = -f.view.ray_direction(tile.plane_xs[size_t(sx)], tile.plane_ys[size_t(sy)]);
-  return shade(albedo(f, tile, s, A, attr, inv_q), normal, to_eye, f.shading, f.image);
+  return {albedo(f, tile, s, A, attr, inv_q), normal, to_eye};
 }
 
 }  // namespace
@@ -71,6 +71,9 @@ long long shade_tile(const Frame& f, Tile& tile) {
   tile.plane_ys.resize(size_t(tile.sh));
   for (int sx = 0; sx < tile.sw; ++sx) tile.plane_xs[size_t(sx)] = f.view.plane_x(tile.sample_x(sx));
   for (int sy = 0; sy < tile.sh; ++sy) tile.plane_ys[size_t(sy)] = f.view.plane_y(tile.sample_y(sy));
+  // The visible samples' inputs first, then their lighting in one call (its power vectorized).
+  tile.shading.clear();
+  tile.shaded_at.clear();
   for (int sy = 0; sy < tile.sh; ++sy) {
     for (int sx = 0; sx < tile.sw; ++sx) {
       const int at = sy * tile.sw + sx;
@@ -79,10 +82,14 @@ long long shade_tile(const Frame& f, Tile& tile) {
         tile.color[at] = f.image.background;
         continue;
       }
-      tile.color[at] = fragment(f, tile, tile.triangles[size_t(id)], sx, sy, attr.data());
+      tile.shading.push_back(fragment(f, tile, tile.triangles[size_t(id)], sx, sy, attr.data()));
+      tile.shaded_at.push_back(at);
       ++shaded;
     }
   }
+  tile.shaded.resize(tile.shading.size());
+  shade_samples(tile.shading, f.shading, f.image, tile.shaded);
+  for (size_t k = 0; k < tile.shaded_at.size(); ++k) tile.color[size_t(tile.shaded_at[k])] = tile.shaded[k];
   return shaded;
 }
 

@@ -83,6 +83,9 @@ struct Tile {
   std::vector<double> scratch;   // clipping work space
   std::vector<double> xs, ys;    // the samples' pixel coordinates (a division each, made once)
   std::vector<double> plane_xs, plane_ys;  // View::plane_x / plane_y of the samples (shading)
+  std::vector<ShadingSample> shading;      // the visible samples' shading inputs (shade_tile)
+  std::vector<int> shaded_at;              // their indices in color
+  std::vector<Color> shaded;               // their colors
   bool cleared = false;          // depth and id are +inf and −1 throughout (resolve() did it)
 
   void reset(const Rect& r, int grid_side);

@@ -1,4 +1,9 @@
 // Surface shading and the per-triangle (u,v) seam / pole fix-up.
+// GCC 12.2 warns of its own _mm512_undefined_pd in Eigen's 8-wide pow (PR 105593, as in
+// lanes.cpp); the warning belongs to Eigen's functions, so the pragma comes before its headers.
+#pragma GCC diagnostic push
+#pragma GCC diagnostic ignored "-Wuninitialized"
+#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
 #include "blobtex/render.hpp"
 
 #include <algorithm>
@@ -42,6 +47,42 @@ Color shade(const Color& albedo, const Vec3& normal, const Vec3& to_eye, std::sp
 Color shade(const Color& albedo, const Vec3& normal, const Vec3& to_eye, std::span<const Light> lights,
             const ImageSettings& image, std::span<const float> visibility) {
   return shade(albedo, normal, to_eye, shading_lights(lights), image, visibility);
+}
+
+void shade_samples(std::span<const ShadingSample> samples, std::span<const ShadingLight> lights,
+                   const ImageSettings& image, std::span<Color> out) {
+  const Eigen::Index n = Eigen::Index(samples.size());
+  thread_local Eigen::ArrayXd cos_h, power;
+  thread_local Eigen::Array3Xd diffuse, highlight;
+  diffuse.setConstant(3, n, image.ambient);
+  highlight.setZero(3, n);
+  cos_h.resize(n);
+  for (const ShadingLight& light : lights) {
+    if (!light.lit) continue;
+    const Vec3 radiance = light.intensity * 1.0 * light.color;  // as shade(): visibility 1
+    const bool specular = image.specular > 0;
+    for (Eigen::Index k = 0; k < n; ++k) {
+      const ShadingSample& s = samples[size_t(k)];
+      const double cos_in = s.normal.dot(light.to_light);
+      if (cos_in <= 0) {
+        cos_h[k] = -1;  // unlit: no term
+        continue;
+      }
+      diffuse.col(k) += (cos_in * radiance).array();
+      if (specular) cos_h[k] = std::max(0.0, s.normal.dot((light.to_light + s.to_eye).normalized()));
+    }
+    if (!specular) continue;
+    // exp(s · log c): Eigen's own pow is an exact double-double one, as dear as std::pow. Within
+    // ~|s log c| ulps of it, far below an 8-bit channel's step; log 0 = −inf gives 0, as pow(0, s > 0).
+    if (image.shininess == 0) power.setOnes(n);  // pow(c, 0) = 1, even for c = 0
+    else power = (image.shininess * cos_h.max(0.0).log()).exp();
+    for (Eigen::Index k = 0; k < n; ++k)
+      if (cos_h[k] >= 0) highlight.col(k) += (image.specular * power[k] * radiance).array();
+  }
+  for (Eigen::Index k = 0; k < n; ++k) {
+    const Vec3 c = samples[size_t(k)].albedo.cast<double>().cwiseProduct(diffuse.col(k).matrix()) + highlight.col(k).matrix();
+    out[size_t(k)] = c.cwiseMax(0.0).cwiseMin(1.0).cast<float>();
+  }
 }
 
 namespace {
@@ -88,3 +129,5 @@ void unwrap_triangle_uv(std::array<Vec2, 3>& uv, bool poles, bool periodic_v) {
 }
 
 }  // namespace blobtex
+
+#pragma GCC diagnostic pop
