@@ -7,8 +7,8 @@
 #include <tbb/global_control.h>
 
 #include <cmath>
-#include <random>
 #include <numbers>
+#include <random>
 
 using namespace blobtex;
 

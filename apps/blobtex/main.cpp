@@ -2,8 +2,8 @@
 #include "commands.hpp"
 
 #include "blobtex/common.hpp"
-#include "common/malloc_tuning.hpp"
 #include "blobtex/scene.hpp"
+#include "common/malloc_tuning.hpp"
 
 #include <CLI/CLI.hpp>
 

@@ -1,5 +1,5 @@
-// Private: the command line's own process settings for glibc's malloc (performance.md, "A fresh
-// process's page faults").
+// Private: the command line's own settings for glibc's malloc (docs/performance.md, "A fresh
+// process: malloc and page faults").
 #pragma once
 
 #include <string>

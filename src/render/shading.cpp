@@ -57,10 +57,10 @@ void shade_samples(std::span<const ShadingSample> samples, std::span<const Shadi
   diffuse.setConstant(3, n, image.ambient);
   highlight.setZero(3, n);
   cos_h.resize(n);
+  const bool specular = image.specular > 0;
   for (const ShadingLight& light : lights) {
     if (!light.lit) continue;
     const Vec3 radiance = light.intensity * 1.0 * light.color;  // as shade(): visibility 1
-    const bool specular = image.specular > 0;
     for (Eigen::Index k = 0; k < n; ++k) {
       const ShadingSample& s = samples[size_t(k)];
       const double cos_in = s.normal.dot(light.to_light);
