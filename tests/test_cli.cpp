@@ -219,7 +219,7 @@ TEST(Cli, RunningOutOfMemoryWhileMeshingExitsOne) {
   const fs::path out = scratch() / "oom.obj";
   const CliRun r = run("export " + scene.string() + " -o " + out.string(), "ulimit -v 1000000; ");
   EXPECT_EQ(r.code, 1) << r.err;
-  EXPECT_EQ(r.err, "blobtex: out of memory\n");
+  EXPECT_EQ(r.err, "blobtex: out of memory; a lower --resolution (mesh.resolution), a smaller image or --atlas needs less\n");
   EXPECT_FALSE(fs::exists(out));
 }
 

@@ -173,7 +173,8 @@ int main(int argc, char** argv) {
     std::cerr << "blobtex: cancelled\n";
     return 1;
   } catch (const std::bad_alloc&) {
-    std::cerr << "blobtex: out of memory\n";
+    // Memory grows with the mesh (resolution²) and the images: say which knobs bring it down.
+    std::cerr << "blobtex: out of memory; a lower --resolution (mesh.resolution), a smaller image or --atlas needs less\n";
     return 1;
   } catch (const std::exception& e) {
     std::cerr << "blobtex: " << e.what() << "\n";
