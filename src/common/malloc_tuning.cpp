@@ -3,6 +3,7 @@
 #include <cstdlib>
 
 #if defined(__linux__) && defined(__GLIBC__)
+#include <climits>
 #include <unistd.h>
 #endif
 
@@ -20,10 +21,16 @@ void reexec_with_malloc_tunables(char** argv) {
   if (argv == nullptr || argv[0] == nullptr) return;
   const std::string tunables = malloc_tunables_wanted(std::getenv("GLIBC_TUNABLES"), std::getenv("LD_PRELOAD"));
   if (tunables.empty()) return;
+  // The binary's own path, not /proc/self/exe itself: the process is named after the file it
+  // executes, and would show as "exe" in ps and top (and escape `pkill blobtex`).
+  char self[PATH_MAX];
+  const ssize_t length = readlink("/proc/self/exe", self, sizeof self - 1);
+  if (length <= 0) return;
+  self[length] = '\0';
   // Set before the exec, so that the new image finds it and does not re-execute again.
   if (setenv("GLIBC_TUNABLES", tunables.c_str(), 1) != 0) return;
-  execv("/proc/self/exe", argv);
-  unsetenv("GLIBC_TUNABLES");  // exec failed: run on as we are, and leave children as they were
+  execv(self, argv);
+  unsetenv("GLIBC_TUNABLES");  // exec failed (the file gone, say): run on as we are, children as they were
 #else
   (void)argv;
 #endif

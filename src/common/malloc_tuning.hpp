@@ -17,9 +17,9 @@ inline constexpr const char* kMallocTunables = "glibc.malloc.hugetlb=1:glibc.mal
 std::string malloc_tunables_wanted(const char* glibc_tunables, const char* ld_preload);
 
 // glibc reads GLIBC_TUNABLES only when a program starts. If malloc_tunables_wanted asks for them,
-// sets the variable and re-executes this program (/proc/self/exe) with the same arguments; returns
-// only when it did not (another C library, a sanitizer build, no /proc, or exec failed). Call it
-// first thing in main, before any thread exists.
+// sets the variable and re-executes this program (the file /proc/self/exe names) with the same
+// arguments; returns only when it did not (another C library, a sanitizer build, no /proc, or exec
+// failed). Call it first thing in main, before any thread exists.
 void reexec_with_malloc_tunables(char** argv);
 
 }  // namespace blobtex::detail
