@@ -830,6 +830,33 @@ TEST(Cli, MallocTunablesAreAskedForOnlyWhenNothingElseIsSet) {
   EXPECT_EQ(malloc_tunables_wanted("glibc.malloc.check=3", nullptr), "");
   EXPECT_EQ(malloc_tunables_wanted(nullptr, "/usr/libexec/valgrind/vgpreload_core-amd64-linux.so"), "");
   EXPECT_NE(std::string(kMallocTunables).find("glibc.malloc.hugetlb=1"), std::string::npos);
+  // What the running command is: a stand-in ffmpeg on PATH reports its parent's name (the
+  // re-executed process must still be "blobtex" in ps, top and pkill) and the variable it got.
+  const fs::path bin = scratch() / "fake-bin", seen = scratch() / "seen.txt";
+  fs::create_directories(bin);
+  std::ofstream(bin / "ffmpeg") << "#!/bin/sh\necho \"$(cat /proc/$PPID/comm) ${GLIBC_TUNABLES-unset}\" > " << seen.string()
+                                << "\nexit 1\n";
+  fs::permissions(bin / "ffmpeg", fs::perms::owner_all);
+  const fs::path scene = moving_scene("tunables.json");
+  const auto ffmpeg_saw = [&](const std::string& prefix) {
+    fs::remove(seen);
+    const CliRun r = run("animate " + scene.string() + " -o " + (scratch() / "tunables").string() +
+                             " --frames 0:1 --video " + (scratch() / "tunables.mp4").string() + " -q",
+                         "PATH=" + bin.string() + ":$PATH " + prefix);
+    EXPECT_EQ(r.code, 1) << r.err;  // the stand-in fails the video
+    std::ifstream in(seen);
+    std::string line;
+    std::getline(in, line);
+    return line;
+  };
+  if (fs::exists("/proc/self/comm")) {
+#if defined(__SANITIZE_ADDRESS__) || defined(__SANITIZE_THREAD__)
+    EXPECT_EQ(ffmpeg_saw(""), "blobtex unset");  // a sanitizer's allocator: no re-execution
+#else
+    EXPECT_EQ(ffmpeg_saw(""), std::string("blobtex ") + kMallocTunables);
+#endif
+    EXPECT_EQ(ffmpeg_saw("GLIBC_TUNABLES=glibc.malloc.check=0 "), "blobtex glibc.malloc.check=0");
+  }
   // Either way the command runs: with the user's own tunables and no re-execution as well.
   const blobtex::Scene demo = blobtex::load_scene(fs::path(BLOBTEX_SOURCE_DIR) / "scenes/demo.json");
   const fs::path out = scratch() / "tunables.png";
