@@ -33,6 +33,7 @@ struct CompiledPrimitive {
   // s = d²/R(t)² of the nearest piece, no square root.
   bool wyvill_segment = false, wyvill_polyline = false;
   bool diagonal = false;         // L is diagonal: the local coordinates separate per axis
+  bool unit_linear = false;      // L is exactly the identity: p = x + l (a translated primitive)
   double weight = 1;
   double r2 = 1, inv_r2 = 1, two_inv_r2 = 2;
   double minus_b = -3;           // −blobbiness, blinn's exponent factor

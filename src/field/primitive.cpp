@@ -196,6 +196,7 @@ CompiledPrimitive compile_primitive(const Node& node, const Affine& to_world, do
   c.minus_b = -c.blobbiness;
   const Mat3& L = c.to_local_linear;
   c.diagonal = L(0, 1) == 0 && L(0, 2) == 0 && L(1, 0) == 0 && L(1, 2) == 0 && L(2, 0) == 0 && L(2, 1) == 0;
+  c.unit_linear = c.diagonal && L(0, 0) == 1 && L(1, 1) == 1 && L(2, 2) == 1;
   // ‖L‖₂, its largest singular value (of a diagonal L, its largest |entry|), padded for rounding.
   c.local_stretch = (c.diagonal ? L.diagonal().cwiseAbs().maxCoeff() : Eigen::JacobiSVD<Mat3>(L).singularValues()(0)) * (1 + 1e-9);
   c.r2 = c.r * c.r;
