@@ -5,12 +5,16 @@
 #include "common/hash.hpp"
 #include "common/text.hpp"
 
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_reduce.h>
+
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
 #include <numbers>
 #include <optional>
 #include <sstream>
+#include <utility>
 
 namespace blobtex {
 
@@ -30,16 +34,24 @@ std::string empty_surface(const Scene& scene, double time, bool within_bounds) {
 // False when every directed edge a → b has a twin b → a, as on a closed, consistently oriented
 // mesh: then the sums of a non-symmetric hash over the edges both ways agree. One pass with no
 // memory (~1 ns an edge), so that measure()'s edge count (~20 ms at 256 cells) runs only for a
-// mesh that may be open.
+// mesh that may be open. On both cores: sums modulo 2^64 do not depend on the split (3 ms of a
+// 256³ export of bench_blobs_64 ran on one core while the other waited).
 bool maybe_open(const TriangleMesh& m) {
-  std::uint64_t forward = 0, backward = 0;
-  for (const Eigen::Vector3i& t : m.triangles)
-    for (int k = 0; k < 3; ++k) {
-      const auto a = static_cast<std::uint32_t>(t[k]), b = static_cast<std::uint32_t>(t[(k + 1) % 3]);
-      forward += detail::mix64((std::uint64_t(a) << 32) | b);
-      backward += detail::mix64((std::uint64_t(b) << 32) | a);
-    }
-  return forward != backward;
+  using Sums = std::pair<std::uint64_t, std::uint64_t>;  // forward, backward
+  const Sums sums = tbb::parallel_reduce(
+      tbb::blocked_range<std::size_t>(0, m.triangles.size(), 1 << 14), Sums{0, 0},
+      [&](const tbb::blocked_range<std::size_t>& r, Sums s) {
+        for (std::size_t i = r.begin(); i != r.end(); ++i)
+          for (int k = 0; k < 3; ++k) {
+            const Eigen::Vector3i& t = m.triangles[i];
+            const auto a = static_cast<std::uint32_t>(t[k]), b = static_cast<std::uint32_t>(t[(k + 1) % 3]);
+            s.first += detail::mix64((std::uint64_t(a) << 32) | b);
+            s.second += detail::mix64((std::uint64_t(b) << 32) | a);
+          }
+        return s;
+      },
+      [](Sums x, const Sums& y) { return Sums{x.first + y.first, x.second + y.second}; });
+  return sums.first != sums.second;
 }
 
 // A support and a texture that is put on it, with where the support is written.
