@@ -197,6 +197,7 @@ BENCHMARK_CAPTURE(nested, crease_choices, 2);
 
 const std::string kBlobs = BLOBTEX_SOURCE_DIR "/../shared/bench/bench_blobs_64.json";
 const std::string kDemo = BLOBTEX_SOURCE_DIR "/scenes/demo.json";
+const std::string kSegments = BLOBTEX_SOURCE_DIR "/bench/bench_segments_64.json";
 
 #define FIELD_BENCH(fn, name, ...) BENCHMARK_CAPTURE(fn, name, __VA_ARGS__)->Unit(benchmark::kMillisecond)
 
@@ -221,6 +222,13 @@ FIELD_BENCH(value_scalar, demo/clustered, kDemo, true, true);
 FIELD_BENCH(value_batch, demo/clustered, kDemo, true, true);
 FIELD_BENCH(sample_batch, demo/clustered, kDemo, true, true);
 FIELD_BENCH(lattice, demo, kDemo, true);
+FIELD_BENCH(value_scalar, segments_64/indexed/scattered, kSegments, true, false);
+FIELD_BENCH(value_batch, segments_64/indexed/scattered, kSegments, true, false);
+FIELD_BENCH(sample_scalar, segments_64/indexed/scattered, kSegments, true, false);
+FIELD_BENCH(sample_batch, segments_64/indexed/scattered, kSegments, true, false);
+FIELD_BENCH(value_batch, segments_64/indexed/clustered, kSegments, true, true);
+FIELD_BENCH(sample_batch, segments_64/indexed/clustered, kSegments, true, true);
+FIELD_BENCH(lattice, segments_64/indexed, kSegments, true);
 
 }  // namespace
 

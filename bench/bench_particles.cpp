@@ -50,6 +50,7 @@ Prepared& prepared(const std::string& path, int resolution) {
 const std::string kDemo = BLOBTEX_SOURCE_DIR "/scenes/demo.json";
 const std::string kBlobs64 = BLOBTEX_SOURCE_DIR "/../shared/bench/bench_blobs_64.json";
 const std::string kBlobs256 = BLOBTEX_SOURCE_DIR "/../shared/bench/bench_blobs_256.json";
+const std::string kSegments64 = BLOBTEX_SOURCE_DIR "/bench/bench_segments_64.json";  // a skeletal model
 
 void trace(benchmark::State& state, const std::string& path, int resolution, MotionModel motion, Integrator integrator) {
   Prepared& p = prepared(path, resolution);
@@ -85,6 +86,9 @@ void register_traces() {
             ->Unit(benchmark::kMillisecond)
             ->Iterations(2)
             ->UseRealTime();
+  benchmark::RegisterBenchmark("trace/segments64/kinematic/rk45", [](benchmark::State& s) {
+    trace(s, kSegments64, 128, MotionModel::kinematic, Integrator::rk45);
+  })->Unit(benchmark::kMillisecond)->Iterations(2)->UseRealTime();
 }
 
 // The tracer against the field that drives it (issue 7): particles in lockstep batches of 64
@@ -179,7 +183,8 @@ void tracer(benchmark::State& state, const std::string& path, bool batched, int 
 }
 
 void register_tracers() {
-  for (const auto& [scene_name, path] : {std::pair{"demo", kDemo}, std::pair{"blobs64", kBlobs64}, std::pair{"blobs256", kBlobs256}})
+  for (const auto& [scene_name, path] : {std::pair{"demo", kDemo}, std::pair{"blobs64", kBlobs64}, std::pair{"blobs256", kBlobs256},
+                                  std::pair{"segments64", kSegments64}})
     for (bool batched : {true, false})
       for (int threads : {1, 2})
         benchmark::RegisterBenchmark((std::string("tracer/") + scene_name + (batched ? "/batch" : "/scalar") +

@@ -474,6 +474,40 @@ TEST(FastPaths, FlatUntilIsSoundAndTheSameForFlatAndTreeForms) {
   EXPECT_EQ(lone.flat_until(Vec3(0.2, 0, 0), Vec3(3, 0, 0), 0), 0.0);              // own primitive, inside
 }
 
+// A segment's and a polyline's flat space ends at their capsules (radius the larger end
+// radius), not at their boxes: a line past a box corner stays flat until it meets one.
+TEST(FastPaths, FlatUntilEndsAtASegmentsCapsule) {
+  const Field segment(primitive(SegmentSkeleton{Vec3(0, 0, 0), Vec3(1, 0, 0), 0.5, 0.5}), 0.5);
+  // Beside the side, 0.3 off the axis: the capsule at z = ±0.4, the box at ±0.5.
+  EXPECT_NEAR(segment.flat_until(Vec3(0.5, 0.3, 3), Vec3(0.5, 0.3, -3)), 2.6 / 6, 1e-9);
+  // Beyond the end b, 0.3 past it: its ball at z = ±0.4.
+  EXPECT_NEAR(segment.flat_until(Vec3(1.3, 0, 3), Vec3(1.3, 0, -3)), 2.6 / 6, 1e-9);
+  // Through the box's corner region only, and from inside.
+  EXPECT_EQ(segment.flat_until(Vec3(1.45, 0.45, 3), Vec3(1.45, 0.45, -3)), 1.0);
+  EXPECT_EQ(segment.flat_until(Vec3(0.5, 0.1, 0), Vec3(0.5, 3, 0)), 0.0);
+  // Tapered: the larger radius bounds it (0.5 here, at a).
+  const Field taper(primitive(SegmentSkeleton{Vec3(0, 0, 0), Vec3(1, 0, 0), 0.5, 0.2}), 0.5);
+  EXPECT_NEAR(taper.flat_until(Vec3(0.5, 0.3, 3), Vec3(0.5, 0.3, -3)), 2.6 / 6, 1e-9);
+  // A polyline: the union of its pieces' capsules, here the second piece's (along y from (1, 0, 0)).
+  const Field bent(primitive(PolylineSkeleton{{Vec3(0, 0, 0), Vec3(1, 0, 0), Vec3(1, 1, 0)}, {0.4, 0.4, 0.4}}), 0.5);
+  EXPECT_NEAR(bent.flat_until(Vec3(1.3, 0.7, 3), Vec3(1.3, 0.7, -3)), (3 - std::sqrt(0.16 - 0.09)) / 6, 1e-9);
+  // Translated and scaled primitives: the same in their own frames.
+  Node moved = primitive(SegmentSkeleton{Vec3(0, 0, 0), Vec3(1, 0, 0), 0.5, 0.5});
+  moved.transform.fixed.translate = Vec3(2, 0, 0);
+  moved.transform.fixed.scale = Vec3(1, 2, 1);  // radius 1 along y
+  EXPECT_NEAR(Field(moved, 0.5).flat_until(Vec3(2.5, 0.6, 3), Vec3(2.5, 0.6, -3)), (3 - 0.4) / 6, 1e-9);
+  // In a grid (8 or more primitives) the walk agrees with the tree form.
+  Node many = op(NodeKind::blend, {});
+  for (int i = 0; i < 12; ++i)
+    many.children.push_back(primitive(SegmentSkeleton{Vec3(0.4 * i, 0, 0), Vec3(0.4 * i + 0.3, 0, 0), 0.2, 0.2}));
+  const Field grid(many, 0.5), tree(op(NodeKind::blend, {many}), 0.5);
+  for (double y : {0.1, 0.15, 0.19, 0.21}) {
+    const Vec3 a(-1, y, 0.15), b(6, y, 0.15);
+    EXPECT_EQ(grid.flat_until(a, b), tree.flat_until(a, b)) << y;
+  }
+  EXPECT_NEAR(grid.flat_until(Vec3(0.15, 0.1, 3), Vec3(0.15, 0.1, -3)), (3 - std::sqrt(0.04 - 0.01)) / 6, 1e-9);
+}
+
 TEST(FastPaths, ValueRangeBoundsTheField) {
   Rng r(3);
   for (int scene = 0; scene < 8; ++scene) {

@@ -5,6 +5,8 @@
 #include "field_impl.hpp"
 #include "common/hash.hpp"
 
+#include <Eigen/SVD>
+
 #include <algorithm>
 #include <array>
 #include <bit>
@@ -48,14 +50,54 @@ Aabb Field::Impl::node_bounds(int index) const {
 // At most this many (primitive, cell) entries in a primitive index: 128 MiB of ints.
 constexpr long long kMaxIndexPairs = 1LL << 25;
 
+// A segment's or polyline's support in world space, piece by piece: within `radius` of the
+// piece a + t ab, t in [0, 1]. A local distance is at least L's smallest singular value times
+// the world one, so the world radius is the local one over that value (padded for rounding).
+struct WorldCapsule {
+  Vec3 a, ab;
+  double inv_len2;  // 1/|ab|² (0 for a point)
+  double radius;
+};
+
+static std::vector<std::vector<WorldCapsule>> world_capsules(const std::vector<CompiledPrimitive>& prims) {
+  std::vector<std::vector<WorldCapsule>> out(prims.size());
+  for (std::size_t i = 0; i < prims.size(); ++i) {
+    const CompiledPrimitive& c = prims[i];
+    if (c.segments.empty()) continue;  // points (the separable test) and rings: their boxes
+    const double shrink = c.unit_linear ? 1.0 : Eigen::JacobiSVD<Mat3>(c.to_local_linear).singularValues()(2);
+    if (!(shrink > 0)) continue;
+    const double reach = kernel_reach(c.kernel, c.blobbiness) / shrink * (1 + 1e-6);
+    for (const detail::SkeletonSegment& g : c.segments) {
+      const Vec3 a = c.to_world * g.a, ab = c.to_world * Vec3(g.a + g.ab) - a;
+      const double len2 = ab.squaredNorm();
+      out[i].push_back({a, ab, len2 > 0 ? 1 / len2 : 0.0, std::max(g.r, g.r + g.dr) * reach});
+    }
+  }
+  return out;
+}
+
+// Whether some capsule can reach into the cell around `centre`. Conservative: the centre
+// within a capsule's radius plus the cell's half diagonal.
+static bool meets_capsules(const std::vector<WorldCapsule>& capsules, const Vec3& centre, double half_diagonal) {
+  for (const WorldCapsule& k : capsules) {
+    const Vec3 w = centre - k.a;
+    const double t = std::clamp(w.dot(k.ab) * k.inv_len2, 0.0, 1.0);
+    const double reach = k.radius + half_diagonal;
+    if ((w - t * k.ab).squaredNorm() < reach * reach) return true;
+  }
+  return false;
+}
+
 // A grid over `bounds` listing, per cell, the boxes (by position, ascending) that meet it; about
 // 9 cells per axis per cube root of the count (at most 48). Empty (not built) for fewer than 8
 // boxes. A box may also be left out of cells it meets but where its primitive is exactly zero:
 // `gap2(i, axis, lo, hi)` is a squared distance along one axis from primitive i's support centre
 // to the slab [lo, hi], and the cell is dropped when the three sum to `reach2(i)` or more
-// (separable, so the test is three additions per cell).
+// (separable, so the test is three additions per cell). Box i is also left out of cells its
+// `capsules[i]` cannot reach, if given (meets_capsules).
 template <class Gap2, class Reach2>
-static PrimitiveGrid index_boxes(const std::vector<Aabb>& boxes, const Aabb& bounds, Gap2&& gap2, Reach2&& reach2) {
+static PrimitiveGrid index_boxes(const std::vector<Aabb>& boxes, const Aabb& bounds, Gap2&& gap2, Reach2&& reach2,
+                                 const std::vector<std::vector<WorldCapsule>>* capsules = nullptr) {
   PrimitiveGrid grid;
   const int count = static_cast<int>(boxes.size());
   if (count < 8 || bounds.empty()) return grid;
@@ -69,6 +111,15 @@ static PrimitiveGrid index_boxes(const std::vector<Aabb>& boxes, const Aabb& bou
   const int total = grid.cells.prod();
   // Two passes over the (box, cell) pairs, counting then filling, straight into the CSR arrays.
   std::array<std::vector<double>, 3> gaps;
+  // The cells' centres along each axis, and half their diagonal, padded for the rounding of the
+  // index's point-to-cell mapping: what `near` looks at.
+  std::array<std::vector<double>, 3> centres;
+  Vec3 padded = Vec3::Zero();
+  for (int k = 0; k < 3; ++k) {
+    padded[k] = 1 / grid.inv_cell[k] + 2e-6 / grid.inv_cell[k];
+    for (int c = 0; c < grid.cells[k]; ++c) centres[k].push_back(bounds.min[k] + (c + 0.5) / grid.inv_cell[k]);
+  }
+  const double half_diagonal = 0.5 * padded.norm();
   const auto for_pairs = [&](auto&& f) {
     for (int i = 0; i < count; ++i) {
       const Aabb& b = boxes[i];
@@ -84,12 +135,15 @@ static PrimitiveGrid index_boxes(const std::vector<Aabb>& boxes, const Aabb& bou
           gaps[k][c - lo[k]] = gap2(i, k, bounds.min[k] + c / grid.inv_cell[k] - pad, bounds.min[k] + (c + 1) / grid.inv_cell[k] + pad);
       }
       const double limit = reach2(i);
+      const std::vector<WorldCapsule>* near = capsules && !(*capsules)[i].empty() ? &(*capsules)[i] : nullptr;
       for (int z = lo.z(); z <= hi.z(); ++z)
         for (int y = lo.y(); y <= hi.y(); ++y) {
           const double yz = gaps[2][z - lo.z()] + gaps[1][y - lo.y()];
           if (!(yz < limit)) continue;
           for (int x = lo.x(); x <= hi.x(); ++x)
-            if (yz + gaps[0][x - lo.x()] < limit) f((z * grid.cells.y() + y) * grid.cells.x() + x, i);
+            if (yz + gaps[0][x - lo.x()] < limit &&
+                (!near || meets_capsules(*near, Vec3(centres[0][x], centres[1][y], centres[2][z]), half_diagonal)))
+              f((z * grid.cells.y() + y) * grid.cells.x() + x, i);
         }
     }
   };
@@ -137,9 +191,10 @@ void Field::Impl::build_grid() {
   if (flat_blend) {
     std::vector<Aabb> boxes;
     for (const CompiledPrimitive& p : prims) boxes.push_back(p.world_bounds);
+    const std::vector<std::vector<WorldCapsule>> capsules = world_capsules(prims);
     grid = index_boxes(
         boxes, bounds, [&](int i, int k, double lo, double hi) { return support_gap2(prims[i], k, lo, hi); },
-        [&](int i) { return support_reach2(prims[i]); });
+        [&](int i) { return support_reach2(prims[i]); }, &capsules);
     return;
   }
   // A tree: each blend with many children gets a grid over its children's reach, so that a
@@ -506,113 +561,6 @@ const Affine& Field::primitive_to_world(int i) const { return impl_->prims[i].to
 const Node& Field::primitive_node(int i) const { return *impl_->prims[i].node; }
 Aabb Field::primitive_bounds(int i) const { return impl_->prims[i].world_bounds; }
 Aabb Field::bounds() const { return impl_->bounds; }
-
-namespace {
-
-constexpr double kNone = 2;  // "the segment does not enter": any value past its end, t = 1
-
-// Where the segment a + t(b − a), t in [0, 1], first enters the closed box, or kNone.
-double box_entry(const Aabb& box, const Vec3& a, const Vec3& b) {
-  double lo = 0, hi = 1;
-  return box.clip(a, b - a, lo, hi) ? lo : kNone;
-}
-
-// Squared distance between segments [p0, p1] and [q0, q1] (closest points by clamped
-// parameters; degenerate segments handled as points).
-double segment_distance2(const Vec3& p0, const Vec3& p1, const Vec3& q0, const Vec3& q1) {
-  const Vec3 d1 = p1 - p0, d2 = q1 - q0, r = p0 - q0;
-  const double a = d1.squaredNorm(), e = d2.squaredNorm(), f = d2.dot(r);
-  double s = 0, t = 0;
-  if (a <= 0 && e <= 0) return r.squaredNorm();
-  if (a <= 0) {
-    t = std::clamp(f / e, 0.0, 1.0);
-  } else {
-    const double c = d1.dot(r);
-    if (e <= 0) {
-      s = std::clamp(-c / a, 0.0, 1.0);
-    } else {
-      const double b = d1.dot(d2), denom = a * e - b * b;
-      s = denom > 0 ? std::clamp((b * f - c * e) / denom, 0.0, 1.0) : 0.0;
-      t = (b * s + f) / e;
-      if (t < 0) t = 0, s = std::clamp(-c / a, 0.0, 1.0);
-      else if (t > 1) t = 1, s = std::clamp((b - c) / a, 0.0, 1.0);
-    }
-  }
-  return (p0 + s * d1 - (q0 + t * d2)).squaredNorm();
-}
-
-// Where the segment first enters primitive c's support, or kNone. The support lies in c's box;
-// a point's is also a ball (radius r × kernel reach, local coordinates), whose entry is solved
-// for, and a segment's a capsule, which the segment must come near for the box entry to count.
-// Both are grown by a relative 1e-9, so that rounding cannot let a segment slip past them.
-double support_entry(const CompiledPrimitive& c, const Vec3& a, const Vec3& b) {
-  const double in_box = box_entry(c.world_bounds, a, b);
-  if (in_box == kNone) return in_box;
-  const bool point = c.kind == detail::SkeletonKind::point, segment = c.kind == detail::SkeletonKind::segment;
-  if (!point && !segment) return in_box;
-  const Vec3 pa = c.to_local_linear * a + c.to_local_offset, pb = c.to_local_linear * b + c.to_local_offset;
-  const double R = (point ? c.r : std::max(c.r, c.rb)) * kernel_reach(c.kernel, c.blobbiness);
-  const double r2 = R * R * (1 + 1e-9);
-  if (segment) return segment_distance2(pa, pb, c.a, c.b) <= r2 ? in_box : kNone;
-  const Vec3 w = pa - c.a, ab = pb - pa;
-  const double C = w.squaredNorm() - r2;
-  if (C <= 0) return 0;
-  const double A = ab.squaredNorm(), B = w.dot(ab), disc = B * B - A * C;
-  if (!(A > 0) || disc < 0 || B >= 0) return kNone;  // B ≥ 0: moving away from the centre
-  const double t = (-B - std::sqrt(disc)) / A;
-  return t <= 1 ? std::max(t, in_box) : kNone;
-}
-
-// The first entry below `index`, if before `best`; nodes' reach boxes prune the descent.
-double entry_below(const Field::Impl& f, int index, const Vec3& a, const Vec3& b, double best) {
-  if (box_entry(f.reach[index], a, b) >= best) return best;
-  const CompiledNode& n = f.nodes[index];
-  if (n.kind == NodeKind::primitive) return std::min(best, support_entry(f.prims[n.primitive], a, b));
-  for (int c : n.children) best = entry_below(f, c, a, b, best);
-  return best;
-}
-
-}  // namespace
-
-double Field::flat_until(const Vec3& a, const Vec3& b, int primitive) const {
-  const Impl& f = *impl_;
-  double best = kNone;
-  if (primitive >= 0) {
-    best = support_entry(f.prims[primitive], a, b);
-  } else if (!f.flat_blend || !f.grid.built()) {
-    best = entry_below(f, f.root, a, b, kNone);
-  } else {
-    // Through the grid, a long segment goes in pieces about a cell long, in order, until one
-    // holds an entry: one gather over its whole box would list the primitives of every cell
-    // in that box. An entry lies in the piece it happens in, so the first found is the least.
-    // support_entry is the whole segment's, so each primitive is tested once, in the first
-    // piece whose cells list it (a blob spans several cells: pieces share most primitives).
-    // Those tested early but entered only later have entries past the piece where the walk
-    // stops, so the least entry and the stopping piece are the same as with one test per
-    // piece and primitive.
-    double lo = 0, hi = 1;
-    if (!f.grid.box.clip(a, b - a, lo, hi)) return 1.0;  // no primitive outside the grid's box
-    const Vec3 d = b - a;
-    const double cells = (d.cwiseAbs().cwiseProduct(f.grid.inv_cell)).maxCoeff() * (hi - lo);
-    const int pieces = std::clamp(static_cast<int>(std::ceil(cells)), 1, 1 << 16);
-    const auto at = [&](double t) { return t == 0 ? a : t == 1 ? b : Vec3(a + t * d); };
-    thread_local std::vector<unsigned> tested;  // per primitive: the call that tested it
-    thread_local unsigned call = 0;
-    if (tested.size() != f.prims.size() || ++call == 0) tested.assign(f.prims.size(), 0), call = 1;
-    for (int j = 0; j < pieces; ++j) {
-      const double t0 = lo + (hi - lo) * j / pieces, t1 = j + 1 == pieces ? hi : lo + (hi - lo) * (j + 1) / pieces;
-      Aabb box;
-      box.extend(at(t0)), box.extend(at(t1));
-      f.for_cell_items(box, [&](int i) {
-        if (tested[i] == call) return;
-        tested[i] = call;
-        best = std::min(best, support_entry(f.prims[i], a, b));
-      });
-      if (best <= t1) break;
-    }
-  }
-  return std::min(best, 1.0);
-}
 
 ValueRange Field::value_range(const Aabb& box) const {
   if (box.empty()) return {0, 0};

@@ -1,0 +1,159 @@
+// Flat space: how far a line runs before it enters any primitive's support (Field::flat_until),
+// which lets particles stride through space where the field is exactly zero. Supports are solved
+// for exactly where their shape is simple (a point's ball, a segment's or a polyline's capsules),
+// else taken as the primitive's box. fp-contract=off, as in field.cpp, where this code was
+// written: the same roundings, so the same strides.
+#pragma GCC optimize("fp-contract=off")
+
+#include "field_impl.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <vector>
+
+namespace blobtex {
+
+using detail::CompiledNode;
+using detail::CompiledPrimitive;
+
+namespace {
+
+constexpr double kNone = 2;  // "the segment does not enter": any value past its end, t = 1
+
+// Where the segment a + t(b − a), t in [0, 1], first enters the closed box, or kNone.
+double box_entry(const Aabb& box, const Vec3& a, const Vec3& b) {
+  double lo = 0, hi = 1;
+  return box.clip(a, b - a, lo, hi) ? lo : kNone;
+}
+
+// Squared distance between segments [p0, p1] and [q0, q1] (closest points by clamped
+// parameters; degenerate segments handled as points).
+double segment_distance2(const Vec3& p0, const Vec3& p1, const Vec3& q0, const Vec3& q1) {
+  const Vec3 d1 = p1 - p0, d2 = q1 - q0, r = p0 - q0;
+  const double a = d1.squaredNorm(), e = d2.squaredNorm(), f = d2.dot(r);
+  double s = 0, t = 0;
+  if (a <= 0 && e <= 0) return r.squaredNorm();
+  if (a <= 0) {
+    t = std::clamp(f / e, 0.0, 1.0);
+  } else {
+    const double c = d1.dot(r);
+    if (e <= 0) {
+      s = std::clamp(-c / a, 0.0, 1.0);
+    } else {
+      const double b = d1.dot(d2), denom = a * e - b * b;
+      s = denom > 0 ? std::clamp((b * f - c * e) / denom, 0.0, 1.0) : 0.0;
+      t = (b * s + f) / e;
+      if (t < 0) t = 0, s = std::clamp(-c / a, 0.0, 1.0);
+      else if (t > 1) t = 1, s = std::clamp((b - c) / a, 0.0, 1.0);
+    }
+  }
+  return (p0 + s * d1 - (q0 + t * d2)).squaredNorm();
+}
+
+// Where the line p(t) = pa + t d, t in [0, 1], first comes within distance √r2 of the point s,
+// or kNone.
+double ball_entry(const Vec3& pa, const Vec3& d, const Vec3& s, double r2) {
+  const Vec3 w = pa - s;
+  const double C = w.squaredNorm() - r2;
+  if (C <= 0) return 0;
+  const double A = d.squaredNorm(), B = w.dot(d), disc = B * B - A * C;
+  if (!(A > 0) || disc < 0 || B >= 0) return kNone;  // B ≥ 0: moving away from the centre
+  const double t = (-B - std::sqrt(disc)) / A;
+  return t <= 1 ? t : kNone;
+}
+
+// The same for the capsule of radius √r2 around the segment [s0, s1]: the first of its end
+// balls' entries and its side's (the infinite cylinder's, where it lies between the ends).
+// A line that enters the cylinder beyond an end meets the capsule first in that end's ball.
+double capsule_entry(const Vec3& pa, const Vec3& pb, const Vec3& s0, const Vec3& s1, double r2) {
+  if (segment_distance2(pa, pa, s0, s1) <= r2) return 0;
+  const Vec3 d = pb - pa, axis = s1 - s0, w = pa - s0;
+  double best = std::min(ball_entry(pa, d, s0, r2), ball_entry(pa, d, s1, r2));
+  const double L2 = axis.squaredNorm();
+  if (!(L2 > 0)) return best;
+  // |w + t d|² L2 − ((w + t d)·axis)² = r2 L2, the squared distance from the axis times L2.
+  const double da = d.dot(axis), wa = w.dot(axis);
+  const double A = d.squaredNorm() * L2 - da * da, B = w.dot(d) * L2 - wa * da, C = w.squaredNorm() * L2 - wa * wa - r2 * L2;
+  const double disc = B * B - A * C;
+  if (!(A > 0) || disc < 0) return best;
+  const double t = (-B - std::sqrt(disc)) / A, along = wa + t * da;  // along: the axial coordinate × L2
+  if (t >= 0 && t <= 1 && along >= 0 && along <= L2) best = std::min(best, t);
+  return best;
+}
+
+// Where the segment first enters primitive c's support, or kNone. The support lies in c's box;
+// a point's is also a ball (radius r × kernel reach, local coordinates), a segment's a capsule
+// (radius the larger of its radii × reach) and a polyline's the union of its pieces' capsules:
+// their entries are solved for. They are grown by a relative 1e-9, so that rounding cannot let
+// a segment slip past them.
+double support_entry(const CompiledPrimitive& c, const Vec3& a, const Vec3& b) {
+  const double in_box = box_entry(c.world_bounds, a, b);
+  if (in_box == kNone) return in_box;
+  const bool point = c.kind == detail::SkeletonKind::point;
+  if (!point && c.segments.empty()) return in_box;  // a ring: its box
+  const Vec3 pa = c.to_local_linear * a + c.to_local_offset, pb = c.to_local_linear * b + c.to_local_offset;
+  const double reach = kernel_reach(c.kernel, c.blobbiness);
+  const auto grown2 = [&](double r) { return r * reach * r * reach * (1 + 1e-9); };
+  double entry = kNone;
+  if (point) {
+    entry = ball_entry(pa, pb - pa, c.a, grown2(c.r));
+    if (entry == 0) return 0;
+  } else {
+    for (const detail::SkeletonSegment& g : c.segments)
+      entry = std::min(entry, capsule_entry(pa, pb, g.a, g.a + g.ab, grown2(std::max(g.r, g.r + g.dr))));
+  }
+  return entry == kNone ? kNone : std::max(entry, in_box);
+}
+
+// The first entry below `index`, if before `best`; nodes' reach boxes prune the descent.
+double entry_below(const Field::Impl& f, int index, const Vec3& a, const Vec3& b, double best) {
+  if (box_entry(f.reach[index], a, b) >= best) return best;
+  const CompiledNode& n = f.nodes[index];
+  if (n.kind == NodeKind::primitive) return std::min(best, support_entry(f.prims[n.primitive], a, b));
+  for (int c : n.children) best = entry_below(f, c, a, b, best);
+  return best;
+}
+
+}  // namespace
+
+double Field::flat_until(const Vec3& a, const Vec3& b, int primitive) const {
+  const Impl& f = *impl_;
+  double best = kNone;
+  if (primitive >= 0) {
+    best = support_entry(f.prims[primitive], a, b);
+  } else if (!f.flat_blend || !f.grid.built()) {
+    best = entry_below(f, f.root, a, b, kNone);
+  } else {
+    // Through the grid, a long segment goes in pieces about a cell long, in order, until one
+    // holds an entry: one gather over its whole box would list the primitives of every cell
+    // in that box. An entry lies in the piece it happens in, so the first found is the least.
+    // support_entry is the whole segment's, so each primitive is tested once, in the first
+    // piece whose cells list it (a blob spans several cells: pieces share most primitives).
+    // Those tested early but entered only later have entries past the piece where the walk
+    // stops, so the least entry and the stopping piece are the same as with one test per
+    // piece and primitive.
+    double lo = 0, hi = 1;
+    if (!f.grid.box.clip(a, b - a, lo, hi)) return 1.0;  // no primitive outside the grid's box
+    const Vec3 d = b - a;
+    const double cells = (d.cwiseAbs().cwiseProduct(f.grid.inv_cell)).maxCoeff() * (hi - lo);
+    const int pieces = std::clamp(static_cast<int>(std::ceil(cells)), 1, 1 << 16);
+    const auto at = [&](double t) { return t == 0 ? a : t == 1 ? b : Vec3(a + t * d); };
+    thread_local std::vector<unsigned> tested;  // per primitive: the call that tested it
+    thread_local unsigned call = 0;
+    if (tested.size() != f.prims.size() || ++call == 0) tested.assign(f.prims.size(), 0), call = 1;
+    for (int j = 0; j < pieces; ++j) {
+      const double t0 = lo + (hi - lo) * j / pieces, t1 = j + 1 == pieces ? hi : lo + (hi - lo) * (j + 1) / pieces;
+      Aabb box;
+      box.extend(at(t0)), box.extend(at(t1));
+      f.for_cell_items(box, [&](int i) {
+        if (tested[i] == call) return;
+        tested[i] = call;
+        best = std::min(best, support_entry(f.prims[i], a, b));
+      });
+      if (best <= t1) break;
+    }
+  }
+  return std::min(best, 1.0);
+}
+
+}  // namespace blobtex
