@@ -411,18 +411,25 @@ namespace {
 // outside comes out +0 where the batch path adds ±0, which leaves every sum's bits as they
 // are: a sum that starts at +0 is never −0. Untransformed and translated points (L = I) skip
 // the product L x. Scattered samples on bench_blobs_64: 33.5 → 42.5 M/s (24th session).
-struct PointOffsets {
-  double wx, wy, wz;  // p − a, local
-  std::uint64_t keep; // all ones where x is in c's box (the support is decided by s below)
+struct LocalPoint {
+  double lx, ly, lz;  // L x + l
+  std::uint64_t keep; // all ones where x is in c's box (the support is decided by the kernel's s)
 };
-[[gnu::always_inline]] inline PointOffsets point_offsets(const CompiledPrimitive& c, const Vec3& x) {
+[[gnu::always_inline]] inline LocalPoint local_point(const CompiledPrimitive& c, const Vec3& x) {
   const double px = x.x(), py = x.y(), pz = x.z();
   const std::uint64_t keep = -static_cast<std::uint64_t>(detail::in_box(c.world_bounds, px, py, pz));
   if (c.unit_linear)  // L x is x itself (but for the sign of a zero): the product's terms are left out
-    return {(px + c.to_local_offset.x()) - c.a.x(), (py + c.to_local_offset.y()) - c.a.y(),
-            (pz + c.to_local_offset.z()) - c.a.z(), keep};
-  return {detail::local_coordinate(c, 0, px, py, pz) - c.a.x(), detail::local_coordinate(c, 1, px, py, pz) - c.a.y(),
-          detail::local_coordinate(c, 2, px, py, pz) - c.a.z(), keep};
+    return {px + c.to_local_offset.x(), py + c.to_local_offset.y(), pz + c.to_local_offset.z(), keep};
+  return {detail::local_coordinate(c, 0, px, py, pz), detail::local_coordinate(c, 1, px, py, pz),
+          detail::local_coordinate(c, 2, px, py, pz), keep};
+}
+struct PointOffsets {
+  double wx, wy, wz;  // p − a, local
+  std::uint64_t keep;
+};
+[[gnu::always_inline]] inline PointOffsets point_offsets(const CompiledPrimitive& c, const Vec3& x) {
+  const LocalPoint l = local_point(c, x);
+  return {l.lx - c.a.x(), l.ly - c.a.y(), l.lz - c.a.z(), l.keep};
 }
 [[gnu::always_inline]] inline double masked(double t, std::uint64_t keep) {
   return std::bit_cast<double>(std::bit_cast<std::uint64_t>(t) & keep);
@@ -449,6 +456,31 @@ struct PointOffsets {
   v += masked(p.f, keep), gx += masked(p.gx, keep), gy += masked(p.gy, keep), gz += masked(p.gz, keep);
 }
 
+// The same for a wyvill segment: SegmentKernel's value arithmetic (piece_value)…
+[[gnu::always_inline]] inline double segment_term(const CompiledPrimitive& c, const Vec3& x) {
+  const LocalPoint l = local_point(c, x);
+  const detail::SegmentPoint p = detail::nearest_on(c.segments.front(), l.lx, l.ly, l.lz);
+  const double s = p.d2 / (p.R * p.R);
+  return masked(detail::wyvill_of_s(s) * c.weight, l.keep & mask_of(s < 1));
+}
+
+// … and its sample's (piece_sample), added to the sums.
+[[gnu::always_inline]] inline void add_segment_term(const CompiledPrimitive& c, const Vec3& x, double& v, double& gx,
+                                                    double& gy, double& gz) {
+  const LocalPoint l = local_point(c, x);
+  const detail::SkeletonSegment& g = c.segments.front();
+  const detail::SegmentPoint p = detail::nearest_on(g, l.lx, l.ly, l.lz);
+  const double inv_R2 = 1 / (p.R * p.R);
+  const double s = p.d2 * inv_R2;
+  const double k = detail::wyvill_of_s(s) * c.weight, d = c.weight * detail::wyvill_ds(s) * (2 * inv_R2);
+  const double taper = masked(p.d2 / p.R * g.dr * g.inv_len2, mask_of((p.t_raw > 0) & (p.t_raw < 1)));
+  const double ex = d * std::fma(-taper, g.ab.x(), p.wx), ey = d * std::fma(-taper, g.ab.y(), p.wy);
+  const double ez = d * std::fma(-taper, g.ab.z(), p.wz);
+  const detail::PointSample q = c.unit_linear ? detail::PointSample{k, ex, ey, ez} : detail::world_sample(c, k, ex, ey, ez);
+  const std::uint64_t keep = l.keep & mask_of(s < 1);
+  v += masked(q.f, keep), gx += masked(q.gx, keep), gy += masked(q.gy, keep), gz += masked(q.gz, keep);
+}
+
 }  // namespace
 
 // Flat blends inline the wyvill point kernel (the same arithmetic as CompiledPrimitive's, with
@@ -460,13 +492,11 @@ double Field::value(const Vec3& x) const {
     double sum = 0;
     impl_->for_candidates(x, [&](int i) __attribute__((always_inline)) {
       const CompiledPrimitive& c = impl_->prims[i];
-      if (c.wyvill_point) {
-        sum += point_term(c, x);
+      if (c.wyvill_point || c.wyvill_segment) {
+        sum += c.wyvill_point ? point_term(c, x) : segment_term(c, x);
         return;
       }
-      if (!c.world_bounds.contains(x)) return;
-      sum += c.wyvill_segment ? detail::SegmentKernel<Kernel::wyvill>::value(c, x.x(), x.y(), x.z())
-                              : c.value(x);  // polylines too, out of line
+      if (c.world_bounds.contains(x)) sum += c.value(x);  // polylines too, out of line
     });
     return sum;
   }
@@ -497,6 +527,7 @@ FieldSample Field::sample(const Vec3& x) const {
     impl_->for_candidates(x, [&](int i) __attribute__((always_inline)) {
       const CompiledPrimitive& c = impl_->prims[i];
       if (c.wyvill_point) return add_point_term(c, x, v, gx, gy, gz);
+      if (c.wyvill_segment) return add_segment_term(c, x, v, gx, gy, gz);
       if (c.world_bounds.contains(x)) add_term(c, x, v, gx, gy, gz);
     });
     return {v, Vec3(gx, gy, gz)};
