@@ -210,8 +210,9 @@ namespace {
 // a candidate's support about as often as not (on bench_blobs_64 a tracer's point has 2.7
 // candidates, 2.4 boxes holding it, 1.1 supports), and a branch on that mispredicts. A term
 // outside comes out +0 where the batch path adds ±0, which leaves every sum's bits as they
-// are: a sum that starts at +0 is never −0. Untransformed and translated points (L = I) skip
-// the product L x. Scattered samples on bench_blobs_64: 33.5 → 42.5 M/s (24th session).
+// are: a sum that starts at +0 is never −0. Untransformed and translated primitives (L = I)
+// skip the product L x. Segments and polylines the same way. Scattered samples (24th session):
+// bench_blobs_64 33.5 → 42.5 M/s, bench_segments_64 27.0 → 33.1 M/s.
 struct LocalPoint {
   double lx, ly, lz;  // L x + l
   std::uint64_t keep; // all ones where x is in c's box (the support is decided by the kernel's s)
@@ -257,20 +258,43 @@ struct PointOffsets {
   v += masked(p.f, keep), gx += masked(p.gx, keep), gy += masked(p.gy, keep), gz += masked(p.gz, keep);
 }
 
-// The same for a wyvill segment: SegmentKernel's value arithmetic (piece_value)…
+[[gnu::always_inline]] inline double pick(std::uint64_t mask, double a, double b) {
+  return std::bit_cast<double>((std::bit_cast<std::uint64_t>(a) & mask) | (std::bit_cast<std::uint64_t>(b) & ~mask));
+}
+
+// A wyvill segment's or polyline's piece nearest to the local point (the first of equally near
+// ones, as nearest_piece), and where on it, without a branch.
+struct NearestPiece {
+  detail::SegmentPoint p;
+  const detail::SkeletonSegment* g;
+};
+[[gnu::always_inline]] inline NearestPiece nearest_piece_of(const CompiledPrimitive& c, const LocalPoint& l) {
+  const detail::SkeletonSegment* g = c.segments.data();
+  detail::SegmentPoint best = detail::nearest_on(g[0], l.lx, l.ly, l.lz);
+  std::size_t at = 0;
+  for (std::size_t k = 1; k < c.segments.size(); ++k) {
+    const detail::SegmentPoint q = detail::nearest_on(g[k], l.lx, l.ly, l.lz);
+    const bool nearer = q.d2 < best.d2;
+    const std::uint64_t m = mask_of(nearer);
+    best = {pick(m, q.wx, best.wx), pick(m, q.wy, best.wy), pick(m, q.wz, best.wz),
+            pick(m, q.d2, best.d2), pick(m, q.R, best.R),   pick(m, q.t_raw, best.t_raw)};
+    at = nearer ? k : at;
+  }
+  return {best, g + at};
+}
+
+// The same for a wyvill segment or polyline: piece_value's arithmetic on the nearest piece…
 [[gnu::always_inline]] inline double segment_term(const CompiledPrimitive& c, const Vec3& x) {
   const LocalPoint l = local_point(c, x);
-  const detail::SegmentPoint p = detail::nearest_on(c.segments.front(), l.lx, l.ly, l.lz);
+  const detail::SegmentPoint p = nearest_piece_of(c, l).p;
   const double s = p.d2 / (p.R * p.R);
   return masked(detail::wyvill_of_s(s) * c.weight, l.keep & mask_of(s < 1));
 }
 
-// … and its sample's (piece_sample), added to the sums.
-[[gnu::always_inline]] inline void add_segment_term(const CompiledPrimitive& c, const Vec3& x, double& v, double& gx,
-                                                    double& gy, double& gz) {
-  const LocalPoint l = local_point(c, x);
-  const detail::SkeletonSegment& g = c.segments.front();
-  const detail::SegmentPoint p = detail::nearest_on(g, l.lx, l.ly, l.lz);
+// … and piece_sample's on piece g at p, added to the sums.
+[[gnu::always_inline]] inline void add_piece_term(const CompiledPrimitive& c, const LocalPoint& l,
+                                                  const detail::SegmentPoint& p, const detail::SkeletonSegment& g,
+                                                  double& v, double& gx, double& gy, double& gz) {
   const double inv_R2 = 1 / (p.R * p.R);
   const double s = p.d2 * inv_R2;
   const double k = detail::wyvill_of_s(s) * c.weight, d = c.weight * detail::wyvill_ds(s) * (2 * inv_R2);
@@ -280,6 +304,22 @@ struct PointOffsets {
   const detail::PointSample q = c.unit_linear ? detail::PointSample{k, ex, ey, ez} : detail::world_sample(c, k, ex, ey, ez);
   const std::uint64_t keep = l.keep & mask_of(s < 1);
   v += masked(q.f, keep), gx += masked(q.gx, keep), gy += masked(q.gy, keep), gz += masked(q.gz, keep);
+}
+// A segment's one piece needs no search: through nearest_piece_of, segments sampled 15% slower.
+[[gnu::always_inline]] inline void add_segment_term(const CompiledPrimitive& c, const Vec3& x, double& v, double& gx,
+                                                    double& gy, double& gz) {
+  const LocalPoint l = local_point(c, x);
+  const detail::SkeletonSegment& g = c.segments.front();
+  add_piece_term(c, l, detail::nearest_on(g, l.lx, l.ly, l.lz), g, v, gx, gy, gz);
+}
+// Out of line, its term returned: inlined, or adding to the sums by reference, it made the
+// candidate loop slower for every other primitive (segments' samples 6%, points' 5%).
+[[gnu::noinline]] detail::PointSample polyline_term(const CompiledPrimitive& c, const Vec3& x) {
+  const LocalPoint l = local_point(c, x);
+  const NearestPiece n = nearest_piece_of(c, l);
+  double v = 0, gx = 0, gy = 0, gz = 0;
+  add_piece_term(c, l, n.p, *n.g, v, gx, gy, gz);
+  return {v, gx, gy, gz};
 }
 
 }  // namespace
@@ -293,11 +333,11 @@ double Field::value(const Vec3& x) const {
     double sum = 0;
     impl_->for_candidates(x, [&](int i) __attribute__((always_inline)) {
       const CompiledPrimitive& c = impl_->prims[i];
-      if (c.wyvill_point || c.wyvill_segment) {
+      if (c.wyvill_point || c.wyvill_segment || c.wyvill_polyline) {
         sum += c.wyvill_point ? point_term(c, x) : segment_term(c, x);
         return;
       }
-      if (c.world_bounds.contains(x)) sum += c.value(x);  // polylines too, out of line
+      if (c.world_bounds.contains(x)) sum += c.value(x);  // other kernels and rings, out of line
     });
     return sum;
   }
@@ -329,6 +369,11 @@ FieldSample Field::sample(const Vec3& x) const {
       const CompiledPrimitive& c = impl_->prims[i];
       if (c.wyvill_point) return add_point_term(c, x, v, gx, gy, gz);
       if (c.wyvill_segment) return add_segment_term(c, x, v, gx, gy, gz);
+      if (c.wyvill_polyline) {
+        const detail::PointSample q = polyline_term(c, x);
+        v += q.f, gx += q.gx, gy += q.gy, gz += q.gz;
+        return;
+      }
       if (c.world_bounds.contains(x)) add_term(c, x, v, gx, gy, gz);
     });
     return {v, Vec3(gx, gy, gz)};
