@@ -198,6 +198,7 @@ BENCHMARK_CAPTURE(nested, crease_choices, 2);
 const std::string kBlobs = BLOBTEX_SOURCE_DIR "/../shared/bench/bench_blobs_64.json";
 const std::string kDemo = BLOBTEX_SOURCE_DIR "/scenes/demo.json";
 const std::string kSegments = BLOBTEX_SOURCE_DIR "/bench/bench_segments_64.json";
+const std::string kPolylines = BLOBTEX_SOURCE_DIR "/bench/bench_polylines_64.json";
 
 #define FIELD_BENCH(fn, name, ...) BENCHMARK_CAPTURE(fn, name, __VA_ARGS__)->Unit(benchmark::kMillisecond)
 
@@ -229,6 +230,9 @@ FIELD_BENCH(sample_batch, segments_64/indexed/scattered, kSegments, true, false)
 FIELD_BENCH(value_batch, segments_64/indexed/clustered, kSegments, true, true);
 FIELD_BENCH(sample_batch, segments_64/indexed/clustered, kSegments, true, true);
 FIELD_BENCH(lattice, segments_64/indexed, kSegments, true);
+FIELD_BENCH(value_scalar, polylines_64/indexed/scattered, kPolylines, true, false);
+FIELD_BENCH(sample_scalar, polylines_64/indexed/scattered, kPolylines, true, false);
+FIELD_BENCH(sample_batch, polylines_64/indexed/clustered, kPolylines, true, true);
 
 }  // namespace
 

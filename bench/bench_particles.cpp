@@ -50,7 +50,8 @@ Prepared& prepared(const std::string& path, int resolution) {
 const std::string kDemo = BLOBTEX_SOURCE_DIR "/scenes/demo.json";
 const std::string kBlobs64 = BLOBTEX_SOURCE_DIR "/../shared/bench/bench_blobs_64.json";
 const std::string kBlobs256 = BLOBTEX_SOURCE_DIR "/../shared/bench/bench_blobs_256.json";
-const std::string kSegments64 = BLOBTEX_SOURCE_DIR "/bench/bench_segments_64.json";  // a skeletal model
+const std::string kSegments64 = BLOBTEX_SOURCE_DIR "/bench/bench_segments_64.json";  // skeletal models
+const std::string kPolylines64 = BLOBTEX_SOURCE_DIR "/bench/bench_polylines_64.json";
 
 void trace(benchmark::State& state, const std::string& path, int resolution, MotionModel motion, Integrator integrator) {
   Prepared& p = prepared(path, resolution);
@@ -86,9 +87,10 @@ void register_traces() {
             ->Unit(benchmark::kMillisecond)
             ->Iterations(2)
             ->UseRealTime();
-  benchmark::RegisterBenchmark("trace/segments64/kinematic/rk45", [](benchmark::State& s) {
-    trace(s, kSegments64, 128, MotionModel::kinematic, Integrator::rk45);
-  })->Unit(benchmark::kMillisecond)->Iterations(2)->UseRealTime();
+  for (const auto& [scene_name, path] : {std::pair{"segments64", kSegments64}, std::pair{"polylines64", kPolylines64}})
+    benchmark::RegisterBenchmark((std::string("trace/") + scene_name + "/kinematic/rk45").c_str(), [path = path](benchmark::State& s) {
+      trace(s, path, 128, MotionModel::kinematic, Integrator::rk45);
+    })->Unit(benchmark::kMillisecond)->Iterations(2)->UseRealTime();
 }
 
 // The tracer against the field that drives it (issue 7): particles in lockstep batches of 64
