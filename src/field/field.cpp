@@ -305,7 +305,7 @@ struct NearestPiece {
   const std::uint64_t keep = l.keep & mask_of(s < 1);
   v += masked(q.f, keep), gx += masked(q.gx, keep), gy += masked(q.gy, keep), gz += masked(q.gz, keep);
 }
-// A segment's one piece needs no search: through nearest_piece_of, segments sampled 15% slower.
+// A segment: its one piece, without the search.
 [[gnu::always_inline]] inline void add_segment_term(const CompiledPrimitive& c, const Vec3& x, double& v, double& gx,
                                                     double& gy, double& gz) {
   const LocalPoint l = local_point(c, x);
@@ -324,9 +324,9 @@ struct NearestPiece {
 
 }  // namespace
 
-// Flat blends inline the wyvill point kernel (the same arithmetic as CompiledPrimitive's, with
-// fp-contract off here too, so the same bits): scattered points — rays, particles that have
-// spread apart — come this way one at a time. The candidate lambdas are always_inline: as
+// Flat blends inline the wyvill point and segment kernels (the same arithmetic as
+// CompiledPrimitive's, with fp-contract off here too, so the same bits): scattered points —
+// rays, particles that have spread apart — come this way one at a time. The candidate lambdas are always_inline: as
 // out-of-line calls their sums went through memory.
 double Field::value(const Vec3& x) const {
   if (impl_->flat_blend) {
