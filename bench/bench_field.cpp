@@ -23,7 +23,8 @@ using namespace blobtex;
 struct Loaded {
   Scene scene;
   Node nested;                       // blend{model}: evaluated through the tree, no index
-  std::optional<Field> field, plain;
+  Node rotated;                      // the model turned as a whole: every primitive's L rotates
+  std::optional<Field> field, plain, turned;
   Aabb box;
 };
 
@@ -38,6 +39,9 @@ const Loaded* load(const std::string& file) {
     slot->nested.children.push_back(slot->scene.model);
     slot->field.emplace(slot->scene.model, slot->scene.iso);
     slot->plain.emplace(slot->nested, slot->scene.iso);
+    slot->rotated = slot->scene.model;
+    slot->rotated.transform.fixed.rotation = Eigen::Quaterniond(Eigen::AngleAxisd(0.7, Vec3(1, 2, 3).normalized()));
+    slot->turned.emplace(slot->rotated, slot->scene.iso);
     slot->box = slot->scene.mesh.bounds ? *slot->scene.mesh.bounds : slot->field->bounds();
   }
   return slot.get();
@@ -55,9 +59,12 @@ std::vector<Vec3> points(const Aabb& box, bool clustered, int count = 1 << 16) {
   return out;
 }
 
-const Field* pick(const Loaded* l, bool indexed) { return indexed ? &*l->field : &*l->plain; }
+// Which form of the scene's field: kTree (nested, no index), kIndexed (as loaded), kTurned
+// (indexed, rotated as a whole about the origin).
+enum Form { kTree = 0, kIndexed = 1, kTurned = 2 };
+const Field* pick(const Loaded* l, int form) { return form == kTurned ? &*l->turned : form == kIndexed ? &*l->field : &*l->plain; }
 
-void value_scalar(benchmark::State& state, const std::string& file, bool indexed, bool clustered) {
+void value_scalar(benchmark::State& state, const std::string& file, int indexed, bool clustered) {
   const Loaded* l = load(file);
   if (!l) return state.SkipWithError("missing scene");
   const Field& f = *pick(l, indexed);
@@ -70,7 +77,7 @@ void value_scalar(benchmark::State& state, const std::string& file, bool indexed
   state.counters["evals/s"] = benchmark::Counter(double(pts.size()) * state.iterations(), benchmark::Counter::kIsRate);
 }
 
-void value_batch(benchmark::State& state, const std::string& file, bool indexed, bool clustered) {
+void value_batch(benchmark::State& state, const std::string& file, int indexed, bool clustered) {
   const Loaded* l = load(file);
   if (!l) return state.SkipWithError("missing scene");
   const Field& f = *pick(l, indexed);
@@ -83,7 +90,7 @@ void value_batch(benchmark::State& state, const std::string& file, bool indexed,
   state.counters["evals/s"] = benchmark::Counter(double(pts.size()) * state.iterations(), benchmark::Counter::kIsRate);
 }
 
-void sample_scalar(benchmark::State& state, const std::string& file, bool indexed, bool clustered) {
+void sample_scalar(benchmark::State& state, const std::string& file, int indexed, bool clustered) {
   const Loaded* l = load(file);
   if (!l) return state.SkipWithError("missing scene");
   const Field& f = *pick(l, indexed);
@@ -96,7 +103,7 @@ void sample_scalar(benchmark::State& state, const std::string& file, bool indexe
   state.counters["evals/s"] = benchmark::Counter(double(pts.size()) * state.iterations(), benchmark::Counter::kIsRate);
 }
 
-void sample_batch(benchmark::State& state, const std::string& file, bool indexed, bool clustered) {
+void sample_batch(benchmark::State& state, const std::string& file, int indexed, bool clustered) {
   const Loaded* l = load(file);
   if (!l) return state.SkipWithError("missing scene");
   const Field& f = *pick(l, indexed);
@@ -111,7 +118,7 @@ void sample_batch(benchmark::State& state, const std::string& file, bool indexed
 
 // The polygonizer's access pattern: 17³ lattices over 16-cell blocks of the scene's 255-cell
 // grid, each through a window gathered for its block (gathers included).
-void lattice(benchmark::State& state, const std::string& file, bool indexed) {
+void lattice(benchmark::State& state, const std::string& file, int indexed) {
   const Loaded* l = load(file);
   if (!l) return state.SkipWithError("missing scene");
   const Field& f = *pick(l, indexed);
@@ -141,7 +148,7 @@ void lattice(benchmark::State& state, const std::string& file, bool indexed) {
 }
 
 // value_range over boxes of 4 cells (the polygonizer's sub-blocks), through a block window.
-void range(benchmark::State& state, const std::string& file, bool indexed) {
+void range(benchmark::State& state, const std::string& file, int indexed) {
   const Loaded* l = load(file);
   if (!l) return state.SkipWithError("missing scene");
   const Field& f = *pick(l, indexed);
@@ -230,6 +237,9 @@ FIELD_BENCH(sample_batch, segments_64/indexed/scattered, kSegments, true, false)
 FIELD_BENCH(value_batch, segments_64/indexed/clustered, kSegments, true, true);
 FIELD_BENCH(sample_batch, segments_64/indexed/clustered, kSegments, true, true);
 FIELD_BENCH(lattice, segments_64/indexed, kSegments, true);
+FIELD_BENCH(value_scalar, blobs_64/turned/scattered, kBlobs, kTurned, false);
+FIELD_BENCH(sample_scalar, blobs_64/turned/scattered, kBlobs, kTurned, false);
+FIELD_BENCH(sample_batch, blobs_64/turned/clustered, kBlobs, kTurned, true);
 FIELD_BENCH(value_scalar, polylines_64/indexed/scattered, kPolylines, true, false);
 FIELD_BENCH(sample_scalar, polylines_64/indexed/scattered, kPolylines, true, false);
 FIELD_BENCH(sample_batch, polylines_64/indexed/clustered, kPolylines, true, true);

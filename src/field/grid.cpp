@@ -22,8 +22,9 @@ using detail::CompiledPrimitive;
 constexpr long long kMaxIndexPairs = 1LL << 25;
 
 // A segment's or polyline's support in world space, piece by piece: within `radius` of the
-// piece a + t ab, t in [0, 1]. A local distance is at least L's smallest singular value times
-// the world one, so the world radius is the local one over that value (padded for rounding).
+// piece a + t ab, t in [0, 1]; a rotated or sheared point's, within `radius` of its centre
+// (ab = 0). A local distance is at least L's smallest singular value times the world one, so
+// the world radius is the local one over that value (padded for rounding).
 struct WorldCapsule {
   Vec3 a, ab;
   double inv_len2;  // 1/|ab|² (0 for a point)
@@ -34,10 +35,15 @@ static std::vector<std::vector<WorldCapsule>> world_capsules(const std::vector<C
   std::vector<std::vector<WorldCapsule>> out(prims.size());
   for (std::size_t i = 0; i < prims.size(); ++i) {
     const CompiledPrimitive& c = prims[i];
-    if (c.segments.empty()) continue;  // points (the separable test) and rings: their boxes
+    const bool rotated_point = c.kind == detail::SkeletonKind::point && !c.diagonal;  // a ball around it
+    if (c.segments.empty() && !rotated_point) continue;  // diagonal points: the separable test; rings: boxes
     const double shrink = c.unit_linear ? 1.0 : Eigen::JacobiSVD<Mat3>(c.to_local_linear).singularValues()(2);
     if (!(shrink > 0)) continue;
     const double reach = kernel_reach(c.kernel, c.blobbiness) / shrink * (1 + 1e-6);
+    if (rotated_point) {
+      out[i].push_back({c.to_world * c.a, Vec3::Zero(), 0.0, c.r * reach});
+      continue;
+    }
     for (const detail::SkeletonSegment& g : c.segments) {
       const Vec3 a = c.to_world * g.a, ab = c.to_world * Vec3(g.a + g.ab) - a;
       const double len2 = ab.squaredNorm();
