@@ -255,10 +255,29 @@ TEST(Measure, BoundaryNonManifoldAndComponents) {
   EXPECT_EQ(m.boundary_edges, 6);
   EXPECT_EQ(m.components, 1);
   EXPECT_EQ(m.euler_characteristic, 6 - 7 + 3);
+  EXPECT_EQ(count_boundary_edges(t), 6);
   t.triangles.push_back({5, 5, 5});  // degenerate triangle: no edges, but a component
   EXPECT_EQ(measure(t).components, 2);
+  t.triangles.push_back({2, 2, 4});  // degenerate: its edge 2–4 twice (so not on the boundary), 2–2 none
+  EXPECT_EQ(measure(t).boundary_edges, 6);
+  EXPECT_EQ(measure(t).edges, 8);
+  EXPECT_EQ(count_boundary_edges(t), 6);
   t.triangles.push_back({0, 1, 9});
   EXPECT_THROW(measure(t), std::invalid_argument);
+}
+
+// The boundary count alone agrees with measure()'s on a big mesh, whose edges are sorted in
+// parallel: a sphere cut open by bounds through its middle.
+TEST(Measure, BoundaryCountOfAnOpenSphere) {
+  const Field field(point(Vec3(0, 0, 0), 1.0), 0.5);
+  PolygonizeSettings s;
+  s.resolution = 96;
+  s.bounds = Aabb{Vec3(-1.2, -1.2, -1.2), Vec3(1.2, 1.2, 0.013)};
+  const TriangleMesh open = polygonize(field, s);
+  const MeshMeasures m = measure(open);
+  EXPECT_GT(m.boundary_edges, 100);  // the rim of the cut
+  EXPECT_EQ(count_boundary_edges(open), m.boundary_edges);
+  EXPECT_EQ(count_boundary_edges(mesh_of(field, 48, nullptr)), 0);
 }
 
 TEST(Polygonize, LoneWyvillPointIsAnAccurateSphere) {

@@ -102,6 +102,8 @@ struct MeshMeasures {
   double volume = 0;                    // signed, positive for outward orientation
 };
 MeshMeasures measure(const TriangleMesh& mesh);
+// MeshMeasures::boundary_edges alone (edges in one triangle), without measure()'s other passes.
+long long count_boundary_edges(const TriangleMesh& mesh);
 
 // Writes OBJ (v, vn, vt when uvs are present, f) to a temp name, then renames it.
 // `material`: when set, a `mtllib`/`usemtl` pair names that MTL file (written separately).

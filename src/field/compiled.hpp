@@ -48,6 +48,10 @@ struct CompiledPrimitive {
   double s_reach = 1;            // k(s) = 0 for s ≥ s_reach (the kernel's reach, squared)
   double blobbiness = 3;
   double local_stretch = 1;      // ‖L‖₂ (padded up): how far a world step can move the local point
+  // A point's support lies within world_reach of world_centre: its local reach r·√s_reach over
+  // L's smallest singular value (padded up). 0 for the other skeletons.
+  Vec3 world_centre = Vec3::Zero();
+  double world_reach = 0;
   Affine to_world;               // M_i
   std::vector<Vec3> points;      // polyline
   std::vector<double> radii;

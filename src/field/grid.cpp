@@ -35,15 +35,14 @@ static std::vector<std::vector<WorldCapsule>> world_capsules(const std::vector<C
   std::vector<std::vector<WorldCapsule>> out(prims.size());
   for (std::size_t i = 0; i < prims.size(); ++i) {
     const CompiledPrimitive& c = prims[i];
-    const bool rotated_point = c.kind == detail::SkeletonKind::point && !c.diagonal;  // a ball around it
-    if (c.segments.empty() && !rotated_point) continue;  // diagonal points: the separable test; rings: boxes
+    if (c.kind == detail::SkeletonKind::point) {  // diagonal ones have the separable test
+      if (!c.diagonal && c.world_reach > 0) out[i].push_back({c.world_centre, Vec3::Zero(), 0.0, c.world_reach});
+      continue;
+    }
+    if (c.segments.empty()) continue;  // rings: their boxes
     const double shrink = c.unit_linear ? 1.0 : Eigen::JacobiSVD<Mat3>(c.to_local_linear).singularValues()(2);
     if (!(shrink > 0)) continue;
     const double reach = kernel_reach(c.kernel, c.blobbiness) / shrink * (1 + 1e-6);
-    if (rotated_point) {
-      out[i].push_back({c.to_world * c.a, Vec3::Zero(), 0.0, c.r * reach});
-      continue;
-    }
     for (const detail::SkeletonSegment& g : c.segments) {
       const Vec3 a = c.to_world * g.a, ab = c.to_world * Vec3(g.a + g.ab) - a;
       const double len2 = ab.squaredNorm();

@@ -198,7 +198,12 @@ CompiledPrimitive compile_primitive(const Node& node, const Affine& to_world, do
   c.diagonal = L(0, 1) == 0 && L(0, 2) == 0 && L(1, 0) == 0 && L(1, 2) == 0 && L(2, 0) == 0 && L(2, 1) == 0;
   c.unit_linear = c.diagonal && L(0, 0) == 1 && L(1, 1) == 1 && L(2, 2) == 1;
   // ‖L‖₂, its largest singular value (of a diagonal L, its largest |entry|), padded for rounding.
-  c.local_stretch = (c.diagonal ? L.diagonal().cwiseAbs().maxCoeff() : Eigen::JacobiSVD<Mat3>(L).singularValues()(0)) * (1 + 1e-9);
+  const Vec3 singular = c.diagonal ? Vec3(L.diagonal().cwiseAbs()) : Vec3(Eigen::JacobiSVD<Mat3>(L).singularValues());
+  c.local_stretch = singular.maxCoeff() * (1 + 1e-9);
+  if (c.kind == SkeletonKind::point && singular.minCoeff() > 0) {
+    c.world_centre = to_world * c.a;
+    c.world_reach = c.r * std::sqrt(c.s_reach) / singular.minCoeff() * (1 + 1e-6);
+  }
   c.r2 = c.r * c.r;
   c.inv_r2 = 1 / c.r2;
   c.two_inv_r2 = 2 * c.inv_r2;

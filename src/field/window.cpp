@@ -541,8 +541,17 @@ void add_primitive_lattice(const CompiledPrimitive& c, const Lattice& l, double*
         for (int i = from; i < to; ++i) o[i] += detail::weighted_kernel<K>(c, std::fma(wz, wz, wx2[i] + wy2) / r2);  // s as wyvill_s
       } else {
         const double y = ys[j], z = zs[k];
+        int from = lo, to = hi;
+        if (c.world_reach > 0) {  // a rotated or sheared point: only where the row meets its world ball
+          const double dy = y - c.world_centre.y(), dz = z - c.world_centre.z();
+          const double room = c.world_reach * c.world_reach - (dy * dy + dz * dz);
+          if (!(room > 0)) continue;
+          const double half = std::sqrt(room);
+          const auto [b, e] = index_range(xs.subspan(lo, hi - lo), c.world_centre.x() - half, c.world_centre.x() + half);
+          from = lo + b, to = lo + e;
+        }
         detail::with_form_kernels<K>(c, [&](auto kernels) {
-          for (int i = lo; i < hi; ++i) o[i] += decltype(kernels)::value(c, xs[i], y, z);
+          for (int i = from; i < to; ++i) o[i] += decltype(kernels)::value(c, xs[i], y, z);
         });
       }
     }

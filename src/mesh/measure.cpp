@@ -1,5 +1,9 @@
 #include "blobtex/mesh.hpp"
 
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
+#include <tbb/parallel_sort.h>
+
 #include <algorithm>
 #include <cstdint>
 #include <numeric>
@@ -21,15 +25,26 @@ struct UnionFind {
   }
 };
 
+// Every triangle's edges as undirected keys, sorted (in parallel: the sort of 1.6 M keys was most
+// of a `measure` at 256³, and the order it leaves does not depend on the threads). A degenerate
+// edge a → a counts as none.
+std::vector<std::uint64_t> sorted_edges(const TriangleMesh& mesh) {
+  std::vector<std::uint64_t> edges(mesh.triangles.size() * 3);
+  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, mesh.triangles.size(), 1 << 14), [&](const tbb::blocked_range<std::size_t>& r) {
+    for (std::size_t i = r.begin(); i != r.end(); ++i)
+      for (int c = 0; c < 3; ++c) {
+        const Eigen::Vector3i& t = mesh.triangles[i];
+        const auto a = static_cast<std::uint32_t>(t[c]), b = static_cast<std::uint32_t>(t[(c + 1) % 3]);
+        edges[3 * i + c] = a == b ? ~std::uint64_t(0) : std::uint64_t(std::min(a, b)) << 32 | std::max(a, b);
+      }
+  });
+  tbb::parallel_sort(edges.begin(), edges.end());
+  while (!edges.empty() && edges.back() == ~std::uint64_t(0)) edges.pop_back();  // the degenerate ones, sorted last
+  return edges;
+}
+
 void count_edges(const TriangleMesh& mesh, MeshMeasures& m) {
-  std::vector<std::uint64_t> edges;
-  edges.reserve(mesh.triangles.size() * 3);
-  for (const Eigen::Vector3i& t : mesh.triangles)
-    for (int c = 0; c < 3; ++c) {
-      const auto a = static_cast<std::uint32_t>(t[c]), b = static_cast<std::uint32_t>(t[(c + 1) % 3]);
-      if (a != b) edges.push_back(std::uint64_t(std::min(a, b)) << 32 | std::max(a, b));
-    }
-  std::sort(edges.begin(), edges.end());
+  const std::vector<std::uint64_t> edges = sorted_edges(mesh);
   for (size_t i = 0; i < edges.size();) {
     size_t j = i;
     while (j < edges.size() && edges[j] == edges[i]) ++j;
@@ -54,6 +69,18 @@ long long count_components(const TriangleMesh& mesh) {
 }
 
 }  // namespace
+
+long long count_boundary_edges(const TriangleMesh& mesh) {
+  const std::vector<std::uint64_t> edges = sorted_edges(mesh);
+  long long count = 0;
+  for (size_t i = 0; i < edges.size();) {
+    size_t j = i + 1;
+    while (j < edges.size() && edges[j] == edges[i]) ++j;
+    count += j - i == 1;
+    i = j;
+  }
+  return count;
+}
 
 MeshMeasures measure(const TriangleMesh& mesh) {
   const long long nv = static_cast<long long>(mesh.positions.size());

@@ -33,8 +33,8 @@ std::string empty_surface(const Scene& scene, double time, bool within_bounds) {
 
 // False when every directed edge a → b has a twin b → a, as on a closed, consistently oriented
 // mesh: then the sums of a non-symmetric hash over the edges both ways agree. One pass with no
-// memory (~1 ns an edge), so that measure()'s edge count (~20 ms at 256 cells) runs only for a
-// mesh that may be open. On both cores: sums modulo 2^64 do not depend on the split (3 ms of a
+// memory (~1 ns an edge), so that the edge count (a sort of every edge) runs only for a mesh
+// that may be open. On both cores: sums modulo 2^64 do not depend on the split (3 ms of a
 // 256³ export of bench_blobs_64 ran on one core while the other waited).
 bool maybe_open(const TriangleMesh& m) {
   using Sums = std::pair<std::uint64_t, std::uint64_t>;  // forward, backward
@@ -236,7 +236,7 @@ std::string surface_warning(const Scene& scene, const TexturedMesh& mesh) {
   // Only given bounds can cut the surface: the primitives' own bounds hold it whole (the field is 0
   // at their faces), so nothing is counted without them.
   if (!scene.mesh.bounds || !maybe_open(mesh.mesh)) return "";
-  const long long open = measure(mesh.mesh).boundary_edges;
+  const long long open = count_boundary_edges(mesh.mesh);
   if (open == 0) return "";
   return scene.file.string() + ": the surface reaches the mesh bounds at t = " + short_number(mesh.time) +
          " (/mesh/bounds): the mesh is open there (" + std::to_string(open) +
