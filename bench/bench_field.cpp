@@ -240,6 +240,7 @@ FIELD_BENCH(lattice, segments_64/indexed, kSegments, true);
 FIELD_BENCH(value_scalar, blobs_64/turned/scattered, kBlobs, kTurned, false);
 FIELD_BENCH(sample_scalar, blobs_64/turned/scattered, kBlobs, kTurned, false);
 FIELD_BENCH(sample_batch, blobs_64/turned/clustered, kBlobs, kTurned, true);
+FIELD_BENCH(lattice, blobs_64/turned, kBlobs, kTurned);
 FIELD_BENCH(value_scalar, polylines_64/indexed/scattered, kPolylines, true, false);
 FIELD_BENCH(sample_scalar, polylines_64/indexed/scattered, kPolylines, true, false);
 FIELD_BENCH(sample_batch, polylines_64/indexed/clustered, kPolylines, true, true);
