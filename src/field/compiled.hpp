@@ -172,9 +172,6 @@ template <Kernel K>
   const double wz = local_coordinate(c, 2, x, y, z) - c.a.z();
   return weighted_kernel<K>(c, wyvill_s(c, wx * wx + wy * wy, wz));
 }
-[[gnu::always_inline]] inline double wyvill_point_value(const CompiledPrimitive& c, double x, double y, double z) {
-  return point_value<Kernel::wyvill>(c, x, y, z);
-}
 
 // f and ∇f (world) of a wyvill point at a world point in its box: ∇_p f = w k'(s) 2(p − a)/r²,
 // then Lᵀ to world. Gradients had no bits to keep (they were computed through q = d/r before),

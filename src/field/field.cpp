@@ -238,7 +238,7 @@ struct PointOffsets {
 }
 [[gnu::always_inline]] inline std::uint64_t mask_of(bool b) { return -static_cast<std::uint64_t>(b); }
 
-// wyvill_point_value's arithmetic.
+// point_value<Kernel::wyvill>'s arithmetic.
 [[gnu::always_inline]] inline double point_term(const CompiledPrimitive& c, const Vec3& x) {
   const PointOffsets o = point_offsets(c, x);
   const double s = detail::wyvill_s(c, o.wx * o.wx + o.wy * o.wy, o.wz);

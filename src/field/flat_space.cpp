@@ -26,28 +26,12 @@ double box_entry(const Aabb& box, const Vec3& a, const Vec3& b) {
   return box.clip(a, b - a, lo, hi) ? lo : kNone;
 }
 
-// Squared distance between segments [p0, p1] and [q0, q1] (closest points by clamped
-// parameters; degenerate segments handled as points).
-double segment_distance2(const Vec3& p0, const Vec3& p1, const Vec3& q0, const Vec3& q1) {
-  const Vec3 d1 = p1 - p0, d2 = q1 - q0, r = p0 - q0;
-  const double a = d1.squaredNorm(), e = d2.squaredNorm(), f = d2.dot(r);
-  double s = 0, t = 0;
-  if (a <= 0 && e <= 0) return r.squaredNorm();
-  if (a <= 0) {
-    t = std::clamp(f / e, 0.0, 1.0);
-  } else {
-    const double c = d1.dot(r);
-    if (e <= 0) {
-      s = std::clamp(-c / a, 0.0, 1.0);
-    } else {
-      const double b = d1.dot(d2), denom = a * e - b * b;
-      s = denom > 0 ? std::clamp((b * f - c * e) / denom, 0.0, 1.0) : 0.0;
-      t = (b * s + f) / e;
-      if (t < 0) t = 0, s = std::clamp(-c / a, 0.0, 1.0);
-      else if (t > 1) t = 1, s = std::clamp((b - c) / a, 0.0, 1.0);
-    }
-  }
-  return (p0 + s * d1 - (q0 + t * d2)).squaredNorm();
+// Squared distance from p to the segment [s0, s1] (a point if s0 = s1).
+double point_segment_distance2(const Vec3& p, const Vec3& s0, const Vec3& s1) {
+  const Vec3 axis = s1 - s0, w = p - s0;
+  const double len2 = axis.squaredNorm();
+  const double t = len2 > 0 ? std::clamp(w.dot(axis) / len2, 0.0, 1.0) : 0.0;
+  return (w - t * axis).squaredNorm();
 }
 
 // Where the line p(t) = pa + t d, t in [0, 1], first comes within distance √r2 of the point s,
@@ -66,7 +50,7 @@ double ball_entry(const Vec3& pa, const Vec3& d, const Vec3& s, double r2) {
 // balls' entries and its side's (the infinite cylinder's, where it lies between the ends).
 // A line that enters the cylinder beyond an end meets the capsule first in that end's ball.
 double capsule_entry(const Vec3& pa, const Vec3& pb, const Vec3& s0, const Vec3& s1, double r2) {
-  if (segment_distance2(pa, pa, s0, s1) <= r2) return 0;
+  if (point_segment_distance2(pa, s0, s1) <= r2) return 0;
   const Vec3 d = pb - pa, axis = s1 - s0, w = pa - s0;
   double best = std::min(ball_entry(pa, d, s0, r2), ball_entry(pa, d, s1, r2));
   const double L2 = axis.squaredNorm();
