@@ -3,6 +3,7 @@
 
 #include "blobtex/field.hpp"
 
+#include <algorithm>
 #include <bit>
 #include <cmath>
 #include <type_traits>
@@ -18,6 +19,34 @@ struct SkeletonSegment {
   double inv_len2 = 0;  // 1/|ab|² (0 for a degenerate piece)
   double r = 1, dr = 0;
 };
+
+// Part of a primitive's support in world space: the points within `radius` of the piece
+// a + t ab, t in [0, 1] (a ball when ab = 0). A local distance is at least L's smallest
+// singular value times the world one, so `radius` is the local reach over that value (padded
+// for rounding). Segments and polylines have one a piece, rotated or sheared points a ball;
+// diagonal points (which the index and lattice treat per axis) and rings have none.
+struct WorldCapsule {
+  Vec3 a, ab;
+  double inv_len2;  // 1/|ab|² (0 for a ball)
+  double radius;
+};
+
+// The x-range [x0, x1] where the line {(x, y, z)} comes within `radius` of k's piece; false where
+// it never does. Padded outwards for rounding.
+bool capsule_row(const WorldCapsule& k, double radius, double y, double z, double& x0, double& x1);
+// The same for a whole world_support, each piece's radius grown by `grow`: the hull of the
+// pieces' ranges (a bent polyline's row may cross two apart; the cells between count too).
+inline bool support_row(const std::vector<WorldCapsule>& support, double grow, double y, double z, double& x0,
+                        double& x1) {
+  bool any = false;
+  for (const WorldCapsule& k : support) {
+    double a, b;
+    if (!capsule_row(k, k.radius + grow, y, z, a, b)) continue;
+    x0 = any ? std::min(x0, a) : a, x1 = any ? std::max(x1, b) : b;
+    any = true;
+  }
+  return any;
+}
 
 // One primitive with its skeleton expressed in its local frame and world→local resolved. The
 // members the inline kernels read come first, so that they share few cache lines.
@@ -48,10 +77,8 @@ struct CompiledPrimitive {
   double s_reach = 1;            // k(s) = 0 for s ≥ s_reach (the kernel's reach, squared)
   double blobbiness = 3;
   double local_stretch = 1;      // ‖L‖₂ (padded up): how far a world step can move the local point
-  // A point's support lies within world_reach of world_centre: its local reach r·√s_reach over
-  // L's smallest singular value (padded up). 0 for the other skeletons.
-  Vec3 world_centre = Vec3::Zero();
-  double world_reach = 0;
+  // Where f can be non-zero, in world space, for the index and the lattice (world_support).
+  std::vector<WorldCapsule> world_support;
   Affine to_world;               // M_i
   std::vector<Vec3> points;      // polyline
   std::vector<double> radii;

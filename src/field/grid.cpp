@@ -5,8 +5,6 @@
 
 #include "field_impl.hpp"
 
-#include <Eigen/SVD>
-
 #include <algorithm>
 #include <array>
 #include <cmath>
@@ -21,59 +19,17 @@ using detail::CompiledPrimitive;
 // At most this many (primitive, cell) entries in a primitive index: 128 MiB of ints.
 constexpr long long kMaxIndexPairs = 1LL << 25;
 
-// A segment's or polyline's support in world space, piece by piece: within `radius` of the
-// piece a + t ab, t in [0, 1]; a rotated or sheared point's, within `radius` of its centre
-// (ab = 0). A local distance is at least L's smallest singular value times the world one, so
-// the world radius is the local one over that value (padded for rounding).
-struct WorldCapsule {
-  Vec3 a, ab;
-  double inv_len2;  // 1/|ab|² (0 for a point)
-  double radius;
-};
-
-static std::vector<std::vector<WorldCapsule>> world_capsules(const std::vector<CompiledPrimitive>& prims) {
-  std::vector<std::vector<WorldCapsule>> out(prims.size());
-  for (std::size_t i = 0; i < prims.size(); ++i) {
-    const CompiledPrimitive& c = prims[i];
-    if (c.kind == detail::SkeletonKind::point) {  // diagonal ones have the separable test
-      if (!c.diagonal && c.world_reach > 0) out[i].push_back({c.world_centre, Vec3::Zero(), 0.0, c.world_reach});
-      continue;
-    }
-    if (c.segments.empty()) continue;  // rings: their boxes
-    const double shrink = c.unit_linear ? 1.0 : Eigen::JacobiSVD<Mat3>(c.to_local_linear).singularValues()(2);
-    if (!(shrink > 0)) continue;
-    const double reach = kernel_reach(c.kernel, c.blobbiness) / shrink * (1 + 1e-6);
-    for (const detail::SkeletonSegment& g : c.segments) {
-      const Vec3 a = c.to_world * g.a, ab = c.to_world * Vec3(g.a + g.ab) - a;
-      const double len2 = ab.squaredNorm();
-      out[i].push_back({a, ab, len2 > 0 ? 1 / len2 : 0.0, std::max(g.r, g.r + g.dr) * reach});
-    }
-  }
-  return out;
-}
-
-// Whether some capsule can reach into the cell around `centre`. Conservative: the centre
-// within a capsule's radius plus the cell's half diagonal.
-static bool meets_capsules(const std::vector<WorldCapsule>& capsules, const Vec3& centre, double half_diagonal) {
-  for (const WorldCapsule& k : capsules) {
-    const Vec3 w = centre - k.a;
-    const double t = std::clamp(w.dot(k.ab) * k.inv_len2, 0.0, 1.0);
-    const double reach = k.radius + half_diagonal;
-    if ((w - t * k.ab).squaredNorm() < reach * reach) return true;
-  }
-  return false;
-}
-
 // A grid over `bounds` listing, per cell, the boxes (by position, ascending) that meet it; about
 // 9 cells per axis per cube root of the count (at most 48). Empty (not built) for fewer than 8
 // boxes. A box may also be left out of cells it meets but where its primitive is exactly zero:
 // `gap2(i, axis, lo, hi)` is a squared distance along one axis from primitive i's support centre
 // to the slab [lo, hi], and the cell is dropped when the three sum to `reach2(i)` or more
-// (separable, so the test is three additions per cell). Box i is also left out of cells its
-// `capsules[i]` cannot reach, if given (meets_capsules).
+// (separable, so the test is three additions per cell). Box i is also left out of the cells
+// whose centre lies farther than half a cell's diagonal from `prims[i]`'s world_support, if
+// given: row by row, the centres within reach form an interval (capsule_row).
 template <class Gap2, class Reach2>
 static PrimitiveGrid index_boxes(const std::vector<Aabb>& boxes, const Aabb& bounds, Gap2&& gap2, Reach2&& reach2,
-                                 const std::vector<std::vector<WorldCapsule>>* capsules = nullptr) {
+                                 const std::vector<CompiledPrimitive>* prims = nullptr) {
   PrimitiveGrid grid;
   const int count = static_cast<int>(boxes.size());
   if (count < 8 || bounds.empty()) return grid;
@@ -111,14 +67,16 @@ static PrimitiveGrid index_boxes(const std::vector<Aabb>& boxes, const Aabb& bou
           gaps[k][c - lo[k]] = gap2(i, k, bounds.min[k] + c / grid.inv_cell[k] - pad, bounds.min[k] + (c + 1) / grid.inv_cell[k] + pad);
       }
       const double limit = reach2(i);
-      const std::vector<WorldCapsule>* near = capsules && !(*capsules)[i].empty() ? &(*capsules)[i] : nullptr;
+      const std::vector<detail::WorldCapsule>* support =
+          prims && !(*prims)[i].world_support.empty() ? &(*prims)[i].world_support : nullptr;
       for (int z = lo.z(); z <= hi.z(); ++z)
         for (int y = lo.y(); y <= hi.y(); ++y) {
           const double yz = gaps[2][z - lo.z()] + gaps[1][y - lo.y()];
           if (!(yz < limit)) continue;
+          double x0 = -std::numeric_limits<double>::infinity(), x1 = -x0;
+          if (support && !detail::support_row(*support, half_diagonal, centres[1][y], centres[2][z], x0, x1)) continue;
           for (int x = lo.x(); x <= hi.x(); ++x)
-            if (yz + gaps[0][x - lo.x()] < limit &&
-                (!near || meets_capsules(*near, Vec3(centres[0][x], centres[1][y], centres[2][z]), half_diagonal)))
+            if (yz + gaps[0][x - lo.x()] < limit && centres[0][x] >= x0 && centres[0][x] <= x1)
               f((z * grid.cells.y() + y) * grid.cells.x() + x, i);
         }
     }
@@ -167,10 +125,9 @@ void Field::Impl::build_grid() {
   if (flat_blend) {
     std::vector<Aabb> boxes;
     for (const CompiledPrimitive& p : prims) boxes.push_back(p.world_bounds);
-    const std::vector<std::vector<WorldCapsule>> capsules = world_capsules(prims);
     grid = index_boxes(
         boxes, bounds, [&](int i, int k, double lo, double hi) { return support_gap2(prims[i], k, lo, hi); },
-        [&](int i) { return support_reach2(prims[i]); }, &capsules);
+        [&](int i) { return support_reach2(prims[i]); }, &prims);
     return;
   }
   // A tree: each blend with many children gets a grid over its children's reach, so that a

@@ -5,6 +5,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 
 namespace blobtex::detail {
 
@@ -200,14 +201,58 @@ CompiledPrimitive compile_primitive(const Node& node, const Affine& to_world, do
   // ‖L‖₂, its largest singular value (of a diagonal L, its largest |entry|), padded for rounding.
   const Vec3 singular = c.diagonal ? Vec3(L.diagonal().cwiseAbs()) : Vec3(Eigen::JacobiSVD<Mat3>(L).singularValues());
   c.local_stretch = singular.maxCoeff() * (1 + 1e-9);
-  if (c.kind == SkeletonKind::point && singular.minCoeff() > 0) {
-    c.world_centre = to_world * c.a;
-    c.world_reach = c.r * std::sqrt(c.s_reach) / singular.minCoeff() * (1 + 1e-6);
+  const double world_scale = singular.minCoeff() > 0 ? std::sqrt(c.s_reach) / singular.minCoeff() * (1 + 1e-6) : 0.0;
+  if (world_scale > 0 && c.kind == SkeletonKind::point && !c.diagonal) {
+    c.world_support.push_back({to_world * c.a, Vec3::Zero(), 0.0, c.r * world_scale});
+  } else if (world_scale > 0) {
+    for (const SkeletonSegment& g : c.segments) {
+      const Vec3 a = to_world * g.a, ab = to_world * Vec3(g.a + g.ab) - a;
+      const double len2 = ab.squaredNorm();
+      c.world_support.push_back({a, ab, len2 > 0 ? 1 / len2 : 0.0, std::max(g.r, g.r + g.dr) * world_scale});
+    }
   }
   c.r2 = c.r * c.r;
   c.inv_r2 = 1 / c.r2;
   c.two_inv_r2 = 2 * c.inv_r2;
   return c;
+}
+
+bool capsule_row(const WorldCapsule& k, double radius, double y, double z, double& x0, double& x1) {
+  double lo = std::numeric_limits<double>::infinity(), hi = -lo;
+  const double r2 = radius * radius;
+  const auto ball = [&](const Vec3& p) {
+    const double dy = y - p.y(), dz = z - p.z(), room = r2 - (dy * dy + dz * dz);
+    if (!(room >= 0)) return;
+    const double h = std::sqrt(room);
+    lo = std::min(lo, p.x() - h), hi = std::max(hi, p.x() + h);
+  };
+  ball(k.a);
+  if (k.inv_len2 > 0) {
+    ball(k.a + k.ab);
+    // The cylinder's side, where the axial parameter ((x − a)·ab)/|ab|² lies in [0, 1]: with
+    // X = x − a.x, the squared distance from the axis is A X² + 2 B X + C' (C' = C + r2).
+    const Vec3& u = k.ab;
+    const double wy = y - k.a.y(), wz = z - k.a.z(), q = wy * u.y() + wz * u.z();
+    const double A = (u.y() * u.y() + u.z() * u.z()) * k.inv_len2, B = -u.x() * q * k.inv_len2;
+    const double C = wy * wy + wz * wz - q * q * k.inv_len2 - r2, disc = B * B - A * C;
+    if (A > 0 && disc >= 0) {
+      const double root = std::sqrt(disc);
+      double X0 = (-B - root) / A, X1 = (-B + root) / A;
+      const double len2 = 1 / k.inv_len2;
+      if (u.x() != 0) {
+        double t0 = -q / u.x(), t1 = (len2 - q) / u.x();
+        if (t0 > t1) std::swap(t0, t1);
+        X0 = std::max(X0, t0), X1 = std::min(X1, t1);
+      } else if (q < 0 || q > len2) {
+        X0 = 1, X1 = 0;  // the row lies beyond an end: only the balls reach it
+      }
+      if (X0 <= X1) lo = std::min(lo, k.a.x() + X0), hi = std::max(hi, k.a.x() + X1);
+    }
+  }
+  if (!(lo <= hi)) return false;
+  const double pad = 1e-9 * (radius + std::abs(lo) + std::abs(hi));
+  x0 = lo - pad, x1 = hi + pad;
+  return true;
 }
 
 }  // namespace blobtex::detail

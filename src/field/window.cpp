@@ -542,12 +542,16 @@ void add_primitive_lattice(const CompiledPrimitive& c, const Lattice& l, double*
       } else {
         const double y = ys[j], z = zs[k];
         int from = lo, to = hi;
-        if (c.world_reach > 0) {  // a rotated or sheared point: only where the row meets its world ball
-          const double dy = y - c.world_centre.y(), dz = z - c.world_centre.z();
-          const double room = c.world_reach * c.world_reach - (dy * dy + dz * dz);
+        // A rotated or sheared point: only where the row meets its world ball (f is 0 elsewhere).
+        // Segments' rows are not cut: the capsule's range cost more than it saved (lattice of
+        // bench_segments_64 331 → 228 M samples/s with it).
+        if (c.kind == detail::SkeletonKind::point && !c.world_support.empty()) {
+          const detail::WorldCapsule& ball = c.world_support.front();
+          const double dy = y - ball.a.y(), dz = z - ball.a.z();
+          const double room = ball.radius * ball.radius - (dy * dy + dz * dz);
           if (!(room > 0)) continue;
           const double half = std::sqrt(room);
-          const auto [b, e] = index_range(xs.subspan(lo, hi - lo), c.world_centre.x() - half, c.world_centre.x() + half);
+          const auto [b, e] = index_range(xs.subspan(lo, hi - lo), ball.a.x() - half, ball.a.x() + half);
           from = lo + b, to = lo + e;
         }
         detail::with_form_kernels<K>(c, [&](auto kernels) {
