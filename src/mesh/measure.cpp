@@ -71,15 +71,9 @@ long long count_components(const TriangleMesh& mesh) {
 }  // namespace
 
 long long count_boundary_edges(const TriangleMesh& mesh) {
-  const std::vector<std::uint64_t> edges = sorted_edges(mesh);
-  long long count = 0;
-  for (size_t i = 0; i < edges.size();) {
-    size_t j = i + 1;
-    while (j < edges.size() && edges[j] == edges[i]) ++j;
-    count += j - i == 1;
-    i = j;
-  }
-  return count;
+  MeshMeasures m;
+  count_edges(mesh, m);  // the edge pass alone
+  return m.boundary_edges;
 }
 
 MeshMeasures measure(const TriangleMesh& mesh) {
