@@ -378,6 +378,84 @@ TEST(Tracer, UnreachableSupportLosesParticlesAndGivesTheClosestPoint) {
   EXPECT_EQ(counts.lost, 10);
 }
 
+// A void of flat space enclosed by supports: 12 blobs on an icosahedron's vertices, whose
+// supports (radius 2.4 at distance 3) close around F = 0 at the centre. A particle from the
+// inner surface flows outward into the void and coasts from wall to wall; it can never reach T.
+// The confinement check loses it after 2 048 path points (it ran to max_steps before, 20 000);
+// particles from the outer surface still arrive, and a batch gives the same bits.
+TEST(Tracer, AParticleInAVoidOfFlatSpaceIsLostLongBeforeMaxSteps) {
+  Node shell;
+  shell.kind = NodeKind::blend;
+  const double p = (1 + std::sqrt(5.0)) / 2;
+  for (int a : {-1, 1})
+    for (int b : {-1, 1})
+      for (const Vec3& v : {Vec3(0, a, b * p), Vec3(a, b * p, 0), Vec3(b * p, 0, a)})
+        shell.children.push_back(point_blob(3 * v.normalized(), 2.4));
+  const double iso = 0.1;
+  const Field field(shell, iso);
+  ASSERT_EQ(field.sample(Vec3::Zero()).gradient.norm(), 0.0);
+  const SupportSurface support(SphereShape{Vec3::Zero(), 8});
+  TraceSettings s = settings_for(MotionModel::kinematic, Integrator::rk45);
+  s.max_steps = 20000;
+  s.max_length = 1e6;  // only the step limit or the confinement check can end it
+  const ParticleTracer tracer({&field, -1, {}}, support, s);
+  // Where F crosses iso along d, between radii lo (F < iso) and hi, or the reverse.
+  const auto crossing = [&](const Vec3& d, double lo, double hi) {
+    const bool rising = field.value(lo * d) < iso;
+    for (int i = 0; i < 100; ++i) {
+      const double mid = 0.5 * (lo + hi);
+      ((field.value(mid * d) < iso) == rising ? lo : hi) = mid;
+    }
+    return 0.5 * (lo + hi) * d;
+  };
+  std::vector<Vec3> inner;
+  for (const Vec3& d : directions(4, 11)) {
+    const Vec3 x0 = crossing(d, 0, 3);
+    inner.push_back(x0);
+    const TraceResult r = tracer.trace(x0);
+    EXPECT_EQ(r.outcome, Outcome::lost);
+    EXPECT_LT(r.steps, 8000);
+    EXPECT_GT(r.length, 20.0);  // it did travel: lost to confinement, not to a stall
+    EXPECT_LT((r.hit - 8 * x0.normalized()).norm(), 1e-12);  // T's closest point to the start
+    const TraceResult outer = tracer.trace(crossing(d, 3, 8));
+    EXPECT_NE(outer.outcome, Outcome::lost);
+    EXPECT_NEAR(outer.hit.norm(), 8, 1e-6);
+  }
+  std::vector<TraceResult> batch(inner.size());
+  tracer.trace(inner, batch);
+  for (std::size_t k = 0; k < inner.size(); ++k) {
+    const TraceResult one = tracer.trace(inner[k]);
+    EXPECT_EQ(batch[k].outcome, one.outcome);
+    EXPECT_EQ(batch[k].steps, one.steps);
+    EXPECT_EQ(batch[k].length, one.length);
+  }
+}
+
+// A particle that coasts out of one blob into another's support meets the unit force's jump at
+// the support's edge; rk45 retries the step there with the linear estimate of a jump's error
+// rather than by factors of 0.2 (187 evaluations for this particle before, 97 now), and the
+// particle is turned away from the second blob and still reaches T.
+TEST(Tracer, EnteringASupportFromFlatSpaceTakesFewRetries) {
+  Node pair;
+  pair.kind = NodeKind::blend;
+  pair.children.push_back(point_blob(Vec3::Zero(), 1.0));
+  pair.children.push_back(point_blob(Vec3(2.5, 0.8, 0), 1.0));
+  const Field field(pair, 0.5);
+  const SupportSurface support(SphereShape{Vec3::Zero(), 6});
+  const TraceSettings s = settings_for(MotionModel::kinematic, Integrator::rk45);
+  const ParticleTracer tracer({&field, -1, {}}, support, s);
+  const Vec3 x0(wyvill_iso_radius(0.5), 0, 0);  // its line along +x meets the second support at (1.9, 0, 0)
+  const TraceResult r = tracer.trace(x0);
+  EXPECT_EQ(r.outcome, Outcome::coasted);
+  EXPECT_LT(r.field_evaluations, 130);
+  EXPECT_NEAR(r.hit.norm(), 6, 1e-6);
+  EXPECT_LT(r.hit.y(), -3.0);  // turned away from the blob at y = 0.8 (straight on it would hit (6, 0, 0))
+  std::vector<TraceResult> batch(1);
+  tracer.trace(std::span(&x0, 1), batch);
+  EXPECT_EQ(batch[0].hit, r.hit);
+  EXPECT_EQ(batch[0].field_evaluations, r.field_evaluations);
+}
+
 TEST(Tracer, RecordedPathStartsAtTheStartAndEndsAtTheHit) {
   Node blob = point_blob(Vec3::Zero(), 1.0);
   const Field field(blob, 0.5);

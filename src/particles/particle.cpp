@@ -23,6 +23,15 @@ constexpr double kD[7] = {-12715105075.0 / 11282082432.0, 0, 87487479700.0 / 327
 // only burn time. Checked over windows of accepted steps: net displacement against path.
 constexpr int kWindow = 64;
 
+// Confinement: a particle in a void of flat space (F = 0 in a pocket that the primitives'
+// supports enclose: the inside of a dense blend, or a polyline's held piece beside the others)
+// coasts in straight lines and is turned back at every wall, so it neither stalls nor ever
+// reaches T; it ran to max_steps (20 000) and was lost there, which took 58% of the steps on
+// bench_polylines_64 and 2 229 particles on bench_blobs_256. Over 2 048 path points such a
+// particle moved at most 0.3% of the path it took; particles that reached T, at least 10%
+// (both scenes and bench_blobs_64, bench_segments_64). 1% is the threshold.
+constexpr double kConfined = 0.01;
+
 // A stride's flat-space query reaches at most this many largest steps ahead (see stride()).
 constexpr double kLookahead = 32;
 
@@ -72,6 +81,9 @@ void Particle::start_field(const FieldSample& f0) {
   at_y_ = {job_.start, f0};  // the first step's stage 0
   h_ = settings_->step;
   window_start_ = job_.start;
+  marks_[0] = job_.start;  // mark 0, at path length 0
+  mark_lengths_[0] = 0;
+  marks_taken_ = 1;
   plan_step();
 }
 
@@ -287,6 +299,20 @@ void Particle::end_lane_step(const LaneStep& step, const FieldSample& end_sample
   lane_ = {};
 }
 
+// A rejected rk45 step's next length over this one. A step from flat space into a support meets
+// the unit force's jump at the support's edge (the coasting direction outside, s∇F/|∇F|
+// inside), and its error falls only linearly with h, not as h⁵: the usual factor, at least 0.2
+// a retry, took ~8 retries of 6 evaluations there (58% of all steps on bench_blobs_64). The
+// linear estimate gets there in one or two. Steps out of a support keep the usual factor: their
+// jump is small (the coasting direction is the last one taken inside), and the finer steps the
+// linear estimate takes there moved 394 of the demo's 18 128 hits on T by more than 10⁻³ (up
+// to 0.39, on a sphere of radius 3.2): where a particle leaves depends on how finely its steps
+// follow the field's last, faint tail.
+double Particle::retry_factor(double error, double factor) const {
+  const bool into_support = flat_stages_ > 0 && flat_stages_ < stages() && !(at_y_.sample.gradient.norm() > vanishing_);
+  return into_support ? std::clamp(0.9 * settings_->error_tolerance / error, 1e-6, 0.2) : factor;
+}
+
 void Particle::end_integration_step(const State& next, double error, double factor) {
   const TraceSettings& s = *settings_;
   const bool adaptive = s.integrator == Integrator::rk45;
@@ -295,7 +321,7 @@ void Particle::end_integration_step(const State& next, double error, double fact
     // Reject and retry smaller, down to a floor that shrinks with the scene (a fixed 1e-12 let
     // a scene 1e-13 across take steps wider than itself and lose its particles).
     if (error > s.error_tolerance && h_ > std::min(1e-12, 1e-5 * s.error_tolerance)) {
-      h_ *= factor;
+      h_ *= retry_factor(error, factor);
       plan_step();
       return;
     }
@@ -343,6 +369,7 @@ void Particle::end_integration_step(const State& next, double error, double fact
     window_start_ = position(y_);
     window_length_ = 0;
   }
+  if (confined()) return;
   if (job_.record_path) result_.path.push_back(position(y_));
   // Euler takes one evaluation a step, less than a stride's segment test costs (bench_blobs_64:
   // 125 k → 60 k particles/s with strides), so only the multi-stage integrators stride.
@@ -388,6 +415,7 @@ void Particle::stride() {
     result_.length += h;
     y_.head<3>() = to;
     g_y_ = g;
+    if (confined()) return;
     if (job_.record_path) result_.path.push_back(to);
     if (t < 1) break;  // at a support's edge
     h_ = std::min(h_ * (adaptive ? 5.0 : 2.0), s.max_step);  // the integrators' growth where all is flat
@@ -457,6 +485,27 @@ void Particle::bisect_crossing(PointAt&& point_at, double hi, double g_end) {
     best_g_ = gt;
   }
   finish_crossing();
+}
+
+// After each path point (an accepted step or a stride's step): every kMarkEvery of them, the
+// particle's displacement since the mark kMarks marks back against the path length since.
+bool Particle::confined() {
+  if (++since_mark_ < kMarkEvery) return false;
+  since_mark_ = 0;
+  const int slot = marks_taken_ % kMarks;
+  const Vec3& here = position(y_);
+  if (marks_taken_ >= kMarks) {
+    const double path = result_.length - mark_lengths_[slot];
+    if (path > 0 && (here - marks_[slot]).norm() < kConfined * path) {
+      result_.field_evaluations = evaluations_;
+      finish_lost();
+      return true;
+    }
+  }
+  marks_[slot] = here;
+  mark_lengths_[slot] = result_.length;
+  ++marks_taken_;
+  return false;
 }
 
 // The next integration step, or lost when out of steps or length.

@@ -92,6 +92,7 @@ class Particle {
   Vec3 attraction(const Vec3& x) const;
   State combine(bool want_error, double* error) const;
   double step_factor(double error) const;  // rk45's next step over this one (step_factors)
+  double retry_factor(double error, double factor) const;  // the same after a rejected step
   State combine_position(bool want_error, double* error) const;
   void end_integration_step(const State& next, double error, double factor);
   void end_bisection_step(const State& trial);
@@ -99,6 +100,7 @@ class Particle {
   void finish_crossing();
   void finish_lost();
   void plan_step();
+  bool confined();  // counts a path point; true when the confinement check found the particle lost
   void stride();
   // Whether the chord from y_ to `to` (g_T there `g_to`, on y_'s side) passes through T and out
   // again: a step longer than a thin support would pass it by.
@@ -151,6 +153,14 @@ class Particle {
   int window_steps_ = 0;
   Vec3 window_start_ = Vec3::Zero();
   double window_length_ = 0;
+
+  // Confinement over long spans of path (see confined()): every kMarkEvery path points, where
+  // the particle was and the path length so far, the last kMarks of them (a ring).
+  static constexpr int kMarks = 8, kMarkEvery = 256;
+  Vec3 marks_[kMarks];
+  double mark_lengths_[kMarks] = {};
+  int since_mark_ = 0;
+  int marks_taken_ = 0;
 };
 
 }  // namespace blobtex::detail
