@@ -397,6 +397,23 @@ TEST(FastPaths, FlatBlendsGiveThePlainBits) {
       ASSERT_EQ(field.value(x), nested.value(x)) << what;
       expect_same_sample(field.sample(x), nested.sample(x), what);
     }
+    // Held polyline pieces (a particle's crease choices, from its start): the flat blend's own
+    // loop and the tree walk agree bit for bit, at points around the start.
+    int held = 0;
+    for (const Vec3& start : random_points(r, 60, 1.2)) {
+      const std::vector<int> flat_choices = field.crease_choices(start), nested_choices = nested.crease_choices(start);
+      ASSERT_EQ(flat_choices.empty(), nested_choices.empty()) << what;
+      if (flat_choices.empty()) continue;
+      for (int k = 0; k < 40; ++k) {
+        const Vec3 x = start + r.vec(0.4);
+        const FieldSample a = field.sample(x, flat_choices);
+        held += a.value != 0;
+        expect_same_sample(a, nested.sample(x, nested_choices), what + " held");
+      }
+    }
+    if (scene % 2 == 1) {
+      EXPECT_GT(held, 0) << what;  // mixed scenes have polylines
+    }
     check_paths(field, r, what);
     check_paths(nested, r, what + " nested");
   }

@@ -321,6 +321,15 @@ struct NearestPiece {
   add_piece_term(c, l, n.p, *n.g, v, gx, gy, gz);
   return {v, gx, gy, gz};
 }
+// The same with the piece held (a particle's crease choice): piece_sample's arithmetic on it, as
+// CompiledPrimitive::sample_piece has it.
+[[gnu::noinline]] detail::PointSample held_piece_term(const CompiledPrimitive& c, const Vec3& x, int piece) {
+  const LocalPoint l = local_point(c, x);
+  const detail::SkeletonSegment& g = c.segments[static_cast<std::size_t>(piece)];
+  double v = 0, gx = 0, gy = 0, gz = 0;
+  add_piece_term(c, l, detail::nearest_on(g, l.lx, l.ly, l.lz), g, v, gx, gy, gz);
+  return {v, gx, gy, gz};
+}
 
 }  // namespace
 
@@ -402,9 +411,18 @@ FieldSample Field::sample(const Vec3& x, std::span<const int> choices) const {
   if (impl_->flat_blend) {
     // Only polylines hold a choice in a flat blend: its loop over the candidates, as sample()'s
     // (so a scene with one polyline among many blobs still visits only the blobs near x).
+    // The other primitives' terms as sample()'s, and a wyvill polyline's held piece without
+    // branches, as its nearest piece there (every particle of a polyline scene comes this way).
     double v = 0, gx = 0, gy = 0, gz = 0;
     impl_->for_candidates(x, [&](int i) __attribute__((always_inline)) {
       const CompiledPrimitive& c = impl_->prims[i];
+      if (c.wyvill_point) return add_point_term(c, x, v, gx, gy, gz);
+      if (c.wyvill_segment) return add_segment_term(c, x, v, gx, gy, gz);
+      if (c.wyvill_polyline) {
+        const detail::PointSample q = held_piece_term(c, x, choices[impl_->prim_node[i]]);
+        v += q.f, gx += q.gx, gy += q.gy, gz += q.gz;
+        return;
+      }
       if (!c.world_bounds.contains(x)) return;
       if (c.form != CompiledPrimitive::Form::polyline) return add_term(c, x, v, gx, gy, gz);
       const FieldSample p = c.sample_piece(x, choices[impl_->prim_node[i]]);
