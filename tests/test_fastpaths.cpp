@@ -508,6 +508,22 @@ TEST(FastPaths, FlatUntilEndsAtASegmentsCapsule) {
   // A polyline: the union of its pieces' capsules, here the second piece's (along y from (1, 0, 0)).
   const Field bent(primitive(PolylineSkeleton{{Vec3(0, 0, 0), Vec3(1, 0, 0), Vec3(1, 1, 0)}, {0.4, 0.4, 0.4}}), 0.5);
   EXPECT_NEAR(bent.flat_until(Vec3(1.3, 0.7, 3), Vec3(1.3, 0.7, -3)), (3 - std::sqrt(0.16 - 0.09)) / 6, 1e-9);
+  // With a held piece (a particle's crease choice) only that piece's capsule counts: the line
+  // passes the first piece (along x) at distance √0.58 > 0.4, and enters the second as above.
+  // The same in a flat blend, with and without its grid (8 or more primitives), and for the
+  // polyline as an own primitive.
+  const Vec3 over(1.3, 0.7, 3), under(1.3, 0.7, -3);
+  for (int blobs : {1, 9}) {
+    Node blend = op(NodeKind::blend, {primitive(PolylineSkeleton{{Vec3(0, 0, 0), Vec3(1, 0, 0), Vec3(1, 1, 0)}, {0.4, 0.4, 0.4}})});
+    for (int i = 0; i < blobs; ++i) blend.children.push_back(primitive(PointSkeleton{Vec3(6 + i, 6, 6), 0.3}));
+    const Field held(blend, 0.5);
+    const std::vector<int> on_first = held.crease_choices(Vec3(0.5, 0.1, 0)), on_second = held.crease_choices(Vec3(1.1, 0.5, 0));
+    EXPECT_EQ(held.flat_until(over, under, -1, on_first), 1.0) << blobs;
+    EXPECT_NEAR(held.flat_until(over, under, -1, on_second), (3 - std::sqrt(0.16 - 0.09)) / 6, 1e-9) << blobs;
+    EXPECT_EQ(held.flat_until(over, under, -1, {}), held.flat_until(over, under)) << blobs;
+    EXPECT_EQ(held.flat_until(over, under, 0, std::vector<int>{0}), 1.0) << blobs;
+    EXPECT_EQ(held.flat_until(over, under, 0, std::vector<int>{1}), held.flat_until(over, under, 0)) << blobs;
+  }
   // Translated and scaled primitives: the same in their own frames.
   Node moved = primitive(SegmentSkeleton{Vec3(0, 0, 0), Vec3(1, 0, 0), 0.5, 0.5});
   moved.transform.fixed.translate = Vec3(2, 0, 0);

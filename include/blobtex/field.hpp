@@ -86,6 +86,11 @@ class Field {
   // ∇ = 0, so a particle crosses it in a straight line (the tracer's flat-space stride).
   // Supports: boxes, and balls for wyvill points; 0 when a lies in one.
   double flat_until(const Vec3& a, const Vec3& b, int primitive = -1) const;
+  // The same for a particle that holds its crease choices (crease_choices; for an own
+  // primitive, its piece): in a flat blend, or for an own polyline, a polyline's support is its
+  // held piece's capsule alone, since the field it is driven by has only that piece. Elsewhere
+  // the choices are not used (the answer above, which is sound: it avoids every support).
+  double flat_until(const Vec3& a, const Vec3& b, int primitive, std::span<const int> choices) const;
 
   // Which child decides each one-hot operator (union, intersection, difference) at x, and
   // which piece of each polyline is nearest, indexed by the field's internal node numbering;

@@ -70,7 +70,8 @@ double capsule_entry(const Vec3& pa, const Vec3& pb, const Vec3& s0, const Vec3&
 // (radius the larger of its radii × reach) and a polyline's the union of its pieces' capsules:
 // their entries are solved for. They are grown by a relative 1e-9, so that rounding cannot let
 // a segment slip past them.
-double support_entry(const CompiledPrimitive& c, const Vec3& a, const Vec3& b) {
+// With piece ≥ 0, a polyline's support is that piece's capsule alone (a held piece).
+double support_entry(const CompiledPrimitive& c, const Vec3& a, const Vec3& b, int piece = -1) {
   const double in_box = box_entry(c.world_bounds, a, b);
   if (in_box == kNone) return in_box;
   const bool point = c.kind == detail::SkeletonKind::point;
@@ -83,8 +84,12 @@ double support_entry(const CompiledPrimitive& c, const Vec3& a, const Vec3& b) {
     entry = ball_entry(pa, pb - pa, c.a, grown2(c.r));
     if (entry == 0) return 0;
   } else {
-    for (const detail::SkeletonSegment& g : c.segments)
+    const std::size_t first = piece >= 0 ? static_cast<std::size_t>(piece) : 0;
+    const std::size_t end = piece >= 0 ? first + 1 : c.segments.size();
+    for (std::size_t k = first; k < end; ++k) {
+      const detail::SkeletonSegment& g = c.segments[k];
       entry = std::min(entry, capsule_entry(pa, pb, g.a, g.a + g.ab, grown2(std::max(g.r, g.r + g.dr))));
+    }
   }
   return entry == kNone ? kNone : std::max(entry, in_box);
 }
@@ -100,13 +105,23 @@ double entry_below(const Field::Impl& f, int index, const Vec3& a, const Vec3& b
 
 }  // namespace
 
-double Field::flat_until(const Vec3& a, const Vec3& b, int primitive) const {
+double Field::flat_until(const Vec3& a, const Vec3& b, int primitive) const { return flat_until(a, b, primitive, {}); }
+
+double Field::flat_until(const Vec3& a, const Vec3& b, int primitive, std::span<const int> choices) const {
   const Impl& f = *impl_;
+  // The piece primitive i holds, or −1 (all of its pieces): only polylines of a flat blend hold one.
+  const bool held = !choices.empty() && (primitive >= 0 || f.flat_blend);
+  const auto piece = [&](int i) {
+    if (!held || f.prims[i].form != CompiledPrimitive::Form::polyline) return -1;
+    return primitive >= 0 ? choices[0] : choices[static_cast<std::size_t>(f.prim_node[i])];
+  };
   double best = kNone;
   if (primitive >= 0) {
-    best = support_entry(f.prims[primitive], a, b);
+    best = support_entry(f.prims[primitive], a, b, piece(primitive));
   } else if (!f.flat_blend || !f.grid.built()) {
-    best = entry_below(f, f.root, a, b, kNone);
+    best = held ? kNone : entry_below(f, f.root, a, b, kNone);
+    if (held)  // a flat blend without its grid: its few primitives one by one
+      for (int i = 0; i < static_cast<int>(f.prims.size()); ++i) best = std::min(best, support_entry(f.prims[i], a, b, piece(i)));
   } else {
     // Through the grid, a long segment goes in pieces about a cell long, in order, until one
     // holds an entry: one gather over its whole box would list the primitives of every cell
@@ -132,7 +147,7 @@ double Field::flat_until(const Vec3& a, const Vec3& b, int primitive) const {
       f.for_cell_items(box, [&](int i) {
         if (tested[i] == call) return;
         tested[i] = call;
-        best = std::min(best, support_entry(f.prims[i], a, b));
+        best = std::min(best, support_entry(f.prims[i], a, b, piece(i)));
       });
       if (best <= t1) break;
     }

@@ -396,7 +396,7 @@ void Particle::stride() {
     if (flat_ahead < h_) {
       const double reach =
           std::max(h_, std::min(job_.support->line_crossing(from, d), kLookahead * s.max_step) + s.max_step);
-      flat_ahead = reach * f.field->flat_until(from, from + reach * d, f.primitive);
+      flat_ahead = reach * f.field->flat_until(from, from + reach * d, f.primitive, f.choices);
     }
     const double t = std::min(1.0, flat_ahead / h_);
     if (!(t > 0)) break;
