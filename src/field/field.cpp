@@ -416,6 +416,7 @@ FieldSample Field::sample(const Vec3& x, std::span<const int> choices) const {
     double v = 0, gx = 0, gy = 0, gz = 0;
     impl_->for_candidates(x, [&](int i) __attribute__((always_inline)) {
       const CompiledPrimitive& c = impl_->prims[i];
+      if (!c.world_bounds.contains(x)) return;
       if (c.wyvill_point) return add_point_term(c, x, v, gx, gy, gz);
       if (c.wyvill_segment) return add_segment_term(c, x, v, gx, gy, gz);
       if (c.wyvill_polyline) {
@@ -423,7 +424,6 @@ FieldSample Field::sample(const Vec3& x, std::span<const int> choices) const {
         v += q.f, gx += q.gx, gy += q.gy, gz += q.gz;
         return;
       }
-      if (!c.world_bounds.contains(x)) return;
       if (c.form != CompiledPrimitive::Form::polyline) return add_term(c, x, v, gx, gy, gz);
       const FieldSample p = c.sample_piece(x, choices[impl_->prim_node[i]]);
       v += p.value, gx += p.gradient.x(), gy += p.gradient.y(), gz += p.gradient.z();
