@@ -387,7 +387,7 @@ TEST(Cli, LostParticlesAreReportedWithTheirLikelyCause) {
     const CliRun sphere = run(std::string(command) + " " + (scenes / "ring.json").string() + " -o " + out + " -q");
     ASSERT_EQ(sphere.code, 0) << sphere.err;
     EXPECT_EQ(std::count(sphere.err.begin(), sphere.err.end(), '\n'), 1) << sphere.err;
-    EXPECT_NE(sphere.err.find("warning: " + (scenes / "ring.json").string() + ": 116 of 18696 particles did not reach the support"), std::string::npos) << sphere.err;
+    EXPECT_NE(sphere.err.find("warning: " + (scenes / "ring.json").string() + ": 116 of 16480 particles did not reach the support"), std::string::npos) << sphere.err;
     EXPECT_NE(sphere.err.find("the surface has 1 handle (genus 1), which a sphere support cannot map without faults; "
                               "a torus support can"),
               std::string::npos)

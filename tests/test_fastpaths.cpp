@@ -524,6 +524,17 @@ TEST(FastPaths, FlatUntilEndsAtASegmentsCapsule) {
     EXPECT_EQ(held.flat_until(over, under, 0, std::vector<int>{0}), 1.0) << blobs;
     EXPECT_EQ(held.flat_until(over, under, 0, std::vector<int>{1}), held.flat_until(over, under, 0)) << blobs;
   }
+  // A ring: its torus (circle of radius 1.5 in the xy plane, tube 0.4), not its box
+  // [−1.9, 1.9]² × [−0.4, 0.4]. Down through the tube, into it from the hole, and through the
+  // hole, which the box would have called a support.
+  const Field ring(primitive(RingSkeleton{Vec3::Zero(), Vec3(0, 0, 1), 1.5, 0.4}), 0.5);
+  EXPECT_NEAR(ring.flat_until(Vec3(1.5, 0, 3), Vec3(1.5, 0, -3)), 2.6 / 6, 1e-9);
+  EXPECT_NEAR(ring.flat_until(Vec3(0, 0, 0), Vec3(3, 0, 0)), 1.1 / 3, 1e-9);
+  EXPECT_NEAR(ring.flat_until(Vec3(-3, 0, 0), Vec3(3, 0, 0)), 1.1 / 6, 1e-9);
+  EXPECT_EQ(ring.flat_until(Vec3(0, 0, 3), Vec3(0, 0, -3)), 1.0);
+  EXPECT_EQ(ring.flat_until(Vec3(1.5, 0, 0.2), Vec3(3, 3, 3)), 0.0);  // from inside the tube
+  // A line that passes over the tube at height 0.41 (the tube's top is at 0.4) stays flat.
+  EXPECT_EQ(ring.flat_until(Vec3(-3, 0, 0.41), Vec3(3, 0, 0.41)), 1.0);
   // Translated and scaled primitives: the same in their own frames.
   Node moved = primitive(SegmentSkeleton{Vec3(0, 0, 0), Vec3(1, 0, 0), 0.5, 0.5});
   moved.transform.fixed.translate = Vec3(2, 0, 0);

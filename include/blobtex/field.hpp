@@ -84,7 +84,8 @@ class Field {
   // The largest t in [0, 1] such that no primitive's support (with `primitive` ≥ 0: that
   // primitive's) meets the segment from a to a + t(b − a): F_c (f_i) is constant there, with
   // ∇ = 0, so a particle crosses it in a straight line (the tracer's flat-space stride).
-  // Supports: boxes, and balls for wyvill points; 0 when a lies in one.
+  // Supports: a point's ball, a segment's and a polyline's capsules, a ring's torus, else the
+  // primitive's box; 0 when a lies in one.
   double flat_until(const Vec3& a, const Vec3& b, int primitive = -1) const;
   // The same for a particle that holds its crease choices (crease_choices; for an own
   // primitive, its piece): in a flat blend, or for an own polyline, a polyline's support is its

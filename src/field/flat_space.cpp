@@ -1,7 +1,7 @@
 // Flat space: how far a line runs before it enters any primitive's support (Field::flat_until),
 // which lets particles stride through space where the field is exactly zero. Supports are solved
-// for exactly where their shape is simple (a point's ball, a segment's or a polyline's capsules),
-// else taken as the primitive's box. fp-contract=off, as in field.cpp, where this code was
+// for exactly where their shape is simple (a point's ball, a segment's or a polyline's capsules,
+// a ring's torus), else taken as the primitive's box. fp-contract=off, as in field.cpp, where this code was
 // written: the same roundings, so the same strides.
 #pragma GCC optimize("fp-contract=off")
 
@@ -65,22 +65,59 @@ double capsule_entry(const Vec3& pa, const Vec3& pb, const Vec3& s0, const Vec3&
   return best;
 }
 
+// The first t in [0, 1] where the quartic with Bernstein coefficients b (on [lo, hi]) may be
+// ≤ 0, or kNone: de Casteljau halving, a half dropped where all its coefficients are positive
+// (the polynomial is then too), down to halves 1e-13 wide. The answer never lies past the
+// first root: it is where the search could no longer rule one out.
+double first_nonpositive(const double (&b)[5], double lo, double hi, int depth = 0) {
+  if (std::min({b[0], b[1], b[2], b[3], b[4]}) > 0) return kNone;
+  if (b[0] <= 0 || depth >= 44 || hi - lo < 1e-13) return lo;
+  double left[5], right[5], w[5] = {b[0], b[1], b[2], b[3], b[4]};
+  for (int k = 0; k < 5; ++k) {  // row k of the triangle: its first entry goes left, its last right
+    left[k] = w[0];
+    right[4 - k] = w[4 - k];
+    for (int j = 0; j < 4 - k; ++j) w[j] = 0.5 * (w[j] + w[j + 1]);
+  }
+  const double mid = 0.5 * (lo + hi), first = first_nonpositive(left, lo, mid, depth + 1);
+  return first != kNone ? first : first_nonpositive(right, mid, hi, depth + 1);
+}
+
+// Where the segment pa + t(pb − pa) first comes within ρ of the circle of radius R about
+// `centre` in the plane normal to `normal` (unit), or kNone; ρ < R. With q the point relative
+// to the centre and z its height, that is (|q|² + R² − ρ²)² ≤ 4R²(|q|² − z²): a quartic in t.
+double torus_entry(const Vec3& pa, const Vec3& pb, const Vec3& centre, const Vec3& normal, double R, double rho2) {
+  const Vec3 q0 = pa - centre, d = pb - pa;
+  const double A = d.squaredNorm(), B = 2 * q0.dot(d), C = q0.squaredNorm();
+  const double z0 = q0.dot(normal), dz = d.dot(normal);
+  // u = A t² + B t + U0 and s² = S2 t² + S1 t + S0 (the squared distance from the axis).
+  const double U0 = C + R * R - rho2, S2 = A - dz * dz, S1 = B - 2 * z0 * dz, S0 = C - z0 * z0, k = 4 * R * R;
+  const double p[5] = {U0 * U0 - k * S0, 2 * B * U0 - k * S1, B * B + 2 * A * U0 - k * S2, 2 * A * B, A * A};  // f = Σ p_i tⁱ
+  // Power basis to Bernstein's on [0, 1]: b_j = Σ_{i ≤ j} C(j, i) / C(4, i) p_i.
+  const double b[5] = {p[0], p[0] + p[1] / 4, p[0] + p[1] / 2 + p[2] / 6, p[0] + 3 * p[1] / 4 + p[2] / 2 + p[3] / 4,
+                       p[0] + p[1] + p[2] + p[3] + p[4]};
+  return first_nonpositive(b, 0, 1);
+}
+
 // Where the segment first enters primitive c's support, or kNone. The support lies in c's box;
 // a point's is also a ball (radius r × kernel reach, local coordinates), a segment's a capsule
-// (radius the larger of its radii × reach) and a polyline's the union of its pieces' capsules:
-// their entries are solved for. They are grown by a relative 1e-9, so that rounding cannot let
-// a segment slip past them.
+// (radius the larger of its radii × reach), a polyline's the union of its pieces' capsules and
+// a ring's a torus (tube radius r × reach): their entries are solved for. They are grown by a
+// relative 1e-9, so that rounding cannot let a segment slip past them.
 // With piece ≥ 0, a polyline's support is that piece's capsule alone (a held piece).
 double support_entry(const CompiledPrimitive& c, const Vec3& a, const Vec3& b, int piece = -1) {
   const double in_box = box_entry(c.world_bounds, a, b);
   if (in_box == kNone) return in_box;
-  const bool point = c.kind == detail::SkeletonKind::point;
-  if (!point && c.segments.empty()) return in_box;  // a ring: its box
+  const bool point = c.kind == detail::SkeletonKind::point, ring = c.kind == detail::SkeletonKind::ring;
+  if (!point && !ring && c.segments.empty()) return in_box;
   const Vec3 pa = c.to_local_linear * a + c.to_local_offset, pb = c.to_local_linear * b + c.to_local_offset;
   const double reach = kernel_reach(c.kernel, c.blobbiness);
   const auto grown2 = [&](double r) { return r * reach * r * reach * (1 + 1e-9); };
   double entry = kNone;
-  if (point) {
+  if (ring) {
+    const double rho2 = grown2(c.r);
+    if (!(rho2 < c.major * c.major)) return in_box;  // a tube wider than the circle: no hole, its box
+    entry = torus_entry(pa, pb, c.a, c.b, c.major, rho2);
+  } else if (point) {
     entry = ball_entry(pa, pb - pa, c.a, grown2(c.r));
     if (entry == 0) return 0;
   } else {
