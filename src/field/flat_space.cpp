@@ -1,8 +1,8 @@
 // Flat space: how far a line runs before it enters any primitive's support (Field::flat_until),
 // which lets particles stride through space where the field is exactly zero. Supports are solved
 // for exactly where their shape is simple (a point's ball, a segment's or a polyline's capsules,
-// a ring's torus), else taken as the primitive's box. fp-contract=off, as in field.cpp, where this code was
-// written: the same roundings, so the same strides.
+// a ring's torus), else taken as the primitive's box. fp-contract=off, as in field.cpp, where
+// this code was written: the same roundings, so the same strides.
 #pragma GCC optimize("fp-contract=off")
 
 #include "field_impl.hpp"

@@ -493,7 +493,7 @@ bool Particle::confined() {
   if (++since_mark_ < kMarkEvery) return false;
   since_mark_ = 0;
   const int slot = marks_taken_ % kMarks;
-  const Vec3& here = position(y_);
+  const Vec3 here = position(y_);
   if (marks_taken_ >= kMarks) {
     const double path = result_.length - mark_lengths_[slot];
     if (path > 0 && (here - marks_[slot]).norm() < kConfined * path) {
