@@ -519,6 +519,7 @@ TEST(Tracer, KinematicLanesTakeDormandPrinceSteps) {
     l.start.vanishing = 1e-9;
     l.start.last_direction = vec().normalized();
     l.start.k0 = l.start.s * l.gradient(l.start.x).normalized();
+    l.start.last_error = u(rng) < -0.5 ? 0.0 : 1e-6 * std::abs(u(rng));  // none yet, or one within tol
   }
   lanes[3].m.setZero(), lanes[3].c.setZero(), lanes[3].start.k0 = lanes[3].start.last_direction;  // flat
   lanes[w + 1] = lanes[0];  // the same particle in another block
@@ -563,7 +564,11 @@ TEST(Tracer, KinematicLanesTakeDormandPrinceSteps) {
     EXPECT_LT((step.end - x5).norm(), 1e-13) << "lane " << m;
     // The error's weights sum to 0 and its terms cancel to ~1e-5 of their size: 1e-10 relative.
     EXPECT_NEAR(step.error, error, 1e-9 * error + 1e-17) << "lane " << m;
-    const double factor = step.error > 0 ? std::clamp(0.9 * std::pow(tol / step.error, 0.2), 0.2, 5.0) : 5.0;
+    // Rejected: 0.9 (tol/e)^0.2. Accepted: PI control, 0.9 (tol/e)^0.17 (max(last, 1e-4 tol)/tol)^0.04.
+    const double last = std::max(l.start.last_error, 1e-4 * tol) / tol;
+    const double factor = step.error > tol ? std::clamp(0.9 * std::pow(tol / step.error, 0.2), 0.2, 5.0)
+                          : step.error > 0 ? std::clamp(0.9 * std::pow(tol / step.error, 0.17) * std::pow(last, 0.04), 0.2, 5.0)
+                                           : 5.0;
     EXPECT_NEAR(step.factor, factor, 1e-14) << "lane " << m << ", error " << step.error;
     EXPECT_EQ(step.flat_stages, flat) << "lane " << m;
     for (int i = 0; i < 7; ++i) EXPECT_LT((kl.force(m, i) - k[i]).norm(), 1e-13) << "lane " << m << " stage " << i;
@@ -578,4 +583,22 @@ TEST(Tracer, KinematicLanesTakeDormandPrinceSteps) {
   for (std::size_t m = 0; m < lanes.size(); ++m) shrink += kl.step(m).factor < 1, grow += kl.step(m).factor > 1;
   EXPECT_GT(shrink, 0);
   EXPECT_GT(grow, 0);
+  // The factor's two rules: at a tolerance that the steps straddle, rejected steps take
+  // 0.9 (tol/e)^0.2, accepted ones PI control, 0.9 (tol/e)^0.17 (max(last, 1e-4 tol)/tol)^0.04.
+  std::vector<double> errors;
+  for (std::size_t m = 0; m < lanes.size(); ++m) errors.push_back(kl.step(m).error);
+  std::sort(errors.begin(), errors.end());
+  const double mid_tol = errors[errors.size() / 2];
+  kl.finish(mid_tol);
+  int rejected = 0, after_one = 0;
+  for (std::size_t m = 0; m < lanes.size(); ++m) {
+    const detail::LaneStep step = kl.step(m);
+    const double last = std::max(lanes[m].start.last_error, 1e-4 * mid_tol) / mid_tol;
+    const double factor = step.error > mid_tol ? 0.9 * std::pow(mid_tol / step.error, 0.2)
+                                               : 0.9 * std::pow(mid_tol / step.error, 0.17) * std::pow(last, 0.04);
+    EXPECT_NEAR(step.factor, std::clamp(factor, 0.2, 5.0), 1e-14) << "lane " << m;
+    rejected += step.error > mid_tol, after_one += step.error <= mid_tol && lanes[m].start.last_error > 0;
+  }
+  EXPECT_GT(rejected, 0);
+  EXPECT_GT(after_one, 0);
 }

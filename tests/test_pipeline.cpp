@@ -778,9 +778,13 @@ TEST(Seams, CapsuleTipsFlatCapsAreDegenerateNotHugeStretch) {
 
 // Figure 3's fault: refinement halves the triangles across it four times, which multiplied the
 // flipped count (222 to 1 787) though the folds shrank. Now the triangles still across the fault
-// are counted apart, and the folded share of the area falls (0.014 to 0.002 at this writing).
+// are counted apart, and the folded share of the area falls. Which side of the fault the
+// particles nearest it reach is chaotic (the flow parts along a ridge there): one tolerance's
+// folded area ranged from 0.0019 to 0.017 refined, and 0.014 or 0.028 plain, over tolerances
+// 5e-8 to 2e-7, in the builds before and after PI step control alike (twenty-sixth session).
+// So five tolerances are taken together.
 TEST(Stretch, RefinementShrinksTheFoldsAndSetsTheFaultApart) {
-  const Scene scene = load_scene(std::string(BLOBTEX_SOURCE_DIR) + "/scenes/paper/fig03.json");
+  Scene scene = load_scene(std::string(BLOBTEX_SOURCE_DIR) + "/scenes/paper/fig03.json");
   const auto stretch = [&](int levels) {
     PipelineSettings settings;
     settings.refine = levels;
@@ -791,11 +795,18 @@ TEST(Stretch, RefinementShrinksTheFoldsAndSetsTheFaultApart) {
     EXPECT_EQ(s[0].fault, static_cast<long long>(t.faults.straddling.size()));
     return s[0];
   };
-  const StretchMeasures plain = stretch(0), refined = stretch(4);
-  EXPECT_EQ(plain.fault, 0);
-  EXPECT_GT(refined.fault, 100);
-  EXPECT_GT(plain.flipped_area, 0.005);
-  EXPECT_LT(refined.flipped_area, 0.5 * plain.flipped_area);
+  double plain_area = 0, refined_area = 0;
+  long long faults = 0;
+  for (double tolerance : {5e-8, 8e-8, 1e-7, 1.25e-7, 2e-7}) {
+    scene.texturing.tolerance = tolerance;
+    const StretchMeasures plain = stretch(0), refined = stretch(4);
+    EXPECT_EQ(plain.fault, 0);
+    EXPECT_GT(plain.flipped_area, 0.005) << tolerance;
+    EXPECT_LT(refined.flipped_area, plain.flipped_area) << tolerance;
+    plain_area += plain.flipped_area, refined_area += refined.flipped_area, faults += refined.fault;
+  }
+  EXPECT_GT(faults, 500);
+  EXPECT_LT(refined_area, 0.5 * plain_area);
 }
 
 // Color-blend's stats: a stretch per part, named as in the file.

@@ -21,6 +21,8 @@ namespace blobtex::detail {
 
 namespace {
 
+constexpr double kPiBeta = 0.04;  // PI control's weight of the last accepted error (dopri5's beta)
+
 // √ of each lane, correctly rounded (std::sqrt's bits, as the scalar tracer takes it). Eigen's
 // own 8-wide sqrt is not: under its default EIGEN_FAST_MATH, psqrt<Packet8d> (taken for sizes
 // that are multiples of 8) is rsqrt14 and two Newton steps; its 4- and 2-wide ones are exact.
@@ -37,8 +39,11 @@ inline Lanes sqrt_lanes(const Lanes& a) {
 
 }  // namespace
 
-Lanes step_factors(const Lanes& error, double tolerance) {
-  return (0.9 * (0.2 * (tolerance / error).log()).exp()).min(5.0).max(0.2);
+Lanes step_factors(const Lanes& error, const Lanes& last_error, double tolerance) {
+  const Lanes accepted = (error <= tolerance).select(Lanes::Ones(), Lanes::Zero());
+  const Lanes last = (last_error.max(1e-4 * tolerance) / tolerance).log();
+  const Lanes exponent = 0.2 - (0.75 * kPiBeta) * accepted;
+  return (0.9 * (exponent * (tolerance / error).log() + (kPiBeta * accepted) * last).exp()).min(5.0).max(0.2);
 }
 
 void KinematicLanes::reset(std::size_t n) {
@@ -47,7 +52,7 @@ void KinematicLanes::reset(std::size_t n) {
   if (n % kLanes == 0) return;
   // Unused lanes of the last block: zeros (a step of length 0 from the origin), never garbage.
   Block& b = blocks_.back();
-  for (Lanes* a : {&b.h, &b.s, &b.vanishing, &b.flat, &b.error}) a->setZero();
+  for (Lanes* a : {&b.h, &b.s, &b.vanishing, &b.flat, &b.error, &b.last_error}) a->setZero();
   for (int c = 0; c < 3; ++c) {
     b.x[c].setZero(), b.last[c].setZero(), b.point[c].setZero();
     for (int i = 0; i < 7; ++i) b.k[i][c].setZero();
@@ -63,6 +68,7 @@ void KinematicLanes::load(std::size_t m, const LaneStart& p) {
     b.last[c][l] = p.last_direction[c];
   }
   b.h[l] = p.h;
+  b.last_error[l] = p.last_error;
   b.s[l] = p.s;
   b.vanishing[l] = p.vanishing;
   b.flat[l] = 0;
@@ -139,7 +145,7 @@ void KinematicLanes::finish(double tolerance) {
       for (int i = 2; i < 7; ++i) e[c] += (b.h * error_weight(i)) * b.k[i][c];  // weight 1 is 0
     }
     b.error = sqrt_lanes(e[0] * e[0] + e[1] * e[1] + e[2] * e[2]);
-    b.factor = step_factors(b.error, tolerance);
+    b.factor = step_factors(b.error, b.last_error, tolerance);
   }
 }
 

@@ -23,6 +23,7 @@ struct LaneStart {
   Vec3 x;
   double h;
   Vec3 k0;
+  double last_error; // the particle's last accepted step's error estimate (0 before its first)
   double s;          // +1 inward, −1 outward
   double vanishing;  // |∇F| at or below this counts as zero
   Vec3 last_direction;
@@ -43,11 +44,15 @@ struct StagePoints {
   double* z = nullptr;
 };
 
-// rk45's next step over this one, 0.9 (tol/error)^0.2 clamped to [0.2, 5], for kLanes errors
-// at once (the power as exp(0.2 log), vectorized: a scalar pow was 3% of a batch). An error of
-// 0 gives 5. A kinematic particle traced alone takes its factor from lane 0, for the same bits.
-// (Defined in lanes.cpp, whose pragmas quiet GCC 12.2's false warnings in 8-wide exp and log.)
-Lanes step_factors(const Lanes& error, double tolerance);
+// rk45's next step over this one, for kLanes steps at once. A rejected step (error > tol) is
+// retried 0.9 (tol/error)^0.2 as long; an accepted one is followed by one 0.9 (tol/error)^0.17
+// (max(last, 10⁻⁴ tol)/tol)^0.04 as long, with `last` the error of the accepted step before it
+// (Gustafsson's PI control, with the constants of Hairer & Wanner's dopri5: a step after one
+// of small error grows less, so fewer steps grow past the tolerance and are rejected). Clamped to
+// [0.2, 5]; an error of 0 gives 5. The powers are exp and log, vectorized (a scalar pow was 3%
+// of a batch). A kinematic particle traced alone takes its factor from lane 0, for the same
+// bits. (Defined in lanes.cpp, whose pragmas quiet GCC 12.2's false warnings in 8-wide exp and log.)
+Lanes step_factors(const Lanes& error, const Lanes& last_error, double tolerance);
 
 class KinematicLanes {
  public:
@@ -70,7 +75,7 @@ class KinematicLanes {
   void stage_points_at(const StagePoints& out);
 
   struct Block {  // particles kLanes b … kLanes b + kLanes − 1
-    Lanes x[3], h, s, vanishing, last[3];
+    Lanes x[3], h, s, vanishing, last[3], last_error;
     Lanes k[7][3];
     Lanes point[3];  // the last stage's point (after stage 6: the step's end)
     Lanes flat, error, factor;

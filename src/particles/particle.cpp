@@ -268,21 +268,25 @@ void Particle::end_step() {
   end_integration_step(next, error, step_factor(error));
 }
 
-// Far from the clamp's bounds the clamp decides, exactly as in step_factors ((5/0.9)^5 ≈ 5293,
-// (0.2/0.9)^5 ≈ 5.4e-4), and the power need not be taken. Kinematic particles take the lanes'
-// function, so that one alone has the bits it has in a batch; the other models never run in
-// the lanes, and one scalar pow costs them less than a vector's exp and log (dynamic and
-// electric rk45 were 4–6% slower with those at four lanes, measured).
+// Far from the clamp's bounds the clamp decides, exactly as in step_factors, and the powers
+// need not be taken: a ratio tol/error above 2.2e5 gives at least 0.9 · 2.2e5^0.17 · 10^−0.16
+// > 5, and one below 1.4e-4 (a rejected step) at most 0.9 · (1.4e-4)^0.2 < 0.2. Kinematic
+// particles take the lanes' function, so that one alone has the bits it has in a batch; the
+// other models never run in the lanes, and scalar pows cost them less than a vector's exp and
+// log (dynamic and electric rk45 were 4–6% slower with those at four lanes, measured).
 double Particle::step_factor(double error) const {
   const double tol = settings_->error_tolerance, ratio = tol / error;
-  if (ratio > 6000) return 5.0;
-  if (ratio < 5e-4) return 0.2;
-  if (settings_->motion == MotionModel::kinematic) return step_factors(Lanes::Constant(error), tol)[0];
-  return std::clamp(0.9 * std::pow(ratio, 0.2), 0.2, 5.0);
+  if (ratio > 2.2e5) return 5.0;
+  if (ratio < 1.4e-4) return 0.2;
+  if (settings_->motion == MotionModel::kinematic)
+    return step_factors(Lanes::Constant(error), Lanes::Constant(last_error_), tol)[0];
+  if (!(error <= tol)) return std::clamp(0.9 * std::pow(ratio, 0.2), 0.2, 5.0);
+  const double last = std::max(last_error_, 1e-4 * tol) / tol;
+  return std::clamp(0.9 * std::pow(ratio, 0.17) * std::pow(last, 0.04), 0.2, 5.0);
 }
 
 LaneStart Particle::lane_start() const {
-  return {position(y_), h_step_, k_[0].head<3>(), s_, vanishing_, last_direction_};
+  return {position(y_), h_step_, k_[0].head<3>(), last_error_, s_, vanishing_, last_direction_};
 }
 
 void Particle::end_lane_step(const LaneStep& step, const FieldSample& end_sample, const KinematicLanes& lanes,
@@ -322,9 +326,17 @@ void Particle::end_integration_step(const State& next, double error, double fact
     // a scene 1e-13 across take steps wider than itself and lose its particles).
     if (error > s.error_tolerance && h_ > std::min(1e-12, 1e-5 * s.error_tolerance)) {
       h_ *= retry_factor(error, factor);
+      retried_ = true;
       plan_step();
       return;
     }
+    // A smooth step that follows rejections does not grow (dopri5's rule): the rejected length
+    // has just shown where the error turns. A step that still has flat stages may grow: its
+    // rejections were the unit force's jump at a support's edge (retry_factor), now behind it;
+    // holding it back too took 8% more evaluations on bench_polylines_64.
+    if (retried_ && flat_stages_ == 0) factor = std::min(factor, 1.0);
+    retried_ = false;
+    last_error_ = error;
     h_ = std::min(h_ * factor, s.max_step);
   } else {
     // Fixed-step integrators still stride through flat space, where the path is a straight line.

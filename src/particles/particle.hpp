@@ -130,6 +130,8 @@ class Particle {
   bool coasted_ = false;
   int evaluations_ = 0;
   int flat_stages_ = 0;      // stages of the current step where the field was flat
+  double last_error_ = 0;    // rk45: the error estimate of the last accepted step (PI control)
+  bool retried_ = false;     // rk45: the current step follows a rejected try of it
 
   // Integration: y is the accepted state, the current step goes from y by h_step_.
   State y_ = State::Zero();
