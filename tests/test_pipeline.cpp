@@ -779,10 +779,10 @@ TEST(Seams, CapsuleTipsFlatCapsAreDegenerateNotHugeStretch) {
 // Figure 3's fault: refinement halves the triangles across it four times, which multiplied the
 // flipped count (222 to 1 787) though the folds shrank. Now the triangles still across the fault
 // are counted apart, and the folded share of the area falls. Which side of the fault the
-// particles nearest it reach is chaotic (the flow parts along a ridge there): one tolerance's
-// folded area ranged from 0.0019 to 0.017 refined, and 0.014 or 0.028 plain, over tolerances
-// 5e-8 to 2e-7, in the builds before and after PI step control alike (twenty-sixth session).
-// So five tolerances are taken together.
+// particles nearest it reach is chaotic (the flow parts along a ridge there): over tolerances
+// 5e-8 to 2e-7 one tolerance's folded area ranged from 0.002 to 0.019 refined, and was 0.014 or
+// 0.028 plain, in the builds before and after PI step control alike (twenty-sixth session). So
+// five tolerances are taken together.
 TEST(Stretch, RefinementShrinksTheFoldsAndSetsTheFaultApart) {
   Scene scene = load_scene(std::string(BLOBTEX_SOURCE_DIR) + "/scenes/paper/fig03.json");
   const auto stretch = [&](int levels) {
