@@ -488,7 +488,7 @@ TEST(Tracer, ForcedDirectionOverridesTheSideRule) {
 // written out here from its tableau. Each lane has a linear gradient field ∇F = M x + c of its
 // own; its step's end and error agree within 1e-13, its step factor is 0.9 (tol/error)^0.2
 // clamped to [0.2, 5]; a particle gets the same bits in any slot; a lane whose ∇F vanishes
-// coasts on its last direction, all six stages flat.
+// coasts on its last direction, all seven stages flat.
 TEST(Tracer, KinematicLanesTakeDormandPrinceSteps) {
   const double a[7][6] = {{},
                           {0.2},
@@ -518,16 +518,17 @@ TEST(Tracer, KinematicLanesTakeDormandPrinceSteps) {
     l.start.s = u(rng) < 0 ? -1 : 1;
     l.start.vanishing = 1e-9;
     l.start.last_direction = vec().normalized();
-    l.start.k0 = l.start.s * l.gradient(l.start.x).normalized();
+    l.start.g0 = l.gradient(l.start.x);
     l.start.last_error = u(rng) < -0.5 ? 0.0 : 1e-6 * std::abs(u(rng));  // none yet, or one within tol
   }
-  lanes[3].m.setZero(), lanes[3].c.setZero(), lanes[3].start.k0 = lanes[3].start.last_direction;  // flat
+  lanes[3].m.setZero(), lanes[3].c.setZero(), lanes[3].start.g0.setZero();  // flat
   lanes[w + 1] = lanes[0];  // the same particle in another block
   constexpr double tol = 1e-6;
 
   detail::KinematicLanes kl;
   kl.reset(lanes.size());
   for (std::size_t m = 0; m < lanes.size(); ++m) kl.load(m, lanes[m].start);
+  kl.start_forces();
   // Arrays with room for two blocks (the lanes store whole vectors of kLanes).
   std::vector<double> x(2 * w), y(2 * w), z(2 * w), v(2 * w), gx(2 * w), gy(2 * w), gz(2 * w);
   for (int i = 1; i < 7; ++i) {
@@ -543,12 +544,12 @@ TEST(Tracer, KinematicLanesTakeDormandPrinceSteps) {
   for (std::size_t m = 0; m < lanes.size(); ++m) {
     const Lane& l = lanes[m];
     const double h = l.start.h;
-    Vec3 k[7] = {l.start.k0};
+    Vec3 k[7];
     int flat = 0;
-    for (int i = 1; i < 7; ++i) {
+    for (int i = 0; i < 7; ++i) {
       Vec3 x = l.start.x;
       for (int j = 0; j < i; ++j) x += h * a[i][j] * k[j];
-      const Vec3 g = l.gradient(x);
+      const Vec3 g = i == 0 ? l.start.g0 : l.gradient(x);
       if (g.norm() > l.start.vanishing) k[i] = l.start.s * g.normalized();
       else k[i] = l.start.last_direction, ++flat;
     }
@@ -573,7 +574,7 @@ TEST(Tracer, KinematicLanesTakeDormandPrinceSteps) {
     EXPECT_EQ(step.flat_stages, flat) << "lane " << m;
     for (int i = 0; i < 7; ++i) EXPECT_LT((kl.force(m, i) - k[i]).norm(), 1e-13) << "lane " << m << " stage " << i;
   }
-  EXPECT_EQ(kl.step(3).flat_stages, 6);
+  EXPECT_EQ(kl.step(3).flat_stages, 7);
   const detail::LaneStep first = kl.step(0), again = kl.step(w + 1);
   EXPECT_EQ(std::memcmp(first.end.data(), again.end.data(), sizeof(Vec3)), 0);
   EXPECT_EQ(first.error, again.error);

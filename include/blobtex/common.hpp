@@ -5,6 +5,7 @@
 #include <Eigen/Geometry>
 
 #include <atomic>
+#include <cstddef>
 #include <functional>
 #include <limits>
 #include <utility>
@@ -19,6 +20,14 @@ using Mat3 = Eigen::Matrix3d;
 using Mat4 = Eigen::Matrix4d;
 using Affine = Eigen::Affine3d;  // x ↦ A·x + b
 using Color = Eigen::Vector3f;   // RGB in [0, 1], sRGB-encoded as stored in PNGs
+
+// Points as structure of arrays: point k is (x[k], y[k], z[k]), k < n.
+struct PointArrays {
+  const double* x = nullptr;
+  const double* y = nullptr;
+  const double* z = nullptr;
+  std::size_t n = 0;
+};
 
 // Axis-aligned box; empty when min > max on any axis.
 struct Aabb {

@@ -29,14 +29,6 @@ struct LatticeRow {
 
 class FieldWindow;
 
-// Points as structure of arrays: point k is (x[k], y[k], z[k]), k < n.
-struct PointArrays {
-  const double* x = nullptr;
-  const double* y = nullptr;
-  const double* z = nullptr;
-  std::size_t n = 0;
-};
-
 // Field samples as structure of arrays: F at value[k], ∇F at (gx[k], gy[k], gz[k]).
 struct SampleArrays {
   double* value = nullptr;

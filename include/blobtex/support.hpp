@@ -89,6 +89,9 @@ class SupportSurface {
   SupportSurface(const SupportShape& shape, const Affine& placement = Affine::Identity());
 
   double implicit(const Vec3& x) const;                  // g_T(x): < 0 inside, 0 on T, > 0 outside
+  // g_T at many points into out[0 … n), the same bits as implicit() one by one: independent
+  // points overlap their square roots (the batch tracer's step ends).
+  void implicit(const PointArrays& points, double* out) const;
   bool inside(const Vec3& x) const { return implicit(x) < 0; }
   // The least t > 0 at which the line x + t·d crosses T (implicit() changes sign), or +∞; a
   // line that only touches T does not cross it. (The torus's: its quartic's monotone pieces,
@@ -126,6 +129,10 @@ class SupportSurface {
   Vec3 torus_core(const Vec3& p) const;  // the core circle's point nearest p (canonical frame)
   Vec3 capsule_core(const Vec3& p) const;  // the segment's point nearest p (canonical frame)
   double capsule_v(const Vec3& p) const;   // v along the meridian (canonical frame)
+  template <Kind K>
+  double local_implicit(const Vec3& p) const;  // g_T at p (canonical frame) for kind K
+  template <Kind K>
+  void implicit_at(const PointArrays& points, double* out) const;
   SupportShape shape_;
   Affine to_world_;   // canonical frame → world
   Affine to_local_;   // world → canonical frame

@@ -42,6 +42,8 @@ class Lockstep {
     all_common_ = std::all_of(jobs.begin(), jobs.end(), [&](const TraceJob& job) {
       return batchable(job.field) && job.field.field == common_;
     });
+    if (!jobs.empty() && std::all_of(jobs.begin(), jobs.end(), [&](const TraceJob& job) { return job.support == jobs[0].support; }))
+      common_support_ = jobs[0].support;
   }
 
   void run() {
@@ -84,11 +86,12 @@ class Lockstep {
     drop_finished();
   }
 
-  // round() for kinematic rk45 particles: stages 1–6 of all of them in KinematicLanes.
+  // round() for kinematic rk45 particles: the forces and stages 1–6 of all of them in KinematicLanes.
   void lane_round() {
-    sample_stage_zero();
+    lane_stage_zero();
     lane_.reset(live_.size());
     for (std::size_t m = 0; m < live_.size(); ++m) lane_.load(m, live_[m]->lane_start());
+    lane_.start_forces();
     const detail::StagePoints at{lane_x_.data(), lane_y_.data(), lane_z_.data()};
     const SampleArrays got{lane_v_.data(), lane_gx_.data(), lane_gy_.data(), lane_gz_.data()};
     for (int i = 1; i < 7; ++i) {
@@ -97,9 +100,12 @@ class Lockstep {
       lane_.stage_forces(i, got);
     }
     lane_.finish(settings_.error_tolerance);
-    for (std::size_t m = 0; m < live_.size(); ++m) {
+    // Stage 6's points are the steps' ends: g_T there for all at once, when they share one T.
+    const std::size_t n = live_.size();
+    if (common_support_) common_support_->implicit(PointArrays{at.x, at.y, at.z, n}, lane_g_.data());
+    for (std::size_t m = 0; m < n; ++m) {
       const FieldSample end{got.value[m], Vec3(got.gx[m], got.gy[m], got.gz[m])};
-      live_[m]->end_lane_step(lane_.step(m), end, lane_, m);
+      live_[m]->end_lane_step(lane_.step(m), end, common_support_ ? &lane_g_[m] : nullptr, lane_, m);
     }
     drop_finished();
   }
@@ -115,6 +121,16 @@ class Lockstep {
       const FieldSample& f = samples_[m];
       got.value[m] = f.value, got.gx[m] = f.gradient.x(), got.gy[m] = f.gradient.y(), got.gz[m] = f.gradient.z();
     }
+  }
+
+  // sample_stage_zero() for the lanes, which take stage 0's forces themselves.
+  void lane_stage_zero() {
+    first_.clear();
+    for (Particle* p : live_)
+      if (p->lane_stage_point(points_[first_.size()])) first_.push_back(p);
+    if (first_.empty()) return;
+    sample(first_);
+    for (std::size_t m = 0; m < first_.size(); ++m) first_[m]->lane_stage_sample(samples_[m]);
   }
 
   // Stage 0: only the particles that do not have the sample at y_ already.
@@ -173,6 +189,7 @@ class Lockstep {
   std::vector<Particle*> fresh_;  // the particles being started
   const Field* common_ = nullptr;  // the field of the batchable particles
   bool all_common_ = false;        // every particle samples common_ in batch
+  const SupportSurface* common_support_ = nullptr;  // every particle's T, when they share one
   std::vector<Vec3> points_, sub_points_;
   std::vector<FieldSample> samples_, sub_samples_;
   std::vector<int> sub_slots_;
@@ -181,6 +198,7 @@ class Lockstep {
   // The lanes' stage points and their samples, as arrays (kInFlight is a multiple of kLanes).
   std::vector<double> lane_x_ = std::vector<double>(kInFlight), lane_y_ = lane_x_, lane_z_ = lane_x_;
   std::vector<double> lane_v_ = lane_x_, lane_gx_ = lane_x_, lane_gy_ = lane_x_, lane_gz_ = lane_x_;
+  std::vector<double> lane_g_ = lane_x_;  // g_T at the steps' ends
 };
 
 }  // namespace

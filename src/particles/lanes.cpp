@@ -57,6 +57,7 @@ void KinematicLanes::reset(std::size_t n) {
     b.x[c].setZero(), b.last[c].setZero(), b.point[c].setZero();
     for (int i = 0; i < 7; ++i) b.k[i][c].setZero();
   }
+  b.k[0][0].setOnes();  // a gradient (1, 0, 0) that start_forces() takes as not flat: s = 0 gives k = 0
 }
 
 void KinematicLanes::load(std::size_t m, const LaneStart& p) {
@@ -64,7 +65,7 @@ void KinematicLanes::load(std::size_t m, const LaneStart& p) {
   const int l = static_cast<int>(m % kLanes);
   for (int c = 0; c < 3; ++c) {
     b.x[c][l] = p.x[c];
-    b.k[0][c][l] = p.k0[c];
+    b.k[0][c][l] = p.g0[c];  // start_forces() makes it the force
     b.last[c][l] = p.last_direction[c];
   }
   b.h[l] = p.h;
@@ -116,22 +117,33 @@ void KinematicLanes::stage_points(int i, const StagePoints& out) {
   }
 }
 
-// The unit force s∇F/|∇F|, or the last direction of travel where ∇F vanishes (rare: fixed up
-// lane by lane). Lanes past n hold whatever the arrays hold there; they are never read back.
+// The unit force s∇F/|∇F| at stage i, or the last direction of travel where ∇F vanishes
+// (rare: fixed up lane by lane).
+void KinematicLanes::unit_forces(Block& b, int i, const Lanes (&g)[3]) {
+  const Lanes norm = sqrt_lanes(g[0] * g[0] + g[1] * g[1] + g[2] * g[2]);
+  const Lanes scale = b.s / norm;
+  for (int c = 0; c < 3; ++c) b.k[i][c] = scale * g[c];
+  if ((norm > b.vanishing).all()) return;  // the usual case: no lane is flat
+  for (int l = 0; l < kLanes; ++l) {
+    if (norm[l] > b.vanishing[l]) continue;
+    for (int c = 0; c < 3; ++c) b.k[i][c][l] = b.last[c][l];
+    b.flat[l] += 1;
+  }
+}
+
+void KinematicLanes::start_forces() {
+  for (Block& b : blocks_) {
+    const Lanes g[3] = {b.k[0][0], b.k[0][1], b.k[0][2]};
+    unit_forces(b, 0, g);
+  }
+}
+
+// Lanes past n hold whatever the arrays hold there; they are never read back.
 void KinematicLanes::stage_forces(int i, const SampleArrays& samples) {
   for (std::size_t first = 0; first < n_; first += kLanes) {
-    Block& b = blocks_[first / kLanes];
     const Lanes g[3] = {Eigen::Map<const Lanes>(samples.gx + first), Eigen::Map<const Lanes>(samples.gy + first),
                         Eigen::Map<const Lanes>(samples.gz + first)};
-    const Lanes norm = sqrt_lanes(g[0] * g[0] + g[1] * g[1] + g[2] * g[2]);
-    const Lanes scale = b.s / norm;
-    for (int c = 0; c < 3; ++c) b.k[i][c] = scale * g[c];
-    if ((norm > b.vanishing).all()) continue;  // the usual case: no lane is flat
-    for (int l = 0; l < kLanes; ++l) {
-      if (norm[l] > b.vanishing[l]) continue;
-      for (int c = 0; c < 3; ++c) b.k[i][c][l] = b.last[c][l];
-      b.flat[l] += 1;
-    }
+    unit_forces(blocks_[first / kLanes], i, g);
   }
 }
 

@@ -1,6 +1,6 @@
 // Private: the Runge–Kutta arithmetic of a lockstep batch of kinematic rk45 particles, kLanes
 // particles to a vector. Each particle's decisions (accept, reject, cross, stride) stay in
-// Particle; the lanes only take its step's stages 1–6 and its end. A lane's result depends on
+// Particle; the lanes take its step's forces, stage points and end. A lane's result depends on
 // nothing but its own inputs, so one particle has the same bits in any batch and any slot.
 #pragma once
 
@@ -17,12 +17,12 @@ namespace blobtex::detail {
 inline constexpr int kLanes = 8;
 using Lanes = Eigen::Array<double, kLanes, 1>;
 
-// What the lanes need of a particle's step: where it starts, its length, stage 0's force, and
-// what the unit force needs where ∇F vanishes.
+// What the lanes need of a particle's step: where it starts, its length, ∇F there (stage 0's
+// sample), and what the unit force needs where ∇F vanishes.
 struct LaneStart {
   Vec3 x;
   double h;
-  Vec3 k0;
+  Vec3 g0;
   double last_error; // the particle's last accepted step's error estimate (0 before its first)
   double s;          // +1 inward, −1 outward
   double vanishing;  // |∇F| at or below this counts as zero
@@ -34,7 +34,7 @@ struct LaneStep {
   Vec3 end;            // the 5th-order end, which is also stage 6's point
   double error = 0;    // |5th − 4th order| (the embedded error estimate)
   double factor = 1;   // the next step's length over this one's, from the error
-  int flat_stages = 0; // of stages 1–6, those where ∇F vanished
+  int flat_stages = 0; // of stages 0–6, those where ∇F vanished
 };
 
 // Where the stages' points go: point m at (x[m], y[m], z[m]), as PointArrays reads them.
@@ -56,9 +56,12 @@ Lanes step_factors(const Lanes& error, const Lanes& last_error, double tolerance
 
 class KinematicLanes {
  public:
-  // Starts a step for `n` particles; load() each of them before the first stage.
+  // Starts a step for `n` particles; load() each of them, then start_forces(), before stage 1.
   void reset(std::size_t n);
   void load(std::size_t m, const LaneStart& start);
+  // Stage 0's forces, from the loaded gradients: one vector pass, not a scalar square root and
+  // division a particle (5.7% of the demo's batch time, perf).
+  void start_forces();
   // Stage i ≥ 1's points of every particle, into out's arrays at [0 … n). Each array has
   // room for n rounded up to a multiple of kLanes: the lanes store whole vectors.
   void stage_points(int i, const StagePoints& out);
@@ -73,6 +76,8 @@ class KinematicLanes {
  private:
   template <int I>
   void stage_points_at(const StagePoints& out);
+  struct Block;
+  static void unit_forces(Block& b, int i, const Lanes (&g)[3]);
 
   struct Block {  // particles kLanes b … kLanes b + kLanes − 1
     Lanes x[3], h, s, vanishing, last[3], last_error;

@@ -206,6 +206,20 @@ const Particle::KnownSample* Particle::known_at(const Vec3& x) const {
   return true;
 }
 
+bool Particle::lane_stage_point(Vec3& out) {
+  stage_y_ = y_;
+  out = position(y_);
+  const KnownSample* known = known_at(out);
+  if (!known) return true;
+  if (known != &at_y_) at_y_ = *known;
+  return false;
+}
+
+void Particle::lane_stage_sample(const FieldSample& f) {
+  ++evaluations_;
+  at_y_ = {position(stage_y_), f};
+}
+
 [[gnu::flatten]] void Particle::stage_sample(int i, const FieldSample& f) {
   derivative(stage_y_, f, k_[i]);
   if (i == 0) at_y_ = {position(stage_y_), f};
@@ -286,12 +300,12 @@ double Particle::step_factor(double error) const {
 }
 
 LaneStart Particle::lane_start() const {
-  return {position(y_), h_step_, k_[0].head<3>(), last_error_, s_, vanishing_, last_direction_};
+  return {position(y_), h_step_, at_y_.sample.gradient, last_error_, s_, vanishing_, last_direction_};
 }
 
-void Particle::end_lane_step(const LaneStep& step, const FieldSample& end_sample, const KinematicLanes& lanes,
-                             std::size_t lane) {
-  lane_ = {&lanes, lane};
+void Particle::end_lane_step(const LaneStep& step, const FieldSample& end_sample, const double* g_end,
+                             const KinematicLanes& lanes, std::size_t lane) {
+  lane_ = {&lanes, lane, g_end};
   evaluations_ += 6;
   if (step.flat_stages > 0) coasted_ = true;
   flat_stages_ += step.flat_stages;
@@ -315,6 +329,10 @@ void Particle::end_lane_step(const LaneStep& step, const FieldSample& end_sample
 double Particle::retry_factor(double error, double factor) const {
   const bool into_support = flat_stages_ > 0 && flat_stages_ < stages() && !(at_y_.sample.gradient.norm() > vanishing_);
   return into_support ? std::clamp(0.9 * settings_->error_tolerance / error, 1e-6, 0.2) : factor;
+}
+
+double Particle::end_implicit(const State& end) const {
+  return lane_.g_end ? *lane_.g_end : job_.support->implicit(position(end));
 }
 
 void Particle::end_integration_step(const State& next, double error, double factor) {
@@ -347,7 +365,7 @@ void Particle::end_integration_step(const State& next, double error, double fact
     finish_lost();
     return;
   }
-  const double g = job_.support->implicit(position(next));
+  const double g = end_implicit(next);
   if (side_ * g > 0 && passes_through_support(position(next), g)) {  // through T and out: retry shorter
     h_ = 0.5 * h_used_;
     plan_step();
@@ -457,8 +475,8 @@ void Particle::bisect_line(const Vec3& d, double h, double g_end) {
 
 // The crossing of T within the accepted rk45 step y_ → next, on the step's continuous extension.
 void Particle::cross_dense(const State& next, double g_end) {
-  if (lane_.lanes)  // stages 1–6 were taken in the lanes
-    for (int i = 1; i < 7; ++i) k_[i].head<3>() = lane_.lanes->force(lane_.index, i);
+  if (lane_.lanes)  // the stages were taken in the lanes
+    for (int i = 0; i < 7; ++i) k_[i].head<3>() = lane_.lanes->force(lane_.index, i);
   const DenseStep dense = dense_step(position(y_), position(next), h_step_, k_);
   best_ = next;
   bisect_crossing([&](double theta) { return dense.at(theta); }, 1.0, g_end);
@@ -544,7 +562,7 @@ void Particle::continue_bisection() {
 
 void Particle::end_bisection_step(const State& trial) {
   ++result_.steps;
-  const double gt = job_.support->implicit(position(trial));
+  const double gt = end_implicit(trial);
   const double mid = h_step_;
   if (side_ * gt > 0) lo_ = mid; else { hi_ = mid; best_ = trial; best_g_ = gt; }
   if (std::abs(gt) <= settings_->crossing_tolerance) {

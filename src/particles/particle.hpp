@@ -66,10 +66,16 @@ class Particle {
   static void stage_samples(std::span<Particle* const> ps, int i, std::span<const FieldSample> f);
   // After the last stage: the step's outcome (accept, reject, cross, bisect, finish) and the next step.
   void end_step();
-  // The same step through KinematicLanes (rk45, kinematic): stage 0 is taken here as above, the
-  // lanes take stages 1–6 from lane_start() and hand back the step, with the field at its end.
+  // The same step through KinematicLanes (rk45, kinematic): stage 0's point and sample are
+  // taken here as above but its force is not (lane_stage_point, lane_stage_sample), the lanes
+  // take stages 0–6 from lane_start() and hand back the step, with the field at its end.
+  bool lane_stage_point(Vec3& out);
+  void lane_stage_sample(const FieldSample& f);
   LaneStart lane_start() const;
-  void end_lane_step(const LaneStep& step, const FieldSample& end_sample, const KinematicLanes& lanes, std::size_t lane);
+  // g_end: g_T at the step's end when the batch has it (SupportSurface::implicit over all the
+  // ends at once), or null.
+  void end_lane_step(const LaneStep& step, const FieldSample& end_sample, const double* g_end,
+                     const KinematicLanes& lanes, std::size_t lane);
 
   const DrivingField& field() const { return job_.field; }
   const Vec3& start() const { return job_.start; }
@@ -114,11 +120,13 @@ class Particle {
   const TraceSettings* settings_ = nullptr;
   TraceResult result_;
   Mode mode_ = Mode::done;
-  // During end_lane_step: the lanes that hold this step's stage forces.
+  // During end_lane_step: the lanes that hold this step's stage forces, and g_T at its end.
   struct LaneRef {
     const KinematicLanes* lanes = nullptr;
     std::size_t index = 0;
+    const double* g_end = nullptr;
   } lane_;
+  double end_implicit(const State& end) const;  // g_T at the current step's end
 
   // Motion: sign and orientation fixed at the start.
   double s_ = 1;             // +1: inward (+∇F), −1: outward (−∇F)

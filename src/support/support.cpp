@@ -242,20 +242,55 @@ SupportSurface::SupportSurface(const SupportShape& shape, const Affine& placemen
   size_ = extent * scale_;
 }
 
+namespace {
+
+// x in T's frame. Spelled out: Affine * Vec3 is an out-of-line Eigen loop, and this is a
+// tracer's hot call.
+[[gnu::always_inline]] inline Vec3 local_point(const Mat4& m, double x, double y, double z) {
+  return {m(0, 0) * x + m(0, 1) * y + m(0, 2) * z + m(0, 3), m(1, 0) * x + m(1, 1) * y + m(1, 2) * z + m(1, 3),
+          m(2, 0) * x + m(2, 1) * y + m(2, 2) * z + m(2, 3)};
+}
+
+}  // namespace
+
+// g_T at p in T's frame, for a shape of kind K (one inline body for the one-point and the
+// many-point forms, so that both round alike).
+template <SupportSurface::Kind K>
+[[gnu::always_inline]] inline double SupportSurface::local_implicit(const Vec3& p) const {
+  if constexpr (K == Kind::sphere) return p.norm() - radius_;
+  if constexpr (K == Kind::cylinder) return std::sqrt(p.x() * p.x() + p.y() * p.y()) - radius_;
+  if constexpr (K == Kind::torus) return torus_distance(p, major_, radius_);
+  if constexpr (K == Kind::capsule) return capsule_distance(p, major_, radius_);
+  return p.z();
+}
+
 double SupportSurface::implicit(const Vec3& x) const {
-  // Spelled out: Affine * Vec3 is an out-of-line Eigen loop, and this is a tracer's hot call.
-  const auto& m = to_local_.matrix();
-  const Vec3 p(m(0, 0) * x.x() + m(0, 1) * x.y() + m(0, 2) * x.z() + m(0, 3),
-               m(1, 0) * x.x() + m(1, 1) * x.y() + m(1, 2) * x.z() + m(1, 3),
-               m(2, 0) * x.x() + m(2, 1) * x.y() + m(2, 2) * x.z() + m(2, 3));
+  const Vec3 p = local_point(to_local_.matrix(), x.x(), x.y(), x.z());
   switch (kind_) {
-    case Kind::sphere: return p.norm() - radius_;
-    case Kind::cylinder: return std::sqrt(p.x() * p.x() + p.y() * p.y()) - radius_;
-    case Kind::torus: return torus_distance(p, major_, radius_);
-    case Kind::capsule: return capsule_distance(p, major_, radius_);
+    case Kind::sphere: return local_implicit<Kind::sphere>(p);
+    case Kind::cylinder: return local_implicit<Kind::cylinder>(p);
+    case Kind::torus: return local_implicit<Kind::torus>(p);
+    case Kind::capsule: return local_implicit<Kind::capsule>(p);
     case Kind::plane: break;
   }
-  return p.z();
+  return local_implicit<Kind::plane>(p);
+}
+
+template <SupportSurface::Kind K>
+void SupportSurface::implicit_at(const PointArrays& q, double* out) const {
+  const Mat4& m = to_local_.matrix();
+  for (std::size_t k = 0; k < q.n; ++k) out[k] = local_implicit<K>(local_point(m, q.x[k], q.y[k], q.z[k]));
+}
+
+void SupportSurface::implicit(const PointArrays& points, double* out) const {
+  switch (kind_) {
+    case Kind::sphere: return implicit_at<Kind::sphere>(points, out);
+    case Kind::cylinder: return implicit_at<Kind::cylinder>(points, out);
+    case Kind::torus: return implicit_at<Kind::torus>(points, out);
+    case Kind::capsule: return implicit_at<Kind::capsule>(points, out);
+    case Kind::plane: break;
+  }
+  implicit_at<Kind::plane>(points, out);
 }
 
 Vec3 SupportSurface::torus_core(const Vec3& p) const {
