@@ -158,6 +158,12 @@ void KinematicLanes::finish(double tolerance) {
     }
     b.error = sqrt_lanes(e[0] * e[0] + e[1] * e[1] + e[2] * e[2]);
     b.factor = step_factors(b.error, b.last_error, tolerance);
+    // Eigen's norm() and normalized() of a Vec3, term by term: (x² + y²) + z², its square root,
+    // each component over that.
+    Lanes d[3];
+    for (int c = 0; c < 3; ++c) d[c] = b.point[c] - b.x[c];
+    b.moved = sqrt_lanes(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
+    for (int c = 0; c < 3; ++c) b.direction[c] = d[c] / b.moved;
   }
 }
 
@@ -169,6 +175,8 @@ LaneStep KinematicLanes::step(std::size_t m) const {
   s.error = b.error[l];
   s.factor = b.factor[l];
   s.flat_stages = static_cast<int>(b.flat[l]);
+  s.moved = b.moved[l];
+  s.direction = Vec3(b.direction[0][l], b.direction[1][l], b.direction[2][l]);
   return s;
 }
 

@@ -35,6 +35,8 @@ struct LaneStep {
   double error = 0;    // |5th − 4th order| (the embedded error estimate)
   double factor = 1;   // the next step's length over this one's, from the error
   int flat_stages = 0; // of stages 0–6, those where ∇F vanished
+  double moved = 0;    // |end − x|, as Vec3::norm() takes it
+  Vec3 direction;      // (end − x)/moved, as Vec3::normalized() takes it (moved > 0)
 };
 
 // Where the stages' points go: point m at (x[m], y[m], z[m]), as PointArrays reads them.
@@ -68,7 +70,7 @@ class KinematicLanes {
   // Stage i's forces from the field's gradients at those points (arrays as above).
   void stage_forces(int i, const SampleArrays& samples);
   // After stage 6: the end, error estimate and step factor of each step, for a local error
-  // tolerance `tolerance`.
+  // tolerance `tolerance`, and how far and which way the step moved.
   void finish(double tolerance);
   LaneStep step(std::size_t m) const;
   Vec3 force(std::size_t m, int i) const;  // particle m's stage i force (only a crossing needs it)
@@ -84,6 +86,7 @@ class KinematicLanes {
     Lanes k[7][3];
     Lanes point[3];  // the last stage's point (after stage 6: the step's end)
     Lanes flat, error, factor;
+    Lanes moved, direction[3];
   };
   std::vector<Block> blocks_;
   std::size_t n_ = 0;

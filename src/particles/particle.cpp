@@ -305,7 +305,7 @@ LaneStart Particle::lane_start() const {
 
 void Particle::end_lane_step(const LaneStep& step, const FieldSample& end_sample, const double* g_end,
                              const KinematicLanes& lanes, std::size_t lane) {
-  lane_ = {&lanes, lane, g_end};
+  lane_ = {&lanes, lane, g_end, &step};
   evaluations_ += 6;
   if (step.flat_stages > 0) coasted_ = true;
   flat_stages_ += step.flat_stages;
@@ -366,7 +366,8 @@ void Particle::end_integration_step(const State& next, double error, double fact
     return;
   }
   const double g = end_implicit(next);
-  if (side_ * g > 0 && passes_through_support(position(next), g)) {  // through T and out: retry shorter
+  const double moved_length = lane_.step ? lane_.step->moved : moved.norm();  // the lanes took it, in a vector
+  if (side_ * g > 0 && passes_through_support(position(next), g, moved_length)) {  // through T and out: retry shorter
     h_ = 0.5 * h_used_;
     plan_step();
     return;
@@ -383,9 +384,8 @@ void Particle::end_integration_step(const State& next, double error, double fact
     continue_bisection();
     return;
   }
-  const double moved_length = moved.norm();  // once: std::sqrt with errno is not merged
   result_.length += moved_length;
-  if (moved_length > 0) last_direction_ = moved.normalized();
+  if (moved_length > 0) last_direction_ = lane_.step ? lane_.step->direction : moved.normalized();
   y_ = next;
   g_y_ = g;
   window_length_ += moved_length;
@@ -435,7 +435,7 @@ void Particle::stride() {
     const Vec3 to = from + h * d;
     ++result_.steps;
     const double g = job_.support->implicit(to);
-    if (side_ * g > 0 && passes_through_support(to, g)) {  // through a thin T and out: stop where it enters
+    if (side_ * g > 0 && passes_through_support(to, g, (to - from).norm())) {  // through a thin T and out: stop where it enters
       // On the chord, as passes_through_support found it: asked along the unit d instead, far
       // from a small T, rounding could miss it (infinity) and put the hit at infinity.
       const double at = h * job_.support->line_crossing(from, to - from);
@@ -459,11 +459,11 @@ void Particle::stride() {
 // g_T is 1-Lipschitz in T's units: the chord can reach T only if it is at least as long as the
 // world distances of its ends from T together. Only then is the exact line test asked (most
 // steps are far from T, or short beside it).
-bool Particle::passes_through_support(const Vec3& to, double g_to) const {
+bool Particle::passes_through_support(const Vec3& to, double g_to, double chord) const {
   const SupportSurface& T = *job_.support;
-  const Vec3 from = position(y_), chord = to - from;
-  if (chord.norm() < T.smallest_scale() * (std::abs(g_y_) + std::abs(g_to))) return false;
-  return T.line_crossing(from, chord) <= 1;
+  const Vec3 from = position(y_);
+  if (chord < T.smallest_scale() * (std::abs(g_y_) + std::abs(g_to))) return false;
+  return T.line_crossing(from, to - from) <= 1;
 }
 
 // The crossing of T on the line y + t·d, t in (0, h].

@@ -110,7 +110,8 @@ class Particle {
   void stride();
   // Whether the chord from y_ to `to` (g_T there `g_to`, on y_'s side) passes through T and out
   // again: a step longer than a thin support would pass it by.
-  bool passes_through_support(const Vec3& to, double g_to) const;
+  // `chord` is |to − y|.
+  bool passes_through_support(const Vec3& to, double g_to, double chord) const;
   void bisect_line(const Vec3& d, double h, double g_end);
   void cross_dense(const State& next, double g_end);
   template <class PointAt>
@@ -125,6 +126,7 @@ class Particle {
     const KinematicLanes* lanes = nullptr;
     std::size_t index = 0;
     const double* g_end = nullptr;
+    const LaneStep* step = nullptr;
   } lane_;
   double end_implicit(const State& end) const;  // g_T at the current step's end
 
