@@ -8,7 +8,7 @@
 #include <algorithm>
 #include <utility>
 
-#if defined(EIGEN_VECTORIZE_AVX512) && EIGEN_FAST_MATH
+#if defined(EIGEN_VECTORIZE_AVX512)
 #include <immintrin.h>
 #endif
 
@@ -37,10 +37,29 @@ inline Lanes sqrt_lanes(const Lanes& a) {
   return a.sqrt();
 }
 
+// Lane by lane, a > b ? x : y (Greater) or a <= b ? x : y (not Greater); a NaN compares
+// false. Eigen 3.4's select() is not vectorized: it went lane by lane, extracting each.
+template <bool Greater>
+inline Lanes where(const Lanes& a, const Lanes& b, const Lanes& x, const Lanes& y) {
+#if defined(EIGEN_VECTORIZE_AVX512)
+  if constexpr (kLanes % 8 == 0) {
+    Lanes r;
+    for (int l = 0; l < kLanes; l += 8) {
+      const __mmask8 m = _mm512_cmp_pd_mask(_mm512_load_pd(a.data() + l), _mm512_load_pd(b.data() + l),
+                                            Greater ? _CMP_GT_OQ : _CMP_LE_OQ);
+      _mm512_store_pd(r.data() + l, _mm512_mask_blend_pd(m, _mm512_load_pd(y.data() + l), _mm512_load_pd(x.data() + l)));
+    }
+    return r;
+  }
+#endif
+  if constexpr (Greater) return (a > b).select(x, y);
+  else return (a <= b).select(x, y);
+}
+
 }  // namespace
 
 Lanes step_factors(const Lanes& error, const Lanes& last_error, double tolerance) {
-  const Lanes accepted = (error <= tolerance).select(Lanes::Ones(), Lanes::Zero());
+  const Lanes accepted = where<false>(error, Lanes::Constant(tolerance), Lanes::Ones(), Lanes::Zero());
   const Lanes last = (last_error.max(1e-4 * tolerance) / tolerance).log();
   const Lanes exponent = 0.2 - (0.75 * kPiBeta) * accepted;
   return (0.9 * (exponent * (tolerance / error).log() + (kPiBeta * accepted) * last).exp()).min(5.0).max(0.2);
@@ -117,18 +136,15 @@ void KinematicLanes::stage_points(int i, const StagePoints& out) {
   }
 }
 
-// The unit force s∇F/|∇F| at stage i, or the last direction of travel where ∇F vanishes
-// (rare: fixed up lane by lane).
-void KinematicLanes::unit_forces(Block& b, int i, const Lanes (&g)[3]) {
+// The unit force s∇F/|∇F| at stage i, or the last direction of travel where ∇F vanishes (not
+// above `vanishing`, or NaN: as Particle::force). Branch-free: lane-by-lane tests of which lane
+// is flat compiled to eight dependent compares and branches on the square roots (perf: 8% of
+// a demo batch), where independent blocks could overlap their square roots and divisions.
+[[gnu::always_inline]] inline void KinematicLanes::unit_forces(Block& b, int i, const Lanes (&g)[3]) {
   const Lanes norm = sqrt_lanes(g[0] * g[0] + g[1] * g[1] + g[2] * g[2]);
   const Lanes scale = b.s / norm;
-  for (int c = 0; c < 3; ++c) b.k[i][c] = scale * g[c];
-  if ((norm > b.vanishing).all()) return;  // the usual case: no lane is flat
-  for (int l = 0; l < kLanes; ++l) {
-    if (norm[l] > b.vanishing[l]) continue;
-    for (int c = 0; c < 3; ++c) b.k[i][c][l] = b.last[c][l];
-    b.flat[l] += 1;
-  }
+  for (int c = 0; c < 3; ++c) b.k[i][c] = where<true>(norm, b.vanishing, scale * g[c], b.last[c]);
+  b.flat += where<true>(norm, b.vanishing, Lanes::Zero(), Lanes::Ones());
 }
 
 void KinematicLanes::start_forces() {
