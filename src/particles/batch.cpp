@@ -90,7 +90,7 @@ class Lockstep {
   void lane_round() {
     lane_stage_zero();
     lane_.reset(live_.size());
-    for (std::size_t m = 0; m < live_.size(); ++m) lane_.load(m, live_[m]->lane_start());
+    for (std::size_t m = 0; m < live_.size(); ++m) live_[m]->load_lane(lane_, m);
     lane_.start_forces();
     const detail::StagePoints at{lane_x_.data(), lane_y_.data(), lane_z_.data()};
     const SampleArrays got{lane_v_.data(), lane_gx_.data(), lane_gy_.data(), lane_gz_.data()};
@@ -105,7 +105,7 @@ class Lockstep {
     if (common_support_) common_support_->implicit(PointArrays{at.x, at.y, at.z, n}, lane_g_.data());
     for (std::size_t m = 0; m < n; ++m) {
       const FieldSample end{got.value[m], Vec3(got.gx[m], got.gy[m], got.gz[m])};
-      live_[m]->end_lane_step(lane_.step(m), end, common_support_ ? &lane_g_[m] : nullptr, lane_, m);
+      live_[m]->end_lane_step(lane_, m, end, common_support_ ? &lane_g_[m] : nullptr);
     }
     drop_finished();
   }

@@ -92,4 +92,40 @@ class KinematicLanes {
   std::size_t n_ = 0;
 };
 
+// Inline: the batch tracer moves every live particle in and out of the lanes each round, and
+// out-of-line calls passed each one through a struct in memory.
+inline void KinematicLanes::load(std::size_t m, const LaneStart& p) {
+  Block& b = blocks_[m / kLanes];
+  const int l = static_cast<int>(m % kLanes);
+  for (int c = 0; c < 3; ++c) {
+    b.x[c][l] = p.x[c];
+    b.k[0][c][l] = p.g0[c];  // start_forces() makes it the force
+    b.last[c][l] = p.last_direction[c];
+  }
+  b.h[l] = p.h;
+  b.last_error[l] = p.last_error;
+  b.s[l] = p.s;
+  b.vanishing[l] = p.vanishing;
+  b.flat[l] = 0;
+}
+
+inline LaneStep KinematicLanes::step(std::size_t m) const {
+  const Block& b = blocks_[m / kLanes];
+  const int l = static_cast<int>(m % kLanes);
+  LaneStep s;
+  s.end = Vec3(b.point[0][l], b.point[1][l], b.point[2][l]);
+  s.error = b.error[l];
+  s.factor = b.factor[l];
+  s.flat_stages = static_cast<int>(b.flat[l]);
+  s.moved = b.moved[l];
+  s.direction = Vec3(b.direction[0][l], b.direction[1][l], b.direction[2][l]);
+  return s;
+}
+
+inline Vec3 KinematicLanes::force(std::size_t m, int i) const {
+  const Block& b = blocks_[m / kLanes];
+  const int l = static_cast<int>(m % kLanes);
+  return Vec3(b.k[i][0][l], b.k[i][1][l], b.k[i][2][l]);
+}
+
 }  // namespace blobtex::detail

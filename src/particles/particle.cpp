@@ -299,12 +299,13 @@ double Particle::step_factor(double error) const {
   return std::clamp(0.9 * std::pow(ratio, 0.17) * std::pow(last, 0.04), 0.2, 5.0);
 }
 
-LaneStart Particle::lane_start() const {
-  return {position(y_), h_step_, at_y_.sample.gradient, last_error_, s_, vanishing_, last_direction_};
+void Particle::load_lane(KinematicLanes& lanes, std::size_t lane) const {
+  lanes.load(lane, {position(y_), h_step_, at_y_.sample.gradient, last_error_, s_, vanishing_, last_direction_});
 }
 
-void Particle::end_lane_step(const LaneStep& step, const FieldSample& end_sample, const double* g_end,
-                             const KinematicLanes& lanes, std::size_t lane) {
+void Particle::end_lane_step(const KinematicLanes& lanes, std::size_t lane, const FieldSample& end_sample,
+                             const double* g_end) {
+  const LaneStep step = lanes.step(lane);
   lane_ = {&lanes, lane, g_end, &step};
   evaluations_ += 6;
   if (step.flat_stages > 0) coasted_ = true;

@@ -68,14 +68,13 @@ class Particle {
   void end_step();
   // The same step through KinematicLanes (rk45, kinematic): stage 0's point and sample are
   // taken here as above but its force is not (lane_stage_point, lane_stage_sample), the lanes
-  // take stages 0–6 from lane_start() and hand back the step, with the field at its end.
+  // take stages 0–6 from load_lane() and hand back the step, with the field at its end.
   bool lane_stage_point(Vec3& out);
   void lane_stage_sample(const FieldSample& f);
-  LaneStart lane_start() const;
+  void load_lane(KinematicLanes& lanes, std::size_t lane) const;
   // g_end: g_T at the step's end when the batch has it (SupportSurface::implicit over all the
   // ends at once), or null.
-  void end_lane_step(const LaneStep& step, const FieldSample& end_sample, const double* g_end,
-                     const KinematicLanes& lanes, std::size_t lane);
+  void end_lane_step(const KinematicLanes& lanes, std::size_t lane, const FieldSample& end_sample, const double* g_end);
 
   const DrivingField& field() const { return job_.field; }
   const Vec3& start() const { return job_.start; }
