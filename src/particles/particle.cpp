@@ -207,7 +207,6 @@ const Particle::KnownSample* Particle::known_at(const Vec3& x) const {
 }
 
 bool Particle::lane_stage_point(Vec3& out) {
-  stage_y_ = y_;
   out = position(y_);
   const KnownSample* known = known_at(out);
   if (!known) return true;
@@ -217,7 +216,7 @@ bool Particle::lane_stage_point(Vec3& out) {
 
 void Particle::lane_stage_sample(const FieldSample& f) {
   ++evaluations_;
-  at_y_ = {position(stage_y_), f};
+  at_y_ = {position(y_), f};
 }
 
 [[gnu::flatten]] void Particle::stage_sample(int i, const FieldSample& f) {

@@ -147,18 +147,11 @@ class Particle {
   double h_ = 0;             // next integration step
   double h_used_ = 0;        // the integration step that crossed T (bisection bracket)
   double h_step_ = 0;        // the step being taken (h_, or a bisection's trial length)
-  State k_[7];
-  State stage_y_ = State::Zero();  // the state at the stage being evaluated
   // Stage 0 sits at y_. Its sample is known when y_ has not moved since (a rejected step, each
   // step of a crossing bisection, the first step: the start's sample), or when y_ is the end of
   // an accepted rk45 step, whose last stage is evaluated at that very point (Dormand–Prince's
   // "first same as last"). The points are compared bit for bit, so the results keep their bits.
   KnownSample at_y_, at_last_stage_;
-
-  // Crossing bisection.
-  double lo_ = 0, hi_ = 0, best_g_ = 0;
-  State best_;
-  int iteration_ = 0;
 
   // Stall detection over windows of accepted steps.
   int window_steps_ = 0;
@@ -168,10 +161,20 @@ class Particle {
   // Confinement over long spans of path (see confined()): every kMarkEvery path points, where
   // the particle was and the path length so far, the last kMarks of them (a ring).
   static constexpr int kMarks = 8, kMarkEvery = 256;
-  Vec3 marks_[kMarks];
-  double mark_lengths_[kMarks] = {};
   int since_mark_ = 0;
   int marks_taken_ = 0;
+
+  // What a batch's kinematic rk45 step leaves untouched comes last: the members above are read
+  // or written every round, and a live batch's particles (~1.3 KB each) outgrow the L1 cache.
+  State k_[7];  // the current step's stage derivatives (in the lanes, only a crossing copies them here)
+  State stage_y_ = State::Zero();  // the state at the stage being evaluated (not in the lanes)
+  Vec3 marks_[kMarks];
+  double mark_lengths_[kMarks] = {};
+
+  // Crossing bisection.
+  double lo_ = 0, hi_ = 0, best_g_ = 0;
+  State best_;
+  int iteration_ = 0;
 };
 
 }  // namespace blobtex::detail
