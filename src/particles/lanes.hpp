@@ -74,6 +74,8 @@ class KinematicLanes {
   void finish(double tolerance);
   LaneStep step(std::size_t m) const;
   Vec3 force(std::size_t m, int i) const;  // particle m's stage i force (only a crossing needs it)
+  double moved(std::size_t m) const { return blocks_[m / kLanes].moved[static_cast<int>(m % kLanes)]; }
+  Vec3 direction(std::size_t m) const;  // LaneStep's moved and direction, alone
 
  private:
   template <int I>
@@ -120,6 +122,12 @@ inline LaneStep KinematicLanes::step(std::size_t m) const {
   s.moved = b.moved[l];
   s.direction = Vec3(b.direction[0][l], b.direction[1][l], b.direction[2][l]);
   return s;
+}
+
+inline Vec3 KinematicLanes::direction(std::size_t m) const {
+  const Block& b = blocks_[m / kLanes];
+  const int l = static_cast<int>(m % kLanes);
+  return Vec3(b.direction[0][l], b.direction[1][l], b.direction[2][l]);
 }
 
 inline Vec3 KinematicLanes::force(std::size_t m, int i) const {

@@ -125,7 +125,6 @@ class Particle {
     const KinematicLanes* lanes = nullptr;
     std::size_t index = 0;
     const double* g_end = nullptr;
-    const LaneStep* step = nullptr;
   } lane_;
   double end_implicit(const State& end) const;  // g_T at the current step's end
 
