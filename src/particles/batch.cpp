@@ -103,10 +103,7 @@ class Lockstep {
     // Stage 6's points are the steps' ends: g_T there for all at once, when they share one T.
     const std::size_t n = live_.size();
     if (common_support_) common_support_->implicit(PointArrays{at.x, at.y, at.z, n}, lane_g_.data());
-    for (std::size_t m = 0; m < n; ++m) {
-      const FieldSample end{got.value[m], Vec3(got.gx[m], got.gy[m], got.gz[m])};
-      live_[m]->end_lane_step(lane_, m, end, common_support_ ? &lane_g_[m] : nullptr);
-    }
+    for (std::size_t m = 0; m < n; ++m) live_[m]->end_lane_step(lane_, m, got, common_support_ ? &lane_g_[m] : nullptr);
     drop_finished();
   }
 

@@ -302,7 +302,7 @@ void Particle::load_lane(KinematicLanes& lanes, std::size_t lane) const {
   lanes.load(lane, {position(y_), h_step_, at_y_.sample.gradient, last_error_, s_, vanishing_, last_direction_});
 }
 
-void Particle::end_lane_step(const KinematicLanes& lanes, std::size_t lane, const FieldSample& end_sample,
+void Particle::end_lane_step(const KinematicLanes& lanes, std::size_t lane, const SampleArrays& got,
                              const double* g_end) {
   // The step by value, its address not taken: a LaneStep in memory was written lane by lane
   // and read back in 16-byte moves, which stalled on store forwarding (perf: 4% of a batch).
@@ -311,7 +311,9 @@ void Particle::end_lane_step(const KinematicLanes& lanes, std::size_t lane, cons
   evaluations_ += 6;
   if (step.flat_stages > 0) coasted_ = true;
   flat_stages_ += step.flat_stages;
-  at_last_stage_ = {step.end, end_sample};
+  at_last_stage_.point = step.end;  // the sample straight from the arrays, not a FieldSample copy (as above)
+  at_last_stage_.sample.value = got.value[lane];
+  at_last_stage_.sample.gradient = Vec3(got.gx[lane], got.gy[lane], got.gz[lane]);
   State next = State::Zero();
   next.head<3>() = step.end;
   if (mode_ == Mode::integrate) end_integration_step(next, step.error, step.factor);

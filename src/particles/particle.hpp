@@ -74,7 +74,8 @@ class Particle {
   void load_lane(KinematicLanes& lanes, std::size_t lane) const;
   // g_end: g_T at the step's end when the batch has it (SupportSurface::implicit over all the
   // ends at once), or null.
-  void end_lane_step(const KinematicLanes& lanes, std::size_t lane, const FieldSample& end_sample, const double* g_end);
+  // `got`: the field at the batch's stage 6 points, this particle's at index `lane`.
+  void end_lane_step(const KinematicLanes& lanes, std::size_t lane, const SampleArrays& got, const double* g_end);
 
   const DrivingField& field() const { return job_.field; }
   const Vec3& start() const { return job_.start; }
