@@ -61,6 +61,9 @@ class KinematicLanes {
   // Starts a step for `n` particles; load() each of them, then start_forces(), before stage 1.
   void reset(std::size_t n);
   void load(std::size_t m, const LaneStart& start);
+  // load() from the values themselves: a LaneStart built on the stack was read back lane by lane.
+  void load(std::size_t m, const Vec3& x, double h, const Vec3& g0, double last_error, double s, double vanishing,
+            const Vec3& last_direction);
   // Stage 0's forces, from the loaded gradients: one vector pass, not a scalar square root and
   // division a particle (5.7% of the demo's batch time, perf).
   void start_forces();
@@ -96,19 +99,24 @@ class KinematicLanes {
 
 // Inline: the batch tracer moves every live particle in and out of the lanes each round, and
 // out-of-line calls passed each one through a struct in memory.
-inline void KinematicLanes::load(std::size_t m, const LaneStart& p) {
+inline void KinematicLanes::load(std::size_t m, const Vec3& x, double h, const Vec3& g0, double last_error, double s,
+                                 double vanishing, const Vec3& last_direction) {
   Block& b = blocks_[m / kLanes];
   const int l = static_cast<int>(m % kLanes);
   for (int c = 0; c < 3; ++c) {
-    b.x[c][l] = p.x[c];
-    b.k[0][c][l] = p.g0[c];  // start_forces() makes it the force
-    b.last[c][l] = p.last_direction[c];
+    b.x[c][l] = x[c];
+    b.k[0][c][l] = g0[c];  // start_forces() makes it the force
+    b.last[c][l] = last_direction[c];
   }
-  b.h[l] = p.h;
-  b.last_error[l] = p.last_error;
-  b.s[l] = p.s;
-  b.vanishing[l] = p.vanishing;
+  b.h[l] = h;
+  b.last_error[l] = last_error;
+  b.s[l] = s;
+  b.vanishing[l] = vanishing;
   b.flat[l] = 0;
+}
+
+inline void KinematicLanes::load(std::size_t m, const LaneStart& p) {
+  load(m, p.x, p.h, p.g0, p.last_error, p.s, p.vanishing, p.last_direction);
 }
 
 inline LaneStep KinematicLanes::step(std::size_t m) const {

@@ -299,7 +299,8 @@ double Particle::step_factor(double error) const {
 }
 
 void Particle::load_lane(KinematicLanes& lanes, std::size_t lane) const {
-  lanes.load(lane, {position(y_), h_step_, at_y_.sample.gradient, last_error_, s_, vanishing_, last_direction_});
+  const Vec3 x(y_[0], y_[1], y_[2]);
+  lanes.load(lane, x, h_step_, at_y_.sample.gradient, last_error_, s_, vanishing_, last_direction_);
 }
 
 void Particle::end_lane_step(const KinematicLanes& lanes, std::size_t lane, const SampleArrays& got,
