@@ -56,6 +56,17 @@ inline Lanes where(const Lanes& a, const Lanes& b, const Lanes& x, const Lanes& 
   else return (a <= b).select(x, y);
 }
 
+// Whether every lane lies outside [lo, hi] (a NaN lies inside).
+inline bool all_outside(const Lanes& a, double lo, double hi) {
+#if defined(EIGEN_VECTORIZE_AVX512)
+  if constexpr (kLanes == 8) {
+    const __m512d v = _mm512_load_pd(a.data());
+    return (_mm512_cmp_pd_mask(v, _mm512_set1_pd(lo), _CMP_LT_OQ) | _mm512_cmp_pd_mask(v, _mm512_set1_pd(hi), _CMP_GT_OQ)) == 0xFF;
+  }
+#endif
+  return ((a < lo) || (a > hi)).all();
+}
+
 }  // namespace
 
 Lanes step_factors(const Lanes& error, const Lanes& last_error, double tolerance) {
@@ -158,7 +169,13 @@ void KinematicLanes::finish(double tolerance) {
       for (int i = 2; i < 7; ++i) e[c] += (b.h * error_weight(i)) * b.k[i][c];  // weight 1 is 0
     }
     b.error = sqrt_lanes(e[0] * e[0] + e[1] * e[1] + e[2] * e[2]);
-    b.factor = step_factors(b.error, b.last_error, tolerance);
+    // Where tol/error lies far outside [1.4e-4, 2.2e5] the clamp decides, as in Particle::step_factor;
+    // half the demo's lanes do, and a third of its blocks have only such lanes.
+    const Lanes ratio = tolerance / b.error;
+    if (all_outside(ratio, 1.4e-4, 2.2e5))
+      b.factor = where<true>(ratio, Lanes::Constant(2.2e5), Lanes::Constant(5.0), Lanes::Constant(0.2));
+    else
+      b.factor = step_factors(b.error, b.last_error, tolerance);
     // Eigen's norm() and normalized() of a Vec3, term by term: (x² + y²) + z², its square root,
     // each component over that.
     Lanes d[3];
