@@ -572,6 +572,10 @@ TEST(Tracer, KinematicLanesTakeDormandPrinceSteps) {
                                            : 5.0;
     EXPECT_NEAR(step.factor, factor, 1e-14) << "lane " << m << ", error " << step.error;
     EXPECT_EQ(step.flat_stages, flat) << "lane " << m;
+    // How far and which way: Vec3::norm() and normalized() of end − x, to the bit.
+    const Vec3 moved = step.end - l.start.x, way = moved.normalized();
+    EXPECT_EQ(step.moved, moved.norm()) << "lane " << m;
+    EXPECT_EQ(std::memcmp(step.direction.data(), way.data(), sizeof(Vec3)), 0) << "lane " << m;
     for (int i = 0; i < 7; ++i) EXPECT_LT((kl.force(m, i) - k[i]).norm(), 1e-13) << "lane " << m << " stage " << i;
   }
   EXPECT_EQ(kl.step(3).flat_stages, 7);

@@ -3,10 +3,13 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
+#include <cstring>
 #include <limits>
 #include <numbers>
 #include <random>
+#include <vector>
 
 using namespace blobtex;
 
@@ -336,6 +339,34 @@ TEST(Support, LineCrossingIsTheFirstSignChange) {
       }
   EXPECT_GT(crossed, 500);
   EXPECT_GT(missed, 200);
+}
+
+// implicit() at many points (the batch tracer's step ends) against one point at a time: the
+// same bits for every kind of shape, placed or not, at a count that is no multiple of a vector.
+TEST(Support, ImplicitAtManyPointsHasTheOnePointBits) {
+  std::mt19937 rng(5);
+  std::uniform_real_distribution<double> uni(-3, 3);
+  constexpr std::size_t n = 67;
+  std::vector<double> x(n), y(n), z(n), g(n);
+  for (std::size_t k = 0; k < n; ++k) x[k] = uni(rng), y[k] = uni(rng), z[k] = uni(rng);
+  x[0] = y[0] = z[0] = 0;  // the sphere's centre, the cylinder's axis: square roots of 0
+  int shapes = 0;
+  for (const Affine& m : {Affine(Affine::Identity()), similarity(1.7)})
+    for (const SupportShape& shape :
+         {SupportShape(SphereShape{Vec3::Zero(), 1.3}), SupportShape(CylinderShape{Vec3::Zero(), Vec3(1, 1, 0).normalized(), 0.8, 2}),
+          SupportShape(PlaneShape{Vec3(0, 0.5, 0), Vec3(0, 0, 1), std::nullopt, Vec2(1, 1)}),
+          SupportShape(TorusShape{Vec3(0.1, 0, 0.2), Vec3(1, 0, 1).normalized(), 1.5, 0.6}),
+          SupportShape(CapsuleShape{Vec3(-0.8, 0.3, 0), Vec3(0.9, -0.2, 0.6), 0.7})}) {
+      const SupportSurface t(shape, m);
+      std::fill(g.begin(), g.end(), std::numeric_limits<double>::quiet_NaN());
+      t.implicit(PointArrays{x.data(), y.data(), z.data(), n}, g.data());
+      for (std::size_t k = 0; k < n; ++k) {
+        const double one = t.implicit(Vec3(x[k], y[k], z[k]));
+        ASSERT_EQ(std::memcmp(&g[k], &one, sizeof(double)), 0) << "shape " << shapes << ", point " << k << ": " << g[k] << " vs " << one;
+      }
+      ++shapes;
+    }
+  EXPECT_EQ(shapes, 10);
 }
 
 // The torus (not in DESIGN §2; support.hpp): u around the axis, v around the tube, 0.5 on the
