@@ -36,7 +36,8 @@ class Lockstep {
   Lockstep(std::span<const TraceJob> jobs, const TraceSettings& settings)
       : jobs_(jobs), settings_(settings), particles_(jobs.size()), points_(std::min(jobs.size(), kInFlight)),
         samples_(points_.size()),
-        lanes_(settings.integrator == Integrator::rk45 && settings.motion == MotionModel::kinematic) {
+        lanes_(settings.integrator == Integrator::rk45 && settings.motion == MotionModel::kinematic),
+        dynamic_lanes_(settings.integrator == Integrator::rk45 && settings.motion == MotionModel::dynamic) {
     for (const TraceJob& job : jobs)
       if (!common_ && batchable(job.field)) common_ = job.field.field;
     all_common_ = std::all_of(jobs.begin(), jobs.end(), [&](const TraceJob& job) {
@@ -47,7 +48,7 @@ class Lockstep {
   }
 
   void run() {
-    while (start(), !live_.empty()) lanes_ ? lane_round() : round();
+    while (start(), !live_.empty()) lanes_ ? lane_round() : dynamic_lanes_ ? dynamic_round() : round();
   }
 
   void results(std::span<TraceResult> out) {
@@ -104,6 +105,23 @@ class Lockstep {
     const std::size_t n = live_.size();
     if (common_support_) common_support_->implicit(PointArrays{at.x, at.y, at.z, n}, lane_g_.data());
     for (std::size_t m = 0; m < n; ++m) live_[m]->end_lane_step(lane_, m, got, common_support_ ? &lane_g_[m] : nullptr);
+    drop_finished();
+  }
+
+  // round() for dynamic rk45 particles: stage 0 here, stages 1–6 and the steps' ends in DynamicLanes.
+  void dynamic_round() {
+    sample_stage_zero();
+    dynamic_.reset(live_.size());
+    for (std::size_t m = 0; m < live_.size(); ++m) live_[m]->load_dynamic_lane(dynamic_, m);
+    const detail::StagePoints at{lane_x_.data(), lane_y_.data(), lane_z_.data()};
+    const SampleArrays got{lane_v_.data(), lane_gx_.data(), lane_gy_.data(), lane_gz_.data()};
+    for (int i = 1; i < 7; ++i) {
+      dynamic_.stage_points(i, at);
+      sample_arrays(at, got);
+      dynamic_.stage_forces(i, got, settings_.viscosity);
+    }
+    dynamic_.finish();
+    for (std::size_t m = 0; m < live_.size(); ++m) live_[m]->end_dynamic_lane_step(dynamic_, m, got);
     drop_finished();
   }
 
@@ -192,6 +210,8 @@ class Lockstep {
   std::vector<int> sub_slots_;
   bool lanes_;  // kinematic rk45: lane_round()
   detail::KinematicLanes lane_;
+  bool dynamic_lanes_;  // dynamic rk45: dynamic_round()
+  detail::DynamicLanes dynamic_;
   // The lanes' stage points and their samples, as arrays (kInFlight is a multiple of kLanes).
   std::vector<double> lane_x_ = std::vector<double>(kInFlight), lane_y_ = lane_x_, lane_z_ = lane_x_;
   std::vector<double> lane_v_ = lane_x_, lane_gx_ = lane_x_, lane_gy_ = lane_x_, lane_gz_ = lane_x_;

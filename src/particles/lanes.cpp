@@ -185,6 +185,82 @@ void KinematicLanes::finish(double tolerance) {
   }
 }
 
+void DynamicLanes::reset(std::size_t n) {
+  n_ = n;
+  blocks_.resize((n + kLanes - 1) / kLanes);
+  if (n % kLanes == 0) return;
+  Block& b = blocks_.back();  // unused lanes: zeros, never garbage
+  for (Lanes* a : {&b.h, &b.s, &b.vanishing, &b.flat, &b.error}) a->setZero();
+  for (int c = 0; c < 6; ++c) {
+    b.y[c].setZero(), b.point[c].setZero(), b.end[c].setZero();
+    for (int i = 0; i < 7; ++i) b.k[i][c].setZero();
+  }
+  for (int c = 0; c < 3; ++c) b.last[c].setZero();
+}
+
+// state_c = y_c + Σ_{j<i} (h a_ij) k_j,c, every j in order (as Particle::stage_point sums a
+// dynamic state, zero entries too: they add ±0, which can turn −0 into +0).
+template <int I>
+void DynamicLanes::stage_points_at(const StagePoints& out) {
+  for (std::size_t first = 0; first < n_; first += kLanes) {
+    Block& b = blocks_[first / kLanes];
+    for (int c = 0; c < 6; ++c) {
+      Lanes x;
+      x = b.y[c];
+      for (int j = 0; j < I; ++j) x += (b.h * kA[I][j]) * b.k[j][c];
+      b.point[c] = x;
+    }
+    Eigen::Map<Lanes>(out.x + first) = b.point[0], Eigen::Map<Lanes>(out.y + first) = b.point[1],
+                                 Eigen::Map<Lanes>(out.z + first) = b.point[2];
+  }
+}
+
+void DynamicLanes::stage_points(int i, const StagePoints& out) {
+  switch (i) {
+    case 1: return stage_points_at<1>(out);
+    case 2: return stage_points_at<2>(out);
+    case 3: return stage_points_at<3>(out);
+    case 4: return stage_points_at<4>(out);
+    case 5: return stage_points_at<5>(out);
+    case 6: return stage_points_at<6>(out);
+  }
+}
+
+// Particle::force's dynamic case: |∇F| as Vec3::norm() takes it, (x² + y²) + z².
+void DynamicLanes::stage_forces(int i, const SampleArrays& samples, double viscosity) {
+  for (std::size_t first = 0; first < n_; first += kLanes) {
+    Block& b = blocks_[first / kLanes];
+    const Lanes g[3] = {Eigen::Map<const Lanes>(samples.gx + first), Eigen::Map<const Lanes>(samples.gy + first),
+                        Eigen::Map<const Lanes>(samples.gz + first)};
+    const Lanes norm = sqrt_lanes(g[0] * g[0] + g[1] * g[1] + g[2] * g[2]);
+    for (int c = 0; c < 3; ++c) {
+      const Lanes& v = b.point[3 + c];
+      b.k[i][c] = where<true>(norm, b.vanishing, v, b.last[c]);
+      b.k[i][3 + c] = where<true>(norm, b.vanishing, b.s * g[c] - viscosity * v, Lanes::Zero());
+    }
+    b.flat += where<true>(norm, b.vanishing, Lanes::Zero(), Lanes::Ones());
+  }
+}
+
+// Particle::combine's dynamic case: y5 and y4 over all seven stages, and |y5 − y4| summed as
+// Eigen reduces six doubles (pairs, as a tree): (d0² + (d2² + d4²)) + (d1² + (d3² + d5²)).
+void DynamicLanes::finish() {
+  for (Block& b : blocks_) {
+    Lanes d[6];
+    for (int c = 0; c < 6; ++c) {
+      Lanes y5, y4;
+      y5 = b.y[c], y4 = b.y[c];
+      for (int i = 0; i < 7; ++i) {
+        y5 += (b.h * kB5[i]) * b.k[i][c];
+        y4 += (b.h * kB4[i]) * b.k[i][c];
+      }
+      b.end[c] = y5;
+      d[c] = y5 - y4;
+    }
+    b.error = sqrt_lanes((d[0] * d[0] + (d[2] * d[2] + d[4] * d[4])) + (d[1] * d[1] + (d[3] * d[3] + d[5] * d[5])));
+  }
+}
+
 }  // namespace blobtex::detail
 
 #pragma GCC diagnostic pop

@@ -322,6 +322,31 @@ void Particle::end_lane_step(const KinematicLanes& lanes, std::size_t lane, cons
   lane_ = {};
 }
 
+void Particle::load_dynamic_lane(DynamicLanes& lanes, std::size_t lane) const {
+  lanes.load(lane, y_, h_step_, k_[0], s_, vanishing_, last_direction_);
+}
+
+void Particle::end_dynamic_lane_step(const DynamicLanes& lanes, std::size_t lane, const SampleArrays& got) {
+  lane_ = {};
+  lane_.dynamic = &lanes;
+  lane_.index = lane;
+  evaluations_ += 6;
+  const int flat = lanes.flat_stages(lane);
+  if (flat > 0) coasted_ = true;
+  flat_stages_ += flat;
+  at_last_stage_.point = lanes.stage_six_point(lane);
+  at_last_stage_.sample.value = got.value[lane];
+  at_last_stage_.sample.gradient = Vec3(got.gx[lane], got.gy[lane], got.gz[lane]);
+  const State next = lanes.end(lane);
+  if (mode_ == Mode::integrate) {
+    const double error = lanes.error(lane);
+    end_integration_step(next, error, step_factor(error));
+  } else if (mode_ == Mode::bisect) {
+    end_bisection_step(next);
+  }
+  lane_ = {};
+}
+
 // A rejected rk45 step's next length over this one. A step from flat space into a support meets
 // the unit force's jump at the support's edge (the coasting direction outside, s∇F/|∇F|
 // inside), and its error falls only linearly with h, not as h⁵: the usual factor, at least 0.2
@@ -482,6 +507,8 @@ void Particle::bisect_line(const Vec3& d, double h, double g_end) {
 void Particle::cross_dense(const State& next, double g_end) {
   if (lane_.lanes)  // the stages were taken in the lanes
     for (int i = 0; i < 7; ++i) k_[i].head<3>() = lane_.lanes->force(lane_.index, i);
+  if (lane_.dynamic)  // stages 1–6 were
+    for (int i = 1; i < 7; ++i) k_[i] = lane_.dynamic->force(lane_.index, i);
   const DenseStep dense = dense_step(position(y_), position(next), h_step_, k_);
   best_ = next;
   bisect_crossing([&](double theta) { return dense.at(theta); }, 1.0, g_end);

@@ -76,6 +76,10 @@ class Particle {
   // ends at once), or null.
   // `got`: the field at the batch's stage 6 points, this particle's at index `lane`.
   void end_lane_step(const KinematicLanes& lanes, std::size_t lane, const SampleArrays& got, const double* g_end);
+  // The same through DynamicLanes (rk45, dynamic): stage 0 as in a scalar round (stage_point,
+  // stage_sample), stages 1–6 and the step's end in the lanes, the step factor here.
+  void load_dynamic_lane(DynamicLanes& lanes, std::size_t lane) const;
+  void end_dynamic_lane_step(const DynamicLanes& lanes, std::size_t lane, const SampleArrays& got);
 
   const DrivingField& field() const { return job_.field; }
   const Vec3& start() const { return job_.start; }
@@ -126,6 +130,7 @@ class Particle {
     const KinematicLanes* lanes = nullptr;
     std::size_t index = 0;
     const double* g_end = nullptr;
+    const DynamicLanes* dynamic = nullptr;  // or these hold the stage forces
   } lane_;
   double end_implicit(const State& end) const;  // g_T at the current step's end
 
