@@ -120,7 +120,7 @@ class Lockstep {
       sample_arrays(at, got);
       dynamic_.stage_forces(i, got, settings_.viscosity);
     }
-    dynamic_.finish();
+    dynamic_.finish(settings_.error_tolerance);
     for (std::size_t m = 0; m < live_.size(); ++m) live_[m]->end_dynamic_lane_step(dynamic_, m, got);
     drop_finished();
   }

@@ -76,6 +76,20 @@ Lanes step_factors(const Lanes& error, const Lanes& last_error, double tolerance
   return (0.9 * (exponent * (tolerance / error).log() + (kPiBeta * accepted) * last).exp()).min(5.0).max(0.2);
 }
 
+namespace {
+
+// step_factors(), but where tol/error lies far outside [1.4e-4, 2.2e5] in every lane the clamp
+// decides, as in Particle::step_factor, and the powers are skipped: half the demo's lanes lie
+// there, and a third of its blocks have only such lanes.
+Lanes clamped_factors(const Lanes& error, const Lanes& last_error, double tolerance) {
+  const Lanes ratio = tolerance / error;
+  if (all_outside(ratio, 1.4e-4, 2.2e5))
+    return where<true>(ratio, Lanes::Constant(2.2e5), Lanes::Constant(5.0), Lanes::Constant(0.2));
+  return step_factors(error, last_error, tolerance);
+}
+
+}  // namespace
+
 void KinematicLanes::reset(std::size_t n) {
   n_ = n;
   blocks_.resize((n + kLanes - 1) / kLanes);
@@ -169,13 +183,7 @@ void KinematicLanes::finish(double tolerance) {
       for (int i = 2; i < 7; ++i) e[c] += (b.h * error_weight(i)) * b.k[i][c];  // weight 1 is 0
     }
     b.error = sqrt_lanes(e[0] * e[0] + e[1] * e[1] + e[2] * e[2]);
-    // Where tol/error lies far outside [1.4e-4, 2.2e5] the clamp decides, as in Particle::step_factor;
-    // half the demo's lanes do, and a third of its blocks have only such lanes.
-    const Lanes ratio = tolerance / b.error;
-    if (all_outside(ratio, 1.4e-4, 2.2e5))
-      b.factor = where<true>(ratio, Lanes::Constant(2.2e5), Lanes::Constant(5.0), Lanes::Constant(0.2));
-    else
-      b.factor = step_factors(b.error, b.last_error, tolerance);
+    b.factor = clamped_factors(b.error, b.last_error, tolerance);
     // Eigen's norm() and normalized() of a Vec3, term by term: (x² + y²) + z², its square root,
     // each component over that.
     Lanes d[3];
@@ -190,7 +198,7 @@ void DynamicLanes::reset(std::size_t n) {
   blocks_.resize((n + kLanes - 1) / kLanes);
   if (n % kLanes == 0) return;
   Block& b = blocks_.back();  // unused lanes: zeros, never garbage
-  for (Lanes* a : {&b.h, &b.s, &b.vanishing, &b.flat, &b.error}) a->setZero();
+  for (Lanes* a : {&b.h, &b.s, &b.vanishing, &b.flat, &b.error, &b.last_error}) a->setZero();
   for (int c = 0; c < 6; ++c) {
     b.y[c].setZero(), b.point[c].setZero(), b.end[c].setZero();
     for (int i = 0; i < 7; ++i) b.k[i][c].setZero();
@@ -244,7 +252,7 @@ void DynamicLanes::stage_forces(int i, const SampleArrays& samples, double visco
 
 // Particle::combine's dynamic case: y5 and y4 over all seven stages, and |y5 − y4| summed as
 // Eigen reduces six doubles (pairs, as a tree): (d0² + (d2² + d4²)) + (d1² + (d3² + d5²)).
-void DynamicLanes::finish() {
+void DynamicLanes::finish(double tolerance) {
   for (Block& b : blocks_) {
     Lanes d[6];
     for (int c = 0; c < 6; ++c) {
@@ -258,6 +266,7 @@ void DynamicLanes::finish() {
       d[c] = y5 - y4;
     }
     b.error = sqrt_lanes((d[0] * d[0] + (d[2] * d[2] + d[4] * d[4])) + (d[1] * d[1] + (d[3] * d[3] + d[5] * d[5])));
+    b.factor = clamped_factors(b.error, b.last_error, tolerance);
   }
 }
 

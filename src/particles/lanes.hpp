@@ -100,21 +100,23 @@ class KinematicLanes {
 // The same for dynamic rk45 particles (position and velocity, paper §3.2's viscous motion):
 // stages 1–6 and the step's end in lanes, term by term as Particle's scalar sums take them
 // (every term of the stage matrix, zeros too, and the error's norm in Eigen's order), so a
-// particle's bits are the scalar tracer's. Stage 0 and the step factor (std::pow) stay the
-// particle's; the scalar sums were 44% of a dynamic demo batch (perf).
+// particle's bits are the scalar tracer's. Stage 0 stays the particle's; the scalar sums were
+// 44% of a dynamic demo batch (perf), and its scalar step factors' std::pow 16% after them.
 class DynamicLanes {
  public:
   using State6 = Eigen::Matrix<double, 6, 1>;
   void reset(std::size_t n);
   // Particle m's step: its state y, length h, stage 0's derivative k0, and its force's terms.
-  void load(std::size_t m, const State6& y, double h, const State6& k0, double s, double vanishing,
+  void load(std::size_t m, const State6& y, double h, const State6& k0, double last_error, double s, double vanishing,
             const Vec3& last_direction);
   void stage_points(int i, const StagePoints& out);  // as KinematicLanes::stage_points
   // Stage i's derivatives: (v, s∇F − viscosity·v), or (last direction, 0) where ∇F vanishes.
   void stage_forces(int i, const SampleArrays& samples, double viscosity);
-  void finish();  // the 5th-order end and |5th − 4th order| of each step
+  // The 5th-order end, |5th − 4th order| and step factor (step_factors) of each step.
+  void finish(double tolerance);
   State6 end(std::size_t m) const;
   double error(std::size_t m) const { return blocks_[m / kLanes].error[static_cast<int>(m % kLanes)]; }
+  double factor(std::size_t m) const { return blocks_[m / kLanes].factor[static_cast<int>(m % kLanes)]; }
   int flat_stages(std::size_t m) const {  // of stages 1–6
     return static_cast<int>(blocks_[m / kLanes].flat[static_cast<int>(m % kLanes)]);
   }
@@ -126,10 +128,10 @@ class DynamicLanes {
   void stage_points_at(const StagePoints& out);
 
   struct Block {
-    Lanes y[6], h, s, vanishing, last[3];
+    Lanes y[6], h, s, vanishing, last[3], last_error;
     Lanes k[7][6];
     Lanes point[6];  // the last stage's state
-    Lanes flat, end[6], error;
+    Lanes flat, end[6], error, factor;
   };
   std::vector<Block> blocks_;
   std::size_t n_ = 0;
@@ -182,13 +184,14 @@ inline Vec3 KinematicLanes::force(std::size_t m, int i) const {
   return Vec3(b.k[i][0][l], b.k[i][1][l], b.k[i][2][l]);
 }
 
-inline void DynamicLanes::load(std::size_t m, const State6& y, double h, const State6& k0, double s, double vanishing,
-                               const Vec3& last_direction) {
+inline void DynamicLanes::load(std::size_t m, const State6& y, double h, const State6& k0, double last_error, double s,
+                               double vanishing, const Vec3& last_direction) {
   Block& b = blocks_[m / kLanes];
   const int l = static_cast<int>(m % kLanes);
   for (int c = 0; c < 6; ++c) b.y[c][l] = y[c], b.k[0][c][l] = k0[c];
   for (int c = 0; c < 3; ++c) b.last[c][l] = last_direction[c];
   b.h[l] = h;
+  b.last_error[l] = last_error;
   b.s[l] = s;
   b.vanishing[l] = vanishing;
   b.flat[l] = 0;

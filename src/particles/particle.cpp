@@ -283,15 +283,15 @@ void Particle::end_step() {
 
 // Far from the clamp's bounds the clamp decides, exactly as in step_factors, and the powers
 // need not be taken: a ratio tol/error above 2.2e5 gives at least 0.9 · 2.2e5^0.17 · 10^−0.16
-// > 5, and one below 1.4e-4 (a rejected step) at most 0.9 · (1.4e-4)^0.2 < 0.2. Kinematic
-// particles take the lanes' function, so that one alone has the bits it has in a batch; the
-// other models never run in the lanes, and scalar pows cost them less than a vector's exp and
-// log (dynamic and electric rk45 were 4–6% slower with those at four lanes, measured).
+// > 5, and one below 1.4e-4 (a rejected step) at most 0.9 · (1.4e-4)^0.2 < 0.2. Kinematic and
+// dynamic particles take the lanes' function, so that one alone has the bits it has in a
+// batch; electric particles never run in the lanes, and scalar pows cost them less than a
+// vector's exp and log (electric rk45 was 4–6% slower with those at four lanes, measured).
 double Particle::step_factor(double error) const {
   const double tol = settings_->error_tolerance, ratio = tol / error;
   if (ratio > 2.2e5) return 5.0;
   if (ratio < 1.4e-4) return 0.2;
-  if (settings_->motion == MotionModel::kinematic)
+  if (settings_->motion != MotionModel::electric)
     return step_factors(Lanes::Constant(error), Lanes::Constant(last_error_), tol)[0];
   if (!(error <= tol)) return std::clamp(0.9 * std::pow(ratio, 0.2), 0.2, 5.0);
   const double last = std::max(last_error_, 1e-4 * tol) / tol;
@@ -323,7 +323,7 @@ void Particle::end_lane_step(const KinematicLanes& lanes, std::size_t lane, cons
 }
 
 void Particle::load_dynamic_lane(DynamicLanes& lanes, std::size_t lane) const {
-  lanes.load(lane, y_, h_step_, k_[0], s_, vanishing_, last_direction_);
+  lanes.load(lane, y_, h_step_, k_[0], last_error_, s_, vanishing_, last_direction_);
 }
 
 void Particle::end_dynamic_lane_step(const DynamicLanes& lanes, std::size_t lane, const SampleArrays& got) {
@@ -339,8 +339,7 @@ void Particle::end_dynamic_lane_step(const DynamicLanes& lanes, std::size_t lane
   at_last_stage_.sample.gradient = Vec3(got.gx[lane], got.gy[lane], got.gz[lane]);
   const State next = lanes.end(lane);
   if (mode_ == Mode::integrate) {
-    const double error = lanes.error(lane);
-    end_integration_step(next, error, step_factor(error));
+    end_integration_step(next, lanes.error(lane), lanes.factor(lane));
   } else if (mode_ == Mode::bisect) {
     end_bisection_step(next);
   }
