@@ -607,3 +607,85 @@ TEST(Tracer, KinematicLanesTakeDormandPrinceSteps) {
   EXPECT_GT(rejected, 0);
   EXPECT_GT(after_one, 0);
 }
+
+// DynamicLanes (the batch tracer's dynamic rk45 arithmetic) against Dormand–Prince 5(4) from
+// its tableau, with the dynamic force (v, s∇F − c v) of a linear gradient field per lane: the
+// step's end (position and velocity) and error agree within 1e-13, the factor is step_factors',
+// a lane whose ∇F vanishes coasts (v frozen, its last direction as dx/dt) in all six stages,
+// and the same particle has the same bits in another block.
+TEST(Tracer, DynamicLanesTakeDormandPrinceSteps) {
+  using State6 = detail::DynamicLanes::State6;
+  std::mt19937 rng(29);
+  std::uniform_real_distribution<double> u(-1, 1);
+  const auto vec = [&] { return Vec3(u(rng), u(rng), u(rng)); };
+  constexpr double viscosity = 2.0, tol = 1e-6;
+  struct Lane {
+    State6 y, k0;
+    double h, s, last_error;
+    Vec3 last;
+    Mat3 m;
+    Vec3 c;
+    Vec3 gradient(const Vec3& x) const { return m * x + c; }
+  };
+  constexpr std::size_t w = detail::kLanes;
+  std::vector<Lane> lanes(w + 3);
+  const auto force = [&](const Lane& l, const State6& y, int& flat) {
+    const Vec3 g = l.gradient(y.head<3>());
+    State6 dy;
+    if (g.norm() > 1e-9) dy << y.tail<3>(), l.s * g - viscosity * y.tail<3>();
+    else dy << l.last, Vec3::Zero(), ++flat;
+    return dy;
+  };
+  for (Lane& l : lanes) {
+    l.m = Mat3::Identity() + 0.6 * Mat3::Random(), l.c = vec();
+    l.y << vec(), 0.5 * vec();
+    l.h = 0.02 + 0.1 * std::abs(u(rng)), l.s = u(rng) < 0 ? -1 : 1, l.last = vec().normalized();
+    l.last_error = u(rng) < -0.5 ? 0.0 : 1e-6 * std::abs(u(rng));
+    int unused = 0;
+    l.k0 = force(l, l.y, unused);
+  }
+  lanes[3].m.setZero(), lanes[3].c.setZero(), lanes[3].k0 << lanes[3].last, Vec3::Zero();  // flat
+  lanes[w + 1] = lanes[0];
+  detail::DynamicLanes dl;
+  dl.reset(lanes.size());
+  for (std::size_t m = 0; m < lanes.size(); ++m) {
+    const Lane& l = lanes[m];
+    dl.load(m, l.y, l.h, l.k0, l.last_error, l.s, 1e-9, l.last);
+  }
+  std::vector<double> x(2 * w), y(2 * w), z(2 * w), v(2 * w), gx(2 * w), gy(2 * w), gz(2 * w);
+  for (int i = 1; i < 7; ++i) {
+    dl.stage_points(i, {x.data(), y.data(), z.data()});
+    for (std::size_t m = 0; m < lanes.size(); ++m) {
+      const Vec3 g = lanes[m].gradient(Vec3(x[m], y[m], z[m]));
+      gx[m] = g.x(), gy[m] = g.y(), gz[m] = g.z();
+    }
+    dl.stage_forces(i, {v.data(), gx.data(), gy.data(), gz.data()}, viscosity);
+  }
+  dl.finish(tol);
+  const double b4[7] = {5179 / 57600.0, 0, 7571 / 16695.0, 393 / 640.0, -92097 / 339200.0, 187 / 2100.0, 1 / 40.0};
+  for (std::size_t m = 0; m < lanes.size(); ++m) {
+    const Lane& l = lanes[m];
+    State6 k[7] = {l.k0};
+    int flat = 0;
+    for (int i = 1; i < 7; ++i) {
+      State6 s = l.y;
+      for (int j = 0; j < i; ++j) s += l.h * detail::kA[i][j] * k[j];
+      k[i] = force(l, s, flat);
+    }
+    State6 y5 = l.y, y4 = l.y;
+    for (int i = 0; i < 7; ++i) y5 += l.h * detail::kB5[i] * k[i], y4 += l.h * b4[i] * k[i];
+    const double error = (y5 - y4).norm();
+    EXPECT_LT((dl.end(m) - y5).norm(), 1e-13) << "lane " << m;
+    // y5 − y4 cancels to ~1e-8 of the state: its rounding, not the error's size, bounds the gap.
+    EXPECT_NEAR(dl.error(m), error, 1e-14) << "lane " << m;
+    EXPECT_EQ(dl.factor(m), detail::step_factors(detail::Lanes::Constant(dl.error(m)),
+                                                 detail::Lanes::Constant(l.last_error), tol)[0]) << "lane " << m;
+    EXPECT_EQ(dl.flat_stages(m), flat) << "lane " << m;
+    for (int i = 1; i < 7; ++i) EXPECT_LT((dl.force(m, i) - k[i]).norm(), 1e-13) << "lane " << m << " stage " << i;
+  }
+  EXPECT_EQ(dl.flat_stages(3), 6);
+  EXPECT_EQ(dl.end(3).tail<3>(), lanes[3].y.tail<3>());  // coasting keeps the velocity
+  const State6 a = dl.end(0), b = dl.end(w + 1);
+  EXPECT_EQ(std::memcmp(a.data(), b.data(), sizeof(State6)), 0);
+  EXPECT_EQ(dl.error(0), dl.error(w + 1));
+}
