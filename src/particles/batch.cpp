@@ -36,7 +36,7 @@ class Lockstep {
   Lockstep(std::span<const TraceJob> jobs, const TraceSettings& settings)
       : jobs_(jobs), settings_(settings), particles_(jobs.size()), points_(std::min(jobs.size(), kInFlight)),
         samples_(points_.size()),
-        lanes_(settings.integrator == Integrator::rk45 && settings.motion == MotionModel::kinematic),
+        lanes_(settings.integrator == Integrator::rk45 && settings.motion != MotionModel::dynamic),
         dynamic_lanes_(settings.integrator == Integrator::rk45 && settings.motion == MotionModel::dynamic) {
     for (const TraceJob& job : jobs)
       if (!common_ && batchable(job.field)) common_ = job.field.field;
@@ -87,20 +87,31 @@ class Lockstep {
     drop_finished();
   }
 
-  // round() for kinematic rk45 particles: the forces and stages 1–6 of all of them in KinematicLanes.
+  // round() for kinematic rk45 particles: the forces and stages 1–6 of all of them in
+  // KinematicLanes. Electric rk45 particles too, but for their stage 0 and step factors.
   void lane_round() {
-    lane_stage_zero();
+    const bool electric = settings_.motion == MotionModel::electric;
+    electric ? sample_stage_zero() : lane_stage_zero();
     lane_.reset(live_.size());
-    for (std::size_t m = 0; m < live_.size(); ++m) live_[m]->load_lane(lane_, m);
-    lane_.start_forces();
+    for (std::size_t m = 0; m < live_.size(); ++m) electric ? live_[m]->load_electric_lane(lane_, m) : live_[m]->load_lane(lane_, m);
+    if (!electric) lane_.start_forces();
     const detail::StagePoints at{lane_x_.data(), lane_y_.data(), lane_z_.data()};
     const SampleArrays got{lane_v_.data(), lane_gx_.data(), lane_gy_.data(), lane_gz_.data()};
+    const detail::StagePoints centers{center_x_.data(), center_y_.data(), center_z_.data()};
     for (int i = 1; i < 7; ++i) {
       lane_.stage_points(i, at);
       sample_arrays(at, got);
-      lane_.stage_forces(i, got);
+      if (!electric) {
+        lane_.stage_forces(i, got);
+        continue;
+      }
+      for (std::size_t m = 0; m < live_.size(); ++m) {
+        const Vec3 c = live_[m]->support().center_point(Vec3(at.x[m], at.y[m], at.z[m]));
+        center_x_[m] = c.x(), center_y_[m] = c.y(), center_z_[m] = c.z();
+      }
+      lane_.electric_forces(i, got, centers);
     }
-    lane_.finish(settings_.error_tolerance);
+    lane_.finish(settings_.error_tolerance, !electric);
     // Stage 6's points are the steps' ends: g_T there for all at once, when they share one T.
     const std::size_t n = live_.size();
     if (common_support_) common_support_->implicit(PointArrays{at.x, at.y, at.z, n}, lane_g_.data());
@@ -208,7 +219,7 @@ class Lockstep {
   std::vector<Vec3> points_, sub_points_;
   std::vector<FieldSample> samples_, sub_samples_;
   std::vector<int> sub_slots_;
-  bool lanes_;  // kinematic rk45: lane_round()
+  bool lanes_;  // kinematic and electric rk45: lane_round()
   detail::KinematicLanes lane_;
   bool dynamic_lanes_;  // dynamic rk45: dynamic_round()
   detail::DynamicLanes dynamic_;
@@ -216,6 +227,7 @@ class Lockstep {
   std::vector<double> lane_x_ = std::vector<double>(kInFlight), lane_y_ = lane_x_, lane_z_ = lane_x_;
   std::vector<double> lane_v_ = lane_x_, lane_gx_ = lane_x_, lane_gy_ = lane_x_, lane_gz_ = lane_x_;
   std::vector<double> lane_g_ = lane_x_;  // g_T at the steps' ends
+  std::vector<double> center_x_ = lane_x_, center_y_ = lane_x_, center_z_ = lane_x_;  // electric: T's centre points
 };
 
 }  // namespace

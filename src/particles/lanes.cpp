@@ -96,7 +96,7 @@ void KinematicLanes::reset(std::size_t n) {
   if (n % kLanes == 0) return;
   // Unused lanes of the last block: zeros (a step of length 0 from the origin), never garbage.
   Block& b = blocks_.back();
-  for (Lanes* a : {&b.h, &b.s, &b.vanishing, &b.flat, &b.error, &b.last_error}) a->setZero();
+  for (Lanes* a : {&b.h, &b.s, &b.vanishing, &b.flat, &b.error, &b.last_error, &b.attract}) a->setZero();
   for (int c = 0; c < 3; ++c) {
     b.x[c].setZero(), b.last[c].setZero(), b.point[c].setZero();
     for (int i = 0; i < 7; ++i) b.k[i][c].setZero();
@@ -175,7 +175,37 @@ void KinematicLanes::stage_forces(int i, const SampleArrays& samples) {
 
 // Each term as Particle::combine_position takes it, and the scalar tracer's step factor: a
 // particle's bits are the same in a batch as alone.
-void KinematicLanes::finish(double tolerance) {
+// Particle::force's electric case, term by term: k₀ = clamp(F, 0, 1) (std::clamp's NaN and −0
+// included), mix = k₀ u + (1 − k₀) a with u the unit force (only where k₀ > 0, which alone
+// counts a flat stage; elsewhere k₀·0) and a the unit attraction (x − centre)/|x − centre|, then
+// mix/|mix|; the last direction where either length is 0.
+void KinematicLanes::electric_forces(int i, const SampleArrays& samples, const StagePoints& centers) {
+  const Lanes zero = Lanes::Zero(), one = Lanes::Ones();
+  for (std::size_t first = 0; first < n_; first += kLanes) {
+    Block& b = blocks_[first / kLanes];
+    const Lanes g[3] = {Eigen::Map<const Lanes>(samples.gx + first), Eigen::Map<const Lanes>(samples.gy + first),
+                        Eigen::Map<const Lanes>(samples.gz + first)};
+    const Lanes value = Eigen::Map<const Lanes>(samples.value + first);
+    const Lanes k0 = where<true>(zero, value, zero, where<true>(value, one, one, value));  // std::clamp(F, 0, 1)
+    const Lanes norm = sqrt_lanes(g[0] * g[0] + g[1] * g[1] + g[2] * g[2]);
+    const Lanes scale = b.s / norm;
+    const Lanes center[3] = {Eigen::Map<const Lanes>(centers.x + first), Eigen::Map<const Lanes>(centers.y + first),
+                             Eigen::Map<const Lanes>(centers.z + first)};
+    Lanes d[3], mix[3];
+    for (int c = 0; c < 3; ++c) d[c] = b.point[c] - center[c];
+    const Lanes len = sqrt_lanes(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
+    for (int c = 0; c < 3; ++c) {
+      const Lanes unit = where<true>(norm, b.vanishing, scale * g[c], b.last[c]);
+      const Lanes toward = where<true>(len, zero, (b.attract * d[c]) / len, b.last[c]);
+      mix[c] = where<true>(k0, zero, k0 * unit, k0 * 0.0) + (1 - k0) * toward;
+    }
+    b.flat += where<true>(k0, zero, where<true>(norm, b.vanishing, zero, one), zero);
+    const Lanes mix_len = sqrt_lanes(mix[0] * mix[0] + mix[1] * mix[1] + mix[2] * mix[2]);
+    for (int c = 0; c < 3; ++c) b.k[i][c] = where<true>(mix_len, zero, mix[c] / mix_len, b.last[c]);
+  }
+}
+
+void KinematicLanes::finish(double tolerance, bool factors) {
   for (Block& b : blocks_) {
     Lanes e[3];
     for (int c = 0; c < 3; ++c) {
@@ -183,7 +213,7 @@ void KinematicLanes::finish(double tolerance) {
       for (int i = 2; i < 7; ++i) e[c] += (b.h * error_weight(i)) * b.k[i][c];  // weight 1 is 0
     }
     b.error = sqrt_lanes(e[0] * e[0] + e[1] * e[1] + e[2] * e[2]);
-    b.factor = clamped_factors(b.error, b.last_error, tolerance);
+    if (factors) b.factor = clamped_factors(b.error, b.last_error, tolerance);
     // Eigen's norm() and normalized() of a Vec3, term by term: (x² + y²) + z², its square root,
     // each component over that.
     Lanes d[3];

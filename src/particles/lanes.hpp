@@ -67,14 +67,21 @@ class KinematicLanes {
   // Stage 0's forces, from the loaded gradients: one vector pass, not a scalar square root and
   // division a particle (5.7% of the demo's batch time, perf).
   void start_forces();
+  // Electric particles (paper §3.2's mix of ∇F and an attraction towards T's centre; the same
+  // position-only sums): loaded with stage 0's force itself, and their attraction's sign.
+  void load_electric(std::size_t m, const Vec3& x, double h, const Vec3& k0, double s, double vanishing,
+                     const Vec3& last_direction, double attract_sign);
+  // Stage i's electric forces, as Particle::force takes them, from the samples and T's centre
+  // points (SupportSurface::center_point) of the stage points.
+  void electric_forces(int i, const SampleArrays& samples, const StagePoints& centers);
   // Stage i ≥ 1's points of every particle, into out's arrays at [0 … n). Each array has
   // room for n rounded up to a multiple of kLanes: the lanes store whole vectors.
   void stage_points(int i, const StagePoints& out);
   // Stage i's forces from the field's gradients at those points (arrays as above).
   void stage_forces(int i, const SampleArrays& samples);
   // After stage 6: the end, error estimate and step factor of each step, for a local error
-  // tolerance `tolerance`, and how far and which way the step moved.
-  void finish(double tolerance);
+  // tolerance `tolerance` (no factors without `factors`), and how far and which way it moved.
+  void finish(double tolerance, bool factors = true);
   LaneStep step(std::size_t m) const;
   Vec3 force(std::size_t m, int i) const;  // particle m's stage i force (only a crossing needs it)
   double moved(std::size_t m) const { return blocks_[m / kLanes].moved[static_cast<int>(m % kLanes)]; }
@@ -87,7 +94,7 @@ class KinematicLanes {
   static void unit_forces(Block& b, int i, const Lanes (&g)[3]);
 
   struct Block {  // particles kLanes b … kLanes b + kLanes − 1
-    Lanes x[3], h, s, vanishing, last[3], last_error;
+    Lanes x[3], h, s, vanishing, last[3], last_error, attract;
     Lanes k[7][3];
     Lanes point[3];  // the last stage's point (after stage 6: the step's end)
     Lanes flat, error, factor;
@@ -153,6 +160,12 @@ inline void KinematicLanes::load(std::size_t m, const Vec3& x, double h, const V
   b.s[l] = s;
   b.vanishing[l] = vanishing;
   b.flat[l] = 0;
+}
+
+inline void KinematicLanes::load_electric(std::size_t m, const Vec3& x, double h, const Vec3& k0, double s,
+                                          double vanishing, const Vec3& last_direction, double attract_sign) {
+  load(m, x, h, k0, 0, s, vanishing, last_direction);  // k0 stays the force: no start_forces()
+  blocks_[m / kLanes].attract[static_cast<int>(m % kLanes)] = attract_sign;
 }
 
 inline void KinematicLanes::load(std::size_t m, const LaneStart& p) {

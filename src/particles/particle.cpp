@@ -303,6 +303,11 @@ void Particle::load_lane(KinematicLanes& lanes, std::size_t lane) const {
   lanes.load(lane, x, h_step_, at_y_.sample.gradient, last_error_, s_, vanishing_, last_direction_);
 }
 
+void Particle::load_electric_lane(KinematicLanes& lanes, std::size_t lane) const {
+  const Vec3 x(y_[0], y_[1], y_[2]), k0(k_[0][0], k_[0][1], k_[0][2]);
+  lanes.load_electric(lane, x, h_step_, k0, s_, vanishing_, last_direction_, attract_sign_);
+}
+
 void Particle::end_lane_step(const KinematicLanes& lanes, std::size_t lane, const SampleArrays& got,
                              const double* g_end) {
   // The step by value, its address not taken: a LaneStep in memory was written lane by lane
@@ -317,7 +322,8 @@ void Particle::end_lane_step(const KinematicLanes& lanes, std::size_t lane, cons
   at_last_stage_.sample.gradient = Vec3(got.gx[lane], got.gy[lane], got.gz[lane]);
   State next = State::Zero();
   next.head<3>() = step.end;
-  if (mode_ == Mode::integrate) end_integration_step(next, step.error, step.factor);
+  const bool electric = settings_->motion == MotionModel::electric;
+  if (mode_ == Mode::integrate) end_integration_step(next, step.error, electric ? step_factor(step.error) : step.factor);
   else if (mode_ == Mode::bisect) end_bisection_step(next);
   lane_ = {};
 }
