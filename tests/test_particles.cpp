@@ -689,3 +689,51 @@ TEST(Tracer, DynamicLanesTakeDormandPrinceSteps) {
   EXPECT_EQ(std::memcmp(a.data(), b.data(), sizeof(State6)), 0);
   EXPECT_EQ(dl.error(0), dl.error(w + 1));
 }
+
+// The lanes' electric force (KinematicLanes::electric_forces) against paper §3.2's mix written
+// out: k₀ = clamp(F, 0, 1), (k₀ s∇F/|∇F| + (1 − k₀) a)/|…| with a the unit attraction towards
+// the centre point; k₀ = 0 far out (attraction alone), a flat ∇F where F > 0 (its last
+// direction, counted flat), and a stage point on the centre (attraction undefined).
+TEST(Tracer, ElectricLanesMixTheForceAndTheAttraction) {
+  std::mt19937 rng(41);
+  std::uniform_real_distribution<double> u(-1, 1);
+  const auto vec = [&] { return Vec3(u(rng), u(rng), u(rng)); };
+  constexpr std::size_t n = detail::kLanes + 2;
+  detail::KinematicLanes kl;
+  kl.reset(n);
+  std::vector<Vec3> last(n), centre(n), g(n);
+  std::vector<double> sign(n), s(n);
+  std::vector<double> x(2 * detail::kLanes), y(x), z(x), v(x), gx(x), gy(x), gz(x), cx(x), cy(x), cz(x);
+  for (std::size_t m = 0; m < n; ++m) {
+    last[m] = vec().normalized(), sign[m] = u(rng) < 0 ? -1 : 1, s[m] = u(rng) < 0 ? -1 : 1;
+    kl.load_electric(m, vec(), 0.1, vec().normalized(), s[m], 1e-9, last[m], sign[m]);
+  }
+  kl.stage_points(1, {x.data(), y.data(), z.data()});
+  for (std::size_t m = 0; m < n; ++m) {
+    g[m] = vec(), centre[m] = vec();
+    v[m] = 1.4 * u(rng);  // below 0, within [0, 1] and above 1
+  }
+  v[1] = -0.3;                                      // k₀ = 0: the attraction alone
+  g[2].setZero(), v[2] = 0.5;                       // flat where F > 0
+  centre[3] = Vec3(x[3], y[3], z[3]), v[3] = 0.25;  // on the centre: no attraction
+  for (std::size_t m = 0; m < n; ++m) {
+    gx[m] = g[m].x(), gy[m] = g[m].y(), gz[m] = g[m].z();
+    cx[m] = centre[m].x(), cy[m] = centre[m].y(), cz[m] = centre[m].z();
+  }
+  kl.electric_forces(1, {v.data(), gx.data(), gy.data(), gz.data()}, {cx.data(), cy.data(), cz.data()});
+  kl.finish(1e-6, false);
+  for (std::size_t m = 0; m < n; ++m) {
+    const Vec3 p(x[m], y[m], z[m]);
+    const double k0 = std::clamp(v[m], 0.0, 1.0);
+    const Vec3 unit = g[m].norm() > 1e-9 ? Vec3(s[m] * g[m].normalized()) : last[m];
+    const Vec3 d = p - centre[m];
+    const Vec3 toward = d.norm() > 0 ? Vec3(sign[m] * d.normalized()) : last[m];
+    const Vec3 mix = k0 * (k0 > 0 ? unit : Vec3::Zero()) + (1 - k0) * toward;
+    const Vec3 expected = mix.norm() > 0 ? mix.normalized() : last[m];
+    EXPECT_LT((kl.force(m, 1) - expected).norm(), 1e-15) << "lane " << m;
+  }
+  EXPECT_LT((kl.force(1, 1) - sign[1] * (Vec3(x[1], y[1], z[1]) - centre[1]).normalized()).norm(), 1e-15);
+  EXPECT_EQ(kl.step(2).flat_stages, 1);  // only the flat ∇F where F > 0
+  EXPECT_EQ(kl.step(1).flat_stages, 0);
+  EXPECT_EQ(kl.step(3).flat_stages, 0);
+}
