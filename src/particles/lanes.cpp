@@ -106,6 +106,19 @@ void KinematicLanes::reset(std::size_t n) {
 
 namespace {
 
+// f(std::integral_constant<int, i>) for a stage i in 1 … 6: the stages' sums are unrolled per stage.
+template <class F>
+void with_stage(int i, F&& f) {
+  switch (i) {
+    case 1: return f(std::integral_constant<int, 1>{});
+    case 2: return f(std::integral_constant<int, 2>{});
+    case 3: return f(std::integral_constant<int, 3>{});
+    case 4: return f(std::integral_constant<int, 4>{});
+    case 5: return f(std::integral_constant<int, 5>{});
+    case 6: return f(std::integral_constant<int, 6>{});
+  }
+}
+
 // x_c += h a_IJ k_J,c over J, unrolled: the stage matrix's entries fold into the code (its
 // zeros drop out), and the three components' chains of multiply-adds run side by side in
 // registers.
@@ -136,14 +149,7 @@ void KinematicLanes::stage_points_at(const StagePoints& out) {
 }
 
 void KinematicLanes::stage_points(int i, const StagePoints& out) {
-  switch (i) {
-    case 1: return stage_points_at<1>(out);
-    case 2: return stage_points_at<2>(out);
-    case 3: return stage_points_at<3>(out);
-    case 4: return stage_points_at<4>(out);
-    case 5: return stage_points_at<5>(out);
-    case 6: return stage_points_at<6>(out);
-  }
+  with_stage(i, [&](auto stage) { stage_points_at<decltype(stage)::value>(out); });
 }
 
 // The unit force s∇F/|∇F| at stage i, or the last direction of travel where ∇F vanishes (not
@@ -254,14 +260,7 @@ void DynamicLanes::stage_points_at(const StagePoints& out) {
 }
 
 void DynamicLanes::stage_points(int i, const StagePoints& out) {
-  switch (i) {
-    case 1: return stage_points_at<1>(out);
-    case 2: return stage_points_at<2>(out);
-    case 3: return stage_points_at<3>(out);
-    case 4: return stage_points_at<4>(out);
-    case 5: return stage_points_at<5>(out);
-    case 6: return stage_points_at<6>(out);
-  }
+  with_stage(i, [&](auto stage) { stage_points_at<decltype(stage)::value>(out); });
 }
 
 // Particle::force's dynamic case: |∇F| as Vec3::norm() takes it, (x² + y²) + z².
