@@ -632,8 +632,12 @@ TEST(Tracer, DynamicLanesTakeDormandPrinceSteps) {
   const auto force = [&](const Lane& l, const State6& y, int& flat) {
     const Vec3 g = l.gradient(y.head<3>());
     State6 dy;
-    if (g.norm() > 1e-9) dy << y.tail<3>(), l.s * g - viscosity * y.tail<3>();
-    else dy << l.last, Vec3::Zero(), ++flat;
+    if (g.norm() > 1e-9) {
+      dy << y.tail<3>(), l.s * g - viscosity * y.tail<3>();
+    } else {
+      dy << l.last, Vec3::Zero();
+      ++flat;
+    }
     return dy;
   };
   for (Lane& l : lanes) {
