@@ -665,7 +665,8 @@ TEST(Tracer, DynamicLanesTakeDormandPrinceSteps) {
     }
     dl.stage_forces(i, {v.data(), gx.data(), gy.data(), gz.data()}, viscosity);
   }
-  dl.finish(tol);
+  std::vector<double> ex(2 * w), ey(2 * w), ez(2 * w);
+  dl.finish(tol, {ex.data(), ey.data(), ez.data()});
   const double b4[7] = {5179 / 57600.0, 0, 7571 / 16695.0, 393 / 640.0, -92097 / 339200.0, 187 / 2100.0, 1 / 40.0};
   for (std::size_t m = 0; m < lanes.size(); ++m) {
     const Lane& l = lanes[m];
@@ -680,6 +681,10 @@ TEST(Tracer, DynamicLanesTakeDormandPrinceSteps) {
     for (int i = 0; i < 7; ++i) y5 += l.h * detail::kB5[i] * k[i], y4 += l.h * b4[i] * k[i];
     const double error = (y5 - y4).norm();
     EXPECT_LT((dl.end(m) - y5).norm(), 1e-13) << "lane " << m;
+    EXPECT_EQ(Vec3(ex[m], ey[m], ez[m]), dl.end(m).head<3>()) << "lane " << m;
+    const Vec3 moved = dl.end(m).head<3>() - l.y.head<3>(), way = moved.normalized();
+    EXPECT_EQ(dl.moved(m), moved.norm()) << "lane " << m;
+    EXPECT_EQ(std::memcmp(dl.direction(m).data(), way.data(), sizeof(Vec3)), 0) << "lane " << m;
     // y5 − y4 cancels to ~1e-8 of the state: its rounding, not the error's size, bounds the gap.
     EXPECT_NEAR(dl.error(m), error, 1e-14) << "lane " << m;
     EXPECT_EQ(dl.factor(m), detail::step_factors(detail::Lanes::Constant(dl.error(m)),

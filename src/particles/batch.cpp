@@ -131,8 +131,12 @@ class Lockstep {
       sample_arrays(at, got);
       dynamic_.stage_forces(i, got, settings_.viscosity);
     }
-    dynamic_.finish(settings_.error_tolerance);
-    for (std::size_t m = 0; m < live_.size(); ++m) live_[m]->end_dynamic_lane_step(dynamic_, m, got);
+    // The steps' ends (not stage 6's points here: y5 sums all seven stages) and g_T there.
+    const detail::StagePoints ends{center_x_.data(), center_y_.data(), center_z_.data()};
+    dynamic_.finish(settings_.error_tolerance, ends);
+    const std::size_t n = live_.size();
+    if (common_support_) common_support_->implicit(PointArrays{ends.x, ends.y, ends.z, n}, lane_g_.data());
+    for (std::size_t m = 0; m < n; ++m) live_[m]->end_dynamic_lane_step(dynamic_, m, got, common_support_ ? &lane_g_[m] : nullptr);
     drop_finished();
   }
 
@@ -227,7 +231,8 @@ class Lockstep {
   std::vector<double> lane_x_ = std::vector<double>(kInFlight), lane_y_ = lane_x_, lane_z_ = lane_x_;
   std::vector<double> lane_v_ = lane_x_, lane_gx_ = lane_x_, lane_gy_ = lane_x_, lane_gz_ = lane_x_;
   std::vector<double> lane_g_ = lane_x_;  // g_T at the steps' ends
-  std::vector<double> center_x_ = lane_x_, center_y_ = lane_x_, center_z_ = lane_x_;  // electric: T's centre points
+  // Electric: T's centre points at the stage points; dynamic: the steps' ends.
+  std::vector<double> center_x_ = lane_x_, center_y_ = lane_x_, center_z_ = lane_x_;
 };
 
 }  // namespace

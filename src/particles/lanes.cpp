@@ -281,8 +281,9 @@ void DynamicLanes::stage_forces(int i, const SampleArrays& samples, double visco
 
 // Particle::combine's dynamic case: y5 and y4 over all seven stages, and |y5 − y4| summed as
 // Eigen reduces six doubles (pairs, as a tree): (d0² + (d2² + d4²)) + (d1² + (d3² + d5²)).
-void DynamicLanes::finish(double tolerance) {
-  for (Block& b : blocks_) {
+void DynamicLanes::finish(double tolerance, const StagePoints& ends) {
+  for (std::size_t first = 0; first < n_; first += kLanes) {
+    Block& b = blocks_[first / kLanes];
     Lanes d[6];
     for (int c = 0; c < 6; ++c) {
       Lanes y5, y4;
@@ -296,6 +297,12 @@ void DynamicLanes::finish(double tolerance) {
     }
     b.error = sqrt_lanes((d[0] * d[0] + (d[2] * d[2] + d[4] * d[4])) + (d[1] * d[1] + (d[3] * d[3] + d[5] * d[5])));
     b.factor = clamped_factors(b.error, b.last_error, tolerance);
+    Eigen::Map<Lanes>(ends.x + first) = b.end[0], Eigen::Map<Lanes>(ends.y + first) = b.end[1],
+                                  Eigen::Map<Lanes>(ends.z + first) = b.end[2];
+    Lanes moved[3];
+    for (int c = 0; c < 3; ++c) moved[c] = b.end[c] - b.y[c];
+    b.moved = sqrt_lanes(moved[0] * moved[0] + moved[1] * moved[1] + moved[2] * moved[2]);
+    for (int c = 0; c < 3; ++c) b.direction[c] = moved[c] / b.moved;
   }
 }
 

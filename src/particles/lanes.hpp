@@ -119,8 +119,9 @@ class DynamicLanes {
   void stage_points(int i, const StagePoints& out);  // as KinematicLanes::stage_points
   // Stage i's derivatives: (v, s∇F − viscosity·v), or (last direction, 0) where ∇F vanishes.
   void stage_forces(int i, const SampleArrays& samples, double viscosity);
-  // The 5th-order end, |5th − 4th order| and step factor (step_factors) of each step.
-  void finish(double tolerance);
+  // The 5th-order end, |5th − 4th order| and step factor (step_factors) of each step; the ends'
+  // positions go to `ends` (arrays as in stage_points).
+  void finish(double tolerance, const StagePoints& ends);
   State6 end(std::size_t m) const;
   double error(std::size_t m) const { return blocks_[m / kLanes].error[static_cast<int>(m % kLanes)]; }
   double factor(std::size_t m) const { return blocks_[m / kLanes].factor[static_cast<int>(m % kLanes)]; }
@@ -128,6 +129,9 @@ class DynamicLanes {
     return static_cast<int>(blocks_[m / kLanes].flat[static_cast<int>(m % kLanes)]);
   }
   Vec3 stage_six_point(std::size_t m) const;  // where stage 6 was sampled
+  // How far and which way the step moves the position, as KinematicLanes::moved and direction.
+  double moved(std::size_t m) const { return blocks_[m / kLanes].moved[static_cast<int>(m % kLanes)]; }
+  Vec3 direction(std::size_t m) const;
   State6 force(std::size_t m, int i) const;    // stage i's derivative (only a crossing needs it)
 
  private:
@@ -139,6 +143,7 @@ class DynamicLanes {
     Lanes k[7][6];
     Lanes point[6];  // the last stage's state
     Lanes flat, end[6], error, factor;
+    Lanes moved, direction[3];
   };
   std::vector<Block> blocks_;
   std::size_t n_ = 0;
@@ -222,6 +227,12 @@ inline Vec3 DynamicLanes::stage_six_point(std::size_t m) const {
   const Block& b = blocks_[m / kLanes];
   const int l = static_cast<int>(m % kLanes);
   return Vec3(b.point[0][l], b.point[1][l], b.point[2][l]);
+}
+
+inline Vec3 DynamicLanes::direction(std::size_t m) const {
+  const Block& b = blocks_[m / kLanes];
+  const int l = static_cast<int>(m % kLanes);
+  return Vec3(b.direction[0][l], b.direction[1][l], b.direction[2][l]);
 }
 
 inline DynamicLanes::State6 DynamicLanes::force(std::size_t m, int i) const {

@@ -332,10 +332,12 @@ void Particle::load_dynamic_lane(DynamicLanes& lanes, std::size_t lane) const {
   lanes.load(lane, y_, h_step_, k_[0], last_error_, s_, vanishing_, last_direction_);
 }
 
-void Particle::end_dynamic_lane_step(const DynamicLanes& lanes, std::size_t lane, const SampleArrays& got) {
+void Particle::end_dynamic_lane_step(const DynamicLanes& lanes, std::size_t lane, const SampleArrays& got,
+                                     const double* g_end) {
   lane_ = {};
   lane_.dynamic = &lanes;
   lane_.index = lane;
+  lane_.g_end = g_end;
   evaluations_ += 6;
   const int flat = lanes.flat_stages(lane);
   if (flat > 0) coasted_ = true;
@@ -401,7 +403,10 @@ void Particle::end_integration_step(const State& next, double error, double fact
     return;
   }
   const double g = end_implicit(next);
-  const double moved_length = lane_.lanes ? lane_.lanes->moved(lane_.index) : moved.norm();  // the lanes took it, in a vector
+  // The lanes took these, in a vector.
+  const double moved_length = lane_.lanes     ? lane_.lanes->moved(lane_.index)
+                              : lane_.dynamic ? lane_.dynamic->moved(lane_.index)
+                                              : moved.norm();
   if (side_ * g > 0 && passes_through_support(position(next), g, moved_length)) {  // through T and out: retry shorter
     h_ = 0.5 * h_used_;
     plan_step();
@@ -420,7 +425,10 @@ void Particle::end_integration_step(const State& next, double error, double fact
     return;
   }
   result_.length += moved_length;
-  if (moved_length > 0) last_direction_ = lane_.lanes ? lane_.lanes->direction(lane_.index) : moved.normalized();
+  if (moved_length > 0)
+    last_direction_ = lane_.lanes     ? lane_.lanes->direction(lane_.index)
+                      : lane_.dynamic ? lane_.dynamic->direction(lane_.index)
+                                      : moved.normalized();
   y_ = next;
   g_y_ = g;
   window_length_ += moved_length;

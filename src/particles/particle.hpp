@@ -82,7 +82,7 @@ class Particle {
   // The same through DynamicLanes (rk45, dynamic): stage 0 as in a scalar round (stage_point,
   // stage_sample), stages 1–6 and the step's end in the lanes, the step factor here.
   void load_dynamic_lane(DynamicLanes& lanes, std::size_t lane) const;
-  void end_dynamic_lane_step(const DynamicLanes& lanes, std::size_t lane, const SampleArrays& got);
+  void end_dynamic_lane_step(const DynamicLanes& lanes, std::size_t lane, const SampleArrays& got, const double* g_end);
 
   const DrivingField& field() const { return job_.field; }
   const SupportSurface& support() const { return *job_.support; }
