@@ -715,7 +715,7 @@ TEST(Tracer, ElectricLanesMixTheForceAndTheAttraction) {
   std::vector<double> x(2 * detail::kLanes), y(x), z(x), v(x), gx(x), gy(x), gz(x), cx(x), cy(x), cz(x);
   for (std::size_t m = 0; m < n; ++m) {
     last[m] = vec().normalized(), sign[m] = u(rng) < 0 ? -1 : 1, s[m] = u(rng) < 0 ? -1 : 1;
-    kl.load_electric(m, vec(), 0.1, vec().normalized(), s[m], 1e-9, last[m], sign[m]);
+    kl.load_electric(m, vec(), 0.1, s[m], 1e-9, last[m], sign[m]);
   }
   kl.stage_points(1, {x.data(), y.data(), z.data()});
   for (std::size_t m = 0; m < n; ++m) {

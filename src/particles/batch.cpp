@@ -88,16 +88,21 @@ class Lockstep {
   }
 
   // round() for kinematic rk45 particles: the forces and stages 1–6 of all of them in
-  // KinematicLanes. Electric rk45 particles too, but for their stage 0 and step factors.
+  // KinematicLanes. Electric rk45 particles too, but for their step factors.
   void lane_round() {
     const bool electric = settings_.motion == MotionModel::electric;
-    electric ? sample_stage_zero() : lane_stage_zero();
+    lane_stage_zero();
     lane_.reset(live_.size());
-    for (std::size_t m = 0; m < live_.size(); ++m) electric ? live_[m]->load_electric_lane(lane_, m) : live_[m]->load_lane(lane_, m);
-    if (!electric) lane_.start_forces();
     const detail::StagePoints at{lane_x_.data(), lane_y_.data(), lane_z_.data()};
     const SampleArrays got{lane_v_.data(), lane_gx_.data(), lane_gy_.data(), lane_gz_.data()};
     const detail::StagePoints centers{center_x_.data(), center_y_.data(), center_z_.data()};
+    if (electric) {
+      for (std::size_t m = 0; m < live_.size(); ++m) live_[m]->load_electric_lane(lane_, m, got, centers);
+      lane_.electric_forces(0, got, centers);
+    } else {
+      for (std::size_t m = 0; m < live_.size(); ++m) live_[m]->load_lane(lane_, m);
+      lane_.start_forces();
+    }
     for (int i = 1; i < 7; ++i) {
       lane_.stage_points(i, at);
       sample_arrays(at, got);

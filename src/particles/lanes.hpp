@@ -68,9 +68,10 @@ class KinematicLanes {
   // division a particle (5.7% of the demo's batch time, perf).
   void start_forces();
   // Electric particles (paper §3.2's mix of ∇F and an attraction towards T's centre; the same
-  // position-only sums): loaded with stage 0's force itself, and their attraction's sign.
-  void load_electric(std::size_t m, const Vec3& x, double h, const Vec3& k0, double s, double vanishing,
-                     const Vec3& last_direction, double attract_sign);
+  // position-only sums): loaded with their attraction's sign, x as stage 0's point; then
+  // electric_forces(0, …) with the samples and centre points there.
+  void load_electric(std::size_t m, const Vec3& x, double h, double s, double vanishing, const Vec3& last_direction,
+                     double attract_sign);
   // Stage i's electric forces, as Particle::force takes them, from the samples and T's centre
   // points (SupportSurface::center_point) of the stage points.
   void electric_forces(int i, const SampleArrays& samples, const StagePoints& centers);
@@ -167,10 +168,13 @@ inline void KinematicLanes::load(std::size_t m, const Vec3& x, double h, const V
   b.flat[l] = 0;
 }
 
-inline void KinematicLanes::load_electric(std::size_t m, const Vec3& x, double h, const Vec3& k0, double s,
-                                          double vanishing, const Vec3& last_direction, double attract_sign) {
-  load(m, x, h, k0, 0, s, vanishing, last_direction);  // k0 stays the force: no start_forces()
-  blocks_[m / kLanes].attract[static_cast<int>(m % kLanes)] = attract_sign;
+inline void KinematicLanes::load_electric(std::size_t m, const Vec3& x, double h, double s, double vanishing,
+                                          const Vec3& last_direction, double attract_sign) {
+  load(m, x, h, Vec3::Zero(), 0, s, vanishing, last_direction);  // electric_forces(0, …) sets k[0]
+  Block& b = blocks_[m / kLanes];
+  const int l = static_cast<int>(m % kLanes);
+  b.attract[l] = attract_sign;
+  for (int c = 0; c < 3; ++c) b.point[c][l] = x[c];
 }
 
 inline void KinematicLanes::load(std::size_t m, const LaneStart& p) {

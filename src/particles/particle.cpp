@@ -303,9 +303,15 @@ void Particle::load_lane(KinematicLanes& lanes, std::size_t lane) const {
   lanes.load(lane, x, h_step_, at_y_.sample.gradient, last_error_, s_, vanishing_, last_direction_);
 }
 
-void Particle::load_electric_lane(KinematicLanes& lanes, std::size_t lane) const {
-  const Vec3 x(y_[0], y_[1], y_[2]), k0(k_[0][0], k_[0][1], k_[0][2]);
-  lanes.load_electric(lane, x, h_step_, k0, s_, vanishing_, last_direction_, attract_sign_);
+void Particle::load_electric_lane(KinematicLanes& lanes, std::size_t lane, const SampleArrays& samples,
+                                  const StagePoints& centers) const {
+  const Vec3 x(y_[0], y_[1], y_[2]);
+  lanes.load_electric(lane, x, h_step_, s_, vanishing_, last_direction_, attract_sign_);
+  const FieldSample& f = at_y_.sample;
+  samples.value[lane] = f.value;
+  samples.gx[lane] = f.gradient.x(), samples.gy[lane] = f.gradient.y(), samples.gz[lane] = f.gradient.z();
+  const Vec3 c = job_.support->center_point(x);
+  centers.x[lane] = c.x(), centers.y[lane] = c.y(), centers.z[lane] = c.z();
 }
 
 void Particle::end_lane_step(const KinematicLanes& lanes, std::size_t lane, const SampleArrays& got,
