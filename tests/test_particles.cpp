@@ -611,7 +611,7 @@ TEST(Tracer, KinematicLanesTakeDormandPrinceSteps) {
 // DynamicLanes (the batch tracer's dynamic rk45 arithmetic) against Dormand–Prince 5(4) from
 // its tableau, with the dynamic force (v, s∇F − c v) of a linear gradient field per lane: the
 // step's end (position and velocity) and error agree within 1e-13, the factor is step_factors',
-// a lane whose ∇F vanishes coasts (v frozen, its last direction as dx/dt) in all six stages,
+// a lane whose ∇F vanishes coasts (v frozen, its last direction as dx/dt) in all seven stages,
 // and the same particle has the same bits in another block.
 TEST(Tracer, DynamicLanesTakeDormandPrinceSteps) {
   using State6 = detail::DynamicLanes::State6;
@@ -620,7 +620,7 @@ TEST(Tracer, DynamicLanesTakeDormandPrinceSteps) {
   const auto vec = [&] { return Vec3(u(rng), u(rng), u(rng)); };
   constexpr double viscosity = 2.0, tol = 1e-6;
   struct Lane {
-    State6 y, k0;
+    State6 y;
     double h, s, last_error;
     Vec3 last;
     Mat3 m;
@@ -645,18 +645,21 @@ TEST(Tracer, DynamicLanesTakeDormandPrinceSteps) {
     l.y << vec(), 0.5 * vec();
     l.h = 0.02 + 0.1 * std::abs(u(rng)), l.s = u(rng) < 0 ? -1 : 1, l.last = vec().normalized();
     l.last_error = u(rng) < -0.5 ? 0.0 : 1e-6 * std::abs(u(rng));
-    int unused = 0;
-    l.k0 = force(l, l.y, unused);
   }
-  lanes[3].m.setZero(), lanes[3].c.setZero(), lanes[3].k0 << lanes[3].last, Vec3::Zero();  // flat
+  lanes[3].m.setZero(), lanes[3].c.setZero();  // flat
   lanes[w + 1] = lanes[0];
   detail::DynamicLanes dl;
   dl.reset(lanes.size());
   for (std::size_t m = 0; m < lanes.size(); ++m) {
     const Lane& l = lanes[m];
-    dl.load(m, l.y, l.h, l.k0, l.last_error, l.s, 1e-9, l.last);
+    dl.load(m, l.y, l.h, l.last_error, l.s, 1e-9, l.last);
   }
   std::vector<double> x(2 * w), y(2 * w), z(2 * w), v(2 * w), gx(2 * w), gy(2 * w), gz(2 * w);
+  for (std::size_t m = 0; m < lanes.size(); ++m) {  // stage 0, at y
+    const Vec3 g = lanes[m].gradient(lanes[m].y.head<3>());
+    gx[m] = g.x(), gy[m] = g.y(), gz[m] = g.z();
+  }
+  dl.stage_forces(0, {v.data(), gx.data(), gy.data(), gz.data()}, viscosity);
   for (int i = 1; i < 7; ++i) {
     dl.stage_points(i, {x.data(), y.data(), z.data()});
     for (std::size_t m = 0; m < lanes.size(); ++m) {
@@ -670,9 +673,9 @@ TEST(Tracer, DynamicLanesTakeDormandPrinceSteps) {
   const double b4[7] = {5179 / 57600.0, 0, 7571 / 16695.0, 393 / 640.0, -92097 / 339200.0, 187 / 2100.0, 1 / 40.0};
   for (std::size_t m = 0; m < lanes.size(); ++m) {
     const Lane& l = lanes[m];
-    State6 k[7] = {l.k0};
+    State6 k[7];
     int flat = 0;
-    for (int i = 1; i < 7; ++i) {
+    for (int i = 0; i < 7; ++i) {
       State6 s = l.y;
       for (int j = 0; j < i; ++j) s += l.h * detail::kA[i][j] * k[j];
       k[i] = force(l, s, flat);
@@ -690,9 +693,9 @@ TEST(Tracer, DynamicLanesTakeDormandPrinceSteps) {
     EXPECT_EQ(dl.factor(m), detail::step_factors(detail::Lanes::Constant(dl.error(m)),
                                                  detail::Lanes::Constant(l.last_error), tol)[0]) << "lane " << m;
     EXPECT_EQ(dl.flat_stages(m), flat) << "lane " << m;
-    for (int i = 1; i < 7; ++i) EXPECT_LT((dl.force(m, i) - k[i]).norm(), 1e-13) << "lane " << m << " stage " << i;
+    for (int i = 0; i < 7; ++i) EXPECT_LT((dl.force(m, i) - k[i]).norm(), 1e-13) << "lane " << m << " stage " << i;
   }
-  EXPECT_EQ(dl.flat_stages(3), 6);
+  EXPECT_EQ(dl.flat_stages(3), 7);
   EXPECT_EQ(dl.end(3).tail<3>(), lanes[3].y.tail<3>());  // coasting keeps the velocity
   const State6 a = dl.end(0), b = dl.end(w + 1);
   EXPECT_EQ(std::memcmp(a.data(), b.data(), sizeof(State6)), 0);

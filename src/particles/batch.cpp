@@ -124,13 +124,14 @@ class Lockstep {
     drop_finished();
   }
 
-  // round() for dynamic rk45 particles: stage 0 here, stages 1–6 and the steps' ends in DynamicLanes.
+  // round() for dynamic rk45 particles: the stages and the steps' ends in DynamicLanes.
   void dynamic_round() {
-    sample_stage_zero();
+    lane_stage_zero();
     dynamic_.reset(live_.size());
-    for (std::size_t m = 0; m < live_.size(); ++m) live_[m]->load_dynamic_lane(dynamic_, m);
     const detail::StagePoints at{lane_x_.data(), lane_y_.data(), lane_z_.data()};
     const SampleArrays got{lane_v_.data(), lane_gx_.data(), lane_gy_.data(), lane_gz_.data()};
+    for (std::size_t m = 0; m < live_.size(); ++m) live_[m]->load_dynamic_lane(dynamic_, m, got);
+    dynamic_.stage_forces(0, got, settings_.viscosity);
     for (int i = 1; i < 7; ++i) {
       dynamic_.stage_points(i, at);
       sample_arrays(at, got);

@@ -108,17 +108,18 @@ class KinematicLanes {
 // The same for dynamic rk45 particles (position and velocity, paper §3.2's viscous motion):
 // stages 1–6 and the step's end in lanes, term by term as Particle's scalar sums take them
 // (every term of the stage matrix, zeros too, and the error's norm in Eigen's order), so a
-// particle's bits are the scalar tracer's. Stage 0 stays the particle's; the scalar sums were
-// 44% of a dynamic demo batch (perf), and its scalar step factors' std::pow 16% after them.
+// particle's bits are the scalar tracer's. The scalar sums were 44% of a dynamic demo batch
+// (perf), and its scalar step factors' std::pow 16% after them.
 class DynamicLanes {
  public:
   using State6 = Eigen::Matrix<double, 6, 1>;
   void reset(std::size_t n);
-  // Particle m's step: its state y, length h, stage 0's derivative k0, and its force's terms.
-  void load(std::size_t m, const State6& y, double h, const State6& k0, double last_error, double s, double vanishing,
+  // Particle m's step: its state y (also stage 0's), length h, and its force's terms; then
+  // stage_forces(0, …) with the samples at y.
+  void load(std::size_t m, const State6& y, double h, double last_error, double s, double vanishing,
             const Vec3& last_direction);
   void stage_points(int i, const StagePoints& out);  // as KinematicLanes::stage_points
-  // Stage i's derivatives: (v, s∇F − viscosity·v), or (last direction, 0) where ∇F vanishes.
+  // Stage i's derivatives (i = 0 too): (v, s∇F − viscosity·v), or (last direction, 0) where ∇F vanishes.
   void stage_forces(int i, const SampleArrays& samples, double viscosity);
   // The 5th-order end, |5th − 4th order| and step factor (step_factors) of each step; the ends'
   // positions go to `ends` (arrays as in stage_points).
@@ -126,7 +127,7 @@ class DynamicLanes {
   State6 end(std::size_t m) const;
   double error(std::size_t m) const { return blocks_[m / kLanes].error[static_cast<int>(m % kLanes)]; }
   double factor(std::size_t m) const { return blocks_[m / kLanes].factor[static_cast<int>(m % kLanes)]; }
-  int flat_stages(std::size_t m) const {  // of stages 1–6
+  int flat_stages(std::size_t m) const {  // of stages 0–6
     return static_cast<int>(blocks_[m / kLanes].flat[static_cast<int>(m % kLanes)]);
   }
   Vec3 stage_six_point(std::size_t m) const;  // where stage 6 was sampled
@@ -206,11 +207,11 @@ inline Vec3 KinematicLanes::force(std::size_t m, int i) const {
   return Vec3(b.k[i][0][l], b.k[i][1][l], b.k[i][2][l]);
 }
 
-inline void DynamicLanes::load(std::size_t m, const State6& y, double h, const State6& k0, double last_error, double s,
-                               double vanishing, const Vec3& last_direction) {
+inline void DynamicLanes::load(std::size_t m, const State6& y, double h, double last_error, double s, double vanishing,
+                               const Vec3& last_direction) {
   Block& b = blocks_[m / kLanes];
   const int l = static_cast<int>(m % kLanes);
-  for (int c = 0; c < 6; ++c) b.y[c][l] = y[c], b.k[0][c][l] = k0[c];
+  for (int c = 0; c < 6; ++c) b.y[c][l] = y[c], b.point[c][l] = y[c];
   for (int c = 0; c < 3; ++c) b.last[c][l] = last_direction[c];
   b.h[l] = h;
   b.last_error[l] = last_error;

@@ -334,8 +334,11 @@ void Particle::end_lane_step(const KinematicLanes& lanes, std::size_t lane, cons
   lane_ = {};
 }
 
-void Particle::load_dynamic_lane(DynamicLanes& lanes, std::size_t lane) const {
-  lanes.load(lane, y_, h_step_, k_[0], last_error_, s_, vanishing_, last_direction_);
+void Particle::load_dynamic_lane(DynamicLanes& lanes, std::size_t lane, const SampleArrays& samples) const {
+  lanes.load(lane, y_, h_step_, last_error_, s_, vanishing_, last_direction_);
+  const FieldSample& f = at_y_.sample;
+  samples.value[lane] = f.value;
+  samples.gx[lane] = f.gradient.x(), samples.gy[lane] = f.gradient.y(), samples.gz[lane] = f.gradient.z();
 }
 
 void Particle::end_dynamic_lane_step(const DynamicLanes& lanes, std::size_t lane, const SampleArrays& got,
@@ -526,8 +529,8 @@ void Particle::bisect_line(const Vec3& d, double h, double g_end) {
 void Particle::cross_dense(const State& next, double g_end) {
   if (lane_.lanes)  // the stages were taken in the lanes
     for (int i = 0; i < 7; ++i) k_[i].head<3>() = lane_.lanes->force(lane_.index, i);
-  if (lane_.dynamic)  // stages 1–6 were
-    for (int i = 1; i < 7; ++i) k_[i] = lane_.dynamic->force(lane_.index, i);
+  if (lane_.dynamic)
+    for (int i = 0; i < 7; ++i) k_[i] = lane_.dynamic->force(lane_.index, i);
   const DenseStep dense = dense_step(position(y_), position(next), h_step_, k_);
   best_ = next;
   bisect_crossing([&](double theta) { return dense.at(theta); }, 1.0, g_end);

@@ -81,9 +81,10 @@ class Particle {
   // ends at once), or null.
   // `got`: the field at the batch's stage 6 points, this particle's at index `lane`.
   void end_lane_step(const KinematicLanes& lanes, std::size_t lane, const SampleArrays& got, const double* g_end);
-  // The same through DynamicLanes (rk45, dynamic): stage 0 as in a scalar round (stage_point,
-  // stage_sample), stages 1–6 and the step's end in the lanes, the step factor here.
-  void load_dynamic_lane(DynamicLanes& lanes, std::size_t lane) const;
+  // The same through DynamicLanes (rk45, dynamic): stage 0's point and sample as for
+  // KinematicLanes (lane_stage_point, lane_stage_sample), put at index `lane` of `samples` for
+  // DynamicLanes::stage_forces(0, …); the stages, the step's end and factor in the lanes.
+  void load_dynamic_lane(DynamicLanes& lanes, std::size_t lane, const SampleArrays& samples) const;
   void end_dynamic_lane_step(const DynamicLanes& lanes, std::size_t lane, const SampleArrays& got, const double* g_end);
 
   const DrivingField& field() const { return job_.field; }
