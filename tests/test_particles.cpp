@@ -718,7 +718,7 @@ TEST(Tracer, ElectricLanesMixTheForceAndTheAttraction) {
   std::vector<double> x(2 * detail::kLanes), y(x), z(x), v(x), gx(x), gy(x), gz(x), cx(x), cy(x), cz(x);
   for (std::size_t m = 0; m < n; ++m) {
     last[m] = vec().normalized(), sign[m] = u(rng) < 0 ? -1 : 1, s[m] = u(rng) < 0 ? -1 : 1;
-    kl.load_electric(m, vec(), 0.1, s[m], 1e-9, last[m], sign[m]);
+    kl.load_electric(m, vec(), 0.1, 0, s[m], 1e-9, last[m], sign[m]);
   }
   kl.stage_points(1, {x.data(), y.data(), z.data()});
   for (std::size_t m = 0; m < n; ++m) {
@@ -733,7 +733,7 @@ TEST(Tracer, ElectricLanesMixTheForceAndTheAttraction) {
     cx[m] = centre[m].x(), cy[m] = centre[m].y(), cz[m] = centre[m].z();
   }
   kl.electric_forces(1, {v.data(), gx.data(), gy.data(), gz.data()}, {cx.data(), cy.data(), cz.data()});
-  kl.finish(1e-6, false);
+  kl.finish(1e-6);
   for (std::size_t m = 0; m < n; ++m) {
     const Vec3 p(x[m], y[m], z[m]);
     const double k0 = std::clamp(v[m], 0.0, 1.0);

@@ -87,8 +87,8 @@ class Lockstep {
     drop_finished();
   }
 
-  // round() for kinematic rk45 particles: the forces and stages 1–6 of all of them in
-  // KinematicLanes. Electric rk45 particles too, but for their step factors.
+  // round() for kinematic and electric rk45 particles: the forces and stages of all of them in
+  // KinematicLanes.
   void lane_round() {
     const bool electric = settings_.motion == MotionModel::electric;
     lane_stage_zero();
@@ -116,7 +116,7 @@ class Lockstep {
       }
       lane_.electric_forces(i, got, centers);
     }
-    lane_.finish(settings_.error_tolerance, !electric);
+    lane_.finish(settings_.error_tolerance);
     // Stage 6's points are the steps' ends: g_T there for all at once, when they share one T.
     const std::size_t n = live_.size();
     if (common_support_) common_support_->implicit(PointArrays{at.x, at.y, at.z, n}, lane_g_.data());

@@ -211,7 +211,7 @@ void KinematicLanes::electric_forces(int i, const SampleArrays& samples, const S
   }
 }
 
-void KinematicLanes::finish(double tolerance, bool factors) {
+void KinematicLanes::finish(double tolerance) {
   for (Block& b : blocks_) {
     Lanes e[3];
     for (int c = 0; c < 3; ++c) {
@@ -219,7 +219,7 @@ void KinematicLanes::finish(double tolerance, bool factors) {
       for (int i = 2; i < 7; ++i) e[c] += (b.h * error_weight(i)) * b.k[i][c];  // weight 1 is 0
     }
     b.error = sqrt_lanes(e[0] * e[0] + e[1] * e[1] + e[2] * e[2]);
-    if (factors) b.factor = clamped_factors(b.error, b.last_error, tolerance);
+    b.factor = clamped_factors(b.error, b.last_error, tolerance);
     // Eigen's norm() and normalized() of a Vec3, term by term: (x² + y²) + z², its square root,
     // each component over that.
     Lanes d[3];

@@ -70,8 +70,8 @@ class KinematicLanes {
   // Electric particles (paper §3.2's mix of ∇F and an attraction towards T's centre; the same
   // position-only sums): loaded with their attraction's sign, x as stage 0's point; then
   // electric_forces(0, …) with the samples and centre points there.
-  void load_electric(std::size_t m, const Vec3& x, double h, double s, double vanishing, const Vec3& last_direction,
-                     double attract_sign);
+  void load_electric(std::size_t m, const Vec3& x, double h, double last_error, double s, double vanishing,
+                     const Vec3& last_direction, double attract_sign);
   // Stage i's electric forces, as Particle::force takes them, from the samples and T's centre
   // points (SupportSurface::center_point) of the stage points.
   void electric_forces(int i, const SampleArrays& samples, const StagePoints& centers);
@@ -81,8 +81,8 @@ class KinematicLanes {
   // Stage i's forces from the field's gradients at those points (arrays as above).
   void stage_forces(int i, const SampleArrays& samples);
   // After stage 6: the end, error estimate and step factor of each step, for a local error
-  // tolerance `tolerance` (no factors without `factors`), and how far and which way it moved.
-  void finish(double tolerance, bool factors = true);
+  // tolerance `tolerance`, and how far and which way it moved.
+  void finish(double tolerance);
   LaneStep step(std::size_t m) const;
   Vec3 force(std::size_t m, int i) const;  // particle m's stage i force (only a crossing needs it)
   double moved(std::size_t m) const { return blocks_[m / kLanes].moved[static_cast<int>(m % kLanes)]; }
@@ -169,9 +169,9 @@ inline void KinematicLanes::load(std::size_t m, const Vec3& x, double h, const V
   b.flat[l] = 0;
 }
 
-inline void KinematicLanes::load_electric(std::size_t m, const Vec3& x, double h, double s, double vanishing,
-                                          const Vec3& last_direction, double attract_sign) {
-  load(m, x, h, Vec3::Zero(), 0, s, vanishing, last_direction);  // electric_forces(0, …) sets k[0]
+inline void KinematicLanes::load_electric(std::size_t m, const Vec3& x, double h, double last_error, double s,
+                                          double vanishing, const Vec3& last_direction, double attract_sign) {
+  load(m, x, h, Vec3::Zero(), last_error, s, vanishing, last_direction);  // electric_forces(0, …) sets k[0]
   Block& b = blocks_[m / kLanes];
   const int l = static_cast<int>(m % kLanes);
   b.attract[l] = attract_sign;

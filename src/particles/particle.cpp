@@ -283,19 +283,15 @@ void Particle::end_step() {
 
 // Far from the clamp's bounds the clamp decides, exactly as in step_factors, and the powers
 // need not be taken: a ratio tol/error above 2.2e5 gives at least 0.9 · 2.2e5^0.17 · 10^−0.16
-// > 5, and one below 1.4e-4 (a rejected step) at most 0.9 · (1.4e-4)^0.2 < 0.2. Kinematic and
-// dynamic particles take the lanes' function, so that one alone has the bits it has in a
-// batch; electric particles never run in the lanes, and scalar pows cost them less than a
-// vector's exp and log (electric rk45 was 4–6% slower with those at four lanes, measured).
+// > 5, and one below 1.4e-4 (a rejected step) at most 0.9 · (1.4e-4)^0.2 < 0.2. Otherwise the
+// lanes' function, so that a particle alone has the bits it has in a batch (every motion model
+// runs in lanes there). For one particle scalar pows would be cheaper: electric rk45 traced
+// alone was 4–6% slower with an 8-wide exp and log (measured at four lanes).
 double Particle::step_factor(double error) const {
   const double tol = settings_->error_tolerance, ratio = tol / error;
   if (ratio > 2.2e5) return 5.0;
   if (ratio < 1.4e-4) return 0.2;
-  if (settings_->motion != MotionModel::electric)
-    return step_factors(Lanes::Constant(error), Lanes::Constant(last_error_), tol)[0];
-  if (!(error <= tol)) return std::clamp(0.9 * std::pow(ratio, 0.2), 0.2, 5.0);
-  const double last = std::max(last_error_, 1e-4 * tol) / tol;
-  return std::clamp(0.9 * std::pow(ratio, 0.17) * std::pow(last, 0.04), 0.2, 5.0);
+  return step_factors(Lanes::Constant(error), Lanes::Constant(last_error_), tol)[0];
 }
 
 void Particle::load_lane(KinematicLanes& lanes, std::size_t lane) const {
@@ -306,7 +302,7 @@ void Particle::load_lane(KinematicLanes& lanes, std::size_t lane) const {
 void Particle::load_electric_lane(KinematicLanes& lanes, std::size_t lane, const SampleArrays& samples,
                                   const StagePoints& centers) const {
   const Vec3 x(y_[0], y_[1], y_[2]);
-  lanes.load_electric(lane, x, h_step_, s_, vanishing_, last_direction_, attract_sign_);
+  lanes.load_electric(lane, x, h_step_, last_error_, s_, vanishing_, last_direction_, attract_sign_);
   const FieldSample& f = at_y_.sample;
   samples.value[lane] = f.value;
   samples.gx[lane] = f.gradient.x(), samples.gy[lane] = f.gradient.y(), samples.gz[lane] = f.gradient.z();
@@ -328,8 +324,7 @@ void Particle::end_lane_step(const KinematicLanes& lanes, std::size_t lane, cons
   at_last_stage_.sample.gradient = Vec3(got.gx[lane], got.gy[lane], got.gz[lane]);
   State next = State::Zero();
   next.head<3>() = step.end;
-  const bool electric = settings_->motion == MotionModel::electric;
-  if (mode_ == Mode::integrate) end_integration_step(next, step.error, electric ? step_factor(step.error) : step.factor);
+  if (mode_ == Mode::integrate) end_integration_step(next, step.error, step.factor);
   else if (mode_ == Mode::bisect) end_bisection_step(next);
   lane_ = {};
 }

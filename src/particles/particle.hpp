@@ -73,8 +73,7 @@ class Particle {
   void lane_stage_sample(const FieldSample& f);
   void load_lane(KinematicLanes& lanes, std::size_t lane) const;
   // Electric rk45 particles go through the same lanes, their stage 0's sample and T's centre
-  // there put at index `lane` of `samples` and `centers` for electric_forces(0, …), and their
-  // step factor taken here (std::pow, as the scalar tracer's).
+  // there put at index `lane` of `samples` and `centers` for electric_forces(0, …).
   void load_electric_lane(KinematicLanes& lanes, std::size_t lane, const SampleArrays& samples,
                           const StagePoints& centers) const;
   // g_end: g_T at the step's end when the batch has it (SupportSurface::implicit over all the
