@@ -1,5 +1,6 @@
-// Private: the Runge–Kutta arithmetic of a lockstep batch of kinematic rk45 particles, kLanes
-// particles to a vector. Each particle's decisions (accept, reject, cross, stride) stay in
+// Private: the Runge–Kutta arithmetic of a lockstep batch of rk45 particles, kLanes particles
+// to a vector: kinematic and electric ones in KinematicLanes (their position-only sums),
+// dynamic ones in DynamicLanes. Each particle's decisions (accept, reject, cross, stride) stay in
 // Particle; the lanes take its step's forces, stage points and end. A lane's result depends on
 // nothing but its own inputs, so one particle has the same bits in any batch and any slot.
 #pragma once
@@ -52,8 +53,8 @@ struct StagePoints {
 // (Gustafsson's PI control, with the constants of Hairer & Wanner's dopri5: a step after one
 // of small error grows less, so fewer steps grow past the tolerance and are rejected). Clamped to
 // [0.2, 5]; an error of 0 gives 5. The powers are exp and log, vectorized (a scalar pow was 3%
-// of a batch). A kinematic particle traced alone takes its factor from lane 0, for the same
-// bits. (Defined in lanes.cpp, whose pragmas quiet GCC 12.2's false warnings in 8-wide exp and log.)
+// of a batch). A particle traced alone, of any motion model, takes its factor from lane 0, for
+// the same bits. (Defined in lanes.cpp, whose pragmas quiet GCC 12.2's false warnings in 8-wide exp and log.)
 Lanes step_factors(const Lanes& error, const Lanes& last_error, double tolerance);
 
 class KinematicLanes {
@@ -106,7 +107,7 @@ class KinematicLanes {
 };
 
 // The same for dynamic rk45 particles (position and velocity, paper §3.2's viscous motion):
-// stages 1–6 and the step's end in lanes, term by term as Particle's scalar sums take them
+// stages 0–6 and the step's end in lanes, term by term as Particle's scalar sums take them
 // (every term of the stage matrix, zeros too, and the error's norm in Eigen's order), so a
 // particle's bits are the scalar tracer's. The scalar sums were 44% of a dynamic demo batch
 // (perf), and its scalar step factors' std::pow 16% after them.

@@ -1,7 +1,8 @@
 // Private: one particle's trace as a state machine, driven stage by stage, so that the scalar
 // tracer (one particle) and the batch tracer (many in lockstep) run the very same decisions and
-// arithmetic: kinematic rk45 batches take their stages in KinematicLanes, whose terms are this
-// class's, term by term. Only where the field samples come from differs.
+// arithmetic: rk45 batches take their stages in KinematicLanes (kinematic and electric) or
+// DynamicLanes, whose terms are this class's, term by term. Only where the field samples come
+// from differs.
 #pragma once
 
 #include "blobtex/particles.hpp"
