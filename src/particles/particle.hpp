@@ -48,6 +48,10 @@ DenseStep dense_step(const Vec3& x0, const Vec3& x1, double h, const State* k);
 
 class Particle {
  public:
+  // User-provided, so that a batch's std::vector<Particle>(n) does not zero each 1.3 KB particle
+  // before constructing it (value-initialization does, for an implicit default constructor);
+  // the members below that have no initializer are written before they are read.
+  Particle() {}
   // Sets up the trace of `job`. False when there is nothing to integrate (the start lies on T,
   // the result is final); otherwise start_field() comes next, with the field at job.start.
   bool begin(const TraceJob& job, const TraceSettings& settings);
