@@ -67,6 +67,17 @@ inline bool all_outside(const Lanes& a, double lo, double hi) {
   return ((a < lo) || (a > hi)).all();
 }
 
+// Vec3::norm() of each lane's (v0, v1, v2), term by term: (v0² + v1²) + v2², its square root.
+inline Lanes norms(const Lanes& v0, const Lanes& v1, const Lanes& v2) { return sqrt_lanes(v0 * v0 + v1 * v1 + v2 * v2); }
+
+// How far and which way each lane moved from `from` to `to`: Vec3::norm() and normalized().
+inline void moved_and_direction(const Lanes* to, const Lanes* from, Lanes& moved, Lanes (&direction)[3]) {
+  Lanes d[3];
+  for (int c = 0; c < 3; ++c) d[c] = to[c] - from[c];
+  moved = norms(d[0], d[1], d[2]);
+  for (int c = 0; c < 3; ++c) direction[c] = d[c] / moved;
+}
+
 }  // namespace
 
 Lanes step_factors(const Lanes& error, const Lanes& last_error, double tolerance) {
@@ -157,7 +168,7 @@ void KinematicLanes::stage_points(int i, const StagePoints& out) {
 // is flat compiled to eight dependent compares and branches on the square roots (perf: 8% of
 // a demo batch), where independent blocks could overlap their square roots and divisions.
 [[gnu::always_inline]] inline void KinematicLanes::unit_forces(Block& b, int i, const Lanes (&g)[3]) {
-  const Lanes norm = sqrt_lanes(g[0] * g[0] + g[1] * g[1] + g[2] * g[2]);
+  const Lanes norm = norms(g[0], g[1], g[2]);
   const Lanes scale = b.s / norm;
   for (int c = 0; c < 3; ++c) b.k[i][c] = where<true>(norm, b.vanishing, scale * g[c], b.last[c]);
   b.flat += where<true>(norm, b.vanishing, Lanes::Zero(), Lanes::Ones());
@@ -179,8 +190,6 @@ void KinematicLanes::stage_forces(int i, const SampleArrays& samples) {
   }
 }
 
-// Each term as Particle::combine_position takes it, and the scalar tracer's step factor: a
-// particle's bits are the same in a batch as alone.
 // Particle::force's electric case, term by term: k₀ = clamp(F, 0, 1) (std::clamp's NaN and −0
 // included), mix = k₀ u + (1 − k₀) a with u the unit force (only where k₀ > 0, which alone
 // counts a flat stage; elsewhere k₀·0) and a the unit attraction (x − centre)/|x − centre|, then
@@ -193,24 +202,26 @@ void KinematicLanes::electric_forces(int i, const SampleArrays& samples, const S
                         Eigen::Map<const Lanes>(samples.gz + first)};
     const Lanes value = Eigen::Map<const Lanes>(samples.value + first);
     const Lanes k0 = where<true>(zero, value, zero, where<true>(value, one, one, value));  // std::clamp(F, 0, 1)
-    const Lanes norm = sqrt_lanes(g[0] * g[0] + g[1] * g[1] + g[2] * g[2]);
+    const Lanes norm = norms(g[0], g[1], g[2]);
     const Lanes scale = b.s / norm;
     const Lanes center[3] = {Eigen::Map<const Lanes>(centers.x + first), Eigen::Map<const Lanes>(centers.y + first),
                              Eigen::Map<const Lanes>(centers.z + first)};
     Lanes d[3], mix[3];
     for (int c = 0; c < 3; ++c) d[c] = b.point[c] - center[c];
-    const Lanes len = sqrt_lanes(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
+    const Lanes len = norms(d[0], d[1], d[2]);
     for (int c = 0; c < 3; ++c) {
       const Lanes unit = where<true>(norm, b.vanishing, scale * g[c], b.last[c]);
       const Lanes toward = where<true>(len, zero, (b.attract * d[c]) / len, b.last[c]);
       mix[c] = where<true>(k0, zero, k0 * unit, k0 * 0.0) + (1 - k0) * toward;
     }
     b.flat += where<true>(k0, zero, where<true>(norm, b.vanishing, zero, one), zero);
-    const Lanes mix_len = sqrt_lanes(mix[0] * mix[0] + mix[1] * mix[1] + mix[2] * mix[2]);
+    const Lanes mix_len = norms(mix[0], mix[1], mix[2]);
     for (int c = 0; c < 3; ++c) b.k[i][c] = where<true>(mix_len, zero, mix[c] / mix_len, b.last[c]);
   }
 }
 
+// Each term as Particle::combine_position takes it, and the scalar tracer's step factor: a
+// particle's bits are the same in a batch as alone.
 void KinematicLanes::finish(double tolerance) {
   for (Block& b : blocks_) {
     Lanes e[3];
@@ -218,14 +229,9 @@ void KinematicLanes::finish(double tolerance) {
       e[c] = (b.h * error_weight(0)) * b.k[0][c];
       for (int i = 2; i < 7; ++i) e[c] += (b.h * error_weight(i)) * b.k[i][c];  // weight 1 is 0
     }
-    b.error = sqrt_lanes(e[0] * e[0] + e[1] * e[1] + e[2] * e[2]);
+    b.error = norms(e[0], e[1], e[2]);
     b.factor = clamped_factors(b.error, b.last_error, tolerance);
-    // Eigen's norm() and normalized() of a Vec3, term by term: (x² + y²) + z², its square root,
-    // each component over that.
-    Lanes d[3];
-    for (int c = 0; c < 3; ++c) d[c] = b.point[c] - b.x[c];
-    b.moved = sqrt_lanes(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
-    for (int c = 0; c < 3; ++c) b.direction[c] = d[c] / b.moved;
+    moved_and_direction(b.point, b.x, b.moved, b.direction);
   }
 }
 
@@ -269,7 +275,7 @@ void DynamicLanes::stage_forces(int i, const SampleArrays& samples, double visco
     Block& b = blocks_[first / kLanes];
     const Lanes g[3] = {Eigen::Map<const Lanes>(samples.gx + first), Eigen::Map<const Lanes>(samples.gy + first),
                         Eigen::Map<const Lanes>(samples.gz + first)};
-    const Lanes norm = sqrt_lanes(g[0] * g[0] + g[1] * g[1] + g[2] * g[2]);
+    const Lanes norm = norms(g[0], g[1], g[2]);
     for (int c = 0; c < 3; ++c) {
       const Lanes& v = b.point[3 + c];
       b.k[i][c] = where<true>(norm, b.vanishing, v, b.last[c]);
@@ -299,10 +305,7 @@ void DynamicLanes::finish(double tolerance, const StagePoints& ends) {
     b.factor = clamped_factors(b.error, b.last_error, tolerance);
     Eigen::Map<Lanes>(ends.x + first) = b.end[0], Eigen::Map<Lanes>(ends.y + first) = b.end[1],
                                   Eigen::Map<Lanes>(ends.z + first) = b.end[2];
-    Lanes moved[3];
-    for (int c = 0; c < 3; ++c) moved[c] = b.end[c] - b.y[c];
-    b.moved = sqrt_lanes(moved[0] * moved[0] + moved[1] * moved[1] + moved[2] * moved[2]);
-    for (int c = 0; c < 3; ++c) b.direction[c] = moved[c] / b.moved;
+    moved_and_direction(b.end, b.y, b.moved, b.direction);
   }
 }
 
